@@ -1,0 +1,41 @@
+# navprop_ros: `make demo` and `make test` work on a fresh clone.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.navprop-setup
+SCRATCH := build/colcon_ws
+
+.PHONY: setup demo test pytest colcon bench clean
+
+setup: $(STAMP)
+
+# Idempotent: re-runs only when the pins or the package metadata change.
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+demo: setup
+	$(VENV)/bin/navprop-demo
+
+test: setup pytest colcon
+
+pytest: setup
+	$(PY) -m pytest -q test
+
+# A real colcon build + colcon test of the package in a scratch workspace.
+colcon: setup
+	rm -rf $(SCRATCH) && mkdir -p $(SCRATCH)/src
+	git ls-files -z | tar --null -T - -cf - | (mkdir -p $(SCRATCH)/src/navprop_ros && tar -xf - -C $(SCRATCH)/src/navprop_ros)
+	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon build --event-handlers console_direct-
+	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon test --event-handlers console_direct- \
+	  --pytest-args -m colcon
+	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon test-result --verbose
+
+bench: setup
+	for script in bench/*.py; do $(PY) $$script || exit 1; done
+
+clean:
+	rm -rf build install log $(VENV) .pytest_cache

@@ -1,0 +1,87 @@
+"""Earth constants (WGS-84) and the Schuler frequency.
+
+The report's propagator uses a spherical earth of radius ``R0`` and the
+standard gravity ``G0``; with WGS-84's semi-major axis this gives the
+84.4-minute Schuler period the report quotes.
+"""
+
+import math
+
+__all__ = [
+    'R0', 'G0', 'OMEGA_IE', 'FLATTENING', 'E2', 'SCHULER_FREQUENCY',
+    'SCHULER_PERIOD', 'schuler_frequency', 'gravity_wgs84',
+    'radii_of_curvature',
+]
+
+#: WGS-84 semi-major axis, m
+R0 = 6378137.0
+#: WGS-84 flattening
+FLATTENING = 1.0 / 298.257223563
+#: WGS-84 first eccentricity squared
+E2 = FLATTENING * (2.0 - FLATTENING)
+#: standard gravity, m/s^2
+G0 = 9.80665
+#: earth rotation rate, rad/s (WGS-84)
+OMEGA_IE = 7.292115e-5
+
+
+def schuler_frequency(radius_m: float = R0, gravity_mps2: float = G0) -> float:
+    """Return the Schuler angular frequency ``sqrt(g / R)``.
+
+    Parameters
+    ----------
+    radius_m : float
+        Earth radius, m.
+    gravity_mps2 : float
+        Gravity magnitude, m/s^2.
+
+    Returns
+    -------
+    float
+        Angular frequency, rad/s.
+    """
+    return math.sqrt(gravity_mps2 / radius_m)
+
+
+#: Schuler angular frequency, rad/s
+SCHULER_FREQUENCY = schuler_frequency()
+#: Schuler period, s (84.45 min)
+SCHULER_PERIOD = 2.0 * math.pi / SCHULER_FREQUENCY
+
+
+def gravity_wgs84(lat_rad: float, alt_m: float = 0.0) -> float:
+    """Return normal gravity on the WGS-84 ellipsoid (Somigliana, free-air).
+
+    Parameters
+    ----------
+    lat_rad : float
+        Geodetic latitude, rad.
+    alt_m : float
+        Height above the ellipsoid, m.
+
+    Returns
+    -------
+    float
+        Gravity magnitude, m/s^2.
+    """
+    sin2 = math.sin(lat_rad) ** 2
+    g_surface = 9.7803253359 * (1.0 + 0.00193185265241 * sin2) / math.sqrt(1.0 - E2 * sin2)
+    return g_surface * (1.0 - 2.0 * alt_m / R0)
+
+
+def radii_of_curvature(lat_rad: float) -> tuple[float, float]:
+    """Return the meridian and transverse radii of curvature of WGS-84.
+
+    Parameters
+    ----------
+    lat_rad : float
+        Geodetic latitude, rad.
+
+    Returns
+    -------
+    tuple of float
+        ``(r_meridian_m, r_transverse_m)``, m.
+    """
+    sin2 = math.sin(lat_rad) ** 2
+    denom = 1.0 - E2 * sin2
+    return R0 * (1.0 - E2) / denom ** 1.5, R0 / math.sqrt(denom)

@@ -1,0 +1,15 @@
+"""Errors raised by the pure-numpy core."""
+
+__all__ = ['NavpropError', 'ConfigError', 'InputError']
+
+
+class NavpropError(Exception):
+    """Base class of every error the core raises."""
+
+
+class ConfigError(NavpropError, ValueError):
+    """A coefficient, matrix or option is out of range or inconsistent."""
+
+
+class InputError(NavpropError, ValueError):
+    """An input sample (time, heading, speed, IMU) cannot be used."""

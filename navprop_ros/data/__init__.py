@@ -1,0 +1,1 @@
+"""Bundled data: the report's Table 2 calibration rows."""

@@ -1,0 +1,1 @@
+"""Command-line tools: thin callers of :mod:`navprop_ros.core`."""

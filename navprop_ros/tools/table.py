@@ -1,0 +1,133 @@
+"""``navprop-table``: reproduce the report's Table 2 from the Table 1 model.
+
+Reads a CSV of runs (the first 18 columns of ``table2_calibration.csv``, by
+name), prints ``run,dx_ft,dy_ft,rss_ft`` (or ``_m``), one row per input row in
+input order, and optionally writes one error-versus-time plot per run.
+"""
+
+import argparse
+import csv
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from navprop_ros.core.calibration import RUN_COLUMNS, ReportRun, parse_run, simplex_triad
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.report_model import report_position_error
+from navprop_ros.core.units import FOOT, KNOT, MINUTE
+
+__all__ = ['main', 'main_exit', 'read_runs', 'TableInputError']
+
+
+class TableInputError(Exception):
+    """A run file that cannot be used; the message names file, row and column."""
+
+
+def read_runs(path: Path) -> list[ReportRun]:
+    """Read and validate a runs CSV.
+
+    Raises
+    ------
+    TableInputError
+        With ``FILE:row N: column C: reason`` (row 1 is the header).
+    """
+    try:
+        text = path.read_text(encoding='utf-8-sig')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TableInputError(f'{path}: cannot read: {exc}') from None
+    if not text.strip():
+        raise TableInputError(f'{path}: the file is empty (expected a header and runs)')
+    reader = csv.DictReader(io.StringIO(text))
+    header = [name.strip() for name in (reader.fieldnames or [])]
+    reader.fieldnames = header
+    missing = [name for name in RUN_COLUMNS if name not in header]
+    if missing:
+        raise TableInputError(f'{path}:row 1: column {missing[0]!r} is missing from the header'
+                              f' (missing: {", ".join(missing)})')
+    runs = []
+    for index, row in enumerate(reader, start=2):
+        if not any((value or '').strip() for value in row.values() if isinstance(value, str)):
+            continue
+        try:
+            runs.append(parse_run(row))
+        except ConfigError as exc:
+            raise TableInputError(f'{path}:row {index}: {exc}') from None
+    if not runs:
+        raise TableInputError(f'{path}: no runs after the header')
+    return runs
+
+
+def _plot_run(run: ReportRun, mat_bs, directory: Path, unit: str, scale: float) -> Path:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0.0, 120.0 * MINUTE, 721)
+    breakdown = report_position_error(t, run.heading_rad, run.speed_mps,
+                                      run.coefficients, run.mat_ls(mat_bs))
+    total = breakdown.total / scale
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    minutes = t / MINUTE
+    ax.plot(minutes, total[:, 0], label='X (east)')
+    ax.plot(minutes, total[:, 1], label='Y (north)')
+    ax.plot(minutes, breakdown.rss / scale, 'k', lw=2, label='RSS')
+    ax.axvline(run.time_s / MINUTE, color='grey', ls=':', label='read-out time')
+    ax.set_xlabel('time since alignment (min)')
+    ax.set_ylabel(f'position error ({unit})')
+    ax.set_title(f'run {run.run}: heading {np.degrees(run.heading_rad):g} deg, '
+                 f'{run.speed_mps / KNOT:.0f} kt')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    safe = ''.join(ch if ch.isalnum() or ch in '-_' else '_' for ch in run.run) or 'run'
+    out = directory / f'run_{safe}.png'
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the tool; return the exit status (0, or 2 on bad input)."""
+    parser = argparse.ArgumentParser(
+        prog='navprop-table', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--runs', required=True, type=Path, metavar='FILE.csv',
+                        help='runs to evaluate (Table 2 columns, by name)')
+    parser.add_argument('--units', choices=('ft', 'm'), default='ft',
+                        help='output unit (default: ft, as the report)')
+    parser.add_argument('--plot', type=Path, metavar='DIR',
+                        help='write one PNG per run of error versus time, 0-120 min')
+    args = parser.parse_args(argv)
+    try:
+        runs = read_runs(args.runs)
+    except TableInputError as exc:
+        print(f'navprop-table: error: {exc}', file=sys.stderr)
+        return 2
+    mat_bs = simplex_triad()
+    scale = FOOT if args.units == 'ft' else 1.0
+    out = csv.writer(sys.stdout, lineterminator='\n')
+    out.writerow(['run', f'dx_{args.units}', f'dy_{args.units}', f'rss_{args.units}'])
+    for run in runs:
+        breakdown = report_position_error(run.time_s, run.heading_rad, run.speed_mps,
+                                          run.coefficients, run.mat_ls(mat_bs))
+        dx, dy = breakdown.total[0] / scale
+        out.writerow([run.run, f'{dx:.1f}', f'{dy:.1f}', f'{breakdown.rss[0] / scale:.1f}'])
+    if args.plot is not None:
+        try:
+            args.plot.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f'navprop-table: error: {args.plot}: cannot create: {exc}', file=sys.stderr)
+            return 2
+        for run in runs:
+            _plot_run(run, mat_bs, args.plot, args.units, scale)
+    return 0
+
+
+def main_exit() -> None:
+    """Console-script entry point: exit with :func:`main`'s status."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()

@@ -1,0 +1,9 @@
+"""Shared pytest configuration."""
+
+
+def pytest_configure(config):
+    """Register the project's markers."""
+    config.addinivalue_line(
+        'markers', 'colcon: fast, ROS-free tests that colcon test also runs')
+    for name in ('linter', 'flake8', 'pep257'):
+        config.addinivalue_line('markers', f'{name}: lint checks')

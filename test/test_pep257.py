@@ -1,0 +1,12 @@
+"""pep257 docstring style over the package, as the ROS 2 demos do."""
+
+from ament_pep257.main import main
+import pytest
+
+pytestmark = [pytest.mark.colcon, pytest.mark.linter, pytest.mark.pep257]
+
+
+def test_pep257():
+    """Docstrings follow pep257."""
+    rc = main(argv=['--convention', 'numpy', '--add-ignore', 'D105', 'D107', 'navprop_ros', 'test', 'bench', 'setup.py'])
+    assert rc == 0, 'Found code style errors / warnings'
