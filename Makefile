@@ -28,7 +28,7 @@ pytest: setup
 # A real colcon build + colcon test of the package in a scratch workspace.
 colcon: setup
 	rm -rf $(SCRATCH) && mkdir -p $(SCRATCH)/src
-	git ls-files -z | tar --null -T - -cf - | (mkdir -p $(SCRATCH)/src/navprop_ros && tar -xf - -C $(SCRATCH)/src/navprop_ros)
+	git ls-files -z -co --exclude-standard | tar --null -T - -cf - | (mkdir -p $(SCRATCH)/src/navprop_ros && tar -xf - -C $(SCRATCH)/src/navprop_ros)
 	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon build --event-handlers console_direct-
 	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon test --event-handlers console_direct- \
 	  --pytest-args -m colcon

@@ -23,10 +23,11 @@ setup(
     maintainer_email='navprop@example.com',
     description='Online inertial-navigation error budgeting for ROS 2',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest', 'hypothesis']},
     entry_points={
         'console_scripts': [
             'navprop-table = navprop_ros.tools.table:main_exit',
+            'navprop-demo = navprop_ros.tools.demo:main_exit',
         ],
     },
 )

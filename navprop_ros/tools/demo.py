@@ -1,0 +1,50 @@
+"""``navprop-demo``: the main job on the bundled default, the report's 80-kt run.
+
+Prints the report's Table 2 calibration rows next to the model and writes one
+error plot per run under ``out/demo``.
+"""
+
+import argparse
+import csv
+import io
+import sys
+from contextlib import redirect_stdout
+from importlib import resources
+from pathlib import Path
+
+from navprop_ros.tools import table
+
+__all__ = ['main']
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo; return the exit status."""
+    parser = argparse.ArgumentParser(prog='navprop-demo', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--out', type=Path, default=Path('out/demo'), help='output directory')
+    args = parser.parse_args(argv)
+    runs = resources.files('navprop_ros.data').joinpath('table2_calibration.csv')
+    with resources.as_file(runs) as path:
+        buffer = io.StringIO()
+        with redirect_stdout(buffer):
+            status = table.main(['--runs', str(path), '--plot', str(args.out)])
+        reference = {r['run']: r for r in csv.DictReader(path.open())}
+    if status:
+        return status
+    print('The report\'s 80-kt runs (Table 2): model versus report, ft')
+    print(f'{"run":>5} {"dx":>8} {"dy":>8} {"rss":>8}   {"report dx":>9} {"dy":>7} {"rss":>7}')
+    for row in csv.DictReader(io.StringIO(buffer.getvalue())):
+        ref = reference[row['run']]
+        print(f'{row["run"]:>5} {float(row["dx_ft"]):8.0f} {float(row["dy_ft"]):8.0f} '
+              f'{float(row["rss_ft"]):8.0f}   {ref["report_dx_ft"]:>9} {ref["report_dy_ft"]:>7} '
+              f'{ref["report_rss_ft"] or "-":>7}')
+    print(f'plots: {args.out.resolve()}')
+    return 0
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()
