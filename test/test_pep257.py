@@ -8,6 +8,6 @@ pytestmark = [pytest.mark.colcon, pytest.mark.linter, pytest.mark.pep257]
 
 def test_pep257():
     """Docstrings follow pep257 (numpydoc convention)."""
-    rc = main(argv=['--convention', 'numpy', '--add-ignore', 'D105', 'D107',
-                    'navprop_ros', 'test', 'bench', 'setup.py'])
+    rc = main(argv=['navprop_ros', 'test', 'bench', 'setup.py',
+                    '--convention', 'numpy', '--add-ignore', 'D105', 'D107'])
     assert rc == 0, 'Found code style errors / warnings'
