@@ -1,0 +1,524 @@
+"""The budget engine: inputs in, position-error budget and alerts out.
+
+One engine serves the live node and the bag replay, so both give the same
+numbers from the same inputs. Inputs are samples with a time stamp (s); the
+engine validates them, holds them, and propagates its error model on a fixed
+time grid that starts at alignment (the first heading): ``substeps`` exact
+steps per publish period, each holding the latest inputs (zero-order hold).
+At every publish tick it returns a :class:`Snapshot`.
+
+Input rules (each rejection is counted under ``<input>.<reason>``):
+
+- a non-finite value or stamp: ``non_finite``;
+- a stamp older than or equal to the input's previous one: ``time_backwards``
+  or ``time_repeat``;
+- a negative speed or one above ``speed_max_mps``: ``speed_out_of_range``;
+- a heading outside [0, 2 pi) is wrapped (counted as ``heading_wrapped``);
+- a stamp behind the engine's clock (another topic ran ahead) is applied now
+  and counted as ``late``.
+
+Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
+(conservative) and flags ``speed_assumed_max`` rather than assuming zero.
+"""
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.calibration import simplex_triad
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.model import ErrorModel, Kinematics
+from navprop_ros.core.probability import check_probability, containment_probability, \
+    horizontal_radius
+from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients, group_of
+from navprop_ros.core.triad import mat_lb_from_heading, rot_z
+
+__all__ = ['AlertConfig', 'EngineConfig', 'Snapshot', 'BudgetEngine', 'forecast_horizons']
+
+
+@dataclass(frozen=True, kw_only=True)
+class AlertConfig:
+    """When to say *update needed*.
+
+    Attributes
+    ----------
+    threshold_m : float
+        Horizontal error at ``probability`` that needs an update, m (> 0).
+    probability : float
+        Probability of the horizontal radius, in (0, 1).
+    lookahead_s : float
+        Forecast horizon, s; beyond it the forecast is +inf.
+    warn_before_s : float
+        Alert when the forecast falls below this, s.
+    use_envelope : bool
+        Alert on the Schuler envelope bound instead of the current radius.
+    hysteresis : float
+        After a fix, the alert clears only below ``(1 - hysteresis)`` of the
+        threshold and above ``(1 + hysteresis)`` of ``warn_before_s``.
+    """
+
+    threshold_m: float = 1852.0
+    probability: float = 0.95
+    lookahead_s: float = 7200.0
+    warn_before_s: float = 600.0
+    use_envelope: bool = True
+    hysteresis: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not self.threshold_m > 0 or not math.isfinite(self.threshold_m):
+            raise ConfigError(f'alert.threshold_m: {self.threshold_m} must be positive')
+        check_probability(self.probability, name='alert.probability')
+        if not self.lookahead_s > 0:
+            raise ConfigError(f'alert.lookahead_s: {self.lookahead_s} must be positive')
+        if not 0 <= self.warn_before_s <= self.lookahead_s:
+            raise ConfigError(f'alert.warn_before_s: {self.warn_before_s} must lie in '
+                              f'[0, alert.lookahead_s = {self.lookahead_s}]')
+        if not 0 <= self.hysteresis < 1:
+            raise ConfigError(f'alert.hysteresis: {self.hysteresis} must lie in [0, 1)')
+
+
+ModelFactory = Callable[[Kinematics], ErrorModel]
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngineConfig:
+    """Everything the engine needs, SI units.
+
+    Attributes
+    ----------
+    coefficients : SourceCoefficients
+        The report's sources (used by ``model='report'``).
+    mat_bs : ndarray, shape (3, 3)
+        Sensor triad to body (FLU).
+    model_factory : callable or None
+        ``factory(kin) -> ErrorModel``; None builds the report model.
+    alert : AlertConfig
+        Alert settings.
+    publish_rate_hz : float
+        Snapshots per second of input time.
+    substeps : int
+        Propagation steps per publish period.
+    fix_default_sigma_m : float
+        1-sigma per axis of a fix (or reset) without covariance, m.
+    max_dt_s : float
+        A gap in the inputs longer than this is flagged ``time_jump``.
+    speed_hold_s : float
+        Keep the last speed this long, then assume ``speed_max_mps``.
+    speed_max_mps : float
+        Largest plausible speed, m/s; also the conservative fallback.
+    """
+
+    coefficients: SourceCoefficients = REPORT_TEST_VALUES
+    mat_bs: NDArray[np.float64] = field(default_factory=simplex_triad)
+    model_factory: ModelFactory | None = None
+    alert: AlertConfig = field(default_factory=AlertConfig)
+    publish_rate_hz: float = 1.0
+    substeps: int = 10
+    fix_default_sigma_m: float = 5.0
+    max_dt_s: float = 1.0
+    speed_hold_s: float = 2.0
+    speed_max_mps: float = 100.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.publish_rate_hz <= 1000:
+            raise ConfigError(f'publish_rate_hz: {self.publish_rate_hz} must lie in (0, 1000]')
+        if not 1 <= int(self.substeps) <= 1000:
+            raise ConfigError(f'substeps: {self.substeps} must lie in [1, 1000]')
+        for name in ('fix_default_sigma_m', 'max_dt_s', 'speed_max_mps'):
+            value = getattr(self, name)
+            if not value > 0 or not math.isfinite(value):
+                raise ConfigError(f'{name}: {value} must be positive and finite')
+        if not self.speed_hold_s >= 0:
+            raise ConfigError(f'speed_hold_s: {self.speed_hold_s} must not be negative')
+
+    @property
+    def step_s(self) -> float:
+        """Propagation step, s."""
+        return 1.0 / (self.publish_rate_hz * self.substeps)
+
+    def make_model(self, kin: Kinematics) -> ErrorModel:
+        """Build the error model at alignment."""
+        if self.model_factory is not None:
+            return self.model_factory(kin)
+        return ReportModel(self.coefficients, self.mat_bs, kin)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The budget at one publish tick.
+
+    Attributes
+    ----------
+    stamp_s : float
+        Input time of the tick, s.
+    elapsed_s : float
+        Time since the last alignment, fix or reset, s.
+    cov_pos : ndarray, shape (3, 3)
+        Position-error covariance, ENU, m^2.
+    cov_att : ndarray, shape (3, 3)
+        Attitude-error covariance about E, N, U, rad^2.
+    radius_m : float
+        Horizontal radius at the alert probability, m.
+    bound_m : float
+        The Schuler envelope bound at the same probability, m.
+    time_to_update_s : float
+        Forecast time until the alert quantity reaches the threshold, s
+        (0 once exceeded, +inf beyond the lookahead).
+    update_needed : bool
+        The latched alert.
+    terms : dict of str to float
+        Each term's 1-sigma horizontal contribution ``sqrt(trace)``, m.
+    heading_rad, speed_mps : float
+        Kinematics used for the step that ended here.
+    flags : tuple of str
+        Conditions such as ``speed_assumed_max`` or ``time_jump``.
+    """
+
+    stamp_s: float
+    elapsed_s: float
+    cov_pos: NDArray[np.float64]
+    cov_att: NDArray[np.float64]
+    radius_m: float
+    bound_m: float
+    time_to_update_s: float
+    update_needed: bool
+    terms: dict[str, float]
+    heading_rad: float
+    speed_mps: float
+    flags: tuple[str, ...] = ()
+
+    @property
+    def groups(self) -> dict[str, float]:
+        """Per source group 1-sigma contribution (root of summed variances), m."""
+        out: dict[str, float] = {}
+        for name, value in self.terms.items():
+            out[group_of(name) if name != 'position_update' else name] = \
+                out.get(group_of(name) if name != 'position_update' else name, 0.0) + value ** 2
+        return {k: math.sqrt(v) for k, v in out.items()}
+
+
+def forecast_horizons(lookahead_s: float) -> tuple[float, ...]:
+    """Return the forecast's sample times: 5 s to 10 min, then 60 s steps."""
+    fine = np.arange(5.0, min(600.0, lookahead_s) + 1e-9, 5.0)
+    coarse = np.arange(660.0, lookahead_s + 1e-9, 60.0)
+    out = np.concatenate([fine, coarse])
+    if out.size == 0 or out[-1] < lookahead_s:
+        out = np.append(out, lookahead_s)
+    return tuple(float(x) for x in out)
+
+
+class BudgetEngine:
+    """Validate inputs, propagate the model on a grid and emit snapshots.
+
+    Parameters
+    ----------
+    config : EngineConfig
+        Settings, SI.
+    """
+
+    def __init__(self, config: EngineConfig) -> None:
+        self.config = config
+        self.counters: Counter[str] = Counter()
+        self.last_rejection: tuple[str, str, str] | None = None
+        self._last_stamp: dict[str, float] = {}
+        self._heading: float | None = None
+        self._speed: float | None = None
+        self._speed_t: float | None = None
+        self._tilt = np.eye(3)
+        self._omega = np.zeros(3)
+        self._force = np.array([0.0, 0.0, 9.80665])
+        self._temperature: float | None = None
+        self._horizons = forecast_horizons(config.alert.lookahead_s)
+        self.model: ErrorModel | None = None
+        self._t0 = 0.0
+        self._index = 0
+        self._model_time = 0.0
+        self._update_time = 0.0
+        self._now = -math.inf
+        self._alert = False
+        self._clear_pending = False
+        self._flags: set[str] = set()
+        self._kin: Kinematics | None = None
+
+    # -- state ---------------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        """True once the budget runs (heading known)."""
+        return self.model is not None
+
+    @property
+    def now(self) -> float:
+        """The engine's clock: the newest accepted stamp, s."""
+        return self._now
+
+    def _reject(self, source: str, reason: str, detail: str) -> list[Snapshot]:
+        self.counters[f'{source}.{reason}'] += 1
+        self.last_rejection = (source, reason, detail)
+        return []
+
+    def _accept(self, source: str, stamp: float) -> str | None:
+        """Check a stamp; return a rejection reason or None."""
+        if not math.isfinite(stamp):
+            return 'non_finite'
+        last = self._last_stamp.get(source)
+        if last is not None and stamp <= last:
+            return 'time_repeat' if stamp == last else 'time_backwards'
+        self._last_stamp[source] = stamp
+        return None
+
+    def _begin(self, source: str, stamp: float, values) -> tuple[list[Snapshot], bool]:
+        """Validate stamp and values, advance the clock; return (snapshots, ok)."""
+        if not all(math.isfinite(float(v)) for v in np.ravel(values)):
+            self._reject(source, 'non_finite', f'{source} value is NaN or Inf')
+            return [], False
+        reason = self._accept(source, stamp)
+        if reason is not None:
+            self._reject(source, reason, f'{source} stamp {stamp!r} after '
+                         f'{self._last_stamp.get(source)!r}')
+            return [], False
+        self.counters[f'{source}.accepted'] += 1
+        if stamp < self._now:
+            self.counters[f'{source}.late'] += 1
+            return [], True
+        return self._advance(stamp), True
+
+    # -- inputs --------------------------------------------------------------------
+    def on_heading(self, stamp: float, heading_rad: float) -> list[Snapshot]:
+        """Accept a true heading (rad, clockwise from north)."""
+        out, ok = self._begin('heading', stamp, [heading_rad])
+        if not ok:
+            return out
+        if not 0.0 <= heading_rad < 2.0 * math.pi:
+            self.counters['heading.heading_wrapped'] += 1
+            heading_rad = heading_rad % (2.0 * math.pi)
+        self._heading = float(heading_rad)
+        if self.model is None:
+            self._start(stamp)
+        return out
+
+    def on_speed(self, stamp: float, speed_mps: float) -> list[Snapshot]:
+        """Accept a ground speed (m/s)."""
+        if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
+            return self._reject('speed', 'speed_out_of_range',
+                                f'speed {speed_mps:g} m/s outside [0, '
+                                f'{self.config.speed_max_mps:g}]')
+        out, ok = self._begin('speed', stamp, [speed_mps])
+        if ok:
+            self._speed = float(speed_mps)
+            self._speed_t = max(stamp, self._now)
+        return out
+
+    def on_imu(self, stamp: float, *, mat_lb_tilt: NDArray[np.float64] | None = None,
+               omega_ib_b: NDArray[np.float64] | None = None,
+               f_ib_b: NDArray[np.float64] | None = None) -> list[Snapshot]:
+        """Accept an IMU sample (already in the body frame).
+
+        Parameters
+        ----------
+        stamp : float
+            Time, s.
+        mat_lb_tilt : ndarray, shape (3, 3), optional
+            Body-to-level attitude; only its roll and pitch are kept (the
+            heading comes from the heading input).
+        omega_ib_b, f_ib_b : ndarray, shape (3,), optional
+            Angular rate (rad/s) and specific force (m/s^2), body frame.
+        """
+        values = [np.zeros(1) if v is None else np.asarray(v, float)
+                  for v in (mat_lb_tilt, omega_ib_b, f_ib_b)]
+        out, ok = self._begin('imu', stamp, np.concatenate([v.ravel() for v in values]))
+        if not ok:
+            return out
+        if mat_lb_tilt is not None:
+            fwd = mat_lb_tilt[:, 0]
+            yaw = math.atan2(fwd[1], fwd[0])
+            self._tilt = rot_z(-yaw) @ mat_lb_tilt
+        if omega_ib_b is not None:
+            self._omega = np.asarray(omega_ib_b, float).copy()
+        if f_ib_b is not None:
+            self._force = np.asarray(f_ib_b, float).copy()
+        return out
+
+    def on_temperature(self, stamp: float, temperature_c: float) -> list[Snapshot]:
+        """Accept a sensor temperature (degC)."""
+        out, ok = self._begin('temperature', stamp, [temperature_c])
+        if ok:
+            self._temperature = float(temperature_c)
+        return out
+
+    def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None) -> list[Snapshot]:
+        """Accept a position fix with covariance (3, 3) ENU, or None for the default."""
+        cov = self._fix_covariance(cov_pos_m2)
+        if cov is None:
+            return self._reject('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
+        out, ok = self._begin('fix', stamp, cov)
+        if not ok or self.model is None:
+            return out
+        self._step_to(stamp)
+        self.model.reset_position(cov)
+        self._update_time = stamp
+        self._clear_pending = True
+        return out
+
+    def reset(self) -> None:
+        """A position update was made now (default fix covariance)."""
+        if self.model is not None:
+            self.model.reset_position(self._fix_covariance(None))
+            self._update_time = self._model_time
+            self._clear_pending = True
+            self.counters['reset'] += 1
+
+    def realign(self) -> None:
+        """Restart from alignment now: misalignment terms apply again."""
+        if self.model is not None:
+            self.model.realign(self._kinematics())
+            self._update_time = self._model_time
+            self._clear_pending = True
+            self.counters['realign'] += 1
+
+    def restart(self) -> None:
+        """Forget everything (a clock reset): the next heading aligns again."""
+        counters = self.counters
+        self.__init__(self.config)
+        self.counters = counters
+        self.counters['clock_reset'] += 1
+
+    def _fix_covariance(self, cov) -> NDArray[np.float64] | None:
+        if cov is None:
+            return np.eye(3) * self.config.fix_default_sigma_m ** 2
+        cov = np.asarray(cov, dtype=float)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            return None
+        cov = 0.5 * (cov + cov.T)
+        if np.min(np.linalg.eigvalsh(cov)) < -1e-9 * max(1.0, float(np.max(np.abs(cov)))):
+            return None
+        return cov
+
+    # -- propagation ---------------------------------------------------------------
+    def _kinematics(self) -> Kinematics:
+        speed = self._speed
+        flags = self._flags
+        if self._speed_t is None or self._model_time - self._speed_t > self.config.speed_hold_s:
+            speed = self.config.speed_max_mps
+            flags.add('speed_assumed_max')
+        assert self._heading is not None
+        mat_lb = mat_lb_from_heading(self._heading) @ self._tilt
+        return Kinematics(heading_rad=self._heading, speed_mps=float(speed), mat_lb=mat_lb,
+                          omega_ib_b=self._omega, f_ib_b=self._force,
+                          temperature_c=self._temperature)
+
+    def _start(self, stamp: float) -> None:
+        self._t0 = stamp
+        self._index = 0
+        self._model_time = stamp
+        self._update_time = stamp
+        self._now = max(self._now, stamp)
+        self.model = self.config.make_model(self._kinematics())
+        self.counters['aligned'] += 1
+
+    def _grid(self, index: int) -> float:
+        return self._t0 + index * self.config.step_s
+
+    def _step_to(self, stamp: float) -> None:
+        """Propagate from the model time to ``stamp`` (not past the next grid point)."""
+        dt = stamp - self._model_time
+        if dt > 0 and self.model is not None:
+            self.model.propagate(dt, self._kinematics())
+            self._model_time = stamp
+
+    def _advance(self, stamp: float) -> list[Snapshot]:
+        """Move the clock to ``stamp``, propagating over every grid point passed."""
+        out: list[Snapshot] = []
+        if self.model is not None and stamp - self._now > self.config.max_dt_s \
+                and math.isfinite(self._now):
+            self.counters['time_jump'] += 1
+            self._flags.add('time_jump')
+        self._now = max(self._now, stamp)
+        if self.model is None:
+            return out
+        step = self.config.step_s
+        substeps = int(self.config.substeps)
+        while self._grid(self._index + 1) <= stamp:
+            self._index += 1
+            target = self._grid(self._index)
+            dt = target - self._model_time
+            kin = self._kinematics()
+            # one cached exact step on the grid; a fix may have split it
+            self.model.propagate(step if abs(dt - step) < 1e-9 else dt, kin)
+            self._model_time = target
+            if self._index % substeps == 0:
+                out.append(self._snapshot(kin))
+        return out
+
+    # -- read-out ------------------------------------------------------------------
+    def _quantity_covs(self, kin: Kinematics, envelope: bool) -> NDArray[np.float64]:
+        model = self.model
+        forecast = getattr(model, 'forecast_covariances', None)
+        if forecast is not None:
+            return forecast(kin, self._horizons, envelope=envelope)
+        covs = []
+        twin = model.copy()
+        previous = 0.0
+        for horizon in self._horizons:
+            twin.propagate(horizon - previous, kin)
+            previous = horizon
+            covs.append(twin.envelope_covariance(kin) if envelope
+                        else twin.position_covariance()[:2, :2])
+        return np.array(covs)
+
+    def _forecast(self, kin: Kinematics, quantity: float) -> float:
+        alert = self.config.alert
+        if quantity >= alert.threshold_m:
+            return 0.0
+        covs = self._quantity_covs(kin, alert.use_envelope)
+        probs = containment_probability(covs, alert.threshold_m)
+        above = np.flatnonzero(probs <= alert.probability)
+        if above.size == 0:
+            return math.inf
+        j = int(above[0])
+        t_hi, p_hi = self._horizons[j], float(probs[j])
+        t_lo, p_lo = (0.0, float(containment_probability(
+            self._alert_cov(kin), alert.threshold_m))) if j == 0 \
+            else (self._horizons[j - 1], float(probs[j - 1]))
+        if p_lo == p_hi:
+            return t_hi
+        return t_lo + (t_hi - t_lo) * (p_lo - alert.probability) / (p_lo - p_hi)
+
+    def _alert_cov(self, kin: Kinematics) -> NDArray[np.float64]:
+        if self.config.alert.use_envelope:
+            return self.model.envelope_covariance(kin)
+        return self.model.position_covariance()[:2, :2]
+
+    def _snapshot(self, kin: Kinematics) -> Snapshot:
+        alert = self.config.alert
+        model = self.model
+        cov_pos = model.position_covariance()
+        cov_env = model.envelope_covariance(kin)
+        radius = horizontal_radius(cov_pos, alert.probability)
+        bound = max(horizontal_radius(cov_env, alert.probability), radius)
+        quantity = bound if alert.use_envelope else radius
+        ttu = self._forecast(kin, quantity)
+        hot = quantity >= alert.threshold_m or ttu <= alert.warn_before_s
+        if self._clear_pending:
+            cool = (quantity < (1 - alert.hysteresis) * alert.threshold_m
+                    and ttu > (1 + alert.hysteresis) * alert.warn_before_s)
+            if cool:
+                self._alert = False
+            self._clear_pending = False
+        if hot:
+            self._alert = True
+        terms = model.term_covariances()
+        names = model.term_names
+        contributions = {name: math.sqrt(max(0.0, float(np.trace(block))))
+                         for name, block in zip(names, terms)}
+        flags = tuple(sorted(self._flags))
+        self._flags = set()
+        return Snapshot(stamp_s=self._model_time, elapsed_s=self._model_time - self._update_time,
+                        cov_pos=cov_pos, cov_att=model.attitude_covariance(), radius_m=radius,
+                        bound_m=bound, time_to_update_s=ttu, update_needed=self._alert,
+                        terms=contributions, heading_rad=kin.heading_rad,
+                        speed_mps=kin.speed_mps, flags=flags)

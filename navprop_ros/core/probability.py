@@ -1,0 +1,113 @@
+"""Probability of a 2-D Gaussian position error: exact horizontal radius.
+
+The horizontal error at probability ``p`` (the ANP/EPU sense) is the radius
+``r`` of the circle about the true position that holds the error with
+probability ``p``. For ``x ~ N(0, diag(l1, l2))`` with ``l1 >= l2`` and
+``x1 = r sin u``::
+
+    P(|x| <= r) = int_{-pi/2}^{pi/2} r cos u  N(r sin u; 0, l1)
+                  erf(r cos u / sqrt(2 l2)) du
+
+which is smooth in ``u`` and integrated by Gauss-Legendre; ``r`` follows by
+Brent's method between the 1-D and the circular radius. No circular
+approximation is made.
+"""
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+from scipy.special import erf
+from scipy.stats import norm
+
+from navprop_ros.core.errors import ConfigError
+
+__all__ = ['containment_probability', 'horizontal_radius', 'check_probability']
+
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(96)
+_U = 0.5 * math.pi * _NODES
+_W = 0.5 * math.pi * _WEIGHTS
+
+
+def check_probability(p: float, *, name: str = 'probability') -> float:
+    """Return ``p`` if it lies strictly between 0 and 1, else raise ConfigError."""
+    if not (0.0 < p < 1.0) or not math.isfinite(p):
+        raise ConfigError(f'{name}: {p} must lie strictly between 0 and 1')
+    return float(p)
+
+
+def _principal_sigmas(cov: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    cov = np.asarray(cov, dtype=float)[..., :2, :2]
+    a, b, c = cov[..., 0, 0], 0.5 * (cov[..., 0, 1] + cov[..., 1, 0]), cov[..., 1, 1]
+    mean = 0.5 * (a + c)
+    half = np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    l1 = np.maximum(mean + half, 0.0)
+    l2 = np.maximum(mean - half, 0.0)
+    return np.sqrt(l1), np.sqrt(l2)
+
+
+def containment_probability(cov: NDArray[np.float64], radius_m) -> NDArray[np.float64]:
+    """Return ``P(|x| <= radius)`` for ``x ~ N(0, cov[:2, :2])``.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (..., 2, 2) or (..., 3, 3)
+        Position covariance, m^2 (only the horizontal block is used).
+    radius_m : float or ndarray broadcastable to ``cov.shape[:-2]``
+        Radius, m.
+
+    Returns
+    -------
+    ndarray, shape ``cov.shape[:-2]``
+        Probability in [0, 1].
+    """
+    s1, s2 = _principal_sigmas(cov)
+    r = np.broadcast_to(np.asarray(radius_m, dtype=float), s1.shape)
+    r_ = r[..., None]
+    s1_ = np.maximum(s1[..., None], 1e-300)
+    x1 = r_ * np.sin(_U)
+    x2 = r_ * np.cos(_U)
+    dens = np.exp(-0.5 * (x1 / s1_) ** 2) / (math.sqrt(2 * math.pi) * s1_)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inner = np.where(s2[..., None] > 0, erf(x2 / (math.sqrt(2.0) * s2[..., None])), 1.0)
+    prob = np.sum(_W * x2 * dens * inner, axis=-1)
+    prob = np.where(s1 > 0, prob, np.where(r >= 0, 1.0, 0.0))
+    return np.clip(prob, 0.0, 1.0)
+
+
+def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> float:
+    """Return the exact horizontal radius (m) holding the error with ``probability``.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (2, 2) or (3, 3)
+        Position covariance, ENU, m^2.
+    probability : float
+        In (0, 1), for example 0.95.
+
+    Returns
+    -------
+    float
+        Radius, m (0 for a zero covariance).
+    """
+    p = check_probability(probability)
+    s1, s2 = (float(x) for x in _principal_sigmas(cov))
+    if not math.isfinite(s1):
+        raise ConfigError('covariance is not finite')
+    if s1 == 0.0:
+        return 0.0
+    lo = s1 * norm.ppf(0.5 * (1.0 + p))
+    hi = s1 * math.sqrt(-2.0 * math.log1p(-p))
+    if s2 / s1 < 1e-9:
+        return lo
+
+    def excess(r: float) -> float:
+        return float(containment_probability(cov, r)) - p
+
+    # the quadrature is accurate to ~1e-12; guard the ends of the bracket
+    if excess(lo) >= 0.0:
+        return lo
+    if excess(hi) <= 0.0:
+        return hi
+    return brentq(excess, lo, hi, xtol=1e-9 * s1, rtol=1e-12)

@@ -1,0 +1,275 @@
+"""The report's model, propagated numerically along the heading and speed received.
+
+:mod:`navprop_ros.core.report_model` evaluates Table 1 in closed form for one
+constant heading and speed. This module integrates the same terms as a linear
+system, so that a turn or a speed change acts from the moment it happens.
+Per unit coefficient (one column per term) the state is
+
+``x = [p_s (2), v_s (2), theta (2), p_d (2)]`` (level east, north)
+
+with ``p_s`` and ``v_s`` the Schuler-loop position and velocity error,
+``theta`` the equivalent level tilt, and ``p_d`` the report's direct
+(non-Schuler) azimuth-misalignment position error. Dynamics::
+
+    dp_s/dt = v_s
+    dv_s/dt = -ws^2 p_s + g theta + a_in
+    dtheta/dt = r_in
+    dp_d/dt = d_in
+
+where the inputs are, for the current attitude ``M = mat_ls`` and velocity
+``v = V (sin Az, cos Az)``:
+
+- level misalignment: ``theta(0) = (psi_Y s + psi_X c, psi_Y c - psi_X s)`` at
+  the alignment heading (the tilt stays fixed in the level frame);
+- azimuth misalignment: ``d_in = psi_Z (v_N, v_E) = psi_Z V (cos Az, sin Az)``;
+- accelerometer bias on axis ``i``: ``a_in = M[:2, i] b``;
+- scale factor on axis ``i``: ``r_in = -M[:2, i] (M[:2, i] . v) dK / R0``;
+- gyro bias on axis ``i``: ``r_in = (M[1, i], M[0, i]) eps`` and
+  ``a_in = 2 ws^2 v chi`` with ``d psi_z/dt = M[2, i] eps`` and
+  ``d chi/dt = psi_z``.
+
+For constant heading and speed this reproduces Table 1 exactly. Each step is
+exact for inputs held constant over the step: ``chi`` is a quadratic in time
+within a step, and the block matrix exponential of the loop with a chain of
+three integrators gives the transition of each polynomial order.
+"""
+
+import functools
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+from navprop_ros.core.earth import G0, R0, schuler_frequency
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.model import Kinematics
+from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
+
+__all__ = ['ReportModel', 'BOUNDED_TERMS']
+
+#: terms whose error is a bounded Schuler oscillation (level misalignment, accel bias)
+BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
+                 'accel_bias_z')
+_BOUNDED = np.array([TERM_NAMES.index(name) for name in BOUNDED_TERMS])
+_N_STATE = 8
+_N_INPUT = 6
+_GYRO = slice(9, 12)
+
+
+@functools.lru_cache(maxsize=64)
+def _transition(dt_s: float, ws: float, gravity: float) -> tuple[NDArray[np.float64], ...]:
+    """Return ``(phi, gamma0, gamma1, gamma2)`` for a step of ``dt_s``.
+
+    ``gamma_j`` maps an input term ``u_j tau^j / j!`` to the state at the end.
+    """
+    n, m = _N_STATE, _N_INPUT
+    a = np.zeros((n, n))
+    a[0:2, 2:4] = np.eye(2)
+    a[2:4, 0:2] = -ws ** 2 * np.eye(2)
+    a[2:4, 4:6] = gravity * np.eye(2)
+    b = np.zeros((n, m))
+    b[2:4, 0:2] = np.eye(2)  # a_in
+    b[4:6, 2:4] = np.eye(2)  # r_in
+    b[6:8, 4:6] = np.eye(2)  # d_in
+    big = np.zeros((n + 3 * m, n + 3 * m))
+    big[:n, :n] = a
+    big[:n, n:n + m] = b
+    big[n:n + m, n + m:n + 2 * m] = np.eye(m)
+    big[n + m:n + 2 * m, n + 2 * m:] = np.eye(m)
+    e = expm(big * dt_s)
+    out = (e[:n, :n], e[:n, n:n + m], e[:n, n + m:n + 2 * m], e[:n, n + 2 * m:])
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
+class ReportModel:
+    """Table 1 as a numerically propagated covariance model.
+
+    Each coefficient is the 1-sigma of a random constant, so term ``k`` adds
+    ``sigma_k^2 s_k s_k^T`` with ``s_k`` its position sensitivity.
+
+    Parameters
+    ----------
+    coefficients : SourceCoefficients
+        Source values, SI; their magnitudes are the 1-sigma values.
+    mat_bs : ndarray, shape (3, 3)
+        Sensor triad to body (FLU).
+    kin : Kinematics
+        Vehicle state at alignment.
+    radius_m, gravity_mps2 : float
+        Schuler-loop radius and gravity.
+    """
+
+    term_names = TERM_NAMES + ('position_update',)
+
+    def __init__(self, coefficients: SourceCoefficients, mat_bs: NDArray[np.float64],
+                 kin: Kinematics, *, radius_m: float = R0, gravity_mps2: float = G0) -> None:
+        if radius_m <= 0 or gravity_mps2 <= 0:
+            raise ConfigError('radius and gravity must be positive')
+        self.coefficients = coefficients
+        self.mat_bs = np.array(mat_bs, dtype=float)
+        self.radius_m = float(radius_m)
+        self.gravity = float(gravity_mps2)
+        self.ws = schuler_frequency(radius_m, gravity_mps2)
+        self.signed = coefficients.as_vector()
+        self.sigma = np.abs(self.signed)
+        self.sens = np.zeros((_N_STATE, 12))
+        self.psi = np.zeros(12)
+        self.chi = np.zeros(12)
+        self.cov_fix = np.zeros((3, 3))
+        self.realign(kin)
+
+    # -- lifecycle -----------------------------------------------------------------
+    def realign(self, kin: Kinematics) -> None:
+        """Restart from alignment: zero state, misalignment tilt applied again."""
+        self.sens[:] = 0.0
+        self.psi[:] = 0.0
+        self.chi[:] = 0.0
+        self.cov_fix = np.zeros((3, 3))
+        c, s = np.cos(kin.heading_rad), np.sin(kin.heading_rad)
+        self.sens[4:6, 0] = (c, -s)
+        self.sens[4:6, 1] = (s, c)
+
+    def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
+        """Restart the position budget from a fix of covariance (3, 3) ENU, m^2.
+
+        The report's model has no velocity or tilt estimate to keep, so the
+        dynamic state restarts from zero (misalignment does not apply again)
+        and the fix's covariance is carried as its own term.
+        """
+        self.sens[:] = 0.0
+        self.psi[:] = 0.0
+        self.chi[:] = 0.0
+        self.cov_fix = 0.5 * (np.asarray(cov_pos_m2, float) + np.asarray(cov_pos_m2, float).T)
+
+    def copy(self) -> 'ReportModel':
+        """Return an independent copy."""
+        new = object.__new__(ReportModel)
+        new.__dict__.update(self.__dict__)
+        for name in ('sens', 'psi', 'chi', 'cov_fix'):
+            setattr(new, name, getattr(self, name).copy())
+        return new
+
+    # -- propagation ---------------------------------------------------------------
+    def inputs(self, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
+        """Return the polynomial input matrices ``(u0, u1, u2)``, each (6, 12)."""
+        mat_ls = kin.mat_lb @ self.mat_bs
+        m_h = mat_ls[:2]
+        vel = kin.velocity_l
+        u0 = np.zeros((_N_INPUT, 12))
+        u1 = np.zeros((_N_INPUT, 12))
+        u2 = np.zeros((_N_INPUT, 12))
+        u0[4:6, 2] = (vel[1], vel[0])
+        u0[0:2, 3:6] = m_h
+        u0[2:4, 6:9] = -m_h * (vel @ m_h)[None, :] / self.radius_m
+        u0[2:4, _GYRO] = mat_ls[[1, 0]]
+        k = 2.0 * self.ws ** 2 * vel[:, None]
+        u0[0:2, _GYRO] = k * self.chi[None, _GYRO]
+        u1[0:2, _GYRO] = k * self.psi[None, _GYRO]
+        u2[0:2, _GYRO] = k * mat_ls[2][None, :]
+        return u0, u1, u2
+
+    def propagate(self, dt_s: float, kin: Kinematics) -> None:
+        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact."""
+        if not dt_s > 0.0:
+            return
+        phi, g0, g1, g2 = _transition(float(dt_s), self.ws, self.gravity)
+        u0, u1, u2 = self.inputs(kin)
+        self.sens = phi @ self.sens + g0 @ u0 + g1 @ u1 + g2 @ u2
+        rate = (kin.mat_lb @ self.mat_bs)[2]
+        self.chi[_GYRO] += self.psi[_GYRO] * dt_s + 0.5 * rate * dt_s ** 2
+        self.psi[_GYRO] += rate * dt_s
+
+    # -- read-out -------------------------------------------------------------------
+    def position_sensitivity(self) -> NDArray[np.float64]:
+        """Return d(east, north)/d(coefficient), shape (2, 12), m per SI unit."""
+        return self.sens[0:2] + self.sens[6:8]
+
+    def position_error(self) -> NDArray[np.float64]:
+        """Return the deterministic error of the signed coefficients, (2,), m."""
+        return self.position_sensitivity() @ self.signed
+
+    def term_covariances(self) -> NDArray[np.float64]:
+        """Return each term's (2, 2) horizontal covariance, shape (13, 2, 2), m^2."""
+        scaled = self.position_sensitivity() * self.sigma[None, :]
+        terms = np.einsum('ik,jk->kij', scaled, scaled)
+        return np.concatenate([terms, self.cov_fix[None, :2, :2]])
+
+    def position_covariance(self) -> NDArray[np.float64]:
+        """Return the (3, 3) ENU position covariance, m^2 (vertical not modelled)."""
+        cov = self.cov_fix.copy()
+        cov[:2, :2] += self.term_covariances()[:-1].sum(axis=0)
+        return cov
+
+    def attitude_covariance(self) -> NDArray[np.float64]:
+        """Return the (3, 3) attitude covariance about E, N, U, rad^2.
+
+        The equivalent tilt ``theta`` drives east error as a rotation about
+        north does, so ``phi_N = theta_X`` and ``phi_E = -theta_Y``.
+        """
+        att = np.stack([-self.sens[5], self.sens[4], self.psi]) * self.sigma[None, :]
+        return att @ att.T
+
+    def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
+        """Return the horizontal covariance with bounded terms at their envelope.
+
+        A bounded term oscillates about its equilibrium ``c = (g theta + a_in)
+        / ws^2`` with amplitude ``A = sqrt(|p - c|^2 + |v / ws|^2)``; its peak
+        over the oscillation's phase is ``c + A c/|c|`` (``2 c`` from rest).
+        Unbounded terms keep their current value.
+        """
+        pos = self._envelope_sensitivity(self.sens[None], kin)[0]
+        scaled = pos * self.sigma[None, :]
+        return scaled @ scaled.T + self.cov_fix[:2, :2]
+
+    def _envelope_sensitivity(self, sens: NDArray[np.float64],
+                              kin: Kinematics) -> NDArray[np.float64]:
+        """Return position sensitivities (J, 2, 12) with bounded columns at their peak."""
+        pos = sens[:, 0:2] + sens[:, 6:8]
+        mat_ls = kin.mat_lb @ self.mat_bs
+        a_in = np.zeros((2, 12))
+        a_in[:, 3:6] = mat_ls[:2]
+        k = _BOUNDED
+        c = (self.gravity * sens[:, 4:6][..., k] + a_in[None, :, k]) / self.ws ** 2
+        amp = np.sqrt(np.sum((pos[..., k] - c) ** 2, axis=1)
+                      + np.sum(sens[:, 2:4][..., k] ** 2, axis=1) / self.ws ** 2)
+        c_norm = np.hypot(c[:, 0], c[:, 1])
+        p_norm = np.hypot(pos[:, 0, k], pos[:, 1, k])
+        direction = np.where(c_norm[:, None] > 0, c / np.where(c_norm > 0, c_norm, 1)[:, None],
+                             pos[..., k] / np.where(p_norm > 0, p_norm, 1)[:, None])
+        out = pos.copy()
+        out[..., k] = np.where(c_norm[:, None] > 0, c, 0.0) + amp[:, None] * direction
+        return out
+
+    def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
+                             envelope: bool) -> NDArray[np.float64]:
+        """Return the horizontal covariance at each future horizon, (J, 2, 2), m^2.
+
+        With the kinematics held constant, ``chi`` stays a quadratic in time,
+        so one exact transition per horizon gives the future state directly.
+
+        Parameters
+        ----------
+        kin : Kinematics
+            Held constant over the forecast.
+        horizons_s : tuple of float
+            Times ahead, s (positive, a fixed set so transitions are cached).
+        envelope : bool
+            Bounded terms at their envelope (:meth:`envelope_covariance`).
+        """
+        phi, g0, g1, g2 = _stacked_transitions(tuple(horizons_s), self.ws, self.gravity)
+        u0, u1, u2 = self.inputs(kin)
+        sens = (np.einsum('jab,bk->jak', phi, self.sens) + np.einsum('jab,bk->jak', g0, u0)
+                + np.einsum('jab,bk->jak', g1, u1) + np.einsum('jab,bk->jak', g2, u2))
+        pos = self._envelope_sensitivity(sens, kin) if envelope else sens[:, 0:2] + sens[:, 6:8]
+        scaled = pos * self.sigma[None, None, :]
+        return np.einsum('jak,jbk->jab', scaled, scaled) + self.cov_fix[None, :2, :2]
+
+
+@functools.lru_cache(maxsize=8)
+def _stacked_transitions(horizons_s: tuple[float, ...], ws: float,
+                         gravity: float) -> tuple[NDArray[np.float64], ...]:
+    """Return the transitions of :func:`_transition` stacked over horizons."""
+    parts = [_transition(float(h), ws, gravity) for h in horizons_s]
+    return tuple(np.stack([p[i] for p in parts]) for i in range(4))
