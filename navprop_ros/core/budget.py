@@ -256,7 +256,8 @@ class BudgetEngine:
         """The engine's clock: the newest accepted stamp, s."""
         return self._now
 
-    def _reject(self, source: str, reason: str, detail: str) -> list[Snapshot]:
+    def reject(self, source: str, reason: str, detail: str) -> list[Snapshot]:
+        """Count a rejected input under ``<source>.<reason>``; return no snapshots."""
         self.counters[f'{source}.{reason}'] += 1
         self.last_rejection = (source, reason, detail)
         return []
@@ -274,11 +275,11 @@ class BudgetEngine:
     def _begin(self, source: str, stamp: float, values) -> tuple[list[Snapshot], bool]:
         """Validate stamp and values, advance the clock; return (snapshots, ok)."""
         if not all(math.isfinite(float(v)) for v in np.ravel(values)):
-            self._reject(source, 'non_finite', f'{source} value is NaN or Inf')
+            self.reject(source, 'non_finite', f'{source} value is NaN or Inf')
             return [], False
         reason = self._accept(source, stamp)
         if reason is not None:
-            self._reject(source, reason, f'{source} stamp {stamp!r} after '
+            self.reject(source, reason, f'{source} stamp {stamp!r} after '
                          f'{self._last_stamp.get(source)!r}')
             return [], False
         self.counters[f'{source}.accepted'] += 1
@@ -304,7 +305,7 @@ class BudgetEngine:
     def on_speed(self, stamp: float, speed_mps: float) -> list[Snapshot]:
         """Accept a ground speed (m/s)."""
         if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
-            return self._reject('speed', 'speed_out_of_range',
+            return self.reject('speed', 'speed_out_of_range',
                                 f'speed {speed_mps:g} m/s outside [0, '
                                 f'{self.config.speed_max_mps:g}]')
         out, ok = self._begin('speed', stamp, [speed_mps])
@@ -354,7 +355,7 @@ class BudgetEngine:
         """Accept a position fix with covariance (3, 3) ENU, or None for the default."""
         cov = self._fix_covariance(cov_pos_m2)
         if cov is None:
-            return self._reject('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
+            return self.reject('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         out, ok = self._begin('fix', stamp, cov)
         if not ok or self.model is None:
             return out

@@ -1,0 +1,35 @@
+# navprop node parameters (ros__parameters). Defaults: the report's test values
+# and its simplex triad; datasheet units in the names.
+navprop:
+  ros__parameters:
+    model: report
+    sources:
+      misalignment_arcsec: [30.0, 30.0, 30.0]
+      accel_bias_ug: [50.0, 50.0, 50.0]
+      accel_scale_factor_ppm: [60.0, 60.0, 60.0]
+      gyro_bias_dph: [0.01, 0.01, 0.01]
+    imu:
+      mounting_rpy_deg: [0.0, 0.0, 0.0]
+    heading:
+      source: topic
+    speed:
+      source: topic
+      max_mps: 100.0
+      hold_s: 2.0
+    alert:
+      threshold_m: 5556.0
+      probability: 0.95
+      lookahead_s: 7200.0
+      warn_before_s: 600.0
+      use_envelope: true
+      hysteresis: 0.05
+    fix:
+      default_sigma_m: 5.0
+    imu_timeout_s: 1.0
+    heading_timeout_s: 2.0
+    speed_timeout_s: 2.0
+    max_dt_s: 1.0
+    publish_rate_hz: 1.0
+    propagation_substeps: 10
+    time_source: header
+    frame_id: map

@@ -1,0 +1,269 @@
+"""The node's parameters: names, defaults, ranges, validation and loading.
+
+One schema serves the node (which declares each entry with a
+``ParameterDescriptor``) and the tools (which read the same
+``config/*.yaml`` files in the ``ros__parameters`` format). Datasheet units
+are in the names; :func:`engine_config` converts to SI. Nothing here imports
+rclpy.
+"""
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from navprop_ros.core.budget import AlertConfig, EngineConfig
+from navprop_ros.core.calibration import simplex_triad
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.sources import SourceCoefficients
+from navprop_ros.core.triad import check_rotation, mat_from_rpy
+from navprop_ros.core.units import DEG
+
+__all__ = ['ParamSpec', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
+           'mounting_matrix', 'NODE_NAME']
+
+NODE_NAME = 'navprop'
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParamSpec:
+    """One parameter: name, default, description and its allowed values.
+
+    Attributes
+    ----------
+    name : str
+        Dotted parameter name.
+    default : bool, int, float, str or list of float
+        Default value; its type is the parameter's type.
+    description : str
+        One line for ``ParameterDescriptor.description``, with units.
+    low, high : float or None
+        Inclusive numeric range (each element for arrays).
+    choices : tuple of str
+        Allowed strings.
+    length : int or None
+        Required array length.
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` coerced to the parameter's type, or raise ConfigError."""
+        kind = type(self.default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f'{self.name}: expected true or false, got {value!r}')
+            return value
+        if kind is str:
+            if not isinstance(value, str):
+                raise ConfigError(f'{self.name}: expected a string, got {value!r}')
+            if self.choices and value not in self.choices:
+                raise ConfigError(f'{self.name}: {value!r} is not one of '
+                                  f'{", ".join(self.choices)}')
+            return value
+        if kind is list:
+            if not isinstance(value, (list, tuple)) or isinstance(value, str):
+                raise ConfigError(f'{self.name}: expected a list of {self.length} numbers')
+            items = [self._number(v, index=i) for i, v in enumerate(value)]
+            if self.length is not None and len(items) != self.length:
+                raise ConfigError(f'{self.name}: expected {self.length} numbers, '
+                                  f'got {len(items)}')
+            return items
+        number = self._number(value)
+        return int(number) if kind is int else number
+
+    def _number(self, value: Any, index: int | None = None) -> float:
+        where = self.name if index is None else f'{self.name}[{index}]'
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{where}: expected a number, got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f'{where}: {value} is not finite')
+        if self.low is not None and value < self.low:
+            raise ConfigError(f'{where}: {value:g} is below the minimum {self.low:g}')
+        if self.high is not None and value > self.high:
+            raise ConfigError(f'{where}: {value:g} is above the maximum {self.high:g}')
+        return value
+
+
+def _triad_default() -> list[float]:
+    return [float(x) for x in simplex_triad().T.reshape(-1)]
+
+
+SCHEMA: tuple[ParamSpec, ...] = (
+    ParamSpec(name='model', default='report', choices=('report', 'full'),
+              description="error model: 'report' (the report's Table 1) or 'full'"),
+    ParamSpec(name='sources.misalignment_arcsec', default=[30.0, 30.0, 30.0], length=3,
+              low=-36000.0, high=36000.0,
+              description='initial misalignment 1-sigma, arcsec: report X, Y (level), Z'),
+    ParamSpec(name='sources.accel_bias_ug', default=[50.0, 50.0, 50.0], length=3,
+              low=-1e6, high=1e6, description='accelerometer bias per triad axis, micro-g'),
+    ParamSpec(name='sources.accel_scale_factor_ppm', default=[60.0, 60.0, 60.0], length=3,
+              low=-1e6, high=1e6,
+              description='accelerometer scale-factor error per triad axis, ppm'),
+    ParamSpec(name='sources.gyro_bias_dph', default=[0.01, 0.01, 0.01], length=3,
+              low=-3600.0, high=3600.0, description='gyro bias per triad axis, deg/h'),
+    ParamSpec(name='triad.matrix', default=_triad_default(), length=9, low=-1.0, high=1.0,
+              description='sensor axes in the body frame (FLU), row-major: row i is axis i'),
+    ParamSpec(name='imu.mounting_rpy_deg', default=[0.0, 0.0, 0.0], length=3,
+              low=-360.0, high=360.0,
+              description='rotation from the IMU frame to the body frame, roll pitch yaw, deg'),
+    ParamSpec(name='heading.source', default='topic', choices=('topic', 'imu', 'odom'),
+              description="heading from 'topic' (Float64, deg cw from north), 'imu' or 'odom'"),
+    ParamSpec(name='speed.source', default='topic', choices=('topic', 'twist', 'odom'),
+              description="speed from 'topic' (Float64, m/s), 'twist' or 'odom'"),
+    ParamSpec(name='speed.max_mps', default=100.0, low=0.1, high=1e4,
+              description='largest plausible speed, m/s; assumed when speed is stale'),
+    ParamSpec(name='speed.hold_s', default=2.0, low=0.0, high=3600.0,
+              description='keep the last speed this long before assuming speed.max_mps, s'),
+    ParamSpec(name='alert.threshold_m', default=5556.0, low=1e-3, high=1e8,
+              description='horizontal error at alert.probability that needs an update, m'),
+    ParamSpec(name='alert.probability', default=0.95, low=0.5, high=0.999999,
+              description='probability of the horizontal radius (0.95: ANP/EPU)'),
+    ParamSpec(name='alert.lookahead_s', default=7200.0, low=1.0, high=864000.0,
+              description='forecast horizon, s; beyond it time_to_update is +inf'),
+    ParamSpec(name='alert.warn_before_s', default=600.0, low=0.0, high=864000.0,
+              description='raise update_needed when the forecast falls below this, s'),
+    ParamSpec(name='alert.use_envelope', default=True,
+              description='alert on the Schuler envelope bound (true) or the radius (false)'),
+    ParamSpec(name='alert.hysteresis', default=0.05, low=0.0, high=0.5,
+              description='fraction below the threshold before a fix clears the alert'),
+    ParamSpec(name='fix.default_sigma_m', default=5.0, low=1e-3, high=1e6,
+              description='1-sigma per axis of a fix without covariance (and of ~/reset), m'),
+    ParamSpec(name='imu_timeout_s', default=1.0, low=0.001, high=3600.0,
+              description='IMU silent this long: diagnostic ERROR and update_needed, s'),
+    ParamSpec(name='heading_timeout_s', default=2.0, low=0.001, high=3600.0,
+              description='heading silent this long: diagnostic WARN, s'),
+    ParamSpec(name='speed_timeout_s', default=2.0, low=0.001, high=3600.0,
+              description='speed silent this long: diagnostic WARN, s'),
+    ParamSpec(name='max_dt_s', default=1.0, low=0.001, high=86400.0,
+              description='input gap that is flagged as a time jump, s'),
+    ParamSpec(name='publish_rate_hz', default=1.0, low=0.01, high=100.0,
+              description='budget outputs per second of input time, Hz'),
+    ParamSpec(name='propagation_substeps', default=10, low=1, high=1000,
+              description='exact propagation steps per publish period'),
+    ParamSpec(name='time_source', default='header', choices=('header', 'receive'),
+              description="stamp inputs by their 'header' or by 'receive' time"),
+    ParamSpec(name='frame_id', default='map', description='frame_id of ~/covariance (ENU)'),
+)
+
+_BY_NAME = {spec.name: spec for spec in SCHEMA}
+
+
+def defaults() -> dict[str, Any]:
+    """Return every parameter's default, by name."""
+    return {spec.name: spec.default for spec in SCHEMA}
+
+
+def validate(values: dict[str, Any], *, partial: bool = False) -> dict[str, Any]:
+    """Check names, types, ranges and cross-parameter rules.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter values by dotted name.
+    partial : bool
+        Fill missing names with defaults (True) or require none missing.
+
+    Returns
+    -------
+    dict
+        The complete, coerced parameter set.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first offending key.
+    """
+    unknown = sorted(set(values) - set(_BY_NAME) - {'use_sim_time'})
+    if unknown:
+        raise ConfigError(f'{unknown[0]}: unknown parameter')
+    merged = defaults()
+    merged.update({k: v for k, v in values.items() if k != 'use_sim_time'})
+    out = {name: _BY_NAME[name].check(value) for name, value in merged.items()}
+    check_rotation(np.array(out['triad.matrix']).reshape(3, 3), name='triad.matrix')
+    if out['alert.warn_before_s'] > out['alert.lookahead_s']:
+        raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
+                          f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
+    return out
+
+
+def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
+    """Return ``mat_bi``: IMU frame to body frame, from ``imu.mounting_rpy_deg``."""
+    roll, pitch, yaw = (float(v) * DEG for v in values['imu.mounting_rpy_deg'])
+    return mat_from_rpy(roll, pitch, yaw)
+
+
+def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
+    """Build the engine's SI configuration from validated parameters."""
+    coefficients = SourceCoefficients.from_datasheet(
+        misalignment_arcsec=values['sources.misalignment_arcsec'],
+        accel_bias_ug=values['sources.accel_bias_ug'],
+        accel_scale_factor_ppm=values['sources.accel_scale_factor_ppm'],
+        gyro_bias_dph=values['sources.gyro_bias_dph'])
+    alert = AlertConfig(threshold_m=values['alert.threshold_m'],
+                        probability=values['alert.probability'],
+                        lookahead_s=values['alert.lookahead_s'],
+                        warn_before_s=values['alert.warn_before_s'],
+                        use_envelope=values['alert.use_envelope'],
+                        hysteresis=values['alert.hysteresis'])
+    mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
+    return EngineConfig(coefficients=coefficients, mat_bs=mat_bs, alert=alert,
+                        model_factory=model_factory,
+                        publish_rate_hz=values['publish_rate_hz'],
+                        substeps=int(values['propagation_substeps']),
+                        fix_default_sigma_m=values['fix.default_sigma_m'],
+                        max_dt_s=values['max_dt_s'], speed_hold_s=values['speed.hold_s'],
+                        speed_max_mps=values['speed.max_mps'])
+
+
+def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
+
+    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
+    that order.
+
+    Raises
+    ------
+    ConfigError
+        With the file name and the offending key.
+    """
+    try:
+        tree = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'{path}: cannot read parameters: {exc}') from None
+    if not isinstance(tree, dict):
+        raise ConfigError(f'{path}: expected a mapping of node names to ros__parameters')
+    values: dict[str, Any] = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        section = tree.get(key)
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            values.update(_flatten(section['ros__parameters']))
+            found = True
+    if not found:
+        raise ConfigError(f"{path}: no '{node_name}: ros__parameters:' section")
+    try:
+        return validate(values, partial=True)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
