@@ -1,0 +1,472 @@
+"""Read bags for the tools: every format rosbags reads, with specific errors.
+
+:class:`Bag` opens a rosbag2 directory (mcap or sqlite3 storage), a bare
+``.mcap`` or ``.db3`` file, or a ROS 1 ``.bag`` file, lists its topics and
+types, and iterates the messages of chosen topics in log-time order,
+deserialised. Before rosbags sees a file its first bytes are checked, so that
+a zero-length file, a ROS 1 bag renamed ``.mcap``, or a storage plugin that
+does not match the content each give their own error
+(:mod:`navprop_ros.tools.errors`).
+
+An MCAP file without its footer (a recording cut short, a partial copy) is
+read by a sequential scan instead of the index: every complete record is
+used, and :attr:`Bag.stopped` says where the scan stopped (log time, message
+count, reason). A read error in the middle of any bag ends the iteration the
+same way, so a tool processes the prefix and still writes its outputs.
+
+Topic names follow ROS: a relative name resolves in the root namespace
+(``imu`` is ``/imu``) and ``--remap NAME:=TOPIC`` replaces the name.
+"""
+
+import mmap
+import struct
+from collections.abc import Collection, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+
+from navprop_ros.msgconv import ROLES
+from navprop_ros.tools.errors import BagFormatError, BagNotFoundError, EmptyBagError, \
+    NoImuError, RemapError, RenamedBagError, StoragePluginError, TopicMissingError, \
+    TopicTypeError, UnknownMessageTypeError
+
+__all__ = ['TYPESTORE', 'MCAP_MAGIC', 'ROS1_MAGIC', 'SQLITE_MAGIC', 'TopicInfo', 'StopInfo',
+           'Bag', 'detect_format', 'parse_remaps', 'resolve_name', 'role_topics',
+           'check_roles', 'EXTRA_NAMES']
+
+#: the ROS 2 Jazzy message definitions (serialisation and bags without definitions)
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+ROS1_MAGIC = b'#ROSBAG V2.0'
+SQLITE_MAGIC = b'SQLite format 3\x00'
+#: names other than the input roles that ``--remap`` accepts (the INS output topic)
+EXTRA_NAMES = {'ins': '/ins/fix'}
+_SUFFIX_FORMAT = {'.mcap': 'mcap', '.db3': 'sqlite3', '.bag': 'ros1'}
+_FORMAT_SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3', 'ros1': '.bag'}
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag.
+
+    Attributes
+    ----------
+    topic : str
+        Topic name.
+    msgtype : str
+        ROS 2 style type name (``sensor_msgs/msg/Imu``).
+    count : int
+        Messages on the topic (as the bag's index says).
+    """
+
+    topic: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class StopInfo:
+    """Where reading stopped early.
+
+    Attributes
+    ----------
+    time_ns : int or None
+        Log time of the last message read, ns (None if none was).
+    count : int
+        Messages read (of the topics asked for) before the stop.
+    reason : str
+        What went wrong.
+    """
+
+    time_ns: int | None
+    count: int
+    reason: str
+
+    def describe(self) -> str:
+        """Return one line for the summary."""
+        when = 'before the first message' if self.time_ns is None \
+            else f'at log time {self.time_ns * 1e-9:.3f} s'
+        return f'stopped {when} after {self.count} messages: {self.reason}'
+
+
+def _content_format(path: Path) -> str | None:
+    with path.open('rb') as f:
+        head = f.read(16)
+    if head.startswith(MCAP_MAGIC):
+        return 'mcap'
+    if head.startswith(ROS1_MAGIC):
+        return 'ros1'
+    if head.startswith(SQLITE_MAGIC):
+        return 'sqlite3'
+    return None
+
+
+def _check_file(path: Path, expected: str | None) -> str:
+    """Return the content format of a bag file, or raise naming the mismatch."""
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise BagNotFoundError(f'{path}: cannot read the bag: {exc.strerror}') from None
+    if size == 0:
+        raise EmptyBagError(f'{path}: the bag file is empty (0 bytes)')
+    content = _content_format(path)
+    if content is None:
+        raise BagFormatError(f'{path}: not a bag: the header is neither MCAP, SQLite 3 nor '
+                             f'ROS 1 (#ROSBAG V2.0); the file is corrupt or of another kind')
+    if expected is not None and content != expected:
+        if content == 'ros1':
+            raise RenamedBagError(f'{path}: this is a ROS 1 bag (#ROSBAG V2.0 header) named '
+                                  f'{path.suffix!r}; rename it to .bag')
+        raise StoragePluginError(f'{path}: wrong storage plugin: the name or metadata says '
+                                 f'{expected} but the content is {content}; use '
+                                 f'{_FORMAT_SUFFIX[content]} or fix metadata.yaml')
+    return content
+
+
+def detect_format(path: Path) -> tuple[str, list[Path]]:
+    """Return ``(format, files)`` of a bag path after checking it.
+
+    Parameters
+    ----------
+    path : Path
+        A rosbag2 directory, or an ``.mcap``, ``.db3`` or ``.bag`` file.
+
+    Returns
+    -------
+    tuple
+        ``'mcap'``, ``'sqlite3'`` or ``'ros1'``, and the storage files.
+
+    Raises
+    ------
+    ToolError
+        A subclass naming the problem and the path.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagNotFoundError(f'{path}: no such bag (expected a rosbag2 directory or an '
+                               f'.mcap, .db3 or ROS 1 .bag file)')
+    if path.is_dir():
+        meta = path / 'metadata.yaml'
+        if not meta.is_file():
+            raise BagFormatError(f'{path}: a directory without metadata.yaml is not a '
+                                 f'rosbag2 bag')
+        try:
+            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            storage = str(info['storage_identifier'])
+            names = [str(x) for x in info['relative_file_paths']]
+        except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+            raise BagFormatError(f'{meta}: unreadable rosbag2 metadata: {exc}') from None
+        if storage not in ('mcap', 'sqlite3'):
+            raise StoragePluginError(f'{meta}: storage plugin {storage!r} is not supported '
+                                     f'(mcap, sqlite3)')
+        if info.get('compression_mode') == 'FILE' or str(info.get('compression_mode')) == 'file':
+            return storage, [path / n for n in names]
+        files = []
+        for name in names:
+            file = path / name
+            if not file.is_file():
+                raise BagFormatError(f'{file}: listed in metadata.yaml but missing')
+            _check_file(file, storage)
+            files.append(file)
+        return storage, files
+    suffix = path.suffix.lower()
+    expected = _SUFFIX_FORMAT.get(suffix)
+    content = _check_file(path, expected)
+    if expected is None:
+        raise BagFormatError(f'{path}: unknown bag extension {suffix!r}; the content is '
+                             f'{content}, name it {_FORMAT_SUFFIX[content]}')
+    return content, [path]
+
+
+def resolve_name(name: str) -> str:
+    """Resolve a topic name in the root namespace (``imu`` -> ``/imu``)."""
+    name = name.strip()
+    if name.startswith('~/'):
+        name = name[2:]
+    return name if name.startswith('/') else '/' + name
+
+
+def parse_remaps(items: Sequence[str]) -> dict[str, str]:
+    """Parse ``NAME:=TOPIC`` arguments into ``{name: resolved topic}``.
+
+    Raises
+    ------
+    RemapError
+        For a malformed argument or a name that is no input role or extra name.
+    """
+    known = set(ROLES) | set(EXTRA_NAMES)
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, target = item.partition(':=')
+        name = name.strip().lstrip('/').removeprefix('~/')
+        if not sep or not name or not target.strip():
+            raise RemapError(f'--remap {item!r}: expected NAME:=TOPIC, e.g. imu:=/imu/data')
+        if name not in known:
+            raise RemapError(f'--remap {item!r}: unknown name {name!r}; use one of '
+                             f'{", ".join(sorted(known))}')
+        out[name] = resolve_name(target)
+    return out
+
+
+def role_topics(roles: Collection[str], remaps: dict[str, str]) -> dict[str, str]:
+    """Return the topic of each role (remapped, else ``/<role>``)."""
+    return {role: remaps.get(role, resolve_name(role)) for role in roles}
+
+
+class _McapScan:
+    """Sequential reader of an MCAP file whose footer or index is missing."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channels: dict[int, tuple[str, int]] = {}
+        self.counts: dict[int, int] = {}
+        self.error: str | None = None
+        for _ in self._records(count_only=True):
+            pass
+
+    def _records(self, count_only: bool = False) -> Iterator[tuple[int, int, bytes]]:
+        """Yield ``(channel_id, log_time, data)``; set :attr:`error` on a bad record."""
+        with self.path.open('rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            view = memoryview(mm)
+            try:
+                yield from self._parse(view, len(MCAP_MAGIC), len(view), count_only, True)
+            finally:
+                view.release()
+
+    def _parse(self, buf, pos: int, end: int, count_only: bool, top: bool):
+        unpack = struct.unpack_from
+        while pos < end:
+            if pos + 9 > end:
+                self.error = f'record header cut at byte {pos}' if top else 'chunk cut'
+                return
+            op, length = unpack('<BQ', buf, pos)
+            body = pos + 9
+            if body + length > end:
+                self.error = f'record (opcode 0x{op:02x}) cut at byte {pos} of {end}'
+                return
+            if op == 0x03:
+                sid, = unpack('<H', buf, body)
+                n, = unpack('<I', buf, body + 2)
+                name = bytes(buf[body + 6:body + 6 + n]).decode()
+                p = body + 6 + n
+                m, = unpack('<I', buf, p)
+                enc = bytes(buf[p + 4:p + 4 + m]).decode()
+                p += 4 + m
+                k, = unpack('<I', buf, p)
+                self.schemas[sid] = (name, enc, bytes(buf[p + 4:p + 4 + k]))
+            elif op == 0x04:
+                cid, sid = unpack('<HH', buf, body)
+                n, = unpack('<I', buf, body + 4)
+                topic = bytes(buf[body + 8:body + 8 + n]).decode()
+                self.channels.setdefault(cid, (topic, sid))
+            elif op == 0x05:
+                cid, _, log_time = unpack('<HIQ', buf, body)
+                if count_only:
+                    self.counts[cid] = self.counts.get(cid, 0) + 1
+                else:
+                    yield cid, log_time, bytes(buf[body + 22:body + length])
+            elif op == 0x06 and top:
+                p = body + 28
+                n, = unpack('<I', buf, p)
+                compression = bytes(buf[p + 4:p + 4 + n]).decode()
+                p += 4 + n
+                size, = unpack('<Q', buf, p)
+                data = bytes(buf[p + 8:p + 8 + size])
+                try:
+                    if compression == 'zstd':
+                        from rosbags.rosbag2.storage_mcap import zstd
+                        data = zstd.decompress(data)
+                    elif compression == 'lz4':
+                        from lz4.frame import decompress
+                        data = decompress(data)
+                    elif compression:
+                        raise ValueError(f'unknown chunk compression {compression!r}')
+                except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
+                    self.error = f'chunk at byte {pos} cannot be decompressed: {exc}'
+                    return
+                items = list(self._parse(memoryview(data), 0, len(data), count_only, False))
+                items.sort(key=lambda item: item[1])
+                yield from items
+            elif op in (0x02, 0x0F):  # footer, data end
+                return
+            pos = body + length
+
+    def messages(self, channel_ids: Collection[int]) -> Iterator[tuple[int, int, bytes]]:
+        """Yield the messages of the channels in file order (chunks sorted by time)."""
+        self.error = None
+        for cid, log_time, data in self._records():
+            if cid in channel_ids:
+                yield cid, log_time, data
+
+
+class Bag:
+    """An open bag of any supported format.
+
+    Parameters
+    ----------
+    path : Path
+        Bag directory or file.
+
+    Raises
+    ------
+    ToolError
+        A specific subclass for a missing path, an empty file, a renamed or
+        mismatched format, or an unreadable bag.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.format, self.files = detect_format(self.path)
+        self.stopped: StopInfo | None = None
+        self.partial = False
+        self._reader: AnyReader | None = None
+        self._scan: _McapScan | None = None
+        try:
+            reader = AnyReader([self.path], default_typestore=TYPESTORE)
+            reader.open()
+            self._reader = reader
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several unrelated types
+            if self.format == 'mcap' and len(self.files) == 1:
+                self._scan = _McapScan(self.files[0])
+                self.partial = True
+                self.open_error = str(exc)
+                if not self._scan.channels:
+                    raise BagFormatError(f'{self.path}: cannot read the bag ({exc}); no '
+                                         f'complete channel record either') from None
+            else:
+                raise BagFormatError(f'{self.path}: cannot read the bag ({exc}); it is '
+                                     f'truncated or corrupt') from None
+        self.topics = self._topics()
+
+    def _topics(self) -> dict[str, TopicInfo]:
+        out: dict[str, TopicInfo] = {}
+        if self._reader is not None:
+            for conn in self._reader.connections:
+                old = out.get(conn.topic)
+                out[conn.topic] = TopicInfo(conn.topic, conn.msgtype,
+                                            conn.msgcount + (old.count if old else 0))
+        else:
+            scan = self._scan
+            for cid, (topic, sid) in scan.channels.items():
+                msgtype = scan.schemas.get(sid, ('', '', b''))[0]
+                old = out.get(topic)
+                out[topic] = TopicInfo(topic, msgtype,
+                                       scan.counts.get(cid, 0) + (old.count if old else 0))
+        return out
+
+    def __enter__(self) -> 'Bag':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the bag."""
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+    @property
+    def is_ros1(self) -> bool:
+        """True for a ROS 1 bag (messages need conversion to be published on ROS 2)."""
+        return self.format == 'ros1'
+
+    def known_type(self, msgtype: str) -> bool:
+        """Return True if messages of ``msgtype`` can be deserialised."""
+        if self._reader is not None:
+            return msgtype in self._reader.typestore.types or msgtype in TYPESTORE.types
+        return msgtype in TYPESTORE.types
+
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        """Deserialise one raw message of this bag."""
+        if self._reader is not None:
+            return self._reader.deserialize(raw, msgtype)
+        return TYPESTORE.deserialize_cdr(raw, msgtype)
+
+    def raw_messages(self, topics: Collection[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        """Yield ``(topic, msgtype, log_time_ns, raw)`` of the topics in log-time order.
+
+        A read error ends the iteration and sets :attr:`stopped`.
+        """
+        self.stopped = None
+        count = 0
+        last = None
+        if self._reader is not None:
+            conns = [c for c in self._reader.connections if c.topic in topics]
+            source = ((c.topic, c.msgtype, t, raw) for c, t, raw in
+                      self._reader.messages(connections=conns)) if conns else iter(())
+        else:
+            scan = self._scan
+            ids = {cid: (topic, scan.schemas.get(sid, ('', '', b''))[0])
+                   for cid, (topic, sid) in scan.channels.items() if topic in topics}
+            source = ((ids[cid][0], ids[cid][1], t, raw) for cid, t, raw in scan.messages(ids))
+        while True:
+            try:
+                item = next(source)
+            except StopIteration:
+                break
+            except Exception as exc:  # noqa: BLE001 - any read error ends the bag here
+                self.stopped = StopInfo(last, count, f'read error: {exc}')
+                return
+            count += 1
+            last = item[2]
+            yield item
+        if self._scan is not None:
+            reason = self._scan.error or 'the file ends without its MCAP footer'
+            self.stopped = StopInfo(last, count, f'{reason} ({self.open_error})')
+
+    def messages(self, topics: Collection[str]) -> Iterator[tuple[str, int, Any]]:
+        """Yield ``(topic, log_time_ns, message)`` of the topics, deserialised."""
+        deserialize = self.deserialize
+        for topic, msgtype, t, raw in self.raw_messages(topics):
+            yield topic, t, deserialize(raw, msgtype)
+
+
+def check_roles(bag: Bag, topics: dict[str, str], remapped: Collection[str], *,
+                expected: dict[str, str] | None = None) -> None:
+    """Check a bag against the roles a tool needs.
+
+    Parameters
+    ----------
+    bag : Bag
+        The open bag.
+    topics : dict
+        Role to topic.
+    remapped : collection of str
+        Roles the user named explicitly: their topic must exist.
+    expected : dict, optional
+        Role to accepted type(s) (``a|b``); default :data:`ROLES`.
+
+    Raises
+    ------
+    NoImuError, TopicMissingError, TopicTypeError, UnknownMessageTypeError
+        Naming the role, the topic and the types.
+    """
+    expected = expected or ROLES
+    listing = ', '.join(f'{t.topic} ({t.msgtype})' for t in bag.topics.values()) or 'none'
+    for role, topic in topics.items():
+        info = bag.topics.get(topic)
+        if info is None:
+            if role == 'imu':
+                raise NoImuError(f'{bag.path}: no IMU: topic {topic} (role imu) is not in the '
+                                 f'bag; topics: {listing}; use --remap imu:=TOPIC')
+            if role in remapped:
+                raise TopicMissingError(f'{bag.path}: topic {topic} (--remap {role}:={topic}) '
+                                        f'is not in the bag; topics: {listing}')
+            continue
+        allowed = expected[role].split('|')
+        if not bag.known_type(info.msgtype):
+            raise UnknownMessageTypeError(f'{bag.path}: topic {topic} (role {role}) has '
+                                          f'unknown message type {info.msgtype!r}: no '
+                                          f'definition in the bag or the ROS 2 Jazzy '
+                                          f'typestore; expected {" or ".join(allowed)}')
+        if info.msgtype not in allowed:
+            raise TopicTypeError(f'{bag.path}: topic {topic} (role {role}) has type '
+                                 f'{info.msgtype}; expected {" or ".join(allowed)}')
+        if role == 'imu' and info.count == 0 and not bag.partial:
+            raise NoImuError(f'{bag.path}: no IMU: topic {topic} has no messages')

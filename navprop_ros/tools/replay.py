@@ -1,0 +1,620 @@
+"""``navprop-replay``: run the budget over recorded bags, offline or live.
+
+Offline (the default) each bag is read in log-time order and every message
+of a routed input topic goes through the node's own pipeline,
+:class:`~navprop_ros.msgconv.InputRouter` into
+:class:`~navprop_ros.core.budget.BudgetEngine`, with the same parameters
+file (:func:`navprop_ros.params.load_params_file`) and the same remap syntax
+(``--remap imu:=/imu/data``); the receive time is the bag's log time. Per bag
+it writes into ``--out`` (one subdirectory per bag when there are several):
+
+- ``outputs/``: an MCAP rosbag2 with the node's output topics, types and
+  stamps (``/navprop/covariance``, ``/navprop/horizontal_error``,
+  ``/navprop/error_bound``, ``/navprop/time_to_update``,
+  ``/navprop/update_needed``, ``/diagnostics``);
+- ``budget.csv``: time, radius, bound, forecast, alert and each term's 1-sigma
+  contribution, fixed formatting (byte-identical for the same bag and
+  parameters);
+- ``summary.txt``: message accounting (every message read is processed or
+  rejected with its reason), engine counters, budget figures and, when the
+  bag has reference fixes and an INS output (``--remap ins:=TOPIC``, default
+  ``/ins/fix``), the consistency statistics
+  (:mod:`navprop_ros.tools.consistency`);
+- ``budget.png``: the radius stacked by source group, the bound, fixes and
+  alerts.
+
+``--live`` publishes the bag instead, on its topics (after remapping) with
+``/clock``, for a running node (:mod:`navprop_ros.tools.live`).
+
+Exit status: 0 on success, 2 for a bad input (the message names it; a
+truncated bag still writes the outputs of the prefix it read), 130 after
+Ctrl-C (the outputs of what was done are valid).
+"""
+
+import argparse
+import csv
+import io
+import math
+import shutil
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navprop_ros.core.budget import BudgetEngine, Snapshot
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.msgconv import InputRouter, pose_covariance36, stamp_seconds
+from navprop_ros.params import defaults, engine_config, load_params_file, mounting_matrix, \
+    validate
+from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
+    TYPESTORE
+from navprop_ros.tools.consistency import ConsistencyResult, enu_offset, Epoch, evaluate
+from navprop_ros.tools.errors import NoHeadingError, OutputPathError, ParamsError, ToolError
+
+__all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params', 'make_pipeline',
+           'OUTPUT_TOPICS', 'safe_output_dir', 'output_dirs']
+
+#: the node's output topics and types
+OUTPUT_TOPICS = {
+    '/navprop/covariance': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    '/navprop/horizontal_error': 'std_msgs/msg/Float64',
+    '/navprop/error_bound': 'std_msgs/msg/Float64',
+    '/navprop/time_to_update': 'std_msgs/msg/Float64',
+    '/navprop/update_needed': 'std_msgs/msg/Bool',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+_PRIMARY = {'imu': 'imu', 'heading': 'heading', 'speed': 'speed', 'twist': 'speed',
+            'temperature': 'temperature', 'fix': 'fix'}
+_T = TYPESTORE.types
+
+
+def load_params(path: Path | None) -> dict[str, Any]:
+    """Return validated parameters from a file (or the defaults); ParamsError if bad."""
+    try:
+        if path is None:
+            return validate(defaults())
+        return load_params_file(Path(path))
+    except ConfigError as exc:
+        raise ParamsError(f'parameters: {exc}') from None
+
+
+def model_factory(params: dict[str, Any]):
+    """Return the engine's model factory for ``params['model']`` (None: the report model).
+
+    ``model: full`` needs ``navprop_ros.core.full_model.model_factory_from_params``.
+    """
+    if params['model'] == 'report':
+        return None
+    try:
+        from navprop_ros.core import full_model
+        return full_model.model_factory_from_params(params)
+    except (ImportError, AttributeError):
+        raise ParamsError("model: 'full' is not available in this build") from None
+
+
+def make_pipeline(params: dict[str, Any], factory=None) -> tuple[BudgetEngine, InputRouter]:
+    """Build the engine and router exactly as the node does."""
+    if factory is None:
+        factory = model_factory(params)
+    try:
+        engine = BudgetEngine(engine_config(params, model_factory=factory))
+    except ConfigError as exc:
+        raise ParamsError(f'parameters: {exc}') from None
+    return engine, InputRouter(engine, params, mounting_matrix(params))
+
+
+def safe_output_dir(out: Path, name: str | None = None) -> Path:
+    """Return ``out`` (or ``out/name``), refusing ``..`` components that escape it."""
+    out = Path(out)
+    if '..' in out.parts:
+        raise OutputPathError(f'--out {out}: a path with .. is refused; name the directory '
+                              f'directly')
+    if name is None:
+        return out
+    target = (out / name).resolve()
+    if out.resolve() not in target.parents:
+        raise OutputPathError(f'{name}: output path escapes --out {out}')
+    return out / name
+
+
+def output_dirs(out: Path, bags: list[Path]) -> list[Path]:
+    """Return the output directory of each bag: ``out`` itself for one bag."""
+    if len(bags) == 1:
+        return [safe_output_dir(out)]
+    names: list[str] = []
+    for bag in bags:
+        stem = Path(bag).name
+        for suffix in ('.mcap', '.db3', '.bag'):
+            stem = stem.removesuffix(suffix)
+        stem = stem or 'bag'
+        name, k = stem, 2
+        while name in names:
+            name, k = f'{stem}_{k}', k + 1
+        names.append(name)
+    return [safe_output_dir(out, name) for name in names]
+
+
+# -- outputs -----------------------------------------------------------------------------
+def _time_msg(stamp_s: float):
+    ns = int(round(stamp_s * 1e9))
+    return _T['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class OutputBag:
+    """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`)."""
+
+    def __init__(self, path: Path, frame_id: str) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
+        if path.exists():
+            if not (path / 'metadata.yaml').is_file():
+                raise OutputPathError(f'{path}: exists and is not an output bag; not replacing')
+            shutil.rmtree(path)
+        self.frame_id = frame_id
+        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self.writer.open()
+        self.conns = {topic: self.writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+                      for topic, msgtype in OUTPUT_TOPICS.items()}
+        self.count = 0
+
+    def _put(self, topic: str, ns: int, msg) -> None:
+        self.writer.write(self.conns[topic], ns,
+                          TYPESTORE.serialize_cdr(msg, OUTPUT_TOPICS[topic]))
+        self.count += 1
+
+    def write(self, snap: Snapshot) -> None:
+        """Write the six outputs of one snapshot, stamped and logged at its time."""
+        ns = int(round(snap.stamp_s * 1e9))
+        stamp = _time_msg(snap.stamp_s)
+        header = _T['std_msgs/msg/Header'](stamp=stamp, frame_id=self.frame_id)
+        pose = _T['geometry_msgs/msg/Pose'](
+            position=_T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+            orientation=_T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+        cov = _T['geometry_msgs/msg/PoseWithCovariance'](
+            pose=pose, covariance=np.array(pose_covariance36(snap), dtype=np.float64))
+        self._put('/navprop/covariance', ns,
+                  _T['geometry_msgs/msg/PoseWithCovarianceStamped'](header=header, pose=cov))
+        f64 = _T['std_msgs/msg/Float64']
+        self._put('/navprop/horizontal_error', ns, f64(data=float(snap.radius_m)))
+        self._put('/navprop/error_bound', ns, f64(data=float(snap.bound_m)))
+        self._put('/navprop/time_to_update', ns, f64(data=float(snap.time_to_update_s)))
+        self._put('/navprop/update_needed', ns, _T['std_msgs/msg/Bool'](data=bool(
+            snap.update_needed)))
+        kv = _T['diagnostic_msgs/msg/KeyValue']
+        level = 1 if snap.update_needed or snap.flags else 0
+        status = _T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=level, name='navprop: budget',
+            message='update needed' if snap.update_needed else 'ok',
+            hardware_id='navprop',
+            values=[kv(key='radius_m', value=f'{snap.radius_m:.3f}'),
+                    kv(key='bound_m', value=f'{snap.bound_m:.3f}'),
+                    kv(key='time_to_update_s', value=f'{snap.time_to_update_s:.1f}'),
+                    kv(key='elapsed_s', value=f'{snap.elapsed_s:.1f}'),
+                    kv(key='flags', value=','.join(snap.flags))])
+        self._put('/diagnostics', ns, _T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=_T['std_msgs/msg/Header'](stamp=stamp, frame_id=''), status=[status]))
+
+    def close(self) -> None:
+        """Finish the bag (footer, index, metadata.yaml)."""
+        self.writer.close()
+
+
+def _fmt(x: float) -> str:
+    return format(float(x), '.9g')
+
+
+class _Series:
+    """Per-snapshot rows for the CSV and the plot."""
+
+    def __init__(self, term_names: tuple[str, ...] | None) -> None:
+        self.term_names = term_names
+        self.buffer = io.StringIO()
+        self.rows: list[tuple] = []
+
+    def add(self, snap: Snapshot) -> None:
+        if self.term_names is None:
+            self.term_names = tuple(snap.terms)
+            self.buffer.write(','.join(['time_s', 'radius_m', 'bound_m', 'time_to_update_s',
+                                        'update_needed'] + [f'{n}_m' for n in self.term_names])
+                              + '\n')
+        self.buffer.write(','.join([format(snap.stamp_s, '.6f'), _fmt(snap.radius_m),
+                                    _fmt(snap.bound_m), _fmt(snap.time_to_update_s),
+                                    '1' if snap.update_needed else '0']
+                                   + [_fmt(snap.terms[n]) for n in self.term_names]) + '\n')
+        self.rows.append((snap.stamp_s, snap.radius_m, snap.bound_m, snap.update_needed,
+                          snap.groups))
+
+
+# -- one bag -----------------------------------------------------------------------------
+@dataclass
+class ReplayResult:
+    """What a replay of one bag did (picklable, for the process pool).
+
+    Attributes
+    ----------
+    bag : str
+        Bag path.
+    out_dir : str
+        Output directory.
+    read : int
+        Input messages read (routed topics).
+    processed : int
+        Messages the engine accepted.
+    rejected : Counter
+        Rejected messages by ``<input>.<reason>``.
+    snapshots : int
+        Snapshots (publish ticks) written.
+    counters : dict
+        The engine's counters.
+    consistency : ConsistencyResult or None
+        When the bag has a reference.
+    stopped : str or None
+        Where a truncated or corrupt bag stopped.
+    interrupted : bool
+        Ctrl-C stopped the replay.
+    line : str
+        The one-line summary.
+    """
+
+    bag: str
+    out_dir: str
+    read: int = 0
+    processed: int = 0
+    rejected: Counter = field(default_factory=Counter)
+    snapshots: int = 0
+    counters: dict = field(default_factory=dict)
+    consistency: ConsistencyResult | None = None
+    stopped: str | None = None
+    interrupted: bool = False
+    line: str = ''
+    reference_read: int = 0
+
+
+def _ins_position(msg) -> tuple[float, float] | None:
+    return float(msg.latitude), float(msg.longitude)
+
+
+def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
+               *, params_name: str = 'defaults', progress: bool = False,
+               write_outputs: bool = True) -> ReplayResult:
+    """Replay one bag through the node's pipeline and write its outputs.
+
+    Parameters
+    ----------
+    bag_path : Path
+        The bag.
+    params : dict
+        Validated parameters.
+    remaps : dict
+        Name to topic (:func:`navprop_ros.tools.bagio.parse_remaps`).
+    out_dir : Path
+        Output directory (created).
+    params_name : str
+        Shown in the summary.
+    progress : bool
+        Show a tqdm progress bar.
+    write_outputs : bool
+        Write the bag, CSV, summary and plot (False for benchmarks).
+
+    Returns
+    -------
+    ReplayResult
+        Accounting and figures.
+
+    Raises
+    ------
+    ToolError
+        For a bad bag, topic or type (before any output is written).
+    """
+    started = time.perf_counter()
+    result = ReplayResult(bag=str(bag_path), out_dir=str(out_dir))
+    engine, router = make_pipeline(params)
+    with Bag(bag_path) as bag:
+        roles = router.roles()
+        topics = role_topics(roles, remaps)
+        check_roles(bag, topics, remapped=set(remaps) & set(roles))
+        source = params['heading.source']
+        if source in ('topic', 'odom'):
+            role = 'heading' if source == 'topic' else 'odom'
+            if topics[role] not in bag.topics:
+                raise NoHeadingError(
+                    f'{bag.path}: no heading: heading.source is {source} but topic '
+                    f'{topics[role]} is not in the bag; set heading.source: imu (IMU '
+                    f'orientation) or --remap {role}:=TOPIC')
+        ins_topic = remaps.get('ins', EXTRA_NAMES['ins'])
+        with_reference = ins_topic in bag.topics and topics['fix'] in bag.topics
+        if with_reference:
+            check_roles(bag, {'ins': ins_topic}, remapped=(),
+                        expected={'ins': 'sensor_msgs/msg/NavSatFix'})
+        by_topic: dict[str, list[str]] = {}
+        for role, topic in topics.items():
+            if topic in bag.topics:
+                by_topic.setdefault(topic, []).append(role)
+        read_topics = set(by_topic) | ({ins_topic} if with_reference else set())
+        total = sum(bag.topics[t].count for t in by_topic)
+        out_dir = Path(out_dir)
+        if write_outputs:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            outputs = OutputBag(out_dir / 'outputs', params['frame_id'])
+        series = _Series(None)
+        primary = dict(_PRIMARY, odom='speed' if router.speed_source == 'odom' else 'heading')
+        counters = engine.counters
+        rejected: Counter = Counter()
+        fixes: list[tuple[float, float, float, np.ndarray, Snapshot | None]] = []
+        ins: dict[int, tuple[float, float]] = {}
+        fix_times: list[float] = []
+        last_snap: Snapshot | None = None
+        read = processed = 0
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=total, unit='msg', desc=Path(bag_path).name, leave=False)
+        feed = router.feed
+        try:
+            for topic, t_ns, msg in bag.messages(read_topics):
+                receive = t_ns * 1e-9
+                if topic == ins_topic and with_reference and topic not in by_topic:
+                    ins[t_ns] = _ins_position(msg)
+                    result.reference_read += 1
+                    continue
+                for role in by_topic[topic]:
+                    read += 1
+                    key = primary[role] + '.accepted'
+                    before = counters[key]
+                    was_started = engine.started
+                    try:
+                        snaps = feed(role, msg, receive)
+                    except (ValueError, ArithmeticError, AttributeError) as exc:
+                        rejected[f'{role}.conversion_error'] += 1
+                        counters[f'{role}.conversion_error'] += 1
+                        engine.last_rejection = (role, 'conversion_error', str(exc))
+                        continue
+                    if counters[key] > before:
+                        processed += 1
+                        if role == 'fix':
+                            fix_times.append(receive)
+                            if was_started and with_reference:
+                                pre = snaps[-1] if snaps else last_snap
+                                fixes.append(_fix_record(msg, receive, pre, engine))
+                    else:
+                        src, reason, _ = engine.last_rejection
+                        rejected[f'{src}.{reason}'] += 1
+                    for snap in snaps:
+                        series.add(snap)
+                        if write_outputs:
+                            outputs.write(snap)
+                    if snaps:
+                        last_snap = snaps[-1]
+                if bar is not None and read % 2000 == 0:
+                    bar.update(2000)
+        except KeyboardInterrupt:
+            result.interrupted = True
+        finally:
+            if bar is not None:
+                bar.close()
+            if write_outputs:
+                outputs.close()
+        if bag.stopped is not None:
+            result.stopped = bag.stopped.describe()
+    result.read = read
+    result.processed = processed
+    result.rejected = rejected
+    result.snapshots = len(series.rows)
+    result.counters = dict(sorted(counters.items()))
+    if with_reference:
+        epochs = _epochs(fixes, ins, params)
+        result.consistency = evaluate(epochs, params['alert.probability'])
+    result.line = _line(result, series)
+    if write_outputs:
+        (out_dir / 'budget.csv').write_text(series.buffer.getvalue())
+        (out_dir / 'summary.txt').write_text(
+            _summary(result, bag_path, params_name, topics, by_topic, series,
+                     time.perf_counter() - started))
+        _plot(out_dir / 'budget.png', series, fix_times, Path(bag_path).name)
+    return result
+
+
+def _fix_record(msg, stamp: float, pre: Snapshot | None, engine: BudgetEngine):
+    cov = np.array(msg.position_covariance, dtype=float).reshape(3, 3) \
+        if int(msg.position_covariance_type) != 0 \
+        else np.eye(3) * engine.config.fix_default_sigma_m ** 2
+    try:
+        header_stamp = stamp_seconds(msg)
+    except AttributeError:
+        header_stamp = stamp
+    return header_stamp, float(msg.latitude), float(msg.longitude), cov, pre
+
+
+def _epochs(fixes, ins: dict[int, tuple[float, float]], params) -> list[Epoch]:
+    """Pair each fix with the INS output at the same time (within 50 ms)."""
+    if not ins:
+        return []
+    times = np.array(sorted(ins), dtype=np.int64)
+    out = []
+    period = 1.0 / params['publish_rate_hz']
+    for stamp, lat, lon, cov, snap in fixes:
+        if snap is None or stamp - snap.stamp_s > period + 1e-6:
+            continue
+        ns = int(round(stamp * 1e9))
+        j = int(np.searchsorted(times, ns))
+        best = min((k for k in (j - 1, j) if 0 <= k < times.size),
+                   key=lambda k: abs(int(times[k]) - ns), default=None)
+        if best is None or abs(int(times[best]) - ns) > 50_000_000:
+            continue
+        ins_lat, ins_lon = ins[int(times[best])]
+        error = enu_offset(ins_lat, ins_lon, lat, lon)
+        out.append(Epoch(stamp, error, snap.cov_pos[:2, :2] + cov[:2, :2]))
+    return out
+
+
+def _line(result: ReplayResult, series: _Series) -> str:
+    radii = [r[1] for r in series.rows]
+    alerts = sum(1 for r in series.rows if r[3])
+    parts = [f'{result.bag}: {result.read} messages ({result.processed} processed, '
+             f'{sum(result.rejected.values())} rejected), {result.snapshots} snapshots']
+    if radii:
+        parts.append(f'radius final {radii[-1]:.1f} m max {max(radii):.1f} m')
+    parts.append(f'alert ticks {alerts}')
+    if result.consistency is not None and result.consistency.epochs:
+        parts.append(f'containment {100 * result.consistency.containment:.1f}% '
+                     f'mean NEES {result.consistency.mean_nees:.2f}')
+    if result.stopped:
+        parts.append('TRUNCATED: ' + result.stopped)
+    if result.interrupted:
+        parts.append('INTERRUPTED')
+    return '; '.join(parts)
+
+
+def _summary(result: ReplayResult, bag_path, params_name, topics, by_topic, series,
+             elapsed: float) -> str:
+    lines = [f'bag: {bag_path}', f'parameters: {params_name}', 'inputs:']
+    for role, topic in topics.items():
+        lines.append(f'  {role}: {topic}' + ('' if topic in by_topic else ' (not in bag)'))
+    rejected = sum(result.rejected.values())
+    lines.append(f'messages read: {result.read} = processed {result.processed} + rejected '
+                 f'{rejected}')
+    for key, count in sorted(result.rejected.items()):
+        lines.append(f'  rejected {key}: {count}')
+    if result.reference_read:
+        lines.append(f'reference (INS output) messages read: {result.reference_read}')
+    lines.append('engine counters: ' + ', '.join(f'{k}={v}' for k, v in result.counters.items()))
+    rows = series.rows
+    lines.append(f'snapshots: {len(rows)}')
+    if rows:
+        radii = [r[1] for r in rows]
+        bounds = [r[2] for r in rows]
+        lines.append(f'time: {rows[0][0]:.3f} s to {rows[-1][0]:.3f} s '
+                     f'({rows[-1][0] - rows[0][0]:.1f} s)')
+        lines.append(f'radius: final {radii[-1]:.3f} m, max {max(radii):.3f} m')
+        lines.append(f'bound: final {bounds[-1]:.3f} m, max {max(bounds):.3f} m')
+        first = next((r[0] for r in rows if r[3]), None)
+        lines.append('alert: ' + ('never raised' if first is None else
+                                  f'first raised at {first:.3f} s, '
+                                  f'{sum(1 for r in rows if r[3])} ticks raised'))
+    if result.consistency is not None:
+        lines.append(result.consistency.describe())
+    if result.stopped:
+        lines.append('TRUNCATED: ' + result.stopped)
+    if result.interrupted:
+        lines.append('INTERRUPTED: the outputs cover the messages read before Ctrl-C')
+    lines.append(f'replay time: {elapsed:.2f} s')
+    return '\n'.join(lines) + '\n'
+
+
+def _plot(path: Path, series: _Series, fix_times: list[float], title: str) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 4.8), dpi=100)
+    rows = series.rows
+    if rows:
+        t0 = rows[0][0]
+        t = np.array([r[0] - t0 for r in rows]) / 60.0
+        radius = np.array([r[1] for r in rows])
+        bound = np.array([r[2] for r in rows])
+        groups = sorted({g for r in rows for g in r[4]})
+        var = np.array([[r[4].get(g, 0.0) ** 2 for g in groups] for r in rows])
+        total = var.sum(axis=1)
+        share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
+        ax.stackplot(t, (share * radius[:, None]).T, labels=groups, alpha=0.8)
+        ax.plot(t, bound, 'k--', lw=1.2, label='Schuler envelope bound')
+        for k, ft in enumerate(fix_times):
+            ax.axvline((ft - t0) / 60.0, color='tab:green', lw=0.6, alpha=0.5,
+                       label='fix' if k == 0 else None)
+        alert = np.array([r[3] for r in rows])
+        if alert.any():
+            ax.fill_between(t, 0, max(bound.max(), radius.max()), where=alert, color='red',
+                            alpha=0.12, step='post', label='update needed')
+        ax.legend(loc='upper left', fontsize=8)
+    else:
+        ax.text(0.5, 0.5, 'no budget (the engine never aligned)', ha='center',
+                transform=ax.transAxes)
+    ax.set_xlabel('time since first output, min')
+    ax.set_ylabel('horizontal error at alert probability, m')
+    ax.set_title(f'{title}: radius by source group')
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# -- command line ------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='navprop-replay', description=__doc__.split('\n\n')[0])
+    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bags to replay')
+    parser.add_argument('--params', type=Path, help='ros__parameters YAML (as the node)')
+    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC',
+                        help='topic remapping, e.g. imu:=/imu/data (repeatable)')
+    parser.add_argument('--out', type=Path, default=Path('out/replay'), help='output directory')
+    parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
+    parser.add_argument('--live', action='store_true', help='publish the bag for a live node')
+    parser.add_argument('--rate', type=float, default=1.0, help='--live: times real time')
+    return parser
+
+
+def _job(args: tuple) -> ReplayResult | ToolError:
+    try:
+        return replay_bag(*args[:4], params_name=args[4], progress=args[5])
+    except ToolError as exc:
+        return exc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the replay; return the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        remaps = parse_remaps(args.remap)
+        params = load_params(args.params)
+        if args.jobs < 1:
+            raise ToolError(f'--jobs {args.jobs}: must be at least 1')
+        if args.live:
+            if not args.rate > 0 or not math.isfinite(args.rate):
+                raise ToolError(f'--rate {args.rate}: must be positive')
+            from navprop_ros.tools.live import publish_bags
+            return publish_bags(args.bags, remaps, params, rate=args.rate)
+        dirs = output_dirs(args.out, args.bags)
+    except ToolError as exc:
+        print(f'navprop-replay: error: {exc}', file=sys.stderr)
+        return exc.exit_status
+    progress = sys.stderr.isatty()
+    name = str(args.params) if args.params else 'defaults'
+    jobs = [(bag, params, remaps, d, name, progress and args.jobs == 1)
+            for bag, d in zip(args.bags, dirs)]
+    status = 0
+    try:
+        if args.jobs > 1 and len(jobs) > 1:
+            with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs))) as pool:
+                results = list(pool.map(_job, jobs))
+        else:
+            results = [_job(job) for job in jobs]
+    except KeyboardInterrupt:
+        print('navprop-replay: interrupted', file=sys.stderr)
+        return 130
+    for result in results:
+        if isinstance(result, ToolError):
+            print(f'navprop-replay: error: {result}', file=sys.stderr)
+            status = max(status, result.exit_status)
+            continue
+        print(result.line)
+        if result.stopped:
+            print(f'navprop-replay: error: {result.bag}: truncated or corrupt bag: '
+                  f'{result.stopped}; outputs cover the prefix', file=sys.stderr)
+            status = max(status, 2)
+        if result.interrupted:
+            status = max(status, 130)
+    return status
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()
