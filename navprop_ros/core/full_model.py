@@ -1,0 +1,735 @@
+"""The full INS error-state model (``model: full``): beyond the report.
+
+A linear error-state model of a free-inertial strapdown INS in the local-level
+frame ``l`` (ENU, REP-103), phi-angle (true-frame) form as in Titterton &
+Weston, *Strapdown Inertial Navigation Technology*, 2nd ed., sec. 12.3
+(rewritten for ENU; Groves, *Principles of GNSS, Inertial, and Multisensor
+Integrated Navigation Systems*, 2nd ed., sec. 14.2.4, gives the same model in
+NED). The navigation error state is
+
+``x = [dr_E, dr_N, dr_U, dv_E, dv_N, dv_U, phi_E, phi_N, phi_U]``
+
+with ``dr`` the position error in metres along the local axes
+(``dr_E = (R_E + h) cos(lat) dlon``, ``dr_N = (R_N + h) dlat``,
+``dr_U = dh``), ``dv`` the velocity error and ``phi`` the attitude error
+defined by ``C_hat_lb = (I - [phi x]) C_lb``. With ``W = omega_ie^l``,
+``rho = omega_el^l`` (transport rate) and ``f = C_lb f_ib^b`` the measured
+specific force::
+
+    dphi/dt = -(W + rho) x phi + dW + drho - C_ls d_omega_s
+    ddv/dt  = f x phi + C_ls d_f_s - (2 W + rho) x dv - (2 dW + drho) x v + dg
+    ddr/dt  = dv + (geometric transport terms)
+
+``drho = (-dv_N / R_N, dv_E / R_E, dv_E tan(lat) / R_E) + (position terms)``
+is what closes the Schuler loop (``ddv_E/dt = -g phi_N``,
+``dphi_N/dt = dv_E / R_E``). The specific force and angular rate actually
+measured (``Kinematics.f_ib_b``, ``omega_ib_b``, held over the step) enter
+through ``f x phi`` and the scale-factor inputs, so manoeuvres couple errors.
+
+Switches (:class:`FullModelConfig`): ``earth_rate`` (every ``W`` term),
+``coriolis`` (the two cross products of the velocity equation) and
+``transport_rate`` (``rho`` as a rate and the position-dependent parts of
+``drho``; the ``dv / R`` parts that close the Schuler loop always stay).
+With all three off the model is the report's Schuler loop.
+
+Vertical channel (``vertical_mode``):
+
+- ``'ignore'``: the vertical position and velocity errors are held at zero
+  (their rows and columns are removed), so the vertical variance reported is
+  0. This matches a navigator whose height and vertical velocity come from
+  elsewhere and equals the horizontal-only report.
+- ``'baro_aided'``: a second-order baro-inertial loop
+  ``ddh/dt = dv_U - k1 (dh - b)``, ``ddv_U/dt = ... - k2 (dh - b)`` with
+  ``k1 = 2 zeta w_n``, ``k2 = w_n^2 + 2 g / R`` (``zeta = 1/sqrt 2``,
+  ``w_n = 1 / baro_loop_time_constant_s``), which cancels the ``2 g / R``
+  free-inertial instability. The baro error ``b`` is a first-order
+  Gauss-Markov process (``baro_sigma_m``, ``baro_correlation_time_s``) with
+  its own budget term ``baro``.
+
+Sources (one budget term each):
+
+- random constants, one augmented state per source and axis, carried as a
+  sensitivity column ``s_k`` (``x = sum_k s_k c_k``): ``misalignment_x/y/z``
+  (initial attitude error about the body FLU axes at alignment, the report's
+  roll, pitch and azimuth misalignment: ``C_hat_lb = C_lb exp([psi x])``,
+  ``phi(0) = -C_lb psi``), ``accel_bias_*``, ``accel_scale_factor_*``,
+  ``gyro_bias_*``, ``gyro_scale_factor_*`` on the sensor-triad axes through
+  ``C_ls = mat_lb @ mat_bs``, and the temperature terms
+  ``accel_bias_temperature``, ``gyro_bias_temperature``: a random-constant
+  coefficient per axis times ``temperature_c - calibration_temperature_c``.
+  The report quotes temperature sensitivity per degF; per degC the number is
+  1.8 times larger (``1.0e-5 g/degF = 1.8e-5 g/degC = 18 ug/degC``).
+- noise processes, each with its own covariance over the navigation state and
+  its own shaping states, discretised exactly (Van Loan,
+  :mod:`navprop_ros.core.stochastic`): ``angle_random_walk``,
+  ``velocity_random_walk``, ``gyro_bias_instability`` and
+  ``accel_bias_instability`` (first-order Gauss-Markov, sigma and correlation
+  time), ``rate_random_walk`` and ``accel_bias_random_walk`` (random walk of
+  the bias), ``baro``.
+- ``position_update``: the initial position covariance and, after fixes, the
+  ``K R K^T`` part of each fix.
+
+Because the sources are independent the covariance is exactly the sum of the
+parts ``sigma_k^2 s_k s_k^T`` and ``P_j``; :meth:`FullModel.term_covariances`
+adds up to the horizontal block of :meth:`FullModel.position_covariance`.
+
+Alignment (``alignment_mode``): ``'optical'`` keeps the initial tilt
+independent of the sensors (the report's case). ``'self'`` levels on the
+accelerometers, so each accelerometer bias or scale-factor column starts with
+the tilt that cancels its horizontal specific force (``tilt = -bias / g``,
+the report's remark), and, with earth rate on, gyrocompassing gives each gyro
+column the azimuth error ``phi_U = -eps_E / (W cos lat)`` that cancels its
+east rate. The configured misalignment is then the residual alignment error.
+
+Position fix (:meth:`FullModel.reset_position`): a Kalman measurement update
+of the navigation error state, position measured with covariance ``R``. The
+gain ``K = P H^T (H P H^T + R)^-1`` uses the whole covariance (every part,
+with the cross-covariances of the sources); the sources themselves are
+consider parameters (Schmidt-Kalman: the navigator does not re-estimate
+biases), so the Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` is exact.
+Each part is mapped by the same ``A = I - K H``: ``s_k <- A s_k``,
+``P_j <- T P_j T^T`` with ``T = diag(A, I)``; ``K R K^T`` is added to
+``position_update``. The parts still add up to the total, and the velocity and
+tilt errors (and their correlations) survive the fix.
+
+Each step is exact for kinematics held constant over it (matrix exponential
+and Van Loan over the whole step, with doubling for long steps); transitions
+are cached on (dt, kinematics), so forecasts with constant kinematics cost one
+matrix product per step.
+"""
+
+from collections import OrderedDict
+from dataclasses import dataclass, field, fields
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.model import Kinematics
+from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
+from navprop_ros.core.stochastic import doublings, gauss_markov_psd
+from navprop_ros.core.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO_G,
+                                    MPS_PER_SQRT_H, PPM)
+
+__all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
+           'NOISE_TERMS', 'BOUNDED_TERMS']
+
+_AXES = ('x', 'y', 'z')
+#: the random-constant columns: (term, axis) in column order
+CONSTANT_COLUMNS: tuple[tuple[str, int], ...] = (
+    tuple((name, TERM_NAMES.index(name) % 3) for name in TERM_NAMES)
+    + tuple((f'gyro_scale_factor_{a}', i) for i, a in enumerate(_AXES))
+    + tuple(('accel_bias_temperature', i) for i in range(3))
+    + tuple(('gyro_bias_temperature', i) for i in range(3)))
+#: the noise terms, each with its own covariance
+NOISE_TERMS = ('angle_random_walk', 'velocity_random_walk', 'gyro_bias_instability',
+               'accel_bias_instability', 'rate_random_walk', 'accel_bias_random_walk', 'baro')
+#: every budget term, in order: the report's 12 first
+FULL_TERM_NAMES = (TERM_NAMES + tuple(f'gyro_scale_factor_{a}' for a in _AXES)
+                   + ('accel_bias_temperature', 'gyro_bias_temperature') + NOISE_TERMS
+                   + ('position_update',))
+#: terms whose error is a bounded Schuler oscillation in cruise (envelope at the peak)
+BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
+                 'accel_bias_z', 'accel_scale_factor_x', 'accel_scale_factor_y',
+                 'accel_scale_factor_z', 'accel_bias_temperature')
+
+_N = 9            # navigation error states
+_NS = 3           # shaping states per noise term (padded)
+_NA = _N + _NS
+_POS, _VEL, _ATT = slice(0, 3), slice(3, 6), slice(6, 9)
+_MIS, _AB, _ASF, _GB, _GSF, _AT, _GT = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
+                                        slice(12, 15), slice(15, 18), slice(18, 21))
+_NC = len(CONSTANT_COLUMNS)
+_COL_TERM = np.array([FULL_TERM_NAMES.index(t) for t, _ in CONSTANT_COLUMNS])
+_ZETA = 1.0 / math.sqrt(2.0)
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _vec3(key: str, value, *, nonneg: bool = False) -> tuple[float, float, float]:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.repeat(arr, 3)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f'{key}: expected one or three finite numbers, got {value!r}')
+    if nonneg and np.any(arr < 0):
+        raise ConfigError(f'{key}: values must be non-negative, got {arr.tolist()}')
+    return tuple(float(x) for x in arr)
+
+
+def _zeros() -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FullModelConfig:
+    """Configuration of :class:`FullModel`, in datasheet units.
+
+    Three-axis fields accept one number (all axes) or three (sensor x, y, z;
+    misalignment: body forward, left, up). Signed values of the random
+    constants give the deterministic error of :meth:`FullModel.position_error`;
+    their magnitudes are the 1-sigma values of the covariance.
+
+    Attributes
+    ----------
+    latitude_deg, altitude_m : float
+        Where the model is linearised (see :meth:`FullModel.set_position`).
+    earth_model : str
+        ``'wgs84'`` (radii of curvature and normal gravity at the latitude) or
+        ``'sphere'`` (the report's ``R0`` and ``G0``).
+    earth_rate, coriolis, transport_rate : bool
+        Switch the earth-rate, Coriolis and transport-rate terms.
+    vertical_mode : str
+        ``'ignore'`` or ``'baro_aided'``.
+    baro_sigma_m, baro_correlation_time_s, baro_loop_time_constant_s : float
+        Baro error (Gauss-Markov) and the loop's natural period / 2 pi.
+    alignment_mode : str
+        ``'optical'`` or ``'self'``.
+    misalignment_arcsec : tuple
+        Initial misalignment about body forward, left, up, arcsec.
+    accel_bias_ug, accel_scale_factor_ppm, gyro_bias_dph, gyro_scale_factor_ppm : tuple
+        Random constants per sensor axis.
+    accel_bias_temp_coeff_ug_per_degc, gyro_bias_temp_coeff_dph_per_degc : tuple
+        Bias temperature coefficients (per degC; the report's per-degF numbers
+        times 1.8).
+    calibration_temperature_c : float
+        Temperature of the calibration, degC.
+    angle_random_walk_deg_per_sqrt_h, velocity_random_walk_mps_per_sqrt_h : tuple
+        White noise of the gyro rate and of the specific force.
+    gyro_bias_instability_dph, gyro_bias_correlation_time_s : tuple
+        Gauss-Markov gyro bias: steady-state sigma and correlation time.
+    accel_bias_instability_ug, accel_bias_correlation_time_s : tuple
+        Gauss-Markov accelerometer bias.
+    rate_random_walk_dph_per_sqrt_h, accel_bias_random_walk_ug_per_sqrt_h : tuple
+        Random walk of the gyro and accelerometer biases.
+    initial_position_sigma_m : tuple
+        Position sigma at alignment, east, north, up, m.
+    """
+
+    latitude_deg: float = 45.0
+    altitude_m: float = 0.0
+    earth_model: str = 'wgs84'
+    earth_rate: bool = True
+    coriolis: bool = True
+    transport_rate: bool = True
+    vertical_mode: str = 'ignore'
+    baro_sigma_m: float = 3.0
+    baro_correlation_time_s: float = 600.0
+    baro_loop_time_constant_s: float = 100.0
+    alignment_mode: str = 'optical'
+    misalignment_arcsec: tuple[float, float, float] = field(default_factory=_zeros)
+    accel_bias_ug: tuple[float, float, float] = field(default_factory=_zeros)
+    accel_scale_factor_ppm: tuple[float, float, float] = field(default_factory=_zeros)
+    gyro_bias_dph: tuple[float, float, float] = field(default_factory=_zeros)
+    gyro_scale_factor_ppm: tuple[float, float, float] = field(default_factory=_zeros)
+    accel_bias_temp_coeff_ug_per_degc: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    gyro_bias_temp_coeff_dph_per_degc: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    calibration_temperature_c: float = 20.0
+    angle_random_walk_deg_per_sqrt_h: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    velocity_random_walk_mps_per_sqrt_h: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    gyro_bias_instability_dph: tuple[float, float, float] = field(default_factory=_zeros)
+    gyro_bias_correlation_time_s: tuple[float, float, float] = (3600.0, 3600.0, 3600.0)
+    accel_bias_instability_ug: tuple[float, float, float] = field(default_factory=_zeros)
+    accel_bias_correlation_time_s: tuple[float, float, float] = (3600.0, 3600.0, 3600.0)
+    rate_random_walk_dph_per_sqrt_h: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    accel_bias_random_walk_ug_per_sqrt_h: tuple[float, float, float] = field(
+        default_factory=_zeros)
+    initial_position_sigma_m: tuple[float, float, float] = field(default_factory=_zeros)
+
+    _SIGNED = ('misalignment_arcsec', 'accel_bias_ug', 'accel_scale_factor_ppm',
+               'gyro_bias_dph', 'gyro_scale_factor_ppm', 'accel_bias_temp_coeff_ug_per_degc',
+               'gyro_bias_temp_coeff_dph_per_degc')
+    _NONNEG = ('angle_random_walk_deg_per_sqrt_h', 'velocity_random_walk_mps_per_sqrt_h',
+               'gyro_bias_instability_dph', 'accel_bias_instability_ug',
+               'rate_random_walk_dph_per_sqrt_h', 'accel_bias_random_walk_ug_per_sqrt_h',
+               'initial_position_sigma_m')
+    _POSITIVE = ('gyro_bias_correlation_time_s', 'accel_bias_correlation_time_s')
+
+    def __post_init__(self) -> None:
+        for key in self._SIGNED:
+            object.__setattr__(self, key, _vec3(key, getattr(self, key)))
+        for key in self._NONNEG + self._POSITIVE:
+            object.__setattr__(self, key, _vec3(key, getattr(self, key), nonneg=True))
+        for key in self._POSITIVE:
+            if min(getattr(self, key)) <= 0:
+                raise ConfigError(f'{key}: correlation times must be positive')
+        for key in ('latitude_deg', 'altitude_m', 'baro_sigma_m', 'baro_correlation_time_s',
+                    'baro_loop_time_constant_s', 'calibration_temperature_c'):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise ConfigError(f'{key}: expected a finite number, got {value!r}')
+            object.__setattr__(self, key, float(value))
+        if not -90.0 < self.latitude_deg < 90.0:
+            raise ConfigError(f'latitude_deg: {self.latitude_deg} is not in (-90, 90)')
+        for key in ('baro_correlation_time_s', 'baro_loop_time_constant_s'):
+            if getattr(self, key) <= 0:
+                raise ConfigError(f'{key}: must be positive')
+        if self.baro_sigma_m < 0:
+            raise ConfigError('baro_sigma_m: must be non-negative')
+        for key in ('earth_rate', 'coriolis', 'transport_rate'):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f'{key}: expected true or false, got {getattr(self, key)!r}')
+        for key, allowed in (('earth_model', ('wgs84', 'sphere')),
+                             ('vertical_mode', ('ignore', 'baro_aided')),
+                             ('alignment_mode', ('optical', 'self'))):
+            if getattr(self, key) not in allowed:
+                raise ConfigError(f'{key}: {getattr(self, key)!r} is not one of {allowed}')
+
+    @classmethod
+    def from_params(cls, params: dict) -> 'FullModelConfig':
+        """Build from a parameter dictionary (e.g. ROS parameters under ``full.``).
+
+        Raises
+        ------
+        ConfigError
+            Naming the key, if it is unknown or its value is invalid.
+        """
+        known = {f.name for f in fields(cls)}
+        for key in params:
+            if key not in known:
+                raise ConfigError(f'{key}: unknown full-model parameter')
+        return cls(**params)
+
+    @classmethod
+    def from_coefficients(cls, coefficients: SourceCoefficients,
+                          **kwargs) -> 'FullModelConfig':
+        """Build with the report's sources (SI :class:`SourceCoefficients`) and options."""
+        data = coefficients.to_datasheet()
+        return cls(**data, **kwargs)
+
+    def constants_si(self) -> NDArray[np.float64]:
+        """Return the signed random constants, SI, in :data:`CONSTANT_COLUMNS` order (21,)."""
+        return np.concatenate([
+            np.array(self.misalignment_arcsec) * ARCSEC,
+            np.array(self.accel_bias_ug) * MICRO_G,
+            np.array(self.accel_scale_factor_ppm) * PPM,
+            np.array(self.gyro_bias_dph) * DPH,
+            np.array(self.gyro_scale_factor_ppm) * PPM,
+            np.array(self.accel_bias_temp_coeff_ug_per_degc) * MICRO_G,
+            np.array(self.gyro_bias_temp_coeff_dph_per_degc) * DPH,
+        ])
+
+
+class FullModel:
+    """Full INS error-state covariance model, split into budget terms.
+
+    Parameters
+    ----------
+    config : FullModelConfig
+        Sources and options (datasheet units).
+    mat_bs : ndarray, shape (3, 3)
+        Sensor triad to body (FLU).
+    kin : Kinematics
+        Vehicle state at alignment.
+    """
+
+    term_names = FULL_TERM_NAMES
+
+    def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64],
+                 kin: Kinematics) -> None:
+        mat_bs = np.array(mat_bs, dtype=float)
+        if mat_bs.shape != (3, 3) or not np.allclose(mat_bs.T @ mat_bs, np.eye(3), atol=1e-6):
+            raise ConfigError('mat_bs: expected a (3, 3) rotation matrix')
+        self.config = config
+        self.mat_bs = mat_bs
+        self.signed = config.constants_si()
+        self.sigma = np.abs(self.signed)
+        self._noise_setup()
+        self._cache: OrderedDict = OrderedDict()
+        self._cache_size = 512
+        self.set_position(config.latitude_deg * DEG, config.altitude_m)
+        self.realign(kin)
+
+    # -- configuration -------------------------------------------------------------
+    def _noise_setup(self) -> None:
+        cfg = self.config
+        tau_g = np.array(cfg.gyro_bias_correlation_time_s)
+        tau_a = np.array(cfg.accel_bias_correlation_time_s)
+        # (name, psd of the driving noise per axis, decay rate per shaping state,
+        #  stationary initial shaping variance, which nav block the shaping drives)
+        spec = {
+            'angle_random_walk': (np.array(cfg.angle_random_walk_deg_per_sqrt_h)
+                                  * DEG_PER_SQRT_H) ** 2,
+            'velocity_random_walk': (np.array(cfg.velocity_random_walk_mps_per_sqrt_h)
+                                     * MPS_PER_SQRT_H) ** 2,
+            'gyro_bias_instability': gauss_markov_psd(
+                np.array(cfg.gyro_bias_instability_dph) * DPH, tau_g),
+            'accel_bias_instability': gauss_markov_psd(
+                np.array(cfg.accel_bias_instability_ug) * MICRO_G, tau_a),
+            'rate_random_walk': (np.array(cfg.rate_random_walk_dph_per_sqrt_h) * DPH
+                                 / math.sqrt(HOUR)) ** 2,
+            'accel_bias_random_walk': (np.array(cfg.accel_bias_random_walk_ug_per_sqrt_h)
+                                       * MICRO_G / math.sqrt(HOUR)) ** 2,
+        }
+        self._psd = spec
+        self._decay = {'gyro_bias_instability': 1.0 / tau_g,
+                       'accel_bias_instability': 1.0 / tau_a}
+        self._p0_shaping = {
+            'gyro_bias_instability': (np.array(cfg.gyro_bias_instability_dph) * DPH) ** 2,
+            'accel_bias_instability': (np.array(cfg.accel_bias_instability_ug) * MICRO_G) ** 2,
+        }
+        active = [name for name, psd in spec.items() if np.any(psd > 0)]
+        if cfg.vertical_mode == 'baro_aided' and cfg.baro_sigma_m > 0:
+            active.append('baro')
+        self.active_noise = tuple(active)
+        rate = [1e-3]
+        for name in active:
+            if name in self._decay:
+                rate.append(float(np.max(self._decay[name])))
+        if cfg.vertical_mode == 'baro_aided':
+            rate += [1.0 / cfg.baro_correlation_time_s, 2.0 / cfg.baro_loop_time_constant_s]
+        self._rate_bound = max(rate)
+
+    def set_position(self, lat_rad: float, alt_m: float) -> None:
+        """Set the latitude (rad) and altitude (m) the model is linearised at.
+
+        Clears the transition cache; the error state is kept.
+        """
+        if not (math.isfinite(lat_rad) and abs(lat_rad) < 0.5 * math.pi and math.isfinite(alt_m)):
+            raise ConfigError(f'position: latitude {lat_rad!r} rad / altitude {alt_m!r} m invalid')
+        cfg = self.config
+        self.lat = float(lat_rad)
+        self.alt = float(alt_m)
+        if cfg.earth_model == 'sphere':
+            self.r_n = self.r_e = R0 + self.alt
+            self.gravity = G0 * (1.0 - 2.0 * self.alt / R0)
+        else:
+            r_m, r_t = radii_of_curvature(self.lat)
+            self.r_n, self.r_e = r_m + self.alt, r_t + self.alt
+            self.gravity = gravity_wgs84(self.lat, self.alt)
+        omega = OMEGA_IE if cfg.earth_rate else 0.0
+        self.omega_ie_l = omega * np.array([0.0, math.cos(self.lat), math.sin(self.lat)])
+        self.ws_e = math.sqrt(self.gravity / self.r_e)
+        self.ws_n = math.sqrt(self.gravity / self.r_n)
+        self._cache = OrderedDict()   # a new dict: copies may share the old one
+
+    # -- lifecycle -----------------------------------------------------------------
+    def _alignment_tilt(self, kin: Kinematics, accel_l: NDArray[np.float64],
+                        gyro_l: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the self-alignment attitude error of sensor errors (..., 3) level."""
+        f_l = kin.mat_lb @ np.asarray(kin.f_ib_b, float)
+        f_up = f_l[2] if abs(f_l[2]) > 1.0 else self.gravity
+        phi = np.zeros(accel_l.shape)
+        phi[..., 1] = accel_l[..., 0] / f_up
+        phi[..., 0] = -accel_l[..., 1] / f_up
+        w_n = self.omega_ie_l[1]
+        if abs(w_n) > 0.0:
+            phi[..., 2] = (phi[..., 1] * self.omega_ie_l[2] - gyro_l[..., 0]) / w_n
+        return phi
+
+    def realign(self, kin: Kinematics) -> None:
+        """Restart from alignment now: misalignment terms apply again."""
+        self.sens = np.zeros((_N, _NC))
+        self.sens[_ATT, _MIS] = -np.asarray(kin.mat_lb, float)
+        self.parts = {name: np.zeros((_NA, _NA)) for name in self.active_noise}
+        for name in ('gyro_bias_instability', 'accel_bias_instability'):
+            if name in self.parts:
+                self.parts[name][_N:, _N:] = np.diag(self._p0_shaping[name])
+        self.cov_fix = np.zeros((_N, _N))
+        self.cov_fix[_POS, _POS] = np.diag(np.array(self.config.initial_position_sigma_m) ** 2)
+        if self.config.alignment_mode == 'self':
+            mat_ls = kin.mat_lb @ self.mat_bs
+            f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
+            w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
+            zero = np.zeros((3, 3))
+            self.sens[_ATT, _AB] = self._alignment_tilt(kin, mat_ls.T, zero).T
+            self.sens[_ATT, _ASF] = self._alignment_tilt(kin, (mat_ls * f_s).T, zero).T
+            self.sens[_ATT, _GB] = self._alignment_tilt(kin, zero, mat_ls.T).T
+            self.sens[_ATT, _GSF] = self._alignment_tilt(kin, zero, (mat_ls * w_s).T).T
+            for name, accel in (('accel_bias_instability', True),
+                                ('gyro_bias_instability', False)):
+                if name not in self.parts:
+                    continue
+                trans = np.zeros((_NA, _NS))
+                trans[_N:] = np.eye(_NS)
+                trans[_ATT] = self._alignment_tilt(
+                    kin, mat_ls.T if accel else zero, zero if accel else mat_ls.T).T
+                self.parts[name] = trans @ np.diag(self._p0_shaping[name]) @ trans.T
+        self._apply_mask()
+
+    def _mask(self) -> NDArray[np.float64]:
+        mask = np.ones(_N)
+        if self.config.vertical_mode == 'ignore':
+            mask[[2, 5]] = 0.0
+        return mask
+
+    def _apply_mask(self) -> None:
+        mask = self._mask()
+        self.sens *= mask[:, None]
+        self.cov_fix *= np.outer(mask, mask)
+        full = np.concatenate([mask, np.ones(_NS)])
+        for name in self.parts:
+            self.parts[name] *= np.outer(full, full)
+
+    def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
+        """Apply a position fix of covariance (3, 3) ENU, m^2 (Joseph-form update).
+
+        In ``vertical_mode='ignore'`` only the horizontal block is used.
+        """
+        cov = np.asarray(cov_pos_m2, dtype=float)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            raise ConfigError('position fix covariance: expected a finite (3, 3) matrix')
+        cov = 0.5 * (cov + cov.T)
+        rows = [0, 1] if self.config.vertical_mode == 'ignore' else [0, 1, 2]
+        r = cov[np.ix_(rows, rows)]
+        p = self.nav_covariance()
+        h = np.zeros((len(rows), _N))
+        h[np.arange(len(rows)), rows] = 1.0
+        s = h @ p @ h.T + r
+        gain = np.linalg.lstsq(s, h @ p, rcond=1e-15)[0].T
+        a = np.eye(_N) - gain @ h
+        self.sens = a @ self.sens
+        t = np.eye(_NA)
+        t[:_N, :_N] = a
+        for name in self.parts:
+            self.parts[name] = t @ self.parts[name] @ t.T
+        self.cov_fix = a @ self.cov_fix @ a.T + gain @ r @ gain.T
+        self._apply_mask()
+
+    def copy(self) -> 'FullModel':
+        """Return an independent copy (sharing the read-only transition cache)."""
+        new = object.__new__(FullModel)
+        new.__dict__.update(self.__dict__)
+        new.sens = self.sens.copy()
+        new.cov_fix = self.cov_fix.copy()
+        new.parts = {k: v.copy() for k, v in self.parts.items()}
+        return new
+
+    # -- dynamics ------------------------------------------------------------------
+    def system_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
+        """Return the (9, 9) navigation error dynamics ``F`` for ``kin`` (SI, 1/s)."""
+        cfg = self.config
+        ve, vn = kin.velocity_l
+        rn, re, g = self.r_n, self.r_e, self.gravity
+        tl = math.tan(self.lat)
+        sec2 = 1.0 / math.cos(self.lat) ** 2
+        w = self.omega_ie_l
+        tr = 1.0 if cfg.transport_rate else 0.0
+        rho = tr * np.array([-vn / rn, ve / re, ve * tl / re])
+        f_l = np.asarray(kin.mat_lb, float) @ np.asarray(kin.f_ib_b, float)
+        v = np.array([ve, vn, 0.0])
+        a = np.zeros((_N, _N))
+        # position
+        a[_POS, _VEL] = np.eye(3)
+        a[0, 1] += tr * ve * tl / rn
+        a[0, 0] += -tr * vn * tl / rn
+        a[0, 2] += -tr * ve / re
+        a[1, 2] += -tr * vn / rn
+        # d(omega_in) = dW + drho, as a (3, 9) Jacobian in the error state
+        d_in = np.zeros((3, _N))
+        d_in[1, 1] += -w[2] / rn
+        d_in[2, 1] += w[1] / rn
+        d_in[0, 4] = -1.0 / rn
+        d_in[1, 3] = 1.0 / re
+        d_in[2, 3] = tr * tl / re
+        d_in[0, 2] += tr * vn / rn ** 2
+        d_in[1, 2] += -tr * ve / re ** 2
+        d_in[2, 1] += tr * ve * sec2 / (re * rn)
+        d_in[2, 2] += -tr * ve * tl / re ** 2
+        # attitude
+        a[_ATT, _ATT] = -_skew(w + rho)
+        a[_ATT] += d_in
+        # velocity
+        a[_VEL, _ATT] = _skew(f_l)
+        if cfg.coriolis:
+            a[_VEL, _VEL] += -_skew(2.0 * w + rho)
+            d_cor = d_in.copy()
+            d_cor[1, 1] += -w[2] / rn   # 2 dW: the earth-rate part counted twice
+            d_cor[2, 1] += w[1] / rn
+            a[_VEL] += _skew(v) @ d_cor   # -(2 dW + drho) x v = v x (2 dW + drho)
+        a[5, 2] += 2.0 * g / self.r_e
+        if cfg.vertical_mode == 'baro_aided':
+            wn = 1.0 / cfg.baro_loop_time_constant_s
+            k1, k2 = 2.0 * _ZETA * wn, wn ** 2 + 2.0 * g / self.r_e
+            a[2, 2] -= k1
+            a[5, 2] -= k2
+        mask = self._mask()
+        return a * np.outer(mask, mask)
+
+    def input_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
+        """Return the (9, 21) response rate of the state to each unit random constant."""
+        mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
+        f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
+        w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
+        temp = kin.temperature_c
+        d_t = 0.0 if temp is None else float(temp) - self.config.calibration_temperature_c
+        b = np.zeros((_N, _NC))
+        b[_VEL, _AB] = mat_ls
+        b[_VEL, _ASF] = mat_ls * f_s[None, :]
+        b[_ATT, _GB] = -mat_ls
+        b[_ATT, _GSF] = -mat_ls * w_s[None, :]
+        b[_VEL, _AT] = mat_ls * d_t
+        b[_ATT, _GT] = -mat_ls * d_t
+        return b * self._mask()[:, None]
+
+    def _noise_blocks(self, kin: Kinematics, f_nav: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return the augmented system and PSD of each active noise term, (m, 12, 12)."""
+        mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
+        m = len(self.active_noise)
+        a = np.zeros((m, _NA, _NA))
+        q = np.zeros((m, _NA, _NA))
+        a[:, :_N, :_N] = f_nav
+        mask = np.concatenate([self._mask(), np.ones(_NS)])
+        for j, name in enumerate(self.active_noise):
+            if name == 'angle_random_walk':
+                q[j, _ATT, _ATT] = mat_ls @ np.diag(self._psd[name]) @ mat_ls.T
+            elif name == 'velocity_random_walk':
+                q[j, _VEL, _VEL] = mat_ls @ np.diag(self._psd[name]) @ mat_ls.T
+            elif name == 'baro':
+                cfg = self.config
+                wn = 1.0 / cfg.baro_loop_time_constant_s
+                a[j, 2, _N] = 2.0 * _ZETA * wn
+                a[j, 5, _N] = wn ** 2 + 2.0 * self.gravity / self.r_e
+                a[j, _N, _N] = -1.0 / cfg.baro_correlation_time_s
+                q[j, _N, _N] = gauss_markov_psd(cfg.baro_sigma_m, cfg.baro_correlation_time_s)
+            else:
+                rows = _ATT if name.startswith(('gyro', 'rate')) else _VEL
+                a[j, rows, _N:] = -mat_ls if rows == _ATT else mat_ls
+                if name in self._decay:
+                    a[j, _N:, _N:] = -np.diag(self._decay[name])
+                q[j, _N:, _N:] = np.diag(self._psd[name])
+            a[j] *= np.outer(mask, mask)
+            q[j] *= np.outer(mask, mask)
+        return a, q
+
+    def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
+        """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, cached on the kinematics."""
+        temp = kin.temperature_c
+        key = (dt_s, kin.heading_rad, kin.speed_mps,
+               np.asarray(kin.mat_lb, float).tobytes(), np.asarray(kin.omega_ib_b, float).tobytes(),
+               np.asarray(kin.f_ib_b, float).tobytes(), None if temp is None else float(temp))
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        f_nav = self.system_matrix(kin)
+        a_noise, q_noise = self._noise_blocks(kin, f_nav)
+        m = a_noise.shape[0]
+        k = doublings(dt_s, self._rate_bound)
+        h = dt_s / 2 ** k
+        big = np.zeros((m + 1, 2 * _NA, 2 * _NA))
+        # block 0: [[F, I], [0, 0]] gives Phi and its integral Psi
+        big[0, :_N, :_N] = f_nav * h
+        big[0, :_N, _NA:_NA + _N] = np.eye(_N) * h
+        # blocks 1..m: Van Loan [[-A, Q], [0, A^T]]
+        big[1:, :_NA, :_NA] = -a_noise * h
+        big[1:, :_NA, _NA:] = q_noise * h
+        big[1:, _NA:, _NA:] = np.swapaxes(a_noise, 1, 2) * h
+        e = expm(big)
+        phi = e[0, :_N, :_N]
+        psi = e[0, :_N, _NA:_NA + _N]
+        phi_j = np.swapaxes(e[1:, _NA:, _NA:], 1, 2)
+        q_j = phi_j @ e[1:, :_NA, _NA:]
+        for _ in range(k):
+            psi = psi + phi @ psi
+            phi = phi @ phi
+            q_j = phi_j @ q_j @ np.swapaxes(phi_j, 1, 2) + q_j
+            phi_j = phi_j @ phi_j
+        q_j = 0.5 * (q_j + np.swapaxes(q_j, 1, 2))
+        out = (phi, psi @ self.input_matrix(kin), phi_j, q_j)
+        for arr in out:
+            arr.setflags(write=False)
+        self._cache[key] = out
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return out
+
+    def propagate(self, dt_s: float, kin: Kinematics) -> None:
+        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact."""
+        if not dt_s > 0.0:
+            return
+        phi, gamma, phi_j, q_j = self._transition(float(dt_s), kin)
+        self.sens = phi @ self.sens + gamma
+        self.cov_fix = phi @ self.cov_fix @ phi.T
+        for j, name in enumerate(self.active_noise):
+            p = phi_j[j] @ self.parts[name] @ phi_j[j].T + q_j[j]
+            self.parts[name] = 0.5 * (p + p.T)
+
+    # -- read-out ------------------------------------------------------------------
+    def term_nav_covariances(self) -> NDArray[np.float64]:
+        """Return each term's (9, 9) navigation-error covariance, shape (n_terms, 9, 9)."""
+        out = np.zeros((len(FULL_TERM_NAMES), _N, _N))
+        scaled = self.sens * self.sigma[None, :]
+        np.add.at(out, _COL_TERM, np.einsum('ik,jk->kij', scaled, scaled))
+        for name, p in self.parts.items():
+            out[FULL_TERM_NAMES.index(name)] = p[:_N, :_N]
+        out[-1] = self.cov_fix
+        return out
+
+    def nav_covariance(self) -> NDArray[np.float64]:
+        """Return the (9, 9) covariance of ``[dr, dv, phi]`` (ENU; m, m/s, rad)."""
+        scaled = self.sens * self.sigma[None, :]
+        p = scaled @ scaled.T + self.cov_fix
+        for part in self.parts.values():
+            p = p + part[:_N, :_N]
+        return p
+
+    def position_covariance(self) -> NDArray[np.float64]:
+        """Return the (3, 3) position-error covariance, ENU, m^2.
+
+        With ``vertical_mode='ignore'`` the vertical row and column are 0.
+        """
+        return self.nav_covariance()[_POS, _POS]
+
+    def velocity_covariance(self) -> NDArray[np.float64]:
+        """Return the (3, 3) velocity-error covariance, ENU, (m/s)^2."""
+        return self.nav_covariance()[_VEL, _VEL]
+
+    def attitude_covariance(self) -> NDArray[np.float64]:
+        """Return the (3, 3) attitude-error covariance about E, N, U, rad^2."""
+        return self.nav_covariance()[_ATT, _ATT]
+
+    def term_covariances(self) -> NDArray[np.float64]:
+        """Return each term's (2, 2) horizontal covariance, shape (n_terms, 2, 2), m^2.
+
+        They add up to the horizontal block of :meth:`position_covariance`.
+        """
+        return self.term_nav_covariances()[:, :2, :2]
+
+    def position_error(self) -> NDArray[np.float64]:
+        """Return the deterministic (east, north) error of the signed random constants, m."""
+        return self.sens[:2] @ self.signed
+
+    def constant_sensitivity(self) -> NDArray[np.float64]:
+        """Return d(state)/d(constant), shape (9, 21), in :data:`CONSTANT_COLUMNS` order."""
+        return self.sens.copy()
+
+    def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
+        """Return the (2, 2) horizontal covariance with bounded terms at their peak.
+
+        For a bounded random-constant column each horizontal channel is a
+        Schuler oscillation about ``c = p + u / ws^2`` (``u`` the horizontal
+        acceleration error it drives now, ``f x phi`` plus its own input) with
+        2-D amplitude ``A = sqrt(|u / ws^2|^2 + |dv / ws|^2)``; the column is
+        replaced by its peak ``c + A c / |c|`` as in
+        :meth:`navprop_ros.core.report_propagator.ReportModel.envelope_covariance`.
+        Unbounded and noise terms stay at their current value.
+        """
+        sens = self.sens[:2].copy()
+        u = (self.system_matrix(kin) @ self.sens + self.input_matrix(kin))[3:5]
+        ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]
+        bounded = np.array([FULL_TERM_NAMES[t] in BOUNDED_TERMS for t in _COL_TERM])
+        c = sens + u / ws2
+        amp = np.sqrt(np.sum((u / ws2) ** 2, axis=0)
+                      + np.sum(self.sens[3:5] ** 2 / ws2, axis=0))
+        norm = np.hypot(c[0], c[1])
+        with np.errstate(invalid='ignore', divide='ignore'):
+            peak = np.where(norm > 0, c + amp * c / norm, 0.0)
+        sens[:, bounded] = peak[:, bounded]
+        scaled = sens * self.sigma[None, :]
+        cov = scaled @ scaled.T + self.cov_fix[:2, :2]
+        for part in self.parts.values():
+            cov = cov + part[:2, :2]
+        return cov

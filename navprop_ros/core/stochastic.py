@@ -1,0 +1,168 @@
+"""Exact discretisation of linear time-invariant stochastic systems.
+
+For ``dx/dt = A x + w`` with white noise of power spectral density ``Q``
+held constant over a step ``dt``, the exact discrete model is
+``x+ = Phi x + w_d`` with ``Phi = exp(A dt)`` and
+``Q_d = int_0^dt exp(A s) Q exp(A s)^T ds`` (Van Loan, "Computing integrals
+involving the matrix exponential", IEEE TAC 23(3), 1978).
+
+Long steps are computed by doubling: a base step ``dt / 2^k`` short against
+the fastest rate of the system is discretised by one matrix exponential and
+then squared ``k`` times with ``Phi(2h) = Phi(h)^2`` and
+``Q_d(2h) = Phi(h) Q_d(h) Phi(h)^T + Q_d(h)``. This avoids the overflow of
+``exp(-A dt)`` that the plain Van Loan block suffers for decaying modes
+(Gauss-Markov states) over hours, and is still exact.
+
+Everything is batched: matrices may carry leading axes.
+"""
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+__all__ = [
+    'doublings', 'van_loan', 'phi_and_integral', 'gauss_markov_psd',
+    'gauss_markov_discrete',
+]
+
+
+def doublings(dt_s: float, rate_bound: float, *, max_phase: float = 0.5) -> int:
+    """Return how many doublings keep ``rate_bound * dt / 2^k <= max_phase``.
+
+    Parameters
+    ----------
+    dt_s : float
+        Step length, s.
+    rate_bound : float
+        Upper bound of the magnitude of the system's eigenvalues, 1/s.
+    max_phase : float
+        Largest ``|lambda| h`` allowed for the base step.
+
+    Returns
+    -------
+    int
+        ``k >= 0``.
+    """
+    x = dt_s * rate_bound / max_phase
+    return 0 if x <= 1.0 else int(math.ceil(math.log2(x)))
+
+
+def van_loan(a: NDArray[np.float64], q: NDArray[np.float64], dt_s: float,
+             rate_bound: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``(Phi, Q_d)`` of ``dx/dt = A x + w``, ``E[w w^T] = Q delta``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., n, n)
+        System matrices (SI, 1/s).
+    q : ndarray, shape (..., n, n)
+        White-noise power spectral densities (state unit^2 / s).
+    dt_s : float
+        Step, s (>= 0).
+    rate_bound : float
+        Bound of ``|eigenvalue(A)|``, 1/s, used to pick the doublings.
+
+    Returns
+    -------
+    phi : ndarray, shape (..., n, n)
+        Transition matrices.
+    q_d : ndarray, shape (..., n, n)
+        Discrete process-noise covariances (symmetric).
+    """
+    a = np.asarray(a, dtype=float)
+    q = np.asarray(q, dtype=float)
+    n = a.shape[-1]
+    k = doublings(dt_s, rate_bound)
+    h = dt_s / 2 ** k
+    big = np.zeros(a.shape[:-2] + (2 * n, 2 * n))
+    big[..., :n, :n] = -a * h
+    big[..., :n, n:] = q * h
+    big[..., n:, n:] = np.swapaxes(a, -1, -2) * h
+    e = expm(big)
+    phi = np.swapaxes(e[..., n:, n:], -1, -2)
+    q_d = phi @ e[..., :n, n:]
+    q_d = 0.5 * (q_d + np.swapaxes(q_d, -1, -2))
+    for _ in range(k):
+        q_d = phi @ q_d @ np.swapaxes(phi, -1, -2) + q_d
+        q_d = 0.5 * (q_d + np.swapaxes(q_d, -1, -2))
+        phi = phi @ phi
+    return phi, q_d
+
+
+def phi_and_integral(a: NDArray[np.float64], dt_s: float, rate_bound: float = 0.0
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``Phi = exp(A dt)`` and ``Psi = int_0^dt exp(A s) ds``.
+
+    ``Psi B`` is the exact response to an input ``B u`` held constant over
+    the step.
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., n, n)
+        System matrices, 1/s.
+    dt_s : float
+        Step, s.
+    rate_bound : float
+        Bound of ``|eigenvalue(A)|``, 1/s.
+
+    Returns
+    -------
+    phi, psi : ndarray, shape (..., n, n)
+        Transition and its integral (s).
+    """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[-1]
+    k = doublings(dt_s, rate_bound)
+    h = dt_s / 2 ** k
+    big = np.zeros(a.shape[:-2] + (2 * n, 2 * n))
+    big[..., :n, :n] = a * h
+    big[..., :n, n:] = np.eye(n) * h
+    e = expm(big)
+    phi, psi = e[..., :n, :n], e[..., :n, n:]
+    for _ in range(k):
+        psi = psi + phi @ psi
+        phi = phi @ phi
+    return phi, psi
+
+
+def gauss_markov_psd(sigma: NDArray[np.float64] | float,
+                     tau_s: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """Return the driving-noise PSD ``2 sigma^2 / tau`` of a first-order Gauss-Markov process.
+
+    Parameters
+    ----------
+    sigma : float or ndarray
+        Steady-state standard deviation (any unit ``u``).
+    tau_s : float or ndarray
+        Correlation time, s (> 0).
+
+    Returns
+    -------
+    ndarray
+        PSD, ``u^2 / s``.
+    """
+    return 2.0 * np.asarray(sigma, float) ** 2 / np.asarray(tau_s, float)
+
+
+def gauss_markov_discrete(sigma: NDArray[np.float64] | float, tau_s: NDArray[np.float64] | float,
+                          dt_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``(a, s)`` of the exact AR(1) ``b+ = a b + s xi``, ``xi ~ N(0, 1)``.
+
+    Parameters
+    ----------
+    sigma : float or ndarray
+        Steady-state standard deviation.
+    tau_s : float or ndarray
+        Correlation time, s.
+    dt_s : float
+        Step, s.
+
+    Returns
+    -------
+    a, s : ndarray
+        Decay factor and innovation standard deviation.
+    """
+    a = np.exp(-dt_s / np.asarray(tau_s, float))
+    return a, np.asarray(sigma, float) * np.sqrt(1.0 - a * a)
