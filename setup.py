@@ -28,6 +28,8 @@ setup(
         'console_scripts': [
             'navprop-table = navprop_ros.tools.table:main_exit',
             'navprop-demo = navprop_ros.tools.demo:main_exit',
+            'navprop-node = navprop_ros.node:main_exit',
+            'navprop_node = navprop_ros.node:main_exit',
         ],
     },
 )

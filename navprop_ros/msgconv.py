@@ -80,10 +80,19 @@ class InputRouter:
             roles.append('odom')
         return tuple(roles)
 
-    def _stamp(self, msg: Any, receive_s: float) -> float:
-        if self.use_header and hasattr(msg, 'header'):
+    def _stamp(self, msg: Any, receive_s: float) -> float | None:
+        """Return the input's time: header, receive time, or None for 'now'.
+
+        With ``time_source: header`` an input without a header (Float64
+        heading or speed) is taken at the engine's clock, which the stamped
+        inputs (the IMU: the time base) drive; before any stamped input, at
+        its receive time.
+        """
+        if not self.use_header:
+            return receive_s
+        if hasattr(msg, 'header'):
             return stamp_seconds(msg)
-        return receive_s
+        return None if math.isfinite(self.engine.now) else receive_s
 
     def feed(self, role: str, msg: Any, receive_s: float) -> list[Snapshot]:
         """Convert one message and pass it on; return the snapshots it completed."""

@@ -153,6 +153,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
               description='exact propagation steps per publish period'),
     ParamSpec(name='time_source', default='header', choices=('header', 'receive'),
               description="stamp inputs by their 'header' or by 'receive' time"),
+    ParamSpec(name='input_qos', default='sensor_data', choices=('sensor_data', 'reliable'),
+              description="QoS of the inputs: 'sensor_data' (best effort) or 'reliable'"),
     ParamSpec(name='frame_id', default='map', description='frame_id of ~/covariance (ENU)'),
 )
 

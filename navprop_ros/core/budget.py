@@ -248,12 +248,12 @@ class BudgetEngine:
     # -- state ---------------------------------------------------------------------
     @property
     def started(self) -> bool:
-        """True once the budget runs (heading known)."""
+        """Return True once the budget runs (heading known)."""
         return self.model is not None
 
     @property
     def now(self) -> float:
-        """The engine's clock: the newest accepted stamp, s."""
+        """Return the engine's clock: the newest accepted stamp, s."""
         return self._now
 
     def reject(self, source: str, reason: str, detail: str) -> list[Snapshot]:
@@ -272,15 +272,23 @@ class BudgetEngine:
         self._last_stamp[source] = stamp
         return None
 
-    def _begin(self, source: str, stamp: float, values) -> tuple[list[Snapshot], bool]:
-        """Validate stamp and values, advance the clock; return (snapshots, ok)."""
+    def _begin(self, source: str, stamp: float | None,
+               values) -> tuple[list[Snapshot], bool]:
+        """Validate stamp and values, advance the clock; return (snapshots, ok).
+
+        A ``stamp`` of None (an input without a header) is taken at the
+        engine's clock and skips the order check.
+        """
         if not all(math.isfinite(float(v)) for v in np.ravel(values)):
             self.reject(source, 'non_finite', f'{source} value is NaN or Inf')
             return [], False
+        if stamp is None:
+            self.counters[f'{source}.accepted'] += 1
+            return [], True
         reason = self._accept(source, stamp)
         if reason is not None:
-            self.reject(source, reason, f'{source} stamp {stamp!r} after '
-                         f'{self._last_stamp.get(source)!r}')
+            self.reject(source, reason,
+                        f'{source} stamp {stamp!r} after {self._last_stamp.get(source)!r}')
             return [], False
         self.counters[f'{source}.accepted'] += 1
         if stamp < self._now:
@@ -289,8 +297,14 @@ class BudgetEngine:
         return self._advance(stamp), True
 
     # -- inputs --------------------------------------------------------------------
-    def on_heading(self, stamp: float, heading_rad: float) -> list[Snapshot]:
-        """Accept a true heading (rad, clockwise from north)."""
+    def tick(self, stamp: float) -> list[Snapshot]:
+        """Advance the clock to ``stamp`` without an input (no time base otherwise)."""
+        if not math.isfinite(stamp) or stamp <= self._now:
+            return []
+        return self._advance(stamp)
+
+    def on_heading(self, stamp: float | None, heading_rad: float) -> list[Snapshot]:
+        """Accept a true heading (rad, clockwise from north); None stamps it now."""
         out, ok = self._begin('heading', stamp, [heading_rad])
         if not ok:
             return out
@@ -298,20 +312,20 @@ class BudgetEngine:
             self.counters['heading.heading_wrapped'] += 1
             heading_rad = heading_rad % (2.0 * math.pi)
         self._heading = float(heading_rad)
-        if self.model is None:
-            self._start(stamp)
+        if self.model is None and math.isfinite(self._now if stamp is None else stamp):
+            self._start(self._now if stamp is None else stamp)
         return out
 
-    def on_speed(self, stamp: float, speed_mps: float) -> list[Snapshot]:
-        """Accept a ground speed (m/s)."""
+    def on_speed(self, stamp: float | None, speed_mps: float) -> list[Snapshot]:
+        """Accept a ground speed (m/s); None stamps it now."""
         if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
             return self.reject('speed', 'speed_out_of_range',
-                                f'speed {speed_mps:g} m/s outside [0, '
-                                f'{self.config.speed_max_mps:g}]')
+                               f'speed {speed_mps:g} m/s outside [0, '
+                               f'{self.config.speed_max_mps:g}]')
         out, ok = self._begin('speed', stamp, [speed_mps])
         if ok:
             self._speed = float(speed_mps)
-            self._speed_t = max(stamp, self._now)
+            self._speed_t = self._now if stamp is None else max(stamp, self._now)
         return out
 
     def on_imu(self, stamp: float, *, mat_lb_tilt: NDArray[np.float64] | None = None,
@@ -344,7 +358,7 @@ class BudgetEngine:
             self._force = np.asarray(f_ib_b, float).copy()
         return out
 
-    def on_temperature(self, stamp: float, temperature_c: float) -> list[Snapshot]:
+    def on_temperature(self, stamp: float | None, temperature_c: float) -> list[Snapshot]:
         """Accept a sensor temperature (degC)."""
         out, ok = self._begin('temperature', stamp, [temperature_c])
         if ok:
@@ -366,7 +380,7 @@ class BudgetEngine:
         return out
 
     def reset(self) -> None:
-        """A position update was made now (default fix covariance)."""
+        """Record a position update made now (default fix covariance)."""
         if self.model is not None:
             self.model.reset_position(self._fix_covariance(None))
             self._update_time = self._model_time

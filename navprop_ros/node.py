@@ -1,0 +1,388 @@
+"""The ``navprop`` node: a live inertial-navigation error budget.
+
+A thin rclpy shell around :class:`navprop_ros.core.budget.BudgetEngine` and
+:class:`navprop_ros.msgconv.InputRouter`, which the bag replay uses too, so
+live and replay give the same numbers from the same inputs. The node adds
+what only a live process has: parameters with descriptors, QoS, services,
+stale-input detection on the node's clock (``use_sim_time`` honoured), a
+``/clock`` reset detector, and ``/diagnostics``.
+"""
+
+import math
+import sys
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
+    SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
+    qos_profile_sensor_data
+from sensor_msgs.msg import Imu, NavSatFix, Temperature
+from std_msgs.msg import Bool, Float64
+from std_srvs.srv import Trigger
+
+from navprop_ros import params as params_mod
+from navprop_ros.core.budget import BudgetEngine, Snapshot
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.msgconv import InputRouter, pose_covariance36
+
+__all__ = ['NavpropNode', 'main', 'diagnostic_status']
+
+_MSG_TYPES = {'imu': Imu, 'heading': Float64, 'speed': Float64, 'twist': TwistStamped,
+              'odom': Odometry, 'temperature': Temperature, 'fix': NavSatFix}
+_RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       history=HistoryPolicy.KEEP_LAST)
+_RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST)
+_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_CLOCK_RESET_S = 1.0
+
+
+def _descriptor(spec: params_mod.ParamSpec) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=spec.description)
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    if spec.low is not None and spec.high is not None:
+        if isinstance(spec.default, bool):
+            pass
+        elif isinstance(spec.default, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                               step=1)]
+        elif isinstance(spec.default, float):
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high))]
+        else:
+            desc.additional_constraints = (f'{spec.length} numbers, each in '
+                                           f'[{spec.low:g}, {spec.high:g}]')
+    return desc
+
+
+def _time_msg(stamp_s: float) -> TimeMsg:
+    sec = math.floor(stamp_s)
+    nanosec = int(round((stamp_s - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return TimeMsg(sec=int(sec), nanosec=nanosec)
+
+
+def _format_duration(seconds: float) -> str:
+    if math.isinf(seconds):
+        return 'beyond the lookahead'
+    if seconds >= 3600:
+        return f'{seconds / 3600:.1f} h'
+    if seconds >= 60:
+        return f'{seconds / 60:.1f} min'
+    return f'{seconds:.0f} s'
+
+
+def diagnostic_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope: bool,
+                      stale: dict[str, str], counters: Counter,
+                      rates: dict[str, float]) -> DiagnosticStatus:
+    """Build the node's DiagnosticStatus from a snapshot and the input health.
+
+    ``stale`` maps an input role to ``'WARN'`` or ``'ERROR'``.
+    """
+    status = DiagnosticStatus(name='navprop: inertial error budget', hardware_id='navprop')
+    values: list[tuple[str, str]] = []
+    level = DiagnosticStatus.OK
+    if snapshot is None:
+        level, message = DiagnosticStatus.WARN, 'waiting for heading to align'
+    else:
+        quantity = snapshot.bound_m if use_envelope else snapshot.radius_m
+        name = 'bound' if use_envelope else 'radius'
+        if quantity >= threshold_m:
+            level = DiagnosticStatus.ERROR
+            message = (f'update needed now: {name} {quantity:.0f} m >= '
+                       f'threshold {threshold_m:.0f} m')
+        elif snapshot.update_needed:
+            level = DiagnosticStatus.WARN
+            message = f'update needed in {_format_duration(snapshot.time_to_update_s)}'
+        else:
+            message = (f'ok: radius {snapshot.radius_m:.0f} m, update in '
+                       f'{_format_duration(snapshot.time_to_update_s)}')
+        values += [('budget_stamp_s', f'{snapshot.stamp_s:.6f}'),
+                   ('elapsed_s', f'{snapshot.elapsed_s:.3f}'),
+                   ('radius_m', f'{snapshot.radius_m:.3f}'),
+                   ('bound_m', f'{snapshot.bound_m:.3f}'),
+                   ('time_to_update_s', f'{snapshot.time_to_update_s:.3f}'),
+                   ('update_needed', str(snapshot.update_needed).lower()),
+                   ('heading_deg', f'{math.degrees(snapshot.heading_rad):.3f}'),
+                   ('speed_mps', f'{snapshot.speed_mps:.3f}')]
+        values += [(f'source.{k}_m', f'{v:.3f}') for k, v in snapshot.groups.items()]
+        values += [(f'term.{k}_m', f'{v:.3f}') for k, v in snapshot.terms.items()]
+        if snapshot.flags:
+            values.append(('flags', ','.join(snapshot.flags)))
+            if level == DiagnosticStatus.OK:
+                level = DiagnosticStatus.WARN
+                message += ' (' + ', '.join(snapshot.flags) + ')'
+    for role, severity in sorted(stale.items()):
+        values.append((f'stale.{role}', severity))
+    errors = [r for r, s in stale.items() if s == 'ERROR']
+    warns = [r for r, s in stale.items() if s == 'WARN']
+    if errors:
+        level = DiagnosticStatus.ERROR
+        message = f'{", ".join(sorted(errors))} stale: budget cannot be trusted; ' + message
+    elif warns and level == DiagnosticStatus.OK:
+        level = DiagnosticStatus.WARN
+        message = f'{", ".join(sorted(warns))} stale; ' + message
+    values += [(f'rate.{k}_hz', f'{v:.2f}') for k, v in sorted(rates.items())]
+    rejected = 0
+    for key, count in sorted(counters.items()):
+        values.append((f'count.{key}', str(count)))
+        if not key.endswith(('.accepted', '.late')) and '.' in key:
+            rejected += count
+    values.append(('rejected_total', str(rejected)))
+    status.level = level
+    status.message = message
+    status.values = [KeyValue(key=k, value=v) for k, v in values]
+    return status
+
+
+class NavpropNode(Node):
+    """Subscribe to IMU, heading and speed; publish the error budget."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(params_mod.NODE_NAME, **kwargs)
+        for spec in params_mod.SCHEMA:
+            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        self.values = params_mod.validate(self._current_values())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        self.pub_cov = self.create_publisher(PoseWithCovarianceStamped, '~/covariance', _RELIABLE)
+        self.pub_radius = self.create_publisher(Float64, '~/horizontal_error', _RELIABLE)
+        self.pub_bound = self.create_publisher(Float64, '~/error_bound', _RELIABLE)
+        self.pub_ttu = self.create_publisher(Float64, '~/time_to_update', _RELIABLE)
+        self.pub_alert = self.create_publisher(Bool, '~/update_needed', _LATCHED)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', _RELIABLE)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/realign', self._on_realign)
+
+        self.received: Counter[str] = Counter()
+        self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
+        self._subs: list = []
+        self._build()
+        # health checks run on the steady clock: sim time may stop with a stale bag
+        self.timer = self.create_timer(0.2, self._on_timer,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"model {self.values['model']}, heading from {self.values['heading.source']}, "
+            f"speed from {self.values['speed.source']}, alert at "
+            f"{self.values['alert.threshold_m']:g} m ({self.values['alert.probability']:g})")
+
+    # -- parameters ------------------------------------------------------------------
+    def _current_values(self) -> dict[str, Any]:
+        out = {}
+        for spec in params_mod.SCHEMA:
+            value = self.get_parameter(spec.name).value
+            out[spec.name] = list(value) if isinstance(spec.default, list) else value
+        return out
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        candidate = self._current_values()
+        for param in parameters:
+            if param.name == 'use_sim_time':
+                continue
+            value = param.value
+            candidate[param.name] = list(value) if isinstance(value, (list, tuple)) or \
+                hasattr(value, 'tolist') else value
+        try:
+            params_mod.validate(candidate)
+        except ConfigError as exc:
+            self.get_logger().warn(f'parameter change rejected: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, parameters) -> None:
+        if all(p.name == 'use_sim_time' for p in parameters):
+            return
+        self.values = params_mod.validate(self._current_values())
+        self._build()
+        self.get_logger().info('parameters changed ('
+                               + ', '.join(p.name for p in parameters)
+                               + '): budget restarts from alignment')
+
+    def _build(self) -> None:
+        """(Re)create engine, router and subscriptions from the parameters."""
+        values = self.values
+        self.engine = BudgetEngine(params_mod.engine_config(values))
+        self.router = InputRouter(self.engine, values, params_mod.mounting_matrix(values))
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
+            else _RELIABLE_INPUT
+        self._subs = [self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos)
+                      for role in self.router.roles()]
+        self.last_snapshot: Snapshot | None = None
+        self.last_receive: dict[str, float] = {}
+        self.last_receive_wall: dict[str, float] = {}
+        self._last_clock = -math.inf
+        self._start_s = self._now_s()
+        self._start_wall = time.monotonic()
+        self._stale: dict[str, str] = {}
+        self._log_marks: dict[str, float] = {}
+
+    # -- inputs -----------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _callback(self, role: str):
+        def handle(msg) -> None:
+            now = self._now_s()
+            if now < self._last_clock - _CLOCK_RESET_S:
+                self.get_logger().warn(
+                    f'clock went back from {self._last_clock:.3f} s to {now:.3f} s '
+                    '(bag loop or simulator restart): budget restarted')
+                self.engine.restart()
+                self.router.engine = self.engine
+                self.last_snapshot = None
+            self._last_clock = max(self._last_clock, now)
+            self.received[role] += 1
+            self.last_receive[role] = now
+            self.last_receive_wall[role] = time.monotonic()
+            rejected_before = self.engine.last_rejection
+            snapshots = self.router.feed(role, msg, now)
+            if self.engine.last_rejection is not rejected_before and \
+                    self.engine.last_rejection is not None:
+                self._log_rejection()
+            for snapshot in snapshots:
+                self._publish(snapshot)
+        return handle
+
+    def _log_rejection(self) -> None:
+        source, reason, detail = self.engine.last_rejection
+        key = f'{source}.{reason}'
+        now = time.monotonic()
+        if now - self._log_marks.get(key, -math.inf) >= 5.0:  # throttle per reason
+            self._log_marks[key] = now
+            self.get_logger().warn(f'rejected {source} message ({reason}): {detail}; '
+                                   f'{self.engine.counters[key]} so far')
+
+    # -- outputs ----------------------------------------------------------------------
+    def _publish(self, snapshot: Snapshot) -> None:
+        self.last_snapshot = snapshot
+        stamp = _time_msg(snapshot.stamp_s)
+        cov = PoseWithCovarianceStamped()
+        cov.header.stamp = stamp
+        cov.header.frame_id = self.values['frame_id']
+        cov.pose.pose.orientation.w = 1.0
+        cov.pose.covariance = np.array(pose_covariance36(snapshot))
+        self.pub_cov.publish(cov)
+        self.pub_radius.publish(Float64(data=snapshot.radius_m))
+        self.pub_bound.publish(Float64(data=snapshot.bound_m))
+        self.pub_ttu.publish(Float64(data=snapshot.time_to_update_s))
+        self._publish_alert(snapshot.update_needed or self._imu_stale())
+        self._publish_diagnostics(stamp)
+
+    def _publish_alert(self, value: bool) -> None:
+        if getattr(self, '_alert_value', None) is not value:
+            self._alert_value = value
+            self.get_logger().info(f'update_needed -> {str(value).lower()}')
+        self.pub_alert.publish(Bool(data=value))
+
+    def _imu_stale(self) -> bool:
+        return self._stale.get('imu') == 'ERROR'
+
+    def _rates(self) -> dict[str, float]:
+        now = time.monotonic()
+        then, counts = self._rate_marks
+        if now - then < 1e-3:
+            return {}
+        rates = {role: (self.received[role] - counts[role]) / (now - then)
+                 for role in self.received}
+        self._rate_marks = (now, Counter(self.received))
+        return rates
+
+    def _publish_diagnostics(self, stamp: TimeMsg | None = None) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        array.status = [diagnostic_status(
+            self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
+            use_envelope=self.values['alert.use_envelope'], stale=dict(self._stale),
+            counters=self.engine.counters, rates=self._rates())]
+        self.pub_diag.publish(array)
+
+    def _on_timer(self) -> None:
+        now = self._now_s()
+        timeouts = {'imu': self.values['imu_timeout_s'],
+                    'heading': self.values['heading_timeout_s'],
+                    'speed': self.values['speed_timeout_s'],
+                    'twist': self.values['speed_timeout_s'],
+                    'odom': self.values['speed_timeout_s']}
+        stale: dict[str, str] = {}
+        for role in self.router.roles():
+            if role not in timeouts:
+                continue
+            # an input never seen counts as silent since the (re)start; the wall-clock
+            # guard keeps a burst of /clock ahead of the data from looking like silence
+            silent = now - self.last_receive.get(role, self._start_s)
+            wall = time.monotonic() - self.last_receive_wall.get(role, self._start_wall)
+            if silent > timeouts[role] and wall > min(timeouts[role], 0.1):
+                stale[role] = 'ERROR' if role == 'imu' or silent > 5 * timeouts[role] else 'WARN'
+        if stale != self._stale:
+            for role, level in stale.items():
+                if self._stale.get(role) != level:
+                    self.get_logger().warn(f'{role} silent for more than '
+                                           f'{timeouts[role]:g} s: {level}')
+            self._stale = stale
+            self._publish_alert(bool(self.last_snapshot and self.last_snapshot.update_needed)
+                                or self._imu_stale())
+        if stale:
+            self._publish_diagnostics()
+
+    # -- services ---------------------------------------------------------------------
+    def _on_reset(self, request, response):
+        self.engine.reset()
+        response.success = self.engine.started
+        response.message = ('position budget restarted from the default fix covariance'
+                            if self.engine.started else 'not aligned yet: nothing to reset')
+        self.get_logger().info(f'~/reset: {response.message}')
+        return response
+
+    def _on_realign(self, request, response):
+        self.engine.realign()
+        response.success = self.engine.started
+        response.message = ('budget restarted from alignment (misalignment terms apply again)'
+                            if self.engine.started else 'not aligned yet: nothing to realign')
+        self.get_logger().info(f'~/realign: {response.message}')
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until shutdown; exit status 2 on a bad parameter."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = NavpropNode()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        print(f'navprop: error: bad parameter: {exc}', file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()

@@ -1,0 +1,171 @@
+"""The navprop node on real rclpy and DDS: budget, alerts, services, parameters."""
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from navprop_ros.core.calibration import calibration_rows, parse_run, simplex_triad
+from navprop_ros.core.earth import R0, SCHULER_FREQUENCY
+from navprop_ros.core.probability import horizontal_radius
+from navprop_ros.core.report_model import report_sensitivity
+from navprop_ros.core.sources import REPORT_TEST_VALUES, TERM_NAMES
+from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.units import ARCSEC, DEG, KNOT
+
+from feeder import Feeder
+
+V80 = 80 * KNOT
+
+
+class Recorder:
+    """Collect the node's outputs by stamp."""
+
+    def __init__(self, harness):
+        helper = harness.helper
+        self.cov = {}
+        self.diag = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        helper.create_subscription(PoseWithCovarianceStamped, '/navprop/covariance',
+                                   self._on_cov, qos)
+        helper.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, qos)
+        harness.wait_for(lambda: harness.node.pub_cov.get_subscription_count() > 0,
+                         what='output discovery')
+
+    def _on_cov(self, msg):
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.cov[round(t, 3)] = np.array(msg.pose.covariance).reshape(6, 6)
+
+    def values_at(self, t):
+        """Return the diagnostic key-values of the status stamped ``t``."""
+        for array in reversed(self.diag):
+            values = {kv.key: kv.value for kv in array.status[0].values}
+            if 'budget_stamp_s' in values and abs(float(values['budget_stamp_s']) - t) < 1e-6:
+                return values
+        raise KeyError(t)
+
+
+def _closed_form_cov(t, heading_deg, envelope=False):
+    az = heading_deg * DEG
+    sens = report_sensitivity(t, az, V80, mat_lb_from_heading(az) @ simplex_triad())[0]
+    if envelope:
+        # bounded terms at their peak: (1 - cos ws t) -> 2
+        from navprop_ros.core.earth import SCHULER_FREQUENCY as ws
+        oc = 1 - math.cos(ws * t)
+        for k in (0, 1, 3, 4, 5):
+            sens[:, k] *= 2.0 / oc
+    scaled = sens * np.abs(REPORT_TEST_VALUES.as_vector())[None, :]
+    return scaled @ scaled.T
+
+
+def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
+    """95 min at 80 kt through /clock: covariance, per-row budget and alert timing."""
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'alert.warn_before_s': 0.0,
+                      'alert.threshold_m': 5556.0})
+    rec = Recorder(h)
+    feed = Feeder(h, lambda t: (5.0, V80), rate_hz=2.0)
+    feed.clock(0.0)
+    feed.run_until(95 * 60 + 1)
+    h.wait_for(lambda: 5700.0 in rec.cov, what='covariance at 95 min')
+    rows = {r['run']: parse_run(r) for r in calibration_rows() if r['azimuth_deg'] == '5'}
+    for minute in (42, 95):
+        t = minute * 60.0
+        expected = _closed_form_cov(t, 5.0)
+        got = rec.cov[t][:2, :2]
+        np.testing.assert_allclose(got, expected, rtol=5e-3, atol=1e-6 * np.abs(expected).max())
+        values = rec.values_at(t)
+        for run in rows.values():
+            k = int(np.flatnonzero(run.coefficients.as_vector())[0])
+            if run.time_s != t:
+                continue
+            sens = report_sensitivity(t, run.heading_rad, run.speed_mps,
+                                      run.mat_ls(simplex_triad()))[0][:, k]
+            rss = abs(run.coefficients.as_vector()[k]) * np.hypot(*sens)
+            assert float(values[f'term.{TERM_NAMES[k]}_m']) == pytest.approx(rss, rel=5e-3)
+    # the alert: bound (envelope) crosses the threshold per the closed form
+    ts = np.arange(0.0, 5701.0, 1.0)
+    bound = np.array([horizontal_radius(_closed_form_cov(max(t, 1e-3), 5.0, True), 0.95)
+                      for t in ts])
+    crossing = ts[np.argmax(bound >= 5556.0)]
+    assert 1000 < crossing < 5000
+    fired = min(t for t in rec.cov if rec.values_at(t)['update_needed'] == 'true')
+    assert abs(fired - crossing) <= 1.0 + 1e-6
+    # the forecast made 10 min before the crossing points at it
+    early = crossing - 600.0
+    ttu = float(rec.values_at(early)['time_to_update_s'])
+    assert early + ttu == pytest.approx(crossing, abs=10.0)
+
+
+def test_fix_reset_realign_and_rejected_parameter(make_harness):
+    """A fix restarts the budget; the services work; a bad parameter keeps old values."""
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
+    rec = Recorder(h)
+    feed = Feeder(h, lambda t: (50.0, V80), rate_hz=2.0)
+    feed.clock(0.0)
+    feed.run_until(600.0)
+    h.wait_for(lambda: 600.0 in rec.cov, what='covariance at 10 min')
+    before = rec.cov[600.0][0, 0]
+    assert before > 1e4
+    fix_time = feed.t
+    feed.fix(sigma_m=3.0)
+    feed.run_until(602.0)
+    h.wait_for(lambda: 602.0 in rec.cov, what='covariance after the fix')
+    after = rec.cov[602.0]
+    assert after[0, 0] == pytest.approx(9.0, rel=0.05)
+    assert float(rec.values_at(602.0)['elapsed_s']) == pytest.approx(602.0 - fix_time)
+
+    client = h.helper.create_client(Trigger, '/navprop/reset')
+    assert client.wait_for_service(timeout_sec=5.0)
+    result = client.call(Trigger.Request(), timeout_sec=5.0)
+    assert result.success and 'restarted' in result.message
+    realign = h.helper.create_client(Trigger, '/navprop/realign')
+    assert realign.wait_for_service(timeout_sec=5.0)
+    assert realign.call(Trigger.Request(), timeout_sec=5.0).success
+    feed.run_until(900.0)
+    h.wait_for(lambda: 900.0 in rec.cov, what='covariance after realign')
+    # after realign the misalignment terms apply again, from the realign time on
+    since = 900.0 - h.node.engine._update_time
+    level = R0 * 30 * ARCSEC * (1 - math.cos(SCHULER_FREQUENCY * since))
+    assert float(rec.values_at(900.0)['term.misalignment_x_m']) == pytest.approx(level, rel=1e-3)
+
+    setter = h.helper.create_client(SetParameters, '/navprop/set_parameters')
+    assert setter.wait_for_service(timeout_sec=5.0)
+    bad = [Parameter('triad.matrix',
+                     value=[1.0, 0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).to_parameter_msg()]
+    result = setter.call(SetParameters.Request(parameters=bad), timeout_sec=5.0)
+    assert not result.results[0].successful
+    assert 'not orthonormal' in result.results[0].reason
+    too_low = [Parameter('alert.threshold_m', value=-1.0).to_parameter_msg()]
+    result = setter.call(SetParameters.Request(parameters=too_low), timeout_sec=5.0)
+    assert not result.results[0].successful
+    assert h.node.get_parameter('alert.threshold_m').value == 5556.0
+    assert h.node.values['triad.matrix'] == pytest.approx(
+        list(simplex_triad().T.reshape(-1)))
+
+
+def test_stale_imu_gives_error_and_update_needed(make_harness):
+    """No IMU for imu_timeout_s: diagnostics ERROR and update_needed latched true."""
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'imu_timeout_s': 0.5,
+                      'alert.threshold_m': 1e6})
+    rec = Recorder(h)
+    feed = Feeder(h, lambda t: (50.0, V80), rate_hz=2.0)
+    feed.clock(0.0)
+    feed.run_until(60.0)
+    h.wait_for(lambda: 60.0 in rec.cov, what='covariance at 60 s')
+    assert rec.values_at(60.0)['update_needed'] == 'false'
+    feed.run_until(62.0, imu=False)
+    h.wait_for(lambda: any(s.level == DiagnosticStatus.ERROR and 'imu stale' in s.message
+                           for a in rec.diag for s in a.status), what='stale-IMU ERROR')
+    got = []
+    late = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    h.helper.create_subscription(Bool, '/navprop/update_needed', got.append, late)
+    h.wait_for(lambda: got and got[-1].data, what='latched update_needed true')
+    assert h.node.executor is not None  # still spinning
