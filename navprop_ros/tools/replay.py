@@ -523,15 +523,23 @@ def _plot(path: Path, series: _Series, fix_times: list[float], title: str) -> No
         total = var.sum(axis=1)
         share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
         ax.stackplot(t, (share * radius[:, None]).T, labels=groups, alpha=0.8)
-        ax.plot(t, bound, 'k--', lw=1.2, label='Schuler envelope bound')
-        for k, ft in enumerate(fix_times):
-            ax.axvline((ft - t0) / 60.0, color='tab:green', lw=0.6, alpha=0.5,
-                       label='fix' if k == 0 else None)
+        top = max(float(radius.max()), 1e-9) * 1.25
+        ax.set_ylim(0.0, top)
+        if fix_times:
+            ft = (np.array(fix_times) - t0) / 60.0
+            ax.plot(ft, np.full(ft.size, 0.02 * top), '|', color='tab:green', ms=8,
+                    label='fix')
         alert = np.array([r[3] for r in rows])
         if alert.any():
-            ax.fill_between(t, 0, max(bound.max(), radius.max()), where=alert, color='red',
-                            alpha=0.12, step='post', label='update needed')
-        ax.legend(loc='upper left', fontsize=8)
+            ax.fill_between(t, 0, top, where=alert, color='red', alpha=0.12, step='post',
+                            label='update needed')
+        twin = ax.twinx()
+        twin.plot(t, bound, 'k--', lw=1.2, label='Schuler envelope bound')
+        twin.set_ylabel('Schuler envelope bound, m')
+        twin.set_ylim(0.0, max(float(bound.max()), 1e-9) * 1.1)
+        handles, labels = ax.get_legend_handles_labels()
+        more, more_labels = twin.get_legend_handles_labels()
+        ax.legend(handles + more, labels + more_labels, loc='upper left', fontsize=8)
     else:
         ax.text(0.5, 0.5, 'no budget (the engine never aligned)', ha='center',
                 transform=ax.transAxes)

@@ -1,0 +1,70 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 4860000000000
+  files:
+  - duration:
+      nanoseconds: 4860000000000
+    message_count: 73996
+    path: fixes.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1700200000000000000
+  message_count: 73996
+  relative_file_paths:
+  - fixes.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1700200000000000000
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 48601
+    topic_metadata:
+      name: /imu
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Imu
+      type_description_hash: 
+        RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+  - message_count: 9721
+    topic_metadata:
+      name: /heading
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Float64
+      type_description_hash: 
+        RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
+  - message_count: 9721
+    topic_metadata:
+      name: /speed
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Float64
+      type_description_hash: 
+        RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
+  - message_count: 973
+    topic_metadata:
+      name: /temperature
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Temperature
+      type_description_hash: 
+        RIHS01_72514a14126ab9f8a9abec974c78e5610a367b59db5da355ff1fb982d5bad4b8
+  - message_count: 120
+    topic_metadata:
+      name: /fix
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/NavSatFix
+      type_description_hash: 
+        RIHS01_62223ab3fe210a15976021da7afddc9e200dc9ec75231c1b6a557fc598a65404
+  - message_count: 4860
+    topic_metadata:
+      name: /ins/fix
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/NavSatFix
+      type_description_hash: 
+        RIHS01_62223ab3fe210a15976021da7afddc9e200dc9ec75231c1b6a557fc598a65404
+  version: 9

@@ -1,0 +1,20 @@
+# The report's run: 80 kt on a constant true heading of 50 deg for 95 minutes,
+# with the report's test values as 1-sigma coefficients. GNSS-style fixes every
+# 30 s update the INS and the budget; each segment between fixes draws its own
+# error realisation (see navprop_ros/tools/simulate.py), so the replay's
+# consistency statistics are a fair test of the budget.
+name: report_run
+seed: 50
+start: {lat_deg: 37.4, lon_deg: -122.0, alt_m: 300.0, time_s: 1700000000.0}
+rates: {imu_hz: 10.0, heading_hz: 2.0, speed_hz: 2.0, temperature_hz: 0.2, ins_hz: 1.0}
+trajectory:
+  turn_rate_dps: 3.0
+  legs:
+    - {heading_deg: 50.0, speed_kt: 80.0, duration_s: 5700.0}
+coefficients:
+  misalignment_arcsec: [30.0, 30.0, 30.0]
+  accel_bias_ug: [50.0, 50.0, 50.0]
+  accel_scale_factor_ppm: [60.0, 60.0, 60.0]
+  gyro_bias_dph: [0.01, 0.01, 0.01]
+realisation: per_segment
+fixes: {period_s: 30.0, sigma_m: 0.5, sigma_up_m: 1.0, outages: []}
