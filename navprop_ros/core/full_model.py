@@ -104,13 +104,12 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
-from navprop_ros.core.stochastic import doublings, gauss_markov_psd
+from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
 from navprop_ros.core.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO_G,
                                     MPS_PER_SQRT_H, PPM)
 
@@ -356,9 +355,8 @@ class FullModel:
         cfg = self.config
         tau_g = np.array(cfg.gyro_bias_correlation_time_s)
         tau_a = np.array(cfg.accel_bias_correlation_time_s)
-        # (name, psd of the driving noise per axis, decay rate per shaping state,
-        #  stationary initial shaping variance, which nav block the shaping drives)
-        spec = {
+        # PSD of the driving white noise per sensor axis, SI
+        psd = {
             'angle_random_walk': (np.array(cfg.angle_random_walk_deg_per_sqrt_h)
                                   * DEG_PER_SQRT_H) ** 2,
             'velocity_random_walk': (np.array(cfg.velocity_random_walk_mps_per_sqrt_h)
@@ -372,24 +370,39 @@ class FullModel:
             'accel_bias_random_walk': (np.array(cfg.accel_bias_random_walk_ug_per_sqrt_h)
                                        * MICRO_G / math.sqrt(HOUR)) ** 2,
         }
-        self._psd = spec
-        self._decay = {'gyro_bias_instability': 1.0 / tau_g,
-                       'accel_bias_instability': 1.0 / tau_a}
+        decay = {'gyro_bias_instability': 1.0 / tau_g, 'accel_bias_instability': 1.0 / tau_a}
         self._p0_shaping = {
             'gyro_bias_instability': (np.array(cfg.gyro_bias_instability_dph) * DPH) ** 2,
             'accel_bias_instability': (np.array(cfg.accel_bias_instability_ug) * MICRO_G) ** 2,
         }
-        active = [name for name, psd in spec.items() if np.any(psd > 0)]
+        active = [name for name, value in psd.items() if np.any(value > 0)]
         if cfg.vertical_mode == 'baro_aided' and cfg.baro_sigma_m > 0:
             active.append('baro')
         self.active_noise = tuple(active)
-        rate = [1e-3]
-        for name in active:
-            if name in self._decay:
-                rate.append(float(np.max(self._decay[name])))
-        if cfg.vertical_mode == 'baro_aided':
-            rate += [1.0 / cfg.baro_correlation_time_s, 2.0 / cfg.baro_loop_time_constant_s]
-        self._rate_bound = max(rate)
+        m = len(active)
+        self._psd = psd
+        self._a_tpl = np.zeros((m, _NA, _NA))
+        self._q_tpl = np.zeros((m, _NA, _NA))
+        self._gyro_shaped = [j for j, n in enumerate(active)
+                             if n in ('gyro_bias_instability', 'rate_random_walk')]
+        self._accel_shaped = [j for j, n in enumerate(active)
+                              if n in ('accel_bias_instability', 'accel_bias_random_walk')]
+        for j, name in enumerate(active):
+            if name in decay:
+                self._a_tpl[j, _N:, _N:] = -np.diag(decay[name])
+            if name == 'baro':
+                self._a_tpl[j, _N, _N] = -1.0 / cfg.baro_correlation_time_s
+                self._q_tpl[j, _N, _N] = gauss_markov_psd(cfg.baro_sigma_m,
+                                                          cfg.baro_correlation_time_s)
+            elif name not in ('angle_random_walk', 'velocity_random_walk'):
+                self._q_tpl[j, _N:, _N:] = np.diag(psd[name])
+        mask = np.ones(_N)
+        if cfg.vertical_mode == 'ignore':
+            mask[[2, 5]] = 0.0
+        self._mask9 = mask
+        self._mask99 = np.outer(mask, mask)
+        mask12 = np.concatenate([mask, np.ones(_NS)])
+        self._mask1212 = np.outer(mask12, mask12)
 
     def set_position(self, lat_rad: float, alt_m: float) -> None:
         """Set the latitude (rad) and altitude (m) the model is linearised at.
@@ -412,7 +425,60 @@ class FullModel:
         self.omega_ie_l = omega * np.array([0.0, math.cos(self.lat), math.sin(self.lat)])
         self.ws_e = math.sqrt(self.gravity / self.r_e)
         self.ws_n = math.sqrt(self.gravity / self.r_n)
+        self._tan = math.tan(self.lat)
+        self._sec2 = 1.0 / math.cos(self.lat) ** 2
+        self._static_matrix()
+        # state scaling: position m, velocity in ws m, attitude in m over R, so that
+        # every coupling of the Schuler loop is ~ws and the norm is physical
+        ws, r = self.ws_e, self.r_e
+        d_nav = np.array([1.0, 1.0, 1.0, 1.0 / ws, 1.0 / ws, 1.0 / ws, r, r, r])
+        self._d9 = d_nav
+        d = np.ones((len(self.active_noise), _NA))
+        d[:, :_N] = d_nav
+        for j in self._gyro_shaped:
+            d[j, _N:] = r / ws
+        for j in self._accel_shaped:
+            d[j, _N:] = 1.0 / ws ** 2
+        self._sa9 = d_nav[:, None] / d_nav[None, :]
+        self._sa = d[:, :, None] / d[:, None, :]
+        self._sq = d[:, :, None] * d[:, None, :]
+        self._baro_coupling = None
+        if 'baro' in self.active_noise:
+            wn = 1.0 / cfg.baro_loop_time_constant_s
+            j = self.active_noise.index('baro')
+            self._a_tpl[j, 2, _N] = 2.0 * _ZETA * wn
+            self._a_tpl[j, 5, _N] = wn ** 2 + 2.0 * self.gravity / self.r_e
         self._cache = OrderedDict()   # a new dict: copies may share the old one
+
+    def _static_matrix(self) -> None:
+        """Precompute the velocity-independent part of ``F`` and ``d omega_in``."""
+        cfg = self.config
+        rn, re, g = self.r_n, self.r_e, self.gravity
+        w = self.omega_ie_l
+        d_in = np.zeros((3, _N))
+        d_in[1, 1] = -w[2] / rn
+        d_in[2, 1] = w[1] / rn
+        d_in[0, 4] = -1.0 / rn
+        d_in[1, 3] = 1.0 / re
+        if cfg.transport_rate:
+            d_in[2, 3] = self._tan / re
+        self._d_in_static = d_in
+        d_cor = d_in.copy()
+        d_cor[1, 1] += -w[2] / rn   # 2 dW: the earth-rate part counted twice
+        d_cor[2, 1] += w[1] / rn
+        self._d_cor_static = d_cor
+        a = np.zeros((_N, _N))
+        a[_POS, _VEL] = np.eye(3)
+        a[_ATT, _ATT] = -_skew(w)
+        a[_ATT] += d_in
+        if cfg.coriolis:
+            a[_VEL, _VEL] = -_skew(2.0 * w)
+        a[5, 2] += 2.0 * g / re
+        if cfg.vertical_mode == 'baro_aided':
+            wn = 1.0 / cfg.baro_loop_time_constant_s
+            a[2, 2] -= 2.0 * _ZETA * wn
+            a[5, 2] -= wn ** 2 + 2.0 * g / re
+        self._f_static = a
 
     # -- lifecycle -----------------------------------------------------------------
     def _alignment_tilt(self, kin: Kinematics, accel_l: NDArray[np.float64],
@@ -432,10 +498,10 @@ class FullModel:
         """Restart from alignment now: misalignment terms apply again."""
         self.sens = np.zeros((_N, _NC))
         self.sens[_ATT, _MIS] = -np.asarray(kin.mat_lb, float)
-        self.parts = {name: np.zeros((_NA, _NA)) for name in self.active_noise}
-        for name in ('gyro_bias_instability', 'accel_bias_instability'):
-            if name in self.parts:
-                self.parts[name][_N:, _N:] = np.diag(self._p0_shaping[name])
+        self.noise_cov = np.zeros((len(self.active_noise), _NA, _NA))
+        for j, name in enumerate(self.active_noise):
+            if name in self._p0_shaping:
+                self.noise_cov[j, _N:, _N:] = np.diag(self._p0_shaping[name])
         self.cov_fix = np.zeros((_N, _N))
         self.cov_fix[_POS, _POS] = np.diag(np.array(self.config.initial_position_sigma_m) ** 2)
         if self.config.alignment_mode == 'self':
@@ -447,30 +513,21 @@ class FullModel:
             self.sens[_ATT, _ASF] = self._alignment_tilt(kin, (mat_ls * f_s).T, zero).T
             self.sens[_ATT, _GB] = self._alignment_tilt(kin, zero, mat_ls.T).T
             self.sens[_ATT, _GSF] = self._alignment_tilt(kin, zero, (mat_ls * w_s).T).T
-            for name, accel in (('accel_bias_instability', True),
-                                ('gyro_bias_instability', False)):
-                if name not in self.parts:
+            for j, name in enumerate(self.active_noise):
+                if name not in self._p0_shaping:
                     continue
+                accel = name.startswith('accel')
                 trans = np.zeros((_NA, _NS))
                 trans[_N:] = np.eye(_NS)
                 trans[_ATT] = self._alignment_tilt(
                     kin, mat_ls.T if accel else zero, zero if accel else mat_ls.T).T
-                self.parts[name] = trans @ np.diag(self._p0_shaping[name]) @ trans.T
+                self.noise_cov[j] = trans @ np.diag(self._p0_shaping[name]) @ trans.T
         self._apply_mask()
 
-    def _mask(self) -> NDArray[np.float64]:
-        mask = np.ones(_N)
-        if self.config.vertical_mode == 'ignore':
-            mask[[2, 5]] = 0.0
-        return mask
-
     def _apply_mask(self) -> None:
-        mask = self._mask()
-        self.sens *= mask[:, None]
-        self.cov_fix *= np.outer(mask, mask)
-        full = np.concatenate([mask, np.ones(_NS)])
-        for name in self.parts:
-            self.parts[name] *= np.outer(full, full)
+        self.sens *= self._mask9[:, None]
+        self.cov_fix *= self._mask99
+        self.noise_cov *= self._mask1212
 
     def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
         """Apply a position fix of covariance (3, 3) ENU, m^2 (Joseph-form update).
@@ -492,8 +549,7 @@ class FullModel:
         self.sens = a @ self.sens
         t = np.eye(_NA)
         t[:_N, :_N] = a
-        for name in self.parts:
-            self.parts[name] = t @ self.parts[name] @ t.T
+        self.noise_cov = t @ self.noise_cov @ t.T
         self.cov_fix = a @ self.cov_fix @ a.T + gain @ r @ gain.T
         self._apply_mask()
 
@@ -503,59 +559,44 @@ class FullModel:
         new.__dict__.update(self.__dict__)
         new.sens = self.sens.copy()
         new.cov_fix = self.cov_fix.copy()
-        new.parts = {k: v.copy() for k, v in self.parts.items()}
+        new.noise_cov = self.noise_cov.copy()
         return new
 
     # -- dynamics ------------------------------------------------------------------
     def system_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
         """Return the (9, 9) navigation error dynamics ``F`` for ``kin`` (SI, 1/s)."""
         cfg = self.config
-        ve, vn = kin.velocity_l
-        rn, re, g = self.r_n, self.r_e, self.gravity
-        tl = math.tan(self.lat)
-        sec2 = 1.0 / math.cos(self.lat) ** 2
-        w = self.omega_ie_l
-        tr = 1.0 if cfg.transport_rate else 0.0
-        rho = tr * np.array([-vn / rn, ve / re, ve * tl / re])
+        heading, speed = kin.heading_rad, kin.speed_mps
+        ve, vn = speed * math.sin(heading), speed * math.cos(heading)
+        rn, re, tl = self.r_n, self.r_e, self._tan
+        a = self._f_static.copy()
         f_l = np.asarray(kin.mat_lb, float) @ np.asarray(kin.f_ib_b, float)
-        v = np.array([ve, vn, 0.0])
-        a = np.zeros((_N, _N))
-        # position
-        a[_POS, _VEL] = np.eye(3)
-        a[0, 1] += tr * ve * tl / rn
-        a[0, 0] += -tr * vn * tl / rn
-        a[0, 2] += -tr * ve / re
-        a[1, 2] += -tr * vn / rn
-        # d(omega_in) = dW + drho, as a (3, 9) Jacobian in the error state
-        d_in = np.zeros((3, _N))
-        d_in[1, 1] += -w[2] / rn
-        d_in[2, 1] += w[1] / rn
-        d_in[0, 4] = -1.0 / rn
-        d_in[1, 3] = 1.0 / re
-        d_in[2, 3] = tr * tl / re
-        d_in[0, 2] += tr * vn / rn ** 2
-        d_in[1, 2] += -tr * ve / re ** 2
-        d_in[2, 1] += tr * ve * sec2 / (re * rn)
-        d_in[2, 2] += -tr * ve * tl / re ** 2
-        # attitude
-        a[_ATT, _ATT] = -_skew(w + rho)
-        a[_ATT] += d_in
-        # velocity
-        a[_VEL, _ATT] = _skew(f_l)
-        if cfg.coriolis:
-            a[_VEL, _VEL] += -_skew(2.0 * w + rho)
-            d_cor = d_in.copy()
-            d_cor[1, 1] += -w[2] / rn   # 2 dW: the earth-rate part counted twice
-            d_cor[2, 1] += w[1] / rn
-            a[_VEL] += _skew(v) @ d_cor   # -(2 dW + drho) x v = v x (2 dW + drho)
-        a[5, 2] += 2.0 * g / self.r_e
-        if cfg.vertical_mode == 'baro_aided':
-            wn = 1.0 / cfg.baro_loop_time_constant_s
-            k1, k2 = 2.0 * _ZETA * wn, wn ** 2 + 2.0 * g / self.r_e
-            a[2, 2] -= k1
-            a[5, 2] -= k2
-        mask = self._mask()
-        return a * np.outer(mask, mask)
+        a[3, 7], a[3, 8] = -f_l[2], f_l[1]        # f x phi
+        a[4, 6], a[4, 8] = f_l[2], -f_l[0]
+        a[5, 6], a[5, 7] = -f_l[1], f_l[0]
+        d_cor = self._d_cor_static
+        if cfg.transport_rate and speed != 0.0:
+            rho = np.array([-vn / rn, ve / re, ve * tl / re])
+            a[0, 1] += ve * tl / rn
+            a[0, 0] -= vn * tl / rn
+            a[0, 2] -= ve / re
+            a[1, 2] -= vn / rn
+            a[_ATT, _ATT] -= _skew(rho)
+            a[6, 2] += vn / rn ** 2
+            a[7, 2] -= ve / re ** 2
+            a[8, 1] += ve * self._sec2 / (re * rn)
+            a[8, 2] -= ve * tl / re ** 2
+            if cfg.coriolis:
+                a[_VEL, _VEL] -= _skew(rho)
+                d_cor = d_cor.copy()
+                d_cor[0, 2] += vn / rn ** 2
+                d_cor[1, 2] -= ve / re ** 2
+                d_cor[2, 1] += ve * self._sec2 / (re * rn)
+                d_cor[2, 2] -= ve * tl / re ** 2
+        if cfg.coriolis and speed != 0.0:
+            # -(2 dW + drho) x v = v x (2 dW + drho)
+            a[_VEL] += _skew(np.array([ve, vn, 0.0])) @ d_cor
+        return a * self._mask99
 
     def input_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
         """Return the (9, 21) response rate of the state to each unit random constant."""
@@ -571,38 +612,29 @@ class FullModel:
         b[_ATT, _GSF] = -mat_ls * w_s[None, :]
         b[_VEL, _AT] = mat_ls * d_t
         b[_ATT, _GT] = -mat_ls * d_t
-        return b * self._mask()[:, None]
+        return b * self._mask9[:, None]
 
-    def _noise_blocks(self, kin: Kinematics, f_nav: NDArray[np.float64]
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Return the augmented system and PSD of each active noise term, (m, 12, 12)."""
+    def noise_system(self, kin: Kinematics, f_nav: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return each active noise term's augmented ``A`` and PSD ``Q``, (m, 12, 12).
+
+        The state is ``[dr, dv, phi, shaping (3)]``; the shaping states are the
+        Gauss-Markov or random-walk bias on the sensor axes (or the baro error).
+        """
         mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
-        m = len(self.active_noise)
-        a = np.zeros((m, _NA, _NA))
-        q = np.zeros((m, _NA, _NA))
+        a = self._a_tpl.copy()
+        q = self._q_tpl.copy()
         a[:, :_N, :_N] = f_nav
-        mask = np.concatenate([self._mask(), np.ones(_NS)])
+        for j in self._gyro_shaped:
+            a[j, _ATT, _N:] = -mat_ls
+        for j in self._accel_shaped:
+            a[j, _VEL, _N:] = mat_ls
         for j, name in enumerate(self.active_noise):
             if name == 'angle_random_walk':
-                q[j, _ATT, _ATT] = mat_ls @ np.diag(self._psd[name]) @ mat_ls.T
+                q[j, _ATT, _ATT] = (mat_ls * self._psd[name]) @ mat_ls.T
             elif name == 'velocity_random_walk':
-                q[j, _VEL, _VEL] = mat_ls @ np.diag(self._psd[name]) @ mat_ls.T
-            elif name == 'baro':
-                cfg = self.config
-                wn = 1.0 / cfg.baro_loop_time_constant_s
-                a[j, 2, _N] = 2.0 * _ZETA * wn
-                a[j, 5, _N] = wn ** 2 + 2.0 * self.gravity / self.r_e
-                a[j, _N, _N] = -1.0 / cfg.baro_correlation_time_s
-                q[j, _N, _N] = gauss_markov_psd(cfg.baro_sigma_m, cfg.baro_correlation_time_s)
-            else:
-                rows = _ATT if name.startswith(('gyro', 'rate')) else _VEL
-                a[j, rows, _N:] = -mat_ls if rows == _ATT else mat_ls
-                if name in self._decay:
-                    a[j, _N:, _N:] = -np.diag(self._decay[name])
-                q[j, _N:, _N:] = np.diag(self._psd[name])
-            a[j] *= np.outer(mask, mask)
-            q[j] *= np.outer(mask, mask)
-        return a, q
+                q[j, _VEL, _VEL] = (mat_ls * self._psd[name]) @ mat_ls.T
+        return a * self._mask1212, q * self._mask1212
 
     def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
         """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, cached on the kinematics."""
@@ -615,30 +647,17 @@ class FullModel:
             self._cache.move_to_end(key)
             return hit
         f_nav = self.system_matrix(kin)
-        a_noise, q_noise = self._noise_blocks(kin, f_nav)
-        m = a_noise.shape[0]
-        k = doublings(dt_s, self._rate_bound)
-        h = dt_s / 2 ** k
-        big = np.zeros((m + 1, 2 * _NA, 2 * _NA))
-        # block 0: [[F, I], [0, 0]] gives Phi and its integral Psi
-        big[0, :_N, :_N] = f_nav * h
-        big[0, :_N, _NA:_NA + _N] = np.eye(_N) * h
-        # blocks 1..m: Van Loan [[-A, Q], [0, A^T]]
-        big[1:, :_NA, :_NA] = -a_noise * h
-        big[1:, :_NA, _NA:] = q_noise * h
-        big[1:, _NA:, _NA:] = np.swapaxes(a_noise, 1, 2) * h
-        e = expm(big)
-        phi = e[0, :_N, :_N]
-        psi = e[0, :_N, _NA:_NA + _N]
-        phi_j = np.swapaxes(e[1:, _NA:, _NA:], 1, 2)
-        q_j = phi_j @ e[1:, :_NA, _NA:]
-        for _ in range(k):
-            psi = psi + phi @ psi
-            phi = phi @ phi
-            q_j = phi_j @ q_j @ np.swapaxes(phi_j, 1, 2) + q_j
-            phi_j = phi_j @ phi_j
-        q_j = 0.5 * (q_j + np.swapaxes(q_j, 1, 2))
-        out = (phi, psi @ self.input_matrix(kin), phi_j, q_j)
+        phi, psi, _ = taylor_discretise(f_nav * self._sa9, None, dt_s)
+        phi = phi / self._sa9
+        psi = psi / self._sa9
+        if self.active_noise:
+            a_j, q_j = self.noise_system(kin, f_nav)
+            phi_j, _, q_d = taylor_discretise(a_j * self._sa, q_j * self._sq, dt_s)
+            phi_j = phi_j / self._sa
+            q_d = q_d / self._sq
+        else:
+            phi_j = q_d = np.zeros((0, _NA, _NA))
+        out = (phi, psi @ self.input_matrix(kin), phi_j, q_d)
         for arr in out:
             arr.setflags(write=False)
         self._cache[key] = out
@@ -653,9 +672,9 @@ class FullModel:
         phi, gamma, phi_j, q_j = self._transition(float(dt_s), kin)
         self.sens = phi @ self.sens + gamma
         self.cov_fix = phi @ self.cov_fix @ phi.T
-        for j, name in enumerate(self.active_noise):
-            p = phi_j[j] @ self.parts[name] @ phi_j[j].T + q_j[j]
-            self.parts[name] = 0.5 * (p + p.T)
+        if phi_j.shape[0]:
+            p = phi_j @ self.noise_cov @ np.swapaxes(phi_j, 1, 2) + q_j
+            self.noise_cov = 0.5 * (p + np.swapaxes(p, 1, 2))
 
     # -- read-out ------------------------------------------------------------------
     def term_nav_covariances(self) -> NDArray[np.float64]:
@@ -663,18 +682,15 @@ class FullModel:
         out = np.zeros((len(FULL_TERM_NAMES), _N, _N))
         scaled = self.sens * self.sigma[None, :]
         np.add.at(out, _COL_TERM, np.einsum('ik,jk->kij', scaled, scaled))
-        for name, p in self.parts.items():
-            out[FULL_TERM_NAMES.index(name)] = p[:_N, :_N]
+        for j, name in enumerate(self.active_noise):
+            out[FULL_TERM_NAMES.index(name)] = self.noise_cov[j, :_N, :_N]
         out[-1] = self.cov_fix
         return out
 
     def nav_covariance(self) -> NDArray[np.float64]:
         """Return the (9, 9) covariance of ``[dr, dv, phi]`` (ENU; m, m/s, rad)."""
         scaled = self.sens * self.sigma[None, :]
-        p = scaled @ scaled.T + self.cov_fix
-        for part in self.parts.values():
-            p = p + part[:_N, :_N]
-        return p
+        return scaled @ scaled.T + self.cov_fix + self.noise_cov[:, :_N, :_N].sum(axis=0)
 
     def position_covariance(self) -> NDArray[np.float64]:
         """Return the (3, 3) position-error covariance, ENU, m^2.
@@ -729,7 +745,4 @@ class FullModel:
             peak = np.where(norm > 0, c + amp * c / norm, 0.0)
         sens[:, bounded] = peak[:, bounded]
         scaled = sens * self.sigma[None, :]
-        cov = scaled @ scaled.T + self.cov_fix[:2, :2]
-        for part in self.parts.values():
-            cov = cov + part[:2, :2]
-        return cov
+        return scaled @ scaled.T + self.cov_fix[:2, :2] + self.noise_cov[:, :2, :2].sum(axis=0)

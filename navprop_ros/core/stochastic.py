@@ -24,7 +24,7 @@ from scipy.linalg import expm
 
 __all__ = [
     'doublings', 'van_loan', 'phi_and_integral', 'gauss_markov_psd',
-    'gauss_markov_discrete',
+    'gauss_markov_discrete', 'taylor_discretise',
 ]
 
 
@@ -166,3 +166,80 @@ def gauss_markov_discrete(sigma: NDArray[np.float64] | float, tau_s: NDArray[np.
     """
     a = np.exp(-dt_s / np.asarray(tau_s, float))
     return a, np.asarray(sigma, float) * np.sqrt(1.0 - a * a)
+
+
+def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
+                      *, tol: float = 1e-17, max_norm: float = 0.5
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                 NDArray[np.float64] | None]:
+    """Return ``(Phi, Psi, Q_d)`` by Taylor series with doubling; batched and exact.
+
+    For a (well scaled) system matrix the step is halved ``k`` times until
+    ``||A h||_inf <= max_norm``; then::
+
+        Psi(h) = sum_j A^j h^(j+1) / (j+1)!,   Phi(h) = I + A Psi(h)
+        Q_d(h) = sum_j M_j h^(j+1) / (j+1)!,   M_0 = Q, M_j = A M_(j-1) + M_(j-1) A^T
+
+    are summed until the next term is below ``tol`` relative to the first
+    (truncation error below rounding), and the step is doubled back up with
+    ``Phi(2h) = Phi^2``, ``Psi(2h) = Psi + Phi Psi`` and
+    ``Q_d(2h) = Phi Q_d Phi^T + Q_d``. This is the same ``Phi`` and ``Q_d`` as
+    :func:`van_loan` (to rounding) at a fraction of the cost for the small
+    matrices of an error model, provided the states are scaled so that the
+    norm reflects the physical rates.
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., n, n)
+        System matrices, 1/s.
+    q : ndarray, shape (..., n, n) or None
+        White-noise PSDs (None: no ``Q_d``).
+    dt_s : float
+        Step, s.
+    tol : float
+        Relative truncation tolerance.
+    max_norm : float
+        Largest ``||A h||_inf`` of the base step.
+
+    Returns
+    -------
+    phi, psi : ndarray, shape (..., n, n)
+        Transition and its integral over the step.
+    q_d : ndarray, shape (..., n, n) or None
+        Discrete noise covariance.
+    """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[-1]
+    norm = float(np.max(np.sum(np.abs(a), axis=-1))) if a.size else 0.0
+    k = 0 if norm * dt_s <= max_norm else int(math.ceil(math.log2(norm * dt_s / max_norm)))
+    h = dt_s / 2 ** k
+    x = norm * h
+    terms = 1
+    bound = 1.0
+    while bound > tol and terms < 60:
+        terms += 1
+        bound *= x / terms
+    ah = a * h
+    eye = np.eye(n)
+    # Horner: Psi / h = I + Ah/2 (I + Ah/3 (...))
+    acc = eye + ah / (terms + 1)
+    for j in range(terms, 1, -1):
+        acc = eye + (ah @ acc) / j
+    psi = acc * h
+    phi = eye + a @ psi
+    q_d = None
+    if q is not None:
+        m = np.asarray(q, dtype=float) * h
+        q_d = m.copy()
+        for j in range(1, terms + 1):
+            am = ah @ m
+            m = (am + np.swapaxes(am, -1, -2)) / (j + 1)
+            q_d = q_d + m
+    for _ in range(k):
+        if q_d is not None:
+            q_d = phi @ q_d @ np.swapaxes(phi, -1, -2) + q_d
+        psi = psi + phi @ psi
+        phi = phi @ phi
+    if q_d is not None:
+        q_d = 0.5 * (q_d + np.swapaxes(q_d, -1, -2))
+    return phi, psi, q_d
