@@ -1,0 +1,106 @@
+"""``navprop-replay --live``: publish bags on ROS 2 with ``/clock`` for a live node.
+
+The topics published are the ones the offline replay would read: each input
+role's topic after ``--remap`` (run the node with the same remaps), plus the
+INS output topic, all under their names in the bag, with the bag's message
+types. Messages go out in log-time order at ``--rate`` times real time, each
+preceded by ``/clock`` (``rosgraph_msgs/msg/Clock``) at its log time, so a
+node with ``use_sim_time`` follows the bag. QoS is reliable with a deep
+history (10000) so a consumer that keeps up loses nothing. ROS 2 bags are
+published as their raw CDR; ROS 1 messages are converted field by field to
+the ROS 2 Jazzy definitions (``header.seq`` is dropped).
+"""
+
+import importlib
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, TYPESTORE
+from navprop_ros.tools.replay import make_pipeline
+
+__all__ = ['publish_bags', 'to_ros2']
+
+
+def to_ros2(obj: Any) -> Any:
+    """Return a rosbags message rebuilt with the ROS 2 Jazzy type of the same name."""
+    msgtype = getattr(obj, '__msgtype__', None)
+    if msgtype is None:
+        if isinstance(obj, list):
+            return [to_ros2(x) for x in obj]
+        return obj
+    cls = TYPESTORE.types[msgtype]
+    return cls(**{name: to_ros2(getattr(obj, name)) for name in cls.__dataclass_fields__
+                  if name != '__msgtype__'})
+
+
+def _msg_class(msgtype: str):
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def publish_bags(bags: list[Path], remaps: dict[str, str], params: dict[str, Any], *,
+                 rate: float, wait_s: float = 5.0) -> int:
+    """Publish each bag in turn; return the exit status (130 after Ctrl-C)."""
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    rclpy.init()
+    node = rclpy.create_node('navprop_replay')
+    qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    clock_pub = node.create_publisher(Clock, '/clock', qos)
+    status = 0
+    try:
+        for path in bags:
+            _, router = make_pipeline(params)
+            with Bag(path) as bag:
+                topics = role_topics(router.roles(), remaps)
+                check_roles(bag, topics, remapped=set(remaps) & set(topics))
+                names = {t for t in topics.values() if t in bag.topics}
+                ins = remaps.get('ins', EXTRA_NAMES['ins'])
+                if ins in bag.topics:
+                    names.add(ins)
+                pubs = {t: node.create_publisher(_msg_class(bag.topics[t].msgtype), t, qos)
+                        for t in sorted(names)}
+                deadline = time.monotonic() + wait_s
+                while time.monotonic() < deadline and not any(
+                        p.get_subscription_count() for p in pubs.values()):
+                    time.sleep(0.05)
+                time.sleep(0.2)
+                start_wall = None
+                start_log = 0
+                last_clock = None
+                count = 0
+                for topic, msgtype, t_ns, raw in bag.raw_messages(names):
+                    if start_wall is None:
+                        start_wall, start_log = time.monotonic(), t_ns
+                    delay = start_wall + (t_ns - start_log) * 1e-9 / rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    if last_clock is None or t_ns - last_clock >= 10_000_000:
+                        clock = Clock()
+                        clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+                        clock_pub.publish(clock)
+                        last_clock = t_ns
+                    if bag.is_ros1:
+                        raw = bytes(TYPESTORE.serialize_cdr(
+                            to_ros2(bag.deserialize(raw, msgtype)), msgtype))
+                    pubs[topic].publish(bytes(raw))
+                    count += 1
+                print(f'{path}: published {count} messages on {len(pubs)} topics with /clock')
+                if bag.stopped is not None:
+                    print(f'navprop-replay: error: {path}: truncated or corrupt bag: '
+                          f'{bag.stopped.describe()}', file=sys.stderr)
+                    status = 2
+                time.sleep(0.5)
+                for pub in pubs.values():
+                    node.destroy_publisher(pub)
+    except KeyboardInterrupt:
+        status = 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status

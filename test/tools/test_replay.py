@@ -1,0 +1,286 @@
+"""navprop-replay: real bags round-tripped through the CLI in tmp_path."""
+
+import csv
+import io
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from navprop_ros.tools.bagio import TYPESTORE
+from navprop_ros.tools.replay import OUTPUT_TOPICS
+from navprop_ros.tools.simulate import load_scenario, simulate
+
+ROOT = Path(__file__).resolve().parents[2]
+JACKAL = ROOT / 'bags' / 'jackal_imu_odom.bag'
+SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
+T = TYPESTORE.types
+JACKAL_PARAMS = 'navprop:\n  ros__parameters:\n    heading: {source: imu}\n' \
+    '    speed: {source: odom}\n'
+JACKAL_REMAP = ['--remap', 'imu:=/imu/data', '--remap', 'odom:=/jackal_velocity_controller/odom']
+
+
+def _run(*args, env=None, timeout=120):
+    return subprocess.run([sys.executable, '-m', 'navprop_ros.tools.replay', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env)
+
+
+@pytest.fixture(scope='module')
+def sim_bag(tmp_path_factory):
+    """Simulate the short scenario once."""
+    out = tmp_path_factory.mktemp('sim') / 'short'
+    simulate(load_scenario(SHORT), out)
+    return out
+
+
+@pytest.fixture(scope='module')
+def replayed(sim_bag, tmp_path_factory):
+    """Replay the short bag once with the default parameters."""
+    out = tmp_path_factory.mktemp('replay')
+    proc = _run(sim_bag, '--out', out)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def _summary_counts(text):
+    m = re.search(r'messages read: (\d+) = processed (\d+) \+ rejected (\d+)', text)
+    return tuple(int(x) for x in m.groups())
+
+
+def test_outputs_written_and_accounted(sim_bag, replayed):
+    """CSV, summary, plot and bag exist; every routed message is accounted for."""
+    out, proc = replayed
+    for name in ('budget.csv', 'summary.txt', 'budget.png'):
+        assert (out / name).stat().st_size > 0
+    with AnyReader([sim_bag]) as reader:
+        routed = sum(c.msgcount for c in reader.connections
+                     if c.topic in ('/imu', '/heading', '/speed', '/temperature', '/fix'))
+    read, processed, rejected = _summary_counts((out / 'summary.txt').read_text())
+    assert read == routed and processed + rejected == read and rejected == 0
+    assert len(proc.stdout.strip().splitlines()) == 1
+    assert f'{routed} messages' in proc.stdout
+
+
+def test_output_bag_types_and_stamps(replayed):
+    """The output bag has the node's topics and types, stamped at the CSV times."""
+    out, _ = replayed
+    rows = list(csv.DictReader(io.StringIO((out / 'budget.csv').read_text())))
+    csv_ns = [int(round(float(r['time_s']) * 1e9)) for r in rows]
+    with AnyReader([out / 'outputs']) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == OUTPUT_TOPICS
+        stamps, logs, radii = [], [], []
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == '/navprop/covariance':
+                stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+                logs.append(t)
+                assert msg.header.frame_id == 'map'
+                assert msg.pose.covariance.shape == (36,)
+            if conn.topic == '/navprop/horizontal_error':
+                radii.append(msg.data)
+    assert stamps == logs
+    assert [abs(a - b) <= 1000 for a, b in zip(stamps, csv_ns)] == [True] * len(rows)
+    assert len(stamps) == len(rows)
+    assert np.allclose(radii, [float(r['radius_m']) for r in rows], rtol=1e-8)
+
+
+def test_csv_deterministic_and_jobs_identical(sim_bag, replayed, tmp_path):
+    """Two bags with --jobs 2 give byte-identical CSVs to the serial run."""
+    out, _ = replayed
+    second = tmp_path / 'copy'
+    shutil.copytree(sim_bag, second)
+    proc = _run(sim_bag, second, '--jobs', '2', '--out', tmp_path / 'par')
+    assert proc.returncode == 0, proc.stderr
+    serial = (out / 'budget.csv').read_bytes()
+    assert (tmp_path / 'par' / 'short' / 'budget.csv').read_bytes() == serial
+    assert (tmp_path / 'par' / 'copy' / 'budget.csv').read_bytes() == serial
+    assert len(proc.stdout.strip().splitlines()) == 2
+
+
+def test_consistency_in_summary(replayed):
+    """The bag has fixes and an INS output: containment and NEES are reported."""
+    out, _ = replayed
+    text = (out / 'summary.txt').read_text()
+    m = re.search(r'consistency: (\d+) epochs; containment at 95%: ([\d.]+)%', text)
+    assert m, text
+    # fixes at 30 s, 60 s, ... 690 s (23), minus the 4 inside the 200-320 s outage
+    assert int(m.group(1)) == 23 - 4
+    assert 'mean NEES' in text and 'chi-square 2-dof expectation 2.000' in text
+
+
+def test_containment_fair(tmp_path):
+    """Over 150 independent segments, containment at 95 % lies in [0.90, 0.99]."""
+    sc = load_scenario(SHORT)
+    sc['seed'] = 21
+    sc['rates'].update(imu_hz=1.0, heading_hz=1.0, speed_hz=1.0)
+    sc['fixes'].update(period_s=10.0, outages=[])
+    sc['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 1500.0}]
+    simulate(sc, tmp_path / 'many')
+    proc = _run(tmp_path / 'many', '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / 'out' / 'summary.txt').read_text()
+    m = re.search(r'consistency: (\d+) epochs; containment at 95%: ([\d.]+)%', text)
+    assert int(m.group(1)) >= 140
+    assert 90.0 <= float(m.group(2)) <= 99.0
+    lo, hi = map(float, re.search(r'interval \[([\d.]+), ([\d.]+)\]', text).groups())
+    assert lo < 2.0 < hi
+
+
+def test_jackal_ros1_with_remaps(tmp_path):
+    """The real ROS 1 bag works with heading from the IMU and speed from odometry."""
+    params = tmp_path / 'jackal.yaml'
+    params.write_text(JACKAL_PARAMS)
+    proc = _run(JACKAL, '--params', params, *JACKAL_REMAP, '--out', tmp_path / 'j')
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / 'j' / 'summary.txt').read_text()
+    assert _summary_counts(text) == (6121, 6121, 0)
+    assert 'heading.accepted=3061' in text and 'speed.accepted=3060' in text
+    rows = (tmp_path / 'j' / 'budget.csv').read_text().splitlines()
+    assert len(rows) - 1 == 61  # 60 s of data at 1 Hz from alignment, both ends
+
+
+def _bad_imu_bag(path):
+    """Write IMU + heading with one NaN IMU sample and one repeated IMU stamp."""
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    c_imu = writer.add_connection('/imu', 'sensor_msgs/msg/Imu', typestore=TYPESTORE)
+    c_head = writer.add_connection('/heading', 'std_msgs/msg/Float64', typestore=TYPESTORE)
+    stamps = [k * 0.1 for k in range(50)]
+    stamps[20] = stamps[19]  # a repeat
+    for k, st in enumerate(stamps):
+        ns = int(round((100 + st) * 1e9))
+        time = T['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+        vec = T['geometry_msgs/msg/Vector3']
+        imu = T['sensor_msgs/msg/Imu'](
+            header=T['std_msgs/msg/Header'](stamp=time, frame_id='imu'),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.zeros(9),
+            angular_velocity=vec(x=math.nan if k == 30 else 0.0, y=0.0, z=0.0),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=vec(x=0.0, y=0.0, z=9.8),
+            linear_acceleration_covariance=np.zeros(9))
+        log = int(round((100 + k * 0.1) * 1e9))
+        writer.write(c_imu, log, TYPESTORE.serialize_cdr(imu, 'sensor_msgs/msg/Imu'))
+        writer.write(c_head, log + 1, TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](
+            data=45.0), 'std_msgs/msg/Float64'))
+    writer.close()
+
+
+def test_rejections_counted(tmp_path):
+    """A NaN and a repeated stamp are rejected with their reasons; totals add up."""
+    _bad_imu_bag(tmp_path / 'bad')
+    params = tmp_path / 'p.yaml'
+    params.write_text('navprop:\n  ros__parameters:\n    time_source: receive\n')
+    proc = _run(tmp_path / 'bad', '--params', params, '--out', tmp_path / 'o')
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / 'o' / 'summary.txt').read_text()
+    assert _summary_counts(text) == (100, 99, 1)
+    assert 'rejected imu.non_finite: 1' in text
+    proc = _run(tmp_path / 'bad', '--out', tmp_path / 'h')  # header stamps: one repeat too
+    text = (tmp_path / 'h' / 'summary.txt').read_text()
+    assert _summary_counts(text) == (100, 98, 2)
+    assert 'rejected imu.time_repeat: 1' in text and 'rejected imu.non_finite: 1' in text
+
+
+def _cases(tmp, sim_bag):
+    shutil.copy(JACKAL, tmp / 'ros1.mcap')
+    (tmp / 'zero.mcap').write_bytes(b'')
+    shutil.copy(next(sim_bag.glob('*.mcap')), tmp / 'plugin.db3')
+    (tmp / 'unknown.yaml').write_text('navprop:\n  ros__parameters:\n    gyro_drift: 1.0\n')
+    (tmp / 'range.yaml').write_text('navprop:\n  ros__parameters:\n    alert:\n'
+                                    '      probability: 1.5\n')
+    only_heading = tmp / 'noimu'
+    writer = Writer(only_heading, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    conn = writer.add_connection('/heading', 'std_msgs/msg/Float64', typestore=TYPESTORE)
+    writer.write(conn, 10, TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](data=1.0),
+                                                   'std_msgs/msg/Float64'))
+    writer.close()
+    return [
+        ([tmp / 'missing'], 'no such bag'),
+        ([tmp / 'zero.mcap'], 'empty (0 bytes)'),
+        ([tmp / 'ros1.mcap'], 'ROS 1 bag'),
+        ([tmp / 'plugin.db3'], 'wrong storage plugin'),
+        ([only_heading], 'no IMU'),
+        ([sim_bag, '--remap', 'imu:=/heading'], '/heading (role imu) has type'),
+        ([sim_bag, '--remap', 'fix:=/gps/fix'], 'topic /gps/fix'),
+        ([sim_bag, '--remap', 'imu=/imu'], 'NAME:=TOPIC'),
+        ([sim_bag, '--params', tmp / 'unknown.yaml'], 'gyro_drift: unknown parameter'),
+        ([sim_bag, '--params', tmp / 'range.yaml'], 'alert.probability'),
+        ([JACKAL, *JACKAL_REMAP], 'no heading'),
+        ([sim_bag, '--out', 'out/../../escape'], 'with .. is refused'),
+    ]
+
+
+def test_bad_inputs_exit_2(sim_bag, tmp_path):
+    """Every bad input exits 2 with a message naming the thing."""
+    for args, message in _cases(tmp_path, sim_bag):
+        if '--out' not in args:
+            args = [*args, '--out', tmp_path / 'o']
+        proc = _run(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert message in proc.stderr, (message, proc.stderr)
+        assert 'Traceback' not in proc.stderr
+
+
+def test_truncated_bag_prefix(sim_bag, replayed, tmp_path):
+    """A bag cut mid-way: outputs for the prefix, a note where it stopped, exit 2."""
+    data = next(sim_bag.glob('*.mcap')).read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(len(data) * 0.6)])
+    proc = _run(cut, '--out', tmp_path / 'o')
+    assert proc.returncode == 2
+    assert 'truncated or corrupt bag' in proc.stderr and 'stopped at log time' in proc.stderr
+    text = (tmp_path / 'o' / 'summary.txt').read_text()
+    assert 'TRUNCATED: stopped at log time' in text
+    rows = (tmp_path / 'o' / 'budget.csv').read_text().splitlines()
+    full = (replayed[0] / 'budget.csv').read_text().splitlines()
+    assert 1 < len(rows) < len(full)
+    assert rows == full[:len(rows)]  # the prefix gives the same numbers
+    with AnyReader([tmp_path / 'o' / 'outputs']) as reader:
+        assert sum(c.msgcount for c in reader.connections) == 6 * (len(rows) - 1)
+
+
+def test_live_publishes_with_clock(sim_bag, tmp_path):
+    """--live publishes the bag's topics and /clock for a plain rclpy subscriber."""
+    rclpy = pytest.importorskip('rclpy')
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+    env = dict(os.environ, ROS_DOMAIN_ID='42')
+    os.environ['ROS_DOMAIN_ID'] = '42'
+    rclpy.init()
+    try:
+        node = rclpy.create_node('live_probe')
+        got = {'imu': [], 'clock': []}
+        qos = rclpy.qos.QoSProfile(depth=1000, reliability=rclpy.qos.ReliabilityPolicy.RELIABLE)
+        node.create_subscription(Imu, '/imu', lambda m: got['imu'].append(m), qos)
+        node.create_subscription(Clock, '/clock', lambda m: got['clock'].append(m), qos)
+        proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.tools.replay', str(sim_bag),
+                                 '--live', '--rate', '200'],
+                                cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        import time
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        for _ in range(20):
+            rclpy.spin_once(node, timeout_sec=0.05)
+        out, err = proc.communicate(timeout=10)
+        assert proc.returncode == 0, err
+        assert len(got['imu']) > 100 and len(got['clock']) > 10
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got['imu']]
+        assert stamps == sorted(stamps)
+        clock = got['clock'][-1].clock
+        assert abs(clock.sec + 1e-9 * clock.nanosec - stamps[-1]) < 2.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
