@@ -23,6 +23,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
     SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
@@ -368,6 +369,9 @@ def main(args: list[str] | None = None) -> int:
         node = NavpropNode()
         rclpy.spin(node)
     except ConfigError as exc:
+        print(f'navprop: error: bad parameter: {exc}', file=sys.stderr)
+        status = 2
+    except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
         print(f'navprop: error: bad parameter: {exc}', file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):

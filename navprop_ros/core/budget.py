@@ -82,6 +82,9 @@ class AlertConfig:
             raise ConfigError(f'alert.hysteresis: {self.hysteresis} must lie in [0, 1)')
 
 
+#: a fix variance beyond this (a 1e6 m sigma) is not a position update
+_MAX_FIX_VARIANCE_M2 = 1e12
+
 ModelFactory = Callable[[Kinematics], ErrorModel]
 
 
@@ -403,13 +406,19 @@ class BudgetEngine:
         self.counters['clock_reset'] += 1
 
     def _fix_covariance(self, cov) -> NDArray[np.float64] | None:
+        """Return a usable fix covariance, or None if it is not finite, PSD and sane."""
         if cov is None:
             return np.eye(3) * self.config.fix_default_sigma_m ** 2
         cov = np.asarray(cov, dtype=float)
-        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)) \
+                or np.max(np.abs(cov)) > _MAX_FIX_VARIANCE_M2:
             return None
         cov = 0.5 * (cov + cov.T)
-        if np.min(np.linalg.eigvalsh(cov)) < -1e-9 * max(1.0, float(np.max(np.abs(cov)))):
+        try:
+            smallest = float(np.min(np.linalg.eigvalsh(cov)))
+        except np.linalg.LinAlgError:
+            return None
+        if smallest < -1e-9 * max(1.0, float(np.max(np.abs(cov)))):
             return None
         return cov
 

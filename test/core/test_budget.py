@@ -1,0 +1,156 @@
+"""The budget engine: input rules, speed policy, fixes, alerts and forecasts."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from navprop_ros.core.budget import AlertConfig, BudgetEngine, EngineConfig
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.probability import horizontal_radius
+from navprop_ros.core.units import DEG, KNOT
+
+pytestmark = pytest.mark.colcon
+V80 = 80 * KNOT
+
+
+def _drive(engine, t_end, rate=2.0, heading=50.0, speed=V80, start=0.0):
+    snaps = []
+    n = int(round((t_end - start) * rate))
+    for i in range(n + 1):
+        t = start + i / rate
+        snaps += engine.on_heading(t, heading * DEG)
+        snaps += engine.on_speed(t, speed)
+    return snaps
+
+
+def test_input_rules_are_counted_per_reason():
+    """NaN, repeats, backwards stamps and absurd speeds are rejected and counted."""
+    e = BudgetEngine(EngineConfig())
+    _drive(e, 10.0)
+    assert e.on_heading(5.0, 0.1) == [] and e.counters['heading.time_backwards'] == 1
+    e.on_heading(10.0, 0.1)
+    assert e.counters['heading.time_repeat'] == 1
+    e.on_heading(11.0, math.nan)
+    assert e.counters['heading.non_finite'] == 1
+    e.on_speed(11.0, -1.0)
+    e.on_speed(11.5, 1e6)
+    assert e.counters['speed.speed_out_of_range'] == 2
+    e.on_heading(12.0, 7.0)  # beyond 2 pi: wrapped, not rejected
+    assert e.counters['heading.heading_wrapped'] == 1
+    assert e.last_rejection[0] == 'speed'
+
+
+def test_stale_speed_assumes_max_not_zero():
+    """Speed silent beyond speed_hold_s: the budget uses speed_max_mps and flags it."""
+    e = BudgetEngine(EngineConfig(speed_hold_s=2.0, speed_max_mps=50.0))
+    _drive(e, 10.0)
+    snaps = []
+    for i in range(1, 21):
+        snaps += e.on_heading(10.0 + i * 0.5, 50 * DEG)
+    assert snaps[-1].speed_mps == 50.0
+    assert 'speed_assumed_max' in snaps[-1].flags
+    assert all(s.speed_mps == pytest.approx(V80) for s in snaps[:1])
+
+
+def test_time_jump_is_flagged():
+    """A gap beyond max_dt_s is propagated across and flagged."""
+    e = BudgetEngine(EngineConfig(max_dt_s=1.0))
+    _drive(e, 10.0)
+    snaps = e.on_heading(30.0, 50 * DEG)
+    assert e.counters['time_jump'] == 1
+    assert 'time_jump' in snaps[0].flags
+    assert snaps[-1].stamp_s == 30.0
+
+
+def test_alert_latches_until_fix_and_clears_with_hysteresis():
+    """update_needed stays true until a fix; a fix near the threshold does not clear it."""
+    cfg = EngineConfig(alert=AlertConfig(threshold_m=5000.0, warn_before_s=0.0,
+                                         use_envelope=False))
+    e = BudgetEngine(cfg)
+    snaps = _drive(e, 3000.0)
+    fired = [s for s in snaps if s.update_needed]
+    assert fired, 'the radius should pass 5 km within 50 min'
+    first = fired[0]
+    assert first.radius_m >= 5000.0
+    assert all(s.update_needed for s in snaps if s.stamp_s >= first.stamp_s)
+    # a fix whose own radius is near the threshold keeps the alert (hysteresis)
+    sigma = 4900.0 / 2.4477  # 95 % circular radius about 4.9 km
+    e.on_fix(3000.2, np.eye(3) * sigma ** 2)
+    assert all(s.update_needed for s in _drive(e, 3002.0, start=3000.5))
+    # a tight fix clears it
+    e.on_fix(3002.2, np.eye(3) * 1.0)
+    after = _drive(e, 3010.0, start=3002.5)
+    assert not after[-1].update_needed
+    assert after[-1].elapsed_s == pytest.approx(3010.0 - 3002.2)
+
+
+def test_forecast_matches_brute_force_crossing():
+    """time_to_update predicts when the radius reaches the threshold (within 5 s)."""
+    cfg = EngineConfig(alert=AlertConfig(threshold_m=4000.0, warn_before_s=0.0,
+                                         use_envelope=False))
+    e = BudgetEngine(cfg)
+    snaps = _drive(e, 3000.0)
+    early = next(s for s in snaps if s.stamp_s == 600.0)
+    crossing = next(s.stamp_s for s in snaps if s.radius_m >= 4000.0)
+    assert early.stamp_s + early.time_to_update_s == pytest.approx(crossing, abs=5.0)
+    assert snaps[-1].time_to_update_s == 0.0
+
+
+def test_bound_never_below_radius_and_equals_envelope_radius():
+    """The bound uses the envelope covariance; it never lies below the radius."""
+    e = BudgetEngine(EngineConfig())
+    snaps = _drive(e, 3000.0)
+    for s in snaps[::60]:
+        assert s.bound_m >= s.radius_m
+    s = snaps[-1]
+    kin = e._kinematics()
+    assert s.bound_m == pytest.approx(
+        max(horizontal_radius(e.model.envelope_covariance(kin)), s.radius_m), rel=1e-9)
+
+
+def test_bad_configuration_is_refused_with_the_key():
+    """Out-of-range settings raise ConfigError naming the key."""
+    with pytest.raises(ConfigError, match='alert.threshold_m'):
+        AlertConfig(threshold_m=0.0)
+    with pytest.raises(ConfigError, match='alert.warn_before_s'):
+        AlertConfig(lookahead_s=100.0, warn_before_s=200.0)
+    with pytest.raises(ConfigError, match='publish_rate_hz'):
+        EngineConfig(publish_rate_hz=0.0)
+
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+events = st.lists(st.tuples(st.sampled_from(['heading', 'speed', 'imu', 'fix', 'temperature']),
+                            st.one_of(st.floats(min_value=-10, max_value=500),
+                                      st.just(math.nan), st.just(math.inf)), floats),
+                  max_size=60)
+
+
+@settings(max_examples=60, deadline=None)
+@given(events)
+def test_arbitrary_inputs_never_raise_and_keep_covariance_psd(seq):
+    """Any floats, stamps and orderings: no exception, finite PSD, counts add up."""
+    e = BudgetEngine(EngineConfig(publish_rate_hz=1.0, substeps=2))
+    fed = 0
+    for kind, stamp, value in seq:
+        fed += 1
+        if kind == 'heading':
+            snaps = e.on_heading(stamp, value)
+        elif kind == 'speed':
+            snaps = e.on_speed(stamp, value)
+        elif kind == 'temperature':
+            snaps = e.on_temperature(stamp, value)
+        elif kind == 'imu':
+            snaps = e.on_imu(stamp, omega_ib_b=np.array([value, 0.0, 0.0]))
+        else:
+            snaps = e.on_fix(stamp, np.eye(3) * value)
+        for s in snaps:
+            assert np.all(np.isfinite(s.cov_pos))
+            assert np.allclose(s.cov_pos, s.cov_pos.T)
+            assert np.min(np.linalg.eigvalsh(s.cov_pos)) >= -1e-6 * max(1.0, s.cov_pos.max())
+            assert math.isfinite(s.radius_m) and s.radius_m >= 0
+    outcomes = sum(v for k, v in e.counters.items()
+                   if k.split('.', 1)[0] in ('heading', 'speed', 'imu', 'fix', 'temperature')
+                   and not k.endswith(('.late', '.heading_wrapped')))
+    assert outcomes == fed

@@ -1,0 +1,49 @@
+"""Exact horizontal radius of a 2-D Gaussian against closed forms and Monte Carlo."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.probability import containment_probability, horizontal_radius
+
+pytestmark = pytest.mark.colcon
+
+
+@pytest.mark.parametrize('p', [0.5, 0.95, 0.99])
+def test_circular_closed_form(p):
+    """Equal variances: r = sigma sqrt(-2 ln(1 - p)) (Rayleigh)."""
+    assert horizontal_radius(np.eye(2) * 9.0, p) == pytest.approx(
+        3.0 * math.sqrt(-2 * math.log(1 - p)), rel=1e-9)
+
+
+def test_one_dimensional_limit():
+    """A degenerate ellipse gives the two-sided 1-D quantile."""
+    assert horizontal_radius(np.diag([4.0, 0.0]), 0.95) == pytest.approx(
+        2.0 * norm.ppf(0.975), rel=1e-9)
+
+
+def test_elliptical_against_monte_carlo():
+    """A rotated 3:1 ellipse: the radius holds 95 % of 400k samples (+-0.2 %)."""
+    rng = np.random.default_rng(7)
+    cov = np.array([[5.0, 2.0], [2.0, 1.5]])
+    radius = horizontal_radius(cov, 0.95)
+    samples = rng.multivariate_normal([0.0, 0.0], cov, size=400_000)
+    frac = np.mean(np.hypot(samples[:, 0], samples[:, 1]) <= radius)
+    assert frac == pytest.approx(0.95, abs=0.002)
+    # and it lies strictly between the 1-D and circular bounds of the major axis
+    major = np.linalg.eigvalsh(cov)[-1]
+    assert math.sqrt(major) * norm.ppf(0.975) < radius < math.sqrt(
+        major * -2 * math.log(0.05))
+
+
+def test_vectorised_probability_and_zero():
+    """containment_probability broadcasts over stacks; zero covariance has radius 0."""
+    covs = np.stack([np.eye(2), 4 * np.eye(2)])
+    probs = containment_probability(covs, 2.0)
+    np.testing.assert_allclose(probs, [1 - math.exp(-2.0), 1 - math.exp(-0.5)], rtol=1e-9)
+    assert horizontal_radius(np.zeros((3, 3))) == 0.0
+    with pytest.raises(ConfigError, match='strictly between'):
+        horizontal_radius(np.eye(2), 1.0)

@@ -1,0 +1,114 @@
+"""The numerically propagated report model against the closed form."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navprop_ros.core.calibration import simplex_triad
+from navprop_ros.core.earth import SCHULER_PERIOD
+from navprop_ros.core.model import Kinematics
+from navprop_ros.core.report_model import report_sensitivity
+from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.sources import REPORT_TEST_VALUES
+from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.units import DEG, KNOT, MINUTE
+
+pytestmark = pytest.mark.colcon
+V80 = 80 * KNOT
+
+
+def _kin(heading_deg, speed=V80):
+    az = heading_deg * DEG
+    return Kinematics(heading_rad=az, speed_mps=speed, mat_lb=mat_lb_from_heading(az))
+
+
+def _run(profile, t_end, dt=1.0):
+    model = ReportModel(REPORT_TEST_VALUES, simplex_triad(), _kin(profile(0.0)))
+    t = 0.0
+    while t < t_end - 1e-9:
+        model.propagate(dt, _kin(profile(t)))
+        t += dt
+    return model
+
+
+@pytest.mark.parametrize('heading', [5.0, 50.0, 230.0])
+def test_constant_heading_matches_closed_form(heading):
+    """Within 0.5 % (in fact ~1e-10) of Table 1 at 42 and 95 min, every term."""
+    model = ReportModel(REPORT_TEST_VALUES, simplex_triad(), _kin(heading))
+    elapsed = 0.0
+    for minute in (42, 95):
+        while elapsed < minute * MINUTE - 1e-9:
+            model.propagate(10.0, _kin(heading))
+            elapsed += 10.0
+        ref = report_sensitivity(elapsed, heading * DEG, V80,
+                                 mat_lb_from_heading(heading * DEG) @ simplex_triad())[0]
+        got = model.position_sensitivity()
+        scale = np.abs(ref).max(axis=0)
+        np.testing.assert_allclose(got / scale, ref / scale, rtol=0, atol=5e-3)
+        np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-9 * scale.max())
+
+
+def test_step_size_does_not_matter_for_constant_inputs():
+    """One 95-min step equals 5700 one-second steps (exact discretisation)."""
+    one = ReportModel(REPORT_TEST_VALUES, simplex_triad(), _kin(50.0))
+    one.propagate(95 * MINUTE, _kin(50.0))
+    many = _run(lambda t: 50.0, 95 * MINUTE)
+    np.testing.assert_allclose(one.position_covariance(), many.position_covariance(),
+                               rtol=1e-6)
+
+
+def test_turn_halfway_differs_from_both_constant_headings():
+    """A 90-degree turn at 47.5 min gives a budget unlike either constant heading."""
+    t_end = 95 * MINUTE
+    turn = _run(lambda t: 5.0 if t < t_end / 2 else 95.0, t_end)
+    first = _run(lambda t: 5.0, t_end)
+    second = _run(lambda t: 95.0, t_end)
+    err = turn.position_error()
+    for other in (first, second):
+        assert np.hypot(*(err - other.position_error())) > 0.05 * np.hypot(*err)
+    # the bounded terms are unaffected in RSS by heading, the gyro term is not
+    gyro = slice(9, 12)
+    assert not np.allclose(turn.position_sensitivity()[:, gyro],
+                           first.position_sensitivity()[:, gyro], rtol=0.05)
+
+
+def test_envelope_is_twice_the_equilibrium_and_does_not_fall_back():
+    """Bounded terms at their envelope: 2c from rest, flat over a Schuler period."""
+    from navprop_ros.core.sources import SourceCoefficients
+    coeffs = SourceCoefficients.from_datasheet(accel_bias_ug=(50.0, 0.0, 0.0))
+    model = ReportModel(coeffs, simplex_triad(), _kin(50.0))
+    kin = _kin(50.0)
+    peak = 2 * 50e-6 * 9.80665 / (2 * math.pi / SCHULER_PERIOD) ** 2 * np.hypot(
+        *(kin.mat_lb @ simplex_triad())[:2, 0])
+    traces = []
+    for _ in range(int(SCHULER_PERIOD / 60.0)):
+        model.propagate(60.0, kin)
+        traces.append(math.sqrt(np.trace(model.envelope_covariance(kin))))
+    np.testing.assert_allclose(traces, peak, rtol=1e-9)
+    assert math.sqrt(np.trace(model.position_covariance())) < 0.01 * peak
+
+
+def test_fix_restarts_position_budget_and_keeps_misalignment_out():
+    """After reset_position the covariance is the fix's and grows without misalignment."""
+    model = _run(lambda t: 50.0, 30 * MINUTE)
+    model.reset_position(np.eye(3) * 4.0)
+    np.testing.assert_allclose(model.position_covariance()[:2, :2], np.eye(2) * 4.0)
+    model.propagate(30 * MINUTE, _kin(50.0))
+    terms = dict(zip(model.term_names, model.term_covariances()))
+    assert np.trace(terms['misalignment_x']) == 0.0
+    assert np.trace(terms['gyro_bias_x']) > 0.0
+    total = sum(terms.values())
+    np.testing.assert_allclose(total, model.position_covariance()[:2, :2], rtol=1e-12)
+
+
+def test_forecast_equals_propagation():
+    """forecast_covariances at a horizon equals propagating a copy that far."""
+    model = _run(lambda t: 50.0, 10 * MINUTE)
+    kin = _kin(50.0)
+    horizons = (60.0, 600.0, 3600.0)
+    fc = model.forecast_covariances(kin, horizons, envelope=False)
+    for h, cov in zip(horizons, fc):
+        twin = model.copy()
+        twin.propagate(h, kin)
+        np.testing.assert_allclose(cov, twin.position_covariance()[:2, :2], rtol=1e-9)
