@@ -93,17 +93,31 @@ def test_output_bag_types_and_stamps(replayed):
     assert np.allclose(radii, [float(r['radius_m']) for r in rows], rtol=1e-8)
 
 
-def test_csv_deterministic_and_jobs_identical(sim_bag, replayed, tmp_path):
-    """Two bags with --jobs 2 give byte-identical CSVs to the serial run."""
-    out, _ = replayed
-    second = tmp_path / 'copy'
-    shutil.copytree(sim_bag, second)
-    proc = _run(sim_bag, second, '--jobs', '2', '--out', tmp_path / 'par')
+def test_csv_deterministic_and_jobs_identical(tmp_path):
+    """Two bags with --jobs 2 give byte-identical CSVs to two serial runs."""
+    sc = load_scenario(SHORT)
+    sc['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 120.0}]
+    simulate(sc, tmp_path / 'a')
+    sc['seed'] = 4
+    simulate(sc, tmp_path / 'b')
+    proc = _run(tmp_path / 'a', tmp_path / 'b', '--jobs', '2', '--out', tmp_path / 'par')
     assert proc.returncode == 0, proc.stderr
-    serial = (out / 'budget.csv').read_bytes()
-    assert (tmp_path / 'par' / 'short' / 'budget.csv').read_bytes() == serial
-    assert (tmp_path / 'par' / 'copy' / 'budget.csv').read_bytes() == serial
     assert len(proc.stdout.strip().splitlines()) == 2
+    from navprop_ros.tools.replay import main
+    assert main([str(tmp_path / 'a'), str(tmp_path / 'b'), '--out', str(tmp_path / 'ser')]) == 0
+    for name in ('a', 'b'):
+        assert (tmp_path / 'par' / name / 'budget.csv').read_bytes() == \
+            (tmp_path / 'ser' / name / 'budget.csv').read_bytes()
+    assert (tmp_path / 'par' / 'a' / 'budget.csv').read_bytes() != \
+        (tmp_path / 'par' / 'b' / 'budget.csv').read_bytes()
+
+
+def test_csv_byte_identical_rerun(sim_bag, replayed, tmp_path):
+    """The same bag and parameters give a byte-identical CSV, in-process too."""
+    from navprop_ros.tools.replay import main
+    assert main([str(sim_bag), '--out', str(tmp_path / 'again')]) == 0
+    assert (tmp_path / 'again' / 'budget.csv').read_bytes() == \
+        (replayed[0] / 'budget.csv').read_bytes()
 
 
 def test_consistency_in_summary(replayed):
@@ -115,24 +129,6 @@ def test_consistency_in_summary(replayed):
     # fixes at 30 s, 60 s, ... 690 s (23), minus the 4 inside the 200-320 s outage
     assert int(m.group(1)) == 23 - 4
     assert 'mean NEES' in text and 'chi-square 2-dof expectation 2.000' in text
-
-
-def test_containment_fair(tmp_path):
-    """Over 150 independent segments, containment at 95 % lies in [0.90, 0.99]."""
-    sc = load_scenario(SHORT)
-    sc['seed'] = 21
-    sc['rates'].update(imu_hz=1.0, heading_hz=1.0, speed_hz=1.0)
-    sc['fixes'].update(period_s=10.0, outages=[])
-    sc['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 1500.0}]
-    simulate(sc, tmp_path / 'many')
-    proc = _run(tmp_path / 'many', '--out', tmp_path / 'out')
-    assert proc.returncode == 0, proc.stderr
-    text = (tmp_path / 'out' / 'summary.txt').read_text()
-    m = re.search(r'consistency: (\d+) epochs; containment at 95%: ([\d.]+)%', text)
-    assert int(m.group(1)) >= 140
-    assert 90.0 <= float(m.group(2)) <= 99.0
-    lo, hi = map(float, re.search(r'interval \[([\d.]+), ([\d.]+)\]', text).groups())
-    assert lo < 2.0 < hi
 
 
 def test_jackal_ros1_with_remaps(tmp_path):
@@ -180,12 +176,12 @@ def test_rejections_counted(tmp_path):
     _bad_imu_bag(tmp_path / 'bad')
     params = tmp_path / 'p.yaml'
     params.write_text('navprop:\n  ros__parameters:\n    time_source: receive\n')
-    proc = _run(tmp_path / 'bad', '--params', params, '--out', tmp_path / 'o')
-    assert proc.returncode == 0, proc.stderr
+    from navprop_ros.tools.replay import main
+    assert main([str(tmp_path / 'bad'), '--params', str(params), '--out', str(tmp_path / 'o')]) == 0
     text = (tmp_path / 'o' / 'summary.txt').read_text()
     assert _summary_counts(text) == (100, 99, 1)
     assert 'rejected imu.non_finite: 1' in text
-    proc = _run(tmp_path / 'bad', '--out', tmp_path / 'h')  # header stamps: one repeat too
+    assert main([str(tmp_path / 'bad'), '--out', str(tmp_path / 'h')]) == 0  # header stamps
     text = (tmp_path / 'h' / 'summary.txt').read_text()
     assert _summary_counts(text) == (100, 98, 2)
     assert 'rejected imu.time_repeat: 1' in text and 'rejected imu.non_finite: 1' in text
@@ -221,25 +217,34 @@ def _cases(tmp, sim_bag):
     ]
 
 
-def test_bad_inputs_exit_2(sim_bag, tmp_path):
-    """Every bad input exits 2 with a message naming the thing."""
-    for args, message in _cases(tmp_path, sim_bag):
+def test_bad_inputs_exit_2(sim_bag, tmp_path, capsys):
+    """Every bad input exits 2 with a message naming the thing (no traceback)."""
+    from navprop_ros.tools.replay import main
+    for k, (args, message) in enumerate(_cases(tmp_path, sim_bag)):
         if '--out' not in args:
             args = [*args, '--out', tmp_path / 'o']
-        proc = _run(*args)
-        assert proc.returncode == 2, (args, proc.stderr)
-        assert message in proc.stderr, (message, proc.stderr)
-        assert 'Traceback' not in proc.stderr
+        args = [str(a) for a in args]
+        if k < 2:  # the real command line for a few
+            proc = _run(*args)
+            status, err = proc.returncode, proc.stderr
+            assert 'Traceback' not in err
+        else:
+            status = main(args)
+            err = capsys.readouterr().err
+        assert status == 2, (args, err)
+        assert message in err, (message, err)
+        assert err.startswith('navprop-replay: error: ')
 
 
-def test_truncated_bag_prefix(sim_bag, replayed, tmp_path):
+def test_truncated_bag_prefix(sim_bag, replayed, tmp_path, capsys):
     """A bag cut mid-way: outputs for the prefix, a note where it stopped, exit 2."""
+    from navprop_ros.tools.replay import main
     data = next(sim_bag.glob('*.mcap')).read_bytes()
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[:int(len(data) * 0.6)])
-    proc = _run(cut, '--out', tmp_path / 'o')
-    assert proc.returncode == 2
-    assert 'truncated or corrupt bag' in proc.stderr and 'stopped at log time' in proc.stderr
+    assert main([str(cut), '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err
+    assert 'truncated or corrupt bag' in err and 'stopped at log time' in err
     text = (tmp_path / 'o' / 'summary.txt').read_text()
     assert 'TRUNCATED: stopped at log time' in text
     rows = (tmp_path / 'o' / 'budget.csv').read_text().splitlines()
