@@ -32,7 +32,6 @@ Ctrl-C (the outputs of what was done are valid).
 """
 
 import argparse
-import csv
 import io
 import math
 import shutil

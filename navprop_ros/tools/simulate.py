@@ -4,7 +4,8 @@ A scenario (YAML, safe loader; see ``config/scenarios/``) gives the start
 point and time, a trajectory of level legs (heading, speed, duration) joined
 by turns at a rate, the message rates, the error-source coefficients
 (1-sigma, datasheet units as in the node's parameters), IMU noise, the
-temperature, and optional GNSS fixes (noise, covariance, outage windows).
+temperature, and optional GNSS fixes (a period or a list of times, noise, covariance,
+outage windows).
 The bag holds:
 
 - ``/imu`` ``sensor_msgs/msg/Imu``: orientation (IMU = body FLU to ENU),
@@ -21,12 +22,12 @@ The bag holds:
   solution, true position plus the INS error.
 
 The INS error comes from the report's model, not from a nonlinear strapdown
-mechanisation (``navprop_ros.core.strapdown`` was not available when this was
-written): a :class:`~navprop_ros.core.report_propagator.ReportModel` is
+mechanisation (``navprop_ros.core.strapdown`` was a first, slow cut being
+written alongside, with no settled API): a :class:`~navprop_ros.core.report_propagator.ReportModel` is
 propagated along the trajectory (heading and speed held as the messages give
-them, 0.1 s steps) and its sensitivities ``S(t)`` (east, north per unit
-coefficient) are multiplied by a drawn coefficient vector ``c`` (each
-coefficient normal with the scenario's value as 1-sigma, from ``seed``).
+them, steps of ``model_step_s``: 0.1 s, the node's default grid) and its
+sensitivities ``S(t)`` (east, north per unit coefficient) are multiplied by a
+drawn coefficient vector ``c`` (each coefficient normal with the scenario's value as 1-sigma, from ``seed``).
 
 Design for a fair consistency statement: the INS is position-updated at
 every fix, as the node's budget is: its error restarts from that fix's error
@@ -78,6 +79,7 @@ _DEFAULTS: dict[str, Any] = {
                      'accel_scale_factor_ppm': [60.0, 60.0, 60.0],
                      'gyro_bias_dph': [0.01, 0.01, 0.01]},
     'realisation': 'per_segment',
+    'model_step_s': 0.1,
     'imu': {'gyro_noise_rps': 2e-5, 'accel_noise_mps2': 2e-3, 'gyro_lsb_rps': 2.0 ** -20,
             'accel_lsb_mps2': 2.0 ** -12, 'frame_id': 'imu_link'},
     'temperature': {'mean_c': 20.0, 'amplitude_c': 2.0, 'period_s': 3600.0},
@@ -85,8 +87,8 @@ _DEFAULTS: dict[str, Any] = {
     'topics': {'imu': '/imu', 'heading': '/heading', 'speed': '/speed',
                'temperature': '/temperature', 'fix': '/fix', 'ins': '/ins/fix'},
 }
-_FIX_DEFAULTS = {'period_s': 60.0, 'sigma_m': 1.0, 'sigma_up_m': 2.0, 'outages': []}
-_MODEL_STEP_S = 0.1
+_FIX_DEFAULTS = {'period_s': 60.0, 'times_s': None, 'sigma_m': 1.0, 'sigma_up_m': 2.0,
+                 'outages': []}
 _TICK_OFFSET_S = 0.01
 
 
@@ -138,6 +140,7 @@ def load_scenario(path: Path) -> dict[str, Any]:
                       zero=True)
         _positive(sc['trajectory']['turn_rate_dps'], 'trajectory.turn_rate_dps')
         SourceCoefficients.from_datasheet(**sc['coefficients'])
+        _positive(sc['model_step_s'], 'model_step_s')
         if sc['realisation'] not in ('per_segment', 'constant', 'nominal'):
             raise ScenarioError(f"realisation: {sc['realisation']!r} is not per_segment, "
                                 f"constant or nominal")
@@ -308,7 +311,8 @@ def simulate(sc: dict[str, Any], out: Path) -> SimResult:
     rng = np.random.default_rng(int(sc['seed']))
     rates = sc['rates']
     start_ns = int(round(float(sc['start']['time_s']) * 1e9))
-    t, hdg, spd = trajectory(sc, _MODEL_STEP_S)
+    step = float(sc['model_step_s'])
+    t, hdg, spd = trajectory(sc, step)
     lat, lon = _positions(sc, t, hdg, spd)
     alt = float(sc['start']['alt_m'])
     sigma = SourceCoefficients.from_datasheet(**sc['coefficients']).as_vector()
@@ -332,12 +336,13 @@ def simulate(sc: dict[str, Any], out: Path) -> SimResult:
     fix_ns: list[int] = []
     if fixes is not None:
         period = fixes['period_s']
-        k = 1
-        while k * period <= t[-1] - _TICK_OFFSET_S:
-            tk = k * period
-            if not any(a <= tk <= b for a, b in fixes['outages']):
+        wanted = [float(x) for x in fixes['times_s']] if fixes['times_s'] else \
+            [k * period for k in range(1, int((t[-1] - _TICK_OFFSET_S) // period) + 1)]
+        for tk in wanted:
+            tk = round(tk)  # on the node's 1-s publish ticks
+            if 0 < tk <= t[-1] - _TICK_OFFSET_S and \
+                    not any(a <= tk <= b for a, b in fixes['outages']):
                 fix_ns.append(int(round(tk * 1e9)) + int(_TICK_OFFSET_S * 1e9))
-            k += 1
     fix_set = set(fix_ns)
 
     # -- INS error along the trajectory, as the engine sees heading and speed -------------
@@ -369,7 +374,7 @@ def simulate(sc: dict[str, Any], out: Path) -> SimResult:
         while j + 1 < t.size and grid_ns[j + 1] <= ev:
             kin = Kinematics(heading_rad=float(h_held[j]), speed_mps=float(v_held[j]),
                              mat_lb=mat_lb_from_heading(float(h_held[j])))
-            model.propagate(_MODEL_STEP_S, kin)
+            model.propagate(step, kin)
             j += 1
         err = model.position_sensitivity() @ coeff + e_prev
         if ev in ins_set:

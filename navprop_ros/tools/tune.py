@@ -1,0 +1,264 @@
+"""``navprop-tune``: estimate the source coefficients from the drift between fixes.
+
+Each bag is run through the node's pipeline (as :mod:`navprop_ros.tools.replay`
+does, same parameters and remaps) with the report's model. At every accepted
+reference fix ``k`` the model's per-source position sensitivity
+``S_k = d(east, north)/d(coefficient)`` (2 x 12, accumulated since the
+previous fix along the bag's own headings and speeds) is recorded just
+before the fix resets it, together with the observed drift
+``y_k = INS(t_k) - fix(t_k)`` (east, north, m). The drift model is
+
+``y_k = S_k c + e_{k-1} - e_k``
+
+with ``e`` the fixes' errors, so the estimate is a weighted linear least
+squares (:func:`scipy.optimize.lsq_linear`) in the variables ``z = c / s``
+scaled by the prior 1-sigma ``s`` (the parameters' coefficients), with a
+zero-mean Gaussian prior of those sigmas as extra rows (so directions the
+trajectory cannot observe stay at the prior instead of drifting) and bounds
+``|z| <= 20``. The 1-sigma uncertainty is the square root of the diagonal of
+the inverse normal matrix ``(A^T W A + I)^-1`` (scaled back). A coefficient
+whose uncertainty is under half its prior counts as observed; the written
+parameters take its estimate, the others keep the prior.
+
+Observability in level motion: a vertical accelerometer-bias component and
+the scale-factor errors barely move the horizontal position, and the
+per-axis accelerometer biases are seen only through their level projection
+(two numbers for three axes); the report's level misalignment acts only
+before the first fix. The publish rate is lowered inside the tool (the
+propagation step stays the node's) because only the sensitivities are used.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
+from navprop_ros.msgconv import InputRouter
+from navprop_ros.params import engine_config, mounting_matrix, validate
+from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
+    role_topics
+from navprop_ros.tools.consistency import enu_offset
+from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
+from navprop_ros.tools.replay import load_params
+
+__all__ = ['main', 'main_exit', 'collect', 'estimate', 'TuneResult', 'write_params']
+
+_BOUND = 20.0
+
+
+class _RecordingModel(ReportModel):
+    """The report model, recording its sensitivity at every position reset."""
+
+    def __init__(self, *args, log: list, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.log = log
+
+    def reset_position(self, cov_pos_m2) -> None:
+        """Record the sensitivity, then reset as the report model does."""
+        self.log.append(self.position_sensitivity().copy())
+        super().reset_position(cov_pos_m2)
+
+
+def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
+            reference: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(A, y, r)``: per-fix sensitivities (K, 2, 12), drifts (K, 2), noise var (K, 2).
+
+    Raises
+    ------
+    NoReferenceError
+        The bag lacks the reference fixes or the INS output.
+    """
+    run = dict(params, publish_rate_hz=0.01,
+               propagation_substeps=max(1, min(1000, round(
+                   params['propagation_substeps'] * params['publish_rate_hz'] / 0.01))))
+    log: list[np.ndarray] = []
+    config = engine_config(run, model_factory=lambda kin: _RecordingModel(
+        config.coefficients, config.mat_bs, kin, log=log))
+    engine = BudgetEngine(config)
+    router = InputRouter(engine, run, mounting_matrix(run))
+    remaps = dict(remaps)
+    if reference != 'fix':  # a topic name: the reference fixes are read from it
+        remaps['fix'] = resolve_name(reference)
+    ins_topic = remaps.get('ins', EXTRA_NAMES['ins'])
+    with Bag(bag_path) as bag:
+        topics = role_topics(router.roles(), remaps)
+        check_roles(bag, topics, remapped=set(remaps) & set(topics))
+        for what, topic in (('reference fixes', topics['fix']), ('INS output', ins_topic)):
+            if topic not in bag.topics:
+                raise NoReferenceError(f'{bag.path}: no {what}: topic {topic} is not in the bag '
+                                       f'(--reference ROLE_OR_TOPIC, --remap ins:=TOPIC)')
+        check_roles(bag, {'ins': ins_topic}, remapped=(),
+                    expected={'ins': 'sensor_msgs/msg/NavSatFix'})
+        by_topic: dict[str, list[str]] = {}
+        for role, topic in topics.items():
+            if topic in bag.topics:
+                by_topic.setdefault(topic, []).append(role)
+        ins: dict[int, tuple[float, float]] = {}
+        fixes = []
+        for topic, t_ns, msg in bag.messages(set(by_topic) | {ins_topic}):
+            if topic == ins_topic and topic not in by_topic:
+                ins[t_ns] = (float(msg.latitude), float(msg.longitude))
+                continue
+            for role in by_topic[topic]:
+                before = len(log)
+                router.feed(role, msg, t_ns * 1e-9)
+                if role == 'fix' and len(log) > before:
+                    cov = np.array(msg.position_covariance, float).reshape(3, 3) \
+                        if int(msg.position_covariance_type) != 0 \
+                        else np.eye(3) * run['fix.default_sigma_m'] ** 2
+                    fixes.append((t_ns, float(msg.latitude), float(msg.longitude),
+                                  np.diag(cov)[:2], log[-1]))
+    times = np.array(sorted(ins), dtype=np.int64)
+    rows_a, rows_y, rows_r = [], [], []
+    previous = np.zeros(2)
+    for t_ns, lat, lon, var, sens in fixes:
+        j = int(np.searchsorted(times, t_ns))
+        near = [k for k in (j - 1, j) if 0 <= k < times.size]
+        if not near:
+            continue
+        k = min(near, key=lambda i: abs(int(times[i]) - t_ns))
+        if abs(int(times[k]) - t_ns) <= 50_000_000:
+            ins_lat, ins_lon = ins[int(times[k])]
+            rows_a.append(sens)
+            rows_y.append(enu_offset(ins_lat, ins_lon, lat, lon))
+            rows_r.append(previous + var)
+        previous = var
+    if not rows_a:
+        raise NoReferenceError(f'{bag_path}: no fix has an INS output at its time')
+    return np.array(rows_a), np.array(rows_y), np.array(rows_r)
+
+
+class TuneResult:
+    """Estimated coefficients with their uncertainty.
+
+    Parameters
+    ----------
+    estimate, sigma, prior : ndarray, shape (12,)
+        Estimate, its 1-sigma and the prior 1-sigma, SI, :data:`TERM_NAMES` order.
+    epochs : int
+        Fixes used.
+    rms_before, rms_after : float
+        RMS drift residual with zero coefficients and with the estimate, m.
+    """
+
+    def __init__(self, estimate, sigma, prior, epochs, rms_before, rms_after) -> None:
+        self.estimate = estimate
+        self.sigma = sigma
+        self.prior = prior
+        self.epochs = epochs
+        self.rms_before = rms_before
+        self.rms_after = rms_after
+
+    @property
+    def observed(self) -> np.ndarray:
+        """True where the data pin the coefficient (sigma under half the prior)."""
+        return self.sigma < 0.5 * self.prior
+
+    def tuned(self) -> np.ndarray:
+        """Return the coefficients to use: estimate where observed, else the prior."""
+        return np.where(self.observed, self.estimate, self.prior)
+
+
+def estimate(a: np.ndarray, y: np.ndarray, r: np.ndarray, prior: np.ndarray) -> TuneResult:
+    """Solve the bounded, prior-regularised weighted least squares."""
+    from scipy.optimize import lsq_linear
+    scale = np.where(prior > 0, prior, 1e-30)
+    weights = 1.0 / np.sqrt(np.maximum(r.reshape(-1), 1e-12))
+    design = a.reshape(-1, 12) * scale[None, :] * weights[:, None]
+    target = y.reshape(-1) * weights
+    big = np.vstack([design, np.eye(12)])
+    rhs = np.concatenate([target, np.zeros(12)])
+    sol = lsq_linear(big, rhs, bounds=(-_BOUND, _BOUND), method='bvls')
+    normal = big.T @ big
+    cov_z = np.linalg.inv(normal)
+    est = sol.x * scale
+    sigma = np.sqrt(np.diag(cov_z)) * scale
+    resid_after = y.reshape(-1) - a.reshape(-1, 12) @ est
+    return TuneResult(est, sigma, np.abs(prior), len(a), float(np.sqrt(np.mean(y ** 2))),
+                      float(np.sqrt(np.mean(resid_after ** 2))))
+
+
+def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for name, value in flat.items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -> None:
+    """Write a ``navprop: ros__parameters:`` file with the tuned coefficients."""
+    sheet = SourceCoefficients.from_vector(coefficients).to_datasheet()
+    values = dict(params)
+    for key, items in sheet.items():
+        values[f'sources.{key}'] = [float(f'{v:.6g}') for v in items]
+    values = validate(values)
+    text = '# written by navprop-tune\n' + yaml.safe_dump(
+        {'navprop': {'ros__parameters': _nest(values)}}, sort_keys=False)
+    Path(path).write_text(text)
+
+
+def _report(result: TuneResult) -> str:
+    sheet = {'misalignment': ('arcsec', 1 / 4.84813681109536e-06),
+             'accel_bias': ('ug', 1 / 9.80665e-06), 'accel_scale_factor': ('ppm', 1e6),
+             'gyro_bias': ('deg/h', 1 / 4.84813681109536e-06)}
+    lines = [f'{result.epochs} fixes; drift RMS {result.rms_before:.3f} m without, '
+             f'{result.rms_after:.3f} m with the estimate',
+             f'{"term":24s} {"estimate":>12s} {"1-sigma":>10s} {"prior":>10s}  unit    used']
+    for k, name in enumerate(TERM_NAMES):
+        unit, factor = sheet[name.rsplit('_', 1)[0]]
+        lines.append(f'{name:24s} {result.estimate[k] * factor:12.4g} '
+                     f'{result.sigma[k] * factor:10.3g} {result.prior[k] * factor:10.3g}  '
+                     f'{unit:7s} {"estimate" if result.observed[k] else "prior (unobserved)"}')
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the tuning; return the exit status."""
+    parser = argparse.ArgumentParser(prog='navprop-tune', description=__doc__.split('\n\n')[0])
+    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG')
+    parser.add_argument('--reference', default='fix',
+                        help='reference fixes: an input role (fix) or a topic')
+    parser.add_argument('--params', type=Path, help='ros__parameters YAML (prior and setup)')
+    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC')
+    parser.add_argument('--out', type=Path, help='write the tuned parameters YAML here')
+    args = parser.parse_args(argv)
+    try:
+        remaps = parse_remaps(args.remap)
+        params = load_params(args.params)
+        if params['model'] != 'report':
+            raise ParamsError("model: tuning uses the report's model; set model: report")
+        if args.out is not None and '..' in args.out.parts:
+            raise OutputPathError(f'--out {args.out}: a path with .. is refused')
+        parts = [collect(bag, params, remaps, args.reference) for bag in args.bags]
+        a = np.concatenate([p[0] for p in parts])
+        y = np.concatenate([p[1] for p in parts])
+        r = np.concatenate([p[2] for p in parts])
+        prior = engine_config(params).coefficients.as_vector()
+        result = estimate(a, y, r, np.abs(prior))
+    except ToolError as exc:
+        print(f'navprop-tune: error: {exc}', file=sys.stderr)
+        return exc.exit_status
+    print(_report(result))
+    if args.out is not None:
+        write_params(args.out, params, result.tuned())
+        print(f'wrote {args.out}')
+    return 0
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()

@@ -1,0 +1,83 @@
+"""navprop-tune: recover known coefficients from a simulated bag."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navprop_ros.core.calibration import simplex_triad
+from navprop_ros.core.sources import SourceCoefficients
+from navprop_ros.params import load_params_file
+from navprop_ros.tools.simulate import load_scenario, simulate
+from navprop_ros.tools.tune import collect, estimate, main
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / 'test' / 'data' / 'tune_scenario.yaml'
+PRIOR = """navprop:
+  ros__parameters:
+    sources:
+      misalignment_arcsec: [100.0, 100.0, 100.0]
+      accel_bias_ug: [200.0, 200.0, 200.0]
+      accel_scale_factor_ppm: [100.0, 100.0, 100.0]
+      gyro_bias_dph: [0.1, 0.1, 0.1]
+    speed:
+      hold_s: 5.0
+    publish_rate_hz: 0.1
+"""
+
+
+@pytest.fixture(scope='module')
+def tune_bag(tmp_path_factory):
+    """Simulate the known-coefficient bag and write the weak prior."""
+    root = tmp_path_factory.mktemp('tune')
+    sc = load_scenario(SCENARIO)
+    simulate(sc, root / 'bag')
+    (root / 'prior.yaml').write_text(PRIOR)
+    truth = SourceCoefficients.from_datasheet(**sc['coefficients']).as_vector()
+    return root, truth
+
+
+def test_recovers_dominant_coefficients(tune_bag, capsys):
+    """Gyro biases, misalignments and the accelerometer bias (level) within 10 %."""
+    root, truth = tune_bag
+    assert main([str(root / 'bag'), '--reference', 'fix', '--params', str(root / 'prior.yaml'),
+                 '--out', str(root / 'tuned.yaml')]) == 0
+    report = capsys.readouterr().out
+    assert '16 fixes' in report
+    params = load_params_file(root / 'tuned.yaml')  # the node accepts it
+    got = SourceCoefficients.from_datasheet(
+        misalignment_arcsec=params['sources.misalignment_arcsec'],
+        accel_bias_ug=params['sources.accel_bias_ug'],
+        accel_scale_factor_ppm=params['sources.accel_scale_factor_ppm'],
+        gyro_bias_dph=params['sources.gyro_bias_dph'])
+    for group in ('gyro_bias', 'misalignment'):
+        est, ref = getattr(got, group), truth.reshape(4, 3)[
+            ('misalignment', 'accel_bias', 'accel_scale_factor', 'gyro_bias').index(group)]
+        assert np.all(np.abs(est - ref) <= 0.1 * np.abs(ref)), (group, est, ref)
+    # per-axis accelerometer biases are seen through their level projection only
+    a_level = simplex_triad()[:2]
+    from navprop_ros.tools.tune import _RecordingModel  # noqa: F401 (same model as the node)
+    params_prior = load_params_file(root / 'prior.yaml')
+    a, y, r = collect(root / 'bag', params_prior, {}, 'fix')
+    result = estimate(a, y, r, np.abs(SourceCoefficients.from_datasheet(
+        misalignment_arcsec=[100.0] * 3, accel_bias_ug=[200.0] * 3,
+        accel_scale_factor_ppm=[100.0] * 3, gyro_bias_dph=[0.1] * 3).as_vector()))
+    level_est = a_level @ result.estimate[3:6]
+    level_ref = a_level @ truth[3:6]
+    assert np.linalg.norm(level_est - level_ref) <= 0.1 * np.linalg.norm(level_ref)
+    assert result.rms_after < 0.05 * result.rms_before
+    assert np.all(result.sigma[9:12] < 0.1 * np.abs(truth[9:12]))
+
+
+def test_no_reference_exit_2(tmp_path):
+    """A bag without fixes or INS output is refused with the topic named."""
+    sc = load_scenario(SCENARIO)
+    sc['fixes'] = None
+    sc['trajectory']['legs'] = [{'heading_deg': 0.0, 'speed_kt': 80.0, 'duration_s': 60.0}]
+    simulate(sc, tmp_path / 'nofix')
+    proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.tune', str(tmp_path / 'nofix'),
+                           '--reference', 'fix'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert 'no reference fixes: topic /fix' in proc.stderr
