@@ -373,7 +373,7 @@ class Bag:
 
     @property
     def is_ros1(self) -> bool:
-        """True for a ROS 1 bag (messages need conversion to be published on ROS 2)."""
+        """Tell whether this is a ROS 1 bag (its messages need conversion for ROS 2)."""
         return self.format == 'ros1'
 
     def known_type(self, msgtype: str) -> bool:

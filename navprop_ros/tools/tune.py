@@ -157,7 +157,7 @@ class TuneResult:
 
     @property
     def observed(self) -> np.ndarray:
-        """True where the data pin the coefficient (sigma under half the prior)."""
+        """Mark the coefficients the data pin (sigma under half the prior)."""
         return self.sigma < 0.5 * self.prior
 
     def tuned(self) -> np.ndarray:
