@@ -24,6 +24,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
     SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
@@ -161,12 +162,20 @@ class NavpropNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self.pub_cov = self.create_publisher(PoseWithCovarianceStamped, '~/covariance', _RELIABLE)
-        self.pub_radius = self.create_publisher(Float64, '~/horizontal_error', _RELIABLE)
-        self.pub_bound = self.create_publisher(Float64, '~/error_bound', _RELIABLE)
-        self.pub_ttu = self.create_publisher(Float64, '~/time_to_update', _RELIABLE)
-        self.pub_alert = self.create_publisher(Bool, '~/update_needed', _LATCHED)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', _RELIABLE)
+        # no default QoS-event handlers: each is one more waitable polled per message
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self.pub_cov = self.create_publisher(PoseWithCovarianceStamped, '~/covariance',
+                                             _RELIABLE, event_callbacks=quiet)
+        self.pub_radius = self.create_publisher(Float64, '~/horizontal_error', _RELIABLE,
+                                                event_callbacks=quiet)
+        self.pub_bound = self.create_publisher(Float64, '~/error_bound', _RELIABLE,
+                                               event_callbacks=quiet)
+        self.pub_ttu = self.create_publisher(Float64, '~/time_to_update', _RELIABLE,
+                                             event_callbacks=quiet)
+        self.pub_alert = self.create_publisher(Bool, '~/update_needed', _LATCHED,
+                                               event_callbacks=quiet)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', _RELIABLE,
+                                              event_callbacks=quiet)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(Trigger, '~/realign', self._on_realign)
 
@@ -223,7 +232,9 @@ class NavpropNode(Node):
             self.destroy_subscription(sub)
         qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
             else _RELIABLE_INPUT
-        self._subs = [self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos)
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self._subs = [self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
+                                               event_callbacks=quiet)
                       for role in self.router.roles()]
         self.last_snapshot: Snapshot | None = None
         self.last_receive: dict[str, float] = {}
@@ -231,6 +242,7 @@ class NavpropNode(Node):
         self._last_clock = -math.inf
         self._start_s = self._now_s()
         self._start_wall = time.monotonic()
+        self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
         self._log_marks: dict[str, float] = {}
 
@@ -306,6 +318,7 @@ class NavpropNode(Node):
         return rates
 
     def _publish_diagnostics(self, stamp: TimeMsg | None = None) -> None:
+        self._diag_wall = time.monotonic()
         array = DiagnosticArray()
         array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         array.status = [diagnostic_status(
@@ -339,7 +352,9 @@ class NavpropNode(Node):
             self._stale = stale
             self._publish_alert(bool(self.last_snapshot and self.last_snapshot.update_needed)
                                 or self._imu_stale())
-        if stale:
+        wall = time.monotonic()
+        if stale or wall - self._diag_wall >= 1.0:
+            self._diag_wall = wall
             self._publish_diagnostics()
 
     # -- services ---------------------------------------------------------------------
@@ -361,7 +376,7 @@ class NavpropNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until shutdown; exit status 2 on a bad parameter."""
+    """Run the node until SIGINT or SIGTERM; exit status 2 on a bad parameter."""
     rclpy.init(args=args)
     node = None
     status = 0

@@ -1,0 +1,139 @@
+"""Node throughput and CPU against a null rclpy subscriber, measured in one run.
+
+Phases, each with a fresh subscriber process and one publisher in this process:
+
+1. blast IMU as fast as the publisher can (heading and speed at 50 Hz of
+   message time) into a null subscriber, then into the navprop node:
+   messages per second received/processed, and their ratio;
+2. IMU paced at 1 kHz into each: CPU time per wall second, drops.
+
+Run: ``.venv/bin/python bench/node_throughput.py [--seconds 8]``.
+"""
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64
+
+HERE = Path(__file__).resolve().parent
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _start_subscriber(kind: str, env: dict) -> subprocess.Popen:
+    if kind == 'null':
+        cmd = [sys.executable, str(HERE / 'null_subscriber.py'), 'reliable']
+    else:
+        profile = ['-m', 'cProfile', '-o', os.environ['NAVPROP_PROFILE']] \
+            if os.environ.get('NAVPROP_PROFILE') else []
+        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args', '-p', 'input_qos:=reliable',
+               '-p', 'publish_rate_hz:=1.0', '--log-level', 'navprop:=error']
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            env=env)
+
+
+def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: dict) -> dict:
+    proc = _start_subscriber(kind, env)
+    imu_pub, heading_pub, speed_pub = pubs
+    deadline = time.monotonic() + 20
+    while imu_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # let discovery settle and the process finish importing
+    msg = Imu()
+    msg.orientation.w = 1.0
+    msg.linear_acceleration.z = 9.80665
+    sent = 0
+    cpu0 = _cpu_seconds(proc.pid)
+    start = time.monotonic()
+    next_t = start
+    while time.monotonic() - start < seconds:
+        stamp_ns = sent * 1_000_000  # 1 kHz of message time
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        imu_pub.publish(msg)
+        if sent % 20 == 0:
+            heading_pub.publish(Float64(data=50.0))
+            speed_pub.publish(Float64(data=41.0))
+        sent += 1
+        if rate_hz:
+            next_t += 1.0 / rate_hz
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+    elapsed = time.monotonic() - start
+    time.sleep(2.5)  # drain, and let a 1 Hz diagnostics report the final count
+    cpu = _cpu_seconds(proc.pid) - cpu0
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=20)
+    received = None
+    if kind == 'null':
+        received = int(out.split()[0])
+    return {'sent': sent, 'elapsed': elapsed, 'cpu': cpu, 'received': received, 'proc': proc}
+
+
+def main() -> int:
+    """Run the benchmark and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=8.0)
+    args = parser.parse_args()
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(200 + os.getpid() % 30)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    rclpy.init()
+    node = rclpy.create_node('bench_publisher')
+    pubs = (node.create_publisher(Imu, 'imu', QOS), node.create_publisher(Float64, 'heading', QOS),
+            node.create_publisher(Float64, 'speed', QOS))
+    from diagnostic_msgs.msg import DiagnosticArray
+    counts = {}
+
+    def on_diag(array):
+        for status in array.status:
+            for kv in status.values:
+                if kv.key == 'count.imu.accepted':
+                    counts['imu'] = int(kv.value)
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
+    from rclpy.executors import SingleThreadedExecutor
+    import threading
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+
+    results = {}
+    for label, rate in (('1kHz', 1000.0), ('blast', None)):
+        for kind in ('null', 'node'):
+            counts.clear()
+            r = _phase(node, pubs, kind, args.seconds, rate, env)
+            if kind == 'node':
+                r['received'] = counts.get('imu', 0)
+            results[(label, kind)] = r
+            print(f'{label:5s} {kind:4s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, '
+                  f'processed {r["received"]:7d} ({r["received"] / r["elapsed"]:8.0f} msg/s), '
+                  f'CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core', flush=True)
+    null_b, node_b = results[('blast', 'null')], results[('blast', 'node')]
+    null_k, node_k = results[('1kHz', 'null')], results[('1kHz', 'node')]
+    ratio = (node_b['received'] / node_b['elapsed']) / (null_b['received'] / null_b['elapsed'])
+    cpu_ratio = (node_k['cpu'] / node_k['elapsed']) / (null_k['cpu'] / null_k['elapsed'])
+    drops = node_k['sent'] - node_k['received']
+    print(f'throughput ratio node/null (blast): {ratio:.2f} (target >= 0.80)')
+    print(f'CPU ratio node/null at 1 kHz: {cpu_ratio:.2f} (target <= 1.5)')
+    print(f'drops at 1 kHz: {drops} of {node_k["sent"]} (target 0)')
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
