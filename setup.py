@@ -30,6 +30,7 @@ setup(
             'navprop-demo = navprop_ros.tools.demo:main_exit',
             'navprop-node = navprop_ros.node:main_exit',
             'navprop_node = navprop_ros.node:main_exit',
+            'navprop-live-demo = navprop_ros.tools.live_demo:main_exit',
         ],
     },
 )

@@ -38,8 +38,9 @@ def _start_subscriber(kind: str, env: dict) -> subprocess.Popen:
     else:
         profile = ['-m', 'cProfile', '-o', os.environ['NAVPROP_PROFILE']] \
             if os.environ.get('NAVPROP_PROFILE') else []
-        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args', '-p', 'input_qos:=reliable',
-               '-p', 'publish_rate_hz:=1.0', '--log-level', 'navprop:=error']
+        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args',
+               '-p', 'input_qos:=reliable', '-p', 'publish_rate_hz:=1.0',
+               '--log-level', 'navprop:=error']
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             env=env)
 

@@ -1,0 +1,140 @@
+"""``navprop-live-demo``: the node fed the report's 80-kt run through ``/clock``.
+
+Starts ``navprop-node`` with ``use_sim_time``, publishes ``/clock``, IMU,
+heading (50 deg) and speed (80 kt) for 95 simulated minutes at ``--speedup``
+times real time, and prints the radius, the forecast and the alert timeline
+from the node's ``/diagnostics``.
+"""
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+__all__ = ['main']
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the live demo; return the exit status."""
+    parser = argparse.ArgumentParser(prog='navprop-live-demo',
+                                     description=__doc__.split('\n\n')[0])
+    parser.add_argument('--speedup', type=float, default=60.0, help='times real time')
+    parser.add_argument('--minutes', type=float, default=95.0, help='simulated duration')
+    parser.add_argument('--rate', type=float, default=2.0, help='input rate, Hz of sim time')
+    args = parser.parse_args(argv)
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+    from std_msgs.msg import Float64
+
+    from navprop_ros.node import _time_msg
+    from navprop_ros.core.units import KNOT
+
+    env = dict(os.environ)
+    env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    # the node's defaults are config/navprop.yaml's values
+    cmd = [sys.executable, '-m', 'navprop_ros.node', '--ros-args', '-p', 'use_sim_time:=true',
+           '-p', 'input_qos:=reliable']
+    node_proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                 text=True)
+    rclpy.init()
+    node = rclpy.create_node('navprop_live_demo')
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    pub_clock = node.create_publisher(Clock, '/clock', qos)
+    pub_imu = node.create_publisher(Imu, 'imu', qos)
+    pub_heading = node.create_publisher(Float64, 'heading', qos)
+    pub_speed = node.create_publisher(Float64, 'speed', qos)
+    latest: dict[str, str] = {}
+    timeline: list[str] = []
+
+    def on_diag(array):
+        for status in array.status:
+            if status.hardware_id != 'navprop':
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            if 'budget_stamp_s' not in values:
+                continue
+            alert = values.get('update_needed')
+            if alert != latest.get('update_needed'):
+                timeline.append(f'{float(values["budget_stamp_s"]) / 60:6.1f} min  '
+                                f'update_needed -> {alert}: {status.message}')
+            latest.clear()
+            latest.update(values)
+            latest['message'] = status.message
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    try:
+        deadline = time.monotonic() + 30
+        while pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0:
+            if time.monotonic() > deadline or node_proc.poll() is not None:
+                print('navprop-live-demo: error: the node did not start:\n'
+                      + (node_proc.stderr.read() if node_proc.poll() is not None else ''),
+                      file=sys.stderr)
+                return 1
+            time.sleep(0.1)
+        time.sleep(1.0)
+        heading, speed = 50.0, 80 * KNOT
+        yaw = math.radians(90.0 - heading)
+        imu = Imu()
+        imu.orientation.z, imu.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        imu.linear_acceleration.z = 9.80665
+        print(f'feeding {args.minutes:g} min at 80 kt, heading 50 deg, {args.speedup:g}x '
+              'real time')
+        print(f'{"time":>8} {"radius":>9} {"bound":>9} {"forecast":>12}  status')
+        start = time.monotonic()
+        steps = int(args.minutes * 60 * args.rate)
+        next_print = 0.0
+        for i in range(steps + 1):
+            t = i / args.rate
+            stamp = _time_msg(t)
+            pub_clock.publish(Clock(clock=stamp))
+            imu.header.stamp = stamp
+            pub_imu.publish(imu)
+            pub_heading.publish(Float64(data=heading))
+            pub_speed.publish(Float64(data=speed))
+            delay = start + t / args.speedup - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            if t >= next_print and latest:
+                ttu = float(latest['time_to_update_s'])
+                forecast = 'now' if ttu == 0 else ('> lookahead' if math.isinf(ttu)
+                                                   else f'{ttu / 60:.1f} min')
+                print(f'{float(latest["budget_stamp_s"]) / 60:6.1f} m '
+                      f'{float(latest["radius_m"]):7.0f} m {float(latest["bound_m"]):7.0f} m '
+                      f'{forecast:>12}  {latest["message"]}', flush=True)
+                next_print += 300.0
+        time.sleep(2.0)
+        print('alert timeline:')
+        for line in timeline:
+            print('  ' + line)
+        return 0
+    finally:
+        node_proc.send_signal(signal.SIGINT)
+        try:
+            node_proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            node_proc.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()
