@@ -476,8 +476,9 @@ def _summary(result: ReplayResult, bag_path, params_name, topics, by_topic, seri
     for role, topic in topics.items():
         lines.append(f'  {role}: {topic}' + ('' if topic in by_topic else ' (not in bag)'))
     rejected = sum(result.rejected.values())
+    unfinished = result.read - result.processed - rejected
     lines.append(f'messages read: {result.read} = processed {result.processed} + rejected '
-                 f'{rejected}')
+                 f'{rejected}' + (f' + cut by Ctrl-C {unfinished}' if unfinished else ''))
     for key, count in sorted(result.rejected.items()):
         lines.append(f'  rejected {key}: {count}')
     if result.reference_read:
