@@ -259,8 +259,8 @@ class NavpropNode(Node):
                     f'clock went back from {self._last_clock:.3f} s to {now:.3f} s '
                     '(bag loop or simulator restart): budget restarted')
                 self.engine.restart()
-                self.router.engine = self.engine
                 self.last_snapshot = None
+                self._last_clock = now
             self._last_clock = max(self._last_clock, now)
             self.received[role] += 1
             self.last_receive[role] = now
