@@ -1,0 +1,107 @@
+"""Message conversion and routing under arbitrary message contents (hypothesis)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu, NavSatFix
+from std_msgs.msg import Float64
+
+from navprop_ros import params as params_mod
+from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.msgconv import InputRouter
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+stamps = st.tuples(st.integers(min_value=0, max_value=2 ** 31 - 1),
+                   st.integers(min_value=0, max_value=999_999_999))
+
+
+def _router(**overrides):
+    values = params_mod.validate(overrides)
+    engine = BudgetEngine(params_mod.engine_config(values))
+    return InputRouter(engine, values, params_mod.mounting_matrix(values)), engine
+
+
+def _imu(stamp, q, w, a, cov0):
+    msg = Imu()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = w
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = a
+    msg.orientation_covariance[0] = cov0
+    return msg
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.one_of(
+    st.tuples(st.just('imu'), stamps, st.tuples(floats, floats, floats, floats),
+              st.tuples(floats, floats, floats), st.tuples(floats, floats, floats),
+              st.sampled_from([0.0, -1.0, math.nan])),
+    st.tuples(st.just('odom'), stamps, st.tuples(floats, floats, floats, floats), floats),
+    st.tuples(st.just('fix'), stamps, st.integers(min_value=-2, max_value=2),
+              st.integers(min_value=0, max_value=3), floats)), max_size=40))
+def test_router_never_raises_and_accounts_for_every_message(events):
+    """Any message contents: no exception, finite PSD budget, every message counted."""
+    router, engine = _router(**{'heading.source': 'imu', 'speed.source': 'odom'})
+    seen = {'imu': 0, 'heading': 0, 'speed': 0, 'fix': 0}
+    for event in events:
+        kind = event[0]
+        if kind == 'imu':
+            _, stamp, q, w, a, cov0 = event
+            snaps = router.feed('imu', _imu(stamp, q, w, a, cov0), 0.0)
+            seen['imu'] += 1
+        elif kind == 'odom':
+            _, stamp, q, vx = event
+            msg = Odometry()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+            (msg.pose.pose.orientation.x, msg.pose.pose.orientation.y,
+             msg.pose.pose.orientation.z, msg.pose.pose.orientation.w) = q
+            msg.twist.twist.linear.x = vx
+            snaps = router.feed('odom', msg, 0.0)
+            seen['speed'] += 1
+        else:
+            _, stamp, status, cov_type, var = event
+            msg = NavSatFix()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+            msg.status.status = status
+            msg.position_covariance_type = cov_type
+            msg.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
+            snaps = router.feed('fix', msg, 0.0)
+            seen['fix'] += 1
+        for s in snaps:
+            assert np.all(np.isfinite(s.cov_pos))
+            assert np.min(np.linalg.eigvalsh(s.cov_pos)) >= -1e-6 * max(1.0, s.cov_pos.max())
+    counted = {k: sum(v for key, v in engine.counters.items()
+                      if key.startswith(k + '.') and not key.endswith(('.late', '_wrapped')))
+               for k in seen}
+    assert counted['imu'] == seen['imu']
+    assert counted['fix'] == seen['fix']
+    assert counted['speed'] == seen['speed']
+
+
+def test_float_heading_and_speed_take_the_imu_clock():
+    """Headerless inputs are applied at the engine clock that the IMU stamps drive."""
+    router, engine = _router()
+    for i in range(25):
+        router.feed('imu', _imu((i, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 9.8), 0.0), 1e9)
+        router.feed('heading', Float64(data=50.0), 1e9)
+        router.feed('speed', Float64(data=41.0), 1e9)
+    assert engine.started and engine.now == 24.0
+    assert engine.counters['heading.accepted'] == 25
+    assert engine.counters['heading.time_repeat'] == 0
+
+
+@pytest.mark.parametrize('rpy,expected_heading', [((0, 0, 0), 50.0), ((0, 0, 90), 140.0)])
+def test_imu_mounting_rotates_heading(rpy, expected_heading):
+    """heading.source imu: the mounting rotation applies before the yaw is taken.
+
+    A +90 deg mounting yaw puts the IMU's x axis along the body's left, so the
+    body's forward axis is the IMU's -y: 90 deg clockwise of the IMU's x.
+    """
+    router, engine = _router(**{'heading.source': 'imu', 'imu.mounting_rpy_deg': list(rpy)})
+    yaw = math.radians(90.0 - 50.0)
+    router.feed('imu', _imu((1, 0), (0, 0, math.sin(yaw / 2), math.cos(yaw / 2)), (0, 0, 0),
+                            (0, 0, 9.8), 0.0), 0.0)
+    assert math.degrees(engine._heading) == pytest.approx(expected_heading)
