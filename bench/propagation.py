@@ -106,7 +106,7 @@ def _pyins_seconds():
             return None, 'pyins not importable and no $PYINS_PYTHON interpreter'
     try:
         out = subprocess.run([python, '-c', PYINS_SCRIPT], capture_output=True, text=True,
-                             timeout=1800, check=True)
+                             timeout=600, check=True)
     except (subprocess.SubprocessError, OSError) as exc:
         detail = getattr(exc, 'stderr', '') or str(exc)
         return None, f'pyins run failed: {detail.strip().splitlines()[-1:]}'
