@@ -13,9 +13,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from navprop_ros.core.budget import BudgetEngine, Snapshot
+from navprop_ros.core.budget import BudgetEngine, QUATERNION_TOLERANCE, Snapshot
 from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
@@ -31,8 +30,6 @@ ROLES = {
     'temperature': 'sensor_msgs/msg/Temperature',
     'fix': 'sensor_msgs/msg/NavSatFix',
 }
-#: a quaternion whose norm differs from 1 by more than this is rejected
-QUATERNION_TOLERANCE = 1e-2
 
 
 def stamp_seconds(msg: Any) -> float:
@@ -54,18 +51,16 @@ class InputRouter:
         The engine fed.
     params : dict
         Validated parameters (:func:`navprop_ros.params.validate`).
-    mat_bi : ndarray, shape (3, 3)
-        IMU frame to body frame.
     """
 
-    def __init__(self, engine: BudgetEngine, params: dict[str, Any],
-                 mat_bi: NDArray[np.float64]) -> None:
+    def __init__(self, engine: BudgetEngine, params: dict[str, Any]) -> None:
         self.engine = engine
         self.heading_source = params['heading.source']
         self.speed_source = params['speed.source']
         self.use_header = params['time_source'] == 'header'
-        self.mat_bi = np.asarray(mat_bi, dtype=float)
-        self.mat_ib = self.mat_bi.T
+        if engine.config.heading_from_imu != (self.heading_source == 'imu'):
+            raise ValueError('the engine must be built with heading_from_imu for '
+                             'heading.source imu (navprop_ros.params.engine_config does)')
 
     def roles(self) -> tuple[str, ...]:
         """Return the input roles these parameters subscribe to."""
@@ -103,36 +98,23 @@ class InputRouter:
 
     # -- handlers ------------------------------------------------------------------
     def _on_imu(self, msg: Any, stamp: float) -> list[Snapshot]:
-        engine = self.engine
-        omega = np.array([msg.angular_velocity.x, msg.angular_velocity.y,
-                          msg.angular_velocity.z], dtype=float)
-        force = np.array([msg.linear_acceleration.x, msg.linear_acceleration.y,
-                          msg.linear_acceleration.z], dtype=float)
-        mat_lb = None
-        if float(msg.orientation_covariance[0]) != -1.0:  # REP-145: -1 means no orientation
-            q = _quaternion(msg.orientation)
-            if not all(math.isfinite(v) for v in q):
-                return engine.reject('imu', 'non_finite', 'IMU orientation is NaN or Inf')
-            norm = math.sqrt(sum(v * v for v in q))
-            if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-                return engine.reject('imu', 'non_unit_quaternion',
-                                     f'IMU quaternion norm {norm:.4f} is not 1')
-            mat_lb = mat_from_quaternion(*q) @ self.mat_ib
-        if float(msg.angular_velocity_covariance[0]) == -1.0:
-            omega = None
-        if float(msg.linear_acceleration_covariance[0]) == -1.0:
-            force = None
-        accepted = engine.counters['imu.accepted']
-        out = engine.on_imu(stamp, mat_lb_tilt=mat_lb,
-                            omega_ib_b=None if omega is None else self.mat_bi @ omega,
-                            f_ib_b=None if force is None else self.mat_bi @ force)
-        if self.heading_source == 'imu':
-            if mat_lb is None:
-                engine.reject('heading', 'no_orientation',
-                              'heading.source is imu but the IMU has no orientation')
-            elif engine.counters['imu.accepted'] > accepted:
-                out += engine.on_heading(stamp, heading_from_mat_lb(mat_lb))
-        return out
+        # REP-145: a covariance whose first element is -1 marks the field as absent
+        q = None
+        if msg.orientation_covariance[0] != -1.0:
+            o = msg.orientation
+            q = (o.x, o.y, o.z, o.w)
+        omega = None
+        if msg.angular_velocity_covariance[0] != -1.0:
+            w = msg.angular_velocity
+            omega = (w.x, w.y, w.z)
+        force = None
+        if msg.linear_acceleration_covariance[0] != -1.0:
+            a = msg.linear_acceleration
+            force = (a.x, a.y, a.z)
+        if q is None and self.heading_source == 'imu':
+            self.engine.reject('heading', 'no_orientation',
+                               'heading.source is imu but the IMU has no orientation')
+        return self.engine.on_imu(stamp, quaternion=q, omega=omega, force=force)
 
     def _on_heading(self, msg: Any, stamp: float) -> list[Snapshot]:
         return self.engine.on_heading(stamp, float(msg.data) * DEG)

@@ -11,7 +11,7 @@ stale-input detection on the node's clock (``use_sim_time`` honoured), a
 import math
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from typing import Any
 
 import numpy as np
@@ -181,6 +181,8 @@ class NavpropNode(Node):
         self.create_service(Trigger, '~/realign', self._on_realign)
 
         self.received: Counter[str] = Counter()
+        # from taking the message that completes a tick to having published it
+        self.latencies_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
         self._subs: list = []
         self._build()
@@ -228,7 +230,7 @@ class NavpropNode(Node):
         """(Re)create engine, router and subscriptions from the parameters."""
         values = self.values
         self.engine = BudgetEngine(params_mod.engine_config(values))
-        self.router = InputRouter(self.engine, values, params_mod.mounting_matrix(values))
+        self.router = InputRouter(self.engine, values)
         for sub in self._subs:
             self.destroy_subscription(sub)
         qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
@@ -265,6 +267,7 @@ class NavpropNode(Node):
             self.received[role] += 1
             self.last_receive[role] = now
             self.last_receive_wall[role] = time.monotonic()
+            started = time.perf_counter()
             rejected_before = self.engine.last_rejection
             snapshots = self.router.feed(role, msg, now)
             if self.engine.last_rejection is not rejected_before and \
@@ -272,6 +275,8 @@ class NavpropNode(Node):
                 self._log_rejection()
             for snapshot in snapshots:
                 self._publish(snapshot)
+            if snapshots:
+                self.latencies_ms.append(1e3 * (time.perf_counter() - started))
         return handle
 
     def _log_rejection(self) -> None:
@@ -322,10 +327,16 @@ class NavpropNode(Node):
         self._diag_wall = time.monotonic()
         array = DiagnosticArray()
         array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
-        array.status = [diagnostic_status(
+        status = diagnostic_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             use_envelope=self.values['alert.use_envelope'], stale=dict(self._stale),
-            counters=self.engine.counters, rates=self._rates())]
+            counters=self.engine.counters, rates=self._rates())
+        if self.latencies_ms:
+            lat = np.array(self.latencies_ms)
+            status.values += [KeyValue(key='latency.p50_ms', value=f'{np.percentile(lat, 50):.3f}'),
+                              KeyValue(key='latency.p99_ms', value=f'{np.percentile(lat, 99):.3f}'),
+                              KeyValue(key='latency.max_ms', value=f'{lat.max():.3f}')]
+        array.status = [status]
         self.pub_diag.publish(array)
 
     def _on_timer(self) -> None:

@@ -225,7 +225,8 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
                         substeps=int(values['propagation_substeps']),
                         fix_default_sigma_m=values['fix.default_sigma_m'],
                         max_dt_s=values['max_dt_s'], speed_hold_s=values['speed.hold_s'],
-                        speed_max_mps=values['speed.max_mps'])
+                        speed_max_mps=values['speed.max_mps'], mat_bi=mounting_matrix(values),
+                        heading_from_imu=values['heading.source'] == 'imu')
 
 
 def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:

@@ -21,7 +21,7 @@ stamps = st.tuples(st.integers(min_value=0, max_value=2 ** 31 - 1),
 def _router(**overrides):
     values = params_mod.validate(overrides)
     engine = BudgetEngine(params_mod.engine_config(values))
-    return InputRouter(engine, values, params_mod.mounting_matrix(values)), engine
+    return InputRouter(engine, values), engine
 
 
 def _imu(stamp, q, w, a, cov0):

@@ -36,9 +36,14 @@ from navprop_ros.core.probability import check_probability, containment_probabil
     horizontal_radius
 from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients, group_of
-from navprop_ros.core.triad import mat_lb_from_heading, rot_z
+from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion, \
+    mat_lb_from_heading, rot_z
 
-__all__ = ['AlertConfig', 'EngineConfig', 'Snapshot', 'BudgetEngine', 'forecast_horizons']
+__all__ = ['AlertConfig', 'EngineConfig', 'Snapshot', 'BudgetEngine', 'forecast_horizons',
+           'QUATERNION_TOLERANCE']
+
+#: a quaternion whose norm differs from 1 by more than this is rejected
+QUATERNION_TOLERANCE = 1e-2
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,6 +119,10 @@ class EngineConfig:
         Keep the last speed this long, then assume ``speed_max_mps``.
     speed_max_mps : float
         Largest plausible speed, m/s; also the conservative fallback.
+    mat_bi : ndarray, shape (3, 3)
+        IMU frame to body frame (the mounting).
+    heading_from_imu : bool
+        Take the heading from the IMU orientation (``heading.source: imu``).
     """
 
     coefficients: SourceCoefficients = REPORT_TEST_VALUES
@@ -126,6 +135,8 @@ class EngineConfig:
     max_dt_s: float = 1.0
     speed_hold_s: float = 2.0
     speed_max_mps: float = 100.0
+    mat_bi: NDArray[np.float64] = field(default_factory=lambda: np.eye(3))
+    heading_from_imu: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.publish_rate_hz <= 1000:
@@ -232,6 +243,11 @@ class BudgetEngine:
         self._heading: float | None = None
         self._speed: float | None = None
         self._speed_t: float | None = None
+        # the latest IMU sample, raw (IMU frame); matrices are built only at grid steps
+        self._imu_q: tuple[float, float, float, float] | None = None
+        self._imu_w: tuple[float, float, float] | None = None
+        self._imu_f: tuple[float, float, float] | None = None
+        self._imu_dirty = False
         self._tilt = np.eye(3)
         self._omega = np.zeros(3)
         self._force = np.array([0.0, 0.0, 9.80665])
@@ -282,7 +298,7 @@ class BudgetEngine:
         A ``stamp`` of None (an input without a header) is taken at the
         engine's clock and skips the order check.
         """
-        if not all(math.isfinite(float(v)) for v in np.ravel(values)):
+        if not all(math.isfinite(v) for v in values):
             self.reject(source, 'non_finite', f'{source} value is NaN or Inf')
             return [], False
         if stamp is None:
@@ -331,35 +347,69 @@ class BudgetEngine:
             self._speed_t = self._now if stamp is None else max(stamp, self._now)
         return out
 
-    def on_imu(self, stamp: float, *, mat_lb_tilt: NDArray[np.float64] | None = None,
-               omega_ib_b: NDArray[np.float64] | None = None,
-               f_ib_b: NDArray[np.float64] | None = None) -> list[Snapshot]:
-        """Accept an IMU sample (already in the body frame).
+    def on_imu(self, stamp: float, *, quaternion: tuple[float, ...] | None = None,
+               omega: tuple[float, ...] | None = None,
+               force: tuple[float, ...] | None = None) -> list[Snapshot]:
+        """Accept an IMU sample in the IMU frame (the hot path: scalars only).
 
         Parameters
         ----------
         stamp : float
             Time, s.
-        mat_lb_tilt : ndarray, shape (3, 3), optional
-            Body-to-level attitude; only its roll and pitch are kept (the
-            heading comes from the heading input).
-        omega_ib_b, f_ib_b : ndarray, shape (3,), optional
-            Angular rate (rad/s) and specific force (m/s^2), body frame.
+        quaternion : tuple of 4 float, optional
+            Orientation ``(x, y, z, w)``, IMU frame to ENU; only roll and pitch
+            are kept unless ``heading_from_imu``. A norm off 1 by more than
+            :data:`QUATERNION_TOLERANCE` is rejected (``non_unit_quaternion``).
+        omega, force : tuple of 3 float, optional
+            Angular rate (rad/s) and specific force (m/s^2), IMU frame.
         """
-        values = [np.zeros(1) if v is None else np.asarray(v, float)
-                  for v in (mat_lb_tilt, omega_ib_b, f_ib_b)]
-        out, ok = self._begin('imu', stamp, np.concatenate([v.ravel() for v in values]))
-        if not ok:
-            return out
-        if mat_lb_tilt is not None:
-            fwd = mat_lb_tilt[:, 0]
-            yaw = math.atan2(fwd[1], fwd[0])
-            self._tilt = rot_z(-yaw) @ mat_lb_tilt
-        if omega_ib_b is not None:
-            self._omega = np.asarray(omega_ib_b, float).copy()
-        if f_ib_b is not None:
-            self._force = np.asarray(f_ib_b, float).copy()
+        isfinite = math.isfinite
+        for group in (quaternion, omega, force):
+            if group is not None and not all(isfinite(v) for v in group):
+                return self.reject('imu', 'non_finite', 'IMU value is NaN or Inf')
+        if quaternion is not None:
+            norm = math.sqrt(sum(v * v for v in quaternion))
+            if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+                return self.reject('imu', 'non_unit_quaternion',
+                                   f'IMU quaternion norm {norm:.4f} is not 1')
+        if not isfinite(stamp):
+            return self.reject('imu', 'non_finite', 'IMU stamp is NaN or Inf')
+        reason = self._accept('imu', stamp)
+        if reason is not None:
+            return self.reject('imu', reason, f'imu stamp {stamp!r} not after '
+                               f'{self._last_stamp.get("imu")!r}')
+        self.counters['imu.accepted'] += 1
+        if stamp < self._now:
+            self.counters['imu.late'] += 1
+            out: list[Snapshot] = []
+        else:
+            out = self._advance(stamp)
+        if quaternion is not None:
+            self._imu_q = quaternion
+        if omega is not None:
+            self._imu_w = omega
+        if force is not None:
+            self._imu_f = force
+        self._imu_dirty = True
+        if self.config.heading_from_imu and self._imu_q is not None and self.model is None:
+            self._refresh_imu()
+            self._start(max(stamp, self._now))
         return out
+
+    def _refresh_imu(self) -> None:
+        """Convert the latest raw IMU sample to body-frame tilt, rate and force."""
+        self._imu_dirty = False
+        mat_bi = self.config.mat_bi
+        if self._imu_q is not None:
+            mat_lb = mat_from_quaternion(*self._imu_q) @ mat_bi.T
+            if self.config.heading_from_imu:
+                self._heading = heading_from_mat_lb(mat_lb)
+            fwd = mat_lb[:, 0]
+            self._tilt = rot_z(-math.atan2(fwd[1], fwd[0])) @ mat_lb
+        if self._imu_w is not None:
+            self._omega = mat_bi @ np.array(self._imu_w)
+        if self._imu_f is not None:
+            self._force = mat_bi @ np.array(self._imu_f)
 
     def on_temperature(self, stamp: float | None, temperature_c: float) -> list[Snapshot]:
         """Accept a sensor temperature (degC)."""
@@ -373,7 +423,7 @@ class BudgetEngine:
         cov = self._fix_covariance(cov_pos_m2)
         if cov is None:
             return self.reject('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
-        out, ok = self._begin('fix', stamp, cov)
+        out, ok = self._begin('fix', stamp, cov.ravel())
         if not ok or self.model is None:
             return out
         self._step_to(stamp)
@@ -424,6 +474,8 @@ class BudgetEngine:
 
     # -- propagation ---------------------------------------------------------------
     def _kinematics(self) -> Kinematics:
+        if self._imu_dirty:
+            self._refresh_imu()
         speed = self._speed
         flags = self._flags
         if self._speed_t is None or self._model_time - self._speed_t > self.config.speed_hold_s:

@@ -13,13 +13,13 @@ Brent's method between the 1-D and the circular radius. No circular
 approximation is made.
 """
 
+import functools
 import math
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
-from scipy.special import erf
-from scipy.stats import norm
+from scipy.special import erf, ndtri
 
 from navprop_ros.core.errors import ConfigError
 
@@ -76,8 +76,40 @@ def containment_probability(cov: NDArray[np.float64], radius_m) -> NDArray[np.fl
     return np.clip(prob, 0.0, 1.0)
 
 
+def _density_on_circle(s1: float, s2: float, r: float) -> float:
+    """Return ``dP/dr``: the 2-D density integrated around the circle of radius r."""
+    x1 = r * _COS
+    x2 = r * _SIN
+    dens = np.exp(-0.5 * ((x1 / s1) ** 2 + (x2 / s2) ** 2)) / (2.0 * math.pi * s1 * s2)
+    return float(r * np.mean(dens) * 2.0 * math.pi)
+
+
+_THETA = np.linspace(0.0, 2.0 * math.pi, 128, endpoint=False)
+_COS, _SIN = np.cos(_THETA), np.sin(_THETA)
+_RATIOS = np.linspace(0.0, 1.0, 257)
+
+
+@functools.lru_cache(maxsize=16)
+def _radius_table(p: float) -> NDArray[np.float64]:
+    """Return ``r / s1`` at probability ``p`` for each ratio ``s2/s1`` of :data:`_RATIOS`."""
+    out = np.empty_like(_RATIOS)
+    lo = float(ndtri(0.5 * (1.0 + p)))
+    hi = math.sqrt(-2.0 * math.log1p(-p))
+    out[0], out[-1] = lo, hi
+    for i, ratio in enumerate(_RATIOS[1:-1], start=1):
+        cov = np.diag([1.0, ratio * ratio])
+        out[i] = brentq(lambda r: float(containment_probability(cov, r)) - p, lo, hi,
+                        xtol=1e-13, rtol=1e-13)
+    out.setflags(write=False)
+    return out
+
+
 def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> float:
     """Return the exact horizontal radius (m) holding the error with ``probability``.
+
+    The radius scales with the major-axis sigma and depends otherwise only on
+    the axis ratio, so a cached table per probability gives a starting value
+    that a few Newton steps on the exact containment probability refine.
 
     Parameters
     ----------
@@ -97,17 +129,14 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
         raise ConfigError('covariance is not finite')
     if s1 == 0.0:
         return 0.0
-    lo = s1 * norm.ppf(0.5 * (1.0 + p))
-    hi = s1 * math.sqrt(-2.0 * math.log1p(-p))
-    if s2 / s1 < 1e-9:
-        return lo
-
-    def excess(r: float) -> float:
-        return float(containment_probability(cov, r)) - p
-
-    # the quadrature is accurate to ~1e-12; guard the ends of the bracket
-    if excess(lo) >= 0.0:
-        return lo
-    if excess(hi) <= 0.0:
-        return hi
-    return brentq(excess, lo, hi, xtol=1e-9 * s1, rtol=1e-12)
+    ratio = min(1.0, s2 / s1)
+    if ratio < 1e-6:
+        return s1 * float(ndtri(0.5 * (1.0 + p)))
+    r = s1 * float(np.interp(ratio, _RATIOS, _radius_table(p)))
+    for _ in range(4):
+        excess = float(containment_probability(cov, r)) - p
+        slope = _density_on_circle(s1, s2, r)
+        if slope <= 0.0 or abs(excess) < 1e-12:
+            break
+        r -= excess / slope
+    return r

@@ -54,14 +54,12 @@ _BOUNDED = np.array([TERM_NAMES.index(name) for name in BOUNDED_TERMS])
 _N_STATE = 8
 _N_INPUT = 6
 _GYRO = slice(9, 12)
+#: longest single exact step, s
+_MAX_STEP_S = 60.0
 
 
-@functools.lru_cache(maxsize=64)
-def _transition(dt_s: float, ws: float, gravity: float) -> tuple[NDArray[np.float64], ...]:
-    """Return ``(phi, gamma0, gamma1, gamma2)`` for a step of ``dt_s``.
-
-    ``gamma_j`` maps an input term ``u_j tau^j / j!`` to the state at the end.
-    """
+def _generator(ws: float, gravity: float) -> NDArray[np.float64]:
+    """Return the loop's generator augmented with a chain of three integrators."""
     n, m = _N_STATE, _N_INPUT
     a = np.zeros((n, n))
     a[0:2, 2:4] = np.eye(2)
@@ -76,11 +74,29 @@ def _transition(dt_s: float, ws: float, gravity: float) -> tuple[NDArray[np.floa
     big[:n, n:n + m] = b
     big[n:n + m, n + m:n + 2 * m] = np.eye(m)
     big[n + m:n + 2 * m, n + 2 * m:] = np.eye(m)
-    e = expm(big * dt_s)
-    out = (e[:n, :n], e[:n, n:n + m], e[:n, n + m:n + 2 * m], e[:n, n + 2 * m:])
-    for arr in out:
-        arr.setflags(write=False)
-    return out
+    return big
+
+
+@functools.lru_cache(maxsize=64)
+def _block_exponential(dt_s: float, ws: float, gravity: float) -> NDArray[np.float64]:
+    """Return ``expm(G dt)`` of :func:`_generator` (read-only)."""
+    e = expm(_generator(ws, gravity) * dt_s)
+    e.setflags(write=False)
+    return e
+
+
+def _split(e: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """Return ``(phi, gamma0, gamma1, gamma2)`` from a block exponential."""
+    n, m = _N_STATE, _N_INPUT
+    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:n + 2 * m], e[:n, n + 2 * m:]
+
+
+def _transition(dt_s: float, ws: float, gravity: float) -> tuple[NDArray[np.float64], ...]:
+    """Return ``(phi, gamma0, gamma1, gamma2)`` for a step of ``dt_s``.
+
+    ``gamma_j`` maps an input term ``u_j tau^j / j!`` to the state at the end.
+    """
+    return _split(_block_exponential(float(dt_s), ws, gravity))
 
 
 class ReportModel:
@@ -171,9 +187,20 @@ class ReportModel:
         return u0, u1, u2
 
     def propagate(self, dt_s: float, kin: Kinematics) -> None:
-        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact."""
+        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact.
+
+        Steps longer than :data:`_MAX_STEP_S` are taken as cached sub-steps:
+        the block exponential loses accuracy (about 1e-6) at hour-long
+        arguments.
+        """
         if not dt_s > 0.0:
             return
+        while dt_s > _MAX_STEP_S * (1.0 + 1e-12):
+            self._step(_MAX_STEP_S, kin)
+            dt_s -= _MAX_STEP_S
+        self._step(dt_s, kin)
+
+    def _step(self, dt_s: float, kin: Kinematics) -> None:
         phi, g0, g1, g2 = _transition(float(dt_s), self.ws, self.gravity)
         u0, u1, u2 = self.inputs(kin)
         self.sens = phi @ self.sens + g0 @ u0 + g1 @ u1 + g2 @ u2
@@ -242,12 +269,43 @@ class ReportModel:
         out[..., k] = np.where(c_norm[:, None] > 0, c, 0.0) + amp[:, None] * direction
         return out
 
+    def _future_state(self, kin: Kinematics, tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the state (J, 8, 12) after each ``tau`` (s) with ``kin`` held.
+
+        The tilt and direct terms are polynomials; the Schuler loop's response
+        to a forcing ``f_k tau^k / k!`` is ``S_k(tau)`` with ``S_k'' + ws^2 S_k
+        = tau^k / k!`` from rest, ``S_k' = S_(k-1)`` and ``S_(-1) = sin(ws
+        tau) / ws``: closed forms, exact at any horizon.
+        """
+        ws, g = self.ws, self.gravity
+        u0, u1, u2 = self.inputs(kin)
+        x = self.sens
+        t = tau[:, None, None]
+        c, sn = np.cos(ws * t), np.sin(ws * t)
+        oc = 1.0 - c
+        s_m1 = sn / ws
+        s0 = oc / ws ** 2
+        s1 = (t - sn / ws) / ws ** 2
+        s2 = (0.5 * t ** 2 - oc / ws ** 2) / ws ** 2
+        s3 = (t ** 3 / 6.0 - (t - sn / ws) / ws ** 2) / ws ** 2
+        theta0, r0, r1, r2 = x[4:6], u0[2:4], u1[2:4], u2[2:4]
+        f = (g * theta0 + u0[0:2], g * r0 + u1[0:2], g * r1 + u2[0:2], g * r2)
+        p0, v0 = x[0:2], x[2:4]
+        out = np.empty((tau.size, _N_STATE, x.shape[1]))
+        out[:, 0:2] = p0 * c + v0 * s_m1 + f[0] * s0 + f[1] * s1 + f[2] * s2 + f[3] * s3
+        out[:, 2:4] = (-p0 * ws * sn + v0 * c + f[0] * s_m1 + f[1] * s0 + f[2] * s1
+                       + f[3] * s2)
+        out[:, 4:6] = theta0 + r0 * t + r1 * t ** 2 / 2 + r2 * t ** 3 / 6
+        out[:, 6:8] = x[6:8] + u0[4:6] * t + u1[4:6] * t ** 2 / 2 + u2[4:6] * t ** 3 / 6
+        return out
+
     def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
                              envelope: bool) -> NDArray[np.float64]:
         """Return the horizontal covariance at each future horizon, (J, 2, 2), m^2.
 
-        With the kinematics held constant, ``chi`` stays a quadratic in time,
-        so one exact transition per horizon gives the future state directly.
+        With the kinematics held constant, ``chi`` stays a quadratic in time
+        and every input a polynomial, so the future state has a closed form
+        (:meth:`_future_state`), evaluated for all horizons at once.
 
         Parameters
         ----------
@@ -258,18 +316,9 @@ class ReportModel:
         envelope : bool
             Bounded terms at their envelope (:meth:`envelope_covariance`).
         """
-        phi, g0, g1, g2 = _stacked_transitions(tuple(horizons_s), self.ws, self.gravity)
-        u0, u1, u2 = self.inputs(kin)
-        sens = (np.einsum('jab,bk->jak', phi, self.sens) + np.einsum('jab,bk->jak', g0, u0)
-                + np.einsum('jab,bk->jak', g1, u1) + np.einsum('jab,bk->jak', g2, u2))
+        sens = self._future_state(kin, np.asarray(horizons_s, dtype=float))
         pos = self._envelope_sensitivity(sens, kin) if envelope else sens[:, 0:2] + sens[:, 6:8]
         scaled = pos * self.sigma[None, None, :]
         return np.einsum('jak,jbk->jab', scaled, scaled) + self.cov_fix[None, :2, :2]
 
 
-@functools.lru_cache(maxsize=8)
-def _stacked_transitions(horizons_s: tuple[float, ...], ws: float,
-                         gravity: float) -> tuple[NDArray[np.float64], ...]:
-    """Return the transitions of :func:`_transition` stacked over horizons."""
-    parts = [_transition(float(h), ws, gravity) for h in horizons_s]
-    return tuple(np.stack([p[i] for p in parts]) for i in range(4))

@@ -48,8 +48,7 @@ import numpy as np
 from navprop_ros.core.budget import BudgetEngine, Snapshot
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.msgconv import InputRouter, pose_covariance36, stamp_seconds
-from navprop_ros.params import defaults, engine_config, load_params_file, mounting_matrix, \
-    validate
+from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
     TYPESTORE
 from navprop_ros.tools.consistency import ConsistencyResult, enu_offset, Epoch, evaluate
@@ -104,7 +103,7 @@ def make_pipeline(params: dict[str, Any], factory=None) -> tuple[BudgetEngine, I
         engine = BudgetEngine(engine_config(params, model_factory=factory))
     except ConfigError as exc:
         raise ParamsError(f'parameters: {exc}') from None
-    return engine, InputRouter(engine, params, mounting_matrix(params))
+    return engine, InputRouter(engine, params)
 
 
 def safe_output_dir(out: Path, name: str | None = None) -> Path:

@@ -40,7 +40,7 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.msgconv import InputRouter
-from navprop_ros.params import engine_config, mounting_matrix, validate
+from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics
 from navprop_ros.tools.consistency import enu_offset
@@ -81,7 +81,7 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
     config = engine_config(run, model_factory=lambda kin: _RecordingModel(
         config.coefficients, config.mat_bs, kin, log=log))
     engine = BudgetEngine(config)
-    router = InputRouter(engine, run, mounting_matrix(run))
+    router = InputRouter(engine, run)
     remaps = dict(remaps)
     if reference != 'fix':  # a topic name: the reference fixes are read from it
         remaps['fix'] = resolve_name(reference)

@@ -142,7 +142,7 @@ def test_arbitrary_inputs_never_raise_and_keep_covariance_psd(seq):
         elif kind == 'temperature':
             snaps = e.on_temperature(stamp, value)
         elif kind == 'imu':
-            snaps = e.on_imu(stamp, omega_ib_b=np.array([value, 0.0, 0.0]))
+            snaps = e.on_imu(stamp, omega=(value, 0.0, 0.0))
         else:
             snaps = e.on_fix(stamp, np.eye(3) * value)
         for s in snaps:

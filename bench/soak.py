@@ -1,0 +1,159 @@
+"""Soak: 1 kHz IMU plus 50 Hz heading and speed through the live node.
+
+Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
+``navprop-node`` process as fast as it keeps up (reliable QoS, paced by the
+node's acceptance count so nothing is dropped), and reports:
+
+- resident memory (RSS) of the node after 1 simulated minute and at the end;
+- publish latency: inside the node, from taking the message that completes an
+  output tick to having published all of that tick's outputs (p50/p99 over the
+  last 1000 ticks, from the node's diagnostics), and end to end (send of that
+  IMU sample to receipt of ``~/covariance``), which adds DDS transport and
+  whatever queue the pacing allows;
+- drops: IMU messages sent minus IMU messages the node accepted.
+
+Run: ``.venv/bin/python bench/soak.py [--minutes 30]``. Targets: RSS growth
+within 10 MB, p99 under 5 ms, no drops.
+"""
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64
+
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
+    """Run the soak; return the figures."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or str(180 + os.getpid() % 40)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.node', '--ros-args',
+                             '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable',
+                             '-p', 'alert.threshold_m:=1e7', '--log-level', 'navprop:=error'],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node('navprop_soak')
+    pub_clock = node.create_publisher(Clock, '/clock', QOS)
+    pub_imu = node.create_publisher(Imu, 'imu', QOS)
+    pub_heading = node.create_publisher(Float64, 'heading', QOS)
+    pub_speed = node.create_publisher(Float64, 'speed', QOS)
+    received: dict[int, float] = {}
+    accepted = [0]
+    latency = {}
+
+    def on_cov(msg):
+        received[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = \
+            time.perf_counter()
+
+    def on_diag(array):
+        for status in array.status:
+            for kv in status.values:
+                if kv.key == 'count.imu.accepted':
+                    accepted[0] = int(kv.value)
+                if kv.key.startswith('latency.'):
+                    latency[kv.key] = float(kv.value)
+
+    node.create_subscription(PoseWithCovarianceStamped, '/navprop/covariance', on_cov, QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    deadline = time.monotonic() + 30
+    while (pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0
+           or not node.count_subscribers('/navprop/covariance')):
+        if time.monotonic() > deadline:
+            raise RuntimeError('the node did not come up')
+        time.sleep(0.05)
+    time.sleep(1.0)
+    imu = Imu()
+    imu.orientation.z, imu.orientation.w = math.sin(0.35), math.cos(0.35)
+    imu.linear_acceleration.z = 9.80665
+    n = int(minutes * 60 * imu_hz)
+    sent_at: dict[int, float] = {}
+    rss_1min = math.nan
+    step_ns = int(round(1e9 / imu_hz))
+    for i in range(n + 1):
+        stamp_ns = i * step_ns
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if i % int(imu_hz / 50) == 0:
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = sec, nanosec
+            pub_clock.publish(clock)
+            pub_heading.publish(Float64(data=50.0))
+            pub_speed.publish(Float64(data=41.0))
+        imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nanosec
+        if nanosec == 0:
+            sent_at[stamp_ns] = time.perf_counter()  # this sample completes a 1 Hz tick
+        pub_imu.publish(imu)
+        if i % window == 0 and i:
+            # pace on the node's own count so that nothing is dropped or queued unboundedly
+            wait_until = time.monotonic() + 10
+            while accepted[0] < i - window and time.monotonic() < wait_until:
+                time.sleep(0.001)
+        if stamp_ns == 60 * 1_000_000_000:
+            rss_1min = _rss_mb(proc.pid)
+    settle = time.monotonic() + 20
+    last = -1
+    while time.monotonic() < settle and accepted[0] != last:
+        last = accepted[0]
+        time.sleep(1.5)  # the node's diagnostics come at 1 Hz
+    rss_end = _rss_mb(proc.pid)
+    latencies = np.array([(received[k] - sent_at[k]) * 1e3 for k in sent_at
+                          if k in received and k > 0])
+    result = {'messages': n + 1, 'accepted': accepted[0], 'rss_1min_mb': rss_1min,
+              'rss_end_mb': rss_end, 'latency_p50_ms': float(np.percentile(latencies, 50)),
+              'latency_p99_ms': float(np.percentile(latencies, 99)), 'ticks': latencies.size,
+              'node_p50_ms': latency.get('latency.p50_ms', math.nan),
+              'node_p99_ms': latency.get('latency.p99_ms', math.nan),
+              'node_max_ms': latency.get('latency.max_ms', math.nan)}
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=20)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return result
+
+
+def main() -> int:
+    """Run and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--minutes', type=float, default=30.0, help='simulated minutes')
+    args = parser.parse_args()
+    r = run(args.minutes)
+    print(f'soak: {args.minutes:g} simulated min, {r["messages"]} IMU messages, '
+          f'{r["accepted"]} accepted, drops {r["messages"] - r["accepted"]}')
+    print(f'RSS after 1 min {r["rss_1min_mb"]:.1f} MB, at the end {r["rss_end_mb"]:.1f} MB '
+          f'(growth {r["rss_end_mb"] - r["rss_1min_mb"]:+.1f} MB, target within 10 MB)')
+    print(f'publish latency in the node: p50 {r["node_p50_ms"]:.2f} ms, p99 '
+          f'{r["node_p99_ms"]:.2f} ms, max {r["node_max_ms"]:.2f} ms (target p99 < 5 ms)')
+    print(f'end to end over {r["ticks"]} ticks (includes the pacing queue): p50 '
+          f'{r["latency_p50_ms"]:.2f} ms, p99 {r["latency_p99_ms"]:.2f} ms')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
