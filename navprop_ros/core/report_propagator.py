@@ -320,5 +320,3 @@ class ReportModel:
         pos = self._envelope_sensitivity(sens, kin) if envelope else sens[:, 0:2] + sens[:, 6:8]
         scaled = pos * self.sigma[None, None, :]
         return np.einsum('jak,jbk->jab', scaled, scaled) + self.cov_fix[None, :2, :2]
-
-
