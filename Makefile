@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.navprop-setup
 SCRATCH := build/colcon_ws
 
-.PHONY: setup demo test pytest colcon bench clean
+.PHONY: setup demo demo-table demo-live test pytest colcon bench clean
 
 setup: $(STAMP)
 
@@ -17,8 +17,16 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
+# The main job on the bundled default: replay the report's 80-kt run (bags/report_run).
 demo: setup
+	$(VENV)/bin/navprop-replay bags/report_run --out out/demo
+	@echo "budget plot: $(CURDIR)/out/demo/budget.png"
+
+demo-table: setup
 	$(VENV)/bin/navprop-demo
+
+demo-live: setup
+	$(VENV)/bin/navprop-live-demo
 
 test: setup pytest colcon
 

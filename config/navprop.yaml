@@ -8,6 +8,31 @@ navprop:
       accel_bias_ug: [50.0, 50.0, 50.0]
       accel_scale_factor_ppm: [60.0, 60.0, 60.0]
       gyro_bias_dph: [0.01, 0.01, 0.01]
+      # model: full only
+      gyro_scale_factor_ppm: [0.0, 0.0, 0.0]
+      angle_random_walk_deg_per_sqrt_h: [0.0, 0.0, 0.0]
+      velocity_random_walk_mps_per_sqrt_h: [0.0, 0.0, 0.0]
+      gyro_bias_instability_dph: [0.0, 0.0, 0.0]
+      gyro_bias_correlation_time_s: [3600.0, 3600.0, 3600.0]
+      accel_bias_instability_ug: [0.0, 0.0, 0.0]
+      accel_bias_correlation_time_s: [3600.0, 3600.0, 3600.0]
+      rate_random_walk_dph_per_sqrt_h: [0.0, 0.0, 0.0]
+      accel_bias_temp_coeff_ug_per_degc: [0.0, 0.0, 0.0]
+      gyro_bias_temp_coeff_dph_per_degc: [0.0, 0.0, 0.0]
+    temperature:
+      calibration_c: 20.0
+    alignment:
+      mode: optical
+    vertical:
+      mode: ignore
+      baro_sigma_m: 3.0
+    position:
+      latitude_deg: 45.0
+      altitude_m: 0.0
+    full:
+      earth_rate: true
+      coriolis: true
+      transport_rate: true
     imu:
       mounting_rpy_deg: [0.0, 0.0, 0.0]
     heading:

@@ -112,6 +112,48 @@ SCHEMA: tuple[ParamSpec, ...] = (
               description='accelerometer scale-factor error per triad axis, ppm'),
     ParamSpec(name='sources.gyro_bias_dph', default=[0.01, 0.01, 0.01], length=3,
               low=-3600.0, high=3600.0, description='gyro bias per triad axis, deg/h'),
+    ParamSpec(name='sources.gyro_scale_factor_ppm', default=[0.0, 0.0, 0.0], length=3,
+              low=-1e6, high=1e6, description='gyro scale-factor error per triad axis, ppm (full)'),
+    ParamSpec(name='sources.angle_random_walk_deg_per_sqrt_h', default=[0.0, 0.0, 0.0],
+              length=3, low=0.0, high=100.0, description='gyro angle random walk, deg/sqrt(h) (full)'),
+    ParamSpec(name='sources.velocity_random_walk_mps_per_sqrt_h', default=[0.0, 0.0, 0.0],
+              length=3, low=0.0, high=100.0,
+              description='accelerometer velocity random walk, m/s/sqrt(h) (full)'),
+    ParamSpec(name='sources.gyro_bias_instability_dph', default=[0.0, 0.0, 0.0], length=3,
+              low=0.0, high=3600.0,
+              description='gyro bias instability (Gauss-Markov sigma), deg/h (full)'),
+    ParamSpec(name='sources.gyro_bias_correlation_time_s', default=[3600.0, 3600.0, 3600.0],
+              length=3, low=1.0, high=1e7,
+              description='gyro bias Gauss-Markov correlation time, s (full)'),
+    ParamSpec(name='sources.accel_bias_instability_ug', default=[0.0, 0.0, 0.0], length=3,
+              low=0.0, high=1e6,
+              description='accelerometer bias instability (Gauss-Markov sigma), ug (full)'),
+    ParamSpec(name='sources.accel_bias_correlation_time_s', default=[3600.0, 3600.0, 3600.0],
+              length=3, low=1.0, high=1e7,
+              description='accelerometer bias Gauss-Markov correlation time, s (full)'),
+    ParamSpec(name='sources.rate_random_walk_dph_per_sqrt_h', default=[0.0, 0.0, 0.0],
+              length=3, low=0.0, high=1e3, description='gyro rate random walk, deg/h/sqrt(h) (full)'),
+    ParamSpec(name='sources.accel_bias_temp_coeff_ug_per_degc', default=[0.0, 0.0, 0.0],
+              length=3, low=-1e5, high=1e5,
+              description='accelerometer bias temperature coefficient, ug/degC (full)'),
+    ParamSpec(name='sources.gyro_bias_temp_coeff_dph_per_degc', default=[0.0, 0.0, 0.0],
+              length=3, low=-1e3, high=1e3,
+              description='gyro bias temperature coefficient, deg/h/degC (full)'),
+    ParamSpec(name='temperature.calibration_c', default=20.0, low=-100.0, high=200.0,
+              description='sensor temperature at calibration, degC (full)'),
+    ParamSpec(name='alignment.mode', default='optical', choices=('optical', 'self'),
+              description="'self': initial tilt correlated with accelerometer bias (full)"),
+    ParamSpec(name='vertical.mode', default='ignore', choices=('ignore', 'baro_aided'),
+              description="vertical channel: 'ignore' or 'baro_aided' (full)"),
+    ParamSpec(name='vertical.baro_sigma_m', default=3.0, low=0.01, high=1e4,
+              description='baro altitude 1-sigma, m (full, baro_aided)'),
+    ParamSpec(name='position.latitude_deg', default=45.0, low=-89.9, high=89.9,
+              description='latitude for earth rate and gravity, deg (full)'),
+    ParamSpec(name='position.altitude_m', default=0.0, low=-1000.0, high=1e5,
+              description='altitude above the ellipsoid, m (full)'),
+    ParamSpec(name='full.earth_rate', default=True, description='model earth rate (full)'),
+    ParamSpec(name='full.coriolis', default=True, description='model Coriolis (full)'),
+    ParamSpec(name='full.transport_rate', default=True, description='model transport rate (full)'),
     ParamSpec(name='triad.matrix', default=_triad_default(), length=9, low=-1.0, high=1.0,
               description='sensor axes in the body frame (FLU), row-major: row i is axis i'),
     ParamSpec(name='imu.mounting_rpy_deg', default=[0.0, 0.0, 0.0], length=3,
@@ -205,8 +247,48 @@ def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
     return mat_from_rpy(roll, pitch, yaw)
 
 
+def full_model_config(values: dict[str, Any]):
+    """Return the :class:`~navprop_ros.core.full_model.FullModelConfig` of the parameters."""
+    from navprop_ros.core.full_model import FullModelConfig
+
+    def triple(name: str) -> tuple[float, float, float]:
+        return tuple(float(v) for v in values[name])
+
+    return FullModelConfig(
+        latitude_deg=values['position.latitude_deg'], altitude_m=values['position.altitude_m'],
+        earth_rate=values['full.earth_rate'], coriolis=values['full.coriolis'],
+        transport_rate=values['full.transport_rate'], vertical_mode=values['vertical.mode'],
+        baro_sigma_m=values['vertical.baro_sigma_m'], alignment_mode=values['alignment.mode'],
+        misalignment_arcsec=triple('sources.misalignment_arcsec'),
+        accel_bias_ug=triple('sources.accel_bias_ug'),
+        accel_scale_factor_ppm=triple('sources.accel_scale_factor_ppm'),
+        gyro_bias_dph=triple('sources.gyro_bias_dph'),
+        gyro_scale_factor_ppm=triple('sources.gyro_scale_factor_ppm'),
+        accel_bias_temp_coeff_ug_per_degc=triple('sources.accel_bias_temp_coeff_ug_per_degc'),
+        gyro_bias_temp_coeff_dph_per_degc=triple('sources.gyro_bias_temp_coeff_dph_per_degc'),
+        calibration_temperature_c=values['temperature.calibration_c'],
+        angle_random_walk_deg_per_sqrt_h=triple('sources.angle_random_walk_deg_per_sqrt_h'),
+        velocity_random_walk_mps_per_sqrt_h=triple('sources.velocity_random_walk_mps_per_sqrt_h'),
+        gyro_bias_instability_dph=triple('sources.gyro_bias_instability_dph'),
+        gyro_bias_correlation_time_s=triple('sources.gyro_bias_correlation_time_s'),
+        accel_bias_instability_ug=triple('sources.accel_bias_instability_ug'),
+        accel_bias_correlation_time_s=triple('sources.accel_bias_correlation_time_s'),
+        rate_random_walk_dph_per_sqrt_h=triple('sources.rate_random_walk_dph_per_sqrt_h'))
+
+
 def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
-    """Build the engine's SI configuration from validated parameters."""
+    """Build the engine's SI configuration from validated parameters.
+
+    ``model: full`` builds :class:`~navprop_ros.core.full_model.FullModel`
+    unless a ``model_factory`` is given.
+    """
+    mat_bs_full = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
+    if model_factory is None and values['model'] == 'full':
+        from navprop_ros.core.full_model import FullModel
+        config = full_model_config(values)
+
+        def model_factory(kin):
+            return FullModel(config, mat_bs_full, kin)
     coefficients = SourceCoefficients.from_datasheet(
         misalignment_arcsec=values['sources.misalignment_arcsec'],
         accel_bias_ug=values['sources.accel_bias_ug'],

@@ -7,13 +7,13 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 5700000000000
-    message_count: 86833
-    path: report_run.mcap
+    message_count: 86645
+    path: rr.mcap
     starting_time:
       nanoseconds_since_epoch: 1700000000000000000
-  message_count: 86833
+  message_count: 86645
   relative_file_paths:
-  - report_run.mcap
+  - rr.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 1700000000000000000
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Temperature
       type_description_hash: 
         RIHS01_72514a14126ab9f8a9abec974c78e5610a367b59db5da355ff1fb982d5bad4b8
-  - message_count: 189
+  - message_count: 1
     topic_metadata:
       name: /fix
       offered_qos_profiles: []

@@ -1,8 +1,8 @@
 # The report's run: 80 kt on a constant true heading of 50 deg for 95 minutes,
-# with the report's test values as 1-sigma coefficients. GNSS-style fixes every
-# 30 s update the INS and the budget; each segment between fixes draws its own
-# error realisation (see navprop_ros/tools/simulate.py), so the replay's
-# consistency statistics are a fair test of the budget.
+# free-inertial from alignment, with the report's test values as 1-sigma
+# coefficients (one realisation). A single reference fix at the end gives the
+# final error; the survey and fixes bags carry the periodic fixes for the
+# consistency statistics.
 name: report_run
 seed: 50
 start: {lat_deg: 37.4, lon_deg: -122.0, alt_m: 300.0, time_s: 1700000000.0}
@@ -16,5 +16,5 @@ coefficients:
   accel_bias_ug: [50.0, 50.0, 50.0]
   accel_scale_factor_ppm: [60.0, 60.0, 60.0]
   gyro_bias_dph: [0.01, 0.01, 0.01]
-realisation: per_segment
-fixes: {period_s: 30.0, sigma_m: 0.5, sigma_up_m: 1.0, outages: []}
+realisation: constant
+fixes: {times_s: [5640.0], sigma_m: 0.5, sigma_up_m: 1.0, outages: []}

@@ -20,7 +20,7 @@ def _traj():
 
 
 def test_rotvec_round_trip():
-    """rotvec -> matrix -> rotvec is the identity; matrices are rotations."""
+    """The rotation vector -> matrix -> rotvec is the identity; matrices are rotations."""
     scales = np.array([[1e-9], [1e-3], [1.0]] * 16 + [[0.5], [2.0]])
     rv = np.random.default_rng(0).normal(size=(50, 3)) * scales
     mat = rotvec_to_mat(rv)
