@@ -139,7 +139,9 @@ def test_jackal_ros1_with_remaps(tmp_path):
     assert proc.returncode == 0, proc.stderr
     text = (tmp_path / 'j' / 'summary.txt').read_text()
     assert _summary_counts(text) == (6121, 6121, 0)
-    assert 'heading.accepted=3061' in text and 'speed.accepted=3060' in text
+    # the heading is the IMU's own (counted with the IMU); without it nothing aligns
+    assert 'imu.accepted=3061' in text and 'speed.accepted=3060' in text
+    assert 'aligned=1' in text
     rows = (tmp_path / 'j' / 'budget.csv').read_text().splitlines()
     assert len(rows) - 1 == 61  # 60 s of data at 1 Hz from alignment, both ends
 
