@@ -50,6 +50,9 @@ _RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CLOCK_RESET_S = 1.0
+#: most queued IMU samples handled in one callback before other inputs get a turn
+_DRAIN_MAX = 20
+_DRAIN_SPAN_S = 0.02
 
 
 def _descriptor(spec: params_mod.ParamSpec) -> ParameterDescriptor:
@@ -181,6 +184,7 @@ class NavpropNode(Node):
         self.create_service(Trigger, '~/realign', self._on_realign)
 
         self.received: Counter[str] = Counter()
+        self._draining = False
         # from taking the message that completes a tick to having published it
         self.latencies_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
@@ -236,9 +240,14 @@ class NavpropNode(Node):
         qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
             else _RELIABLE_INPUT
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self._subs = [self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
-                                               event_callbacks=quiet)
-                      for role in self.router.roles()]
+        self._subs = []
+        for role in self.router.roles():
+            handle = self._callback(role)
+            sub = self.create_subscription(_MSG_TYPES[role], role, handle, qos,
+                                           event_callbacks=quiet)
+            self._subs.append(sub)
+            if role == 'imu':
+                self._imu_sub, self._imu_handle = sub, handle
         self.last_snapshot: Snapshot | None = None
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
@@ -277,7 +286,36 @@ class NavpropNode(Node):
                 self._publish(snapshot)
             if snapshots:
                 self.latencies_ms.append(1e3 * (time.perf_counter() - started))
+            # not before alignment: the first heading must not wait behind a burst
+            if role == 'imu' and not self._draining and self.engine.started:
+                self._drain_imu()
         return handle
+
+    def _drain_imu(self) -> None:
+        """Handle IMU messages already queued, without a wait-set round per message.
+
+        At high IMU rates the executor's per-message wait-set rebuild costs far
+        more than the budget itself; taking up to ``_DRAIN_MAX`` queued samples,
+        spanning at most ``_DRAIN_SPAN_S`` of IMU time, keeps their order and
+        leaves headerless inputs (taken at the IMU clock) a turn in between.
+        """
+        sub = self._imu_sub
+        start = self.engine.now
+        for _ in range(_DRAIN_MAX):
+            if self.engine.now - start >= _DRAIN_SPAN_S:
+                return
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # destroyed while draining: the executor takes over
+                return
+            if taken is None:
+                return
+            self._draining = True
+            try:
+                self._imu_handle(taken[0])
+            finally:
+                self._draining = False
 
     def _log_rejection(self) -> None:
         source, reason, detail = self.engine.last_rejection
