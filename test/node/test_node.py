@@ -32,6 +32,8 @@ class Recorder:
         helper = harness.helper
         self.cov = {}
         self.diag = []
+        self._by_stamp = {}
+        self._indexed = 0
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         helper.create_subscription(PoseWithCovarianceStamped, '/navprop/covariance',
                                    self._on_cov, qos)
@@ -45,11 +47,13 @@ class Recorder:
 
     def values_at(self, t):
         """Return the diagnostic key-values of the status stamped ``t``."""
-        for array in reversed(self.diag):
-            values = {kv.key: kv.value for kv in array.status[0].values}
-            if 'budget_stamp_s' in values and abs(float(values['budget_stamp_s']) - t) < 1e-6:
-                return values
-        raise KeyError(t)
+        if self._indexed < len(self.diag):  # index new arrays once, the latest wins
+            for array in self.diag[self._indexed:]:
+                values = {kv.key: kv.value for kv in array.status[0].values}
+                if 'budget_stamp_s' in values:
+                    self._by_stamp[round(float(values['budget_stamp_s']), 3)] = values
+            self._indexed = len(self.diag)
+        return self._by_stamp[round(t, 3)]
 
 
 def _closed_form_cov(t, heading_deg, envelope=False):
