@@ -551,7 +551,8 @@ class BudgetEngine:
         if quantity >= alert.threshold_m:
             return 0.0
         covs = self._quantity_covs(kin, alert.use_envelope)
-        probs = containment_probability(covs, alert.threshold_m)
+        # the crossing is interpolated between samples: 32 nodes are plenty here
+        probs = containment_probability(covs, alert.threshold_m, nodes=32)
         above = np.flatnonzero(probs <= alert.probability)
         if above.size == 0:
             return math.inf

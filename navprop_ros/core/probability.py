@@ -8,7 +8,8 @@ probability ``p``. For ``x ~ N(0, diag(l1, l2))`` with ``l1 >= l2`` and
     P(|x| <= r) = int_{-pi/2}^{pi/2} r cos u  N(r sin u; 0, l1)
                   erf(r cos u / sqrt(2 l2)) du
 
-which is smooth in ``u`` and integrated by Gauss-Legendre; ``r`` follows by
+which is smooth in ``u`` and integrated by Gauss-Legendre over the part of
+``u`` where ``|x1| < 8.5 sqrt(l1)`` (the rest is below double precision); ``r`` follows by
 Brent's method between the 1-D and the circular radius. No circular
 approximation is made.
 """
@@ -25,9 +26,16 @@ from navprop_ros.core.errors import ConfigError
 
 __all__ = ['containment_probability', 'horizontal_radius', 'check_probability']
 
-_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(96)
-_U = 0.5 * math.pi * _NODES
-_W = 0.5 * math.pi * _WEIGHTS
+
+
+@functools.lru_cache(maxsize=4)
+def _quadrature(nodes: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return Gauss-Legendre nodes and weights on [-1, 1]."""
+    return np.polynomial.legendre.leggauss(nodes)
+
+
+#: beyond this many major-axis sigmas the density is below double precision
+_TAIL_SIGMAS = 8.5
 
 
 def check_probability(p: float, *, name: str = 'probability') -> float:
@@ -47,7 +55,8 @@ def _principal_sigmas(cov: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     return np.sqrt(l1), np.sqrt(l2)
 
 
-def containment_probability(cov: NDArray[np.float64], radius_m) -> NDArray[np.float64]:
+def containment_probability(cov: NDArray[np.float64], radius_m, *,
+                            nodes: int = 96) -> NDArray[np.float64]:
     """Return ``P(|x| <= radius)`` for ``x ~ N(0, cov[:2, :2])``.
 
     Parameters
@@ -56,6 +65,8 @@ def containment_probability(cov: NDArray[np.float64], radius_m) -> NDArray[np.fl
         Position covariance, m^2 (only the horizontal block is used).
     radius_m : float or ndarray broadcastable to ``cov.shape[:-2]``
         Radius, m.
+    nodes : int
+        Gauss-Legendre nodes (96: ~1e-12; 32: ~1e-7 at axis ratios above 0.01).
 
     Returns
     -------
@@ -64,14 +75,21 @@ def containment_probability(cov: NDArray[np.float64], radius_m) -> NDArray[np.fl
     """
     s1, s2 = _principal_sigmas(cov)
     r = np.broadcast_to(np.asarray(radius_m, dtype=float), s1.shape)
+    x, w = _quadrature(nodes)
     r_ = r[..., None]
     s1_ = np.maximum(s1[..., None], 1e-300)
-    x1 = r_ * np.sin(_U)
-    x2 = r_ * np.cos(_U)
+    # integrate only where the major-axis density lives, so that a radius of
+    # many sigmas does not leave the peak between two nodes
+    with np.errstate(divide='ignore', invalid='ignore'):
+        u_max = np.arcsin(np.clip(_TAIL_SIGMAS * s1_ / np.where(r_ > 0, r_, 1.0), 0.0, 1.0))
+    u = u_max * x
+    weights = u_max * w
+    x1 = r_ * np.sin(u)
+    x2 = r_ * np.cos(u)
     dens = np.exp(-0.5 * (x1 / s1_) ** 2) / (math.sqrt(2 * math.pi) * s1_)
     with np.errstate(divide='ignore', invalid='ignore'):
         inner = np.where(s2[..., None] > 0, erf(x2 / (math.sqrt(2.0) * s2[..., None])), 1.0)
-    prob = np.sum(_W * x2 * dens * inner, axis=-1)
+    prob = np.sum(weights * x2 * dens * inner, axis=-1)
     prob = np.where(s1 > 0, prob, np.where(r >= 0, 1.0, 0.0))
     return np.clip(prob, 0.0, 1.0)
 
