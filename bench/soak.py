@@ -96,6 +96,8 @@ def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
     sent_at: dict[int, float] = {}
     rss_1min = math.nan
     step_ns = int(round(1e9 / imu_hz))
+    # memory reference after 1 simulated minute (or a quarter of a shorter run)
+    reference_ns = int(min(60.0, minutes * 15.0)) * 1_000_000_000
     for i in range(n + 1):
         stamp_ns = i * step_ns
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
@@ -114,7 +116,7 @@ def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
             wait_until = time.monotonic() + 10
             while accepted[0] < i - window and time.monotonic() < wait_until:
                 time.sleep(0.001)
-        if stamp_ns == 60 * 1_000_000_000:
+        if stamp_ns == reference_ns:
             rss_1min = _rss_mb(proc.pid)
     settle = time.monotonic() + 20
     last = -1
