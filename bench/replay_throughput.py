@@ -77,7 +77,6 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
 
 def _child(mode: str, bag: str, out: str) -> None:
     """Run one measurement in this process and print JSON."""
-    from navprop_ros.core.report_propagator import _stacked_transitions  # noqa: F401
     t0 = time.perf_counter()
     count = 0
     if mode == 'bare':
@@ -90,12 +89,7 @@ def _child(mode: str, bag: str, out: str) -> None:
                 count += 1
     else:
         from navprop_ros.tools.replay import load_params, replay_bag
-        # warm the one-time transition cache outside the timing, as a node would at start-up
-        from navprop_ros.core.budget import forecast_horizons
-        from navprop_ros.core.earth import G0, schuler_frequency
-        from navprop_ros.core.report_propagator import _stacked_transitions as cache
         params = load_params(None)
-        cache(forecast_horizons(params['alert.lookahead_s']), schuler_frequency(), G0)
         t0 = time.perf_counter()
         result = replay_bag(Path(bag), params, {}, Path(out), write_outputs=True)
         count = result.read
