@@ -27,7 +27,6 @@ from navprop_ros.core.errors import ConfigError
 __all__ = ['containment_probability', 'horizontal_radius', 'check_probability']
 
 
-
 @functools.lru_cache(maxsize=4)
 def _quadrature(nodes: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Return Gauss-Legendre nodes and weights on [-1, 1]."""

@@ -36,7 +36,7 @@ from navprop_ros.tools.errors import BagFormatError, BagNotFoundError, EmptyBagE
 
 __all__ = ['TYPESTORE', 'MCAP_MAGIC', 'ROS1_MAGIC', 'SQLITE_MAGIC', 'TopicInfo', 'StopInfo',
            'Bag', 'detect_format', 'parse_remaps', 'resolve_name', 'role_topics',
-           'check_roles', 'EXTRA_NAMES']
+           'check_roles', 'EXTRA_NAMES', 'roles_by_topic']
 
 #: the ROS 2 Jazzy message definitions (serialisation and bags without definitions)
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -215,6 +215,15 @@ def parse_remaps(items: Sequence[str]) -> dict[str, str]:
 def role_topics(roles: Collection[str], remaps: dict[str, str]) -> dict[str, str]:
     """Return the topic of each role (remapped, else ``/<role>``)."""
     return {role: remaps.get(role, resolve_name(role)) for role in roles}
+
+
+def roles_by_topic(topics: dict[str, str], present: Collection[str]) -> dict[str, list[str]]:
+    """Return the roles read from each topic that is present (one topic may feed several)."""
+    out: dict[str, list[str]] = {}
+    for role, topic in topics.items():
+        if topic in present:
+            out.setdefault(topic, []).append(role)
+    return out
 
 
 class _McapScan:

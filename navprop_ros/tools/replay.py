@@ -50,7 +50,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.msgconv import InputRouter, pose_covariance36, stamp_seconds
 from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
-    TYPESTORE
+    roles_by_topic, TYPESTORE
 from navprop_ros.tools.consistency import ConsistencyResult, enu_offset, Epoch, evaluate
 from navprop_ros.tools.errors import NoHeadingError, OutputPathError, ParamsError, ToolError
 
@@ -330,10 +330,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         if with_reference:
             check_roles(bag, {'ins': ins_topic}, remapped=(),
                         expected={'ins': 'sensor_msgs/msg/NavSatFix'})
-        by_topic: dict[str, list[str]] = {}
-        for role, topic in topics.items():
-            if topic in bag.topics:
-                by_topic.setdefault(topic, []).append(role)
+        by_topic = roles_by_topic(topics, bag.topics)
         read_topics = set(by_topic) | ({ins_topic} if with_reference else set())
         total = sum(bag.topics[t].count for t in by_topic)
         out_dir = Path(out_dir)

@@ -42,7 +42,7 @@ from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.msgconv import InputRouter
 from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
-    role_topics
+    role_topics, roles_by_topic
 from navprop_ros.tools.consistency import enu_offset
 from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.replay import load_params
@@ -95,10 +95,7 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
                                        f'(--reference ROLE_OR_TOPIC, --remap ins:=TOPIC)')
         check_roles(bag, {'ins': ins_topic}, remapped=(),
                     expected={'ins': 'sensor_msgs/msg/NavSatFix'})
-        by_topic: dict[str, list[str]] = {}
-        for role, topic in topics.items():
-            if topic in bag.topics:
-                by_topic.setdefault(topic, []).append(role)
+        by_topic = roles_by_topic(topics, bag.topics)
         ins: dict[int, tuple[float, float]] = {}
         fixes = []
         for topic, t_ns, msg in bag.messages(set(by_topic) | {ins_topic}):
