@@ -69,7 +69,7 @@ def test_bad_values_are_rejected_counted_and_the_node_keeps_publishing(make_harn
     feed.t = round(t + 0.5, 9)
     feed.run_until(20.0)
     h.wait_for(lambda: store.get('values', {}).get('budget_stamp_s', '').startswith('20.'),
-               what='publishing after bad input: ' + repr(store.get('values', {}).get('budget_stamp_s')))
+               what='publishing after bad input')
     values = store['values']
     assert values['count.imu.non_unit_quaternion'] == '1'
     assert int(values['rejected_total']) >= 5
