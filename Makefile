@@ -15,6 +15,11 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# setup.cfg sends scripts to lib/navprop_ros (the ament layout colcon needs); link them
+	@# onto .venv/bin as well, so the console scripts are on the venv's PATH
+	for script in $(VENV)/lib/navprop_ros/*; do \
+	  [ -e "$$script" ] && ln -sf "../lib/navprop_ros/$$(basename $$script)" $(VENV)/bin/; \
+	done; true
 	touch $(STAMP)
 
 # The main job on the bundled default: replay the report's 80-kt run (bags/report_run).

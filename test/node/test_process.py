@@ -63,12 +63,17 @@ def colcon_install(tmp_path_factory):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_colcon_installed_node_runs_and_exits_cleanly(colcon_install, sig):
-    """``. install/setup.bash`` then ``navprop_node``; SIGINT and SIGTERM exit 0."""
+    """``. install/setup.bash`` then the installed ``navprop_node``; SIGINT/SIGTERM exit 0.
+
+    ``lib/navprop_ros`` is not on PATH in ROS 2 (``ros2 run`` looks there), so
+    the executable is run by its path, as ``ros2 run navprop_ros navprop_node``
+    would.
+    """
     exe = colcon_install / 'install' / 'navprop_ros' / 'lib' / 'navprop_ros' / 'navprop_node'
     assert exe.exists()
     env = _env()
     env['PATH'] = f'{Path(sys.executable).parent}:{env["PATH"]}'
-    proc = _start(f'cd {colcon_install} && . install/setup.bash && exec navprop_node '
+    proc = _start(f'cd {colcon_install} && . install/setup.bash && exec {exe} '
                   f'--ros-args --params-file install/navprop_ros/share/navprop_ros/config/'
                   f'navprop.yaml', env=env, shell=True)
     try:
