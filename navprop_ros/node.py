@@ -320,15 +320,25 @@ class NavpropNode(Node):
     def _log_rejection(self) -> None:
         source, reason, detail = self.engine.last_rejection
         key = f'{source}.{reason}'
+        self._warn_throttled(key, f'rejected {source} message ({reason}): {detail}; '
+                                  f'{self.engine.counters[key]} so far')
+
+    def _warn_throttled(self, key: str, message: str) -> None:
         now = time.monotonic()
-        if now - self._log_marks.get(key, -math.inf) >= 5.0:  # throttle per reason
+        if now - self._log_marks.get(key, -math.inf) >= 5.0:  # once per 5 s per reason
             self._log_marks[key] = now
-            self.get_logger().warn(f'rejected {source} message ({reason}): {detail}; '
-                                   f'{self.engine.counters[key]} so far')
+            self.get_logger().warn(message)
 
     # -- outputs ----------------------------------------------------------------------
     def _publish(self, snapshot: Snapshot) -> None:
         self.last_snapshot = snapshot
+        for flag in snapshot.flags:
+            self._warn_throttled(flag, {
+                'time_jump': f'input gap over max_dt_s = {self.values["max_dt_s"]:g} s: '
+                             'propagated across it with the last inputs',
+                'speed_assumed_max': f'no speed for speed.hold_s: assuming speed.max_mps = '
+                                     f'{self.values["speed.max_mps"]:g} m/s (conservative)',
+            }.get(flag, flag))
         stamp = _time_msg(snapshot.stamp_s)
         cov = PoseWithCovarianceStamped()
         cov.header.stamp = stamp
