@@ -8,6 +8,7 @@ input order, and optionally writes one error-versus-time plot per run.
 import argparse
 import csv
 import io
+import os
 import sys
 from pathlib import Path
 
@@ -126,7 +127,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def main_exit() -> None:
     """Console-script entry point: exit with :func:`main`'s status."""
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(0)
 
 
 if __name__ == '__main__':
