@@ -211,8 +211,8 @@ class Snapshot:
         """Per source group 1-sigma contribution (root of summed variances), m."""
         out: dict[str, float] = {}
         for name, value in self.terms.items():
-            out[group_of(name) if name != 'position_update' else name] = \
-                out.get(group_of(name) if name != 'position_update' else name, 0.0) + value ** 2
+            group = group_of(name)
+            out[group] = out.get(group, 0.0) + value ** 2
         return {k: math.sqrt(v) for k, v in out.items()}
 
 
@@ -316,12 +316,6 @@ class BudgetEngine:
         return self._advance(stamp), True
 
     # -- inputs --------------------------------------------------------------------
-    def tick(self, stamp: float) -> list[Snapshot]:
-        """Advance the clock to ``stamp`` without an input (no time base otherwise)."""
-        if not math.isfinite(stamp) or stamp <= self._now:
-            return []
-        return self._advance(stamp)
-
     def on_heading(self, stamp: float | None, heading_rad: float) -> list[Snapshot]:
         """Accept a true heading (rad, clockwise from north); None stamps it now."""
         out, ok = self._begin('heading', stamp, [heading_rad])

@@ -26,8 +26,13 @@ TERM_NAMES = tuple(f'{group}_{axis}' for group in SOURCE_GROUPS for axis in AXES
 
 
 def group_of(term: str) -> str:
-    """Return the source group of a term name (``gyro_bias_x`` -> ``gyro_bias``)."""
-    return term.rsplit('_', 1)[0]
+    """Return the source group of a term name (``gyro_bias_x`` -> ``gyro_bias``).
+
+    Only a per-axis suffix is removed; a term without one (``position_update``,
+    ``angle_random_walk``) is its own group.
+    """
+    base, _, axis = term.rpartition('_')
+    return base if base and axis in AXES else term
 
 
 def _vec3(name: str, value) -> NDArray[np.float64]:
