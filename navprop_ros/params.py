@@ -23,7 +23,7 @@ from navprop_ros.core.triad import check_rotation, mat_from_rpy
 from navprop_ros.core.units import DEG
 
 __all__ = ['ParamSpec', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
-           'mounting_matrix', 'NODE_NAME']
+           'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping']
 
 NODE_NAME = 'navprop'
 
@@ -324,6 +324,24 @@ def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+def read_yaml_mapping(path: Path, *, what: str, expected: str,
+                      error: type[Exception] = ConfigError) -> dict[str, Any]:
+    """Read a YAML file with the safe loader; it must hold a mapping.
+
+    Raises
+    ------
+    error
+        ``"<path>: cannot read <what>: ..."`` or ``"<path>: expected <expected>"``.
+    """
+    try:
+        tree = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise error(f'{path}: cannot read {what}: {exc}') from None
+    if not isinstance(tree, dict):
+        raise error(f'{path}: expected {expected}')
+    return tree
+
+
 def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
     """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
 
@@ -335,12 +353,8 @@ def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any
     ConfigError
         With the file name and the offending key.
     """
-    try:
-        tree = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f'{path}: cannot read parameters: {exc}') from None
-    if not isinstance(tree, dict):
-        raise ConfigError(f'{path}: expected a mapping of node names to ros__parameters')
+    tree = read_yaml_mapping(path, what='parameters',
+                             expected='a mapping of node names to ros__parameters')
     values: dict[str, Any] = {}
     found = False
     for key in ('/**', node_name, '/' + node_name):

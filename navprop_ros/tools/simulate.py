@@ -54,7 +54,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.earth import G0, OMEGA_IE, radii_of_curvature
@@ -63,6 +62,7 @@ from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.sources import SourceCoefficients
 from navprop_ros.core.triad import mat_lb_from_heading
 from navprop_ros.core.units import DEG, KNOT
+from navprop_ros.params import read_yaml_mapping
 from navprop_ros.tools.bagio import TYPESTORE
 from navprop_ros.tools.errors import OutputPathError, ScenarioError, ToolError
 
@@ -119,12 +119,8 @@ def _positive(value: Any, name: str, *, zero: bool = False) -> float:
 
 def load_scenario(path: Path) -> dict[str, Any]:
     """Read and check a scenario file; ScenarioError names the key."""
-    try:
-        tree = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ScenarioError(f'{path}: cannot read the scenario: {exc}') from None
-    if not isinstance(tree, dict):
-        raise ScenarioError(f'{path}: expected a mapping')
+    tree = read_yaml_mapping(path, what='the scenario', expected='a mapping',
+                             error=ScenarioError)
     try:
         sc = _merge(_DEFAULTS, tree, '')
         for key, value in sc['rates'].items():
