@@ -10,15 +10,19 @@ tf2 here, so that parameter is the only mounting information used.
 """
 
 import math
-from typing import Any
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navprop_ros.core.budget import BudgetEngine, QUATERNION_TOLERANCE, Snapshot
 from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
-__all__ = ['stamp_seconds', 'InputRouter', 'pose_covariance36', 'ROLES', 'QUATERNION_TOLERANCE']
+__all__ = ['stamp_seconds', 'InputRouter', 'pose_covariance36', 'ROLES', 'QUATERNION_TOLERANCE',
+           'ImuBatch', 'decode_imu_cdr']
 
 #: input roles and their ROS message types
 ROLES = {
@@ -40,6 +44,90 @@ def stamp_seconds(msg: Any) -> float:
 
 def _quaternion(q: Any) -> tuple[float, float, float, float]:
     return float(q.x), float(q.y), float(q.z), float(q.w)
+
+
+@dataclass(frozen=True)
+class ImuBatch:
+    """Consecutive IMU messages as arrays (the replay's fast path).
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (N,)
+        Header stamps, s.
+    quaternion : ndarray, shape (N, 4)
+        Orientation ``(x, y, z, w)``, IMU frame to ENU.
+    omega, force : ndarray, shape (N, 3)
+        Angular rate (rad/s) and specific force (m/s^2), IMU frame.
+    has_quaternion, has_omega, has_force : ndarray of bool, shape (N,)
+        The field is present: its covariance does not start with -1 (REP-145).
+    """
+
+    stamps: NDArray[np.float64]
+    quaternion: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    force: NDArray[np.float64]
+    has_quaternion: NDArray[np.bool_]
+    has_omega: NDArray[np.bool_]
+    has_force: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        """Return the number of messages."""
+        return int(self.stamps.size)
+
+    def rows(self, start: int, stop: int) -> 'ImuBatch':
+        """Return messages ``start:stop``."""
+        return ImuBatch(*(getattr(self, name)[start:stop] for name in self.__dataclass_fields__))
+
+
+#: the CDR encapsulation header of little-endian plain CDR
+_CDR_LE = b'\x00\x01\x00\x00'
+
+
+def _imu_dtype(frame_len: int) -> np.dtype:
+    """Return the packed layout of a little-endian CDR ``sensor_msgs/msg/Imu``.
+
+    After the 4-byte encapsulation: stamp (int32 sec, uint32 nanosec), the
+    frame id (uint32 length including its NUL, then the bytes), padding to an
+    8-byte boundary of the CDR body, then 40 float64 fields.
+    """
+    body = 12 + frame_len
+    pad = -body % 8
+    fields = [('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+              ('frame_len', '<u4'), ('frame', f'V{frame_len}')]
+    if pad:
+        fields.append(('pad', f'V{pad}'))
+    fields += [('q', '<f8', (4,)), ('q_cov', '<f8', (9,)), ('w', '<f8', (3,)),
+               ('w_cov', '<f8', (9,)), ('a', '<f8', (3,)), ('a_cov', '<f8', (9,))]
+    return np.dtype(fields)
+
+
+def decode_imu_cdr(raws: Sequence[bytes]) -> ImuBatch | None:
+    """Decode serialised ``sensor_msgs/msg/Imu`` messages (CDR) into an :class:`ImuBatch`.
+
+    Gives exactly the values a CDR deserialiser gives. Returns None when the
+    messages do not share one little-endian layout (another encapsulation,
+    frame ids of different lengths, or a length that does not match); the
+    caller then deserialises them one by one.
+    """
+    if not raws:
+        return None
+    first = raws[0]
+    if len(first) < 16 or first[:4] != _CDR_LE:
+        return None
+    frame_len = int.from_bytes(first[12:16], 'little')
+    dtype = _imu_dtype(frame_len)
+    size = dtype.itemsize
+    if any(len(raw) != size for raw in raws):
+        return None
+    rec = np.frombuffer(b''.join(raws), dtype=dtype)
+    if np.any(rec['frame_len'] != frame_len) or \
+            np.any(rec['encapsulation'] != rec['encapsulation'][0]):
+        return None
+    stamps = rec['sec'].astype(np.float64) + 1e-9 * rec['nanosec'].astype(np.float64)
+    return ImuBatch(stamps=stamps, quaternion=rec['q'], omega=rec['w'], force=rec['a'],
+                    has_quaternion=rec['q_cov'][:, 0] != -1.0,
+                    has_omega=rec['w_cov'][:, 0] != -1.0,
+                    has_force=rec['a_cov'][:, 0] != -1.0)
 
 
 class InputRouter:
@@ -95,6 +183,48 @@ class InputRouter:
         if handler is None:
             raise KeyError(f'unknown input role {role!r}')
         return handler(msg, self._stamp(msg, receive_s))
+
+    def feed_imu_batch(self, batch: ImuBatch,
+                       receive_s: NDArray[np.float64]) -> tuple[list[Snapshot], Counter]:
+        """Feed consecutive IMU messages at once: the same result as :meth:`feed` each.
+
+        Parameters
+        ----------
+        batch : ImuBatch
+            The messages (:func:`decode_imu_cdr`).
+        receive_s : ndarray, shape (N,)
+            Their receive (log) times, s.
+
+        Returns
+        -------
+        snapshots : list of Snapshot
+            The snapshots completed.
+        rejected : Counter
+            Rejected IMU messages by reason.
+        """
+        snapshots: list[Snapshot] = []
+        rejected: Counter = Counter()
+        masks = np.stack([batch.has_quaternion, batch.has_omega, batch.has_force], axis=1)
+        # runs of messages that carry the same fields
+        change = np.flatnonzero(np.any(masks[1:] != masks[:-1], axis=1)) + 1
+        bounds = [0, *change.tolist(), len(batch)]
+        for start, stop in zip(bounds[:-1], bounds[1:]):
+            has_q, has_w, has_f = masks[start].tolist()
+            if not has_q and self.heading_source == 'imu':
+                count = stop - start
+                self.engine.counters['heading.no_orientation'] += count
+                self.engine.last_rejection = (
+                    'heading', 'no_orientation',
+                    'heading.source is imu but the IMU has no orientation')
+            stamps = batch.stamps[start:stop] if self.use_header else receive_s[start:stop]
+            out, bad = self.engine.on_imu_batch(
+                stamps,
+                quaternion=batch.quaternion[start:stop] if has_q else None,
+                omega=batch.omega[start:stop] if has_w else None,
+                force=batch.force[start:stop] if has_f else None)
+            snapshots += out
+            rejected += bad
+        return snapshots, rejected
 
     # -- handlers ------------------------------------------------------------------
     def _on_imu(self, msg: Any, stamp: float) -> list[Snapshot]:

@@ -5,13 +5,14 @@ import math
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from rclpy.serialization import serialize_message
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, NavSatFix
 from std_msgs.msg import Float64
 
 from navprop_ros import params as params_mod
 from navprop_ros.core.budget import BudgetEngine
-from navprop_ros.msgconv import InputRouter
+from navprop_ros.msgconv import decode_imu_cdr, InputRouter
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 stamps = st.tuples(st.integers(min_value=0, max_value=2 ** 31 - 1),
@@ -105,3 +106,80 @@ def test_imu_mounting_rotates_heading(rpy, expected_heading):
     router.feed('imu', _imu((1, 0), (0, 0, math.sin(yaw / 2), math.cos(yaw / 2)), (0, 0, 0),
                             (0, 0, 9.8), 0.0), 0.0)
     assert math.degrees(engine._heading) == pytest.approx(expected_heading)
+
+
+def _imu_full(stamp, q, w, a, covs, frame_id='imu_link'):
+    msg = _imu(stamp, q, w, a, covs[0])
+    msg.header.frame_id = frame_id
+    msg.angular_velocity_covariance[0] = covs[1]
+    msg.linear_acceleration_covariance[0] = covs[2]
+    return msg
+
+
+@settings(max_examples=40, deadline=None)
+@given(frame_id=st.text(alphabet='abcdefgh_/', max_size=11),
+       values=st.lists(st.tuples(stamps, st.tuples(floats, floats, floats, floats),
+                                 st.tuples(floats, floats, floats),
+                                 st.tuples(floats, floats, floats)), min_size=1, max_size=5))
+def test_decode_imu_cdr_equals_the_rmw_serialisation(frame_id, values):
+    """The array decoder reads rclpy's own CDR bytes back to the same values."""
+    msgs = [_imu_full(stamp, q, w, a, (0.0, -1.0, 0.5), frame_id) for stamp, q, w, a in values]
+    batch = decode_imu_cdr([serialize_message(m) for m in msgs])
+    assert batch is not None and len(batch) == len(msgs)
+    for k, m in enumerate(msgs):
+        assert batch.stamps[k] == m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        o, w, a = m.orientation, m.angular_velocity, m.linear_acceleration
+        np.testing.assert_array_equal(batch.quaternion[k], [o.x, o.y, o.z, o.w])
+        np.testing.assert_array_equal(batch.omega[k], [w.x, w.y, w.z])
+        np.testing.assert_array_equal(batch.force[k], [a.x, a.y, a.z])
+    assert batch.has_quaternion.all() and not batch.has_omega.any() and batch.has_force.all()
+
+
+def test_decode_imu_cdr_declines_what_it_cannot_read():
+    """Mixed frame-id lengths, big-endian CDR or a short buffer give None (decode one by one)."""
+    a = serialize_message(_imu_full((1, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 9.8), (0, 0, 0), 'a'))
+    b = serialize_message(_imu_full((1, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 9.8), (0, 0, 0),
+                                    'imu_link_long'))
+    assert decode_imu_cdr([a, b]) is None
+    assert decode_imu_cdr([b'\x00\x00\x00\x00' + a[4:]]) is None
+    assert decode_imu_cdr([a[:20]]) is None
+    assert decode_imu_cdr([]) is None
+
+
+@pytest.mark.parametrize('overrides', [{}, {'heading.source': 'imu', 'time_source': 'receive'}])
+def test_imu_batch_routing_equals_per_message_routing(overrides):
+    """feed_imu_batch gives the counters and snapshots of feed, message by message."""
+    rng = np.random.default_rng(3)
+    msgs, receive = [], []
+    for k in range(400):
+        yaw = 0.7 + 1e-3 * k
+        stamp = (100 + k // 20, (k % 20) * 50_000_000)
+        covs = (-1.0 if 150 <= k < 160 else 0.0, -1.0 if k % 97 == 0 else 0.0, 0.0)
+        w = tuple(rng.standard_normal(3) * 1e-3)
+        if k == 222:
+            w = (math.nan, 0.0, 0.0)
+        msgs.append(_imu_full(stamp if k != 300 else (100 + 14, 0), (0, 0, math.sin(yaw / 2),
+                                                                     math.cos(yaw / 2)),
+                              w, (0.0, 0.0, 9.8), covs))
+        receive.append(100.0 + 0.05 * k + 0.001)
+    results = []
+    for batched in (False, True):
+        router, engine = _router(**overrides)
+        snaps = []
+        for first in range(0, len(msgs), 40):
+            if 'heading.source' not in overrides:
+                snaps += router.feed('heading', Float64(data=50.0), receive[first])
+                snaps += router.feed('speed', Float64(data=41.0), receive[first])
+            chunk = msgs[first:first + 40]
+            if batched:
+                batch = decode_imu_cdr([serialize_message(m) for m in chunk])
+                out, _ = router.feed_imu_batch(batch, np.array(receive[first:first + 40]))
+                snaps += out
+            else:
+                for m, t in zip(chunk, receive[first:first + 40]):
+                    snaps += router.feed('imu', m, t)
+        results.append((engine.counters, [(s.stamp_s, s.radius_m, s.bound_m, s.flags)
+                                          for s in snaps]))
+    assert results[0] == results[1]
+    counters, snaps = results[1]
+    assert len(snaps) >= 15 and counters['imu.non_finite'] == 1

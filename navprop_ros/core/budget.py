@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
-from navprop_ros.core.probability import check_probability, containment_probability, \
+from navprop_ros.core.probability import check_probability, horizontal_radii, \
     horizontal_radius
 from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients, group_of
@@ -86,6 +86,9 @@ class AlertConfig:
         if not 0 <= self.hysteresis < 1:
             raise ConfigError(f'alert.hysteresis: {self.hysteresis} must lie in [0, 1)')
 
+
+#: on_imu_batch's rejection codes
+_REASONS = {1: 'non_finite', 2: 'non_unit_quaternion', 3: 'time_repeat', 4: 'time_backwards'}
 
 #: a fix variance beyond this (a 1e6 m sigma) is not a position update
 _MAX_FIX_VARIANCE_M2 = 1e12
@@ -390,6 +393,135 @@ class BudgetEngine:
             self._start(max(stamp, self._now))
         return out
 
+    def on_imu_batch(self, stamps: NDArray[np.float64], *,
+                     quaternion: NDArray[np.float64] | None = None,
+                     omega: NDArray[np.float64] | None = None,
+                     force: NDArray[np.float64] | None = None) -> tuple[list[Snapshot], Counter]:
+        """Accept consecutive IMU samples at once; the same result as :meth:`on_imu` each.
+
+        The replay's fast path: the checks are vectorised and the engine steps
+        only where a sample crosses a grid point or jumps in time, holding the
+        sample before it, exactly as the per-sample path does.
+
+        Parameters
+        ----------
+        stamps : ndarray, shape (N,)
+            Times, s.
+        quaternion : ndarray, shape (N, 4), optional
+            Orientations ``(x, y, z, w)``, IMU frame to ENU (None: absent in all).
+        omega, force : ndarray, shape (N, 3), optional
+            Angular rates (rad/s) and specific forces (m/s^2), IMU frame.
+
+        Returns
+        -------
+        snapshots : list of Snapshot
+            The snapshots the samples completed.
+        rejected : Counter
+            Rejected samples by reason (also counted under ``imu.<reason>``).
+        """
+        stamps = np.asarray(stamps, dtype=np.float64)
+        n = stamps.size
+        rejected: Counter = Counter()
+        if n == 0:
+            return [], rejected
+        if self.model is None and self.config.heading_from_imu:
+            # alignment happens inside the batch: take the per-sample path
+            out: list[Snapshot] = []
+            for k in range(n):
+                before = self.counters['imu.accepted']
+                out += self.on_imu(
+                    float(stamps[k]),
+                    quaternion=None if quaternion is None else tuple(quaternion[k].tolist()),
+                    omega=None if omega is None else tuple(omega[k].tolist()),
+                    force=None if force is None else tuple(force[k].tolist()))
+                if self.counters['imu.accepted'] == before:
+                    rejected[self.last_rejection[1]] += 1
+            return out, rejected
+        # the per-sample checks, in the per-sample order: values, norm, stamp, order
+        reason = np.zeros(n, dtype=np.int8)
+        finite = np.ones(n, dtype=bool)
+        for group in (quaternion, omega, force):
+            if group is not None:
+                finite &= np.isfinite(group).all(axis=1)
+        reason[~finite] = 1
+        if quaternion is not None:
+            with np.errstate(invalid='ignore'):
+                norm = np.sqrt(np.sum(quaternion * quaternion, axis=1))
+            reason[(reason == 0) & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)] = 2
+        reason[(reason == 0) & ~np.isfinite(stamps)] = 1
+        # accepted stamps rise strictly, so "after the last accepted" is "after the
+        # running maximum" of every earlier sample that passed the value checks
+        last = self._last_stamp.get('imu', -math.inf)
+        valid = reason == 0
+        running = np.maximum.accumulate(np.where(valid, stamps, -math.inf))
+        previous = np.concatenate([[last], np.maximum(running[:-1], last)])
+        reason[valid & (stamps == previous)] = 3
+        reason[valid & (stamps < previous)] = 4
+        accepted = np.flatnonzero(reason == 0)
+        for code, name in _REASONS.items():
+            count = int(np.count_nonzero(reason == code))
+            if count:
+                rejected[name] += count
+                self.counters[f'imu.{name}'] += count
+        if rejected:
+            k = int(np.flatnonzero(reason)[-1])
+            self.last_rejection = ('imu', _REASONS[int(reason[k])],
+                                   f'imu sample at {float(stamps[k])!r} rejected in a batch')
+        if accepted.size == 0:
+            return [], rejected
+        self.counters['imu.accepted'] += int(accepted.size)
+        self._last_stamp['imu'] = float(stamps[accepted[-1]])
+        times = stamps[accepted]
+        late = int(np.count_nonzero(times < self._now))
+        if late:
+            self.counters['imu.late'] += late
+        out = []
+        if self.model is not None and late < times.size:
+            out = self._batch_advance(times, accepted, late, quaternion, omega, force)
+        self._store_imu(int(accepted[-1]), quaternion, omega, force)
+        if late < times.size:
+            self._now = max(self._now, float(times[-1]))
+        return out, rejected
+
+    def _batch_advance(self, times: NDArray[np.float64], rows: NDArray[np.int64], late: int,
+                       quaternion, omega, force) -> list[Snapshot]:
+        """Advance over the accepted samples ``times`` (rows ``rows`` of the batch).
+
+        Only samples that pass a grid point or jump beyond ``max_dt_s`` do
+        anything but move the clock; each of them is advanced as the per-sample
+        path would, holding the sample before it.
+        """
+        out: list[Snapshot] = []
+        before = np.concatenate([[self._now], times[late:-1]])
+        jumps = (np.flatnonzero(times[late:] - before > self.config.max_dt_s) + late).tolist()
+        jumps.append(times.size)
+        j = 0
+        k = late
+        while k < times.size:
+            crossing = max(k, int(np.searchsorted(times, self._grid(self._index + 1))))
+            while jumps[j] < k:
+                j += 1
+            event = min(crossing, jumps[j])
+            if event >= times.size:
+                break
+            if event > 0:
+                self._store_imu(int(rows[event - 1]), quaternion, omega, force)
+            if event > late:
+                self._now = max(self._now, float(times[event - 1]))
+            out += self._advance(float(times[event]))
+            k = event + 1
+        return out
+
+    def _store_imu(self, row: int, quaternion, omega, force) -> None:
+        """Hold row ``row`` of a batch as the latest IMU sample (python floats, as on_imu)."""
+        if quaternion is not None:
+            self._imu_q = tuple(quaternion[row].tolist())
+        if omega is not None:
+            self._imu_w = tuple(omega[row].tolist())
+        if force is not None:
+            self._imu_f = tuple(force[row].tolist())
+        self._imu_dirty = True
+
     def _refresh_imu(self) -> None:
         """Convert the latest raw IMU sample to body-frame tilt, rate and force."""
         self._imu_dirty = False
@@ -541,28 +673,26 @@ class BudgetEngine:
         return np.array(covs)
 
     def _forecast(self, kin: Kinematics, quantity: float) -> float:
+        """Return the time (s) until the alert quantity reaches the threshold.
+
+        The radius at each forecast horizon comes from the interpolated table
+        (relative error below 1e-5), and the crossing is interpolated linearly
+        between the horizons that bracket it.
+        """
         alert = self.config.alert
         if quantity >= alert.threshold_m:
             return 0.0
         covs = self._quantity_covs(kin, alert.use_envelope)
-        # the crossing is interpolated between samples: 32 nodes are plenty here
-        probs = containment_probability(covs, alert.threshold_m, nodes=32)
-        above = np.flatnonzero(probs <= alert.probability)
+        radii = horizontal_radii(covs, alert.probability)
+        above = np.flatnonzero(radii >= alert.threshold_m)
         if above.size == 0:
             return math.inf
         j = int(above[0])
-        t_hi, p_hi = self._horizons[j], float(probs[j])
-        t_lo, p_lo = (0.0, float(containment_probability(
-            self._alert_cov(kin), alert.threshold_m))) if j == 0 \
-            else (self._horizons[j - 1], float(probs[j - 1]))
-        if p_lo == p_hi:
+        t_hi, r_hi = self._horizons[j], float(radii[j])
+        t_lo, r_lo = (0.0, quantity) if j == 0 else (self._horizons[j - 1], float(radii[j - 1]))
+        if r_hi <= r_lo:
             return t_hi
-        return t_lo + (t_hi - t_lo) * (p_lo - alert.probability) / (p_lo - p_hi)
-
-    def _alert_cov(self, kin: Kinematics) -> NDArray[np.float64]:
-        if self.config.alert.use_envelope:
-            return self.model.envelope_covariance(kin)
-        return self.model.position_covariance()[:2, :2]
+        return t_lo + (t_hi - t_lo) * (alert.threshold_m - r_lo) / (r_hi - r_lo)
 
     def _snapshot(self, kin: Kinematics) -> Snapshot:
         alert = self.config.alert

@@ -24,7 +24,8 @@ from scipy.special import erf, ndtri
 
 from navprop_ros.core.errors import ConfigError
 
-__all__ = ['containment_probability', 'horizontal_radius', 'check_probability']
+__all__ = ['containment_probability', 'horizontal_radius', 'horizontal_radii',
+           'check_probability']
 
 
 @functools.lru_cache(maxsize=4)
@@ -151,9 +152,54 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
         return s1 * float(ndtri(0.5 * (1.0 + p)))
     r = s1 * float(np.interp(ratio, _RATIOS, _radius_table(p)))
     for _ in range(4):
-        excess = float(containment_probability(cov, r)) - p
+        excess = _containment_scalar(s1, s2, r) - p
         slope = _density_on_circle(s1, s2, r)
         if slope <= 0.0 or abs(excess) < 1e-12:
             break
         r -= excess / slope
     return r
+
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
+
+
+def _containment_scalar(s1: float, s2: float, r: float) -> float:
+    """Return :func:`containment_probability` (96 nodes) for one ``s1 > 0``, ``r > 0``.
+
+    The same quadrature on plain floats: Newton's loop calls it for every
+    radius, where the broadcasting version's overhead dominates.
+    """
+    x, w = _quadrature(96)
+    u_max = math.asin(min(1.0, _TAIL_SIGMAS * s1 / r))
+    u = u_max * x
+    x2 = r * np.cos(u)
+    dens = np.exp(-0.5 * (r * np.sin(u) / s1) ** 2)
+    if s2 > 0.0:
+        dens *= erf(x2 / (math.sqrt(2.0) * s2))
+    prob = u_max * float(np.dot(w, x2 * dens)) / (_SQRT_2PI * s1)
+    return min(1.0, max(0.0, prob))
+
+
+def horizontal_radii(cov: NDArray[np.float64], probability: float = 0.95) -> NDArray[np.float64]:
+    """Return the horizontal radius of each covariance of a stack, from the table alone.
+
+    The forecast's fast read-out: linear interpolation in the cached table of
+    :func:`horizontal_radius` (257 axis ratios), without the Newton steps;
+    relative error below 1e-5.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (..., 2, 2) or (..., 3, 3)
+        Position covariances, ENU, m^2.
+    probability : float
+        In (0, 1).
+
+    Returns
+    -------
+    ndarray, shape ``cov.shape[:-2]``
+        Radii, m.
+    """
+    p = check_probability(probability)
+    s1, s2 = _principal_sigmas(cov)
+    ratio = np.divide(s2, s1, out=np.zeros_like(s1), where=s1 > 0)
+    return s1 * np.interp(np.minimum(ratio, 1.0), _RATIOS, _radius_table(p))

@@ -47,7 +47,8 @@ import numpy as np
 
 from navprop_ros.core.budget import BudgetEngine, Snapshot
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.msgconv import InputRouter, pose_covariance36, stamp_seconds
+from navprop_ros.msgconv import decode_imu_cdr, InputRouter, pose_covariance36, \
+    stamp_seconds
 from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
     roles_by_topic, TYPESTORE
@@ -69,6 +70,8 @@ OUTPUT_TOPICS = {
 _PRIMARY = {'imu': 'imu', 'heading': 'heading', 'speed': 'speed', 'twist': 'speed',
             'temperature': 'temperature', 'fix': 'fix'}
 _T = TYPESTORE.types
+#: IMU messages decoded and fed at once, at most
+_BATCH = 4096
 
 
 def load_params(path: Path | None) -> dict[str, Any]:
@@ -280,7 +283,7 @@ def _ins_position(msg) -> tuple[float, float] | None:
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
                *, params_name: str = 'defaults', progress: bool = False,
-               write_outputs: bool = True) -> ReplayResult:
+               write_outputs: bool = True, batch_imu: bool = True) -> ReplayResult:
     """Replay one bag through the node's pipeline and write its outputs.
 
     Parameters
@@ -299,6 +302,9 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         Show a tqdm progress bar.
     write_outputs : bool
         Write the bag, CSV, summary and plot (False for benchmarks).
+    batch_imu : bool
+        Decode and feed runs of IMU messages as arrays (False: one by one,
+        as the node does; the results are identical).
 
     Returns
     -------
@@ -351,43 +357,89 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
             from tqdm import tqdm
             bar = tqdm(total=total, unit='msg', desc=Path(bag_path).name, leave=False)
         feed = router.feed
-        try:
-            for topic, t_ns, msg in bag.messages(read_topics):
-                receive = t_ns * 1e-9
-                if topic == ins_topic and with_reference and topic not in by_topic:
-                    ins[t_ns] = _ins_position(msg)
-                    result.reference_read += 1
+        deserialize = bag.deserialize
+
+        def emit(snaps: list[Snapshot]) -> None:
+            nonlocal last_snap
+            for snap in snaps:
+                series.add(snap)
+                if write_outputs:
+                    outputs.write(snap)
+            if snaps:
+                last_snap = snaps[-1]
+
+        def handle(topic: str, t_ns: int, msg) -> None:
+            nonlocal read, processed
+            receive = t_ns * 1e-9
+            if topic == ins_topic and with_reference and topic not in by_topic:
+                ins[t_ns] = _ins_position(msg)
+                result.reference_read += 1
+                return
+            for role in by_topic[topic]:
+                read += 1
+                key = primary[role] + '.accepted'
+                before = counters[key]
+                was_started = engine.started
+                try:
+                    snaps = feed(role, msg, receive)
+                except (ValueError, ArithmeticError, AttributeError) as exc:
+                    rejected[f'{role}.conversion_error'] += 1
+                    counters[f'{role}.conversion_error'] += 1
+                    engine.last_rejection = (role, 'conversion_error', str(exc))
                     continue
-                for role in by_topic[topic]:
-                    read += 1
-                    key = primary[role] + '.accepted'
-                    before = counters[key]
-                    was_started = engine.started
-                    try:
-                        snaps = feed(role, msg, receive)
-                    except (ValueError, ArithmeticError, AttributeError) as exc:
-                        rejected[f'{role}.conversion_error'] += 1
-                        counters[f'{role}.conversion_error'] += 1
-                        engine.last_rejection = (role, 'conversion_error', str(exc))
-                        continue
-                    if counters[key] > before:
-                        processed += 1
-                        if role == 'fix':
-                            fix_times.append(receive)
-                            if was_started and with_reference:
-                                pre = snaps[-1] if snaps else last_snap
-                                fixes.append(_fix_record(msg, receive, pre, engine))
-                    else:
-                        src, reason, _ = engine.last_rejection
-                        rejected[f'{src}.{reason}'] += 1
-                    for snap in snaps:
-                        series.add(snap)
-                        if write_outputs:
-                            outputs.write(snap)
-                    if snaps:
-                        last_snap = snaps[-1]
-                if bar is not None and read % 2000 == 0:
-                    bar.update(2000)
+                if counters[key] > before:
+                    processed += 1
+                    if role == 'fix':
+                        fix_times.append(receive)
+                        if was_started and with_reference:
+                            pre = snaps[-1] if snaps else last_snap
+                            fixes.append(_fix_record(msg, receive, pre, engine))
+                else:
+                    src, reason, _ = engine.last_rejection
+                    rejected[f'{src}.{reason}'] += 1
+                emit(snaps)
+
+        # consecutive CDR IMU messages are decoded and fed as arrays: the same
+        # numbers as one by one (test_replay checks), several times faster
+        imu_topic = topics['imu']
+        fast_imu = batch_imu and not bag.is_ros1 and by_topic.get(imu_topic) == ['imu']
+        pending: list[bytes] = []
+        pending_ns: list[int] = []
+
+        def flush() -> None:
+            nonlocal read, processed
+            if not pending:
+                return
+            batch = decode_imu_cdr(pending)
+            if batch is None:
+                for raw, t_ns in zip(pending, pending_ns):
+                    handle(imu_topic, t_ns, deserialize(raw, 'sensor_msgs/msg/Imu'))
+            else:
+                snaps, bad = router.feed_imu_batch(
+                    batch, np.array(pending_ns, dtype=np.int64) * 1e-9)
+                read += len(batch)
+                processed += len(batch) - sum(bad.values())
+                for reason, count in bad.items():
+                    rejected[f'imu.{reason}'] += count
+                emit(snaps)
+            pending.clear()
+            pending_ns.clear()
+
+        progress_at = 2000
+        try:
+            for topic, msgtype, t_ns, raw in bag.raw_messages(read_topics):
+                if fast_imu and topic == imu_topic:
+                    pending.append(raw)
+                    pending_ns.append(t_ns)
+                    if len(pending) >= _BATCH:
+                        flush()
+                else:
+                    flush()
+                    handle(topic, t_ns, deserialize(raw, msgtype))
+                if bar is not None and read >= progress_at:
+                    bar.update(read - bar.n)
+                    progress_at = read + 2000
+            flush()
         except KeyboardInterrupt:
             result.interrupted = True
         finally:

@@ -154,3 +154,78 @@ def test_arbitrary_inputs_never_raise_and_keep_covariance_psd(seq):
                    if k.split('.', 1)[0] in ('heading', 'speed', 'imu', 'fix', 'temperature')
                    and not k.endswith(('.late', '.heading_wrapped')))
     assert outcomes == fed
+
+
+def _imu_values(kind, k):
+    """Return an IMU sample of a given kind: good, NaN rate, or a bad quaternion."""
+    yaw = 0.1 * k
+    q = [0.0, 0.01, math.sin(yaw / 2), math.cos(yaw / 2)]
+    w = [1e-4 * k, 0.0, 0.02]
+    if kind == 'nan':
+        w[1] = math.nan
+    if kind == 'norm':
+        q[3] *= 1.5
+    return q, w, [0.1, 0.0, 9.8]
+
+
+batch_events = st.lists(st.tuples(
+    st.sampled_from(['imu'] * 6 + ['heading', 'speed', 'fix']),
+    st.one_of(st.floats(min_value=-0.4, max_value=1.6), st.just(math.nan),
+              st.sampled_from([0.0, 0.05, 0.1, 0.35, 0.45])),
+    st.sampled_from(['good'] * 8 + ['nan', 'norm'])), max_size=80)
+
+
+@pytest.mark.parametrize('heading_from_imu', [False, True])
+@settings(max_examples=60, deadline=None)
+@given(seq=batch_events, cuts=st.lists(st.integers(min_value=1, max_value=7), min_size=1))
+def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
+    """on_imu_batch gives the same snapshots and counters as on_imu sample by sample."""
+    # max_dt_s below the step: some jumps cross no grid point
+    config = EngineConfig(publish_rate_hz=1.0, substeps=2, max_dt_s=0.3,
+                          heading_from_imu=heading_from_imu)
+    one, batched = BudgetEngine(config), BudgetEngine(config)
+    snaps_one, snaps_batched = [], []
+    t = 10.0
+    pending = []
+    cut = iter(cuts * 100)
+
+    def flush():
+        if pending:
+            stamps = np.array([p[0] for p in pending])
+            out, _ = batched.on_imu_batch(stamps, quaternion=np.array([p[1] for p in pending]),
+                                          omega=np.array([p[2] for p in pending]),
+                                          force=np.array([p[3] for p in pending]))
+            snaps_batched.extend(out)
+            pending.clear()
+
+    for k, (kind, delta, quality) in enumerate(seq):
+        stamp = t + delta if math.isfinite(delta) else math.nan
+        # only the IMU moves the base time, so other inputs run ahead and IMU
+        # samples arrive late
+        if kind == 'imu' and math.isfinite(delta) and delta > 0:
+            t = stamp
+        if kind == 'imu':
+            q, w, a = _imu_values(quality, k)
+            snaps_one += one.on_imu(stamp, quaternion=tuple(q), omega=tuple(w), force=tuple(a))
+            pending.append((stamp, q, w, a))
+            if len(pending) >= next(cut):
+                flush()
+            continue
+        flush()
+        for engine, snaps in ((one, snaps_one), (batched, snaps_batched)):
+            if kind == 'heading':
+                snaps += engine.on_heading(stamp, 50.0 * DEG)
+            elif kind == 'speed':
+                snaps += engine.on_speed(stamp, V80)
+            else:
+                snaps += engine.on_fix(stamp, None)
+    flush()
+    assert one.counters == batched.counters
+    assert len(snaps_one) == len(snaps_batched)
+    for a, b in zip(snaps_one, snaps_batched):
+        assert (a.stamp_s, a.radius_m, a.bound_m, a.time_to_update_s, a.flags,
+                a.heading_rad, a.update_needed) == \
+            (b.stamp_s, b.radius_m, b.bound_m, b.time_to_update_s, b.flags,
+             b.heading_rad, b.update_needed)
+        np.testing.assert_array_equal(a.cov_pos, b.cov_pos)
+        assert a.terms == b.terms

@@ -189,6 +189,45 @@ def test_rejections_counted(tmp_path):
     assert 'rejected imu.time_repeat: 1' in text and 'rejected imu.non_finite: 1' in text
 
 
+@pytest.mark.parametrize('case', ['sim', 'bad', 'jackal'])
+def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
+    """The replay's array path for IMU runs gives the node's one-by-one numbers, byte for byte."""
+    from navprop_ros.tools.replay import load_params, replay_bag
+    params, remaps = load_params(None), {}
+    if case == 'sim':
+        bag = sim_bag
+    elif case == 'bad':
+        bag = tmp_path / 'bad'
+        _bad_imu_bag(bag)
+    else:
+        # a ROS 1 bag (no CDR), converted to rosbag2 so that the array path runs on it
+        bag = tmp_path / 'jackal'
+        with AnyReader([JACKAL], default_typestore=TYPESTORE) as reader:
+            writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+            writer.open()
+            conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE)
+                     for c in reader.connections}
+            for conn, t_ns, raw in reader.messages():
+                msg = reader.deserialize(raw, conn.msgtype)
+                writer.write(conns[conn.topic], t_ns, TYPESTORE.serialize_cdr(msg, conn.msgtype))
+            writer.close()
+        (tmp_path / 'p.yaml').write_text(JACKAL_PARAMS)
+        params = load_params(tmp_path / 'p.yaml')
+        remaps = {'imu': '/imu/data', 'odom': '/jackal_velocity_controller/odom'}
+    texts = []
+    for batch_imu in (True, False):
+        out = tmp_path / f'out_{batch_imu}'
+        result = replay_bag(bag, params, remaps, out, batch_imu=batch_imu)
+        summary = (out / 'summary.txt').read_text()
+        texts.append(((out / 'budget.csv').read_bytes(), result.read, result.processed,
+                      dict(result.rejected), result.counters,
+                      re.sub(r'replay time: .*', '', summary)))
+    assert texts[0] == texts[1]
+    assert texts[0][0].count(b'\n') > 3
+    if case == 'bad':
+        assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1}
+
+
 def _cases(tmp, sim_bag):
     shutil.copy(JACKAL, tmp / 'ros1.mcap')
     (tmp / 'zero.mcap').write_bytes(b'')
