@@ -9,6 +9,7 @@ is rotated into the body frame (FLU) by ``imu.mounting_rpy_deg``; there is no
 tf2 here, so that parameter is the only mounting information used.
 """
 
+import functools
 import math
 from collections import Counter
 from dataclasses import dataclass
@@ -83,6 +84,7 @@ class ImuBatch:
 _CDR_LE = b'\x00\x01\x00\x00'
 
 
+@functools.lru_cache(maxsize=8)
 def _imu_dtype(frame_len: int) -> np.dtype:
     """Return the packed layout of a little-endian CDR ``sensor_msgs/msg/Imu``.
 

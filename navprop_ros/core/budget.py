@@ -437,6 +437,11 @@ class BudgetEngine:
                 if self.counters['imu.accepted'] == before:
                     rejected[self.last_rejection[1]] += 1
             return out, rejected
+        last = self._last_stamp.get('imu', -math.inf)
+        if self._all_valid(stamps, last, quaternion, omega, force):
+            # the common case, checked at once: every sample passes
+            accepted = np.arange(n)
+            return self._accept_batch(stamps, accepted, quaternion, omega, force), rejected
         # the per-sample checks, in the per-sample order: values, norm, stamp, order
         reason = np.zeros(n, dtype=np.int8)
         finite = np.ones(n, dtype=bool)
@@ -451,7 +456,6 @@ class BudgetEngine:
         reason[(reason == 0) & ~np.isfinite(stamps)] = 1
         # accepted stamps rise strictly, so "after the last accepted" is "after the
         # running maximum" of every earlier sample that passed the value checks
-        last = self._last_stamp.get('imu', -math.inf)
         valid = reason == 0
         running = np.maximum.accumulate(np.where(valid, stamps, -math.inf))
         previous = np.concatenate([[last], np.maximum(running[:-1], last)])
@@ -469,19 +473,37 @@ class BudgetEngine:
                                    f'imu sample at {float(stamps[k])!r} rejected in a batch')
         if accepted.size == 0:
             return [], rejected
+        return self._accept_batch(stamps, accepted, quaternion, omega, force), rejected
+
+    @staticmethod
+    def _all_valid(stamps, last: float, quaternion, omega, force) -> bool:
+        """Return True if every sample of a batch passes the per-sample checks."""
+        if not stamps[0] > last or (stamps.size > 1 and not np.all(stamps[1:] > stamps[:-1])):
+            return False
+        for group in (quaternion, omega, force):
+            if group is not None and not np.isfinite(group).all():
+                return False
+        if quaternion is not None:
+            norm = np.sqrt(np.einsum('ij,ij->i', quaternion, quaternion))
+            if not np.all(np.abs(norm - 1.0) <= QUATERNION_TOLERANCE):
+                return False
+        return bool(np.isfinite(stamps[-1]))
+
+    def _accept_batch(self, stamps, accepted, quaternion, omega, force) -> list[Snapshot]:
+        """Take the accepted samples (indices ``accepted``, stamps rising) of a batch."""
         self.counters['imu.accepted'] += int(accepted.size)
         self._last_stamp['imu'] = float(stamps[accepted[-1]])
         times = stamps[accepted]
         late = int(np.count_nonzero(times < self._now))
         if late:
             self.counters['imu.late'] += late
-        out = []
+        out: list[Snapshot] = []
         if self.model is not None and late < times.size:
             out = self._batch_advance(times, accepted, late, quaternion, omega, force)
         self._store_imu(int(accepted[-1]), quaternion, omega, force)
         if late < times.size:
             self._now = max(self._now, float(times[-1]))
-        return out, rejected
+        return out
 
     def _batch_advance(self, times: NDArray[np.float64], rows: NDArray[np.int64], late: int,
                        quaternion, omega, force) -> list[Snapshot]:

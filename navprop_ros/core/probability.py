@@ -9,8 +9,9 @@ probability ``p``. For ``x ~ N(0, diag(l1, l2))`` with ``l1 >= l2`` and
                   erf(r cos u / sqrt(2 l2)) du
 
 which is smooth in ``u`` and integrated by Gauss-Legendre over the part of
-``u`` where ``|x1| < 8.5 sqrt(l1)`` (the rest is below double precision); ``r`` follows by
-Brent's method between the 1-D and the circular radius. No circular
+``u`` where ``|x1| < 8.5 sqrt(l1)`` (the rest is below double precision). ``r``
+follows from a table of ``r / sqrt(l1)`` against the axis ratio (regula falsi
+between the 1-D and the circular radius) refined by secant steps. No circular
 approximation is made.
 """
 
@@ -19,7 +20,6 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 from scipy.special import erf, ndtri
 
 from navprop_ros.core.errors import ConfigError
@@ -94,30 +94,49 @@ def containment_probability(cov: NDArray[np.float64], radius_m, *,
     return np.clip(prob, 0.0, 1.0)
 
 
-def _density_on_circle(s1: float, s2: float, r: float) -> float:
-    """Return ``dP/dr``: the 2-D density integrated around the circle of radius r."""
-    x1 = r * _COS
-    x2 = r * _SIN
-    dens = np.exp(-0.5 * ((x1 / s1) ** 2 + (x2 / s2) ** 2)) / (2.0 * math.pi * s1 * s2)
-    return float(r * np.mean(dens) * 2.0 * math.pi)
-
-
-_THETA = np.linspace(0.0, 2.0 * math.pi, 128, endpoint=False)
-_COS, _SIN = np.cos(_THETA), np.sin(_THETA)
 _RATIOS = np.linspace(0.0, 1.0, 257)
 
 
 @functools.lru_cache(maxsize=16)
 def _radius_table(p: float) -> NDArray[np.float64]:
-    """Return ``r / s1`` at probability ``p`` for each ratio ``s2/s1`` of :data:`_RATIOS`."""
-    out = np.empty_like(_RATIOS)
-    lo = float(ndtri(0.5 * (1.0 + p)))
-    hi = math.sqrt(-2.0 * math.log1p(-p))
-    out[0], out[-1] = lo, hi
-    for i, ratio in enumerate(_RATIOS[1:-1], start=1):
-        cov = np.diag([1.0, ratio * ratio])
-        out[i] = brentq(lambda r: float(containment_probability(cov, r)) - p, lo, hi,
-                        xtol=1e-13, rtol=1e-13)
+    """Return ``r / s1`` at probability ``p`` for each ratio ``s2/s1`` of :data:`_RATIOS`.
+
+    Regula falsi (Illinois) on the exact containment probability, all ratios
+    at once, inside the bracket of the 1-D radius (ratio 0) and the circular
+    one (ratio 1); it converges superlinearly to double precision.
+    """
+    lo_end = float(ndtri(0.5 * (1.0 + p)))
+    hi_end = math.sqrt(-2.0 * math.log1p(-p))
+    covs = np.zeros((_RATIOS.size - 2, 2, 2))
+    covs[:, 0, 0] = 1.0
+    covs[:, 1, 1] = _RATIOS[1:-1] ** 2
+
+    def excess(r):
+        return containment_probability(covs, r) - p
+
+    lo = np.full(_RATIOS.size - 2, lo_end)
+    hi = np.full(_RATIOS.size - 2, hi_end)
+    f_lo, f_hi = excess(lo), excess(hi)
+    side = np.zeros(lo.size)
+    for _ in range(40):
+        width = hi - lo
+        if np.all(width <= 4e-16 * hi):
+            break
+        denom = f_hi - f_lo
+        mid = np.where(denom > 0, hi - f_hi * width / np.where(denom > 0, denom, 1.0),
+                       0.5 * (lo + hi))
+        mid = np.clip(mid, lo, hi)
+        f_mid = excess(mid)
+        up = f_mid >= 0
+        # Illinois: halve the stale end's value when the same end moves twice
+        f_lo = np.where(up & (side == 1), 0.5 * f_lo, f_lo)
+        f_hi = np.where(~up & (side == -1), 0.5 * f_hi, f_hi)
+        hi, f_hi = np.where(up, mid, hi), np.where(up, f_mid, f_hi)
+        lo, f_lo = np.where(up, lo, mid), np.where(up, f_lo, f_mid)
+        side = np.where(up, 1, -1)
+        done = f_mid == 0
+        lo, hi = np.where(done, mid, lo), np.where(done, mid, hi)
+    out = np.concatenate([[lo_end], 0.5 * (lo + hi), [hi_end]])
     out.setflags(write=False)
     return out
 
@@ -127,7 +146,7 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
 
     The radius scales with the major-axis sigma and depends otherwise only on
     the axis ratio, so a cached table per probability gives a starting value
-    that a few Newton steps on the exact containment probability refine.
+    that a few secant steps on the exact containment probability refine.
 
     Parameters
     ----------
@@ -150,13 +169,17 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
     ratio = min(1.0, s2 / s1)
     if ratio < 1e-6:
         return s1 * float(ndtri(0.5 * (1.0 + p)))
+    # secant steps from the table value: they need no derivative, whose
+    # quadrature around a thin ellipse would be the weak part
     r = s1 * float(np.interp(ratio, _RATIOS, _radius_table(p)))
-    for _ in range(4):
-        excess = _containment_scalar(s1, s2, r) - p
-        slope = _density_on_circle(s1, s2, r)
-        if slope <= 0.0 or abs(excess) < 1e-12:
+    f = _containment_scalar(s1, s2, r) - p
+    r_prev = r * (1.0 + 1e-6)
+    f_prev = _containment_scalar(s1, s2, r_prev) - p
+    for _ in range(8):
+        if abs(f) < 1e-14 or f == f_prev:
             break
-        r -= excess / slope
+        r, r_prev, f_prev = r - f * (r - r_prev) / (f - f_prev), r, f
+        f = _containment_scalar(s1, s2, r) - p
     return r
 
 
@@ -166,7 +189,7 @@ _SQRT_2PI = math.sqrt(2.0 * math.pi)
 def _containment_scalar(s1: float, s2: float, r: float) -> float:
     """Return :func:`containment_probability` (96 nodes) for one ``s1 > 0``, ``r > 0``.
 
-    The same quadrature on plain floats: Newton's loop calls it for every
+    The same quadrature on plain floats: the secant loop calls it for every
     radius, where the broadcasting version's overhead dominates.
     """
     x, w = _quadrature(96)
@@ -184,7 +207,7 @@ def horizontal_radii(cov: NDArray[np.float64], probability: float = 0.95) -> NDA
     """Return the horizontal radius of each covariance of a stack, from the table alone.
 
     The forecast's fast read-out: linear interpolation in the cached table of
-    :func:`horizontal_radius` (257 axis ratios), without the Newton steps;
+    :func:`horizontal_radius` (257 axis ratios), without the secant steps;
     relative error below 1e-5.
 
     Parameters

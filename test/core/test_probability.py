@@ -7,7 +7,8 @@ import pytest
 from scipy.stats import norm
 
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.probability import containment_probability, horizontal_radius
+from navprop_ros.core.probability import containment_probability, horizontal_radii, \
+    horizontal_radius
 
 pytestmark = pytest.mark.colcon
 
@@ -47,3 +48,17 @@ def test_vectorised_probability_and_zero():
     assert horizontal_radius(np.zeros((3, 3))) == 0.0
     with pytest.raises(ConfigError, match='strictly between'):
         horizontal_radius(np.eye(2), 1.0)
+
+
+@pytest.mark.parametrize('p', [0.5, 0.95, 0.999])
+def test_table_radii_hold_their_probability(p):
+    """The table-only radii of a stack hold p within 1e-5 relative, circle and line included."""
+    rng = np.random.default_rng(11)
+    a = rng.standard_normal((300, 2, 2)) * 10 ** rng.uniform(-2, 4, (300, 1, 1))
+    covs = np.concatenate([a @ np.swapaxes(a, 1, 2), [np.eye(2) * 4.0, np.diag([9.0, 0.0])]])
+    radii = horizontal_radii(covs, p)
+    exact = np.array([horizontal_radius(c, p) for c in covs])
+    np.testing.assert_allclose(radii, exact, rtol=1e-5)
+    assert radii[-2] == pytest.approx(2.0 * math.sqrt(-2 * math.log(1 - p)), rel=1e-12)
+    assert radii[-1] == pytest.approx(3.0 * norm.ppf(0.5 + 0.5 * p), rel=1e-12)
+    np.testing.assert_allclose(containment_probability(covs[:-1], exact[:-1]), p, atol=2e-7)
