@@ -99,6 +99,31 @@ def _transition(dt_s: float, ws: float, gravity: float) -> tuple[NDArray[np.floa
     return _split(_block_exponential(float(dt_s), ws, gravity))
 
 
+@functools.lru_cache(maxsize=8)
+def _forecast_basis(tau: tuple[float, ...], ws: float) -> tuple[NDArray[np.float64], ...]:
+    """Return the forecast's basis functions at the horizons ``tau`` (s).
+
+    Returns ``(loop, vel, poly)``: the Schuler loop's position response
+    ``[cos, S_-1, S_0, S_1, S_2, S_3]`` and velocity response ``[-ws sin,
+    cos, S_-1, S_0, S_1, S_2]`` to ``[p0, v0, f0, f1, f2, f3]``, and the
+    polynomial ``[1, t, t^2/2, t^3/6]``; each of shape (J, 6) or (J, 4).
+    """
+    t = np.asarray(tau, dtype=float)
+    c, sn = np.cos(ws * t), np.sin(ws * t)
+    oc = 1.0 - c
+    s_m1 = sn / ws
+    s0 = oc / ws ** 2
+    s1 = (t - sn / ws) / ws ** 2
+    s2 = (0.5 * t ** 2 - oc / ws ** 2) / ws ** 2
+    s3 = (t ** 3 / 6.0 - (t - sn / ws) / ws ** 2) / ws ** 2
+    loop = np.stack([c, s_m1, s0, s1, s2, s3], axis=1)
+    vel = np.stack([-ws * sn, c, s_m1, s0, s1, s2], axis=1)
+    poly = np.stack([np.ones_like(t), t, t ** 2 / 2, t ** 3 / 6], axis=1)
+    for basis in (loop, vel, poly):
+        basis.setflags(write=False)
+    return loop, vel, poly
+
+
 class ReportModel:
     """Table 1 as a numerically propagated covariance model.
 
@@ -258,15 +283,21 @@ class ReportModel:
         a_in = np.zeros((2, 12))
         a_in[:, 3:6] = mat_ls[:2]
         k = _BOUNDED
-        c = (self.gravity * sens[:, 4:6][..., k] + a_in[None, :, k]) / self.ws ** 2
-        amp = np.sqrt(np.sum((pos[..., k] - c) ** 2, axis=1)
-                      + np.sum(sens[:, 2:4][..., k] ** 2, axis=1) / self.ws ** 2)
+        ws2 = self.ws ** 2
+        p_k = pos[:, :, k]
+        c = (self.gravity * sens[:, 4:6][:, :, k] + a_in[None, :, k]) / ws2
+        d = p_k - c
+        v_k = sens[:, 2:4][:, :, k]
+        # sums over two components written out: np.sum's overhead dominates here
+        amp = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (v_k[:, 0] ** 2 + v_k[:, 1] ** 2) / ws2)
         c_norm = np.hypot(c[:, 0], c[:, 1])
-        p_norm = np.hypot(pos[:, 0, k], pos[:, 1, k])
-        direction = np.where(c_norm[:, None] > 0, c / np.where(c_norm > 0, c_norm, 1)[:, None],
-                             pos[..., k] / np.where(p_norm > 0, p_norm, 1)[:, None])
+        p_norm = np.hypot(p_k[:, 0], p_k[:, 1])
+        has_c = c_norm > 0
+        # the peak lies along c; from rest at equilibrium zero, along the current error
+        unit = np.where(has_c[:, None], c / np.where(has_c, c_norm, 1.0)[:, None],
+                        p_k / np.where(p_norm > 0, p_norm, 1.0)[:, None])
         out = pos.copy()
-        out[..., k] = np.where(c_norm[:, None] > 0, c, 0.0) + amp[:, None] * direction
+        out[:, :, k] = c + amp[:, None] * unit
         return out
 
     def _future_state(self, kin: Kinematics, tau: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -275,28 +306,24 @@ class ReportModel:
         The tilt and direct terms are polynomials; the Schuler loop's response
         to a forcing ``f_k tau^k / k!`` is ``S_k(tau)`` with ``S_k'' + ws^2 S_k
         = tau^k / k!`` from rest, ``S_k' = S_(k-1)`` and ``S_(-1) = sin(ws
-        tau) / ws``: closed forms, exact at any horizon.
+        tau) / ws``: closed forms, exact at any horizon. Each block is a fixed
+        basis of functions of ``tau`` (cached per horizon set) times the
+        coefficients of the current state: one matrix product per block.
         """
-        ws, g = self.ws, self.gravity
         u0, u1, u2 = self.inputs(kin)
         x = self.sens
-        t = tau[:, None, None]
-        c, sn = np.cos(ws * t), np.sin(ws * t)
-        oc = 1.0 - c
-        s_m1 = sn / ws
-        s0 = oc / ws ** 2
-        s1 = (t - sn / ws) / ws ** 2
-        s2 = (0.5 * t ** 2 - oc / ws ** 2) / ws ** 2
-        s3 = (t ** 3 / 6.0 - (t - sn / ws) / ws ** 2) / ws ** 2
-        theta0, r0, r1, r2 = x[4:6], u0[2:4], u1[2:4], u2[2:4]
-        f = (g * theta0 + u0[0:2], g * r0 + u1[0:2], g * r1 + u2[0:2], g * r2)
-        p0, v0 = x[0:2], x[2:4]
-        out = np.empty((tau.size, _N_STATE, x.shape[1]))
-        out[:, 0:2] = p0 * c + v0 * s_m1 + f[0] * s0 + f[1] * s1 + f[2] * s2 + f[3] * s3
-        out[:, 2:4] = (-p0 * ws * sn + v0 * c + f[0] * s_m1 + f[1] * s0 + f[2] * s1
-                       + f[3] * s2)
-        out[:, 4:6] = theta0 + r0 * t + r1 * t ** 2 / 2 + r2 * t ** 3 / 6
-        out[:, 6:8] = x[6:8] + u0[4:6] * t + u1[4:6] * t ** 2 / 2 + u2[4:6] * t ** 3 / 6
+        g = self.gravity
+        loop_basis, vel_basis, poly_basis = _forecast_basis(tuple(tau.tolist()), self.ws)
+        n_col = x.shape[1]
+        loop = np.stack([x[0:2], x[2:4], g * x[4:6] + u0[0:2], g * u0[2:4] + u1[0:2],
+                         g * u1[2:4] + u2[0:2], g * u2[2:4]]).reshape(6, -1)
+        tilt = np.stack([x[4:6], u0[2:4], u1[2:4], u2[2:4]]).reshape(4, -1)
+        direct = np.stack([x[6:8], u0[4:6], u1[4:6], u2[4:6]]).reshape(4, -1)
+        out = np.empty((tau.size, _N_STATE, n_col))
+        out[:, 0:2] = (loop_basis @ loop).reshape(-1, 2, n_col)
+        out[:, 2:4] = (vel_basis @ loop).reshape(-1, 2, n_col)
+        out[:, 4:6] = (poly_basis @ tilt).reshape(-1, 2, n_col)
+        out[:, 6:8] = (poly_basis @ direct).reshape(-1, 2, n_col)
         return out
 
     def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
