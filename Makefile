@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.navprop-setup
 SCRATCH := build/colcon_ws
 
-.PHONY: setup demo demo-table demo-live test pytest colcon bench clean
+.PHONY: setup demo demo-table demo-live test pytest colcon bench bench-pyins pyins-venv clean
 
 setup: $(STAMP)
 
@@ -49,6 +49,28 @@ colcon: setup
 
 bench: setup
 	for script in bench/*.py; do $(PY) $$script || exit 1; done
+
+# The full model against pyins' run_feedforward_filter (bench/propagation.py --pyins). pyins
+# lives in its own venv for this bench only, never as a dependency of the package; pandas is
+# what pyins imports without declaring it. Pass e.g. PYINS_ARGS='--span 600' to extrapolate.
+PYINS_VENV ?= build/pyins-venv
+PYINS_PY := $(PYINS_VENV)/bin/python
+PYINS_PINS := python-ins==1.0.1 numpy==2.4.6 scipy==1.17.1 numba==0.68.1 llvmlite==0.50.0 \
+	pandas==3.1.2 python-dateutil==4.0.0 tzdata==2026.6
+PYINS_ARGS ?=
+ONE_THREAD := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
+# Idempotent: installs only when the venv is missing or its recorded pins differ.
+pyins-venv:
+	@if ! grep -qxF '$(PYINS_PINS)' $(PYINS_VENV)/.pyins-pins 2>/dev/null; then \
+	  set -e; test -x $(PYINS_PY) || $(PYTHON) -m venv $(PYINS_VENV); \
+	  $(PYINS_PY) -m pip install --quiet --disable-pip-version-check $(PYINS_PINS); \
+	  echo '$(PYINS_PINS)' > $(PYINS_VENV)/.pyins-pins; \
+	fi
+	$(PYINS_PY) -c 'import pyins, importlib.metadata as m; print("python-ins", m.version("python-ins"))'
+
+bench-pyins: setup pyins-venv
+	$(ONE_THREAD) $(PY) bench/propagation.py --pyins $(PYINS_PY) $(PYINS_ARGS)
 
 clean:
 	rm -rf build install log $(VENV) .pytest_cache

@@ -1,24 +1,70 @@
 """Benchmark of the full model's propagation step.
 
-Measures, in one run:
+``python bench/propagation.py`` measures, in one run:
 
 1. the per-step cost of one full-model step (0.1 s, kinematics changing
    every step, so no cache hit) with 6, 12 and 24 sources against a bare
    ``P = F P F^T + Q`` of the same size in numpy;
 2. the share of one core the full model needs at 100 Hz input;
 3. a 24-h budget with constant heading and speed (no IMU) by exact 600-s
-   steps over the constant stretch;
-4. pyins' ``run_feedforward_filter`` (``python-ins`` 1.0.1) on the same 1-h
-   scenario, if pyins can be imported here or by the interpreter in
-   ``$PYINS_PYTHON`` (default ``/tmp/pyins-venv/bin/python``); skipped with
-   a message otherwise. pyins needs a measurement, so a dummy position fix
-   one step after the end is given.
+   steps over the constant stretch.
+
+``python bench/propagation.py --pyins PYTHON`` (``make bench-pyins``) instead
+compares the full model with pyins' ``run_feedforward_filter``
+(``python-ins`` 1.0.1, run by the interpreter ``PYTHON`` of a bench-only
+venv: pyins is never a dependency of the package) on one free-inertial
+scenario, both measured in the same run:
+
+- 1 h of straight and level flight, 40 m/s at heading 17 deg from 45 deg N,
+  WGS-84; pyins generates the trajectory and its 10-Hz IMU increments
+  (``sim.generate_imu``), and the full model is fed the same IMU samples
+  (FRD converted to FLU), one propagation step of 0.1 s per sample in both.
+  Every sample differs, so the full model's transition cache never hits.
+- The same sources in both: 30 arcsec initial attitude error on each axis
+  (pyins ``level_sd``, ``azimuth_sd``), 50 ug accelerometer bias,
+  0.01 deg/h gyro bias, 0.005 deg/sqrt(h) angle random walk, 0.02
+  (m/s)/sqrt(h) velocity random walk; no initial position or velocity error;
+  vertical channel removed in both (pyins ``with_altitude=False``, ours
+  ``vertical_mode='ignore'``). The full model is linearised at one latitude
+  (the route's mid latitude, as ``set_position`` would be), pyins follows the
+  latitude along the route.
+- pyins' filters fail with no measurement at all, so one dummy position fix
+  is given one step after the end: pyins drops it (it only keeps measurement
+  times inside the trajectory), so nothing is ever applied.
+- pyins' ``time_step`` is 1.5 grid intervals, so each of its steps is exactly
+  one 0.1-s interval. With ``time_step=0.1`` on a 0.1-s grid pyins never
+  finishes: ``searchsorted(times, t + 0.1, 'right') - 1`` returns the current
+  index wherever ``t + 0.1`` rounds below the next grid time (at t = 0.5 s
+  already), the step is 0 s and the loop never advances.
+
+Timed: pyins, the whole ``run_feedforward_filter`` call (trajectory and IMU
+generation excluded): per step the nominal state interpolation, the system
+matrices, the Van Loan matrix exponential, ``P = Phi P Phi^T + Qd``, and the
+result tables at the end. Also pyins' numerical core alone: its
+``kalman.compute_process_matrices`` (Van Loan) and the covariance update,
+replayed on the ``F``, ``Q`` recorded from that run: a lower bound on any
+pyins propagation. Ours: building the model and ``FullModel.propagate`` for
+every step (system matrix, discretisation, the update of every part); the
+``Kinematics`` are built before, as pyins' trajectory is. Both wall and CPU
+time (``time.process_time``) are printed: the machine is shared, and CPU time
+does not count waiting for a core. pyins runs with one BLAS thread (its small
+matrix products gain nothing from more, the extra threads only spin and add
+CPU time); ``make bench-pyins`` sets the same for ours. Ours runs before and
+after pyins and the slower run counts. ``--span`` measures pyins on a shorter
+span and extrapolates linearly to the duration (printed as such).
+
+The exit status is 1 unless the ratio is at least 10 (wall and CPU) and the
+horizontal position sigma of the two agrees within ``--tolerance`` at every
+10-min checkpoint and at the end.
 """
 
+import argparse
+import json
 import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -27,6 +73,7 @@ from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.full_model import FullModel, FullModelConfig
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
 
 #: sources switched on for N = 6, 12, 24 (random constants count per axis)
 SOURCES = {
@@ -38,6 +85,13 @@ SOURCES = {
              angle_random_walk_deg_per_sqrt_h=0.005, velocity_random_walk_mps_per_sqrt_h=0.02,
              gyro_bias_instability_dph=0.005, accel_bias_instability_ug=20),
 }
+
+#: the pyins comparison: sources both models have (datasheet units, every axis)
+COMMON_SOURCES = dict(misalignment_arcsec=30.0, accel_bias_ug=50.0, gyro_bias_dph=0.01,
+                      angle_random_walk_deg_per_sqrt_h=0.005,
+                      velocity_random_walk_mps_per_sqrt_h=0.02)
+#: the pyins comparison's route: start latitude (deg), speed (m/s), heading (deg), step (s)
+ROUTE = dict(lat_deg=45.0, speed_mps=40.0, heading_deg=17.0, dt_s=0.1)
 
 
 def _kinematics(n):
@@ -71,50 +125,8 @@ def _time_bare(n, n_steps=2000):
     return (time.perf_counter() - start) / n_steps
 
 
-PYINS_SCRIPT = r'''
-import time, numpy as np, pandas as pd
-from pyins import filters, inertial_sensor, measurements, sim
-dt, total = 0.1, 3600.0
-t = np.arange(0.0, total + dt / 2, dt)
-lat0, speed, heading = 45.0, 40.0, 17.0
-vn, ve = speed * np.cos(np.radians(heading)), speed * np.sin(np.radians(heading))
-lat = lat0 + np.degrees(vn * t / 6378137.0)
-lon = np.degrees(ve * t / (6378137.0 * np.cos(np.radians(lat0))))
-lla = np.column_stack([lat, lon, np.zeros_like(t)])
-rph = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, heading)])
-traj, imu = sim.generate_imu(t, lla, rph, sensor_type='increment')
-gyro = inertial_sensor.EstimationModel(bias_sd=[0.01 / 3600 * np.pi / 180] * 3,
-                                       noise=[0.005 * np.pi / 180 / 60] * 3)
-accel = inertial_sensor.EstimationModel(bias_sd=[50e-6 * 9.8] * 3, noise=[0.02 / 60] * 3)
-fix = traj.iloc[[-1]].copy()
-fix.index = [total + 2 * dt]
-dummy = measurements.Position(fix, 10.0)
-start = time.perf_counter()
-filters.run_feedforward_filter(traj, traj, 1.0, 0.1, 30 / 3600, 30 / 3600, gyro_model=gyro,
-                               accel_model=accel, measurements=[dummy], time_step=dt)
-print(time.perf_counter() - start)
-'''
-
-
-def _pyins_seconds():
-    try:
-        import pyins  # noqa: F401
-        python = sys.executable
-    except ImportError:
-        python = os.environ.get('PYINS_PYTHON', '/tmp/pyins-venv/bin/python')
-        if not os.path.exists(python):
-            return None, 'pyins not importable and no $PYINS_PYTHON interpreter'
-    try:
-        out = subprocess.run([python, '-c', PYINS_SCRIPT], capture_output=True, text=True,
-                             timeout=600, check=True)
-    except (subprocess.SubprocessError, OSError) as exc:
-        detail = getattr(exc, 'stderr', '') or str(exc)
-        return None, f'pyins run failed: {detail.strip().splitlines()[-1:]}'
-    return float(out.stdout.strip().splitlines()[-1]), python
-
-
-def main():
-    """Print the figures."""
+def steps_main():
+    """Print the figures of the full model alone (items 1-3)."""
     print('full-model propagation step (0.1 s, new kinematics every step)')
     print(f'{"N":>4} {"states":>7} {"full us":>9} {"bare us":>9} {"ratio":>7}')
     results = {}
@@ -146,14 +158,8 @@ def main():
     model = FullModel(FullModelConfig(**SOURCES[24], latitude_deg=45.0), simplex_triad(), kins[0])
     for kin in kins:
         model.propagate(0.1, kin)
-    t_ours = time.perf_counter() - start
-    print(f'1-h scenario at 0.1 s, full model (24 sources): {t_ours:.2f} s')
-    seconds, how = _pyins_seconds()
-    if seconds is None:
-        print(f'pyins comparison skipped: {how}')
-    else:
-        print(f'1-h scenario at 0.1 s, pyins run_feedforward_filter: {seconds:.2f} s '
-              f'({how}); full model is x{seconds / t_ours:.1f} faster')
+    print(f'1-h scenario at 0.1 s, full model (24 sources): '
+          f'{time.perf_counter() - start:.2f} s')
     kin = Kinematics(heading_rad=0.3, speed_mps=40.0, mat_lb=mat)
     start = time.perf_counter()
     model = FullModel(FullModelConfig(**SOURCES[24], latitude_deg=45.0), simplex_triad(), kin)
@@ -161,7 +167,216 @@ def main():
         model.propagate(0.1, kin)
     print(f'1-h scenario at 0.1 s, constant kinematics (cached transition): '
           f'{time.perf_counter() - start:.2f} s')
+    print('pyins comparison: python bench/propagation.py --pyins PYTHON (make bench-pyins)')
+
+
+# Run by the bench venv's interpreter: argv[1] is the JSON of _pyins_args. Prints one JSON line.
+PYINS_SCRIPT = r'''
+import json, sys, time
+import numpy as np
+from pyins import filters, inertial_sensor, kalman, measurements, sim
+arg = json.loads(sys.argv[1])
+dt, n = arg['dt'], arg['n_total']
+t = np.arange(n + 1) * dt
+vel = np.tile([arg['vn'], arg['ve'], 0.0], (n + 1, 1))
+rph = np.zeros((n + 1, 3))
+rph[:, 2] = arg['heading_deg']
+traj, imu = sim.generate_imu(t, [arg['lat_deg'], 0.0, 0.0], rph, vel, sensor_type='increment')
+# row i is the increment over (t[i-1], t[i]]: step k uses row k + 1
+np.savez(arg['imu_out'], gyro=imu[['gyro_x', 'gyro_y', 'gyro_z']].to_numpy()[1:] / dt,
+         accel=imu[['accel_x', 'accel_y', 'accel_z']].to_numpy()[1:] / dt,
+         lat_deg=traj['lat'].to_numpy())
+if arg['imu_only']:
+    sys.exit(0)
+gyro = inertial_sensor.EstimationModel(bias_sd=arg['gyro_bias'], noise=arg['arw'])
+accel = inertial_sensor.EstimationModel(bias_sd=arg['accel_bias'], noise=arg['vrw'])
+traj = traj.iloc[:arg['n_span'] + 1]
+fix = traj.iloc[[-1]].copy()
+fix.index = [traj.index[-1] + dt]
+dummy = measurements.Position(fix, 1.0)
+recorded = []
+van_loan = kalman.compute_process_matrices
+
+
+def recording(f, q, step):
+    recorded.append((f, q, step))
+    return van_loan(f, q, step)
+
+
+kalman.compute_process_matrices = recording
+start, cpu = time.perf_counter(), time.process_time()
+out = filters.run_feedforward_filter(
+    traj, traj, 0.0, 0.0, arg['level_deg'], arg['azimuth_deg'], gyro_model=gyro,
+    accel_model=accel, measurements=[dummy], time_step=1.5 * dt, with_altitude=False)
+t_filter = [time.perf_counter() - start, time.process_time() - cpu]
+kalman.compute_process_matrices = van_loan
+p = np.eye(len(recorded[0][0]))
+start, cpu = time.perf_counter(), time.process_time()
+for f, q, step in recorded:
+    phi, qd = van_loan(f, q, step)
+    p = phi @ p @ phi.T + qd
+t_core = [time.perf_counter() - start, time.process_time() - cpu]
+sd = out.trajectory_sd
+rows = {str(k): [float(sd['east'].iloc[k]), float(sd['north'].iloc[k])]
+        for k in arg['checkpoints']}
+print(json.dumps(dict(t_filter=t_filter, t_core=t_core, n_steps=len(recorded),
+                      n_rows=len(sd), last_time=float(sd.index[-1]), rows=rows,
+                      innovations=sum(len(v) for v in out.innovations.values()))))
+'''
+
+
+def _pyins_args(n_total, n_span, checkpoints, imu_out):
+    heading = ROUTE['heading_deg'] * DEG
+    return dict(
+        dt=ROUTE['dt_s'], n_total=n_total, n_span=n_span, lat_deg=ROUTE['lat_deg'],
+        heading_deg=ROUTE['heading_deg'],
+        vn=ROUTE['speed_mps'] * math.cos(heading), ve=ROUTE['speed_mps'] * math.sin(heading),
+        gyro_bias=COMMON_SOURCES['gyro_bias_dph'] * DPH,
+        arw=COMMON_SOURCES['angle_random_walk_deg_per_sqrt_h'] * DEG_PER_SQRT_H,
+        accel_bias=COMMON_SOURCES['accel_bias_ug'] * MICRO_G,
+        vrw=COMMON_SOURCES['velocity_random_walk_mps_per_sqrt_h'] * MPS_PER_SQRT_H,
+        level_deg=COMMON_SOURCES['misalignment_arcsec'] * ARCSEC / DEG,
+        azimuth_deg=COMMON_SOURCES['misalignment_arcsec'] * ARCSEC / DEG,
+        checkpoints=list(checkpoints), imu_out=imu_out, imu_only=False)
+
+
+#: BLAS thread variables: one thread in both (for 13x13 matrices more threads only spin)
+THREAD_VARS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+def _one_thread_env():
+    env = dict(os.environ)
+    for var in THREAD_VARS:
+        env.setdefault(var, '1')
+    return env
+
+
+def _run_pyins(python, args, timeout_s):
+    """Run the pyins side; return its JSON result."""
+    try:
+        out = subprocess.run([python, '-c', PYINS_SCRIPT, json.dumps(args)], capture_output=True,
+                             text=True, timeout=timeout_s, check=True, env=_one_thread_env())
+    except subprocess.TimeoutExpired:
+        sys.exit(f'pyins did not finish within {timeout_s:.0f} s: measure a shorter span with '
+                 '--span and extrapolate')
+    except subprocess.CalledProcessError as exc:
+        sys.exit(f'pyins run failed:\n{exc.stderr.strip()}')
+    return json.loads(out.stdout.strip().splitlines()[-1]) if out.stdout.strip() else None
+
+
+def _our_kinematics(imu):
+    """One Kinematics per step from pyins' IMU samples (FRD body to FLU)."""
+    heading = ROUTE['heading_deg'] * DEG
+    mat = mat_lb_from_heading(heading)
+    frd_to_flu = np.array([1.0, -1.0, -1.0])
+    return [Kinematics(heading_rad=heading, speed_mps=ROUTE['speed_mps'], mat_lb=mat,
+                       omega_ib_b=w * frd_to_flu, f_ib_b=f * frd_to_flu)
+            for w, f in zip(imu['gyro'], imu['accel'])]
+
+
+def _run_ours(sources, lat_deg, kins, checkpoints):
+    """Time the full model over kins; return ((wall, CPU) s, {step: (east, north) sigma, m})."""
+    wanted = set(checkpoints)
+    rows = {}
+    dt = ROUTE['dt_s']
+    start, cpu = time.perf_counter(), time.process_time()
+    model = FullModel(FullModelConfig(**sources, latitude_deg=lat_deg), np.eye(3), kins[0])
+    for k, kin in enumerate(kins, start=1):
+        model.propagate(dt, kin)
+        if k in wanted:
+            rows[k] = np.sqrt(np.diag(model.position_covariance())[:2])
+    return np.array([time.perf_counter() - start, time.process_time() - cpu]), rows
+
+
+def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
+    """Run the comparison with pyins; return 0 if the 10x target and the agreement hold."""
+    dt = ROUTE['dt_s']
+    n_total = int(round(duration_s / dt))
+    n_span = int(round(min(span_s, duration_s) / dt))
+    # pyins outputs P before each step: row k is after k steps, for k < n_span
+    every = int(round(600.0 / dt))
+    checkpoints = sorted(set(range(every, n_span, every)) | {n_span - 1})
+    print(f'pyins: {python}')
+    print(f'scenario: {duration_s:.0f} s, {dt} s steps, {ROUTE["speed_mps"]} m/s at '
+          f'{ROUTE["heading_deg"]} deg from {ROUTE["lat_deg"]} deg N, free inertial')
+    print(f'sources: {COMMON_SOURCES}')
+    print('BLAS threads: ' + ', '.join(f'{v}={os.environ.get(v, "unset")}' for v in THREAD_VARS)
+          + ' here, 1 unless set for pyins')
+    with tempfile.TemporaryDirectory() as tmp:
+        args = _pyins_args(n_total, n_span, checkpoints, os.path.join(tmp, 'imu.npz'))
+        # the trajectory and IMU first (not timed), so that ours runs before and after pyins
+        _run_pyins(python, dict(args, imu_only=True), timeout_s)
+        imu = dict(np.load(args['imu_out']))
+        lat_mid = 0.5 * (imu['lat_deg'][0] + imu['lat_deg'][-1])
+        kins = _our_kinematics(imu)
+        t_before, ours = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints)
+        pyins = _run_pyins(python, args, timeout_s)
+    t_after, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints)
+    t_24, _ = _run_ours(SOURCES[24], lat_mid, kins, [])
+    assert len(kins) == n_total and pyins['n_steps'] == n_span, (len(kins), pyins['n_steps'])
+    assert pyins['innovations'] == 0, 'the dummy fix was applied'
+    t_ours = np.maximum(t_before, t_after)
+    scale = n_total / n_span
+    t_filter = np.array(pyins['t_filter']) * scale
+    t_core = np.array(pyins['t_core']) * scale
+    if n_span < n_total:
+        print(f'pyins measured over {n_span * dt:.0f} s ({n_span} steps) in '
+              f'{pyins["t_filter"][0]:.1f} s wall, {pyins["t_filter"][1]:.1f} s CPU; '
+              f'extrapolated linearly x{scale:.2f} to {duration_s:.0f} s')
+    print(f'{"seconds for the scenario":37} {"wall":>8} {"CPU":>8} {"CPU us/step":>12}')
+    for label, sec in (('pyins run_feedforward_filter', t_filter),
+                       ('pyins core: Van Loan expm + P update', t_core),
+                       ('full model, same sources', t_ours),
+                       ('full model, 24 sources', t_24)):
+        print(f'{label:37} {sec[0]:8.2f} {sec[1]:8.2f} {sec[1] / n_total * 1e6:12.0f}')
+    print(f'full model wall/CPU: {t_before[0]:.2f}/{t_before[1]:.2f} s before pyins, '
+          f'{t_after[0]:.2f}/{t_after[1]:.2f} s after (the slower counts)')
+    ratio = t_filter / t_ours
+    met = min(ratio) >= 10.0
+    print(f'pyins run_feedforward_filter / full model: x{ratio[0]:.1f} wall, x{ratio[1]:.1f} CPU '
+          f'(target >= 10: {"met" if met else "NOT met"}); with 24 sources '
+          f'x{t_filter[1] / t_24[1]:.1f} CPU')
+    print(f'full model / pyins core alone: x{t_ours[1] / t_core[1]:.1f} CPU: pyins\' numerical '
+          f'core is faster; it propagates one 13-state covariance, the full model every '
+          f'source\'s part apart')
+
+    print(f'horizontal position sigma, m (full model at {lat_mid:.2f} deg N, pyins along the '
+          f'route; pyins row k is after k steps):')
+    print(f'{"t s":>8} {"pyins E":>9} {"pyins N":>9} {"ours E":>9} {"ours N":>9} '
+          f'{"pyins r":>9} {"ours r":>9} {"diff":>7}')
+    worst = 0.0
+    for k in checkpoints:
+        pe, pn = pyins['rows'][str(k)]
+        oe, on = ours[k]
+        rp, ro = math.hypot(pe, pn), math.hypot(oe, on)
+        diff = ro / rp - 1.0
+        worst = max(worst, abs(diff))
+        print(f'{k * dt:8.1f} {pe:9.1f} {pn:9.1f} {oe:9.1f} {on:9.1f} {rp:9.1f} {ro:9.1f} '
+              f'{diff * 100:+6.1f}%')
+    agree = worst <= tolerance
+    print(f'agreement: largest radius difference {worst * 100:.1f} % '
+          f'(tolerance {tolerance * 100:.0f} %: {"ok" if agree else "NOT ok"})')
+    return 0 if met and agree else 1
+
+
+def main(argv=None):
+    """Print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--pyins', metavar='PYTHON',
+                        help='compare with pyins, run by this interpreter (a bench-only venv)')
+    parser.add_argument('--duration', type=float, default=3600.0, help='scenario length, s')
+    parser.add_argument('--span', type=float, default=None,
+                        help='measure pyins over this span only and extrapolate linearly')
+    parser.add_argument('--timeout', type=float, default=1800.0, help='pyins time limit, s')
+    parser.add_argument('--tolerance', type=float, default=0.2,
+                        help='allowed relative difference of the horizontal sigma')
+    opts = parser.parse_args(argv)
+    if opts.pyins is None:
+        steps_main()
+        return 0
+    span = opts.duration if opts.span is None else opts.span
+    return pyins_main(opts.pyins, opts.duration, span, opts.timeout, opts.tolerance)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
