@@ -18,7 +18,8 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.budget import BudgetEngine, QUATERNION_TOLERANCE, Snapshot
+from navprop_ros.core.budget import BudgetEngine, Interleaved, QUATERNION_TOLERANCE, \
+    Snapshot
 from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
@@ -186,8 +187,9 @@ class InputRouter:
             raise KeyError(f'unknown input role {role!r}')
         return handler(msg, self._stamp(msg, receive_s))
 
-    def feed_imu_batch(self, batch: ImuBatch,
-                       receive_s: NDArray[np.float64]) -> tuple[list[Snapshot], Counter]:
+    def feed_imu_batch(self, batch: ImuBatch, receive_s: NDArray[np.float64],
+                       interleave: Sequence[tuple[int, Interleaved]] = ()
+                       ) -> tuple[list[Snapshot], Counter]:
         """Feed consecutive IMU messages at once: the same result as :meth:`feed` each.
 
         Parameters
@@ -196,6 +198,9 @@ class InputRouter:
             The messages (:func:`decode_imu_cdr`).
         receive_s : ndarray, shape (N,)
             Their receive (log) times, s.
+        interleave : sequence of (int, callable)
+            Inputs that arrived among them and do not move the clock (see
+            :meth:`BudgetEngine.on_imu_batch`), before message ``i``.
 
         Returns
         -------
@@ -210,20 +215,26 @@ class InputRouter:
         # runs of messages that carry the same fields
         change = np.flatnonzero(np.any(masks[1:] != masks[:-1], axis=1)) + 1
         bounds = [0, *change.tolist(), len(batch)]
+        calls = list(interleave)
+        c = 0
         for start, stop in zip(bounds[:-1], bounds[1:]):
-            has_q, has_w, has_f = masks[start].tolist()
+            has_q, has_w, has_f = masks[start].tolist() if stop > start else (True,) * 3
             if not has_q and self.heading_source == 'imu':
-                count = stop - start
-                self.engine.counters['heading.no_orientation'] += count
+                self.engine.counters['heading.no_orientation'] += stop - start
                 self.engine.last_rejection = (
                     'heading', 'no_orientation',
                     'heading.source is imu but the IMU has no orientation')
+            mine = []
+            last_run = stop == len(batch)
+            while c < len(calls) and (calls[c][0] < stop or last_run):
+                mine.append((calls[c][0] - start, calls[c][1]))
+                c += 1
             stamps = batch.stamps[start:stop] if self.use_header else receive_s[start:stop]
             out, bad = self.engine.on_imu_batch(
                 stamps,
                 quaternion=batch.quaternion[start:stop] if has_q else None,
                 omega=batch.omega[start:stop] if has_w else None,
-                force=batch.force[start:stop] if has_f else None)
+                force=batch.force[start:stop] if has_f else None, interleave=mine)
             snapshots += out
             rejected += bad
         return snapshots, rejected

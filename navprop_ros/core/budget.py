@@ -24,7 +24,7 @@ Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
 import math
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,7 +40,7 @@ from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion, \
     mat_lb_from_heading, rot_z
 
 __all__ = ['AlertConfig', 'EngineConfig', 'Snapshot', 'BudgetEngine', 'forecast_horizons',
-           'QUATERNION_TOLERANCE']
+           'QUATERNION_TOLERANCE', 'Interleaved']
 
 #: a quaternion whose norm differs from 1 by more than this is rejected
 QUATERNION_TOLERANCE = 1e-2
@@ -94,6 +94,8 @@ _REASONS = {1: 'non_finite', 2: 'non_unit_quaternion', 3: 'time_repeat', 4: 'tim
 _MAX_FIX_VARIANCE_M2 = 1e12
 
 ModelFactory = Callable[[Kinematics], ErrorModel]
+#: an input taken inside an IMU batch (:meth:`BudgetEngine.on_imu_batch`)
+Interleaved = Callable[[], list]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -396,7 +398,9 @@ class BudgetEngine:
     def on_imu_batch(self, stamps: NDArray[np.float64], *,
                      quaternion: NDArray[np.float64] | None = None,
                      omega: NDArray[np.float64] | None = None,
-                     force: NDArray[np.float64] | None = None) -> tuple[list[Snapshot], Counter]:
+                     force: NDArray[np.float64] | None = None,
+                     interleave: Sequence[tuple[int, Interleaved]] = ()
+                     ) -> tuple[list[Snapshot], Counter]:
         """Accept consecutive IMU samples at once; the same result as :meth:`on_imu` each.
 
         The replay's fast path: the checks are vectorised and the engine steps
@@ -411,38 +415,70 @@ class BudgetEngine:
             Orientations ``(x, y, z, w)``, IMU frame to ENU (None: absent in all).
         omega, force : ndarray, shape (N, 3), optional
             Angular rates (rad/s) and specific forces (m/s^2), IMU frame.
+        interleave : sequence of (int, callable)
+            ``(i, call)``, ``i`` rising in [0, N]: ``call()`` runs where it
+            arrived, after sample ``i - 1`` and before sample ``i``, and returns
+            its snapshots. For inputs that do not move the clock (an input
+            without a header taken at the engine's clock); one that does would
+            make the samples after it late and is not allowed here.
 
         Returns
         -------
         snapshots : list of Snapshot
-            The snapshots the samples completed.
+            The snapshots completed, in order.
         rejected : Counter
             Rejected samples by reason (also counted under ``imu.<reason>``).
         """
         stamps = np.asarray(stamps, dtype=np.float64)
         n = stamps.size
         rejected: Counter = Counter()
-        if n == 0:
-            return [], rejected
         if self.model is None and self.config.heading_from_imu:
             # alignment happens inside the batch: take the per-sample path
-            out: list[Snapshot] = []
-            for k in range(n):
-                before = self.counters['imu.accepted']
-                out += self.on_imu(
-                    float(stamps[k]),
-                    quaternion=None if quaternion is None else tuple(quaternion[k].tolist()),
-                    omega=None if omega is None else tuple(omega[k].tolist()),
-                    force=None if force is None else tuple(force[k].tolist()))
-                if self.counters['imu.accepted'] == before:
-                    rejected[self.last_rejection[1]] += 1
+            out = self._imu_one_by_one(stamps, quaternion, omega, force, interleave, rejected)
             return out, rejected
         last = self._last_stamp.get('imu', -math.inf)
-        if self._all_valid(stamps, last, quaternion, omega, force):
+        if n == 0 or self._all_valid(stamps, last, quaternion, omega, force):
             # the common case, checked at once: every sample passes
             accepted = np.arange(n)
-            return self._accept_batch(stamps, accepted, quaternion, omega, force), rejected
-        # the per-sample checks, in the per-sample order: values, norm, stamp, order
+        else:
+            accepted = self._reject_batch(stamps, last, quaternion, omega, force, rejected)
+        self.counters['imu.accepted'] += int(accepted.size)
+        if accepted.size:
+            self._last_stamp['imu'] = float(stamps[accepted[-1]])
+        times = stamps[accepted]
+        late = int(np.count_nonzero(times < self._now))
+        if late:
+            self.counters['imu.late'] += late
+        # interleaved calls by position among the accepted samples
+        calls = [(int(np.searchsorted(accepted, i)), call) for i, call in interleave]
+        out = self._batch_advance(times, accepted, late, calls, quaternion, omega, force)
+        return out, rejected
+
+    def _imu_one_by_one(self, stamps, quaternion, omega, force, interleave,
+                        rejected: Counter) -> list[Snapshot]:
+        """Feed a batch to :meth:`on_imu` sample by sample (and the interleaved calls)."""
+        out: list[Snapshot] = []
+        calls = list(interleave)[::-1]
+        for k in range(stamps.size + 1):
+            while calls and calls[-1][0] <= k:
+                out += calls.pop()[1]()
+            if k == stamps.size:
+                break
+            accepted = self.counters['imu.accepted']
+            out += self.on_imu(
+                float(stamps[k]),
+                quaternion=None if quaternion is None else tuple(quaternion[k].tolist()),
+                omega=None if omega is None else tuple(omega[k].tolist()),
+                force=None if force is None else tuple(force[k].tolist()))
+            if self.counters['imu.accepted'] == accepted:
+                rejected[self.last_rejection[1]] += 1
+        return out
+
+    def _reject_batch(self, stamps, last: float, quaternion, omega, force,
+                      rejected: Counter) -> NDArray[np.int64]:
+        """Apply the per-sample rejection rules to a batch; return the accepted indices."""
+        n = stamps.size
+        # in the per-sample order: values, quaternion norm, stamp, stamp order
         reason = np.zeros(n, dtype=np.int8)
         finite = np.ones(n, dtype=bool)
         for group in (quaternion, omega, force):
@@ -461,7 +497,6 @@ class BudgetEngine:
         previous = np.concatenate([[last], np.maximum(running[:-1], last)])
         reason[valid & (stamps == previous)] = 3
         reason[valid & (stamps < previous)] = 4
-        accepted = np.flatnonzero(reason == 0)
         for code, name in _REASONS.items():
             count = int(np.count_nonzero(reason == code))
             if count:
@@ -471,65 +506,66 @@ class BudgetEngine:
             k = int(np.flatnonzero(reason)[-1])
             self.last_rejection = ('imu', _REASONS[int(reason[k])],
                                    f'imu sample at {float(stamps[k])!r} rejected in a batch')
-        if accepted.size == 0:
-            return [], rejected
-        return self._accept_batch(stamps, accepted, quaternion, omega, force), rejected
+        return np.flatnonzero(reason == 0)
 
     @staticmethod
     def _all_valid(stamps, last: float, quaternion, omega, force) -> bool:
         """Return True if every sample of a batch passes the per-sample checks."""
         if not stamps[0] > last or (stamps.size > 1 and not np.all(stamps[1:] > stamps[:-1])):
             return False
+        # a sum is finite only if every term is (an overflow just takes the slow path)
         for group in (quaternion, omega, force):
-            if group is not None and not np.isfinite(group).all():
+            if group is not None and not math.isfinite(float(np.add.reduce(group, None))):
                 return False
         if quaternion is not None:
             norm = np.sqrt(np.einsum('ij,ij->i', quaternion, quaternion))
             if not np.all(np.abs(norm - 1.0) <= QUATERNION_TOLERANCE):
                 return False
-        return bool(np.isfinite(stamps[-1]))
-
-    def _accept_batch(self, stamps, accepted, quaternion, omega, force) -> list[Snapshot]:
-        """Take the accepted samples (indices ``accepted``, stamps rising) of a batch."""
-        self.counters['imu.accepted'] += int(accepted.size)
-        self._last_stamp['imu'] = float(stamps[accepted[-1]])
-        times = stamps[accepted]
-        late = int(np.count_nonzero(times < self._now))
-        if late:
-            self.counters['imu.late'] += late
-        out: list[Snapshot] = []
-        if self.model is not None and late < times.size:
-            out = self._batch_advance(times, accepted, late, quaternion, omega, force)
-        self._store_imu(int(accepted[-1]), quaternion, omega, force)
-        if late < times.size:
-            self._now = max(self._now, float(times[-1]))
-        return out
+        return bool(math.isfinite(stamps[-1]))
 
     def _batch_advance(self, times: NDArray[np.float64], rows: NDArray[np.int64], late: int,
-                       quaternion, omega, force) -> list[Snapshot]:
+                       calls: list[tuple[int, Interleaved]], quaternion, omega,
+                       force) -> list[Snapshot]:
         """Advance over the accepted samples ``times`` (rows ``rows`` of the batch).
 
-        Only samples that pass a grid point or jump beyond ``max_dt_s`` do
-        anything but move the clock; each of them is advanced as the per-sample
-        path would, holding the sample before it.
+        Only a sample that passes a grid point or jumps beyond ``max_dt_s``,
+        and an interleaved call, does anything but move the clock; each is
+        taken as the per-sample path would, holding the sample before it.
+        ``calls`` are ``(k, call)``: before accepted sample ``k``.
         """
         out: list[Snapshot] = []
-        before = np.concatenate([[self._now], times[late:-1]])
-        jumps = (np.flatnonzero(times[late:] - before > self.config.max_dt_s) + late).tolist()
-        jumps.append(times.size)
-        j = 0
-        k = late
-        while k < times.size:
-            crossing = max(k, int(np.searchsorted(times, self._grid(self._index + 1))))
+        size = times.size
+        if late < size:
+            before = np.concatenate([[self._now], times[late:-1]])
+            jumps = (np.flatnonzero(times[late:] - before > self.config.max_dt_s)
+                     + late).tolist()
+        else:
+            jumps = []
+        jumps.append(size)
+        calls.append((size + 1, None))
+        j = c = 0
+        k = 0
+        while True:
+            crossing = size
+            if self.model is not None:
+                crossing = max(k, int(np.searchsorted(times, self._grid(self._index + 1))))
             while jumps[j] < k:
                 j += 1
-            event = min(crossing, jumps[j])
-            if event >= times.size:
+            event = min(crossing, jumps[j], calls[c][0])
+            if event > size:
                 break
+            # the state after samples [0, event): hold the last, clock at the last on time
             if event > 0:
                 self._store_imu(int(rows[event - 1]), quaternion, omega, force)
             if event > late:
                 self._now = max(self._now, float(times[event - 1]))
+            if calls[c][0] == event:
+                out += calls[c][1]()
+                c += 1
+                k = event
+                continue
+            if event >= size:
+                break
             out += self._advance(float(times[event]))
             k = event + 1
         return out

@@ -368,13 +368,14 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
             if snaps:
                 last_snap = snaps[-1]
 
-        def handle(topic: str, t_ns: int, msg) -> None:
+        def handle(topic: str, t_ns: int, msg) -> list[Snapshot]:
             nonlocal read, processed
             receive = t_ns * 1e-9
+            out: list[Snapshot] = []
             if topic == ins_topic and with_reference and topic not in by_topic:
                 ins[t_ns] = _ins_position(msg)
                 result.reference_read += 1
-                return
+                return out
             for role in by_topic[topic]:
                 read += 1
                 key = primary[role] + '.accepted'
@@ -392,31 +393,46 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                     if role == 'fix':
                         fix_times.append(receive)
                         if was_started and with_reference:
-                            pre = snaps[-1] if snaps else last_snap
+                            pre = snaps[-1] if snaps else (out[-1] if out else last_snap)
                             fixes.append(_fix_record(msg, receive, pre, engine))
                 else:
                     src, reason, _ = engine.last_rejection
                     rejected[f'{src}.{reason}'] += 1
-                emit(snaps)
+                out += snaps
+            return out
 
         # consecutive CDR IMU messages are decoded and fed as arrays: the same
-        # numbers as one by one (test_replay checks), several times faster
+        # numbers as one by one (test_replay checks), several times faster.
+        # Inputs without a header, taken at the engine's clock, go inside the
+        # run where they arrived; any other input ends the run.
         imu_topic = topics['imu']
         fast_imu = batch_imu and not bag.is_ros1 and by_topic.get(imu_topic) == ['imu']
+        headerless = {t for t, roles in by_topic.items()
+                      if router.use_header and roles and all(
+                          r in ('heading', 'speed') for r in roles)}
         pending: list[bytes] = []
         pending_ns: list[int] = []
+        interleave: list = []
 
         def flush() -> None:
             nonlocal read, processed
             if not pending:
+                for _, call in interleave:
+                    emit(call())
+                interleave.clear()
                 return
             batch = decode_imu_cdr(pending)
             if batch is None:
-                for raw, t_ns in zip(pending, pending_ns):
-                    handle(imu_topic, t_ns, deserialize(raw, 'sensor_msgs/msg/Imu'))
+                calls = interleave[::-1]
+                for k, (raw, t_ns) in enumerate(zip(pending, pending_ns)):
+                    while calls and calls[-1][0] <= k:
+                        emit(calls.pop()[1]())
+                    emit(handle(imu_topic, t_ns, deserialize(raw, 'sensor_msgs/msg/Imu')))
+                for _, call in calls[::-1]:
+                    emit(call())
             else:
                 snaps, bad = router.feed_imu_batch(
-                    batch, np.array(pending_ns, dtype=np.int64) * 1e-9)
+                    batch, np.array(pending_ns, dtype=np.int64) * 1e-9, interleave)
                 read += len(batch)
                 processed += len(batch) - sum(bad.values())
                 for reason, count in bad.items():
@@ -424,6 +440,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                 emit(snaps)
             pending.clear()
             pending_ns.clear()
+            interleave.clear()
 
         progress_at = 2000
         try:
@@ -433,9 +450,15 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                     pending_ns.append(t_ns)
                     if len(pending) >= _BATCH:
                         flush()
+                elif pending and topic in headerless and msgtype == 'std_msgs/msg/Float64' \
+                        and math.isfinite(engine.now):
+                    msg = deserialize(raw, msgtype)
+                    interleave.append((len(pending),
+                                       lambda topic=topic, t_ns=t_ns, msg=msg:
+                                       handle(topic, t_ns, msg)))
                 else:
                     flush()
-                    handle(topic, t_ns, deserialize(raw, msgtype))
+                    emit(handle(topic, t_ns, deserialize(raw, msgtype)))
                 if bar is not None and read >= progress_at:
                     bar.update(read - bar.n)
                     progress_at = read + 2000

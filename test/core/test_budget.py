@@ -169,7 +169,7 @@ def _imu_values(kind, k):
 
 
 batch_events = st.lists(st.tuples(
-    st.sampled_from(['imu'] * 6 + ['heading', 'speed', 'fix']),
+    st.sampled_from(['imu'] * 6 + ['heading', 'speed', 'fix', 'heading_now', 'speed_now']),
     st.one_of(st.floats(min_value=-0.4, max_value=1.6), st.just(math.nan),
               st.sampled_from([0.0, 0.05, 0.1, 0.35, 0.45])),
     st.sampled_from(['good'] * 8 + ['nan', 'norm'])), max_size=80)
@@ -179,7 +179,11 @@ batch_events = st.lists(st.tuples(
 @settings(max_examples=60, deadline=None)
 @given(seq=batch_events, cuts=st.lists(st.integers(min_value=1, max_value=7), min_size=1))
 def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
-    """on_imu_batch gives the same snapshots and counters as on_imu sample by sample."""
+    """on_imu_batch gives the same snapshots and counters as on_imu sample by sample.
+
+    Inputs without a stamp (taken at the engine's clock) go inside the batch
+    as interleaved calls; the others end it.
+    """
     # max_dt_s below the step: some jumps cross no grid point
     config = EngineConfig(publish_rate_hz=1.0, substeps=2, max_dt_s=0.3,
                           heading_from_imu=heading_from_imu)
@@ -189,14 +193,23 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
     pending = []
     cut = iter(cuts * 100)
 
+    interleave = []
+
     def flush():
-        if pending:
+        if pending or interleave:
             stamps = np.array([p[0] for p in pending])
-            out, _ = batched.on_imu_batch(stamps, quaternion=np.array([p[1] for p in pending]),
-                                          omega=np.array([p[2] for p in pending]),
-                                          force=np.array([p[3] for p in pending]))
+            out, _ = batched.on_imu_batch(
+                stamps, quaternion=np.array([p[1] for p in pending]).reshape(-1, 4),
+                omega=np.array([p[2] for p in pending]).reshape(-1, 3),
+                force=np.array([p[3] for p in pending]).reshape(-1, 3), interleave=interleave)
             snaps_batched.extend(out)
             pending.clear()
+            interleave.clear()
+
+    def side(engine, kind, k):
+        if kind == 'heading_now':
+            return engine.on_heading(None, (40.0 + 3 * k) * DEG)
+        return engine.on_speed(None, V80 + (200.0 if k % 7 == 0 else 0.1 * k))
 
     for k, (kind, delta, quality) in enumerate(seq):
         stamp = t + delta if math.isfinite(delta) else math.nan
@@ -204,6 +217,10 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
         # samples arrive late
         if kind == 'imu' and math.isfinite(delta) and delta > 0:
             t = stamp
+        if kind.endswith('_now'):
+            snaps_one += side(one, kind, k)
+            interleave.append((len(pending), lambda kind=kind, k=k: side(batched, kind, k)))
+            continue
         if kind == 'imu':
             q, w, a = _imu_values(quality, k)
             snaps_one += one.on_imu(stamp, quaternion=tuple(q), omega=tuple(w), force=tuple(a))
