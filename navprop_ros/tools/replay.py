@@ -579,10 +579,12 @@ def _summary(result: ReplayResult, bag_path, params_name, topics, by_topic, seri
 
 
 def _plot(path: Path, series: _Series, fix_times: list[float], title: str) -> None:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(9, 4.8), dpi=100)
+    # the object API with the Agg canvas: no pyplot state, and a third less import time
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(9, 4.8), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     rows = series.rows
     if rows:
         t0 = rows[0][0]
@@ -620,7 +622,6 @@ def _plot(path: Path, series: _Series, fix_times: list[float], title: str) -> No
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 # -- command line ------------------------------------------------------------------------
