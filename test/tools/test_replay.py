@@ -301,9 +301,10 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
     rclpy = pytest.importorskip('rclpy')
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
-    env = dict(os.environ, ROS_DOMAIN_ID='42')
-    os.environ['ROS_DOMAIN_ID'] = '42'
-    rclpy.init()
+    # a domain of this test run's own, so that parallel runs do not hear each other
+    domain = 170 + os.getpid() % 50
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    rclpy.init(domain_id=domain)
     try:
         node = rclpy.create_node('live_probe')
         got = {'imu': [], 'clock': []}
