@@ -1,0 +1,204 @@
+"""``navprop-replay --live`` through the running node equals the offline replay.
+
+Real processes on a real DDS domain of this test process (as the other node
+tests): ``navprop-node`` with ``use_sim_time`` and reliable input QoS,
+``navprop-replay BAG --live`` publishing a short simulated bag with
+``/clock``, and an rclpy subscriber here recording the node's outputs. The
+offline replay of the same bag must give the same numbers at the same stamps
+within 1e-6 relative, for (nearly) every stamp it has.
+
+Known failure (strict xfail, so a fix shows up as XPASS): when inputs queue up
+in the node (its first messages, or a tick whose publishing outlasts the next
+input, 5 ms apart at ``--rate 20``), the node takes them in another order
+than they were published: ``NavpropNode._drain_imu`` takes queued IMU samples
+ahead of queued heading and speed, and the executor serves ready
+subscriptions in creation order (imu first), not arrival order. Headerless
+Float64 heading and speed are applied at the latest IMU time, so they land
+one or more IMU samples late and the budget differs (1e-5 to 1e-4 relative,
+for good, since the covariance carries it). Handling each batch of queued
+inputs sorted by the DDS source timestamp (``MessageInfo``) instead, without
+the IMU-only drain, makes this test pass (checked with a subclass of the
+node).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+
+from navprop_ros.tools.replay import main as replay_main
+from navprop_ros.tools.simulate import load_scenario, simulate
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
+RATE = 20.0  # times real time: 180 s of bag in 9 s
+RTOL = 1e-6
+SCALARS = ('/navprop/horizontal_error', '/navprop/error_bound', '/navprop/time_to_update')
+
+
+class NumbersDiffer(AssertionError):
+    """Live and offline numbers differ at matched stamps (the known failure)."""
+
+
+def _command(name: str) -> list[str]:
+    """Return the console script, or the module run by this interpreter."""
+    exe = BIN / name
+    if exe.exists():
+        return [str(exe)]
+    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.tools.replay'}
+    return [sys.executable, '-m', module[name]]
+
+
+@pytest.fixture(scope='module')
+def short_bag(tmp_path_factory):
+    """Three minutes of the short scenario: a leg, a 90-degree turn, a leg, fixes."""
+    scenario = load_scenario(SHORT)
+    scenario['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 75.0},
+                                      {'heading_deg': 120.0, 'speed_kt': 60.0,
+                                       'duration_s': 105.0}]
+    path = tmp_path_factory.mktemp('live') / 'short'
+    simulate(scenario, path)
+    return path
+
+
+def _offline(bag: Path, out: Path) -> dict[int, np.ndarray]:
+    """Replay offline; return ``{stamp ns: covariance (36) + radius, bound, forecast}``."""
+    assert replay_main([str(bag), '--out', str(out)]) == 0
+    per_topic: dict[str, dict[int, object]] = {}
+    with AnyReader([out / 'outputs']) as reader:
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == '/navprop/covariance':
+                stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+                assert stamp == t
+                per_topic.setdefault(conn.topic, {})[t] = np.asarray(msg.pose.covariance)
+            elif conn.topic in SCALARS:
+                per_topic.setdefault(conn.topic, {})[t] = msg.data
+    return {t: np.concatenate([cov] + [[per_topic[s][t]] for s in SCALARS])
+            for t, cov in per_topic['/navprop/covariance'].items()}
+
+
+class _Recorder:
+    """Subscribes to the node's outputs; pairs each covariance with the next scalars."""
+
+    def __init__(self, context):
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from std_msgs.msg import Float64
+        self.node = rclpy.create_node('live_equals_offline', context=context)
+        qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.lock = threading.Lock()
+        self.cov: list[tuple[int, np.ndarray]] = []
+        self.scalars: dict[str, list[float]] = {s: [] for s in SCALARS}
+        self.last = time.monotonic()
+        self.subs = [self.node.create_subscription(PoseWithCovarianceStamped,
+                                                   '/navprop/covariance', self._on_cov, qos)]
+        for topic in SCALARS:
+            self.subs.append(self.node.create_subscription(
+                Float64, topic, lambda m, topic=topic: self._on_scalar(topic, m), qos))
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_cov(self, msg):
+        with self.lock:
+            self.cov.append((msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec,
+                             np.array(msg.pose.covariance, dtype=float)))
+            self.last = time.monotonic()
+
+    def _on_scalar(self, topic, msg):
+        with self.lock:
+            self.scalars[topic].append(float(msg.data))
+            self.last = time.monotonic()
+
+    def matched(self) -> bool:
+        return all(sub.get_publisher_count() > 0 for sub in self.subs)
+
+    def rows(self) -> dict[int, np.ndarray]:
+        """Return ``{stamp ns: covariance + scalars}`` of what was received."""
+        with self.lock:
+            counts = [len(self.cov)] + [len(v) for v in self.scalars.values()]
+            assert len(set(counts)) == 1, f'a topic lost messages: {counts}'
+            return {stamp: np.concatenate([cov] + [[self.scalars[s][k]] for s in SCALARS])
+                    for k, (stamp, cov) in enumerate(self.cov)}
+
+    def close(self):
+        self.executor.shutdown()
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read() if proc.stdout else ''
+
+
+@pytest.mark.xfail(raises=NumbersDiffer, strict=True,
+                   reason='the node handles queued inputs out of publish order (IMU drain, '
+                          'executor order): heading and speed land at a later IMU time')
+def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
+    """Every offline stamp is published live with the same numbers within 1e-6 relative."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_context.get_domain_id()))
+    recorder = _Recorder(ros_context)
+    node = subprocess.Popen(_command('navprop-node') + [
+        '--ros-args', '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True)
+    replay = None
+    try:
+        deadline = time.monotonic() + 30
+        while not recorder.matched():
+            assert node.poll() is None, 'the node exited: ' + _stop(node)
+            assert time.monotonic() < deadline, 'the node outputs were never matched'
+            time.sleep(0.05)
+        replay = subprocess.run(_command('navprop-replay') + [
+            str(short_bag), '--live', '--rate', str(RATE)],
+            env=env, capture_output=True, text=True, timeout=120)
+        assert replay.returncode == 0, replay.stderr
+        # the node has caught up when nothing has come for a second
+        deadline = time.monotonic() + 30
+        while time.monotonic() - recorder.last < 1.0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        live = recorder.rows()
+    finally:
+        recorder.close()
+        log = _stop(node)
+    offline = _offline(short_bag, tmp_path / 'offline')
+
+    assert len(offline) > 150, len(offline)
+    live_stamps = np.array(sorted(live), dtype=np.int64)
+    matched = 0
+    mismatches = []
+    for stamp, want in sorted(offline.items()):
+        j = int(np.searchsorted(live_stamps, stamp - 1000))
+        if j >= live_stamps.size or abs(int(live_stamps[j]) - stamp) > 1000:
+            continue  # stamps agree to the ns but for rounding
+        matched += 1
+        got = live[int(live_stamps[j])]
+        if not np.allclose(got, want, rtol=RTOL, atol=0.0):
+            with np.errstate(invalid='ignore', divide='ignore'):
+                relative = np.where(got == want, 0.0, np.abs(got - want) / np.abs(want))
+            mismatches.append((round(stamp * 1e-9, 3), float(np.max(relative))))
+    assert matched >= 0.98 * max(len(offline), len(live)), \
+        (matched, len(offline), len(live), log[-2000:])
+    if mismatches:
+        raise NumbersDiffer(f'{len(mismatches)} of {matched} stamps differ beyond rtol {RTOL}; '
+                            f'first (stamp s, worst relative): {mismatches[:5]}')
