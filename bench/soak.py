@@ -1,19 +1,19 @@
 """Soak: 1 kHz IMU plus 50 Hz heading and speed through the live node.
 
 Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
-``navprop-node`` process as fast as it keeps up (reliable QoS, paced by the
-node's acceptance count so nothing is dropped), and reports:
+``navprop-node`` process on reliable QoS, paced by the wall clock at
+``--speedup`` times real time (default 1: a live 1 kHz IMU), and reports:
 
 - resident memory (RSS) of the node after 1 simulated minute and at the end;
 - publish latency: inside the node, from taking the message that completes an
   output tick to having published all of that tick's outputs (p50/p99 over the
   last 1000 ticks, from the node's diagnostics), and end to end (send of that
   IMU sample to receipt of ``~/covariance``), which adds DDS transport and
-  whatever queue the pacing allows;
+  any queue in front of the node;
 - drops: IMU messages sent minus IMU messages the node accepted.
 
-Run: ``.venv/bin/python bench/soak.py [--minutes 30]``. Targets: RSS growth
-within 10 MB, p99 under 5 ms, no drops.
+Run: ``.venv/bin/python bench/soak.py [--minutes 30] [--speedup 1]``. Targets:
+RSS growth within 10 MB, p99 under 5 ms, no drops.
 """
 
 import argparse
@@ -46,7 +46,7 @@ def _rss_mb(pid: int) -> float:
     return math.nan
 
 
-def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
+def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict:
     """Run the soak; return the figures."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or str(180 + os.getpid() % 40)
@@ -93,11 +93,15 @@ def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
     imu.orientation.z, imu.orientation.w = math.sin(0.35), math.cos(0.35)
     imu.linear_acceleration.z = 9.80665
     n = int(minutes * 60 * imu_hz)
-    sent_at: dict[int, float] = {}
+    # send time of every IMU sample: a tick at stamp T is completed by the first sample at or
+    # after T (the grid starts where the first heading aligns, not necessarily on a sample)
+    sent_at = np.full(n + 1, np.nan)
     rss_1min = math.nan
     step_ns = int(round(1e9 / imu_hz))
     # memory reference after 1 simulated minute (or a quarter of a shorter run)
     reference_ns = int(min(60.0, minutes * 15.0)) * 1_000_000_000
+    period = 1.0 / (imu_hz * speedup)
+    start = time.perf_counter()
     for i in range(n + 1):
         stamp_ns = i * step_ns
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
@@ -108,14 +112,12 @@ def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
             pub_heading.publish(Float64(data=50.0))
             pub_speed.publish(Float64(data=41.0))
         imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nanosec
-        if nanosec == 0:
-            sent_at[stamp_ns] = time.perf_counter()  # this sample completes a 1 Hz tick
+        # paced by the wall clock, as a live IMU: a node that falls behind drops
+        delay = start + i * period - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        sent_at[i] = time.perf_counter()
         pub_imu.publish(imu)
-        if i % window == 0 and i:
-            # pace on the node's own count so that nothing is dropped or queued unboundedly
-            wait_until = time.monotonic() + 10
-            while accepted[0] < i - window and time.monotonic() < wait_until:
-                time.sleep(0.001)
         if stamp_ns == reference_ns:
             rss_1min = _rss_mb(proc.pid)
     settle = time.monotonic() + 20
@@ -124,9 +126,13 @@ def run(minutes: float, *, imu_hz: float = 1000.0, window: int = 200) -> dict:
         last = accepted[0]
         time.sleep(1.5)  # the node's diagnostics come at 1 Hz
     rss_end = _rss_mb(proc.pid)
-    latencies = np.array([(received[k] - sent_at[k]) * 1e3 for k in sent_at
-                          if k in received and k > 0])
+    ticks = np.array(sorted(received), dtype=np.int64)
+    completing = -(-ticks // step_ns)
+    keep = (completing > 0) & (completing <= n)
+    latencies = np.array([(received[int(k)] - sent_at[int(i)]) * 1e3
+                          for k, i in zip(ticks[keep], completing[keep])])
     result = {'messages': n + 1, 'accepted': accepted[0], 'rss_1min_mb': rss_1min,
+              'wall_s': time.perf_counter() - start,
               'rss_end_mb': rss_end, 'latency_p50_ms': float(np.percentile(latencies, 50)),
               'latency_p99_ms': float(np.percentile(latencies, 99)), 'ticks': latencies.size,
               'node_p50_ms': latency.get('latency.p50_ms', math.nan),
@@ -144,15 +150,17 @@ def main() -> int:
     """Run and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=30.0, help='simulated minutes')
+    parser.add_argument('--speedup', type=float, default=1.0, help='times real time')
     args = parser.parse_args()
-    r = run(args.minutes)
-    print(f'soak: {args.minutes:g} simulated min, {r["messages"]} IMU messages, '
+    r = run(args.minutes, speedup=args.speedup)
+    print(f'soak: {args.minutes:g} simulated min at {args.speedup:g}x real time, '
+          f'{r["wall_s"]:.0f} s wall, {r["messages"]} IMU messages, '
           f'{r["accepted"]} accepted, drops {r["messages"] - r["accepted"]}')
     print(f'RSS after 1 min {r["rss_1min_mb"]:.1f} MB, at the end {r["rss_end_mb"]:.1f} MB '
           f'(growth {r["rss_end_mb"] - r["rss_1min_mb"]:+.1f} MB, target within 10 MB)')
     print(f'publish latency in the node: p50 {r["node_p50_ms"]:.2f} ms, p99 '
           f'{r["node_p99_ms"]:.2f} ms, max {r["node_max_ms"]:.2f} ms (target p99 < 5 ms)')
-    print(f'end to end over {r["ticks"]} ticks (includes the pacing queue): p50 '
+    print(f'end to end over {r["ticks"]} ticks: p50 '
           f'{r["latency_p50_ms"]:.2f} ms, p99 {r["latency_p99_ms"]:.2f} ms')
     return 0
 

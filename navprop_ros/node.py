@@ -50,9 +50,6 @@ _RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CLOCK_RESET_S = 1.0
-#: most queued IMU samples handled in one callback before other inputs get a turn
-_DRAIN_MAX = 20
-_DRAIN_SPAN_S = 0.02
 
 
 def _descriptor(spec: params_mod.ParamSpec) -> ParameterDescriptor:
@@ -184,7 +181,6 @@ class NavpropNode(Node):
         self.create_service(Trigger, '~/realign', self._on_realign)
 
         self.received: Counter[str] = Counter()
-        self._draining = False
         # from taking the message that completes a tick to having published it
         self.latencies_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
@@ -242,12 +238,10 @@ class NavpropNode(Node):
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         self._subs = []
         for role in self.router.roles():
-            handle = self._callback(role)
-            sub = self.create_subscription(_MSG_TYPES[role], role, handle, qos,
+            sub = self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
                                            event_callbacks=quiet)
             self._subs.append(sub)
-            if role == 'imu':
-                self._imu_sub, self._imu_handle = sub, handle
+        self._input_subs = list(zip(self.router.roles(), self._subs))
         self.last_snapshot: Snapshot | None = None
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
@@ -263,59 +257,62 @@ class NavpropNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _callback(self, role: str):
-        def handle(msg) -> None:
-            now = self._now_s()
-            if now < self._last_clock - _CLOCK_RESET_S:
-                self.get_logger().warn(
-                    f'clock went back from {self._last_clock:.3f} s to {now:.3f} s '
-                    '(bag loop or simulator restart): budget restarted')
-                self.engine.restart()
-                self.last_snapshot = None
-                self._last_clock = now
-            self._last_clock = max(self._last_clock, now)
-            self.received[role] += 1
-            self.last_receive[role] = now
-            self.last_receive_wall[role] = time.monotonic()
-            started = time.perf_counter()
-            rejected_before = self.engine.last_rejection
-            snapshots = self.router.feed(role, msg, now)
-            if self.engine.last_rejection is not rejected_before and \
-                    self.engine.last_rejection is not None:
-                self._log_rejection()
-            for snapshot in snapshots:
-                self._publish(snapshot)
-            if snapshots:
-                self.latencies_ms.append(1e3 * (time.perf_counter() - started))
-            # not before alignment: the first heading must not wait behind a burst
-            if role == 'imu' and not self._draining and self.engine.started:
-                self._drain_imu()
-        return handle
+        def on_message(msg, info) -> None:
+            self._gather(role, msg, info)
+        return on_message
 
-    def _drain_imu(self) -> None:
-        """Handle IMU messages already queued, without a wait-set round per message.
+    def _gather(self, role: str, msg, info) -> None:
+        """Handle a message with every input already queued, in publication order.
 
-        At high IMU rates the executor's per-message wait-set rebuild costs far
-        more than the budget itself; taking up to ``_DRAIN_MAX`` queued samples,
-        spanning at most ``_DRAIN_SPAN_S`` of IMU time, keeps their order and
-        leaves headerless inputs (taken at the IMU clock) a turn in between.
+        The executor serves ready subscriptions in creation order, not in
+        arrival order, and a headerless heading or speed is taken at the IMU
+        clock, so the order of handling matters: everything queued on the
+        inputs is taken now and handled by DDS source timestamp (the order of
+        publication, for one publisher such as a bag replay), which is also
+        what makes ``--live`` give the offline replay's numbers. Taking the
+        queue in one callback also saves the executor's wait-set round per
+        message at high IMU rates.
         """
-        sub = self._imu_sub
-        start = self.engine.now
-        for _ in range(_DRAIN_MAX):
-            if self.engine.now - start >= _DRAIN_SPAN_S:
-                return
-            try:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            except Exception:  # destroyed while draining: the executor takes over
-                return
-            if taken is None:
-                return
-            self._draining = True
-            try:
-                self._imu_handle(taken[0])
-            finally:
-                self._draining = False
+        queued = [(info['source_timestamp'], 0, role, msg)]
+        for sub_role, sub in self._input_subs:
+            while True:
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # destroyed by a parameter change: the executor takes over
+                    break
+                if taken is None:
+                    break
+                queued.append((taken[1]['source_timestamp'], len(queued), sub_role, taken[0]))
+        if len(queued) > 1:
+            queued.sort(key=lambda item: (item[0], item[1]))
+        for _, _, item_role, item in queued:
+            self._handle(item_role, item)
+
+    def _handle(self, role: str, msg) -> None:
+        """Feed one input message to the engine and publish what it completes."""
+        now = self._now_s()
+        if now < self._last_clock - _CLOCK_RESET_S:
+            self.get_logger().warn(
+                f'clock went back from {self._last_clock:.3f} s to {now:.3f} s '
+                '(bag loop or simulator restart): budget restarted')
+            self.engine.restart()
+            self.last_snapshot = None
+            self._last_clock = now
+        self._last_clock = max(self._last_clock, now)
+        self.received[role] += 1
+        self.last_receive[role] = now
+        self.last_receive_wall[role] = time.monotonic()
+        started = time.perf_counter()
+        rejected_before = self.engine.last_rejection
+        snapshots = self.router.feed(role, msg, now)
+        if self.engine.last_rejection is not rejected_before and \
+                self.engine.last_rejection is not None:
+            self._log_rejection()
+        for snapshot in snapshots:
+            self._publish(snapshot)
+        if snapshots:
+            self.latencies_ms.append(1e3 * (time.perf_counter() - started))
 
     def _log_rejection(self) -> None:
         source, reason, detail = self.engine.last_rejection

@@ -258,6 +258,9 @@ class BudgetEngine:
         self._force = np.array([0.0, 0.0, 9.80665])
         self._temperature: float | None = None
         self._horizons = forecast_horizons(config.alert.lookahead_s)
+        # build the radius table now (tens of ms, once per process and probability),
+        # not inside the first published tick
+        horizontal_radius(np.eye(2), config.alert.probability)
         self.model: ErrorModel | None = None
         self._t0 = 0.0
         self._index = 0
@@ -677,8 +680,11 @@ class BudgetEngine:
         self._model_time = stamp
         self._update_time = stamp
         self._now = max(self._now, stamp)
-        self.model = self.config.make_model(self._kinematics())
+        kin = self._kinematics()
+        self.model = self.config.make_model(kin)
         self.counters['aligned'] += 1
+        # the same for the forecast's cached basis functions
+        self._quantity_covs(kin, self.config.alert.use_envelope)
 
     def _grid(self, index: int) -> float:
         return self._t0 + index * self.config.step_s

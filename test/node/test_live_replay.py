@@ -7,18 +7,12 @@ tests): ``navprop-node`` with ``use_sim_time`` and reliable input QoS,
 offline replay of the same bag must give the same numbers at the same stamps
 within 1e-6 relative, for (nearly) every stamp it has.
 
-Known failure (strict xfail, so a fix shows up as XPASS): when inputs queue up
-in the node (its first messages, or a tick whose publishing outlasts the next
-input, 5 ms apart at ``--rate 20``), the node takes them in another order
-than they were published: ``NavpropNode._drain_imu`` takes queued IMU samples
-ahead of queued heading and speed, and the executor serves ready
-subscriptions in creation order (imu first), not arrival order. Headerless
-Float64 heading and speed are applied at the latest IMU time, so they land
-one or more IMU samples late and the budget differs (1e-5 to 1e-4 relative,
-for good, since the covariance carries it). Handling each batch of queued
-inputs sorted by the DDS source timestamp (``MessageInfo``) instead, without
-the IMU-only drain, makes this test pass (checked with a subclass of the
-node).
+The order matters: headerless Float64 heading and speed are applied at the
+latest IMU time, so a node that took queued inputs in another order than they
+were published (the executor serves ready subscriptions in creation order)
+would differ by 1e-5 to 1e-4 relative for good. The node takes its queued
+inputs by DDS source timestamp (``NavpropNode._gather``); this test holds it
+to that.
 """
 
 import os
@@ -48,7 +42,7 @@ SCALARS = ('/navprop/horizontal_error', '/navprop/error_bound', '/navprop/time_t
 
 
 class NumbersDiffer(AssertionError):
-    """Live and offline numbers differ at matched stamps (the known failure)."""
+    """Live and offline numbers differ at matched stamps."""
 
 
 def _command(name: str) -> list[str]:
@@ -151,9 +145,6 @@ def _stop(proc: subprocess.Popen) -> str:
     return proc.stdout.read() if proc.stdout else ''
 
 
-@pytest.mark.xfail(raises=NumbersDiffer, strict=True,
-                   reason='the node handles queued inputs out of publish order (IMU drain, '
-                          'executor order): heading and speed land at a later IMU time')
 def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
     """Every offline stamp is published live with the same numbers within 1e-6 relative."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_context.get_domain_id()))
