@@ -23,8 +23,8 @@ from navprop_ros.core.budget import BudgetEngine, Interleaved, QUATERNION_TOLERA
 from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
-__all__ = ['stamp_seconds', 'InputRouter', 'pose_covariance36', 'ROLES', 'QUATERNION_TOLERANCE',
-           'ImuBatch', 'decode_imu_cdr']
+__all__ = ['stamp_seconds', 'seconds_to_sec_nanosec', 'InputRouter', 'pose_covariance36',
+           'ROLES', 'QUATERNION_TOLERANCE', 'ImuBatch', 'decode_imu_cdr']
 
 #: input roles and their ROS message types
 ROLES = {
@@ -42,6 +42,21 @@ def stamp_seconds(msg: Any) -> float:
     """Return ``msg.header.stamp`` in seconds."""
     stamp = msg.header.stamp
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def seconds_to_sec_nanosec(stamp_s: float) -> tuple[int, int]:
+    """Return ``(sec, nanosec)`` of a time in seconds, to the nearest nanosecond.
+
+    The fraction is rounded apart from the whole seconds: ``stamp_s * 1e9``
+    itself has only about 256-ns resolution at today's epoch. The node and
+    the replay both stamp their outputs with this, so their stamps agree
+    exactly.
+    """
+    sec = math.floor(stamp_s)
+    nanosec = int(round((stamp_s - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return int(sec), nanosec
 
 
 def _quaternion(q: Any) -> tuple[float, float, float, float]:

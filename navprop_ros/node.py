@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 from navprop_ros import params as params_mod
 from navprop_ros.core.budget import BudgetEngine, Snapshot
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.msgconv import InputRouter, pose_covariance36
+from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
 
 __all__ = ['NavpropNode', 'main', 'diagnostic_status']
 
@@ -72,11 +72,8 @@ def _descriptor(spec: params_mod.ParamSpec) -> ParameterDescriptor:
 
 
 def _time_msg(stamp_s: float) -> TimeMsg:
-    sec = math.floor(stamp_s)
-    nanosec = int(round((stamp_s - sec) * 1e9))
-    if nanosec >= 1_000_000_000:
-        sec, nanosec = sec + 1, nanosec - 1_000_000_000
-    return TimeMsg(sec=int(sec), nanosec=nanosec)
+    sec, nanosec = seconds_to_sec_nanosec(stamp_s)
+    return TimeMsg(sec=sec, nanosec=nanosec)
 
 
 def _format_duration(seconds: float) -> str:

@@ -12,7 +12,7 @@ from std_msgs.msg import Float64
 
 from navprop_ros import params as params_mod
 from navprop_ros.core.budget import BudgetEngine
-from navprop_ros.msgconv import decode_imu_cdr, InputRouter
+from navprop_ros.msgconv import decode_imu_cdr, InputRouter, seconds_to_sec_nanosec
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 stamps = st.tuples(st.integers(min_value=0, max_value=2 ** 31 - 1),
@@ -183,3 +183,13 @@ def test_imu_batch_routing_equals_per_message_routing(overrides):
     assert results[0] == results[1]
     counters, snaps = results[1]
     assert len(snaps) >= 15 and counters['imu.non_finite'] == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(min_value=0.0, max_value=4e9, allow_nan=False))
+def test_seconds_to_sec_nanosec_is_the_nearest_nanosecond(stamp_s):
+    """(sec, nanosec) is normalised and within half a nanosecond (plus float error) of the time."""
+    sec, nanosec = seconds_to_sec_nanosec(stamp_s)
+    assert 0 <= nanosec < 1_000_000_000
+    assert abs((sec - math.floor(stamp_s)) + (nanosec * 1e-9 - (stamp_s - math.floor(stamp_s)))) \
+        <= 0.5e-9 + 1e-15

@@ -48,7 +48,7 @@ import numpy as np
 from navprop_ros.core.budget import BudgetEngine, Snapshot
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.msgconv import decode_imu_cdr, InputRouter, pose_covariance36, \
-    stamp_seconds
+    seconds_to_sec_nanosec, stamp_seconds
 from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
     roles_by_topic, TYPESTORE
@@ -142,8 +142,8 @@ def output_dirs(out: Path, bags: list[Path]) -> list[Path]:
 
 # -- outputs -----------------------------------------------------------------------------
 def _time_msg(stamp_s: float):
-    ns = int(round(stamp_s * 1e9))
-    return _T['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = seconds_to_sec_nanosec(stamp_s)
+    return _T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
 
 
 class OutputBag:
@@ -171,7 +171,8 @@ class OutputBag:
 
     def write(self, snap: Snapshot) -> None:
         """Write the six outputs of one snapshot, stamped and logged at its time."""
-        ns = int(round(snap.stamp_s * 1e9))
+        sec, nanosec = seconds_to_sec_nanosec(snap.stamp_s)
+        ns = sec * 1_000_000_000 + nanosec
         stamp = _time_msg(snap.stamp_s)
         header = _T['std_msgs/msg/Header'](stamp=stamp, frame_id=self.frame_id)
         pose = _T['geometry_msgs/msg/Pose'](

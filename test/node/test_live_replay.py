@@ -179,9 +179,9 @@ def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
     matched = 0
     mismatches = []
     for stamp, want in sorted(offline.items()):
-        j = int(np.searchsorted(live_stamps, stamp - 1000))
-        if j >= live_stamps.size or abs(int(live_stamps[j]) - stamp) > 1000:
-            continue  # stamps agree to the ns but for rounding
+        j = int(np.searchsorted(live_stamps, stamp))
+        if j >= live_stamps.size or int(live_stamps[j]) != stamp:
+            continue  # the same stamp to the nanosecond, or none
         matched += 1
         got = live[int(live_stamps[j])]
         if not np.allclose(got, want, rtol=RTOL, atol=0.0):
