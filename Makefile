@@ -47,8 +47,13 @@ colcon: setup
 	  --pytest-args -m colcon
 	cd $(SCRATCH) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH colcon test-result --verbose
 
+# null_subscriber.py is node_throughput's baseline process, not a benchmark; the soak runs
+# 30 simulated minutes in real time (SOAK_MINUTES=3 for a shorter one)
+BENCHES = node_throughput propagation replay_throughput soak
+SOAK_MINUTES ?= 30
 bench: setup
-	for script in bench/*.py; do $(PY) $$script || exit 1; done
+	for b in $(BENCHES); do $(PY) bench/$$b.py $$( [ $$b = soak ] && echo --minutes $(SOAK_MINUTES) ) \
+	  || exit 1; done
 
 # The full model against pyins' run_feedforward_filter (bench/propagation.py --pyins). pyins
 # lives in its own venv for this bench only, never as a dependency of the package; pandas is

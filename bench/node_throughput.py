@@ -109,7 +109,8 @@ def main() -> int:
     import threading
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
 
     results = {}
     for label, rate in (('1kHz', 1000.0), ('blast', None)):
@@ -130,7 +131,10 @@ def main() -> int:
     print(f'throughput ratio node/null (blast): {ratio:.2f} (target >= 0.80)')
     print(f'CPU ratio node/null at 1 kHz: {cpu_ratio:.2f} (target <= 1.5)')
     print(f'drops at 1 kHz: {drops} of {node_k["sent"]} (target 0)')
+    # stop and join the spin thread before the context goes: a thread still in
+    # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()
+    spinner.join(timeout=5.0)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -81,7 +81,8 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     deadline = time.monotonic() + 30
     while (pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0
            or not node.count_subscribers('/navprop/covariance')):
@@ -140,7 +141,10 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict
               'node_max_ms': latency.get('latency.max_ms', math.nan)}
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=20)
+    # stop and join the spin thread before the context goes: a thread still in
+    # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()
+    spinner.join(timeout=5.0)
     node.destroy_node()
     rclpy.try_shutdown()
     return result
