@@ -91,10 +91,6 @@ class ImuBatch:
         """Return the number of messages."""
         return int(self.stamps.size)
 
-    def rows(self, start: int, stop: int) -> 'ImuBatch':
-        """Return messages ``start:stop``."""
-        return ImuBatch(*(getattr(self, name)[start:stop] for name in self.__dataclass_fields__))
-
 
 #: the CDR encapsulation header of little-endian plain CDR
 _CDR_LE = b'\x00\x01\x00\x00'
