@@ -146,7 +146,7 @@ def test_jackal_ros1_with_remaps(tmp_path):
     assert len(rows) - 1 == 61  # 60 s of data at 1 Hz from alignment, both ends
 
 
-def _bad_imu_bag(path):
+def _bad_imu_bag(path, frame_ids=('imu',)):
     """Write IMU + heading with one NaN IMU sample and one repeated IMU stamp."""
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
@@ -159,7 +159,8 @@ def _bad_imu_bag(path):
         time = T['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
         vec = T['geometry_msgs/msg/Vector3']
         imu = T['sensor_msgs/msg/Imu'](
-            header=T['std_msgs/msg/Header'](stamp=time, frame_id='imu'),
+            header=T['std_msgs/msg/Header'](stamp=time,
+                                            frame_id=frame_ids[k % len(frame_ids)]),
             orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
             orientation_covariance=np.zeros(9),
             angular_velocity=vec(x=math.nan if k == 30 else 0.0, y=0.0, z=0.0),
@@ -169,7 +170,7 @@ def _bad_imu_bag(path):
         log = int(round((100 + k * 0.1) * 1e9))
         writer.write(c_imu, log, TYPESTORE.serialize_cdr(imu, 'sensor_msgs/msg/Imu'))
         writer.write(c_head, log + 1, TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](
-            data=45.0), 'std_msgs/msg/Float64'))
+            data=45.0 + k), 'std_msgs/msg/Float64'))
     writer.close()
 
 
@@ -189,16 +190,17 @@ def test_rejections_counted(tmp_path):
     assert 'rejected imu.time_repeat: 1' in text and 'rejected imu.non_finite: 1' in text
 
 
-@pytest.mark.parametrize('case', ['sim', 'bad', 'jackal'])
+@pytest.mark.parametrize('case', ['sim', 'bad', 'jackal', 'mixed'])
 def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
     """The replay's array path for IMU runs gives the node's one-by-one numbers, byte for byte."""
     from navprop_ros.tools.replay import load_params, replay_bag
     params, remaps = load_params(None), {}
     if case == 'sim':
         bag = sim_bag
-    elif case == 'bad':
-        bag = tmp_path / 'bad'
-        _bad_imu_bag(bag)
+    elif case in ('bad', 'mixed'):
+        # 'mixed': frame ids of two lengths, so that runs fall back to one-by-one decoding
+        bag = tmp_path / case
+        _bad_imu_bag(bag, ('imu',) if case == 'bad' else ('imu', 'imu', 'imu_link'))
     else:
         # a ROS 1 bag (no CDR), converted to rosbag2 so that the array path runs on it
         bag = tmp_path / 'jackal'
@@ -224,7 +226,7 @@ def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
                       re.sub(r'replay time: .*', '', summary)))
     assert texts[0] == texts[1]
     assert texts[0][0].count(b'\n') > 3
-    if case == 'bad':
+    if case in ('bad', 'mixed'):
         assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1}
 
 
