@@ -84,26 +84,10 @@ def load_params(path: Path | None) -> dict[str, Any]:
         raise ParamsError(f'parameters: {exc}') from None
 
 
-def model_factory(params: dict[str, Any]):
-    """Return the engine's model factory for ``params['model']`` (None: the report model).
-
-    ``model: full`` needs ``navprop_ros.core.full_model.model_factory_from_params``.
-    """
-    if params['model'] == 'report':
-        return None
+def make_pipeline(params: dict[str, Any]) -> tuple[BudgetEngine, InputRouter]:
+    """Build the engine and router exactly as the node does (``model: full`` included)."""
     try:
-        from navprop_ros.core import full_model
-        return full_model.model_factory_from_params(params)
-    except (ImportError, AttributeError):
-        raise ParamsError("model: 'full' is not available in this build") from None
-
-
-def make_pipeline(params: dict[str, Any], factory=None) -> tuple[BudgetEngine, InputRouter]:
-    """Build the engine and router exactly as the node does."""
-    if factory is None:
-        factory = model_factory(params)
-    try:
-        engine = BudgetEngine(engine_config(params, model_factory=factory))
+        engine = BudgetEngine(engine_config(params))
     except ConfigError as exc:
         raise ParamsError(f'parameters: {exc}') from None
     return engine, InputRouter(engine, params)

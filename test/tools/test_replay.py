@@ -230,6 +230,23 @@ def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
         assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1}
 
 
+def test_full_model_replays_like_the_node(sim_bag, tmp_path):
+    """model: full replays (built by params.engine_config, as in the node), batched or not."""
+    from navprop_ros.core.full_model import FULL_TERM_NAMES
+    from navprop_ros.tools.replay import load_params, replay_bag
+    (tmp_path / 'p.yaml').write_text('navprop:\n  ros__parameters:\n    model: full\n')
+    params = load_params(tmp_path / 'p.yaml')
+    csvs = []
+    for batch_imu in (True, False):
+        out = tmp_path / f'full_{batch_imu}'
+        result = replay_bag(sim_bag, params, {}, out, batch_imu=batch_imu)
+        assert result.snapshots > 10 and not result.rejected
+        csvs.append((out / 'budget.csv').read_text())
+    assert csvs[0] == csvs[1]
+    header = csvs[0].splitlines()[0].split(',')
+    assert header[5:] == [name + '_m' for name in FULL_TERM_NAMES]  # the full model's terms
+
+
 def _cases(tmp, sim_bag):
     shutil.copy(JACKAL, tmp / 'ros1.mcap')
     (tmp / 'zero.mcap').write_bytes(b'')
