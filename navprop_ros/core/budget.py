@@ -680,11 +680,8 @@ class BudgetEngine:
         self._model_time = stamp
         self._update_time = stamp
         self._now = max(self._now, stamp)
-        kin = self._kinematics()
-        self.model = self.config.make_model(kin)
+        self.model = self.config.make_model(self._kinematics())
         self.counters['aligned'] += 1
-        # the same for the forecast's cached basis functions
-        self._quantity_covs(kin, self.config.alert.use_envelope)
 
     def _grid(self, index: int) -> float:
         return self._t0 + index * self.config.step_s
