@@ -19,7 +19,7 @@ gyro bias, azimuth     ``(X, Y) = (eps . M[:, 2]) v q``
 =====================  ========================================================
 
 with ``c, s = cos Az, sin Az``. These are the report's terms as printed,
-including the ones that are not strictly physical (see the README).
+including the ones that are not strictly physical (see docs/physics.md).
 """
 
 from dataclasses import dataclass

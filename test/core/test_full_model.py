@@ -64,7 +64,7 @@ def test_gyro_rows_physical_level_term(row):
 
     The report's level term has the same magnitude with the north component's
     sign reflected, plus an along-track azimuth term that a strapdown INS does
-    not have with earth rate and transport rate off (README, full model).
+    not have with earth rate and transport rate off (docs/physics.md, full model).
     """
     run, model = _run_model(row, **OFF)
     eps_l = run.mat_ls(simplex_triad()) @ run.coefficients.gyro_bias
