@@ -46,6 +46,27 @@ def _rss_mb(pid: int) -> float:
     return math.nan
 
 
+def _wait_for_node(node, pub_imu, pub_clock) -> None:
+    """Wait until the node under test has matched the publishers and the output."""
+    deadline = time.monotonic() + 30
+    while (pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0
+           or not node.count_subscribers('/navprop/covariance')):
+        if time.monotonic() > deadline:
+            raise RuntimeError('the node did not come up')
+        time.sleep(0.05)
+    time.sleep(1.0)
+
+
+def _latencies_ms(received: dict[int, float], sent_at: np.ndarray, step_ns: int) -> np.ndarray:
+    """Return each tick's latency from sending the IMU sample that completes it to receipt."""
+    n = sent_at.size - 1
+    ticks = np.array(sorted(received), dtype=np.int64)
+    completing = -(-ticks // step_ns)
+    keep = (completing > 0) & (completing <= n)
+    return np.array([(received[int(k)] - sent_at[int(i)]) * 1e3
+                     for k, i in zip(ticks[keep], completing[keep])])
+
+
 def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict:
     """Run the soak; return the figures."""
     env = dict(os.environ)
@@ -83,13 +104,7 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    deadline = time.monotonic() + 30
-    while (pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0
-           or not node.count_subscribers('/navprop/covariance')):
-        if time.monotonic() > deadline:
-            raise RuntimeError('the node did not come up')
-        time.sleep(0.05)
-    time.sleep(1.0)
+    _wait_for_node(node, pub_imu, pub_clock)
     imu = Imu()
     imu.orientation.z, imu.orientation.w = math.sin(0.35), math.cos(0.35)
     imu.linear_acceleration.z = 9.80665
@@ -127,11 +142,7 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict
         last = accepted[0]
         time.sleep(1.5)  # the node's diagnostics come at 1 Hz
     rss_end = _rss_mb(proc.pid)
-    ticks = np.array(sorted(received), dtype=np.int64)
-    completing = -(-ticks // step_ns)
-    keep = (completing > 0) & (completing <= n)
-    latencies = np.array([(received[int(k)] - sent_at[int(i)]) * 1e3
-                          for k, i in zip(ticks[keep], completing[keep])])
+    latencies = _latencies_ms(received, sent_at, step_ns)
     result = {'messages': n + 1, 'accepted': accepted[0], 'rss_1min_mb': rss_1min,
               'wall_s': time.perf_counter() - start,
               'rss_end_mb': rss_end, 'latency_p50_ms': float(np.percentile(latencies, 50)),

@@ -111,42 +111,13 @@ class Sqlite3Scan:
         self.usable = self.page_size - buf[20]
         self.encoding = _SQLITE_TEXT.get(struct.unpack_from('>I', buf, 56)[0], 'utf-8')
         self.complete = size // self.page_size
-        roots = {}
-        for _, values in self._table_rows(1):
-            if len(values) >= 4 and values[0] == 'table' and isinstance(values[3], int):
-                roots[values[1]] = values[3]
-        if 'messages' not in roots or 'topics' not in roots:
-            raise BagFormatError(f'{self.path}: cannot read the bag: the readable part of the '
-                                 f'SQLite schema has no messages and topics tables; it is '
-                                 f'truncated or corrupt')
+        roots = self._schema_roots()
         for rowid, values in self._table_rows(roots['topics']):
             if len(values) >= 3 and isinstance(values[1], str) and isinstance(values[2], str):
                 self.connections[rowid] = (values[1], values[2])
-        free = self._free_pages()
-        rows: dict[int, tuple[int, int, int]] = {}
-        for page in range(2, self.complete + 1):
-            base = (page - 1) * self.page_size
-            if buf[base] != 0x0D or page in free:
-                continue
-            found = []
-            for cell in self._cells(page):
-                row = self._message(cell, base)
-                if row is None:  # another table's page, or a damaged one
-                    found = []
-                    break
-                found.append((row[0], (row[1], row[2], cell)))
-            for rowid, row in found:
-                rows.setdefault(rowid, row)
-        kept = []
-        expect = min(rows, default=1)
-        for rowid in sorted(rows):
-            timestamp, topic_id, cell = rows[rowid]
-            if rowid != expect or timestamp is None:  # missing, or its overflow pages are
-                break
-            kept.append((timestamp, rowid, topic_id, cell))
-            expect += 1
+        rows = self._message_rows()
+        kept, expect = self._leading_rows(rows)
         missing = len(rows) - len(kept)
-        kept.sort()
         self._rows = kept
         for _, _, topic_id, _ in kept:
             self.counts[topic_id] = self.counts.get(topic_id, 0) + 1
@@ -161,6 +132,55 @@ class Sqlite3Scan:
                           f'complete pages')
         else:
             self.error = f'SQLite cannot read the file: read {used} from its intact pages'
+
+    def _schema_roots(self) -> dict[str, int]:
+        """Return the root pages of the tables named in the readable schema."""
+        roots = {}
+        for _, values in self._table_rows(1):
+            if len(values) >= 4 and values[0] == 'table' and isinstance(values[3], int):
+                roots[values[1]] = values[3]
+        if 'messages' not in roots or 'topics' not in roots:
+            raise BagFormatError(f'{self.path}: cannot read the bag: the readable part of the '
+                                 f'SQLite schema has no messages and topics tables; it is '
+                                 f'truncated or corrupt')
+        return roots
+
+    def _message_rows(self) -> dict[int, tuple[int, int, int]]:
+        """Return ``rowid -> (timestamp, topic_id, cell)`` from every intact leaf page."""
+        buf = self._mm
+        free = self._free_pages()
+        rows: dict[int, tuple[int, int, int]] = {}
+        for page in range(2, self.complete + 1):
+            base = (page - 1) * self.page_size
+            if buf[base] != 0x0D or page in free:
+                continue
+            for rowid, row in self._page_messages(page, base):
+                rows.setdefault(rowid, row)
+        return rows
+
+    def _page_messages(self, page: int, base: int) -> list:
+        """Return the message rows of one leaf page ([] for another table's or a damaged one)."""
+        found = []
+        for cell in self._cells(page):
+            row = self._message(cell, base)
+            if row is None:
+                return []
+            found.append((row[0], (row[1], row[2], cell)))
+        return found
+
+    @staticmethod
+    def _leading_rows(rows: dict[int, tuple[int, int, int]]) -> tuple[list, int]:
+        """Return the rows before the first missing one, in time order, and that rowid."""
+        kept = []
+        expect = min(rows, default=1)
+        for rowid in sorted(rows):
+            timestamp, topic_id, cell = rows[rowid]
+            if rowid != expect or timestamp is None:  # missing, or its overflow pages are
+                break
+            kept.append((timestamp, rowid, topic_id, cell))
+            expect += 1
+        kept.sort()
+        return kept, expect
 
     def _header(self, page: int) -> int:
         return (page - 1) * self.page_size + (100 if page == 1 else 0)

@@ -56,60 +56,25 @@ class McapScan:
                 view.release()
 
     def _parse(self, buf, pos: int, end: int, count_only: bool, top: bool):
-        unpack = struct.unpack_from
         while pos < end:
-            if pos + 9 > end:
-                self.error = f'record header cut at byte {pos}' if top else 'chunk cut'
-                if top:
-                    self.offset = pos
+            length = self._record_length(buf, pos, end, top)
+            if length is None:
                 return
-            op, length = unpack('<BQ', buf, pos)
+            op = buf[pos]
             body = pos + 9
-            if body + length > end:
-                self.error = f'record (opcode 0x{op:02x}) cut at byte {pos} of {end}'
-                if top:
-                    self.offset = pos
-                return
             if op == 0x03:
-                sid, = unpack('<H', buf, body)
-                n, = unpack('<I', buf, body + 2)
-                name = bytes(buf[body + 6:body + 6 + n]).decode()
-                p = body + 6 + n
-                m, = unpack('<I', buf, p)
-                enc = bytes(buf[p + 4:p + 4 + m]).decode()
-                p += 4 + m
-                k, = unpack('<I', buf, p)
-                self.schemas[sid] = (name, enc, bytes(buf[p + 4:p + 4 + k]))
+                self._schema(buf, body)
             elif op == 0x04:
-                cid, sid = unpack('<HH', buf, body)
-                n, = unpack('<I', buf, body + 4)
-                topic = bytes(buf[body + 8:body + 8 + n]).decode()
-                self.channels.setdefault(cid, (topic, sid))
+                self._channel(buf, body)
             elif op == 0x05:
-                cid, _, log_time = unpack('<HIQ', buf, body)
+                cid, _, log_time = struct.unpack_from('<HIQ', buf, body)
                 if count_only:
                     self.counts[cid] = self.counts.get(cid, 0) + 1
                 else:
                     yield cid, log_time, bytes(buf[body + 22:body + length])
             elif op == 0x06 and top:
-                p = body + 28
-                n, = unpack('<I', buf, p)
-                compression = bytes(buf[p + 4:p + 4 + n]).decode()
-                p += 4 + n
-                size, = unpack('<Q', buf, p)
-                data = bytes(buf[p + 8:p + 8 + size])
-                try:
-                    if compression == 'zstd':
-                        from rosbags.rosbag2.storage_mcap import zstd
-                        data = zstd.decompress(data)
-                    elif compression == 'lz4':
-                        from lz4.frame import decompress
-                        data = decompress(data)
-                    elif compression:
-                        raise ValueError(f'unknown chunk compression {compression!r}')
-                except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
-                    self.error = f'chunk at byte {pos} cannot be decompressed: {exc}'
-                    self.offset = pos
+                data = self._chunk_data(buf, pos, body)
+                if data is None:
                     return
                 items = list(self._parse(memoryview(data), 0, len(data), count_only, False))
                 items.sort(key=lambda item: item[1])
@@ -117,6 +82,60 @@ class McapScan:
             elif op in (0x02, 0x0F):  # footer, data end
                 return
             pos = body + length
+
+    def _record_length(self, buf, pos: int, end: int, top: bool) -> int | None:
+        """Return the body length of the record at ``pos``, or None (and say why) if cut."""
+        if pos + 9 > end:
+            self.error = f'record header cut at byte {pos}' if top else 'chunk cut'
+        else:
+            op, length = struct.unpack_from('<BQ', buf, pos)
+            if pos + 9 + length <= end:
+                return length
+            self.error = f'record (opcode 0x{op:02x}) cut at byte {pos} of {end}'
+        if top:
+            self.offset = pos
+        return None
+
+    def _schema(self, buf, body: int) -> None:
+        unpack = struct.unpack_from
+        sid, = unpack('<H', buf, body)
+        n, = unpack('<I', buf, body + 2)
+        name = bytes(buf[body + 6:body + 6 + n]).decode()
+        p = body + 6 + n
+        m, = unpack('<I', buf, p)
+        enc = bytes(buf[p + 4:p + 4 + m]).decode()
+        p += 4 + m
+        k, = unpack('<I', buf, p)
+        self.schemas[sid] = (name, enc, bytes(buf[p + 4:p + 4 + k]))
+
+    def _channel(self, buf, body: int) -> None:
+        cid, sid = struct.unpack_from('<HH', buf, body)
+        n, = struct.unpack_from('<I', buf, body + 4)
+        topic = bytes(buf[body + 8:body + 8 + n]).decode()
+        self.channels.setdefault(cid, (topic, sid))
+
+    def _chunk_data(self, buf, pos: int, body: int) -> bytes | None:
+        """Return the decompressed records of the chunk at ``pos`` (None: cannot, and why)."""
+        p = body + 28
+        n, = struct.unpack_from('<I', buf, p)
+        compression = bytes(buf[p + 4:p + 4 + n]).decode()
+        p += 4 + n
+        size, = struct.unpack_from('<Q', buf, p)
+        data = bytes(buf[p + 8:p + 8 + size])
+        try:
+            if compression == 'zstd':
+                from rosbags.rosbag2.storage_mcap import zstd
+                return zstd.decompress(data)
+            if compression == 'lz4':
+                from lz4.frame import decompress
+                return decompress(data)
+            if compression:
+                raise ValueError(f'unknown chunk compression {compression!r}')
+            return data
+        except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
+            self.error = f'chunk at byte {pos} cannot be decompressed: {exc}'
+            self.offset = pos
+            return None
 
     def messages(self, channel_ids: Collection[int]) -> Iterator[tuple[int, int, bytes]]:
         """Yield the messages of the channels in file order (chunks sorted by time)."""

@@ -135,35 +135,46 @@ class Ros1Scan:
                 else:
                     self._fail(pos, f'record (op 0x{op:02x}) at byte {pos} cut at byte {end}')
                 return
-            if op == 0x05:
-                try:
-                    data = self._decompress(fields, bytes(buf[start:start + length]), True)
-                except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
-                    self._fail(pos, f'chunk at byte {pos} cannot be decompressed: {exc}')
-                    return
-                items: list[tuple[int, int, bytes]] = []
-                problem = self._inner(memoryview(data), items, count_only)
-                if problem:
-                    self._fail(pos, f'chunk at byte {pos}: {problem}')
-                if not count_only and items:
-                    yield items
-                if problem:
-                    return
-            elif op in (0x02, 0x07):
-                items = []
-                try:
-                    self._handle(op, fields, buf[start:start + length], items, count_only)
-                except (KeyError, ValueError, struct.error) as exc:
-                    self._fail(pos, f'record at byte {pos}: {exc}')
-                    return
-                if items:
-                    yield items
-            elif op == 0x06:
-                self.indexed = True
-            elif op not in (0x03, 0x04):
-                self._fail(pos, f'unknown record op 0x{op:02x} at byte {pos}')
+            items, ok = self._complete_record(buf, pos, op, fields, start, length, count_only)
+            if items:
+                yield items
+            if not ok:
                 return
             pos = start + length
+
+    def _complete_record(self, buf, pos: int, op: int, fields: dict[str, bytes], start: int,
+                         length: int, count_only: bool) -> tuple[list[tuple[int, int, bytes]],
+                                                                 bool]:
+        """Return the messages of one whole record and whether the scan goes on."""
+        items: list[tuple[int, int, bytes]] = []
+        if op == 0x05:
+            return self._whole_chunk(buf[start:start + length], pos, fields, count_only)
+        if op in (0x02, 0x07):
+            try:
+                self._handle(op, fields, buf[start:start + length], items, count_only)
+            except (KeyError, ValueError, struct.error) as exc:
+                self._fail(pos, f'record at byte {pos}: {exc}')
+                return [], False
+        elif op == 0x06:
+            self.indexed = True
+        elif op not in (0x03, 0x04):
+            self._fail(pos, f'unknown record op 0x{op:02x} at byte {pos}')
+            return [], False
+        return items, True
+
+    def _whole_chunk(self, raw, pos: int, fields: dict[str, bytes],
+                     count_only: bool) -> tuple[list[tuple[int, int, bytes]], bool]:
+        """Return the messages of a complete chunk and whether the scan goes on."""
+        try:
+            data = self._decompress(fields, bytes(raw), True)
+        except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
+            self._fail(pos, f'chunk at byte {pos} cannot be decompressed: {exc}')
+            return [], False
+        items: list[tuple[int, int, bytes]] = []
+        problem = self._inner(memoryview(data), items, count_only)
+        if problem:
+            self._fail(pos, f'chunk at byte {pos}: {problem}')
+        return ([] if count_only else items), not problem
 
     @staticmethod
     def _record(buf, pos: int, end: int) -> tuple[int, dict[str, bytes], int, int]:
