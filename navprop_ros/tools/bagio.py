@@ -283,6 +283,7 @@ class Bag:
 
     def _start_scan(self, file: Path, open_error: str | None) -> None:
         """Read ``file`` with the scan of its format (rosbags could not open it)."""
+        scan: McapScan | Sqlite3Scan | Ros1Scan
         if self.format == 'mcap':
             scan = McapScan(file)
         elif self.format == 'sqlite3':
@@ -306,12 +307,19 @@ class Bag:
                 out[conn.topic] = TopicInfo(conn.topic, conn.msgtype,
                                             conn.msgcount + (old.count if old else 0))
         else:
-            scan = self._scan
+            scan = self._active_scan
             for cid, (topic, msgtype) in scan.connections.items():
                 old = out.get(topic)
                 out[topic] = TopicInfo(topic, msgtype,
                                        scan.counts.get(cid, 0) + (old.count if old else 0))
         return out
+
+    @property
+    def _active_scan(self) -> McapScan | Sqlite3Scan | Ros1Scan:
+        """Return the scan that reads this bag when rosbags could not open it."""
+        if self._scan is None:
+            raise RuntimeError(f'{self.path}: no scan: rosbags reads this bag')
+        return self._scan
 
     def __enter__(self) -> 'Bag':
         return self
@@ -336,13 +344,13 @@ class Bag:
         """Return True if messages of ``msgtype`` can be deserialised."""
         if self._reader is not None:
             return msgtype in self._reader.typestore.types or msgtype in TYPESTORE.types
-        return self._scan.known_type(msgtype)
+        return self._active_scan.known_type(msgtype)
 
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
         """Deserialise one raw message of this bag."""
         if self._reader is not None:
             return self._reader.deserialize(raw, msgtype)
-        return self._scan.deserialize(raw, msgtype)
+        return self._active_scan.deserialize(raw, msgtype)
 
     def raw_messages(self, topics: Collection[str]) -> Iterator[tuple[str, str, int, bytes]]:
         """Yield ``(topic, msgtype, log_time_ns, raw)`` of the topics in log-time order.
@@ -359,7 +367,7 @@ class Bag:
             source = ((c.topic, c.msgtype, t, raw) for c, t, raw in
                       self._reader.messages(connections=conns)) if conns else iter(())
         else:
-            scan = self._scan
+            scan = self._active_scan
             ids = {cid: conn for cid, conn in scan.connections.items() if conn[0] in topics}
             source = ((ids[cid][0], ids[cid][1], t, raw) for cid, t, raw in scan.messages(ids))
         while True:

@@ -217,27 +217,37 @@ class Sqlite3Scan:
         overflow, = struct.unpack_from('>I', self._mm, pos + local)
         return rowid, size, pos, local, overflow
 
-    def _payload(self, size: int, start: int, local: int, overflow: int,
-                 check_only: bool = False) -> bytes | bool | None:
-        """Return a cell's payload (True when ``check_only``), None if a page is missing."""
+    def _overflow_parts(self, size: int, local: int,
+                        overflow: int) -> list[tuple[int, int]] | None:
+        """Return ``(offset, length)`` of a cell's overflow parts, None if a page is missing."""
         buf = self._mm
-        if start + local > len(buf):
-            return None
-        parts = [] if check_only else [buf[start:start + local]]
+        parts: list[tuple[int, int]] = []
         left = size - local
         page = overflow
-        hops = 0
         while left > 0:
-            if not self._present(page) or hops > self.complete:
+            if not self._present(page) or len(parts) > self.complete:
                 return None
             base = (page - 1) * self.page_size
             take = min(left, self.usable - 4)
-            if not check_only:
-                parts.append(buf[base + 4:base + 4 + take])
+            parts.append((base + 4, take))
             left -= take
             page, = struct.unpack_from('>I', buf, base)
-            hops += 1
-        return True if check_only else b''.join(parts)
+        return parts
+
+    def _payload(self, size: int, start: int, local: int, overflow: int) -> bytes | None:
+        """Return a cell's payload, None if a page of it is missing."""
+        buf = self._mm
+        if start + local > len(buf):
+            return None
+        parts = self._overflow_parts(size, local, overflow)
+        if parts is None:
+            return None
+        return b''.join([buf[start:start + local]] + [buf[o:o + n] for o, n in parts])
+
+    def _payload_present(self, size: int, start: int, local: int, overflow: int) -> bool:
+        """Tell whether every page of a cell's payload is in the file."""
+        return (start + local <= len(self._mm)
+                and self._overflow_parts(size, local, overflow) is not None)
 
     def _values(self, payload: bytes) -> list:
         """Decode an SQLite record."""
@@ -284,8 +294,8 @@ class Sqlite3Scan:
             elif buf[head] == 0x0D:
                 for cell in self._cells(page):
                     try:
-                        rowid, *where = self._local(cell)
-                        payload = self._payload(*where)
+                        rowid, size, start, local, overflow = self._local(cell)
+                        payload = self._payload(size, start, local, overflow)
                         if payload is not None:
                             yield rowid, self._values(payload)
                     except _DECODE_ERRORS:
@@ -317,7 +327,7 @@ class Sqlite3Scan:
             if start + local + (4 if overflow else 0) > base + self.usable:
                 return None
             head, pos = _varint(buf, start)
-            kinds = []
+            kinds: list[int] = []
             while pos < start + head and len(kinds) < 5:
                 kind, pos = _varint(buf, pos)
                 kinds.append(kind)
@@ -340,7 +350,7 @@ class Sqlite3Scan:
         if blob:
             payload = self._payload(size, start, local, overflow)
             return None if payload is None else payload[size - sizes[3]:]
-        if local < size and not self._payload(size, start, local, overflow, check_only=True):
+        if local < size and not self._payload_present(size, start, local, overflow):
             return rowid, None, topic_id
         return rowid, timestamp, topic_id
 
