@@ -11,15 +11,16 @@ tf2 here, so that parameter is the only mounting information used.
 
 import functools
 import math
-from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.budget import BudgetEngine, Interleaved, QUATERNION_TOLERANCE, \
-    Snapshot
+from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.inputs import QUATERNION_TOLERANCE
+from navprop_ros.core.interleave import HEADING, Interleaved, SPEED
+from navprop_ros.core.results import combine, FeedResult, Snapshot
 from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
@@ -90,6 +91,28 @@ class ImuBatch:
     def __len__(self) -> int:
         """Return the number of messages."""
         return int(self.stamps.size)
+
+    @classmethod
+    def from_messages(cls, msgs: Sequence[Any]) -> 'ImuBatch':
+        """Gather ``sensor_msgs/msg/Imu`` messages (read by attribute) into arrays.
+
+        The same numbers as :func:`decode_imu_cdr` and as
+        :meth:`InputRouter.feed` reads, for messages that do not share one
+        CDR layout.
+        """
+        def rows(name: str, fields: str) -> NDArray[np.float64]:
+            return np.array([[float(getattr(getattr(m, name), f)) for f in fields]
+                             for m in msgs], dtype=np.float64).reshape(len(msgs), len(fields))
+
+        def present(name: str) -> NDArray[np.bool_]:
+            return np.array([getattr(m, name)[0] != -1.0 for m in msgs], dtype=bool)
+
+        return cls(stamps=np.array([stamp_seconds(m) for m in msgs], dtype=np.float64),
+                   quaternion=rows('orientation', 'xyzw'), omega=rows('angular_velocity', 'xyz'),
+                   force=rows('linear_acceleration', 'xyz'),
+                   has_quaternion=present('orientation_covariance'),
+                   has_omega=present('angular_velocity_covariance'),
+                   has_force=present('linear_acceleration_covariance'))
 
 
 #: the CDR encapsulation header of little-endian plain CDR
@@ -191,16 +214,32 @@ class InputRouter:
             return stamp_seconds(msg)
         return None if math.isfinite(self.engine.now) else receive_s
 
-    def feed(self, role: str, msg: Any, receive_s: float) -> list[Snapshot]:
-        """Convert one message and pass it on; return the snapshots it completed."""
+    def feed(self, role: str, msg: Any, receive_s: float) -> FeedResult:
+        """Convert one message and pass it on; return what the engine did with it.
+
+        The result accounts for the message as one input: ``accepted`` is 0
+        or 1 and ``rejected`` holds its one reason otherwise.
+        """
         handler = getattr(self, f'_on_{role}', None)
         if handler is None:
             raise KeyError(f'unknown input role {role!r}')
-        return handler(msg, self._stamp(msg, receive_s))
+        result: FeedResult = handler(msg, self._stamp(msg, receive_s))
+        return result
+
+    def interleaved_value(self, role: str, msg: Any) -> tuple[int, float]:
+        """Return the ``(kind, value)`` of a headerless heading or speed message.
+
+        For an :class:`~navprop_ros.core.interleave.Interleaved` entry: the
+        value the engine takes, converted as :meth:`feed` converts it.
+        """
+        if role == 'heading':
+            return HEADING, float(msg.data) * DEG
+        if role == 'speed':
+            return SPEED, float(msg.data)
+        raise KeyError(f'input role {role!r} has a header: it cannot be interleaved')
 
     def feed_imu_batch(self, batch: ImuBatch, receive_s: NDArray[np.float64],
-                       interleave: Sequence[tuple[int, Interleaved]] = ()
-                       ) -> tuple[list[Snapshot], Counter]:
+                       interleaved: Interleaved | None = None) -> FeedResult:
         """Feed consecutive IMU messages at once: the same result as :meth:`feed` each.
 
         Parameters
@@ -209,49 +248,39 @@ class InputRouter:
             The messages (:func:`decode_imu_cdr`).
         receive_s : ndarray, shape (N,)
             Their receive (log) times, s.
-        interleave : sequence of (int, callable)
-            Inputs that arrived among them and do not move the clock (see
-            :meth:`BudgetEngine.on_imu_batch`), before message ``i``.
+        interleaved : Interleaved, optional
+            Headerless headings and speeds that arrived among them (see
+            :meth:`BudgetEngine.on_imu_batch`), by message position.
 
         Returns
         -------
-        snapshots : list of Snapshot
-            The snapshots completed.
-        rejected : Counter
-            Rejected IMU messages by reason.
+        FeedResult
+            The snapshots completed and the accounting of every message (the
+            IMU messages and the interleaved ones).
         """
-        snapshots: list[Snapshot] = []
-        rejected: Counter = Counter()
+        events = Interleaved.empty() if interleaved is None else interleaved
+        results: list[FeedResult] = []
         masks = np.stack([batch.has_quaternion, batch.has_omega, batch.has_force], axis=1)
         # runs of messages that carry the same fields
         change = np.flatnonzero(np.any(masks[1:] != masks[:-1], axis=1)) + 1
         bounds = [0, *change.tolist(), len(batch)]
-        calls = list(interleave)
-        c = 0
         for start, stop in zip(bounds[:-1], bounds[1:]):
             has_q, has_w, has_f = masks[start].tolist() if stop > start else (True,) * 3
             if not has_q and self.heading_source == 'imu':
-                self.engine.counters['heading.no_orientation'] += stop - start
-                self.engine.last_rejection = (
+                results.append(self.engine.warn(
                     'heading', 'no_orientation',
-                    'heading.source is imu but the IMU has no orientation')
-            mine = []
-            last_run = stop == len(batch)
-            while c < len(calls) and (calls[c][0] < stop or last_run):
-                mine.append((calls[c][0] - start, calls[c][1]))
-                c += 1
+                    'heading.source is imu but the IMU has no orientation', stop - start))
             stamps = batch.stamps[start:stop] if self.use_header else receive_s[start:stop]
-            out, bad = self.engine.on_imu_batch(
+            results.append(self.engine.on_imu_batch(
                 stamps,
                 quaternion=batch.quaternion[start:stop] if has_q else None,
                 omega=batch.omega[start:stop] if has_w else None,
-                force=batch.force[start:stop] if has_f else None, interleave=mine)
-            snapshots += out
-            rejected += bad
-        return snapshots, rejected
+                force=batch.force[start:stop] if has_f else None,
+                interleaved=events.within(start, stop, last=stop == len(batch))))
+        return combine(results)
 
     # -- handlers ------------------------------------------------------------------
-    def _on_imu(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_imu(self, msg: Any, stamp: float) -> FeedResult:
         # REP-145: a covariance whose first element is -1 marks the field as absent
         q = None
         if msg.orientation_covariance[0] != -1.0:
@@ -266,45 +295,62 @@ class InputRouter:
             a = msg.linear_acceleration
             force = (a.x, a.y, a.z)
         if q is None and self.heading_source == 'imu':
-            self.engine.reject('heading', 'no_orientation',
-                               'heading.source is imu but the IMU has no orientation')
+            warning = self.engine.warn('heading', 'no_orientation',
+                                       'heading.source is imu but the IMU has no orientation')
+            return combine([warning, self.engine.on_imu(stamp, omega=omega, force=force)])
         return self.engine.on_imu(stamp, quaternion=q, omega=omega, force=force)
 
-    def _on_heading(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_heading(self, msg: Any, stamp: float) -> FeedResult:
         return self.engine.on_heading(stamp, float(msg.data) * DEG)
 
-    def _on_speed(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_speed(self, msg: Any, stamp: float) -> FeedResult:
         return self.engine.on_speed(stamp, float(msg.data))
 
-    def _on_twist(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_twist(self, msg: Any, stamp: float) -> FeedResult:
         lin = msg.twist.linear
         return self.engine.on_speed(stamp, math.hypot(float(lin.x), float(lin.y)))
 
-    def _on_odom(self, msg: Any, stamp: float) -> list[Snapshot]:
-        out: list[Snapshot] = []
+    def _on_odom(self, msg: Any, stamp: float) -> FeedResult:
+        parts: list[FeedResult] = []
         if self.speed_source == 'odom':
             lin = msg.twist.twist.linear
-            out += self.engine.on_speed(stamp, math.hypot(float(lin.x), float(lin.y)))
+            parts.append(self.engine.on_speed(stamp, math.hypot(float(lin.x), float(lin.y))))
         if self.heading_source == 'odom':
             q = _quaternion(msg.pose.pose.orientation)
             if not all(math.isfinite(v) for v in q) or \
                     abs(math.sqrt(sum(v * v for v in q)) - 1.0) > QUATERNION_TOLERANCE:
-                self.engine.reject('heading', 'non_unit_quaternion',
-                                   'odometry orientation is not a unit quaternion')
+                parts.append(self.engine.reject('heading', 'non_unit_quaternion',
+                                                'odometry orientation is not a unit quaternion'))
             else:
-                out += self.engine.on_heading(stamp, heading_from_mat_lb(mat_from_quaternion(*q)))
-        return out
+                parts.append(self.engine.on_heading(
+                    stamp, heading_from_mat_lb(mat_from_quaternion(*q))))
+        return _one_message(parts)
 
-    def _on_temperature(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_temperature(self, msg: Any, stamp: float) -> FeedResult:
         return self.engine.on_temperature(stamp, float(msg.temperature))
 
-    def _on_fix(self, msg: Any, stamp: float) -> list[Snapshot]:
+    def _on_fix(self, msg: Any, stamp: float) -> FeedResult:
         if int(msg.status.status) < 0:  # STATUS_NO_FIX
             return self.engine.reject('fix', 'no_fix', 'NavSatFix status is NO_FIX')
         cov = None
         if int(msg.position_covariance_type) != 0:  # not COVARIANCE_TYPE_UNKNOWN
             cov = np.array(msg.position_covariance, dtype=float).reshape(3, 3)
         return self.engine.on_fix(stamp, cov)
+
+
+def _one_message(parts: list[FeedResult]) -> FeedResult:
+    """Return the results of one message's inputs as the message's result.
+
+    The message counts as accepted when its first input (the primary: the
+    speed when both come from odometry) is; otherwise it is refused for the
+    last reason raised.
+    """
+    merged = combine(parts)
+    if not parts:
+        return merged
+    ok = min(parts[0].accepted, 1)
+    rejected = {} if ok or merged.rejection is None else {merged.rejection.key: 1}
+    return replace(merged, accepted=ok, rejected=rejected)
 
 
 def pose_covariance36(snapshot: Snapshot) -> list[float]:

@@ -35,7 +35,8 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from navprop_ros import params as params_mod
-from navprop_ros.core.budget import BudgetEngine, Snapshot
+from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.results import Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
 
@@ -301,21 +302,18 @@ class NavpropNode(Node):
         self.last_receive[role] = now
         self.last_receive_wall[role] = time.monotonic()
         started = time.perf_counter()
-        rejected_before = self.engine.last_rejection
-        snapshots = self.router.feed(role, msg, now)
-        if self.engine.last_rejection is not rejected_before and \
-                self.engine.last_rejection is not None:
-            self._log_rejection()
-        for snapshot in snapshots:
+        result = self.router.feed(role, msg, now)
+        if result.rejection is not None:
+            self._log_rejection(result.rejection)
+        for snapshot in result.snapshots:
             self._publish(snapshot)
-        if snapshots:
+        if result.snapshots:
             self.latencies_ms.append(1e3 * (time.perf_counter() - started))
 
-    def _log_rejection(self) -> None:
-        source, reason, detail = self.engine.last_rejection
-        key = f'{source}.{reason}'
-        self._warn_throttled(key, f'rejected {source} message ({reason}): {detail}; '
-                                  f'{self.engine.counters[key]} so far')
+    def _log_rejection(self, rejection: Rejection) -> None:
+        key = rejection.key
+        self._warn_throttled(key, f'rejected {rejection.source} message ({rejection.reason}): '
+                                  f'{rejection.detail}; {self.engine.tally[key]} so far')
 
     def _warn_throttled(self, key: str, message: str) -> None:
         now = time.monotonic()

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from navprop_ros.core.budget import AlertConfig, EngineConfig
+from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sources import SourceCoefficients

@@ -51,7 +51,7 @@ def test_router_never_raises_and_accounts_for_every_message(events):
         kind = event[0]
         if kind == 'imu':
             _, stamp, q, w, a, cov0 = event
-            snaps = router.feed('imu', _imu(stamp, q, w, a, cov0), 0.0)
+            snaps = router.feed('imu', _imu(stamp, q, w, a, cov0), 0.0).snapshots
             seen['imu'] += 1
         elif kind == 'odom':
             _, stamp, q, vx = event
@@ -60,7 +60,7 @@ def test_router_never_raises_and_accounts_for_every_message(events):
             (msg.pose.pose.orientation.x, msg.pose.pose.orientation.y,
              msg.pose.pose.orientation.z, msg.pose.pose.orientation.w) = q
             msg.twist.twist.linear.x = vx
-            snaps = router.feed('odom', msg, 0.0)
+            snaps = router.feed('odom', msg, 0.0).snapshots
             seen['speed'] += 1
         else:
             _, stamp, status, cov_type, var = event
@@ -69,7 +69,7 @@ def test_router_never_raises_and_accounts_for_every_message(events):
             msg.status.status = status
             msg.position_covariance_type = cov_type
             msg.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
-            snaps = router.feed('fix', msg, 0.0)
+            snaps = router.feed('fix', msg, 0.0).snapshots
             seen['fix'] += 1
         for s in snaps:
             assert np.all(np.isfinite(s.cov_pos))
@@ -168,16 +168,16 @@ def test_imu_batch_routing_equals_per_message_routing(overrides):
         snaps = []
         for first in range(0, len(msgs), 40):
             if 'heading.source' not in overrides:
-                snaps += router.feed('heading', Float64(data=50.0), receive[first])
-                snaps += router.feed('speed', Float64(data=41.0), receive[first])
+                snaps += router.feed('heading', Float64(data=50.0), receive[first]).snapshots
+                snaps += router.feed('speed', Float64(data=41.0), receive[first]).snapshots
             chunk = msgs[first:first + 40]
             if batched:
                 batch = decode_imu_cdr([serialize_message(m) for m in chunk])
-                out, _ = router.feed_imu_batch(batch, np.array(receive[first:first + 40]))
-                snaps += out
+                snaps += router.feed_imu_batch(
+                    batch, np.array(receive[first:first + 40])).snapshots
             else:
                 for m, t in zip(chunk, receive[first:first + 40]):
-                    snaps += router.feed('imu', m, t)
+                    snaps += router.feed('imu', m, t).snapshots
         results.append((engine.counters, [(s.stamp_s, s.radius_m, s.bound_m, s.flags)
                                           for s in snaps]))
     assert results[0] == results[1]

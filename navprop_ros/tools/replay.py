@@ -45,9 +45,11 @@ from typing import Any
 
 import numpy as np
 
-from navprop_ros.core.budget import BudgetEngine, Snapshot
+from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.msgconv import decode_imu_cdr, InputRouter, pose_covariance36, \
+from navprop_ros.core.interleave import Interleaved
+from navprop_ros.core.results import FeedResult, Snapshot
+from navprop_ros.msgconv import decode_imu_cdr, ImuBatch, InputRouter, pose_covariance36, \
     seconds_to_sec_nanosec, stamp_seconds
 from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
@@ -67,8 +69,6 @@ OUTPUT_TOPICS = {
     '/navprop/update_needed': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
-_PRIMARY = {'imu': 'imu', 'heading': 'heading', 'speed': 'speed', 'twist': 'speed',
-            'temperature': 'temperature', 'fix': 'fix'}
 _T = TYPESTORE.types
 #: IMU messages decoded and fed at once, at most
 _BATCH = 4096
@@ -329,8 +329,6 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
             out_dir.mkdir(parents=True, exist_ok=True)
             outputs = OutputBag(out_dir / 'outputs', params['frame_id'])
         series = _Series(None)
-        primary = dict(_PRIMARY, odom='speed' if router.speed_source == 'odom' else 'heading')
-        counters = engine.counters
         rejected: Counter = Counter()
         fixes: list[tuple[float, float, float, np.ndarray, Snapshot | None]] = []
         ins: dict[int, tuple[float, float]] = {}
@@ -363,26 +361,19 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                 return out
             for role in by_topic[topic]:
                 read += 1
-                key = primary[role] + '.accepted'
-                before = counters[key]
                 was_started = engine.started
                 try:
-                    snaps = feed(role, msg, receive)
+                    fed = feed(role, msg, receive)
                 except (ValueError, ArithmeticError, AttributeError) as exc:
-                    rejected[f'{role}.conversion_error'] += 1
-                    counters[f'{role}.conversion_error'] += 1
-                    engine.last_rejection = (role, 'conversion_error', str(exc))
-                    continue
-                if counters[key] > before:
-                    processed += 1
-                    if role == 'fix':
-                        fix_times.append(receive)
-                        if was_started and with_reference:
-                            pre = snaps[-1] if snaps else (out[-1] if out else last_snap)
-                            fixes.append(_fix_record(msg, receive, pre, engine))
-                else:
-                    src, reason, _ = engine.last_rejection
-                    rejected[f'{src}.{reason}'] += 1
+                    fed = engine.reject(role, 'conversion_error', str(exc))
+                processed += fed.accepted
+                rejected.update(fed.rejected)
+                snaps = list(fed.snapshots)
+                if fed.accepted and role == 'fix':
+                    fix_times.append(receive)
+                    if was_started and with_reference:
+                        pre = snaps[-1] if snaps else (out[-1] if out else last_snap)
+                        fixes.append(_fix_record(msg, receive, pre, engine))
                 out += snaps
             return out
 
@@ -397,32 +388,32 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                           r in ('heading', 'speed') for r in roles)}
         pending: list[bytes] = []
         pending_ns: list[int] = []
-        interleave: list = []
+        interleave: list[tuple[int, int, float]] = []
+
+        def account(fed: FeedResult, inputs: int) -> None:
+            nonlocal read, processed
+            read += inputs
+            processed += fed.accepted
+            rejected.update(fed.rejected)
+
+        def add_interleaved(topic: str, msg) -> None:
+            for role in by_topic[topic]:
+                try:
+                    interleave.append((len(pending), *router.interleaved_value(role, msg)))
+                except (ValueError, ArithmeticError, AttributeError) as exc:
+                    account(engine.reject(role, 'conversion_error', str(exc)), 1)
 
         def flush() -> None:
-            nonlocal read, processed
             if not pending:
-                for _, call in interleave:
-                    emit(call())
-                interleave.clear()
                 return
             batch = decode_imu_cdr(pending)
-            if batch is None:
-                calls = interleave[::-1]
-                for k, (raw, t_ns) in enumerate(zip(pending, pending_ns)):
-                    while calls and calls[-1][0] <= k:
-                        emit(calls.pop()[1]())
-                    emit(handle(imu_topic, t_ns, deserialize(raw, 'sensor_msgs/msg/Imu')))
-                for _, call in calls[::-1]:
-                    emit(call())
-            else:
-                snaps, bad = router.feed_imu_batch(
-                    batch, np.array(pending_ns, dtype=np.int64) * 1e-9, interleave)
-                read += len(batch)
-                processed += len(batch) - sum(bad.values())
-                for reason, count in bad.items():
-                    rejected[f'imu.{reason}'] += count
-                emit(snaps)
+            if batch is None:  # not one CDR layout: deserialised one by one
+                batch = ImuBatch.from_messages(
+                    [deserialize(raw, 'sensor_msgs/msg/Imu') for raw in pending])
+            fed = router.feed_imu_batch(batch, np.array(pending_ns, dtype=np.int64) * 1e-9,
+                                        Interleaved.of(interleave))
+            account(fed, len(batch) + len(interleave))
+            emit(list(fed.snapshots))
             pending.clear()
             pending_ns.clear()
             interleave.clear()
@@ -437,10 +428,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                         flush()
                 elif pending and topic in headerless and msgtype == 'std_msgs/msg/Float64' \
                         and math.isfinite(engine.now):
-                    msg = deserialize(raw, msgtype)
-                    interleave.append((len(pending),
-                                       lambda topic=topic, t_ns=t_ns, msg=msg:
-                                       handle(topic, t_ns, msg)))
+                    add_interleaved(topic, deserialize(raw, msgtype))
                 else:
                     flush()
                     emit(handle(topic, t_ns, deserialize(raw, msgtype)))
@@ -461,7 +449,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     result.processed = processed
     result.rejected = rejected
     result.snapshots = len(series.rows)
-    result.counters = dict(sorted(counters.items()))
+    result.counters = dict(sorted(engine.counters.items()))
     if with_reference:
         epochs = _epochs(fixes, ins, params)
         result.consistency = evaluate(epochs, params['alert.probability'])

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from navprop_ros.core.budget import AlertConfig, BudgetEngine, EngineConfig
+from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.config import AlertConfig, EngineConfig
+from navprop_ros.core.interleave import HEADING, Interleaved, SPEED
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.units import DEG, KNOT
@@ -20,8 +22,8 @@ def _drive(engine, t_end, rate=2.0, heading=50.0, speed=V80, start=0.0):
     n = int(round((t_end - start) * rate))
     for i in range(n + 1):
         t = start + i / rate
-        snaps += engine.on_heading(t, heading * DEG)
-        snaps += engine.on_speed(t, speed)
+        snaps += engine.on_heading(t, heading * DEG).snapshots
+        snaps += engine.on_speed(t, speed).snapshots
     return snaps
 
 
@@ -29,7 +31,7 @@ def test_input_rules_are_counted_per_reason():
     """NaN, repeats, backwards stamps and absurd speeds are rejected and counted."""
     e = BudgetEngine(EngineConfig())
     _drive(e, 10.0)
-    assert e.on_heading(5.0, 0.1) == [] and e.counters['heading.time_backwards'] == 1
+    assert e.on_heading(5.0, 0.1).snapshots == () and e.counters['heading.time_backwards'] == 1
     e.on_heading(10.0, 0.1)
     assert e.counters['heading.time_repeat'] == 1
     e.on_heading(11.0, math.nan)
@@ -39,7 +41,7 @@ def test_input_rules_are_counted_per_reason():
     assert e.counters['speed.speed_out_of_range'] == 2
     e.on_heading(12.0, 7.0)  # beyond 2 pi: wrapped, not rejected
     assert e.counters['heading.heading_wrapped'] == 1
-    assert e.last_rejection[0] == 'speed'
+    assert e.last_rejection.source == 'speed'
 
 
 def test_stale_speed_assumes_max_not_zero():
@@ -48,7 +50,7 @@ def test_stale_speed_assumes_max_not_zero():
     _drive(e, 10.0)
     snaps = []
     for i in range(1, 21):
-        snaps += e.on_heading(10.0 + i * 0.5, 50 * DEG)
+        snaps += e.on_heading(10.0 + i * 0.5, 50 * DEG).snapshots
     assert snaps[-1].speed_mps == 50.0
     assert 'speed_assumed_max' in snaps[-1].flags
     assert all(s.speed_mps == pytest.approx(V80) for s in snaps[:1])
@@ -58,7 +60,7 @@ def test_time_jump_is_flagged():
     """A gap beyond max_dt_s is propagated across and flagged."""
     e = BudgetEngine(EngineConfig(max_dt_s=1.0))
     _drive(e, 10.0)
-    snaps = e.on_heading(30.0, 50 * DEG)
+    snaps = e.on_heading(30.0, 50 * DEG).snapshots
     assert e.counters['time_jump'] == 1
     assert 'time_jump' in snaps[0].flags
     assert snaps[-1].stamp_s == 30.0
@@ -136,15 +138,15 @@ def test_arbitrary_inputs_never_raise_and_keep_covariance_psd(seq):
     for kind, stamp, value in seq:
         fed += 1
         if kind == 'heading':
-            snaps = e.on_heading(stamp, value)
+            snaps = e.on_heading(stamp, value).snapshots
         elif kind == 'speed':
-            snaps = e.on_speed(stamp, value)
+            snaps = e.on_speed(stamp, value).snapshots
         elif kind == 'temperature':
-            snaps = e.on_temperature(stamp, value)
+            snaps = e.on_temperature(stamp, value).snapshots
         elif kind == 'imu':
-            snaps = e.on_imu(stamp, omega=(value, 0.0, 0.0))
+            snaps = e.on_imu(stamp, omega=(value, 0.0, 0.0)).snapshots
         else:
-            snaps = e.on_fix(stamp, np.eye(3) * value)
+            snaps = e.on_fix(stamp, np.eye(3) * value).snapshots
         for s in snaps:
             assert np.all(np.isfinite(s.cov_pos))
             assert np.allclose(s.cov_pos, s.cov_pos.T)
@@ -198,18 +200,25 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
     def flush():
         if pending or interleave:
             stamps = np.array([p[0] for p in pending])
-            out, _ = batched.on_imu_batch(
+            out = batched.on_imu_batch(
                 stamps, quaternion=np.array([p[1] for p in pending]).reshape(-1, 4),
                 omega=np.array([p[2] for p in pending]).reshape(-1, 3),
-                force=np.array([p[3] for p in pending]).reshape(-1, 3), interleave=interleave)
-            snaps_batched.extend(out)
+                force=np.array([p[3] for p in pending]).reshape(-1, 3),
+                interleaved=Interleaved.of(interleave))
+            snaps_batched.extend(out.snapshots)
             pending.clear()
             interleave.clear()
 
-    def side(engine, kind, k):
+    def side(kind, k):
         if kind == 'heading_now':
-            return engine.on_heading(None, (40.0 + 3 * k) * DEG)
-        return engine.on_speed(None, V80 + (200.0 if k % 7 == 0 else 0.1 * k))
+            return HEADING, (40.0 + 3 * k) * DEG
+        return SPEED, V80 + (200.0 if k % 7 == 0 else 0.1 * k)
+
+    def side_one(engine, kind, k):
+        code, value = side(kind, k)
+        if code == HEADING:
+            return engine.on_heading(None, value).snapshots
+        return engine.on_speed(None, value).snapshots
 
     for k, (kind, delta, quality) in enumerate(seq):
         stamp = t + delta if math.isfinite(delta) else math.nan
@@ -218,12 +227,13 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
         if kind == 'imu' and math.isfinite(delta) and delta > 0:
             t = stamp
         if kind.endswith('_now'):
-            snaps_one += side(one, kind, k)
-            interleave.append((len(pending), lambda kind=kind, k=k: side(batched, kind, k)))
+            snaps_one += side_one(one, kind, k)
+            interleave.append((len(pending), *side(kind, k)))
             continue
         if kind == 'imu':
             q, w, a = _imu_values(quality, k)
-            snaps_one += one.on_imu(stamp, quaternion=tuple(q), omega=tuple(w), force=tuple(a))
+            snaps_one += one.on_imu(stamp, quaternion=tuple(q), omega=tuple(w),
+                                    force=tuple(a)).snapshots
             pending.append((stamp, q, w, a))
             if len(pending) >= next(cut):
                 flush()
@@ -231,11 +241,11 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
         flush()
         for engine, snaps in ((one, snaps_one), (batched, snaps_batched)):
             if kind == 'heading':
-                snaps += engine.on_heading(stamp, 50.0 * DEG)
+                snaps += engine.on_heading(stamp, 50.0 * DEG).snapshots
             elif kind == 'speed':
-                snaps += engine.on_speed(stamp, V80)
+                snaps += engine.on_speed(stamp, V80).snapshots
             else:
-                snaps += engine.on_fix(stamp, None)
+                snaps += engine.on_fix(stamp, None).snapshots
     flush()
     assert one.counters == batched.counters
     assert len(snaps_one) == len(snaps_batched)

@@ -1,0 +1,197 @@
+"""The engine's IMU batch path: many samples at once, the result of one by one.
+
+The replay's fast path: the checks are vectorised and the engine steps only
+where a sample crosses a grid point, jumps in time, or an interleaved
+headerless input (:class:`~navprop_ros.core.interleave.Interleaved`) arrived,
+holding the sample before it, exactly as the per-sample path does.
+:class:`ImuBatchPath` is a base of
+:class:`~navprop_ros.core.budget.BudgetEngine`.
+"""
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.config import EngineConfig
+from navprop_ros.core.grid import TimeGrid
+from navprop_ros.core.imu_hold import ImuHold
+from navprop_ros.core.inputs import batch_all_valid, batch_reason_codes, BATCH_REASONS, \
+    StampGuard
+from navprop_ros.core.interleave import HEADING, Interleaved
+from navprop_ros.core.model import ErrorModel
+from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Tally
+
+__all__ = ['ImuBatchPath']
+
+Rows = NDArray[np.float64] | None
+
+
+class ImuBatchPath:
+    """``on_imu_batch`` and its helpers; the state and steps are the engine's."""
+
+    config: EngineConfig
+    tally: Tally
+    guard: StampGuard
+    hold: ImuHold
+    grid: TimeGrid
+    model: ErrorModel | None
+    _now: float
+
+    # -- provided by the engine ------------------------------------------------------
+    def _take_heading(self, stamp: float | None, heading_rad: float,
+                      out: ResultBuilder) -> None:
+        raise NotImplementedError
+
+    def _take_speed(self, stamp: float | None, speed_mps: float, out: ResultBuilder) -> None:
+        raise NotImplementedError
+
+    def _take_imu(self, stamp: float, quaternion: tuple[float, ...] | None,
+                  omega: tuple[float, ...] | None, force: tuple[float, ...] | None,
+                  out: ResultBuilder) -> None:
+        raise NotImplementedError
+
+    def _advance(self, stamp: float, out: ResultBuilder) -> None:
+        raise NotImplementedError
+
+    # -- the batch path --------------------------------------------------------------
+    def on_imu_batch(self, stamps: NDArray[np.float64], *, quaternion: Rows = None,
+                     omega: Rows = None, force: Rows = None,
+                     interleaved: Interleaved | None = None) -> FeedResult:
+        """Accept consecutive IMU samples at once; the same result as ``on_imu`` each.
+
+        Parameters
+        ----------
+        stamps : ndarray, shape (N,)
+            Times, s.
+        quaternion : ndarray, shape (N, 4), optional
+            Orientations ``(x, y, z, w)``, IMU frame to ENU (None: absent in all).
+        omega, force : ndarray, shape (N, 3), optional
+            Angular rates (rad/s) and specific forces (m/s^2), IMU frame.
+        interleaved : Interleaved, optional
+            Headerless headings and speeds that arrived among the samples,
+            taken at the engine's clock where they arrived (inputs that do
+            not move the clock; one that did would make the samples after it
+            late and is not allowed here).
+
+        Returns
+        -------
+        FeedResult
+            The snapshots completed, in order, and the accounting of the
+            samples and the interleaved inputs.
+        """
+        stamps = np.asarray(stamps, dtype=np.float64)
+        events = Interleaved.empty() if interleaved is None else interleaved
+        out = ResultBuilder()
+        if self.model is None and self.config.heading_from_imu:
+            # alignment happens inside the batch: take the per-sample path
+            self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
+        else:
+            self._imu_vectorised(stamps, quaternion, omega, force, events, out)
+        return self.tally.add(out.build())
+
+    def _take_interleaved(self, events: Interleaved, j: int, out: ResultBuilder) -> None:
+        """Apply interleaved input ``j`` at the engine's clock."""
+        value = float(events.value[j])
+        if int(events.kind[j]) == HEADING:
+            self._take_heading(None, value, out)
+        else:
+            self._take_speed(None, value, out)
+
+    def _imu_one_by_one(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,
+                        force: Rows, events: Interleaved, out: ResultBuilder) -> None:
+        """Feed a batch sample by sample, with its interleaved inputs in arrival order."""
+        for is_sample, k in events.arrival(stamps.size):
+            if not is_sample:
+                self._take_interleaved(events, k, out)
+                continue
+            self._take_imu(float(stamps[k]),
+                           None if quaternion is None else tuple(quaternion[k].tolist()),
+                           None if omega is None else tuple(omega[k].tolist()),
+                           None if force is None else tuple(force[k].tolist()), out)
+
+    def _imu_vectorised(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,
+                        force: Rows, events: Interleaved, out: ResultBuilder) -> None:
+        """Check a batch at once, then advance over its accepted samples."""
+        n = stamps.size
+        last = self.guard.last('imu')
+        if n == 0 or batch_all_valid(stamps, last, quaternion, omega, force):
+            # the common case, checked at once: every sample passes
+            accepted = np.arange(n)
+        else:
+            codes = batch_reason_codes(stamps, last, quaternion, omega, force)
+            _count_refused(codes, stamps, out)
+            accepted = np.flatnonzero(codes == 0)
+        out.accept('imu', int(accepted.size))
+        if accepted.size:
+            self.guard.accept('imu', float(stamps[accepted[-1]]))
+        times = stamps[accepted]
+        late = int(np.count_nonzero(times < self._now))
+        if late:
+            out.count('imu.late', late)
+        # the interleaved inputs by position among the accepted samples
+        positions = np.searchsorted(accepted, events.index).tolist()
+        self._batch_advance(times, accepted, late, positions, events,
+                            (quaternion, omega, force), out)
+
+    def _jumps(self, times: NDArray[np.float64], late: int) -> list[int]:
+        """Return the positions of the samples that jump beyond ``max_dt_s``, and N."""
+        size = times.size
+        jumps: list[int] = []
+        if late < size:
+            before = np.concatenate([[self._now], times[late:-1]])
+            jumps = (np.flatnonzero(times[late:] - before > self.config.max_dt_s)
+                     + late).tolist()
+        jumps.append(size)
+        return jumps
+
+    def _batch_advance(self, times: NDArray[np.float64], rows: NDArray[np.int64], late: int,
+                       positions: list[int], events: Interleaved,
+                       fields: tuple[Rows, Rows, Rows], out: ResultBuilder) -> None:
+        """Advance over the accepted samples ``times`` (rows ``rows`` of the batch).
+
+        Only a sample that passes a grid point or jumps beyond ``max_dt_s``,
+        and an interleaved input, does anything but move the clock; each is
+        taken as the per-sample path would, holding the sample before it.
+        ``positions[j]``: interleaved input ``j`` comes before accepted sample
+        ``positions[j]``.
+        """
+        size = times.size
+        jumps = self._jumps(times, late)
+        calls = positions + [size + 1]
+        j = c = k = 0
+        while True:
+            crossing = size
+            if self.model is not None:
+                crossing = max(k, int(np.searchsorted(times, self.grid.next_point())))
+            while jumps[j] < k:
+                j += 1
+            event = min(crossing, jumps[j], calls[c])
+            if event > size:
+                break
+            # the state after samples [0, event): hold the last, clock at the last on time
+            if event > 0:
+                self.hold.store_row(int(rows[event - 1]), *fields)
+            if event > late:
+                self._now = max(self._now, float(times[event - 1]))
+            if calls[c] == event:
+                self._take_interleaved(events, c, out)
+                c, k = c + 1, event
+            elif event < size:
+                self._advance(float(times[event]), out)
+                k = event + 1
+            else:
+                break
+
+
+def _count_refused(codes: NDArray[np.int8], stamps: NDArray[np.float64],
+                   out: ResultBuilder) -> None:
+    """Count a batch's refused samples by reason; name the last one."""
+    for code, name in BATCH_REASONS.items():
+        count = int(np.count_nonzero(codes == code))
+        if count:
+            out.refuse('imu', name, 'imu samples rejected in a batch', count)
+    refused = np.flatnonzero(codes)
+    if refused.size:
+        k = int(refused[-1])
+        out.rejection = Rejection(source='imu', reason=BATCH_REASONS[int(codes[k])],
+                                  detail=f'imu sample at {float(stamps[k])!r} rejected '
+                                         f'in a batch')

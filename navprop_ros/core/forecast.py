@@ -1,0 +1,80 @@
+"""The forecast: how long until the alert quantity reaches the threshold."""
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.config import AlertConfig
+from navprop_ros.core.model import ErrorModel, Kinematics
+from navprop_ros.core.probability import horizontal_radii
+
+__all__ = ['forecast_horizons', 'quantity_covariances', 'time_to_threshold']
+
+
+def forecast_horizons(lookahead_s: float) -> tuple[float, ...]:
+    """Return the forecast's sample times: 5 s to 10 min, then 60 s steps."""
+    fine = np.arange(5.0, min(600.0, lookahead_s) + 1e-9, 5.0)
+    coarse = np.arange(660.0, lookahead_s + 1e-9, 60.0)
+    out = np.concatenate([fine, coarse])
+    if out.size == 0 or out[-1] < lookahead_s:
+        out = np.append(out, lookahead_s)
+    return tuple(float(x) for x in out)
+
+
+def quantity_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[float, ...],
+                         envelope: bool) -> NDArray[np.float64]:
+    """Return the horizontal covariance of the alert quantity at each horizon.
+
+    Parameters
+    ----------
+    model : ErrorModel
+        The model now (not changed).
+    kin : Kinematics
+        Held over the forecast.
+    horizons : tuple of float
+        Times ahead, s, rising.
+    envelope : bool
+        The envelope covariance rather than the position covariance.
+
+    Returns
+    -------
+    ndarray, shape (len(horizons), 2, 2)
+        East-north covariances, m^2.
+    """
+    forecast = getattr(model, 'forecast_covariances', None)
+    if forecast is not None:
+        return np.asarray(forecast(kin, horizons, envelope=envelope), dtype=np.float64)
+    covs = []
+    twin = model.copy()
+    previous = 0.0
+    for horizon in horizons:
+        twin.propagate(horizon - previous, kin)
+        previous = horizon
+        covs.append(twin.envelope_covariance(kin) if envelope
+                    else twin.position_covariance()[:2, :2])
+    return np.array(covs)
+
+
+def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float, ...],
+                      alert: AlertConfig, quantity_m: float) -> float:
+    """Return the time (s) until the alert quantity reaches the threshold.
+
+    The radius at each forecast horizon comes from the interpolated table
+    (relative error below 1e-5), and the crossing is interpolated linearly
+    between the horizons that bracket it: 0 once exceeded, +inf beyond the
+    last horizon.
+    """
+    if quantity_m >= alert.threshold_m:
+        return 0.0
+    covs = quantity_covariances(model, kin, horizons, alert.use_envelope)
+    radii = horizontal_radii(covs, alert.probability)
+    above = np.flatnonzero(radii >= alert.threshold_m)
+    if above.size == 0:
+        return math.inf
+    j = int(above[0])
+    t_hi, r_hi = horizons[j], float(radii[j])
+    t_lo, r_lo = (0.0, quantity_m) if j == 0 else (horizons[j - 1], float(radii[j - 1]))
+    if r_hi <= r_lo:
+        return t_hi
+    return t_lo + (t_hi - t_lo) * (alert.threshold_m - r_lo) / (r_hi - r_lo)

@@ -1,0 +1,165 @@
+"""The engine's input checks, per sample and vectorised over an IMU batch.
+
+Each check names the rule an input broke (the ``<reason>`` of its counter):
+
+- a non-finite value or stamp: ``non_finite``;
+- a stamp older than or equal to the input's previous one: ``time_backwards``
+  or ``time_repeat``;
+- an orientation whose norm is off 1 by more than
+  :data:`QUATERNION_TOLERANCE`: ``non_unit_quaternion``;
+- a fix covariance that is not a finite, sane PSD matrix: ``bad_covariance``.
+"""
+
+import math
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['QUATERNION_TOLERANCE', 'BATCH_REASONS', 'StampGuard', 'imu_sample_problem',
+           'batch_all_valid', 'batch_reason_codes', 'fix_covariance']
+
+#: a quaternion whose norm differs from 1 by more than this is rejected
+QUATERNION_TOLERANCE = 1e-2
+
+#: the reason codes of :func:`batch_reason_codes` (0: accepted)
+BATCH_REASONS = {1: 'non_finite', 2: 'non_unit_quaternion', 3: 'time_repeat',
+                 4: 'time_backwards'}
+
+#: a fix variance beyond this (a 1e6 m sigma) is not a position update
+_MAX_FIX_VARIANCE_M2 = 1e12
+
+Rows = NDArray[np.float64] | None
+
+
+class StampGuard:
+    """The newest accepted stamp of each input, and the order rule."""
+
+    def __init__(self) -> None:
+        self._last: dict[str, float] = {}
+
+    def last(self, source: str, default: float = -math.inf) -> float:
+        """Return the newest accepted stamp of ``source``, s (``default`` if none)."""
+        return self._last.get(source, default)
+
+    def problem(self, source: str, stamp: float) -> str | None:
+        """Check a stamp; accept it (remember it) or return the broken rule."""
+        if not math.isfinite(stamp):
+            return 'non_finite'
+        last = self._last.get(source)
+        if last is not None and stamp <= last:
+            return 'time_repeat' if stamp == last else 'time_backwards'
+        self._last[source] = stamp
+        return None
+
+    def accept(self, source: str, stamp: float) -> None:
+        """Remember ``stamp`` as the newest accepted of ``source`` (checked already)."""
+        self._last[source] = stamp
+
+    def describe(self, source: str, stamp: float) -> str:
+        """Return the detail of a stamp rejection."""
+        return f'{source} stamp {stamp!r} not after {self._last.get(source)!r}'
+
+
+def imu_sample_problem(quaternion: Sequence[float] | None, omega: Sequence[float] | None,
+                       force: Sequence[float] | None) -> tuple[str, str] | None:
+    """Check one IMU sample's values; return ``(reason, detail)`` or None if usable."""
+    isfinite = math.isfinite
+    for group in (quaternion, omega, force):
+        if group is not None and not all(isfinite(v) for v in group):
+            return 'non_finite', 'IMU value is NaN or Inf'
+    if quaternion is not None:
+        norm = math.sqrt(sum(v * v for v in quaternion))
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            return 'non_unit_quaternion', f'IMU quaternion norm {norm:.4f} is not 1'
+    return None
+
+
+def batch_all_valid(stamps: NDArray[np.float64], last: float, quaternion: Rows,
+                    omega: Rows, force: Rows) -> bool:
+    """Return True if every sample of a batch passes the per-sample checks.
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (N,)
+        Times, s (N >= 1).
+    last : float
+        The newest accepted IMU stamp before the batch, s.
+    quaternion : ndarray, shape (N, 4), or None
+        Orientations.
+    omega, force : ndarray, shape (N, 3), or None
+        Rates and specific forces.
+    """
+    if not stamps[0] > last or (stamps.size > 1 and not np.all(stamps[1:] > stamps[:-1])):
+        return False
+    # a sum is finite only if every term is (an overflow just takes the slow path)
+    for group in (quaternion, omega, force):
+        if group is not None and not math.isfinite(float(np.add.reduce(group, None))):
+            return False
+    if quaternion is not None:
+        norm = np.sqrt(np.einsum('ij,ij->i', quaternion, quaternion))
+        if not np.all(np.abs(norm - 1.0) <= QUATERNION_TOLERANCE):
+            return False
+    return bool(math.isfinite(stamps[-1]))
+
+
+def batch_reason_codes(stamps: NDArray[np.float64], last: float, quaternion: Rows,
+                       omega: Rows, force: Rows) -> NDArray[np.int8]:
+    """Apply the per-sample rules to a batch; return each sample's reason code.
+
+    The codes are those of :data:`BATCH_REASONS`, 0 for an accepted sample,
+    in the per-sample order of the checks: values, quaternion norm, stamp,
+    stamp order. The arguments are those of :func:`batch_all_valid`.
+    """
+    n = stamps.size
+    reason = np.zeros(n, dtype=np.int8)
+    finite = np.ones(n, dtype=bool)
+    for group in (quaternion, omega, force):
+        if group is not None:
+            finite &= np.isfinite(group).all(axis=1)
+    reason[~finite] = 1
+    if quaternion is not None:
+        with np.errstate(invalid='ignore'):
+            norm = np.sqrt(np.sum(quaternion * quaternion, axis=1))
+        reason[(reason == 0) & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)] = 2
+    reason[(reason == 0) & ~np.isfinite(stamps)] = 1
+    # accepted stamps rise strictly, so "after the last accepted" is "after the
+    # running maximum" of every earlier sample that passed the value checks
+    valid = reason == 0
+    running = np.maximum.accumulate(np.where(valid, stamps, -math.inf))
+    previous = np.concatenate([[last], np.maximum(running[:-1], last)])
+    reason[valid & (stamps == previous)] = 3
+    reason[valid & (stamps < previous)] = 4
+    return reason
+
+
+def fix_covariance(cov: NDArray[np.float64] | None,
+                   default_sigma_m: float) -> NDArray[np.float64] | None:
+    """Return a usable fix covariance, or None if it is not finite, PSD and sane.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (3, 3), or None
+        Position covariance, ENU, m^2; None for the default.
+    default_sigma_m : float
+        1-sigma per axis of a fix without covariance, m.
+
+    Returns
+    -------
+    ndarray, shape (3, 3), or None
+        The symmetrised covariance, m^2.
+    """
+    if cov is None:
+        return np.eye(3) * default_sigma_m ** 2
+    cov = np.asarray(cov, dtype=np.float64)
+    if cov.shape != (3, 3) or not np.all(np.isfinite(cov)) \
+            or np.max(np.abs(cov)) > _MAX_FIX_VARIANCE_M2:
+        return None
+    cov = 0.5 * (cov + cov.T)
+    try:
+        smallest = float(np.min(np.linalg.eigvalsh(cov)))
+    except np.linalg.LinAlgError:
+        return None
+    if smallest < -1e-9 * max(1.0, float(np.max(np.abs(cov)))):
+        return None
+    return cov
