@@ -35,6 +35,7 @@ setup(
             'navprop-replay = navprop_ros.tools.replay:main_exit',
             'navprop-simulate = navprop_ros.tools.simulate:main_exit',
             'navprop-tune = navprop_ros.tools.tune:main_exit',
+            'navprop-allan = navprop_ros.tools.allan:main_exit',
         ],
     },
 )

@@ -121,6 +121,9 @@ def load_scenario(path: Path) -> dict[str, Any]:
     """Read and check a scenario file; ScenarioError names the key."""
     tree = read_yaml_mapping(path, what='the scenario', expected='a mapping',
                              error=ScenarioError)
+    if 'static' in tree:
+        from navprop_ros.tools.simulate_static import load_static
+        return load_static(tree, path)
     try:
         sc = _merge(_DEFAULTS, tree, '')
         for key, value in sc['rates'].items():
@@ -503,6 +506,17 @@ def simulate(sc: dict[str, Any], out: Path) -> SimResult:
                      messages=counts)
 
 
+def _overrides(sc: dict[str, Any], imu_rate: float | None,
+               duration_scale: float | None) -> dict[str, Any]:
+    if imu_rate:
+        sc['rates']['imu_hz'] = _positive(imu_rate, '--imu-rate')
+    if duration_scale:
+        scale = _positive(duration_scale, '--duration-scale')
+        for leg in sc['trajectory']['legs']:
+            leg['duration_s'] = float(leg['duration_s']) * scale
+    return sc
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the simulator; return the exit status."""
     parser = argparse.ArgumentParser(prog='navprop-simulate',
@@ -516,13 +530,12 @@ def main(argv: list[str] | None = None) -> int:
         if '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
         sc = load_scenario(args.scenario)
-        if args.imu_rate:
-            sc['rates']['imu_hz'] = _positive(args.imu_rate, '--imu-rate')
-        if args.duration_scale:
-            scale = _positive(args.duration_scale, '--duration-scale')
-            for leg in sc['trajectory']['legs']:
-                leg['duration_s'] = float(leg['duration_s']) * scale
-        result = simulate(sc, args.out)
+        if sc.get('kind') == 'static':
+            from navprop_ros.tools.simulate_static import static_overrides, simulate_static
+            result = simulate_static(static_overrides(sc, args.imu_rate, args.duration_scale),
+                                     args.out)
+        else:
+            result = simulate(_overrides(sc, args.imu_rate, args.duration_scale), args.out)
     except ToolError as exc:
         print(f'navprop-simulate: error: {exc}', file=sys.stderr)
         return exc.exit_status
