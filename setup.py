@@ -36,6 +36,7 @@ setup(
             'navprop-simulate = navprop_ros.tools.simulate:main_exit',
             'navprop-tune = navprop_ros.tools.tune:main_exit',
             'navprop-allan = navprop_ros.tools.allan:main_exit',
+            'navprop-outages = navprop_ros.tools.outages:main_exit',
         ],
     },
 )

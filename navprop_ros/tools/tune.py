@@ -228,7 +228,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (prior and setup)')
     parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC')
     parser.add_argument('--out', type=Path, help='write the tuned parameters YAML here')
+    parser.add_argument('--outages', type=float, metavar='S',
+                        help='fit to S-second GNSS outages instead (navprop-outages), '
+                             'cross-validated on half of them')
+    parser.add_argument('--every', type=float, default=10.0, help='--outages: start spacing, s')
     args = parser.parse_args(argv)
+    if args.outages is not None:
+        from navprop_ros.tools.outage_fit import main_outages
+        return main_outages(args)
     try:
         remaps = parse_remaps(args.remap)
         params = load_params(args.params)
