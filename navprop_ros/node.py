@@ -11,12 +11,13 @@ stale-input detection on the node's clock (``use_sim_time`` honoured), a
 import math
 import sys
 import time
+from pathlib import Path
 from collections import Counter, deque
 from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
@@ -28,6 +29,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
     qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix, Temperature
@@ -36,6 +38,7 @@ from std_srvs.srv import Trigger
 
 from navprop_ros import params as params_mod
 from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
@@ -51,25 +54,54 @@ _RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CLOCK_RESET_S = 1.0
+_DECLARED = {spec.name: spec for spec in params_mod.SCHEMA}
+#: parameters read only by the node's health checks and outputs: a change keeps the budget
+_NODE_ONLY = frozenset({'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s', 'frame_id'})
 
 
-def _descriptor(spec: params_mod.ParamSpec) -> ParameterDescriptor:
-    desc = ParameterDescriptor(description=spec.description)
+def _descriptor(spec: Declaration) -> ParameterDescriptor:
+    """Return the ROS descriptor of a declared parameter: description, unit, range."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    desc = ParameterDescriptor(description=spec.description + unit)
     if spec.choices:
         desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-    if spec.low is not None and spec.high is not None:
-        if isinstance(spec.default, bool):
-            pass
-        elif isinstance(spec.default, int):
-            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                               step=1)]
-        elif isinstance(spec.default, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                            to_value=float(spec.high))]
-        else:
-            desc.additional_constraints = (f'{spec.length} numbers, each in '
-                                           f'[{spec.low:g}, {spec.high:g}]')
+    if spec.low is None or spec.high is None:
+        return desc
+    if spec.kind == 'int':
+        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                           step=1)]
+    elif spec.kind == 'float':
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                        to_value=float(spec.high))]
+    elif spec.kind == 'floats':
+        desc.additional_constraints = (f'{spec.length} numbers, each in '
+                                       f'[{spec.low:g}, {spec.high:g}]'
+                                       + (' (a 1-sigma)' if spec.sigma else ''))
     return desc
+
+
+def _plain(value: Any) -> Any:
+    """Return a parameter value as plain Python (arrays as lists)."""
+    if hasattr(value, 'tolist'):
+        return value.tolist()
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _as_declared(param: Parameter) -> Parameter:
+    """Return ``param`` with an integer (or integer list) given for floats as floats.
+
+    Lets ``ros2 param set /navprop alert.threshold_m 1000`` through to the
+    range checks, as a parameter file with ``threshold_m: 1000`` is.
+    """
+    spec = _DECLARED.get(param.name)
+    if spec is None:
+        return param
+    if spec.kind == 'float' and param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    if spec.kind == 'floats' and param.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
+                         [float(v) for v in param.value])
+    return param
 
 
 def _time_msg(stamp_s: float) -> TimeMsg:
@@ -155,9 +187,9 @@ class NavpropNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(params_mod.NODE_NAME, **kwargs)
-        for spec in params_mod.SCHEMA:
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        self.values = params_mod.validate(self._current_values())
+        self.values = self._declare_parameters()
+        self.add_pre_set_parameters_callback(
+            lambda parameters: [_as_declared(p) for p in parameters])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -193,21 +225,30 @@ class NavpropNode(Node):
             f"{self.values['alert.threshold_m']:g} m ({self.values['alert.probability']:g})")
 
     # -- parameters ------------------------------------------------------------------
-    def _current_values(self) -> dict[str, Any]:
-        out = {}
+    def _declare_parameters(self) -> dict[str, Any]:
+        """Judge the start-up parameters as the replay does, then declare them.
+
+        The overrides (``--params-file``, ``-p``, ``parameter_overrides``) are
+        validated by :func:`navprop_ros.params.validate`, the replay's check:
+        an unknown key, a wrong type, a negative 1-sigma or a value out of
+        range raises ConfigError naming the key. Integers given for floats
+        are declared as floats.
+        """
+        # rclpy keeps the overrides rcl parsed for this node (file and -p) here only
+        given = {name: _plain(p.value) for name, p in self._parameter_overrides.items()}
+        values = params_mod.validate(given)
         for spec in params_mod.SCHEMA:
-            value = self.get_parameter(spec.name).value
-            out[spec.name] = list(value) if isinstance(spec.default, list) else value
-        return out
+            self.declare_parameter(spec.name, values[spec.name], _descriptor(spec),
+                                   ignore_override=True)
+        return values
+
+    def _current_values(self) -> dict[str, Any]:
+        return {spec.name: _plain(self.get_parameter(spec.name).value)
+                for spec in params_mod.SCHEMA}
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         candidate = self._current_values()
-        for param in parameters:
-            if param.name == 'use_sim_time':
-                continue
-            value = param.value
-            candidate[param.name] = list(value) if isinstance(value, (list, tuple)) or \
-                hasattr(value, 'tolist') else value
+        candidate.update({p.name: _plain(p.value) for p in parameters})
         try:
             params_mod.validate(candidate)
         except ConfigError as exc:
@@ -216,13 +257,17 @@ class NavpropNode(Node):
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, parameters) -> None:
-        if all(p.name == 'use_sim_time' for p in parameters):
+        names = {p.name for p in parameters} - params_mod.IGNORED
+        if not names:
             return
         self.values = params_mod.validate(self._current_values())
+        if names <= _NODE_ONLY:
+            self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): '
+                                   'budget kept')
+            return
         self._build()
-        self.get_logger().info('parameters changed ('
-                               + ', '.join(p.name for p in parameters)
-                               + '): budget restarts from alignment')
+        self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): '
+                               'budget restarts from alignment')
 
     def _build(self) -> None:
         """(Re)create engine, router and subscriptions from the parameters."""
@@ -427,12 +472,79 @@ class NavpropNode(Node):
         return response
 
 
+USAGE = """\
+usage: navprop-node [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]
+
+The navprop node: a live inertial-navigation error budget. Parameters (see the
+README's table) come from a ros__parameters file (--params-file) or -p; an
+unknown key, a wrong type, a negative 1-sigma or a value out of range is
+refused at start, as navprop-replay refuses it.
+
+example:
+  navprop-node --ros-args --params-file config/jackal.yaml -r imu:=/imu/data
+
+exit status: 0 after SIGINT or SIGTERM; 2 on a bad parameter or argument.
+"""
+
+
+def _ros_args(argv: list[str]) -> list[str]:
+    """Return the arguments inside ``--ros-args ... [--]`` sections."""
+    out: list[str] = []
+    inside = False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
+def _params_files(ros_args: list[str]) -> list[str]:
+    return [ros_args[i + 1] for i, arg in enumerate(ros_args[:-1]) if arg == '--params-file']
+
+
+def check_arguments(argv: list[str]) -> None:
+    """Judge the command line before rclpy sees it.
+
+    Each ``--params-file`` is read with :func:`navprop_ros.params.load_params_file`,
+    the replay's reader, so a file is refused by the node with the replay's
+    message (the file, the key, the reason). ``-p`` values are judged with the
+    file's values when the node declares its parameters.
+
+    Raises
+    ------
+    ConfigError
+        ``"parameters: <file>: <key>: <reason>"``.
+    """
+    for path in _params_files(_ros_args(argv)):
+        try:
+            params_mod.load_params_file(Path(path))
+        except ConfigError as exc:
+            raise ConfigError(f'parameters: {exc}') from None
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit status 2 on a bad parameter."""
+    argv = list(sys.argv if args is None else args)
+    plain = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if {'-h', '--help'} & set(plain):
+        print(USAGE, end='')
+        return 0
+    if {'-h', '--help'} & set(_ros_args(argv)):
+        print(USAGE, end='', file=sys.stderr)
+        return 2
     try:
-        rclpy.init(args=args)
-    except RCLError as exc:
-        print(f'navprop: error: bad command-line arguments: {exc}', file=sys.stderr)
+        check_arguments(argv)
+    except ConfigError as exc:
+        print(f'navprop-node: error: {exc}', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=argv)
+    except (RCLError, UnknownROSArgsError) as exc:
+        print(f'navprop-node: error: bad command-line arguments: {exc}\n{USAGE}',
+              file=sys.stderr)
         return 2
     node = None
     status = 0
@@ -440,10 +552,10 @@ def main(args: list[str] | None = None) -> int:
         node = NavpropNode()
         rclpy.spin(node)
     except ConfigError as exc:
-        print(f'navprop: error: bad parameter: {exc}', file=sys.stderr)
+        print(f'navprop-node: error: parameters: {exc}', file=sys.stderr)
         status = 2
     except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-        print(f'navprop: error: bad parameter: {exc}', file=sys.stderr)
+        print(f'navprop-node: error: parameters: {exc}', file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -108,10 +108,9 @@ from numpy.typing import NDArray
 from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
+from navprop_ros.core.parameters import to_si
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
-from navprop_ros.core.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO_G,
-                                    MPS_PER_SQRT_H, PPM)
 
 __all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
            'NOISE_TERMS', 'BOUNDED_TERMS']
@@ -307,17 +306,16 @@ class FullModelConfig:
         data = coefficients.to_datasheet()
         return cls(**data, **kwargs)
 
+    def si(self, key: str) -> NDArray[np.float64]:
+        """Return the three-axis field ``key`` (a ``sources.<key>`` parameter) in SI, (3,).
+
+        The factor is the parameter's declaration (:mod:`navprop_ros.core.parameters`).
+        """
+        return np.asarray(to_si(f'sources.{key}', getattr(self, key)), dtype=float)
+
     def constants_si(self) -> NDArray[np.float64]:
         """Return the signed random constants, SI, in :data:`CONSTANT_COLUMNS` order (21,)."""
-        return np.concatenate([
-            np.array(self.misalignment_arcsec) * ARCSEC,
-            np.array(self.accel_bias_ug) * MICRO_G,
-            np.array(self.accel_scale_factor_ppm) * PPM,
-            np.array(self.gyro_bias_dph) * DPH,
-            np.array(self.gyro_scale_factor_ppm) * PPM,
-            np.array(self.accel_bias_temp_coeff_ug_per_degc) * MICRO_G,
-            np.array(self.gyro_bias_temp_coeff_dph_per_degc) * DPH,
-        ])
+        return np.concatenate([self.si(key) for key in self._SIGNED])
 
 
 class FullModel:
@@ -347,7 +345,8 @@ class FullModel:
         self._noise_setup()
         self._cache: OrderedDict = OrderedDict()
         self._cache_size = 512
-        self.set_position(config.latitude_deg * DEG, config.altitude_m)
+        self.set_position(float(to_si('position.latitude_deg', config.latitude_deg)),
+                          config.altitude_m)
         self.realign(kin)
 
     # -- configuration -------------------------------------------------------------
@@ -357,23 +356,18 @@ class FullModel:
         tau_a = np.array(cfg.accel_bias_correlation_time_s)
         # PSD of the driving white noise per sensor axis, SI
         psd = {
-            'angle_random_walk': (np.array(cfg.angle_random_walk_deg_per_sqrt_h)
-                                  * DEG_PER_SQRT_H) ** 2,
-            'velocity_random_walk': (np.array(cfg.velocity_random_walk_mps_per_sqrt_h)
-                                     * MPS_PER_SQRT_H) ** 2,
-            'gyro_bias_instability': gauss_markov_psd(
-                np.array(cfg.gyro_bias_instability_dph) * DPH, tau_g),
-            'accel_bias_instability': gauss_markov_psd(
-                np.array(cfg.accel_bias_instability_ug) * MICRO_G, tau_a),
-            'rate_random_walk': (np.array(cfg.rate_random_walk_dph_per_sqrt_h) * DPH
-                                 / math.sqrt(HOUR)) ** 2,
-            'accel_bias_random_walk': (np.array(cfg.accel_bias_random_walk_ug_per_sqrt_h)
-                                       * MICRO_G / math.sqrt(HOUR)) ** 2,
+            'angle_random_walk': cfg.si('angle_random_walk_deg_per_sqrt_h') ** 2,
+            'velocity_random_walk': cfg.si('velocity_random_walk_mps_per_sqrt_h') ** 2,
+            'gyro_bias_instability': gauss_markov_psd(cfg.si('gyro_bias_instability_dph'), tau_g),
+            'accel_bias_instability': gauss_markov_psd(cfg.si('accel_bias_instability_ug'),
+                                                       tau_a),
+            'rate_random_walk': cfg.si('rate_random_walk_dph_per_sqrt_h') ** 2,
+            'accel_bias_random_walk': cfg.si('accel_bias_random_walk_ug_per_sqrt_h') ** 2,
         }
         decay = {'gyro_bias_instability': 1.0 / tau_g, 'accel_bias_instability': 1.0 / tau_a}
         self._p0_shaping = {
-            'gyro_bias_instability': (np.array(cfg.gyro_bias_instability_dph) * DPH) ** 2,
-            'accel_bias_instability': (np.array(cfg.accel_bias_instability_ug) * MICRO_G) ** 2,
+            'gyro_bias_instability': cfg.si('gyro_bias_instability_dph') ** 2,
+            'accel_bias_instability': cfg.si('accel_bias_instability_ug') ** 2,
         }
         active = [name for name, value in psd.items() if np.any(value > 0)]
         if cfg.vertical_mode == 'baro_aided' and cfg.baro_sigma_m > 0:

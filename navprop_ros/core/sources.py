@@ -11,11 +11,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.units import ARCSEC, DPH, MICRO_G, PPM
+from navprop_ros.core.parameters import si_factor
 
 __all__ = [
     'AXES', 'SOURCE_GROUPS', 'TERM_NAMES', 'SourceCoefficients',
-    'REPORT_TEST_VALUES', 'group_of',
+    'REPORT_TEST_VALUES', 'group_of', 'DATASHEET_KEYS',
 ]
 
 AXES = ('x', 'y', 'z')
@@ -23,6 +23,9 @@ AXES = ('x', 'y', 'z')
 SOURCE_GROUPS = ('misalignment', 'accel_bias', 'accel_scale_factor', 'gyro_bias')
 #: one name per coefficient: ``<group>_<axis>``
 TERM_NAMES = tuple(f'{group}_{axis}' for group in SOURCE_GROUPS for axis in AXES)
+#: the parameter (``sources.<key>``) of each group, in datasheet units
+DATASHEET_KEYS = ('misalignment_arcsec', 'accel_bias_ug', 'accel_scale_factor_ppm',
+                  'gyro_bias_dph')
 
 
 def group_of(term: str) -> str:
@@ -74,13 +77,15 @@ class SourceCoefficients:
     def from_datasheet(cls, *, misalignment_arcsec=(0, 0, 0), accel_bias_ug=(0, 0, 0),
                        accel_scale_factor_ppm=(0, 0, 0),
                        gyro_bias_dph=(0, 0, 0)) -> 'SourceCoefficients':
-        """Build from datasheet units: arcsec, micro-g, ppm, deg/h."""
-        return cls(
-            misalignment=_vec3('misalignment_arcsec', misalignment_arcsec) * ARCSEC,
-            accel_bias=_vec3('accel_bias_ug', accel_bias_ug) * MICRO_G,
-            accel_scale_factor=_vec3('accel_scale_factor_ppm', accel_scale_factor_ppm) * PPM,
-            gyro_bias=_vec3('gyro_bias_dph', gyro_bias_dph) * DPH,
-        )
+        """Build from datasheet units: arcsec, micro-g, ppm, deg/h.
+
+        The factors are those of the ``sources.*`` parameter declarations
+        (:mod:`navprop_ros.core.parameters`).
+        """
+        given = {'misalignment_arcsec': misalignment_arcsec, 'accel_bias_ug': accel_bias_ug,
+                 'accel_scale_factor_ppm': accel_scale_factor_ppm, 'gyro_bias_dph': gyro_bias_dph}
+        return cls(**{group: _vec3(key, given[key]) * si_factor(f'sources.{key}')
+                      for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)})
 
     @classmethod
     def from_vector(cls, vector: NDArray[np.float64]) -> 'SourceCoefficients':
@@ -94,12 +99,8 @@ class SourceCoefficients:
 
     def to_datasheet(self) -> dict[str, list[float]]:
         """Return the coefficients in datasheet units, keyed by parameter name."""
-        return {
-            'misalignment_arcsec': (self.misalignment / ARCSEC).tolist(),
-            'accel_bias_ug': (self.accel_bias / MICRO_G).tolist(),
-            'accel_scale_factor_ppm': (self.accel_scale_factor / PPM).tolist(),
-            'gyro_bias_dph': (self.gyro_bias / DPH).tolist(),
-        }
+        return {key: (getattr(self, group) / si_factor(f'sources.{key}')).tolist()
+                for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)}
 
 
 #: the report's test values (section 3): 30 arcsec, 50 ug, 60 ppm, 0.01 deg/h

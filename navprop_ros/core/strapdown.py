@@ -30,8 +30,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.earth import E2, OMEGA_IE, R0
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO_G,
-                                    MPS_PER_SQRT_H, PPM)
+from navprop_ros.core.units import DEG
 
 __all__ = [
     'rotvec_to_mat', 'mat_to_rotvec', 'earth_terms', 'Leg', 'Trajectory',
@@ -341,25 +340,25 @@ def sample_imu_errors(config, n_runs: int, rng: np.random.Generator) -> ImuError
     -------
     ImuErrors
     """
-    def draw(values, unit):
-        return rng.standard_normal((n_runs, 3)) * np.abs(np.asarray(values)) * unit
+    def draw(key: str) -> NDArray[np.float64]:
+        return rng.standard_normal((n_runs, 3)) * np.abs(config.si(key))
 
     return ImuErrors(
-        misalignment=draw(config.misalignment_arcsec, ARCSEC),
-        accel_bias=draw(config.accel_bias_ug, MICRO_G),
-        accel_scale_factor=draw(config.accel_scale_factor_ppm, PPM),
-        gyro_bias=draw(config.gyro_bias_dph, DPH),
-        gyro_scale_factor=draw(config.gyro_scale_factor_ppm, PPM),
-        accel_temp_coeff=draw(config.accel_bias_temp_coeff_ug_per_degc, MICRO_G),
-        gyro_temp_coeff=draw(config.gyro_bias_temp_coeff_dph_per_degc, DPH),
-        arw=np.array(config.angle_random_walk_deg_per_sqrt_h) * DEG_PER_SQRT_H,
-        vrw=np.array(config.velocity_random_walk_mps_per_sqrt_h) * MPS_PER_SQRT_H,
-        gyro_gm_sigma=np.array(config.gyro_bias_instability_dph) * DPH,
+        misalignment=draw('misalignment_arcsec'),
+        accel_bias=draw('accel_bias_ug'),
+        accel_scale_factor=draw('accel_scale_factor_ppm'),
+        gyro_bias=draw('gyro_bias_dph'),
+        gyro_scale_factor=draw('gyro_scale_factor_ppm'),
+        accel_temp_coeff=draw('accel_bias_temp_coeff_ug_per_degc'),
+        gyro_temp_coeff=draw('gyro_bias_temp_coeff_dph_per_degc'),
+        arw=config.si('angle_random_walk_deg_per_sqrt_h'),
+        vrw=config.si('velocity_random_walk_mps_per_sqrt_h'),
+        gyro_gm_sigma=config.si('gyro_bias_instability_dph'),
         gyro_gm_tau=np.array(config.gyro_bias_correlation_time_s),
-        accel_gm_sigma=np.array(config.accel_bias_instability_ug) * MICRO_G,
+        accel_gm_sigma=config.si('accel_bias_instability_ug'),
         accel_gm_tau=np.array(config.accel_bias_correlation_time_s),
-        gyro_rw=np.array(config.rate_random_walk_dph_per_sqrt_h) * DPH / np.sqrt(HOUR),
-        accel_rw=np.array(config.accel_bias_random_walk_ug_per_sqrt_h) * MICRO_G / np.sqrt(HOUR),
+        gyro_rw=config.si('rate_random_walk_dph_per_sqrt_h'),
+        accel_rw=config.si('accel_bias_random_walk_ug_per_sqrt_h'),
         calibration_temperature_c=config.calibration_temperature_c)
 
 
