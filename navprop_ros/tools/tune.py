@@ -38,7 +38,9 @@ import yaml
 
 from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.report_propagator import ReportModel
-from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
+from navprop_ros.core.parameters import declaration, si_factor
+from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients, \
+    TERM_NAMES
 from navprop_ros.msgconv import InputRouter
 from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
@@ -193,8 +195,12 @@ def _nest(flat: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -> None:
-    """Write a ``navprop: ros__parameters:`` file with the tuned coefficients."""
-    sheet = SourceCoefficients.from_vector(coefficients).to_datasheet()
+    """Write a ``navprop: ros__parameters:`` file with the tuned coefficients.
+
+    The parameters are 1-sigma values: each estimate is written as its
+    magnitude (the budget uses the magnitude alone).
+    """
+    sheet = SourceCoefficients.from_vector(np.abs(coefficients)).to_datasheet()
     values = dict(params)
     for key, items in sheet.items():
         values[f'sources.{key}'] = [float(f'{v:.6g}') for v in items]
@@ -205,9 +211,8 @@ def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -
 
 
 def _report(result: TuneResult) -> str:
-    sheet = {'misalignment': ('arcsec', 1 / 4.84813681109536e-06),
-             'accel_bias': ('ug', 1 / 9.80665e-06), 'accel_scale_factor': ('ppm', 1e6),
-             'gyro_bias': ('deg/h', 1 / 4.84813681109536e-06)}
+    sheet = {group: (declaration(f'sources.{key}').unit, 1.0 / si_factor(f'sources.{key}'))
+             for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)}
     lines = [f'{result.epochs} fixes; drift RMS {result.rms_before:.3f} m without, '
              f'{result.rms_after:.3f} m with the estimate',
              f'{"term":24s} {"estimate":>12s} {"1-sigma":>10s} {"prior":>10s}  unit    used']

@@ -55,7 +55,9 @@ def test_recovers_dominant_coefficients(tune_bag, capsys):
     for group in ('gyro_bias', 'misalignment'):
         est, ref = getattr(got, group), truth.reshape(4, 3)[
             ('misalignment', 'accel_bias', 'accel_scale_factor', 'gyro_bias').index(group)]
-        assert np.all(np.abs(est - ref) <= 0.1 * np.abs(ref)), (group, est, ref)
+        # the file holds 1-sigma values: the magnitude of each (signed) estimate
+        assert np.all(est >= 0)
+        assert np.all(np.abs(est - np.abs(ref)) <= 0.1 * np.abs(ref)), (group, est, ref)
     # per-axis accelerometer biases are seen through their level projection only
     a_level = simplex_triad()[:2]
     from navprop_ros.tools.tune import _RecordingModel  # noqa: F401 (same model as the node)
