@@ -1,5 +1,7 @@
-# navprop node parameters (ros__parameters). Defaults: the report's test values
-# and its simplex triad; datasheet units in the names.
+# navprop node parameters (ros__parameters): every parameter at its default
+# (navprop_ros/core/parameters.py; the README's table). Defaults: the report's
+# test values and its simplex triad (triad.matrix left out); datasheet units in
+# the names; sources are 1-sigma values per sensor axis.
 navprop:
   ros__parameters:
     model: report
@@ -17,6 +19,7 @@ navprop:
       accel_bias_instability_ug: [0.0, 0.0, 0.0]
       accel_bias_correlation_time_s: [3600.0, 3600.0, 3600.0]
       rate_random_walk_dph_per_sqrt_h: [0.0, 0.0, 0.0]
+      accel_bias_random_walk_ug_per_sqrt_h: [0.0, 0.0, 0.0]
       accel_bias_temp_coeff_ug_per_degc: [0.0, 0.0, 0.0]
       gyro_bias_temp_coeff_dph_per_degc: [0.0, 0.0, 0.0]
     temperature:
@@ -57,4 +60,5 @@ navprop:
     publish_rate_hz: 1.0
     propagation_substeps: 10
     time_source: header
+    input_qos: sensor_data
     frame_id: map

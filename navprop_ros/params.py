@@ -193,3 +193,9 @@ def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any
         return validate(values)
     except ConfigError as exc:
         raise ConfigError(f'{path}: {exc}') from None
+
+
+if __name__ == '__main__':
+    # the README's parameter table: python -m navprop_ros.params
+    from navprop_ros.core.parameters import markdown_table
+    print(markdown_table())

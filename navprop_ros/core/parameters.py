@@ -25,7 +25,7 @@ from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO
     MPS_PER_SQRT_H, PPM
 
 __all__ = ['Declaration', 'DECLARATIONS', 'declaration', 'default_of', 'si_factor',
-           'to_si', 'markdown_table', 'KINDS']
+           'to_si', 'markdown_row', 'markdown_table', 'KINDS']
 
 #: the parameter types, as ROS knows them
 KINDS = ('bool', 'int', 'float', 'str', 'floats')
@@ -60,6 +60,8 @@ class Declaration:
         The allowed strings of a ``'str'`` parameter (empty: any string).
     length : int or None
         Number of elements of a ``'floats'`` parameter.
+    default_label : str
+        How the README table names a computed default.
     """
 
     name: str
@@ -74,6 +76,7 @@ class Declaration:
     sigma: bool = False
     choices: tuple[str, ...] = ()
     length: int | None = None
+    default_label: str = ''
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -160,7 +163,7 @@ def _sigmas(name: str, default: float, unit: str, factor: float, high: float,
             what: str) -> Declaration:
     return Declaration(name=f'sources.{name}', kind='floats', length=3, default=[default] * 3,
                        unit=unit, si_factor=factor, low=0.0, high=high, sigma=True,
-                       description=f'{what}, 1-sigma per axis')
+                       description=f'{what}, per sensor axis')
 
 
 def _three(name: str, default: float, unit: str, low: float, high: float,
@@ -171,21 +174,23 @@ def _three(name: str, default: float, unit: str, low: float, high: float,
 
 _SOURCES = (
     _sigmas('misalignment_arcsec', 30.0, 'arcsec', ARCSEC, 36000.0,
-            "initial misalignment: the report's X, Y (level) and Z (azimuth)"),
-    _sigmas('accel_bias_ug', 50.0, 'ug', MICRO_G, 1e6, 'accelerometer bias'),
-    _sigmas('accel_scale_factor_ppm', 60.0, 'ppm', PPM, 1e6, 'accelerometer scale factor'),
-    _sigmas('gyro_bias_dph', 0.01, 'deg/h', DPH, 3600.0, 'gyro bias'),
-    _sigmas('gyro_scale_factor_ppm', 0.0, 'ppm', PPM, 1e6, 'gyro scale factor (full)'),
+            "initial misalignment 1-sigma: the report's X, Y (level) and Z (azimuth)"),
+    _sigmas('accel_bias_ug', 50.0, 'ug', MICRO_G, 1e6, 'accelerometer bias 1-sigma'),
+    _sigmas('accel_scale_factor_ppm', 60.0, 'ppm', PPM, 1e6,
+            'accelerometer scale-factor error 1-sigma'),
+    _sigmas('gyro_bias_dph', 0.01, 'deg/h', DPH, 3600.0, 'gyro bias 1-sigma'),
+    _sigmas('gyro_scale_factor_ppm', 0.0, 'ppm', PPM, 1e6,
+            'gyro scale-factor error 1-sigma (full)'),
     _sigmas('angle_random_walk_deg_per_sqrt_h', 0.0, 'deg/sqrt(h)', DEG_PER_SQRT_H, 100.0,
             'gyro angle random walk (full)'),
     _sigmas('velocity_random_walk_mps_per_sqrt_h', 0.0, 'm/s/sqrt(h)', MPS_PER_SQRT_H, 100.0,
             'accelerometer velocity random walk (full)'),
     _sigmas('gyro_bias_instability_dph', 0.0, 'deg/h', DPH, 3600.0,
-            'gyro bias instability, the Gauss-Markov sigma (full)'),
+            'gyro bias instability: the Gauss-Markov 1-sigma (full)'),
     _three('sources.gyro_bias_correlation_time_s', 3600.0, 's', 1.0, 1e7,
            'gyro bias Gauss-Markov correlation time (full)'),
     _sigmas('accel_bias_instability_ug', 0.0, 'ug', MICRO_G, 1e6,
-            'accelerometer bias instability, the Gauss-Markov sigma (full)'),
+            'accelerometer bias instability: the Gauss-Markov 1-sigma (full)'),
     _three('sources.accel_bias_correlation_time_s', 3600.0, 's', 1.0, 1e7,
            'accelerometer bias Gauss-Markov correlation time (full)'),
     _sigmas('rate_random_walk_dph_per_sqrt_h', 0.0, 'deg/h/sqrt(h)', DPH / math.sqrt(HOUR),
@@ -193,9 +198,9 @@ _SOURCES = (
     _sigmas('accel_bias_random_walk_ug_per_sqrt_h', 0.0, 'ug/sqrt(h)',
             MICRO_G / math.sqrt(HOUR), 1e6, 'accelerometer bias random walk (full)'),
     _sigmas('accel_bias_temp_coeff_ug_per_degc', 0.0, 'ug/degC', MICRO_G, 1e5,
-            'accelerometer bias temperature coefficient (full)'),
+            'accelerometer bias temperature coefficient 1-sigma (full)'),
     _sigmas('gyro_bias_temp_coeff_dph_per_degc', 0.0, 'deg/h/degC', DPH, 1e3,
-            'gyro bias temperature coefficient (full)'),
+            'gyro bias temperature coefficient 1-sigma (full)'),
 )
 
 _FULL = (
@@ -223,9 +228,9 @@ _FULL = (
 
 _GEOMETRY_AND_INPUTS = (
     Declaration(name='triad.matrix', kind='floats', length=9, default_factory=_simplex_rows,
-                low=-1.0, high=1.0,
+                default_label='the simplex triad', low=-1.0, high=1.0,
                 description='sensor axes in the body frame (FLU), row-major: row i is axis i; '
-                            'orthonormal within 1e-6 (default: the simplex triad)'),
+                            'orthonormal within 1e-6'),
     _three('imu.mounting_rpy_deg', 0.0, 'deg', -360.0, 360.0,
            'rotation from the IMU frame to the body frame: roll, pitch, yaw'),
     Declaration(name='heading.source', kind='str', default='topic',
@@ -337,8 +342,8 @@ def _range_cell(decl: Declaration) -> str:
 
 
 def _default_cell(decl: Declaration) -> str:
-    if decl.default_factory is not None:
-        return 'see meaning'
+    if decl.default_label:
+        return decl.default_label
     return f'`{_cell(decl.default_value())}`'
 
 
