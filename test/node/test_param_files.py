@@ -1,0 +1,143 @@
+"""The node process and navprop-replay judge the same parameter files the same way.
+
+Each file is the shipped ``config/jackal.yaml`` plus one change; the real
+node (``navprop-node --ros-args --params-file F`` on a domain of this test
+process) and ``navprop-replay`` of the bundled Jackal bag must agree: both
+accept it (the node starts, the replay exits 0), or both exit 2 with the same
+message after ``error:``.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+JACKAL = ROOT / 'bags' / 'jackal_imu_odom.bag'
+JACKAL_REMAP = ['--remap', 'imu:=/imu/data', '--remap', 'odom:=/jackal_velocity_controller/odom']
+
+#: case -> (change to config/jackal.yaml's ros__parameters, expected message tail or None)
+CASES = {
+    'as_shipped': ({}, None),
+    'integers': ({'alert': {'threshold_m': 1000}, 'sources': {'accel_bias_ug': [50, 50, 50]}},
+                 None),
+    'typo': ({'alert': {'treshold_m': 1000.0}}, 'alert.treshold_m: unknown parameter'),
+    'negative_sigma': ({'sources': {'gyro_bias_dph': [-0.01, 0.01, 0.01]}},
+                       'sources.gyro_bias_dph[0]: -0.01 is negative; a 1-sigma must be >= 0'),
+    'negative_integer': ({'alert': {'threshold_m': -1}},
+                         'alert.threshold_m: -1 is below the minimum 0.001'),
+    'string': ({'alert': {'threshold_m': '1000'}},
+               "alert.threshold_m: expected a number, got '1000'"),
+    'out_of_range': ({'alert': {'probability': 0.3}},
+                     'alert.probability: 0.3 is below the minimum 0.5'),
+    'unknown_section': ({'alerts': {'threshold_m': 1000.0}},
+                        'alerts.threshold_m: unknown parameter'),
+    'inconsistent': ({'alert': {'warn_before_s': 9000.0}},
+                     'alert.warn_before_s: 9000 exceeds alert.lookahead_s = 7200'),
+    'other_node_only': ('navprp', "no 'navprop: ros__parameters:' section"),
+}
+
+
+def _env():
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(170 + os.getpid() % 50)
+    return env
+
+
+def _write(tmp_path: Path, case: str) -> Path:
+    change, _ = CASES[case]
+    tree = yaml.safe_load((ROOT / 'config' / 'jackal.yaml').read_text())
+    if isinstance(change, str):  # the parameters under another node's name
+        tree = {change: tree['navprop']}
+    else:
+        params = tree['navprop']['ros__parameters']
+        for section, values in change.items():
+            params.setdefault(section, {}).update(values)
+    path = tmp_path / f'{case}.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    return path
+
+
+def _error_line(text: str, program: str) -> str:
+    lines = [line for line in text.splitlines() if line.startswith(f'{program}: error: ')]
+    assert len(lines) == 1, text
+    return lines[0].removeprefix(f'{program}: error: ')
+
+
+def _node_verdict(args: list[str]) -> tuple[int, str]:
+    """Start the node; return (0, '') once it runs and stops on SIGINT, else (status, message)."""
+    proc = subprocess.Popen([str(BIN / 'navprop-node'), '--ros-args', *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=_env(), start_new_session=True)
+    out: list[str] = []
+    try:
+        os.set_blocking(proc.stdout.fileno(), False)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            line = proc.stdout.readline()
+            out.append(line)
+            if '] [navprop]: model ' in line:
+                proc.send_signal(signal.SIGINT)
+                assert proc.wait(timeout=20) == 0
+                return 0, ''
+            if not line:
+                time.sleep(0.05)
+        proc.wait(timeout=20)
+        out.append(proc.stdout.read() or '')
+        text = ''.join(out)
+        assert 'Traceback' not in text, text
+        return proc.returncode, _error_line(text, 'navprop-node')
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _replay_verdict(path: Path, out: Path) -> tuple[int, str]:
+    proc = subprocess.run([str(BIN / 'navprop-replay'), str(JACKAL), '--params', str(path),
+                           *JACKAL_REMAP, '--out', str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    if proc.returncode == 0:
+        return 0, ''
+    return proc.returncode, _error_line(proc.stderr, 'navprop-replay')
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_node_and_replay_give_the_same_verdict_and_message(tmp_path, case):
+    """Same file, same verdict: accepted by both, or exit 2 with one message naming the key."""
+    path = _write(tmp_path, case)
+    _, tail = CASES[case]
+    node = _node_verdict(['--params-file', str(path)])
+    replay = _replay_verdict(path, tmp_path / 'out')
+    expected = (0, '') if tail is None else (2, f'parameters: {path}: {tail}')
+    assert node == expected
+    assert replay == expected
+
+
+@pytest.mark.parametrize('arg,expected', [
+    ('alert.treshold_m:=100.0', (2, 'parameters: alert.treshold_m: unknown parameter')),
+    ('alert.threshold_m:=1000', (0, '')),
+    ('sources.accel_bias_ug:=[50,50,50]', (0, '')),
+    ('alert.threshold_m:=-1', (2, 'parameters: alert.threshold_m: -1 is below the minimum 0.001')),
+    ('sources.gyro_bias_dph:=[-0.01,0.01,0.01]',
+     (2, 'parameters: sources.gyro_bias_dph[0]: -0.01 is negative; a 1-sigma must be >= 0')),
+])
+def test_node_judges_dash_p_as_a_file_entry(arg, expected):
+    """``-p`` overrides meet the same checks and messages (without a file name)."""
+    assert _node_verdict(['-p', arg]) == expected
+
+
+def test_ros_args_help_prints_usage_and_exits_2():
+    """``navprop-node --ros-args --help``: the usage, status 2, no traceback."""
+    proc = subprocess.run([str(BIN / 'navprop-node'), '--ros-args', '--help'],
+                          capture_output=True, text=True, timeout=60, env=_env())
+    assert proc.returncode == 2
+    assert proc.stderr.startswith('usage: navprop-node [--ros-args')
+    assert 'Traceback' not in proc.stderr
+    assert '--params-file' in proc.stderr and 'exit status' in proc.stderr
