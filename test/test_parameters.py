@@ -136,3 +136,39 @@ def test_negative_sigma_refused_with_the_key_and_the_reason():
     # a correlation time is not a sigma: its own minimum speaks
     with pytest.raises(ConfigError, match=r'below the minimum 1$'):
         validate({'sources.gyro_bias_correlation_time_s': [0.5, 1.0, 1.0]})
+
+
+def test_core_config_defaults_are_the_declared_defaults():
+    """EngineConfig(), AlertConfig() and FullModelConfig()'s options: the parameters' defaults."""
+    from navprop_ros.core.config import AlertConfig, EngineConfig
+    from navprop_ros.params import engine_config, full_model_config
+
+    values = validate({})
+    built, default = engine_config(values), EngineConfig()
+    assert default.alert == built.alert == AlertConfig()
+    assert AlertConfig().threshold_m == 5556.0
+    for name in ('publish_rate_hz', 'substeps', 'fix_default_sigma_m', 'max_dt_s',
+                 'speed_hold_s', 'speed_max_mps', 'heading_from_imu'):
+        assert getattr(default, name) == getattr(built, name), name
+    np.testing.assert_array_equal(default.coefficients.as_vector(),
+                                  built.coefficients.as_vector())
+    np.testing.assert_array_equal(default.mat_bs, built.mat_bs)
+    np.testing.assert_array_equal(default.mat_bi, built.mat_bi)
+    full, bare = full_model_config(values), FullModelConfig()
+    for name in ('latitude_deg', 'altitude_m', 'earth_rate', 'coriolis', 'transport_rate',
+                 'vertical_mode', 'baro_sigma_m', 'alignment_mode', 'calibration_temperature_c',
+                 'gyro_bias_correlation_time_s', 'accel_bias_correlation_time_s'):
+        assert getattr(full, name) == getattr(bare, name), name
+
+
+def test_core_configs_refuse_with_the_declared_ranges():
+    """The core's limits are the parameters' (publish_rate_hz at most 100, as the node)."""
+    from navprop_ros.core.config import AlertConfig, EngineConfig
+
+    with pytest.raises(ConfigError, match=r'^publish_rate_hz: 200 is above the maximum 100$'):
+        EngineConfig(publish_rate_hz=200.0)
+    with pytest.raises(ConfigError, match=r'^alert.hysteresis: 0.7 is above the maximum 0.5$'):
+        AlertConfig(hysteresis=0.7)
+    with pytest.raises(ConfigError, match=r'^alert.warn_before_s: 800 exceeds '
+                                          r'alert.lookahead_s = 700$'):
+        AlertConfig(lookahead_s=700.0, warn_before_s=800.0)

@@ -1,10 +1,12 @@
 """The budget engine's configuration: alert settings and engine settings, SI.
 
-Each class checks its own ranges and raises :class:`ConfigError` naming the
-key; :func:`navprop_ros.params.engine_config` builds them from parameters.
+Defaults and ranges are the parameter declarations'
+(:mod:`navprop_ros.core.parameters`): each field is checked by the
+declaration of its parameter, which raises :class:`ConfigError` naming the
+parameter; :func:`navprop_ros.params.engine_config` builds both classes from
+parameters.
 """
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -14,7 +16,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
-from navprop_ros.core.probability import check_probability
+from navprop_ros.core.parameters import declaration, default_of
 from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients
 
@@ -24,20 +26,29 @@ __all__ = ['AlertConfig', 'EngineConfig', 'ModelFactory']
 ModelFactory = Callable[[Kinematics], ErrorModel]
 
 
+def _check_fields(config: object, fields: dict[str, str]) -> None:
+    """Check (and coerce) each field with the declaration of its parameter."""
+    for attr, name in fields.items():
+        object.__setattr__(config, attr, declaration(name).check(getattr(config, attr)))
+
+
 @dataclass(frozen=True, kw_only=True)
 class AlertConfig:
     """When to say *update needed*.
 
+    Each field is the ``alert.<field>`` parameter: its default and range are
+    the declaration's.
+
     Attributes
     ----------
     threshold_m : float
-        Horizontal error at ``probability`` that needs an update, m (> 0).
+        Horizontal error at ``probability`` that needs an update, m.
     probability : float
-        Probability of the horizontal radius, in (0, 1).
+        Probability of the horizontal radius.
     lookahead_s : float
         Forecast horizon, s; beyond it the forecast is +inf.
     warn_before_s : float
-        Alert when the forecast falls below this, s.
+        Alert when the forecast falls below this, s (at most ``lookahead_s``).
     use_envelope : bool
         Alert on the Schuler envelope bound instead of the current radius.
     hysteresis : float
@@ -45,29 +56,34 @@ class AlertConfig:
         threshold and above ``(1 + hysteresis)`` of ``warn_before_s``.
     """
 
-    threshold_m: float = 1852.0
-    probability: float = 0.95
-    lookahead_s: float = 7200.0
-    warn_before_s: float = 600.0
-    use_envelope: bool = True
-    hysteresis: float = 0.05
+    threshold_m: float = default_of('alert.threshold_m')
+    probability: float = default_of('alert.probability')
+    lookahead_s: float = default_of('alert.lookahead_s')
+    warn_before_s: float = default_of('alert.warn_before_s')
+    use_envelope: bool = default_of('alert.use_envelope')
+    hysteresis: float = default_of('alert.hysteresis')
 
     def __post_init__(self) -> None:
-        if not self.threshold_m > 0 or not math.isfinite(self.threshold_m):
-            raise ConfigError(f'alert.threshold_m: {self.threshold_m} must be positive')
-        check_probability(self.probability, name='alert.probability')
-        if not self.lookahead_s > 0:
-            raise ConfigError(f'alert.lookahead_s: {self.lookahead_s} must be positive')
-        if not 0 <= self.warn_before_s <= self.lookahead_s:
-            raise ConfigError(f'alert.warn_before_s: {self.warn_before_s} must lie in '
-                              f'[0, alert.lookahead_s = {self.lookahead_s}]')
-        if not 0 <= self.hysteresis < 1:
-            raise ConfigError(f'alert.hysteresis: {self.hysteresis} must lie in [0, 1)')
+        _check_fields(self, {key: f'alert.{key}' for key in (
+            'threshold_m', 'probability', 'lookahead_s', 'warn_before_s', 'use_envelope',
+            'hysteresis')})
+        if self.warn_before_s > self.lookahead_s:
+            raise ConfigError(f'alert.warn_before_s: {self.warn_before_s:g} exceeds '
+                              f'alert.lookahead_s = {self.lookahead_s:g}')
+
+
+#: EngineConfig field -> its parameter
+_ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation_substeps',
+                  'fix_default_sigma_m': 'fix.default_sigma_m', 'max_dt_s': 'max_dt_s',
+                  'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps'}
 
 
 @dataclass(frozen=True, kw_only=True)
 class EngineConfig:
     """Everything the engine needs, SI units.
+
+    The scalar settings are parameters (``_ENGINE_FIELDS``): their defaults
+    and ranges are the declarations'.
 
     Attributes
     ----------
@@ -101,26 +117,17 @@ class EngineConfig:
     mat_bs: NDArray[np.float64] = field(default_factory=simplex_triad)
     model_factory: ModelFactory | None = None
     alert: AlertConfig = field(default_factory=AlertConfig)
-    publish_rate_hz: float = 1.0
-    substeps: int = 10
-    fix_default_sigma_m: float = 5.0
-    max_dt_s: float = 1.0
-    speed_hold_s: float = 2.0
-    speed_max_mps: float = 100.0
+    publish_rate_hz: float = default_of('publish_rate_hz')
+    substeps: int = default_of('propagation_substeps')
+    fix_default_sigma_m: float = default_of('fix.default_sigma_m')
+    max_dt_s: float = default_of('max_dt_s')
+    speed_hold_s: float = default_of('speed.hold_s')
+    speed_max_mps: float = default_of('speed.max_mps')
     mat_bi: NDArray[np.float64] = field(default_factory=lambda: np.eye(3))
     heading_from_imu: bool = False
 
     def __post_init__(self) -> None:
-        if not 0 < self.publish_rate_hz <= 1000:
-            raise ConfigError(f'publish_rate_hz: {self.publish_rate_hz} must lie in (0, 1000]')
-        if not 1 <= int(self.substeps) <= 1000:
-            raise ConfigError(f'substeps: {self.substeps} must lie in [1, 1000]')
-        for name in ('fix_default_sigma_m', 'max_dt_s', 'speed_max_mps'):
-            value = getattr(self, name)
-            if not value > 0 or not math.isfinite(value):
-                raise ConfigError(f'{name}: {value} must be positive and finite')
-        if not self.speed_hold_s >= 0:
-            raise ConfigError(f'speed_hold_s: {self.speed_hold_s} must not be negative')
+        _check_fields(self, _ENGINE_FIELDS)
 
     @property
     def step_s(self) -> float:

@@ -108,7 +108,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
-from navprop_ros.core.parameters import to_si
+from navprop_ros.core.parameters import default_of, to_si
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
 
@@ -173,6 +173,14 @@ class FullModelConfig:
     constants give the deterministic error of :meth:`FullModel.position_error`;
     their magnitudes are the 1-sigma values of the covariance.
 
+    The options that are node parameters (position, switches, vertical,
+    alignment, temperature, correlation times) default to their declarations
+    (:mod:`navprop_ros.core.parameters`), and every source converts to SI
+    with its declared factor (:meth:`si`). The error sources default to zero
+    here, a model without them, so that each can be studied alone; the
+    parameters' defaults (the report's test values) reach the model through
+    :func:`navprop_ros.params.full_model_config`.
+
     Attributes
     ----------
     latitude_deg, altitude_m : float
@@ -209,17 +217,17 @@ class FullModelConfig:
         Position sigma at alignment, east, north, up, m.
     """
 
-    latitude_deg: float = 45.0
-    altitude_m: float = 0.0
+    latitude_deg: float = default_of('position.latitude_deg')
+    altitude_m: float = default_of('position.altitude_m')
     earth_model: str = 'wgs84'
-    earth_rate: bool = True
-    coriolis: bool = True
-    transport_rate: bool = True
-    vertical_mode: str = 'ignore'
-    baro_sigma_m: float = 3.0
+    earth_rate: bool = default_of('full.earth_rate')
+    coriolis: bool = default_of('full.coriolis')
+    transport_rate: bool = default_of('full.transport_rate')
+    vertical_mode: str = default_of('vertical.mode')
+    baro_sigma_m: float = default_of('vertical.baro_sigma_m')
     baro_correlation_time_s: float = 600.0
     baro_loop_time_constant_s: float = 100.0
-    alignment_mode: str = 'optical'
+    alignment_mode: str = default_of('alignment.mode')
     misalignment_arcsec: tuple[float, float, float] = field(default_factory=_zeros)
     accel_bias_ug: tuple[float, float, float] = field(default_factory=_zeros)
     accel_scale_factor_ppm: tuple[float, float, float] = field(default_factory=_zeros)
@@ -229,15 +237,17 @@ class FullModelConfig:
         default_factory=_zeros)
     gyro_bias_temp_coeff_dph_per_degc: tuple[float, float, float] = field(
         default_factory=_zeros)
-    calibration_temperature_c: float = 20.0
+    calibration_temperature_c: float = default_of('temperature.calibration_c')
     angle_random_walk_deg_per_sqrt_h: tuple[float, float, float] = field(
         default_factory=_zeros)
     velocity_random_walk_mps_per_sqrt_h: tuple[float, float, float] = field(
         default_factory=_zeros)
     gyro_bias_instability_dph: tuple[float, float, float] = field(default_factory=_zeros)
-    gyro_bias_correlation_time_s: tuple[float, float, float] = (3600.0, 3600.0, 3600.0)
+    gyro_bias_correlation_time_s: tuple[float, float, float] = tuple(
+        default_of('sources.gyro_bias_correlation_time_s'))
     accel_bias_instability_ug: tuple[float, float, float] = field(default_factory=_zeros)
-    accel_bias_correlation_time_s: tuple[float, float, float] = (3600.0, 3600.0, 3600.0)
+    accel_bias_correlation_time_s: tuple[float, float, float] = tuple(
+        default_of('sources.accel_bias_correlation_time_s'))
     rate_random_walk_dph_per_sqrt_h: tuple[float, float, float] = field(
         default_factory=_zeros)
     accel_bias_random_walk_ug_per_sqrt_h: tuple[float, float, float] = field(
