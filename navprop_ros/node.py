@@ -57,6 +57,8 @@ _CLOCK_RESET_S = 1.0
 _DECLARED = {spec.name: spec for spec in params_mod.SCHEMA}
 #: parameters read only by the node's health checks and outputs: a change keeps the budget
 _NODE_ONLY = frozenset({'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s', 'frame_id'})
+#: the alert settings: a change keeps the budget and judges it anew (BudgetEngine.set_alert)
+_ALERT_ONLY = frozenset(spec.name for spec in params_mod.SCHEMA if spec.name.startswith('alert.'))
 
 
 def _descriptor(spec: Declaration) -> ParameterDescriptor:
@@ -261,7 +263,9 @@ class NavpropNode(Node):
         if not names:
             return
         self.values = params_mod.validate(self._current_values())
-        if names <= _NODE_ONLY:
+        if names <= _NODE_ONLY | _ALERT_ONLY:
+            if names & _ALERT_ONLY:
+                self.engine.set_alert(params_mod.alert_config(self.values))
             self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): '
                                    'budget kept')
             return

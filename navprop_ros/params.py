@@ -22,7 +22,7 @@ from navprop_ros.core.units import DEG
 
 __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
-           'IGNORED']
+           'IGNORED', 'alert_config']
 
 NODE_NAME = 'navprop'
 #: the node's parameters (declared in :mod:`navprop_ros.core.parameters`)
@@ -103,6 +103,12 @@ def full_model_config(values: dict[str, Any]):
     return FullModelConfig(**kwargs)
 
 
+def alert_config(values: dict[str, Any]) -> AlertConfig:
+    """Return the :class:`~navprop_ros.core.config.AlertConfig` of validated parameters."""
+    return AlertConfig(**{name.removeprefix('alert.'): value for name, value in values.items()
+                          if name.startswith('alert.')})
+
+
 def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
     """Build the engine's SI configuration from validated parameters.
 
@@ -121,12 +127,7 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
         accel_bias_ug=values['sources.accel_bias_ug'],
         accel_scale_factor_ppm=values['sources.accel_scale_factor_ppm'],
         gyro_bias_dph=values['sources.gyro_bias_dph'])
-    alert = AlertConfig(threshold_m=values['alert.threshold_m'],
-                        probability=values['alert.probability'],
-                        lookahead_s=values['alert.lookahead_s'],
-                        warn_before_s=values['alert.warn_before_s'],
-                        use_envelope=values['alert.use_envelope'],
-                        hysteresis=values['alert.hysteresis'])
+    alert = alert_config(values)
     mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
     return EngineConfig(coefficients=coefficients, mat_bs=mat_bs, alert=alert,
                         model_factory=model_factory,

@@ -27,6 +27,7 @@ Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
 
 import math
 from collections import Counter
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -34,7 +35,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.alert import AlertLatch
 from navprop_ros.core.batch import ImuBatchPath
-from navprop_ros.core.config import EngineConfig
+from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.imu_hold import ImuHold
@@ -198,6 +199,18 @@ class BudgetEngine(ImuBatchPath):
         out = ResultBuilder()
         out.count('clock_reset')
         return self.tally.add(out.build())
+
+    def set_alert(self, alert: AlertConfig) -> None:
+        """Judge with new alert settings from the next tick on; the budget runs on.
+
+        The error model, the time grid and the latch's state are kept: a
+        raised alert stays raised until the next fix, reset or realign, as
+        with the old settings.
+        """
+        self.config = replace(self.config, alert=alert)
+        self._horizons = forecast_horizons(alert.lookahead_s)
+        horizontal_radius(np.eye(2), alert.probability)
+        self.latch.config = alert
 
     # -- what the input methods do -------------------------------------------------
     def _updated_now(self) -> None:

@@ -43,7 +43,7 @@ def _set(h, name, value):
 
 
 def test_runtime_integers_negative_sigmas_and_which_changes_restart(make_harness):
-    """An integer sets a float; a negative sigma is refused; timeouts keep the budget."""
+    """An integer sets a float; a negative sigma is refused; only model settings restart."""
     h = make_harness({'alert.threshold_m': 3000})  # an integer override, as with -p
     assert h.node.get_parameter('alert.threshold_m').value == 3000.0
     engine = h.node.engine
@@ -59,8 +59,10 @@ def test_runtime_integers_negative_sigmas_and_which_changes_restart(make_harness
     assert result.successful, result.reason
     param = h.node.get_parameter('alert.threshold_m')
     assert param.type_ == Parameter.Type.DOUBLE and param.value == 1000.0
-    assert h.node.engine is not engine  # the error model's settings restart it
+    assert h.node.engine is engine  # an alert setting keeps the budget, judged anew
     assert h.node.engine.config.alert.threshold_m == 1000.0
     result = _set(h, 'sources.accel_bias_ug', [10, 20, 30])
     assert result.successful, result.reason
     assert h.node.values['sources.accel_bias_ug'] == [10.0, 20.0, 30.0]
+    assert h.node.engine is not engine  # the error model's settings restart it
+    assert h.node.engine.config.alert.threshold_m == 1000.0
