@@ -28,7 +28,7 @@ def _run(argv):
 
 
 def _exact(with_orientation: bool):
-    """An exact level trajectory (straight, a turn, an acceleration) and its IMU."""
+    """Return an exact level trajectory (straight, a turn, an acceleration) and its IMU."""
     traj = generate_trajectory([Leg(12.0), Leg(10.0, turn_rate_dps=4.0),
                                 Leg(8.0, accel_mps2=0.2)], dt_s=1.0 / RATE, lat_deg=45.5,
                                heading_deg=30.0, speed_mps=5.0)
