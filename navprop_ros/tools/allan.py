@@ -35,7 +35,8 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.allan_fit import fit_noise_terms, independent_clusters, NoiseTerms
 from navprop_ros.core.imu_noise import FLICKER_FLOOR
-from navprop_ros.core.units import DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
+from navprop_ros.core.parameters import declaration, si_factor
+from navprop_ros.core.units import DPH, MICRO_G
 from navprop_ros.tools.bagio import parse_remaps
 from navprop_ros.tools.errors import ToolError
 from navprop_ros.tools.imu_read import ImuSeries, read_imu
@@ -182,16 +183,16 @@ def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
 
 
 # -- units and outputs -----------------------------------------------------------------
-#: (key, sensor, attribute, factor: SI per datasheet unit, unit label)
-ROWS = (
-    ('angle_random_walk_deg_per_sqrt_h', 'gyro', 'white', DEG_PER_SQRT_H, 'deg/sqrt(h)'),
-    ('gyro_bias_instability_dph', 'gyro', 'instability', DPH, 'deg/h'),
-    ('rate_random_walk_dph_per_sqrt_h', 'gyro', 'random_walk', DPH / 60.0, 'deg/h/sqrt(h)'),
-    ('velocity_random_walk_mps_per_sqrt_h', 'accel', 'white', MPS_PER_SQRT_H, 'm/s/sqrt(h)'),
-    ('accel_bias_instability_ug', 'accel', 'instability', MICRO_G, 'ug'),
-    ('accel_bias_random_walk_ug_per_sqrt_h', 'accel', 'random_walk', MICRO_G / 60.0,
-     'ug/sqrt(h)'),
-)
+#: (key, sensor, attribute, factor: SI per datasheet unit, unit label); the factor and
+#: the unit are those of the ``sources.<key>`` declaration (navprop_ros.core.parameters)
+ROWS = tuple((key, sensor, attr, si_factor(f'sources.{key}'), declaration(f'sources.{key}').unit)
+             for key, sensor, attr in (
+                 ('angle_random_walk_deg_per_sqrt_h', 'gyro', 'white'),
+                 ('gyro_bias_instability_dph', 'gyro', 'instability'),
+                 ('rate_random_walk_dph_per_sqrt_h', 'gyro', 'random_walk'),
+                 ('velocity_random_walk_mps_per_sqrt_h', 'accel', 'white'),
+                 ('accel_bias_instability_ug', 'accel', 'instability'),
+                 ('accel_bias_random_walk_ug_per_sqrt_h', 'accel', 'random_walk')))
 #: the parameter keys the node knows (the accelerometer bias random walk has none)
 NODE_KEYS = ('angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
              'rate_random_walk_dph_per_sqrt_h', 'velocity_random_walk_mps_per_sqrt_h',
