@@ -27,7 +27,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
@@ -550,19 +550,28 @@ def main(args: list[str] | None = None) -> int:
         print(f'navprop-node: error: bad command-line arguments: {exc}\n{USAGE}',
               file=sys.stderr)
         return 2
+    return _run()
+
+
+def _run() -> int:
+    """Spin the node on an initialised rclpy; return the exit status."""
     node = None
     status = 0
     try:
+        executor = SingleThreadedExecutor()
         node = NavpropNode()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        print(f'navprop-node: error: parameters: {exc}', file=sys.stderr)
-        status = 2
-    except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        executor.add_node(node)
+        executor.spin()
+    except (ConfigError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         print(f'navprop-node: error: parameters: {exc}', file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT/SIGTERM between start-up steps shuts the context down under the
+        # executor or the node: that is a requested stop, not a failure
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
