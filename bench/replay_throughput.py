@@ -32,8 +32,9 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
 
+    from navprop_ros.cdr import encode_float64_cdr, encode_imu_cdr
     from navprop_ros.tools.bagio import TYPESTORE
-    from navprop_ros.tools.simulate import _float64_blob, _imu_blob
+    from navprop_ros.tools.sim_bag import IMU_COVARIANCES
     if path.exists():
         return int((path / 'imu_count').read_text())
     tmp = path.with_name(path.name + '.tmp')
@@ -58,10 +59,11 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
         quat = np.tile([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], (k.size, 1))
         omega = rng.standard_normal((k.size, 3)) * 2e-5
         force = np.array([0.0, 0.0, 9.80665]) + rng.standard_normal((k.size, 3)) * 2e-3
-        imu = _imu_blob(ns, quat, omega, force, 'imu_link')
+        imu = encode_imu_cdr(ns, quat, omega, force, frame_id='imu_link',
+                             covariances=IMU_COVARIANCES)
         side = k[k % ratio == 0]
-        head = _float64_blob(np.full(side.size, 50.0))
-        speed = _float64_blob(41.0 + rng.standard_normal(side.size) * 0.01)
+        head = encode_float64_cdr(np.full(side.size, 50.0))
+        speed = encode_float64_cdr(41.0 + rng.standard_normal(side.size) * 0.01)
         j = 0
         for i in range(k.size):
             writer.write(c_imu, int(ns[i]), imu[i].tobytes())

@@ -166,7 +166,9 @@ def simulate_static(sc: dict[str, Any], out: Path):
     from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
 
     from navprop_ros.tools.bagio import TYPESTORE
-    from navprop_ros.tools.simulate import _imu_blob, SimResult
+    from navprop_ros.cdr import encode_imu_cdr
+    from navprop_ros.tools.sim_bag import IMU_COVARIANCES
+    from navprop_ros.tools.simulate import SimResult
     out = Path(out)
     if out.exists():
         raise OutputPathError(f'{out}: exists already; not overwriting')
@@ -182,7 +184,8 @@ def simulate_static(sc: dict[str, Any], out: Path):
     quat = np.tile([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], (n, 1))
     start_ns = int(round(float(sc['start']['time_s']) * 1e9))
     stamps = start_ns + np.round(np.arange(n) * (1e9 / rate)).astype(np.int64)
-    blob = _imu_blob(stamps, quat, omega, force, str(st['frame_id']))
+    blob = encode_imu_cdr(stamps, quat, omega, force, frame_id=str(st['frame_id']),
+                          covariances=IMU_COVARIANCES)
     writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     writer.open()

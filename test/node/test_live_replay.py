@@ -57,10 +57,9 @@ def _command(name: str) -> list[str]:
 @pytest.fixture(scope='module')
 def short_bag(tmp_path_factory):
     """Three minutes of the short scenario: a leg, a 90-degree turn, a leg, fixes."""
-    scenario = load_scenario(SHORT)
-    scenario['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 75.0},
-                                      {'heading_deg': 120.0, 'speed_kt': 60.0,
-                                       'duration_s': 105.0}]
+    scenario = load_scenario(SHORT, {'trajectory': {'legs': [
+        {'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 75.0},
+        {'heading_deg': 120.0, 'speed_kt': 60.0, 'duration_s': 105.0}]}})
     path = tmp_path_factory.mktemp('live') / 'short'
     simulate(scenario, path)
     return path

@@ -95,11 +95,10 @@ def test_output_bag_types_and_stamps(replayed):
 
 def test_csv_deterministic_and_jobs_identical(tmp_path):
     """Two bags with --jobs 2 give byte-identical CSVs to two serial runs."""
-    sc = load_scenario(SHORT)
-    sc['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 120.0}]
-    simulate(sc, tmp_path / 'a')
-    sc['seed'] = 4
-    simulate(sc, tmp_path / 'b')
+    legs = {'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0,
+                                     'duration_s': 120.0}]}}
+    simulate(load_scenario(SHORT, legs), tmp_path / 'a')
+    simulate(load_scenario(SHORT, dict(legs, seed=4)), tmp_path / 'b')
     proc = _run(tmp_path / 'a', tmp_path / 'b', '--jobs', '2', '--out', tmp_path / 'par')
     assert proc.returncode == 0, proc.stderr
     assert len(proc.stdout.strip().splitlines()) == 2

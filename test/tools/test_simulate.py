@@ -77,10 +77,8 @@ def test_imu_physics(short_bag):
 
 def test_deterministic_with_seed(short_bag, tmp_path):
     """The same scenario and seed give the same messages; another seed does not."""
-    sc = load_scenario(SHORT)
-    simulate(sc, tmp_path / 'again')
-    sc['seed'] = 99
-    simulate(sc, tmp_path / 'other')
+    simulate(load_scenario(SHORT), tmp_path / 'again')
+    simulate(load_scenario(SHORT, {'seed': 99}), tmp_path / 'other')
     a = [(t, m.latitude) for t, m in _messages(short_bag, '/ins/fix')]
     assert a == [(t, m.latitude) for t, m in _messages(tmp_path / 'again', '/ins/fix')]
     assert a != [(t, m.latitude) for t, m in _messages(tmp_path / 'other', '/ins/fix')]
@@ -104,11 +102,10 @@ def test_scenario_errors(tmp_path):
 
 def test_containment_fair(tmp_path):
     """Over 149 independent segments, containment at 95 % lies in [0.90, 0.99]."""
-    sc = load_scenario(SHORT)
-    sc['seed'] = 21
-    sc['rates'].update(imu_hz=1.0, heading_hz=1.0, speed_hz=1.0)
-    sc['fixes'].update(period_s=10.0, outages=[])
-    sc['trajectory']['legs'] = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 1500.0}]
+    sc = load_scenario(SHORT, {
+        'seed': 21, 'rates': {'imu_hz': 1.0, 'heading_hz': 1.0, 'speed_hz': 1.0},
+        'fixes': {'period_s': 10.0, 'outages': []},
+        'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 1500.0}]}})
     simulate(sc, tmp_path / 'many')
     assert replay_main([str(tmp_path / 'many'), '--out', str(tmp_path / 'out')]) == 0
     text = (tmp_path / 'out' / 'summary.txt').read_text()

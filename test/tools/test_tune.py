@@ -35,7 +35,7 @@ def tune_bag(tmp_path_factory):
     sc = load_scenario(SCENARIO)
     simulate(sc, root / 'bag')
     (root / 'prior.yaml').write_text(PRIOR)
-    truth = SourceCoefficients.from_datasheet(**sc['coefficients']).as_vector()
+    truth = sc.coefficients.as_vector()
     return root, truth
 
 
@@ -75,9 +75,8 @@ def test_recovers_dominant_coefficients(tune_bag, capsys):
 
 def test_no_reference_exit_2(tmp_path):
     """A bag without fixes or INS output is refused with the topic named."""
-    sc = load_scenario(SCENARIO)
-    sc['fixes'] = None
-    sc['trajectory']['legs'] = [{'heading_deg': 0.0, 'speed_kt': 80.0, 'duration_s': 60.0}]
+    sc = load_scenario(SCENARIO, {'fixes': None, 'trajectory': {
+        'legs': [{'heading_deg': 0.0, 'speed_kt': 80.0, 'duration_s': 60.0}]}})
     simulate(sc, tmp_path / 'nofix')
     proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.tune', str(tmp_path / 'nofix'),
                            '--reference', 'fix'], capture_output=True, text=True, timeout=120)

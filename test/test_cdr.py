@@ -1,0 +1,74 @@
+"""navprop_ros.cdr: the array encoder against rosbags' serialiser, round-tripped through a bag."""
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from navprop_ros.cdr import encode_float64_cdr, encode_imu_cdr
+from navprop_ros.msgconv import decode_imu_cdr
+from navprop_ros.tools.bagio import TYPESTORE
+
+T = TYPESTORE.types
+COV = (np.diag([1e-6, 1e-6, 1e-5]), np.diag([4e-10] * 3), np.diag([-1.0, 0.0, 0.0]))
+
+
+def _reference(stamp_ns, q, w, a, frame_id):
+    vec = T['geometry_msgs/msg/Vector3']
+    msg = T['sensor_msgs/msg/Imu'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=int(stamp_ns // 10 ** 9), nanosec=int(stamp_ns % 10 ** 9)), frame_id=frame_id),
+        orientation=T['geometry_msgs/msg/Quaternion'](x=q[0], y=q[1], z=q[2], w=q[3]),
+        orientation_covariance=COV[0].reshape(-1),
+        angular_velocity=vec(x=w[0], y=w[1], z=w[2]),
+        angular_velocity_covariance=COV[1].reshape(-1),
+        linear_acceleration=vec(x=a[0], y=a[1], z=a[2]),
+        linear_acceleration_covariance=COV[2].reshape(-1))
+    return bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/Imu'))
+
+
+@pytest.mark.parametrize('frame_id', ['', 'imu', 'imu_link', 'a_frame_of_16_ch'])
+def test_imu_rows_are_the_serialisers_bytes(frame_id):
+    """Every row equals rosbags' CDR of the same message, for frame ids of any padding."""
+    rng = np.random.default_rng(3)
+    n = 7
+    stamps = 1_700_000_000 * 10 ** 9 + rng.integers(0, 10 ** 12, n)
+    q, w, a = rng.standard_normal((n, 4)), rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    rows = encode_imu_cdr(stamps, q, w, a, frame_id=frame_id, covariances=COV)
+    for k in range(n):
+        assert rows[k].tobytes() == _reference(stamps[k], q[k], w[k], a[k], frame_id)
+    batch = decode_imu_cdr([r.tobytes() for r in rows])
+    assert np.array_equal(batch.quaternion, q) and np.array_equal(batch.force, a)
+    assert batch.has_quaternion.all() and not batch.has_force.any()  # -1: absent (REP-145)
+
+
+def test_bag_round_trip(tmp_path):
+    """Encoded Imu and Float64 rows written to an MCAP bag read back with their values."""
+    n = 5
+    stamps = 1_700_000_000 * 10 ** 9 + np.arange(n) * 100_000_000
+    q = np.tile([0.0, 0.0, 0.5 ** 0.5, 0.5 ** 0.5], (n, 1))
+    w = np.arange(3 * n, dtype=float).reshape(n, 3) * 1e-5
+    a = np.tile([0.1, -0.2, 9.8], (n, 1))
+    values = np.array([50.0, -1.5, 1e-300, np.inf, 359.999999])
+    imu = encode_imu_cdr(stamps, q, w, a, frame_id='imu_link', covariances=COV)
+    head = encode_float64_cdr(values)
+    writer = Writer(tmp_path / 'bag', version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    c_imu = writer.add_connection('/imu', 'sensor_msgs/msg/Imu', typestore=TYPESTORE)
+    c_head = writer.add_connection('/heading', 'std_msgs/msg/Float64', typestore=TYPESTORE)
+    for k in range(n):
+        writer.write(c_imu, int(stamps[k]), imu[k].tobytes())
+        writer.write(c_head, int(stamps[k]), head[k].tobytes())
+    writer.close()
+    got = {'/imu': [], '/heading': []}
+    with AnyReader([tmp_path / 'bag'], default_typestore=TYPESTORE) as reader:
+        for conn, t_ns, raw in reader.messages():
+            got[conn.topic].append((t_ns, reader.deserialize(raw, conn.msgtype)))
+    assert [m.data for _, m in got['/heading']] == values.tolist()
+    for k, (t_ns, msg) in enumerate(got['/imu']):
+        assert msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec == stamps[k] == t_ns
+        assert msg.header.frame_id == 'imu_link'
+        assert [msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z] == \
+            w[k].tolist()
+        assert msg.orientation.z == q[k, 2] and msg.linear_acceleration.z == 9.8
+        assert np.array_equal(msg.orientation_covariance, COV[0].reshape(-1))
