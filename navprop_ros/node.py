@@ -41,9 +41,10 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.diagnostics import budget_status, BudgetStatus
 from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
 
-__all__ = ['NavpropNode', 'main', 'diagnostic_status']
+__all__ = ['NavpropNode', 'main']
 
 _MSG_TYPES = {'imu': Imu, 'heading': Float64, 'speed': Float64, 'twist': TwistStamped,
               'odom': Odometry, 'temperature': Temperature, 'fix': NavSatFix}
@@ -111,77 +112,11 @@ def _time_msg(stamp_s: float) -> TimeMsg:
     return TimeMsg(sec=sec, nanosec=nanosec)
 
 
-def _format_duration(seconds: float) -> str:
-    if math.isinf(seconds):
-        return 'beyond the lookahead'
-    if seconds >= 3600:
-        return f'{seconds / 3600:.1f} h'
-    if seconds >= 60:
-        return f'{seconds / 60:.1f} min'
-    return f'{seconds:.0f} s'
-
-
-def diagnostic_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope: bool,
-                      stale: dict[str, str], counters: Counter,
-                      rates: dict[str, float]) -> DiagnosticStatus:
-    """Build the node's DiagnosticStatus from a snapshot and the input health.
-
-    ``stale`` maps an input role to ``'WARN'`` or ``'ERROR'``.
-    """
-    status = DiagnosticStatus(name='navprop: inertial error budget', hardware_id='navprop')
-    values: list[tuple[str, str]] = []
-    level = DiagnosticStatus.OK
-    if snapshot is None:
-        level, message = DiagnosticStatus.WARN, 'waiting for heading to align'
-    else:
-        quantity = snapshot.bound_m if use_envelope else snapshot.radius_m
-        name = 'bound' if use_envelope else 'radius'
-        if quantity >= threshold_m:
-            level = DiagnosticStatus.ERROR
-            message = (f'update needed now: {name} {quantity:.0f} m >= '
-                       f'threshold {threshold_m:.0f} m')
-        elif snapshot.update_needed:
-            level = DiagnosticStatus.WARN
-            message = f'update needed in {_format_duration(snapshot.time_to_update_s)}'
-        else:
-            message = (f'ok: radius {snapshot.radius_m:.0f} m, update in '
-                       f'{_format_duration(snapshot.time_to_update_s)}')
-        values += [('budget_stamp_s', f'{snapshot.stamp_s:.6f}'),
-                   ('elapsed_s', f'{snapshot.elapsed_s:.3f}'),
-                   ('radius_m', f'{snapshot.radius_m:.3f}'),
-                   ('bound_m', f'{snapshot.bound_m:.3f}'),
-                   ('time_to_update_s', f'{snapshot.time_to_update_s:.3f}'),
-                   ('update_needed', str(snapshot.update_needed).lower()),
-                   ('heading_deg', f'{math.degrees(snapshot.heading_rad):.3f}'),
-                   ('speed_mps', f'{snapshot.speed_mps:.3f}')]
-        values += [(f'source.{k}_m', f'{v:.3f}') for k, v in snapshot.groups.items()]
-        values += [(f'term.{k}_m', f'{v:.3f}') for k, v in snapshot.terms.items()]
-        if snapshot.flags:
-            values.append(('flags', ','.join(snapshot.flags)))
-            if level == DiagnosticStatus.OK:
-                level = DiagnosticStatus.WARN
-                message += ' (' + ', '.join(snapshot.flags) + ')'
-    for role, severity in sorted(stale.items()):
-        values.append((f'stale.{role}', severity))
-    errors = [r for r, s in stale.items() if s == 'ERROR']
-    warns = [r for r, s in stale.items() if s == 'WARN']
-    if errors:
-        level = DiagnosticStatus.ERROR
-        message = f'{", ".join(sorted(errors))} stale: budget cannot be trusted; ' + message
-    elif warns and level == DiagnosticStatus.OK:
-        level = DiagnosticStatus.WARN
-        message = f'{", ".join(sorted(warns))} stale; ' + message
-    values += [(f'rate.{k}_hz', f'{v:.2f}') for k, v in sorted(rates.items())]
-    rejected = 0
-    for key, count in sorted(counters.items()):
-        values.append((f'count.{key}', str(count)))
-        if not key.endswith(('.accepted', '.late')) and '.' in key:
-            rejected += count
-    values.append(('rejected_total', str(rejected)))
-    status.level = level
-    status.message = message
-    status.values = [KeyValue(key=k, value=v) for k, v in values]
-    return status
+def _status_msg(report: BudgetStatus) -> DiagnosticStatus:
+    """Return the rclpy message of a :class:`~navprop_ros.diagnostics.BudgetStatus`."""
+    return DiagnosticStatus(level=bytes([report.level]), name=report.name,
+                            message=report.message, hardware_id=report.hardware_id,
+                            values=[KeyValue(key=k, value=v) for k, v in report.values])
 
 
 class NavpropNode(Node):
@@ -416,16 +351,11 @@ class NavpropNode(Node):
         self._diag_wall = time.monotonic()
         array = DiagnosticArray()
         array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
-        status = diagnostic_status(
+        array.status = [_status_msg(budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             use_envelope=self.values['alert.use_envelope'], stale=dict(self._stale),
-            counters=self.engine.counters, rates=self._rates())
-        if self.latencies_ms:
-            lat = np.array(self.latencies_ms)
-            status.values += [KeyValue(key='latency.p50_ms', value=f'{np.percentile(lat, 50):.3f}'),
-                              KeyValue(key='latency.p99_ms', value=f'{np.percentile(lat, 99):.3f}'),
-                              KeyValue(key='latency.max_ms', value=f'{lat.max():.3f}')]
-        array.status = [status]
+            counters=self.engine.counters, rates=self._rates(),
+            latencies_ms=self.latencies_ms))]
         self.pub_diag.publish(array)
 
     def _on_timer(self) -> None:

@@ -349,3 +349,34 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
+    """The output /diagnostics: the node's status name and keys, ERROR past the threshold.
+
+    With the default ``alert.use_envelope`` the bound is compared with the threshold.
+    """
+    from navprop_ros.tools.replay import main
+    (tmp_path / 'p.yaml').write_text('navprop:\n  ros__parameters:\n    alert:\n'
+                                     '      threshold_m: 3000.0\n')
+    assert main([str(sim_bag), '--params', str(tmp_path / 'p.yaml'),
+                 '--out', str(tmp_path / 'o')]) == 0
+    rows = list(csv.DictReader(io.StringIO((tmp_path / 'o' / 'budget.csv').read_text())))
+    with AnyReader([tmp_path / 'o' / 'outputs']) as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        statuses = [reader.deserialize(raw, c.msgtype).status[0]
+                    for c, _, raw in reader.messages(connections=conns)]
+    assert len(statuses) == len(rows)
+    levels = []
+    for status, row in zip(statuses, rows):
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.name == 'navprop: inertial error budget'
+        assert float(values['radius_m']) == pytest.approx(float(row['radius_m']), abs=5e-4)
+        assert float(values['budget_stamp_s']) == pytest.approx(float(row['time_s']), abs=1e-6)
+        assert [k for k in values if k.startswith('term.')] == \
+            ['term.' + column for column in list(row)[5:]]
+        expected = 2 if float(row['bound_m']) >= 3000.0 else (1 if row['update_needed'] == '1' or
+                                             'flags' in values else 0)
+        levels.append((status.level, expected))
+    assert [a for a, _ in levels] == [b for _, b in levels]
+    assert {a for a, _ in levels} >= {0, 2}  # the bag crosses the threshold

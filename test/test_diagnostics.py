@@ -1,0 +1,77 @@
+"""navprop_ros.diagnostics: one status for node and replay, levels from the threshold."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navprop_ros.core.budget import Snapshot
+from navprop_ros.diagnostics import budget_status, ERROR, format_duration, OK, WARN
+
+
+def _snap(radius=100.0, bound=300.0, ttu=math.inf, alert=False, flags=()):
+    return Snapshot(stamp_s=12.5, elapsed_s=2.5, cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
+                    radius_m=radius, bound_m=bound, time_to_update_s=ttu, update_needed=alert,
+                    terms={'gyro_bias_x': 3.0, 'gyro_bias_y': 4.0, 'position_update': 1.0},
+                    heading_rad=math.pi / 2, speed_mps=41.0, flags=flags)
+
+
+@pytest.mark.parametrize('snap, envelope, level, start', [
+    (_snap(), False, OK, 'ok: radius 100 m, update in beyond the lookahead'),
+    (_snap(ttu=150.0, alert=True), False, WARN, 'update needed in 2.5 min'),
+    (_snap(radius=500.0, ttu=0.0, alert=True), False, ERROR,
+     'update needed now: radius 500 m >= threshold 500 m'),
+    (_snap(), True, WARN, 'ok: radius 100 m'),  # bound 300 < 500 but flagged below
+    (_snap(bound=600.0, ttu=0.0, alert=True), True, ERROR, 'update needed now: bound 600 m'),
+    (_snap(radius=499.9, ttu=1.0, alert=True), False, WARN, 'update needed in 1 s'),
+])
+def test_levels_past_the_threshold(snap, envelope, level, start):
+    """ERROR once the alert quantity reaches the threshold, WARN for a forecast, else OK."""
+    if envelope and level == WARN:
+        snap = _snap(flags=('time_jump',))
+    status = budget_status(snap, threshold_m=500.0, use_envelope=envelope)
+    assert status.level == level
+    assert status.message.startswith(start), status.message
+    assert status.name == 'navprop: inertial error budget' and status.hardware_id == 'navprop'
+
+
+def test_keys_and_values():
+    """The snapshot's figures, groups (root-sum-square) and terms, then health keys in order."""
+    status = budget_status(_snap(flags=('speed_assumed_max',)), threshold_m=500.0,
+                           use_envelope=False, stale={'speed': 'WARN'},
+                           counters={'imu.accepted': 10, 'imu.non_finite': 2, 'fix.late': 1,
+                                     'aligned': 1, 'speed.time_repeat': 3},
+                           rates={'imu': 10.0}, latencies_ms=[1.0, 2.0, 3.0])
+    values = dict(status.values)
+    assert values['budget_stamp_s'] == '12.500000' and values['heading_deg'] == '90.000'
+    assert values['source.gyro_bias_m'] == '5.000'  # sqrt(3^2 + 4^2)
+    assert values['term.position_update_m'] == '1.000'
+    assert values['flags'] == 'speed_assumed_max' and values['stale.speed'] == 'WARN'
+    assert values['rejected_total'] == '5'  # non_finite 2 + time_repeat 3
+    assert values['latency.p50_ms'] == '2.000' and values['rate.imu_hz'] == '10.00'
+    keys = [k for k, _ in status.values]
+    assert keys.index('stale.speed') < keys.index('rate.imu_hz') < keys.index('count.aligned') \
+        < keys.index('rejected_total') < keys.index('latency.p50_ms')
+    # already WARN for the flag: a stale input at WARN adds no prefix
+    assert status.level == WARN and status.message == \
+        'ok: radius 100 m, update in beyond the lookahead (speed_assumed_max)'
+    quiet = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
+                          stale={'speed': 'WARN'})
+    assert quiet.level == WARN and quiet.message.startswith('speed stale; ok: radius 100 m')
+
+
+def test_stale_imu_and_no_snapshot():
+    """An IMU stale at ERROR overrides OK; before alignment WARN without budget keys."""
+    status = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
+                           stale={'imu': 'ERROR', 'heading': 'WARN'})
+    assert status.level == ERROR
+    assert status.message.startswith('imu stale: budget cannot be trusted; ok:')
+    waiting = budget_status(None, threshold_m=500.0, use_envelope=False)
+    assert (waiting.level, waiting.message, waiting.values) == \
+        (WARN, 'waiting for heading to align', ())
+
+
+def test_format_duration():
+    """Seconds, minutes, hours and beyond the lookahead."""
+    assert [format_duration(x) for x in (42.0, 90.0, 7200.0, math.inf)] == \
+        ['42 s', '1.5 min', '2.0 h', 'beyond the lookahead']
