@@ -49,13 +49,15 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.results import FeedResult, Snapshot
+from navprop_ros.diagnostics import budget_status
 from navprop_ros.msgconv import decode_imu_cdr, ImuBatch, InputRouter, pose_covariance36, \
-    seconds_to_sec_nanosec, stamp_seconds
+    seconds_to_sec_nanosec
 from navprop_ros.params import defaults, engine_config, load_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, role_topics, \
     roles_by_topic, TYPESTORE
-from navprop_ros.tools.consistency import ConsistencyResult, enu_offset, Epoch, evaluate
+from navprop_ros.tools.consistency import ConsistencyResult, Epoch, evaluate
 from navprop_ros.tools.errors import NoHeadingError, OutputPathError, ParamsError, ToolError
+from navprop_ros.tools.reference import fix_record, FixRecord, InsTrack
 
 __all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params', 'make_pipeline',
            'OUTPUT_TOPICS', 'safe_output_dir', 'output_dirs']
@@ -133,7 +135,8 @@ def _time_msg(stamp_s: float):
 class OutputBag:
     """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`)."""
 
-    def __init__(self, path: Path, frame_id: str) -> None:
+    def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
+                 use_envelope: bool) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
         if path.exists():
@@ -141,6 +144,8 @@ class OutputBag:
                 raise OutputPathError(f'{path}: exists and is not an output bag; not replacing')
             shutil.rmtree(path)
         self.frame_id = frame_id
+        self.threshold_m = threshold_m
+        self.use_envelope = use_envelope
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
@@ -172,19 +177,18 @@ class OutputBag:
         self._put('/navprop/time_to_update', ns, f64(data=float(snap.time_to_update_s)))
         self._put('/navprop/update_needed', ns, _T['std_msgs/msg/Bool'](data=bool(
             snap.update_needed)))
-        kv = _T['diagnostic_msgs/msg/KeyValue']
-        level = 1 if snap.update_needed or snap.flags else 0
-        status = _T['diagnostic_msgs/msg/DiagnosticStatus'](
-            level=level, name='navprop: budget',
-            message='update needed' if snap.update_needed else 'ok',
-            hardware_id='navprop',
-            values=[kv(key='radius_m', value=f'{snap.radius_m:.3f}'),
-                    kv(key='bound_m', value=f'{snap.bound_m:.3f}'),
-                    kv(key='time_to_update_s', value=f'{snap.time_to_update_s:.1f}'),
-                    kv(key='elapsed_s', value=f'{snap.elapsed_s:.1f}'),
-                    kv(key='flags', value=','.join(snap.flags))])
         self._put('/diagnostics', ns, _T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=_T['std_msgs/msg/Header'](stamp=stamp, frame_id=''), status=[status]))
+            header=_T['std_msgs/msg/Header'](stamp=stamp, frame_id=''),
+            status=[self._status(snap)]))
+
+    def _status(self, snap: Snapshot):
+        report = budget_status(snap, threshold_m=self.threshold_m,
+                               use_envelope=self.use_envelope)
+        kv = _T['diagnostic_msgs/msg/KeyValue']
+        return _T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=report.level, name=report.name, message=report.message,
+            hardware_id=report.hardware_id,
+            values=[kv(key=k, value=v) for k, v in report.values])
 
     def close(self) -> None:
         """Finish the bag (footer, index, metadata.yaml)."""
@@ -262,10 +266,6 @@ class ReplayResult:
     reference_read: int = 0
 
 
-def _ins_position(msg) -> tuple[float, float] | None:
-    return float(msg.latitude), float(msg.longitude)
-
-
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
                *, params_name: str = 'defaults', progress: bool = False,
                write_outputs: bool = True, batch_imu: bool = True) -> ReplayResult:
@@ -327,11 +327,13 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         out_dir = Path(out_dir)
         if write_outputs:
             out_dir.mkdir(parents=True, exist_ok=True)
-            outputs = OutputBag(out_dir / 'outputs', params['frame_id'])
+            outputs = OutputBag(out_dir / 'outputs', params['frame_id'],
+                                threshold_m=params['alert.threshold_m'],
+                                use_envelope=params['alert.use_envelope'])
         series = _Series(None)
         rejected: Counter = Counter()
-        fixes: list[tuple[float, float, float, np.ndarray, Snapshot | None]] = []
-        ins: dict[int, tuple[float, float]] = {}
+        fixes: list[tuple[FixRecord, Snapshot | None]] = []
+        ins = InsTrack()
         fix_times: list[float] = []
         last_snap: Snapshot | None = None
         read = processed = 0
@@ -356,7 +358,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
             receive = t_ns * 1e-9
             out: list[Snapshot] = []
             if topic == ins_topic and with_reference and topic not in by_topic:
-                ins[t_ns] = _ins_position(msg)
+                ins.add(t_ns, msg)
                 result.reference_read += 1
                 return out
             for role in by_topic[topic]:
@@ -373,7 +375,8 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                     fix_times.append(receive)
                     if was_started and with_reference:
                         pre = snaps[-1] if snaps else (out[-1] if out else last_snap)
-                        fixes.append(_fix_record(msg, receive, pre, engine))
+                        fixes.append((fix_record(msg, receive,
+                                                 engine.config.fix_default_sigma_m), pre))
                 out += snaps
             return out
 
@@ -463,36 +466,17 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     return result
 
 
-def _fix_record(msg, stamp: float, pre: Snapshot | None, engine: BudgetEngine):
-    cov = np.array(msg.position_covariance, dtype=float).reshape(3, 3) \
-        if int(msg.position_covariance_type) != 0 \
-        else np.eye(3) * engine.config.fix_default_sigma_m ** 2
-    try:
-        header_stamp = stamp_seconds(msg)
-    except AttributeError:
-        header_stamp = stamp
-    return header_stamp, float(msg.latitude), float(msg.longitude), cov, pre
-
-
-def _epochs(fixes, ins: dict[int, tuple[float, float]], params) -> list[Epoch]:
-    """Pair each fix with the INS output at the same time (within 50 ms)."""
-    if not ins:
-        return []
-    times = np.array(sorted(ins), dtype=np.int64)
+def _epochs(fixes: list[tuple[FixRecord, Snapshot | None]], ins: InsTrack,
+            params) -> list[Epoch]:
+    """Pair each fix with the INS output at its time and the budget just before it."""
     out = []
     period = 1.0 / params['publish_rate_hz']
-    for stamp, lat, lon, cov, snap in fixes:
-        if snap is None or stamp - snap.stamp_s > period + 1e-6:
+    for fix, snap in fixes:
+        if snap is None or fix.stamp_s - snap.stamp_s > period + 1e-6:
             continue
-        ns = int(round(stamp * 1e9))
-        j = int(np.searchsorted(times, ns))
-        best = min((k for k in (j - 1, j) if 0 <= k < times.size),
-                   key=lambda k: abs(int(times[k]) - ns), default=None)
-        if best is None or abs(int(times[best]) - ns) > 50_000_000:
-            continue
-        ins_lat, ins_lon = ins[int(times[best])]
-        error = enu_offset(ins_lat, ins_lon, lat, lon)
-        out.append(Epoch(stamp, error, snap.cov_pos[:2, :2] + cov[:2, :2]))
+        error = ins.error_at(fix)
+        if error is not None:
+            out.append(Epoch(fix.stamp_s, error, snap.cov_pos[:2, :2] + fix.cov_m2[:2, :2]))
     return out
 
 

@@ -45,8 +45,8 @@ from navprop_ros.msgconv import InputRouter
 from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics, roles_by_topic
-from navprop_ros.tools.consistency import enu_offset
 from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
+from navprop_ros.tools.reference import fix_record, InsTrack
 from navprop_ros.tools.replay import load_params
 
 __all__ = ['main', 'main_exit', 'collect', 'estimate', 'TuneResult', 'write_params']
@@ -98,34 +98,26 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
         check_roles(bag, {'ins': ins_topic}, remapped=(),
                     expected={'ins': 'sensor_msgs/msg/NavSatFix'})
         by_topic = roles_by_topic(topics, bag.topics)
-        ins: dict[int, tuple[float, float]] = {}
+        ins = InsTrack()
         fixes = []
         for topic, t_ns, msg in bag.messages(set(by_topic) | {ins_topic}):
             if topic == ins_topic and topic not in by_topic:
-                ins[t_ns] = (float(msg.latitude), float(msg.longitude))
+                ins.add(t_ns, msg)
                 continue
             for role in by_topic[topic]:
                 before = len(log)
                 router.feed(role, msg, t_ns * 1e-9)
                 if role == 'fix' and len(log) > before:
-                    cov = np.array(msg.position_covariance, float).reshape(3, 3) \
-                        if int(msg.position_covariance_type) != 0 \
-                        else np.eye(3) * run['fix.default_sigma_m'] ** 2
-                    fixes.append((t_ns, float(msg.latitude), float(msg.longitude),
-                                  np.diag(cov)[:2], log[-1]))
-    times = np.array(sorted(ins), dtype=np.int64)
+                    fixes.append((fix_record(msg, t_ns * 1e-9, run['fix.default_sigma_m']),
+                                  log[-1]))
     rows_a, rows_y, rows_r = [], [], []
     previous = np.zeros(2)
-    for t_ns, lat, lon, var, sens in fixes:
-        j = int(np.searchsorted(times, t_ns))
-        near = [k for k in (j - 1, j) if 0 <= k < times.size]
-        if not near:
-            continue
-        k = min(near, key=lambda i: abs(int(times[i]) - t_ns))
-        if abs(int(times[k]) - t_ns) <= 50_000_000:
-            ins_lat, ins_lon = ins[int(times[k])]
+    for fix, sens in fixes:
+        var = np.diag(fix.cov_m2)[:2]
+        error = ins.error_at(fix)
+        if error is not None:
             rows_a.append(sens)
-            rows_y.append(enu_offset(ins_lat, ins_lon, lat, lon))
+            rows_y.append(error)
             rows_r.append(previous + var)
         previous = var
     if not rows_a:
