@@ -375,8 +375,8 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         assert float(values['budget_stamp_s']) == pytest.approx(float(row['time_s']), abs=1e-6)
         assert [k for k in values if k.startswith('term.')] == \
             ['term.' + column for column in list(row)[5:]]
-        expected = 2 if float(row['bound_m']) >= 3000.0 else (1 if row['update_needed'] == '1' or
-                                             'flags' in values else 0)
+        warn = row['update_needed'] == '1' or 'flags' in values
+        expected = 2 if float(row['bound_m']) >= 3000.0 else (1 if warn else 0)
         levels.append((status.level, expected))
     assert [a for a, _ in levels] == [b for _, b in levels]
     assert {a for a, _ in levels} >= {0, 2}  # the bag crosses the threshold
