@@ -30,7 +30,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.report_model import report_sensitivity
 from navprop_ros.core.sources import SourceCoefficients
 from navprop_ros.core.triad import mat_lb_from_euler, mat_lb_from_heading, nearest_rotation
-from navprop_ros.core.units import ARCSEC, DEG, DPH, FOOT, KNOT, MICRO_G, MINUTE, PPM
+from navprop_ros.core.units import DEG, FOOT, KNOT, MINUTE
 
 __all__ = [
     'RUN_COLUMNS', 'ReportRun', 'parse_run', 'calibration_rows',
@@ -106,12 +106,10 @@ def parse_run(row: dict[str, str]) -> ReportRun:
     def triple(prefix: str, suffix: str) -> tuple[float, float, float]:
         return tuple(values[f'{prefix}_{axis}_{suffix}'] for axis in 'xyz')
 
-    coefficients = SourceCoefficients(
-        misalignment=np.array(triple('mis', 'arcsec')) * ARCSEC,
-        accel_bias=np.array(triple('acc_bias', 'ug')) * MICRO_G,
-        accel_scale_factor=np.array(triple('acc_sf', 'ppm')) * PPM,
-        gyro_bias=np.array(triple('gyro_bias', 'dph')) * DPH,
-    )
+    coefficients = SourceCoefficients.from_datasheet(
+        misalignment_arcsec=triple('mis', 'arcsec'), accel_bias_ug=triple('acc_bias', 'ug'),
+        accel_scale_factor_ppm=triple('acc_sf', 'ppm'),
+        gyro_bias_dph=triple('gyro_bias', 'dph'))
     return ReportRun(
         run=(row.get('run') or '').strip(),
         heading_rad=values['azimuth_deg'] * DEG, beta_rad=values['beta_deg'] * DEG,
