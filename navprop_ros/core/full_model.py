@@ -29,8 +29,13 @@ through ``f x phi`` and the scale-factor inputs, so manoeuvres couple errors.
 Switches (:class:`FullModelConfig`): ``earth_rate`` (every ``W`` term),
 ``coriolis`` (the two cross products of the velocity equation) and
 ``transport_rate`` (``rho`` as a rate and the position-dependent parts of
-``drho``; the ``dv / R`` parts that close the Schuler loop always stay).
-With all three off the model is the report's Schuler loop.
+``drho``). The velocity-error parts of ``drho``, ``(-dv_N / R_N, dv_E / R_E,
+dv_E tan(lat) / R_E)``, always stay: the level ones close the Schuler loop,
+and the vertical one, with earth rate, closes the 24-h loop (without it the
+stationary 24-h mode would be ``Omega cos(lat)`` instead of ``Omega``).
+Stationary, ``rho`` and the position parts vanish, so ``transport_rate``
+changes nothing there. With all three off the model is the report's Schuler
+loop (its tests run at latitude 0, where ``tan(lat) = 0``).
 
 Vertical channel (``vertical_mode``):
 
@@ -81,16 +86,23 @@ the report's remark), and, with earth rate on, gyrocompassing gives each gyro
 column the azimuth error ``phi_U = -eps_E / (W cos lat)`` that cancels its
 east rate. The configured misalignment is then the residual alignment error.
 
-Position fix (:meth:`FullModel.reset_position`): a Kalman measurement update
-of the navigation error state, position measured with covariance ``R``. The
-gain ``K = P H^T (H P H^T + R)^-1`` uses the whole covariance (every part,
-with the cross-covariances of the sources); the sources themselves are
-consider parameters (Schmidt-Kalman: the navigator does not re-estimate
-biases), so the Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` is exact.
-Each part is mapped by the same ``A = I - K H``: ``s_k <- A s_k``,
-``P_j <- T P_j T^T`` with ``T = diag(A, I)``; ``K R K^T`` is added to
-``position_update``. The parts still add up to the total, and the velocity and
-tilt errors (and their correlations) survive the fix.
+Position fix (:meth:`FullModel.reset_position`), two navigators:
+
+- ``'reset'`` (the conservative default): the navigator overwrites its
+  position with the fix. The position rows of every part are replaced by the
+  fix's error (``s_k[dr] = 0``, the position rows and columns of each ``P_j``
+  zeroed, ``position_update`` holds ``R``); velocity, tilt and every source
+  keep their covariance and correlations, so the error regrows from the
+  velocity and tilt the INS has at the fix, faster than after an alignment.
+- ``'filter'``: a loosely coupled GNSS/INS Kalman navigator. A measurement
+  update of the navigation error state, position measured with covariance
+  ``R``. The gain ``K = P H^T (H P H^T + R)^-1`` uses the whole covariance
+  (every part, with the cross-covariances of the sources); the sources
+  themselves are consider parameters (Schmidt-Kalman: the navigator does not
+  re-estimate biases), so the Joseph form ``(I - K H) P (I - K H)^T + K R
+  K^T`` is exact. Each part is mapped by the same ``A = I - K H``: ``s_k <- A
+  s_k``, ``P_j <- T P_j T^T`` with ``T = diag(A, I)``; ``K R K^T`` is added to
+  ``position_update``. The parts still add up to the total.
 
 Each step is exact for kinematics held constant over it (matrix exponential
 and Van Loan over the whole step, with doubling for long steps); transitions
@@ -113,7 +125,10 @@ from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
 
 __all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
-           'NOISE_TERMS', 'BOUNDED_TERMS']
+           'NOISE_TERMS', 'BOUNDED_TERMS', 'FIX_MODES']
+
+#: what a navigator does with a position fix (:meth:`FullModel.reset_position`)
+FIX_MODES = ('reset', 'filter')
 
 _AXES = ('x', 'y', 'z')
 #: the random-constant columns: (term, axis) in column order
@@ -464,8 +479,9 @@ class FullModel:
         d_in[2, 1] = w[1] / rn
         d_in[0, 4] = -1.0 / rn
         d_in[1, 3] = 1.0 / re
-        if cfg.transport_rate:
-            d_in[2, 3] = self._tan / re
+        # the velocity error's transport rate about up is as physical as the level ones:
+        # without it, earth rate alone turns the stationary 24-h mode into Omega cos(lat)
+        d_in[2, 3] = self._tan / re
         self._d_in_static = d_in
         d_cor = d_in.copy()
         d_cor[1, 1] += -w[2] / rn   # 2 dW: the earth-rate part counted twice
@@ -533,29 +549,75 @@ class FullModel:
         self.cov_fix *= self._mask99
         self.noise_cov *= self._mask1212
 
-    def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
-        """Apply a position fix of covariance (3, 3) ENU, m^2 (Joseph-form update).
+    def reset_position(self, cov_pos_m2: NDArray[np.float64], *, mode: str = 'reset') -> None:
+        """Apply a position fix of covariance (3, 3) ENU, m^2.
 
-        In ``vertical_mode='ignore'`` only the horizontal block is used.
+        ``mode='reset'``: the navigator overwrites its position with the fix.
+        The position error becomes the fix's error, correlated with nothing;
+        velocity, tilt and every source keep their covariance and their
+        correlations with each other. ``mode='filter'``: a loosely coupled
+        Kalman navigator, the Joseph-form update of the whole covariance with
+        the sources as consider parameters. In ``vertical_mode='ignore'`` only
+        the horizontal block is used.
+
+        Raises
+        ------
+        ConfigError
+            If the covariance is not a finite (3, 3) matrix or the mode unknown.
         """
         cov = np.asarray(cov_pos_m2, dtype=float)
         if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
             raise ConfigError('position fix covariance: expected a finite (3, 3) matrix')
+        if mode not in FIX_MODES:
+            raise ConfigError(f'fix.mode: {mode!r} is not one of {FIX_MODES}')
         cov = 0.5 * (cov + cov.T)
         rows = [0, 1] if self.config.vertical_mode == 'ignore' else [0, 1, 2]
         r = cov[np.ix_(rows, rows)]
+        if mode == 'reset':
+            self._overwrite_position(rows, r)
+        else:
+            self._kalman_update(rows, r)
+        self._apply_mask()
+
+    def _overwrite_position(self, rows: list[int], r: NDArray[np.float64]) -> None:
+        """Replace the position error of ``rows`` by an independent one of covariance ``r``."""
+        self.sens[rows] = 0.0
+        self.noise_cov[:, rows, :] = 0.0
+        self.noise_cov[:, :, rows] = 0.0
+        self.cov_fix[rows, :] = 0.0
+        self.cov_fix[:, rows] = 0.0
+        self.cov_fix[np.ix_(rows, rows)] = r
+
+    def fix_gain(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the Kalman gain of a position fix, shape (9, k) (``k = len(r)``).
+
+        Parameters
+        ----------
+        r : ndarray, shape (k, k)
+            Fix covariance of the measured position rows (east, north[, up]),
+            m^2; ``k`` is 2 in ``vertical_mode='ignore'``, else 3.
+
+        Returns
+        -------
+        ndarray, shape (9, k)
+            Correction of ``[dr, dv, phi]`` (m, m/s, rad) per metre of
+            innovation.
+        """
+        k = np.asarray(r).shape[0]
         p = self.nav_covariance()
-        h = np.zeros((len(rows), _N))
-        h[np.arange(len(rows)), rows] = 1.0
+        h = np.eye(_N)[:k]
         s = h @ p @ h.T + r
-        gain = np.linalg.lstsq(s, h @ p, rcond=1e-15)[0].T
-        a = np.eye(_N) - gain @ h
+        return np.linalg.lstsq(s, h @ p, rcond=1e-15)[0].T
+
+    def _kalman_update(self, rows: list[int], r: NDArray[np.float64]) -> None:
+        """Joseph-form update of every part with the gain of the whole covariance."""
+        gain = self.fix_gain(r)
+        a = np.eye(_N) - gain @ np.eye(_N)[rows]
         self.sens = a @ self.sens
         t = np.eye(_NA)
         t[:_N, :_N] = a
         self.noise_cov = t @ self.noise_cov @ t.T
         self.cov_fix = a @ self.cov_fix @ a.T + gain @ r @ gain.T
-        self._apply_mask()
 
     def copy(self) -> 'FullModel':
         """Return an independent copy (sharing the read-only transition cache)."""

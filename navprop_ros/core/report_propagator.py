@@ -172,15 +172,29 @@ class ReportModel:
         self.sens[4:6, 0] = (c, -s)
         self.sens[4:6, 1] = (s, c)
 
-    def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
-        """Restart the position budget from a fix of covariance (3, 3) ENU, m^2.
+    def reset_position(self, cov_pos_m2: NDArray[np.float64], *, mode: str = 'reset') -> None:
+        """Overwrite the position with a fix of covariance (3, 3) ENU, m^2.
 
-        The report's model has no velocity or tilt estimate to keep, so the
-        dynamic state restarts from zero (misalignment does not apply again)
-        and the fix's covariance is carried as its own term.
+        The navigator resets its position only: the Schuler-loop position
+        ``p_s`` and the direct azimuth term ``p_d`` restart from zero, the
+        loop's velocity ``v_s``, the tilt ``theta`` and the azimuth error
+        ``psi_z`` carry on, so the error regrows from the velocity and tilt
+        the INS has at the fix. The azimuth error's integral ``chi`` (the
+        report's along-track forcing) restarts: it counts the along-track
+        error built since the last position reset. The fix's covariance is
+        carried as its own term.
+
+        Raises
+        ------
+        ConfigError
+            For ``mode='filter'``: the report's model has no Kalman filter
+            (use ``model: full``).
         """
-        self.sens[:] = 0.0
-        self.psi[:] = 0.0
+        if mode != 'reset':
+            raise ConfigError(f'fix.mode: {mode!r} needs model: full; the report model only '
+                              "models a navigator that resets its position (fix.mode: reset)")
+        self.sens[0:2] = 0.0
+        self.sens[6:8] = 0.0
         self.chi[:] = 0.0
         self.cov_fix = 0.5 * (np.asarray(cov_pos_m2, float) + np.asarray(cov_pos_m2, float).T)
 

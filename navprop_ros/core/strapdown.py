@@ -7,15 +7,21 @@ axis where noted; every function broadcasts.
 
 One step of ``dt`` with IMU increments ``dtheta_b`` (rad) and ``dv_b`` (m/s)::
 
-    C+ = R(-omega_in dt) C R(dtheta)                       (attitude)
-    v+ = v + C R(dtheta / 2) dv + (g - (2 W + rho) x v) dt   (velocity)
+    C+ = R(-omega_in dt) C R(dtheta)                               (attitude)
+    v+ = v + R(-omega_in dt) C R(dtheta / 2) dv + (g - (2 W + rho) x v) dt
+                                                                   (velocity)
     lat+ = lat + dt (v_N + v_N+) / 2 / (R_N + h)            (position, trapezoid)
     lon+ = lon + dt (v_E + v_E+) / 2 / ((R_E + h) cos lat)
     h+ = h + dt (v_U + v_U+) / 2
 
 with ``R(x)`` the rotation of the rotation vector ``x``, earth rate ``W``,
 transport rate ``rho`` and normal gravity ``g`` evaluated at the start of the
-step. :func:`generate_trajectory` inverts exactly this step: from a reference
+step. The velocity increment is resolved in the level frame at the end of
+the step (the attitude after the level frame's rotation): with the tilt
+already updated, the Schuler loop of an injected error is integrated
+symplectically and keeps its amplitude (resolved at the start of the step it
+would gain about 1 % per 6 h at a 5-s step, 4 % at 20 s).
+:func:`generate_trajectory` inverts exactly this step: from a reference
 trajectory made of legs (heading, speed, constant-rate turns, constant
 accelerations) it computes the increments that reproduce it, so an error-free
 run returns the reference to rounding, and the only errors of a simulated run
@@ -33,7 +39,8 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.units import DEG
 
 __all__ = [
-    'rotvec_to_mat', 'mat_to_rotvec', 'earth_terms', 'Leg', 'Trajectory',
+    'rotvec_to_mat', 'mat_to_rotvec', 'earth_terms', 'Mechanisation', 'FULL_MECHANISATION',
+    'Leg', 'Trajectory',
     'generate_trajectory', 'strapdown_step', 'ImuErrors', 'sample_imu_errors',
     'simulate', 'position_error_enu',
 ]
@@ -58,12 +65,31 @@ def rotvec_to_mat(rv: NDArray[np.float64]) -> NDArray[np.float64]:
     safe = np.where(small, 1.0, theta)
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    x, y, z = rv[..., 0], rv[..., 1], rv[..., 2]
-    k = np.zeros(rv.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2] = -z, y
-    k[..., 1, 0], k[..., 1, 2] = z, -x
-    k[..., 2, 0], k[..., 2, 1] = -y, x
-    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
+    # I + a K + b K^2 with K^2 = v v^T - theta^2 I, written out (no stacked matmul)
+    out = b[..., None, None] * (rv[..., :, None] * rv[..., None, :])
+    diag = 1.0 - b * theta2
+    x, y, z = a * rv[..., 0], a * rv[..., 1], a * rv[..., 2]
+    out[..., 0, 0] += diag
+    out[..., 1, 1] += diag
+    out[..., 2, 2] += diag
+    out[..., 0, 1] -= z
+    out[..., 0, 2] += y
+    out[..., 1, 0] += z
+    out[..., 1, 2] -= x
+    out[..., 2, 0] -= y
+    out[..., 2, 1] += x
+    return out
+
+
+def _rotate(rv: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``rotvec_to_mat(rv) @ vec`` (shapes (..., 3)) without forming the matrix."""
+    theta2 = np.sum(rv * rv, axis=-1)
+    small = theta2 < 1e-12
+    safe = np.sqrt(np.where(small, 1.0, theta2))
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    cross = np.cross(rv, vec)
+    return vec + a[..., None] * cross + b[..., None] * np.cross(rv, cross)
 
 
 def mat_to_rotvec(mat: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -121,14 +147,39 @@ def earth_terms(lat: NDArray[np.float64], alt: NDArray[np.float64],
     return omega_ie, omega_el, gravity, r_n, r_e
 
 
-def _step_terms(lat, alt, vel, dt):
+@dataclass(frozen=True, kw_only=True)
+class Mechanisation:
+    """Which earth terms the mechanisation (and its world) has.
+
+    Attributes
+    ----------
+    earth_rate : bool
+        The earth rotates (``W = Omega (0, cos lat, sin lat)``); off, a
+        non-rotating earth with the same gravity.
+    coriolis : bool
+        The velocity equation has ``-(2 W + rho) x v``; off, a navigator
+        without Coriolis compensation (in a world whose truth has none).
+    """
+
+    earth_rate: bool = True
+    coriolis: bool = True
+
+
+#: the WGS-84 mechanisation with every term
+FULL_MECHANISATION = Mechanisation()
+
+
+def _step_terms(lat, alt, vel, dt, mech: Mechanisation = FULL_MECHANISATION):
     omega_ie, omega_el, gravity, r_n, r_e = earth_terms(lat, alt, vel)
-    rot_in = rotvec_to_mat(-(omega_ie + omega_el) * dt)
-    accel = gravity - np.cross(2.0 * omega_ie + omega_el, vel)
-    return rot_in, accel, r_n, r_e
+    if not mech.earth_rate:
+        omega_ie = np.zeros_like(omega_ie)
+    rv_in = -(omega_ie + omega_el) * dt
+    accel = gravity - np.cross(2.0 * omega_ie + omega_el, vel) if mech.coriolis else gravity
+    return rotvec_to_mat(rv_in), rv_in, accel, r_n, r_e
 
 
-def strapdown_step(lat, lon, alt, vel, mat_lb, dtheta_b, dv_b, dt: float):
+def strapdown_step(lat, lon, alt, vel, mat_lb, dtheta_b, dv_b, dt: float,
+                   mech: Mechanisation = FULL_MECHANISATION):
     """Integrate one step of the mechanisation (module docstring); vectorised.
 
     Parameters
@@ -143,16 +194,18 @@ def strapdown_step(lat, lon, alt, vel, mat_lb, dtheta_b, dv_b, dt: float):
         Angular and velocity increments over the step, body frame, rad and m/s.
     dt : float
         Step, s.
+    mech : Mechanisation
+        Earth terms of the mechanisation (all by default).
 
     Returns
     -------
     tuple
         ``(lat, lon, alt, vel, mat_lb)`` at the end of the step.
     """
-    rot_in, accel, r_n, r_e = _step_terms(lat, alt, vel, dt)
+    rot_in, rv_in, accel, r_n, r_e = _step_terms(lat, alt, vel, dt, mech)
     rot_b = rotvec_to_mat(dtheta_b)
-    half = rotvec_to_mat(0.5 * np.asarray(dtheta_b))
-    dv_l = np.einsum('...ij,...j->...i', mat_lb @ half, dv_b)
+    dv_half = _rotate(0.5 * np.asarray(dtheta_b, float), np.asarray(dv_b, float))
+    dv_l = _rotate(rv_in, np.einsum('...ij,...j->...i', mat_lb, dv_half))
     vel_new = vel + dv_l + accel * dt
     mat_new = rot_in @ mat_lb @ rot_b
     v_mid = 0.5 * (vel + vel_new)
@@ -227,7 +280,8 @@ def _mat_lb_from_heading(heading: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 45.0,
                         lon_deg: float = 0.0, alt_m: float = 0.0, heading_deg: float = 0.0,
-                        speed_mps: float = 0.0) -> Trajectory:
+                        speed_mps: float = 0.0,
+                        mech: Mechanisation = FULL_MECHANISATION) -> Trajectory:
     """Build a level trajectory from legs and invert the mechanisation for its IMU.
 
     Parameters
@@ -240,6 +294,8 @@ def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 
         Start position.
     heading_deg, speed_mps : float
         Start heading (clockwise from north) and speed.
+    mech : Mechanisation
+        The world and mechanisation whose step is inverted.
 
     Returns
     -------
@@ -271,13 +327,14 @@ def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 
     dtheta = np.empty((n, 3))
     dv = np.empty((n, 3))
     for k in range(n):
-        rot_in, acc, r_n, r_e = _step_terms(lat[k], alt[k], vel[k], dt_s)
+        rot_in, rv_in, acc, r_n, r_e = _step_terms(lat[k], alt[k], vel[k], dt_s, mech)
         v_mid = 0.5 * (vel[k] + vel[k + 1])
         lat[k + 1] = lat[k] + dt_s * v_mid[1] / r_n
         lon[k + 1] = lon[k] + dt_s * v_mid[0] / (r_e * np.cos(lat[k]))
         dtheta[k] = mat_to_rotvec(mat_lb[k].T @ rot_in.T @ mat_lb[k + 1])
         half = rotvec_to_mat(0.5 * dtheta[k])
-        dv[k] = half.T @ mat_lb[k].T @ (vel[k + 1] - vel[k] - acc * dt_s)
+        dv[k] = half.T @ mat_lb[k].T @ rot_in.T @ (
+            vel[k + 1] - vel[k] - acc * dt_s)
     return Trajectory(dt_s=dt_s, time_s=np.arange(n + 1) * dt_s, heading_rad=heading,
                       speed_mps=speed, lat=lat, lon=lon, alt=alt, vel=vel, mat_lb=mat_lb,
                       dtheta_b=dtheta, dv_b=dv)

@@ -1,5 +1,7 @@
 """The full error-state model against the report, closed-form physics and Monte Carlo."""
 
+import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -10,14 +12,17 @@ from navprop_ros.core.earth import G0, OMEGA_IE, R0
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.full_model import FULL_TERM_NAMES, FullModel, FullModelConfig
 from navprop_ros.core.model import Kinematics
+from navprop_ros.core.monte_carlo import run_monte_carlo
 from navprop_ros.core.report_model import report_position_error
 from navprop_ros.core.sources import TERM_NAMES
 from navprop_ros.core.stochastic import van_loan
-from navprop_ros.core.strapdown import (Leg, generate_trajectory, rotvec_to_mat,
-                                        sample_imu_errors, simulate)
+from navprop_ros.core.strapdown import (Leg, Mechanisation, generate_trajectory,
+                                        sample_imu_errors)
 from navprop_ros.core.triad import mat_lb_from_euler, mat_lb_from_heading
 from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, FOOT, HOUR, MICRO_G, \
     MINUTE, MPS_PER_SQRT_H, PPM
+
+from mc_support import kin_at as _mc_kin, Mutant
 
 WS = math.sqrt(G0 / R0)
 OFF = dict(earth_model='sphere', earth_rate=False, coriolis=False, transport_rate=False,
@@ -341,7 +346,7 @@ def test_fix_is_a_joseph_update():
     model.propagate(3600.0, kin)
     before = model.nav_covariance()
     r = np.diag([25.0, 16.0, 100.0])
-    model.reset_position(r)
+    model.reset_position(r, mode='filter')
     after = model.nav_covariance()
     pp, rr = before[:2, :2], r[:2, :2]
     np.testing.assert_allclose(after[:2, :2], pp - pp @ np.linalg.solve(pp + rr, pp), rtol=1e-6,
@@ -355,21 +360,53 @@ def test_fix_is_a_joseph_update():
     assert np.trace(fix) < np.trace(rr)
 
 
-def test_error_regrows_faster_after_fix_than_after_fresh_alignment():
+def test_reset_overwrites_position_and_keeps_the_rest():
+    """Reset: position = R, uncorrelated; velocity, tilt and their correlations unchanged."""
+    cfg = FullModelConfig(**FULL_CFG, vertical_mode='baro_aided')
+    kin = _kin(0.2, 40.0, temperature=25.0)
+    model = FullModel(cfg, simplex_triad(), kin)
+    model.propagate(3600.0, kin)
+    before = model.nav_covariance()
+    r = np.diag([25.0, 16.0, 100.0])
+    model.reset_position(r)
+    after = model.nav_covariance()
+    np.testing.assert_allclose(after[:3, :3], r, rtol=1e-12)
+    assert np.all(after[:3, 3:] == 0.0)
+    np.testing.assert_allclose(after[3:, 3:], before[3:, 3:], rtol=1e-12)
+    np.testing.assert_allclose(model.term_covariances().sum(axis=0), after[:2, :2], rtol=1e-12)
+    with pytest.raises(ConfigError, match='fix.mode'):
+        model.reset_position(r, mode='snap')
+
+
+@pytest.mark.parametrize('mode', ['reset', 'filter'])
+def test_error_regrows_faster_after_fix_than_after_fresh_alignment(mode):
     """Velocity and tilt errors survive a fix: regrowth beats a fresh alignment's."""
     cfg = FullModelConfig(**{**FULL_CFG, 'initial_position_sigma_m': 0.0})
     kin = _kin(0.2, 40.0)
     fixed = FullModel(cfg, simplex_triad(), kin)
     fixed.propagate(2 * 3600.0, kin)
     r = np.diag([25.0, 25.0, 25.0])
-    fixed.reset_position(r)
+    fixed.reset_position(r, mode=mode)
     fresh = FullModel(FullModelConfig(**{**FULL_CFG, 'initial_position_sigma_m': 5.0}),
                       simplex_triad(), kin)
     for model in (fixed, fresh):
-        assert np.trace(model.position_covariance()) == pytest.approx(50.0, rel=0.01)
+        assert np.trace(model.position_covariance()) <= 50.0 * 1.01
     for model in (fixed, fresh):
         model.propagate(900.0, kin)
     assert np.trace(fixed.position_covariance()) > 2.0 * np.trace(fresh.position_covariance())
+
+
+def test_reset_regrows_faster_than_filter():
+    """A reset navigator keeps all its velocity error; a filter estimates part of it."""
+    kin = _kin(0.2, 40.0)
+    models = {}
+    for mode in ('reset', 'filter'):
+        model = FullModel(FullModelConfig(**FULL_CFG), simplex_triad(), kin)
+        model.propagate(1800.0, kin)
+        model.reset_position(np.eye(3) * 25.0, mode=mode)
+        model.propagate(300.0, kin)
+        models[mode] = np.trace(model.position_covariance())
+    assert models['reset'] > 1.5 * models['filter']
 
 
 def test_vertical_modes():
@@ -426,56 +463,6 @@ def test_config_errors_name_the_key(params, key):
         FullModelConfig.from_params(params)
 
 
-# -- against Monte Carlo -------------------------------------------------------------
-def _manoeuvring_trajectory():
-    legs = []
-    for i in range(4):
-        legs += [Leg(1200.0), Leg(30.0, turn_rate_dps=3.0),
-                 Leg(20.0, accel_mps2=0.5 if i % 2 == 0 else -0.5), Leg(500.0)]
-    legs.append(Leg(7200.0 - sum(leg.duration_s for leg in legs)))
-    return generate_trajectory(legs, dt_s=1.0, lat_deg=45.0, heading_deg=10.0, speed_mps=30.0)
-
-
-def test_monte_carlo_matches_covariance():
-    """1000 runs of the nonlinear WGS-84 mechanisation, 2 h with turns and speed changes.
-
-    Every source is injected. The horizontal radius sqrt(trace) of the sample
-    covariance is within 10 % of the model's at 1 h and 2 h, and the model's
-    95 % ellipse holds between 93 % and 97 % of the runs.
-    """
-    cfg = FullModelConfig(**{**FULL_CFG, 'initial_position_sigma_m': 0.0,
-                             'accel_scale_factor_ppm': 200, 'gyro_scale_factor_ppm': 200})
-    traj = _manoeuvring_trajectory()
-    mat_bs = simplex_triad()
-    temp = 20.0 + 6.0 * np.minimum(traj.time_s[:-1] / 3600.0, 1.0)
-    rng = np.random.default_rng(20240605)
-    errors = sample_imu_errors(cfg, 1000, rng)
-    times, pos_err = simulate(traj, mat_bs, errors, rng, temperature_c=temp, output_every=60)
-
-    def kin_at(k):
-        mat = traj.mat_lb[k] @ rotvec_to_mat(0.5 * traj.dtheta_b[k])
-        return Kinematics(heading_rad=0.5 * (traj.heading_rad[k] + traj.heading_rad[k + 1]),
-                          speed_mps=0.5 * (traj.speed_mps[k] + traj.speed_mps[k + 1]),
-                          mat_lb=mat, omega_ib_b=traj.dtheta_b[k] / traj.dt_s,
-                          f_ib_b=traj.dv_b[k] / traj.dt_s, temperature_c=temp[k])
-
-    model = FullModel(cfg, mat_bs, kin_at(0))
-    covs = {}
-    for k in range(traj.dtheta_b.shape[0]):
-        if k % 60 == 0:
-            model.set_position(traj.lat[k], traj.alt[k])
-        model.propagate(traj.dt_s, kin_at(k))
-        if k + 1 in (3600, 7200):
-            covs[k + 1] = model.position_covariance()[:2, :2]
-    for step, cov in covs.items():
-        i = int(np.flatnonzero(times == step)[0])
-        err = pos_err[:, i, :2]
-        sample = err.T @ err / err.shape[0]
-        assert math.sqrt(np.trace(sample)) == pytest.approx(math.sqrt(np.trace(cov)), rel=0.10)
-        d2 = np.einsum('ni,ij,nj->n', err, np.linalg.inv(cov), err)
-        assert 0.93 <= np.mean(d2 <= -2.0 * math.log(0.05)) <= 0.97
-
-
 def test_units_of_report_values():
     """The report's test values convert as documented (arcsec, ug, ppm, deg/h, per degF)."""
     cfg = FullModelConfig(misalignment_arcsec=30, accel_bias_ug=50, accel_scale_factor_ppm=60,
@@ -485,3 +472,65 @@ def test_units_of_report_values():
                                                   0.01 * DPH])
     # 1.0e-5 g/degF is 1.8e-5 g/degC
     assert si[15] == pytest.approx(1.0e-5 * G0 * 1.8)
+
+
+# -- the 24-h loop against the strapdown mechanisation, every switch combination ----
+SWITCHES = [dict(earth_rate=e, coriolis=c, transport_rate=t)
+            for e in (True, False) for c in (True, False) for t in (True, False)]
+
+
+@functools.lru_cache(maxsize=None)
+def _stationary_gyro_truth(earth_rate, coriolis):
+    """24 h at rest at 45 deg, one run per gyro axis (0.01 deg/h), in a matching world.
+
+    The world and mechanisation have the model's earth-rate and Coriolis
+    switches (a non-rotating earth; a navigator without Coriolis correction);
+    at rest the transport rate is zero, so one world serves both of its values.
+    """
+    mech = Mechanisation(earth_rate=earth_rate, coriolis=coriolis)
+    traj = generate_trajectory([Leg(24 * HOUR)], dt_s=60.0, lat_deg=45.0, heading_deg=0.0,
+                               mech=mech)
+    rng = np.random.default_rng(7)
+    errors = dataclasses.replace(sample_imu_errors(FullModelConfig(), 3, rng),
+                                 gyro_bias=np.eye(3) * 0.01 * DPH)
+    result = run_monte_carlo(traj, np.eye(3), errors, rng, mech=mech,
+                             output_steps=range(0, 1441, 60))
+    return traj, result.pos_err[:, 1:, :2]
+
+
+def _stationary_gyro_model(traj, switches, cls=FullModel, **mutation):
+    out = np.zeros((3, 24, 2))
+    kin = _mc_kin(traj, 0)
+    for axis in range(3):
+        bias = [0.0, 0.0, 0.0]
+        bias[axis] = 0.01
+        model = cls(FullModelConfig(gyro_bias_dph=bias, latitude_deg=45.0, **switches),
+                    np.eye(3), kin, **mutation)
+        for hour in range(24):
+            model.propagate(HOUR, kin)
+            out[axis, hour] = model.position_error()
+    return out
+
+
+def _worst_axis_error(model, truth):
+    """Largest deviation over the 24 h relative to the largest error (at least 1 m), per axis."""
+    dev = np.linalg.norm(model - truth, axis=2).max(axis=1)
+    return dev / np.maximum(np.linalg.norm(truth, axis=2).max(axis=1), 1.0)
+
+
+@pytest.mark.parametrize('switches', SWITCHES, ids=lambda s: '-'.join(
+    f"{k.split('_')[0]}{int(v)}" for k, v in s.items()))
+def test_stationary_24h_gyro_bias_matches_strapdown(switches):
+    """Each gyro-bias axis within 1 % of the strapdown mechanisation over 24 h at 45 deg."""
+    traj, truth = _stationary_gyro_truth(switches['earth_rate'], switches['coriolis'])
+    rel = _worst_axis_error(_stationary_gyro_model(traj, switches), truth)
+    assert np.all(rel < 0.01), rel
+
+
+def test_stationary_24h_without_vertical_transport_term_fails():
+    """Mutation: without dv_E tan(lat) / R in the up tilt (the old transport-rate-off rows)."""
+    switches = dict(earth_rate=True, coriolis=True, transport_rate=False)
+    traj, truth = _stationary_gyro_truth(True, True)
+    rel = _worst_axis_error(_stationary_gyro_model(traj, switches, Mutant, drop=[(8, 3)]),
+                            truth)
+    assert rel.max() > 0.5, rel

@@ -7,6 +7,7 @@ import pytest
 
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.earth import SCHULER_PERIOD
+from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_model import report_sensitivity
 from navprop_ros.core.report_propagator import ReportModel
@@ -89,17 +90,35 @@ def test_envelope_is_twice_the_equilibrium_and_does_not_fall_back():
     assert math.sqrt(np.trace(model.position_covariance())) < 0.01 * peak
 
 
-def test_fix_restarts_position_budget_and_keeps_misalignment_out():
-    """After reset_position the covariance is the fix's and grows without misalignment."""
+def test_fix_resets_position_and_carries_velocity_and_tilt():
+    """After reset_position the covariance is the fix's; the tilt's loop carries on.
+
+    A level misalignment is a fixed tilt ``theta`` driving the Schuler loop
+    about ``c = g theta / ws^2``; a position reset at ``t0`` leaves the
+    velocity ``v0``, so ``p(t0 + tau) = c (1 - cos ws tau) + v0 sin(ws tau) / ws``.
+    """
     model = _run(lambda t: 50.0, 30 * MINUTE)
+    v0 = model.sens[2:4, 0].copy()
     model.reset_position(np.eye(3) * 4.0)
     np.testing.assert_allclose(model.position_covariance()[:2, :2], np.eye(2) * 4.0)
-    model.propagate(30 * MINUTE, _kin(50.0))
+    tau = 30 * MINUTE
+    model.propagate(tau, _kin(50.0))
+    ws = model.ws
+    c = model.gravity * model.sens[4:6, 0] / ws ** 2
+    expected = c * (1 - math.cos(ws * tau)) + v0 * math.sin(ws * tau) / ws
+    np.testing.assert_allclose(model.position_sensitivity()[:, 0], expected, rtol=1e-9)
     terms = dict(zip(model.term_names, model.term_covariances()))
-    assert np.trace(terms['misalignment_x']) == 0.0
+    assert np.trace(terms['misalignment_x']) > 0.0
     assert np.trace(terms['gyro_bias_x']) > 0.0
     total = sum(terms.values())
     np.testing.assert_allclose(total, model.position_covariance()[:2, :2], rtol=1e-12)
+
+
+def test_report_model_refuses_filter_fixes():
+    """fix.mode: filter needs the full model; the report model says so."""
+    model = _run(lambda t: 50.0, 60.0)
+    with pytest.raises(ConfigError, match='fix.mode.*model: full'):
+        model.reset_position(np.eye(3), mode='filter')
 
 
 def test_forecast_equals_propagation():
