@@ -7,6 +7,7 @@ and the share of runs inside the model's 95 % radius must be 95 % +- 3
 standard errors (``sqrt(0.95 * 0.05 / N)``, 1.5 % at N = 2000).
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -120,13 +121,18 @@ class Mutant(FullModel):
     ``no_fix_noise``: the filter's update without ``K R K^T``;
     ``no_gravity_gradient``: the vertical channel without ``2 g / R``;
     ``position_only_gain``: the filter's gain without the velocity and tilt
-    rows (their correlation with the position error ignored).
+    rows (their correlation with the position error ignored);
+    ``frozen_sensor_axes``: the sensor errors stay resolved along the level
+    axes of the alignment attitude (a turn does not turn them).
     """
 
     def __init__(self, *args, drop=(), no_gyrocompass=False, restart_at_fix=False,
                  no_fix_noise=False, no_gravity_gradient=False, position_only_gain=False,
-                 **kwargs):
+                 frozen_sensor_axes=False, **kwargs):
         self._drop = tuple(drop)
+        self._frozen = None
+        if frozen_sensor_axes:
+            self._frozen = np.asarray(args[2].mat_lb, float)
         self._position_only = position_only_gain
         self._no_gradient = no_gravity_gradient
         self._no_gyrocompass = no_gyrocompass
@@ -148,6 +154,19 @@ class Mutant(FullModel):
         if self._no_gyrocompass:
             phi[..., 2] = 0.0
         return phi
+
+    def _sensor_kin(self, kin):
+        if self._frozen is None:
+            return kin
+        return dataclasses.replace(kin, mat_lb=self._frozen)
+
+    def input_matrix(self, kin):
+        """Return the source inputs, with the mutation's sensor axes."""
+        return super().input_matrix(self._sensor_kin(kin))
+
+    def noise_system(self, kin, f_nav):
+        """Return the noise systems, with the mutation's sensor axes."""
+        return super().noise_system(self._sensor_kin(kin), f_nav)
 
     def fix_gain(self, r):
         """Return the gain, without its velocity and tilt rows if so mutated."""

@@ -162,7 +162,7 @@ CASES = {
     'filter_fix': (lambda: cruise_with_fix('filter', 30, (35, 50, 72)),
                    {'position_only_gain': True}),
     'baro_aided': (baro_aided, {'no_gravity_gradient': True}),
-    'manoeuvring_2h': (manoeuvring_2h, {'drop': [(3, 8), (4, 8)]}),
+    'manoeuvring_2h': (manoeuvring_2h, {'frozen_sensor_axes': True}),
 }
 
 
