@@ -202,10 +202,18 @@ class _Baro:
         self.rng, self.dt = rng, dt
 
     def correct(self, alt, vel, alt_true: float) -> None:
-        """Apply one step of the loop to ``alt`` (n,) and ``vel[:, 2]`` in place."""
+        """Apply half a step of the loop to ``alt`` (n,) and ``vel[:, 2]`` in place.
+
+        Half before and half after each mechanisation step (Strang
+        splitting): the loop is integrated to second order, and the height
+        read out after a step is not the one just corrected by a whole step.
+        """
         diff = alt - (alt_true + self.err)
-        alt -= self.k1 * diff * self.dt
-        vel[:, 2] -= self.k2 * diff * self.dt
+        alt -= self.k1 * diff * 0.5 * self.dt
+        vel[:, 2] -= self.k2 * diff * 0.5 * self.dt
+
+    def advance(self) -> None:
+        """Step the baro's Gauss-Markov error by one step."""
         self.err = self.dec * self.err + self.inn * self.rng.standard_normal(self.err.shape)
 
 
@@ -315,11 +323,14 @@ def _step(state: list, traj: Trajectory, k: int, sensors: _Sensors, d_t: float,
           mech: Mechanisation, loop: _Baro | None) -> None:
     """Advance every run by step ``k`` (from ``k`` to ``k + 1``) in place."""
     th_m, dv_m = sensors.measure(traj.dtheta_b[k], traj.dv_b[k], d_t)
+    if loop is not None:
+        loop.correct(state[2], state[3], traj.alt[k])
     lat, lon, alt, vel, mat = strapdown_step(*state, th_m, dv_m, traj.dt_s, mech)
     if loop is None:
         alt = np.full(lat.shape, traj.alt[k + 1])
         vel[:, 2] = traj.vel[k + 1, 2]
     else:
         loop.correct(alt, vel, traj.alt[k + 1])
+        loop.advance()
     sensors.advance()
     state[:] = [lat, lon, alt, vel, mat]

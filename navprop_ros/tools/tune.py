@@ -61,10 +61,10 @@ class _RecordingModel(ReportModel):
         super().__init__(*args, **kwargs)
         self.log = log
 
-    def reset_position(self, cov_pos_m2) -> None:
+    def reset_position(self, cov_pos_m2, *, mode: str = 'reset') -> None:
         """Record the sensitivity, then reset as the report model does."""
         self.log.append(self.position_sensitivity().copy())
-        super().reset_position(cov_pos_m2)
+        super().reset_position(cov_pos_m2, mode=mode)
 
 
 def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],

@@ -4,7 +4,11 @@ Tolerances come from the Monte Carlo's own noise: with ``N`` runs, the 95 %
 radius of the sample covariance may differ from the model's by 3 standard
 errors of its estimate (a bootstrap over the runs, about 3 % at N = 2000),
 and the share of runs inside the model's 95 % radius must be 95 % +- 3
-standard errors (``sqrt(0.95 * 0.05 / N)``, 1.5 % at N = 2000).
+standard errors (``sqrt(0.95 * 0.05 / N)``, 1.5 % at N = 2000). The
+mean NEES ``e^T P^-1 e`` of the runs, chi-square with ``k`` degrees of
+freedom for a right model, must be ``k`` +- 3 standard errors
+(``sqrt(2 k / N)``): it also sees a covariance of the right size with the
+wrong shape or orientation.
 """
 
 import dataclasses
@@ -66,6 +70,9 @@ class Agreement:
     radius_se: float
     containment: float
     containment_se: float
+    nees: float
+    dof: int
+    n_runs: int
 
     @property
     def radius_ok(self) -> bool:
@@ -78,15 +85,21 @@ class Agreement:
         return abs(self.containment - P95) <= 3.0 * self.containment_se
 
     @property
+    def nees_ok(self) -> bool:
+        """The mean NEES is within 3 standard errors of the degrees of freedom."""
+        return abs(self.nees - self.dof) <= 3.0 * math.sqrt(2.0 * self.dof / self.n_runs)
+
+    @property
     def ok(self) -> bool:
-        """Both criteria hold."""
-        return self.radius_ok and self.containment_ok
+        """All three criteria hold."""
+        return self.radius_ok and self.containment_ok and self.nees_ok
 
     def __str__(self) -> str:
         return (f'radius model {self.radius_model:.2f} m, MC {self.radius_mc:.2f} '
                 f'+- {self.radius_se:.2f} m (rel {self.radius_model / self.radius_mc - 1:+.2%}, '
                 f'3 SE {3 * self.radius_se / self.radius_mc:.2%}); containment '
-                f'{self.containment:.2%} +- {3 * self.containment_se:.2%}')
+                f'{self.containment:.2%} +- {3 * self.containment_se:.2%}; mean NEES '
+                f'{self.nees:.3f} ({self.dof} +- {3 * math.sqrt(2 * self.dof / self.n_runs):.3f})')
 
 
 def _radius(err, cov=None):
@@ -108,8 +121,11 @@ def agreement(err, cov_model, *, seed=0, n_boot=300):
     idx = rng.integers(0, n, size=(n_boot, n))
     boot = [_radius(err[i]) for i in idx]
     inside = np.mean(np.linalg.norm(err, axis=1) <= r_model)
+    cov = np.atleast_2d(cov_model)
+    nees = float(np.mean(np.einsum('ni,ij,nj->n', err, np.linalg.inv(cov), err)))
     return Agreement(radius_model=r_model, radius_mc=_radius(err), radius_se=float(np.std(boot)),
-                     containment=float(inside), containment_se=math.sqrt(P95 * (1 - P95) / n))
+                     containment=float(inside), containment_se=math.sqrt(P95 * (1 - P95) / n),
+                     nees=nees, dof=err.shape[1], n_runs=n)
 
 
 class Mutant(FullModel):
