@@ -53,6 +53,7 @@ navprop:
       hysteresis: 0.05
     fix:
       default_sigma_m: 5.0
+      mode: reset          # reset: the navigator overwrites its position; filter: Kalman (full only)
     imu_timeout_s: 1.0
     heading_timeout_s: 2.0
     speed_timeout_s: 2.0

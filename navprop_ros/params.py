@@ -67,6 +67,9 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
     merged.update(given)
     out = {spec.name: spec.check(merged[spec.name]) for spec in SCHEMA}
     check_rotation(np.array(out['triad.matrix']).reshape(3, 3), name='triad.matrix')
+    if out['fix.mode'] == 'filter' and out['model'] != 'full':
+        raise ConfigError("fix.mode: filter needs model: full; the report model only models a "
+                          "navigator that resets its position (fix.mode: reset)")
     if out['alert.warn_before_s'] > out['alert.lookahead_s']:
         raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
                           f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
@@ -134,6 +137,7 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
                         publish_rate_hz=values['publish_rate_hz'],
                         substeps=int(values['propagation_substeps']),
                         fix_default_sigma_m=values['fix.default_sigma_m'],
+                        fix_mode=values['fix.mode'],
                         max_dt_s=values['max_dt_s'], speed_hold_s=values['speed.hold_s'],
                         speed_max_mps=values['speed.max_mps'], mat_bi=mounting_matrix(values),
                         heading_from_imu=values['heading.source'] == 'imu')

@@ -172,3 +172,12 @@ def test_core_configs_refuse_with_the_declared_ranges():
     with pytest.raises(ConfigError, match=r'^alert.warn_before_s: 800 exceeds '
                                           r'alert.lookahead_s = 700$'):
         AlertConfig(lookahead_s=700.0, warn_before_s=800.0)
+
+
+def test_fix_mode_filter_needs_the_full_model():
+    """fix.mode: filter is refused with model: report, accepted with model: full."""
+    with pytest.raises(ConfigError, match='fix.mode: filter needs model: full'):
+        validate({'fix.mode': 'filter'})
+    assert validate({'fix.mode': 'filter', 'model': 'full'})['fix.mode'] == 'filter'
+    with pytest.raises(ConfigError, match='fix.mode'):
+        validate({'fix.mode': 'snap'})

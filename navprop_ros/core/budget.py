@@ -170,7 +170,7 @@ class BudgetEngine(ImuBatchPath):
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif self._begin('fix', stamp, cov.ravel().tolist(), out) and self.model is not None:
             self._step_to(stamp)
-            self.model.reset_position(cov)
+            self.model.reset_position(cov, mode=self.config.fix_mode)
             self.grid.update_time = stamp
             self.latch.updated()
         return self.tally.add(out.build())
@@ -179,7 +179,8 @@ class BudgetEngine(ImuBatchPath):
         """Record a position update made now (default fix covariance)."""
         out = ResultBuilder()
         if self.model is not None:
-            self.model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2)
+            self.model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
+                                      mode=self.config.fix_mode)
             self._updated_now()
             out.count('reset')
         return self.tally.add(out.build())

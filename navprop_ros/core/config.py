@@ -74,7 +74,8 @@ class AlertConfig:
 
 #: EngineConfig field -> its parameter
 _ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation_substeps',
-                  'fix_default_sigma_m': 'fix.default_sigma_m', 'max_dt_s': 'max_dt_s',
+                  'fix_default_sigma_m': 'fix.default_sigma_m', 'fix_mode': 'fix.mode',
+                  'max_dt_s': 'max_dt_s',
                   'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps'}
 
 
@@ -101,6 +102,10 @@ class EngineConfig:
         Propagation steps per publish period.
     fix_default_sigma_m : float
         1-sigma per axis of a fix (or reset) without covariance, m.
+    fix_mode : str
+        What the navigator does with a fix (``fix.mode``): ``'reset'``
+        overwrites its position, ``'filter'`` is a loosely coupled Kalman
+        navigator (full model only).
     max_dt_s : float
         A gap in the inputs longer than this is flagged ``time_jump``.
     speed_hold_s : float
@@ -120,6 +125,7 @@ class EngineConfig:
     publish_rate_hz: float = default_of('publish_rate_hz')
     substeps: int = default_of('propagation_substeps')
     fix_default_sigma_m: float = default_of('fix.default_sigma_m')
+    fix_mode: str = default_of('fix.mode')
     max_dt_s: float = default_of('max_dt_s')
     speed_hold_s: float = default_of('speed.hold_s')
     speed_max_mps: float = default_of('speed.max_mps')
@@ -128,6 +134,9 @@ class EngineConfig:
 
     def __post_init__(self) -> None:
         _check_fields(self, _ENGINE_FIELDS)
+        if self.fix_mode == 'filter' and self.model_factory is None:
+            raise ConfigError('fix.mode: filter needs model: full; the report model only models '
+                              'a navigator that resets its position (fix.mode: reset)')
 
     @property
     def step_s(self) -> float:

@@ -62,8 +62,8 @@ class ErrorModel(Protocol):
     def realign(self, kin: Kinematics) -> None:
         """Restart from alignment now: misalignment terms apply again."""
 
-    def reset_position(self, cov_pos_m2: NDArray[np.float64]) -> None:
-        """Apply a position update with covariance (3, 3) ENU, m^2."""
+    def reset_position(self, cov_pos_m2: NDArray[np.float64], *, mode: str = 'reset') -> None:
+        """Apply a position update with covariance (3, 3) ENU, m^2 (``fix.mode``)."""
 
     def propagate(self, dt_s: float, kin: Kinematics) -> None:
         """Propagate by ``dt_s`` seconds holding ``kin`` constant (exact)."""

@@ -265,6 +265,10 @@ _ALERT = (
     Declaration(name='fix.default_sigma_m', kind='float', default=5.0, unit='m', low=1e-3,
                 high=1e6, description='1-sigma per axis of a fix without covariance '
                                       '(and of ~/reset)'),
+    Declaration(name='fix.mode', kind='str', default='reset', choices=('reset', 'filter'),
+                description="what the navigator does with a fix: 'reset' overwrites its "
+                            "position (velocity, tilt and biases carry on); 'filter' is a "
+                            "loosely coupled Kalman navigator (model: full only)"),
 )
 
 _NODE = (

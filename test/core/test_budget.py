@@ -256,3 +256,11 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
              b.heading_rad, b.update_needed)
         np.testing.assert_array_equal(a.cov_pos, b.cov_pos)
         assert a.terms == b.terms
+
+
+def test_fix_mode_filter_needs_the_full_model():
+    """fix.mode: filter with the report model is refused with a message naming both."""
+    with pytest.raises(ConfigError, match='fix.mode: filter needs model: full'):
+        EngineConfig(fix_mode='filter')
+    with pytest.raises(ConfigError, match='fix.mode'):
+        EngineConfig(fix_mode='snap')
