@@ -76,22 +76,22 @@ class Agreement:
 
     @property
     def radius_ok(self) -> bool:
-        """The radii agree within 3 standard errors of the MC's estimate."""
+        """Return whether the radii agree within 3 standard errors of the MC estimate."""
         return abs(self.radius_model - self.radius_mc) <= 3.0 * self.radius_se
 
     @property
     def containment_ok(self) -> bool:
-        """95 % +- 3 standard errors of the runs lie inside the model's radius."""
+        """Return whether 95 % +- 3 SE of the runs lie inside the model radius."""
         return abs(self.containment - P95) <= 3.0 * self.containment_se
 
     @property
     def nees_ok(self) -> bool:
-        """The mean NEES is within 3 standard errors of the degrees of freedom."""
+        """Return whether the mean NEES is within 3 standard errors of its dof."""
         return abs(self.nees - self.dof) <= 3.0 * math.sqrt(2.0 * self.dof / self.n_runs)
 
     @property
     def ok(self) -> bool:
-        """All three criteria hold."""
+        """Return whether all three criteria hold."""
         return self.radius_ok and self.containment_ok and self.nees_ok
 
     def __str__(self) -> str:
