@@ -1,10 +1,10 @@
 """``navprop-tune BAG --outages S``: fit the budget to GNSS-outage drifts, cross-validated.
 
 The outages of :mod:`navprop_ros.tools.outages` (every ``--every`` s, each
-``S`` s long) are split into two halves by alternating non-overlapping time
-blocks of ``S`` s: outages starting in even blocks are fitted, those in odd
-blocks are held out (with ``--every`` >= ``S`` no held-out outage shares a
-sample with a fitted one).
+``S`` s long) are split into two halves by alternating time blocks of ``S``
+s: outages inside even blocks are fitted, those inside odd blocks are held
+out, and one that runs across two blocks is dropped, so no held-out outage
+shares a sample with a fitted one.
 
 On the fitted half the budget engine runs with the parameter file's
 coefficients (the prior) and each term's horizontal covariance ``U_k(t)`` is
@@ -76,10 +76,18 @@ def fit_group(term: str) -> str | None:
     return group if group in GROUP_PARAMS else None
 
 
-def split_starts(starts: NDArray[np.float64], outage_s: float) -> NDArray[np.bool_]:
-    """Return True for the fitted half: starts in even ``outage_s`` blocks from the first."""
-    block = np.floor((starts - starts[0]) / outage_s + 1e-9).astype(int)
-    return block % 2 == 0
+def split_starts(starts: NDArray[np.float64], outage_s: float) -> NDArray[np.int64]:
+    """Return 1 (fitted), 0 (held out) or -1 (dropped) for each outage start.
+
+    Time is cut into blocks of ``outage_s`` from the first start; outages in
+    even blocks are fitted, in odd blocks held out. An outage that runs into
+    the next block would share samples with the other half and is dropped.
+    """
+    rel = (starts - starts[0]) / outage_s
+    block = np.floor(rel + 1e-9).astype(int)
+    last = np.floor(rel + 1.0 - 1e-9).astype(int)
+    out = np.where(block % 2 == 0, 1, 0)
+    return np.where(last == block, out, -1)
 
 
 def term_covariances(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
@@ -224,10 +232,12 @@ def run_tune(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, outage_s
     if starts.size < 2:
         raise NoWindowError(f'{starts.size} outage window of {outage_s:g} s fits the '
                             f'recording; a cross-validated fit needs at least two')
-    fit = split_starts(starts, outage_s)
-    if fit.all():
-        raise NoWindowError(f'all {starts.size} outages fall in the fitted half; a longer '
-                            f'recording or a smaller --every is needed')
+    side = split_starts(starts, outage_s)
+    if not (np.any(side == 1) and np.any(side == 0)):
+        raise NoWindowError(f'{starts.size} outage windows of {outage_s:g} s do not make a '
+                            f'fitted and a held-out half; a longer recording is needed')
+    starts = starts[side >= 0]
+    fit = side[side >= 0] == 1
     errors = mechanise(imu, ref, starts, outage_s, mounting_matrix(params))
     seconds = np.arange(1, int(round(outage_s)) + 1, dtype=float)
     i0 = np.searchsorted(imu.t, starts)

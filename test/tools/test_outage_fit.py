@@ -36,13 +36,19 @@ def test_fit_scales_recovers_known_variances():
     assert abs(scales['gyro_bias'] / 0.25 - 1.0) < 0.15, scales
 
 
-def test_split_alternates_non_overlapping_blocks():
-    """Fitted and held-out outages never share a block of the outage length."""
-    starts = np.arange(100.0, 200.0, 3.0)
-    fit = split_starts(starts, 10.0)
-    block = np.floor((starts - starts[0]) / 10.0).astype(int)
-    assert set(block[fit] % 2) == {0} and set(block[~fit] % 2) == {1}
-    assert 0.4 < fit.mean() < 0.6
+def test_split_alternates_blocks_and_drops_straddlers():
+    """Fitted and held-out outages never share a sample: straddling ones are dropped."""
+    starts = np.arange(100.0, 200.0, 2.5)
+    side = split_starts(starts, 10.0)
+    ends = starts + 10.0
+    fitted = [(a, b) for a, b, k in zip(starts, ends, side) if k == 1]
+    held = [(a, b) for a, b, k in zip(starts, ends, side) if k == 0]
+    assert fitted and held
+    for a, b in fitted:
+        assert all(b <= c or d <= a for c, d in held)
+    # only block-aligned starts survive when outages overlap their neighbours
+    assert np.allclose((starts[side >= 0] - 100.0) % 10.0, 0.0)
+    assert np.array_equal(split_starts(np.arange(0.0, 60.0, 10.0), 10.0), [1, 0, 1, 0, 1, 0])
 
 
 def test_cross_validated_fit_on_the_real_rover(tmp_path):

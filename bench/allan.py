@@ -1,0 +1,72 @@
+"""navprop-allan on a 2-h, 100-Hz static bag (720 k samples) against a bare rosbags read.
+
+The bag is ``config/scenarios/static_mems.yaml`` simulated once into
+``/tmp/navprop_bench/static_mems`` (about 40 s). Each measurement runs in a
+fresh subprocess:
+
+- ``bare``: ``AnyReader`` + ``deserialize`` of every message of the bag;
+- ``allan``: ``navprop-allan`` on it (read, Allan deviations, fit, every output).
+
+Prints both times and their ratio, and ends with one machine-readable line
+``allan_s=... bare_read_s=... ratio=... target_s=30 met=...`` (target: the
+tool under 30 s on 2 cores).
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG = Path('/tmp/navprop_bench/static_mems')
+TARGET_S = 30.0
+
+
+def _child(mode: str) -> None:
+    t0 = time.perf_counter()
+    if mode == 'bare':
+        from rosbags.highlevel import AnyReader
+
+        from navprop_ros.tools.bagio import TYPESTORE
+        with AnyReader([BAG], default_typestore=TYPESTORE) as reader:
+            for conn, _, raw in reader.messages():
+                reader.deserialize(raw, conn.msgtype)
+    else:
+        import contextlib
+        import io
+
+        from navprop_ros.tools.allan import main
+        with contextlib.redirect_stdout(io.StringIO()):
+            status = main([str(BAG), '--out', '/tmp/navprop_bench/allan_out'])
+        assert status == 0
+    print(json.dumps({'seconds': time.perf_counter() - t0}))
+
+
+def _measure(mode: str) -> float:
+    proc = subprocess.run([sys.executable, __file__, '--child', mode], capture_output=True,
+                          text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])['seconds']
+
+
+def main() -> int:
+    """Run the benchmark; print the figures."""
+    if len(sys.argv) == 3 and sys.argv[1] == '--child':
+        _child(sys.argv[2])
+        return 0
+    if not BAG.exists():
+        BAG.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run([sys.executable, '-m', 'navprop_ros.tools.simulate',
+                        str(ROOT / 'config' / 'scenarios' / 'static_mems.yaml'), '--out',
+                        str(BAG)], check=True)
+    bare = _measure('bare')
+    allan = _measure('allan')
+    print(f'{BAG}: bare rosbags read+deserialise {bare:.1f} s; navprop-allan {allan:.1f} s '
+          f'({allan / bare:.2f} x the bare read; target < {TARGET_S:g} s)')
+    print(f'allan_s={allan:.2f} bare_read_s={bare:.2f} ratio={allan / bare:.3f} '
+          f'target_s={TARGET_S:g} met={str(allan < TARGET_S).lower()}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

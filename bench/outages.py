@@ -1,0 +1,88 @@
+"""navprop-outages with 10-s outages every 1 s against a bare rosbags read of the same bag.
+
+Default bag: the committed real-rover slice ``test/data/rover_slice``
+(150 s); ``--bag`` takes another (the whole 362-s recording is the issue's
+case: target under 60 s on 2 cores). Each measurement runs in a fresh
+subprocess:
+
+- ``bare``: ``AnyReader`` + ``deserialize`` of every message of the bag;
+- ``outages``: ``navprop-outages BAG --params config/rover_datasheet.yaml
+  --remap imu:=/imu/data_raw --outage 10 --every 1`` with every output.
+
+Ends with one machine-readable line
+``outages_s=... bare_read_s=... ratio=... outages=... target_s=... met=...``;
+the target scales 60 s by the bag's length over 362 s.
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FULL_S = 362.0
+TARGET_FULL_S = 60.0
+
+
+def _child(mode: str, bag: str) -> None:
+    t0 = time.perf_counter()
+    count = 0
+    if mode == 'bare':
+        from rosbags.highlevel import AnyReader
+
+        from navprop_ros.tools.bagio import TYPESTORE
+        with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
+            for conn, _, raw in reader.messages():
+                reader.deserialize(raw, conn.msgtype)
+                count += 1
+    else:
+        import contextlib
+        import io
+
+        from navprop_ros.tools.outages import main
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            status = main([bag, '--params', str(ROOT / 'config' / 'rover_datasheet.yaml'),
+                           '--remap', 'imu:=/imu/data_raw', '--outage', '10', '--every', '1',
+                           '--out', '/tmp/navprop_bench/outages_out'])
+        assert status == 0
+        count = int(buf.getvalue().split(':', 1)[1].split()[0])
+    print(json.dumps({'seconds': time.perf_counter() - t0, 'count': count}))
+
+
+def _measure(mode: str, bag: Path) -> dict:
+    proc = subprocess.run([sys.executable, __file__, '--child', mode, str(bag)],
+                          capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--bag', type=Path, default=ROOT / 'test' / 'data' / 'rover_slice')
+    parser.add_argument('--child', nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        _child(*args.child)
+        return 0
+    from navprop_ros.tools.bagio import Bag
+    with Bag(args.bag) as bag:
+        imu = bag.topics['/imu/data_raw']
+        length_s = imu.count / 200.0
+    bare = _measure('bare', args.bag)
+    run = _measure('outages', args.bag)
+    target = TARGET_FULL_S * length_s / FULL_S
+    ratio = run['seconds'] / bare['seconds']
+    print(f'{args.bag} ({length_s:.0f} s): bare rosbags read+deserialise {bare["seconds"]:.1f} s '
+          f'({bare["count"]} messages); navprop-outages {run["seconds"]:.1f} s for '
+          f'{run["count"]} outages of 10 s ({ratio:.2f} x the bare read; target < {target:.0f} s)')
+    print(f'outages_s={run["seconds"]:.2f} bare_read_s={bare["seconds"]:.2f} ratio={ratio:.3f} '
+          f'outages={run["count"]} target_s={target:.1f} '
+          f'met={str(run["seconds"] < target).lower()}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
