@@ -125,8 +125,8 @@ def test_allan_yaml_is_accepted_by_replay(allan_run, tmp_path):
     """navprop-replay takes allan.yaml as it is (with the full model it uses the terms)."""
     out, _ = allan_run
     bag = tmp_path / 'short'
-    # the short scenario cut to a tenth (72 s): the full model replays it in seconds
-    assert _run(simulate_main, [SHORT, '--out', bag, '--duration-scale', 0.1])[0] == 0
+    # the short scenario cut to a twentieth (36 s): the full model replays it in seconds
+    assert _run(simulate_main, [SHORT, '--out', bag, '--duration-scale', 0.05])[0] == 0
     status, stdout, err = _run(replay_main, [bag, '--params', out / 'allan.yaml',
                                              '--out', tmp_path / 'replay'])
     assert status == 0, err
@@ -209,9 +209,11 @@ def test_kalibr_units_by_hand(tmp_path):
         assert f'# {unit}' in line
 
 
-def test_refuses_a_recording_too_short_for_bias_instability(static_bag, tmp_path):
+def test_refuses_a_recording_too_short_for_bias_instability(tmp_path):
     """Ten minutes cannot show the curve well past its minimum: exit 2, how long is needed."""
-    status, _, err = _run(allan_main, [static_bag, '--end', 600, '--out', tmp_path / 'o'])
+    bag = tmp_path / 'ten_minutes'
+    assert _run(simulate_main, [STATIC, '--out', bag, '--duration-scale', 600 / 7200])[0] == 0
+    status, _, err = _run(allan_main, [bag, '--out', tmp_path / 'o'])
     assert status == 2
     assert 'too short for --fit all' in err and 'record at least' in err
     need = float(re.search(r'record at least (\d+) s', err).group(1))
