@@ -49,7 +49,7 @@ colcon: setup
 
 # null_subscriber.py is node_throughput's baseline process, not a benchmark; the soak runs
 # 30 simulated minutes in real time (SOAK_MINUTES=3 for a shorter one)
-BENCHES = node_throughput propagation replay_throughput soak
+BENCHES = node_throughput propagation replay_throughput soak allan outages
 SOAK_MINUTES ?= 30
 bench: setup
 	for b in $(BENCHES); do $(PY) bench/$$b.py $$( [ $$b = soak ] && echo --minutes $(SOAK_MINUTES) ) \
