@@ -11,9 +11,14 @@ SCRATCH := build/colcon_ws
 setup: $(STAMP)
 
 # Idempotent: re-runs only when the pins or the package metadata change.
-$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-nodeps.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -r requirements-nodeps.txt \
+	  -c constraints.txt
+	@# a venv set up while allantools pulled numpydoc and Sphinx 3.5: remove them (Sphinx's
+	@# setuptools command breaks colcon build on Python 3.11)
+	$(PY) -m pip uninstall --quiet --disable-pip-version-check -y numpydoc Sphinx 2>/dev/null; true
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@# setup.cfg sends scripts to lib/navprop_ros (the ament layout colcon needs); link them
 	@# onto .venv/bin as well, so the console scripts are on the venv's PATH
