@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, TYPESTORE
-from navprop_ros.tools.replay import make_pipeline
+from navprop_ros.tools.replayer import make_pipeline
 
 __all__ = ['publish_bags', 'to_ros2']
 

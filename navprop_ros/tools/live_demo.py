@@ -18,6 +18,49 @@ import time
 __all__ = ['main']
 
 
+class _DiagnosticsWatch:
+    """The node's latest budget status and the timeline of its alert, from /diagnostics."""
+
+    def __init__(self) -> None:
+        self.latest: dict[str, str] = {}
+        self.timeline: list[str] = []
+
+    def on_array(self, array) -> None:
+        """Take a DiagnosticArray: keep the node's budget status, note alert changes."""
+        for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.hardware_id != 'navprop' or 'budget_stamp_s' not in values:
+                continue
+            alert = values.get('update_needed')
+            if alert != self.latest.get('update_needed'):
+                self.timeline.append(f'{float(values["budget_stamp_s"]) / 60:6.1f} min  '
+                                     f'update_needed -> {alert}: {status.message}')
+            self.latest = dict(values, message=status.message)
+
+
+def _row(latest: dict[str, str]) -> str:
+    """Return one printed line: time, radius, bound, forecast and status."""
+    ttu = float(latest['time_to_update_s'])
+    forecast = 'now' if ttu == 0 else ('> lookahead' if math.isinf(ttu)
+                                       else f'{ttu / 60:.1f} min')
+    return (f'{float(latest["budget_stamp_s"]) / 60:6.1f} m '
+            f'{float(latest["radius_m"]):7.0f} m {float(latest["bound_m"]):7.0f} m '
+            f'{forecast:>12}  {latest["message"]}')
+
+
+def _wait_for_node(node_proc, pub_imu, pub_clock, timeout_s: float = 30.0) -> bool:
+    """Wait until the node subscribes to IMU and /clock; False (and a message) if it died."""
+    deadline = time.monotonic() + timeout_s
+    while pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0:
+        if time.monotonic() > deadline or node_proc.poll() is not None:
+            print('navprop-live-demo: error: the node did not start:\n'
+                  + (node_proc.stderr.read() if node_proc.poll() is not None else ''),
+                  file=sys.stderr)
+            return False
+        time.sleep(0.1)
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the live demo; return the exit status."""
     parser = argparse.ArgumentParser(prog='navprop-live-demo',
@@ -53,37 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     pub_imu = node.create_publisher(Imu, 'imu', qos)
     pub_heading = node.create_publisher(Float64, 'heading', qos)
     pub_speed = node.create_publisher(Float64, 'speed', qos)
-    latest: dict[str, str] = {}
-    timeline: list[str] = []
-
-    def on_diag(array):
-        for status in array.status:
-            if status.hardware_id != 'navprop':
-                continue
-            values = {kv.key: kv.value for kv in status.values}
-            if 'budget_stamp_s' not in values:
-                continue
-            alert = values.get('update_needed')
-            if alert != latest.get('update_needed'):
-                timeline.append(f'{float(values["budget_stamp_s"]) / 60:6.1f} min  '
-                                f'update_needed -> {alert}: {status.message}')
-            latest.clear()
-            latest.update(values)
-            latest['message'] = status.message
-
-    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
+    watch = _DiagnosticsWatch()
+    node.create_subscription(DiagnosticArray, '/diagnostics', watch.on_array, qos)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
     try:
-        deadline = time.monotonic() + 30
-        while pub_imu.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0:
-            if time.monotonic() > deadline or node_proc.poll() is not None:
-                print('navprop-live-demo: error: the node did not start:\n'
-                      + (node_proc.stderr.read() if node_proc.poll() is not None else ''),
-                      file=sys.stderr)
-                return 1
-            time.sleep(0.1)
+        if not _wait_for_node(node_proc, pub_imu, pub_clock):
+            return 1
         time.sleep(1.0)
         heading, speed = 50.0, 80 * KNOT
         yaw = math.radians(90.0 - heading)
@@ -107,17 +127,12 @@ def main(argv: list[str] | None = None) -> int:
             delay = start + t / args.speedup - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            if t >= next_print and latest:
-                ttu = float(latest['time_to_update_s'])
-                forecast = 'now' if ttu == 0 else ('> lookahead' if math.isinf(ttu)
-                                                   else f'{ttu / 60:.1f} min')
-                print(f'{float(latest["budget_stamp_s"]) / 60:6.1f} m '
-                      f'{float(latest["radius_m"]):7.0f} m {float(latest["bound_m"]):7.0f} m '
-                      f'{forecast:>12}  {latest["message"]}', flush=True)
+            if t >= next_print and watch.latest:
+                print(_row(watch.latest), flush=True)
                 next_print += 300.0
         time.sleep(2.0)
         print('alert timeline:')
-        for line in timeline:
+        for line in watch.timeline:
             print('  ' + line)
         return 0
     finally:
