@@ -138,8 +138,6 @@ class BudgetSeries:
         self.rows.append((snap.stamp_s, snap.radius_m, snap.bound_m, snap.update_needed,
                           snap.groups))
 
-
-
     def csv(self) -> str:
         """Return the CSV text (empty before the first snapshot)."""
         return self.buffer.getvalue()
