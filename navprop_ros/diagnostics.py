@@ -6,10 +6,11 @@ turns into an rclpy ``diagnostic_msgs/msg/DiagnosticStatus`` and the replay
 into a rosbags one. Nothing here imports rclpy or rosbags.
 
 Levels: ERROR when the alert quantity (the bound with
-``alert.use_envelope``, else the radius) has reached the threshold or an
-input is stale at ERROR; WARN when an update is forecast within the
-lookahead, before alignment, for a snapshot flag or a stale input at WARN;
-OK otherwise.
+``alert.use_envelope``, else the radius) has reached the threshold, an input
+is stale at ERROR or the node reports an internal error; WARN when an update
+is forecast within the lookahead, before alignment, for a snapshot flag, a
+stale input at WARN or an overload the node reports; OK otherwise. The
+message leads with the worst condition and says "ok" only at OK.
 """
 
 import math
@@ -54,9 +55,9 @@ class BudgetStatus:
 
 
 def format_duration(seconds: float) -> str:
-    """Return a duration for a message: ``42 s``, ``3.5 min``, ``1.2 h`` or beyond the lookahead."""
+    """Return a duration for a message: ``42 s``, ``3.5 min``, ``1.2 h`` (inf: not within ...)."""
     if math.isinf(seconds):
-        return 'beyond the lookahead'
+        return 'not within the lookahead'
     if seconds >= 3600:
         return f'{seconds / 3600:.1f} h'
     if seconds >= 60:
@@ -68,15 +69,15 @@ def _budget_level(snapshot: Snapshot, threshold_m: float,
                   use_envelope: bool) -> tuple[int, str]:
     quantity = snapshot.bound_m if use_envelope else snapshot.radius_m
     name = 'bound' if use_envelope else 'radius'
+    ttu = snapshot.time_to_update_s
     if quantity >= threshold_m:
         return ERROR, f'update needed now: {name} {quantity:.0f} m >= threshold {threshold_m:.0f} m'
     if snapshot.update_needed:
-        return WARN, f'update needed in {format_duration(snapshot.time_to_update_s)}'
-    message = (f'ok: radius {snapshot.radius_m:.0f} m, update in '
-               f'{format_duration(snapshot.time_to_update_s)}')
-    if snapshot.flags:
-        return WARN, message + ' (' + ', '.join(snapshot.flags) + ')'
-    return OK, message
+        when = 'latched' if math.isinf(ttu) else f'in {format_duration(ttu)}'
+        return WARN, f'update needed {when}: {name} {quantity:.0f} m'
+    forecast = ('no update needed within the lookahead' if math.isinf(ttu)
+                else f'update in {format_duration(ttu)}')
+    return OK, f'ok: radius {snapshot.radius_m:.0f} m, {forecast}'
 
 
 def _snapshot_values(snapshot: Snapshot) -> list[tuple[str, str]]:
@@ -95,14 +96,25 @@ def _snapshot_values(snapshot: Snapshot) -> list[tuple[str, str]]:
     return values
 
 
-def _with_stale(level: int, message: str, stale: Mapping[str, str]) -> tuple[int, str]:
+def _stale_conditions(stale: Mapping[str, str]) -> list[tuple[int, str]]:
     errors = sorted(r for r, s in stale.items() if s == 'ERROR')
     warns = sorted(r for r, s in stale.items() if s == 'WARN')
+    found = []
     if errors:
-        return ERROR, f'{", ".join(errors)} stale: budget cannot be trusted; ' + message
-    if warns and level == OK:
-        return WARN, f'{", ".join(warns)} stale; ' + message
-    return level, message
+        found.append((ERROR, f'{", ".join(errors)} stale: budget cannot be trusted'))
+    if warns:
+        found.append((WARN, f'{", ".join(warns)} stale'))
+    return found
+
+
+def _compose(found: Sequence[tuple[int, str]], summary: str) -> tuple[int, str]:
+    """Return the worst level and the conditions, worst first; "ok" only at OK."""
+    level = max(lvl for lvl, _ in found)
+    ordered = sorted(found, key=lambda item: -item[0])
+    texts = [text for _, text in ordered if not (level > OK and text.startswith('ok:'))]
+    if level > OK and summary and not any('radius' in t for t in texts):
+        texts.append('last ' + summary)
+    return level, '; '.join(texts)
 
 
 def _count_values(counters: Mapping[str, int]) -> list[tuple[str, str]]:
@@ -110,7 +122,8 @@ def _count_values(counters: Mapping[str, int]) -> list[tuple[str, str]]:
     rejected = 0
     for key, count in sorted(counters.items()):
         values.append((f'count.{key}', str(count)))
-        if not key.endswith(('.accepted', '.late')) and '.' in key:
+        if not key.endswith(('.accepted', '.late', '.covariance_floored')) and '.' in key \
+                and not key.startswith(('internal.', 'overload.')):
             rejected += count
     values.append(('rejected_total', str(rejected)))
     return values
@@ -129,7 +142,9 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope
                   stale: Mapping[str, str] | None = None,
                   counters: Mapping[str, int] | None = None,
                   rates: Mapping[str, float] | None = None,
-                  latencies_ms: Sequence[float] = ()) -> BudgetStatus:
+                  latencies_ms: Sequence[float] = (),
+                  conditions: Sequence[tuple[int, str]] = (),
+                  extra: Sequence[tuple[str, str]] = ()) -> BudgetStatus:
     """Return the budget's diagnostic status.
 
     Parameters
@@ -149,6 +164,10 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope
         Input rates, Hz: ``rate.*_hz`` keys.
     latencies_ms : sequence of float
         Tick latencies, ms: ``latency.*`` keys when not empty.
+    conditions : sequence of (int, str)
+        Further ``(level, text)`` the node found (overload, internal errors).
+    extra : sequence of (str, str)
+        Further key-values (output rate, lag), after ``rate.*``.
 
     Returns
     -------
@@ -157,14 +176,19 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope
         and ``rejected_total``, ``latency.*``.
     """
     stale = stale or {}
+    summary = ''
     if snapshot is None:
-        level, message, values = WARN, 'waiting for heading to align', []
+        found, values = [(WARN, 'waiting for heading to align')], []
     else:
-        level, message = _budget_level(snapshot, threshold_m, use_envelope)
+        found = [_budget_level(snapshot, threshold_m, use_envelope)]
+        if snapshot.flags:
+            found.append((WARN, ', '.join(snapshot.flags)))
+        summary = f'radius {snapshot.radius_m:.0f} m, bound {snapshot.bound_m:.0f} m'
         values = _snapshot_values(snapshot)
     values += [(f'stale.{role}', severity) for role, severity in sorted(stale.items())]
-    level, message = _with_stale(level, message, stale)
+    level, message = _compose(found + _stale_conditions(stale) + list(conditions), summary)
     values += [(f'rate.{k}_hz', f'{v:.2f}') for k, v in sorted((rates or {}).items())]
+    values += list(extra)
     if counters is not None:
         values += _count_values(counters)
     values += _latency_values(latencies_ms)

@@ -25,7 +25,8 @@ from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
 __all__ = ['stamp_seconds', 'seconds_to_sec_nanosec', 'InputRouter', 'pose_covariance36',
-           'ROLES', 'QUATERNION_TOLERANCE', 'ImuBatch', 'decode_imu_cdr']
+           'ROLES', 'QUATERNION_TOLERANCE', 'ImuBatch', 'decode_imu_cdr', 'FIX_RANGES',
+           'fix_position_problem']
 
 #: input roles and their ROS message types
 ROLES = {
@@ -183,6 +184,7 @@ class InputRouter:
         self.heading_source = params['heading.source']
         self.speed_source = params['speed.source']
         self.use_header = params['time_source'] == 'header'
+        self.max_ahead_s = float(params['max_dt_s'])
         if engine.config.heading_from_imu != (self.heading_source == 'imu'):
             raise ValueError('the engine must be built with heading_from_imu for '
                              'heading.source imu (navprop_ros.params.engine_config does)')
@@ -223,8 +225,20 @@ class InputRouter:
         handler = getattr(self, f'_on_{role}', None)
         if handler is None:
             raise KeyError(f'unknown input role {role!r}')
-        result: FeedResult = handler(msg, self._stamp(msg, receive_s))
+        stamp = self._stamp(msg, receive_s)
+        if stamp is not None and self.use_header and stamp - receive_s > self.max_ahead_s:
+            return self.engine.reject(self._source(role), 'future_stamp',
+                                      f'{role} header stamp {stamp!r} is '
+                                      f'{stamp - receive_s:.6g} s ahead of its receive time '
+                                      f'{receive_s!r} (max_dt_s = {self.max_ahead_s:g} s)')
+        result: FeedResult = handler(msg, stamp)
         return result
+
+    def _source(self, role: str) -> str:
+        """Return the engine input a role feeds (its counters' prefix)."""
+        if role == 'twist' or (role == 'odom' and self.speed_source == 'odom'):
+            return 'speed'
+        return 'heading' if role == 'odom' else role
 
     def interleaved_value(self, role: str, msg: Any) -> tuple[int, float]:
         """Return the ``(kind, value)`` of a headerless heading or speed message.
@@ -260,6 +274,13 @@ class InputRouter:
         """
         events = Interleaved.empty() if interleaved is None else interleaved
         results: list[FeedResult] = []
+        if self.use_header:
+            ahead = batch.stamps - receive_s > self.max_ahead_s
+            if np.any(ahead):
+                results.append(self.engine.reject(
+                    'imu', 'future_stamp', f'imu header stamps more than max_dt_s = '
+                    f'{self.max_ahead_s:g} s ahead of their receive time', int(ahead.sum())))
+                batch, receive_s, events = _drop_rows(batch, receive_s, events, ~ahead)
         masks = np.stack([batch.has_quaternion, batch.has_omega, batch.has_force], axis=1)
         # runs of messages that carry the same fields
         change = np.flatnonzero(np.any(masks[1:] != masks[:-1], axis=1)) + 1
@@ -332,10 +353,44 @@ class InputRouter:
     def _on_fix(self, msg: Any, stamp: float) -> FeedResult:
         if int(msg.status.status) < 0:  # STATUS_NO_FIX
             return self.engine.reject('fix', 'no_fix', 'NavSatFix status is NO_FIX')
+        problem = fix_position_problem(msg)
+        if problem is not None:
+            return self.engine.reject('fix', 'bad_position', problem)
         cov = None
         if int(msg.position_covariance_type) != 0:  # not COVARIANCE_TYPE_UNKNOWN
             cov = np.array(msg.position_covariance, dtype=float).reshape(3, 3)
         return self.engine.on_fix(stamp, cov)
+
+
+#: the plausible range of a fix: latitude and longitude (deg), altitude (m, ellipsoid)
+FIX_RANGES = {'latitude': (-90.0, 90.0), 'longitude': (-180.0, 180.0),
+              'altitude': (-12000.0, 1e6)}
+
+
+def fix_position_problem(msg: Any) -> str | None:
+    """Return why a ``NavSatFix`` position is unusable, or None.
+
+    Latitude, longitude and altitude must be finite and within
+    :data:`FIX_RANGES`.
+    """
+    for name, (low, high) in FIX_RANGES.items():
+        value = float(getattr(msg, name))
+        if not math.isfinite(value):
+            return f'NavSatFix {name} is {value}'
+        if not low <= value <= high:
+            return f'NavSatFix {name} {value:g} outside [{low:g}, {high:g}]'
+    return None
+
+
+def _drop_rows(batch: ImuBatch, receive_s: NDArray[np.float64], events: Interleaved,
+               keep: NDArray[np.bool_]) -> tuple[ImuBatch, NDArray[np.float64], Interleaved]:
+    """Return a batch without the rows not kept; the interleaved inputs keep their place."""
+    kept_before = np.concatenate([[0], np.cumsum(keep)]).astype(np.int64)
+    fields = {name: getattr(batch, name)[keep] for name in
+              ('stamps', 'quaternion', 'omega', 'force', 'has_quaternion', 'has_omega',
+               'has_force')}
+    moved = Interleaved(index=kept_before[events.index], kind=events.kind, value=events.value)
+    return ImuBatch(**fields), receive_s[keep], moved
 
 
 def _one_message(parts: list[FeedResult]) -> FeedResult:

@@ -8,7 +8,9 @@ stale-input detection on the node's clock (``use_sim_time`` honoured), a
 ``/clock`` reset detector, and ``/diagnostics``.
 """
 
+import heapq
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -41,20 +43,31 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.diagnostics import budget_status, BudgetStatus
+from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
 from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
 
 __all__ = ['NavpropNode', 'main']
 
 _MSG_TYPES = {'imu': Imu, 'heading': Float64, 'speed': Float64, 'twist': TwistStamped,
               'odom': Odometry, 'temperature': Temperature, 'fix': NavSatFix}
-_RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+_RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 _RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST)
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CLOCK_RESET_S = 1.0
+#: one callback takes at most this many queued inputs ...
+_BATCH_MAX = 200
+#: ... and takes for at most this long, s: the executor's timers and services get their turn
+_BATCH_S = 0.05
+#: an input taken this long after its publication counts as late delivery, s
+_LATE_DELIVERY_S = 1.0
+#: parameters that do not touch the error model: a change keeps the budget
+KEEP_BUDGET_PREFIXES = ('alert.', 'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s',
+                        'frame_id', 'publish_rate_hz', 'propagation_substeps', 'max_dt_s',
+                        'max_future_s', 'input_qos', 'time_source', 'speed.', 'heading.source',
+                        'fix.', 'imu.max_')
 _DECLARED = {spec.name: spec for spec in params_mod.SCHEMA}
 #: parameters read only by the node's health checks and outputs: a change keeps the budget
 _NODE_ONLY = frozenset({'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s', 'frame_id'})
@@ -119,12 +132,110 @@ def _status_msg(report: BudgetStatus) -> DiagnosticStatus:
                             values=[KeyValue(key=k, value=v) for k, v in report.values])
 
 
+#: seconds of one core a propagation step and a publish tick take, by model (measured on
+#: a loaded 2-core machine, with margin): what the live node can do
+STEP_COST_S = {'report': 2e-4, 'full': 5e-4}
+TICK_COST_S = {'report': 3e-3, 'full': 5e-2}
+#: the share of one core the budget may take at most, live
+MAX_LOAD = 0.5
+
+
+def check_real_time(values: dict[str, Any]) -> float:
+    """Refuse parameters whose propagation the node cannot keep up with live.
+
+    Returns the estimated share of one core the budget needs; raises
+    ConfigError naming the parameters when it exceeds :data:`MAX_LOAD`.
+    """
+    model = values['model']
+    rate = values['publish_rate_hz']
+    substeps = values['propagation_substeps']
+    load = rate * (TICK_COST_S[model] + substeps * STEP_COST_S[model])
+    if load > MAX_LOAD:
+        raise ConfigError(
+            f'publish_rate_hz x propagation_substeps: {rate:g} Hz x {substeps} = '
+            f'{rate * substeps:g} steps/s (model {model}) needs about {load:.2f} s of CPU per '
+            f'second, more than the {MAX_LOAD:g} the node can give live; lower either')
+    return load
+
+
+class _Health:
+    """What the node saw of its own load: batches, late or lost inputs, outputs, errors."""
+
+    def __init__(self) -> None:
+        self.batches = 0
+        self.cut = 0
+        self.late = 0
+        self.lost = 0
+        self.internal_errors = 0
+        self.last_internal = ('', -math.inf)
+        self._period = self._marks()
+        self._outputs = 0
+        self._max_lag_s = 0.0
+        self._mark_wall = time.monotonic()
+
+    def _marks(self) -> tuple[int, int, int]:
+        return (self.cut, self.late, self.lost)
+
+    def taken(self, count: int, late: int, cut: bool, lag_s: float) -> None:
+        """Record one callback's batch of ``count`` inputs."""
+        self.batches += 1
+        self.late += late
+        self.cut += int(cut)
+        self._max_lag_s = max(self._max_lag_s, lag_s)
+
+    def published(self, stamp_s: float) -> None:
+        """Record one published snapshot."""
+        self._outputs += 1
+
+    def internal_error(self, what: str) -> None:
+        """Record an internal error."""
+        self.internal_errors += 1
+        self.last_internal = (what, time.monotonic())
+
+    def counters(self) -> dict[str, int]:
+        """Return the overload and internal-error counters."""
+        out = {'overload.callbacks_cut': self.cut, 'overload.inputs_late': self.late,
+               'overload.inputs_lost': self.lost}
+        if self.internal_errors:
+            out['internal.errors'] = self.internal_errors
+        return {k: v for k, v in out.items() if v}
+
+    def report(self, publish_rate_hz: float,
+               lag_s: float) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
+        """Return the diagnostic conditions and values of the period since the last call."""
+        now = time.monotonic()
+        period = max(now - self._mark_wall, 1e-3)
+        cut, late, lost = (a - b for a, b in zip(self._marks(), self._period))
+        rate = self._outputs / period
+        extra = [('rate.outputs_hz', f'{rate:.2f}'), ('lag.input_s', f'{self._max_lag_s:.3f}'),
+                 ('lag.budget_s', f'{lag_s:.3f}')]
+        conditions: list[tuple[int, str]] = []
+        behind = lag_s > 2.0 / publish_rate_hz + _LATE_DELIVERY_S
+        if cut or late or lost or self._max_lag_s > _LATE_DELIVERY_S or behind:
+            conditions.append((WARN,
+                               f'overloaded: behind by {max(lag_s, self._max_lag_s):.1f} s, '
+                               f'{late} inputs late, {lost} lost, {cut} callbacks cut short '
+                               f'in {period:.1f} s; outputs at {rate:.2f} Hz of '
+                               f'{publish_rate_hz:g} Hz'))
+        what, when = self.last_internal
+        if now - when < 10.0:
+            conditions.append((ERROR,
+                               f'internal error ({self.internal_errors} so far): {what}; '
+                               'budget restarted from alignment'))
+        self._period = self._marks()
+        self._outputs = 0
+        self._max_lag_s = 0.0
+        self._mark_wall = now
+        return conditions, extra
+
+
 class NavpropNode(Node):
     """Subscribe to IMU, heading and speed; publish the error budget."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(params_mod.NODE_NAME, **kwargs)
         self.values = self._declare_parameters()
+        check_real_time(self.values)
         self.add_pre_set_parameters_callback(
             lambda parameters: [_as_declared(p) for p in parameters])
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -152,6 +263,9 @@ class NavpropNode(Node):
         self.latencies_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
         self._subs: list = []
+        self._pending: list = []
+        self._seq = 0
+        self._kick = self.create_guard_condition(self._on_kick)
         self._build()
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
@@ -187,7 +301,7 @@ class NavpropNode(Node):
         candidate = self._current_values()
         candidate.update({p.name: _plain(p.value) for p in parameters})
         try:
-            params_mod.validate(candidate)
+            check_real_time(params_mod.validate(candidate))
         except ConfigError as exc:
             self.get_logger().warn(f'parameter change rejected: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
@@ -204,24 +318,35 @@ class NavpropNode(Node):
             self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): '
                                    'budget kept')
             return
+        old_engine, old_snapshot = self.engine, self.last_snapshot
         self._build()
-        self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): '
-                               'budget restarts from alignment')
+        same_model = all(name.startswith(KEEP_BUDGET_PREFIXES) for name in names)
+        how = self.engine.carry_over(old_engine, same_model=same_model)
+        if same_model:
+            self.last_snapshot = old_snapshot
+            self.get_logger().info(f'parameters changed ({", ".join(sorted(names))}): {how}')
+        else:
+            self.get_logger().warn(f'parameters changed ({", ".join(sorted(names))}): {how}')
 
     def _build(self) -> None:
         """(Re)create engine, router and subscriptions from the parameters."""
         values = self.values
         self.engine = BudgetEngine(params_mod.engine_config(values))
         self.router = InputRouter(self.engine, values)
+        if self.get_parameter('use_sim_time').value:
+            # /clock is read between callbacks, so the sim clock of a batch of inputs lags
+            # their stamps: only the engine's max_future_s judges stamps ahead
+            self.router.max_ahead_s = math.inf
         for sub in self._subs:
             self.destroy_subscription(sub)
         qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
             else _RELIABLE_INPUT
-        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         self._subs = []
         for role in self.router.roles():
+            events = SubscriptionEventCallbacks(use_default_callbacks=False,
+                                                message_lost=self._lost_callback(role))
             sub = self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
-                                           event_callbacks=quiet)
+                                           event_callbacks=events)
             self._subs.append(sub)
         self._input_subs = list(zip(self.router.roles(), self._subs))
         self.last_snapshot: Snapshot | None = None
@@ -233,6 +358,7 @@ class NavpropNode(Node):
         self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
         self._log_marks: dict[str, float] = {}
+        self._health = _Health()
 
     # -- inputs -----------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -243,56 +369,138 @@ class NavpropNode(Node):
             self._gather(role, msg, info)
         return on_message
 
+    def _lost_callback(self, role: str):
+        def on_lost(info) -> None:
+            self._health.lost += int(info.total_count_change)
+        return on_lost
+
     def _gather(self, role: str, msg, info) -> None:
-        """Handle a message with every input already queued, in publication order.
+        """Handle a message with the inputs already queued, in publication order.
 
         The executor serves ready subscriptions in creation order, not in
         arrival order, and a headerless heading or speed is taken at the IMU
-        clock, so the order of handling matters: everything queued on the
-        inputs is taken now and handled by DDS source timestamp (the order of
-        publication, for one publisher such as a bag replay), which is also
-        what makes ``--live`` give the offline replay's numbers. Taking the
-        queue in one callback also saves the executor's wait-set round per
-        message at high IMU rates.
+        clock, so the order of handling matters: the inputs queued are taken
+        and handled by DDS source timestamp (the order of publication, for one
+        publisher such as a bag replay), which is also what makes ``--live``
+        give the offline replay's numbers. Taking the queue in one callback
+        also saves the executor's wait-set round per message at high IMU
+        rates.
+
+        The work per callback is bounded: at most :data:`_BATCH_MAX` messages
+        are taken from each input, and handling stops after :data:`_BATCH_S`
+        (the rest waits in order, handled by the next callback or the drain
+        guard condition), so under any input load the executor comes back to
+        the timers (diagnostics, stale checks), the services and the signals,
+        and memory stays bounded (DDS keeps, and drops, what is not taken).
         """
-        queued = [(info['source_timestamp'], 0, role, msg)]
+        taken = [(info['source_timestamp'], role, msg)]
+        horizon = math.inf
+        if len(self._pending) < _BATCH_MAX * len(self._input_subs):
+            horizon = self._take_queued(taken)
+        else:
+            self._health.cut += 1
+        wall_ns = time.time_ns()
+        late = sum(1 for item in taken if wall_ns - item[0] > _LATE_DELIVERY_S * 1e9)
+        self._health.taken(len(taken), late, math.isfinite(horizon),
+                           (wall_ns - min(item[0] for item in taken)) * 1e-9)
+        for stamp_ns, item_role, item in taken:
+            self._seq += 1
+            heapq.heappush(self._pending, (stamp_ns, self._seq, item_role, item))
+        self._drain(horizon)
+
+    def _take_queued(self, taken: list) -> float:
+        """Take queued inputs, at most :data:`_BATCH_MAX` per input.
+
+        Returns the publication time (ns) up to which every input has been
+        taken: the last taken of an input that still has messages queued
+        (+inf when all were emptied).
+        """
+        horizon = math.inf
         for sub_role, sub in self._input_subs:
-            while True:
+            for _ in range(_BATCH_MAX):
                 try:
                     with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
                 except Exception:  # destroyed by a parameter change: the executor takes over
                     break
-                if taken is None:
+                if got is None:
                     break
-                queued.append((taken[1]['source_timestamp'], len(queued), sub_role, taken[0]))
-        if len(queued) > 1:
-            queued.sort(key=lambda item: (item[0], item[1]))
-        for _, _, item_role, item in queued:
+                taken.append((got[1]['source_timestamp'], sub_role, got[0]))
+            else:
+                horizon = min(horizon, taken[-1][0])
+        return horizon
+
+    def _drain(self, horizon: float = math.inf) -> None:
+        """Handle pending inputs published up to ``horizon`` (ns), for at most _BATCH_S."""
+        pending = self._pending
+        started = time.monotonic()
+        while pending and pending[0][0] <= horizon:
+            if time.monotonic() - started > _BATCH_S:
+                self._health.cut += 1
+                self._kick.trigger()
+                return
+            _, _, item_role, item = heapq.heappop(pending)
             self._handle(item_role, item)
 
-    def _handle(self, role: str, msg) -> None:
-        """Feed one input message to the engine and publish what it completes."""
-        now = self._now_s()
-        if now < self._last_clock - _CLOCK_RESET_S:
-            self.get_logger().warn(
-                f'clock went back from {self._last_clock:.3f} s to {now:.3f} s '
-                '(bag loop or simulator restart): budget restarted')
-            self.engine.restart()
-            self.last_snapshot = None
+    def _on_kick(self) -> None:
+        self._drain()
+
+    def _check_clock(self, now: float) -> None:
+        """Restart on a clock that went back (or jumped beyond max_future_s ahead)."""
+        last = self._last_clock
+        if now < last - _CLOCK_RESET_S:
+            self._restart(f'clock went back from {last:.3f} s to {now:.3f} s '
+                          '(bag loop or simulator restart)')
             self._last_clock = now
-        self._last_clock = max(self._last_clock, now)
+            return
+        elif math.isfinite(last) and now - last > self.values['max_future_s']:
+            self._restart(f'clock jumped ahead from {last:.3f} s to {now:.3f} s, more than '
+                          f'max_future_s = {self.values["max_future_s"]:g} s')
+        self._last_clock = max(last, now)
+
+    def _restart(self, why: str) -> None:
+        """Restart the budget (a clock reset), logged as ERROR with what is dropped."""
+        snap = self.last_snapshot
+        dropped = ('no budget yet' if snap is None else
+                   f'dropped a budget of radius {snap.radius_m:.1f} m, bound {snap.bound_m:.1f} '
+                   f'm, {snap.elapsed_s:.1f} s since the last alignment or fix')
+        self.get_logger().error(f'{why}: budget restarted from the next heading; {dropped}')
+        self.engine.restart()
+        self.last_snapshot = None
+
+    def _handle(self, role: str, msg) -> None:
+        """Feed one input message to the engine and publish what it completes.
+
+        An exception inside the engine is an internal error: logged, counted
+        and recovered by restarting the budget from alignment; the node keeps
+        running.
+        """
+        now = self._now_s()
+        self._check_clock(now)
         self.received[role] += 1
-        self.last_receive[role] = now
-        self.last_receive_wall[role] = time.monotonic()
         started = time.perf_counter()
-        result = self.router.feed(role, msg, now)
+        try:
+            result = self.router.feed(role, msg, now)
+        except Exception as exc:  # noqa: B902 - an engine bug must not end the node
+            self._internal_error(f'{type(exc).__name__}: {exc} (handling {role})')
+            return
+        if result.accepted:
+            self.last_receive[role] = now
+            self.last_receive_wall[role] = time.monotonic()
         if result.rejection is not None:
             self._log_rejection(result.rejection)
         for snapshot in result.snapshots:
             self._publish(snapshot)
         if result.snapshots:
             self.latencies_ms.append(1e3 * (time.perf_counter() - started))
+
+    def _internal_error(self, what: str) -> None:
+        """Log, count and recover from an error inside the engine: restart from alignment."""
+        self._health.internal_error(what)
+        self.get_logger().error(f'internal error: {what}; budget restarts from alignment '
+                                f'({self._health.internal_errors} so far)')
+        self.engine.realign()
+        self.last_snapshot = None
 
     def _log_rejection(self, rejection: Rejection) -> None:
         key = rejection.key
@@ -308,6 +516,11 @@ class NavpropNode(Node):
     # -- outputs ----------------------------------------------------------------------
     def _publish(self, snapshot: Snapshot) -> None:
         self.last_snapshot = snapshot
+        self._health.published(snapshot.stamp_s)
+        if 'internal_error' in snapshot.flags:
+            self._health.internal_error('error-model covariance not finite')
+            self.get_logger().error('internal error: the error-model covariance became '
+                                    'non-finite; budget restarted from alignment')
         for flag in snapshot.flags:
             self._warn_throttled(flag, {
                 'time_jump': f'input gap over max_dt_s = {self.values["max_dt_s"]:g} s: '
@@ -351,15 +564,27 @@ class NavpropNode(Node):
         self._diag_wall = time.monotonic()
         array = DiagnosticArray()
         array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        counters = self.engine.counters
+        counters.update(self._health.counters())
+        conditions, extra = self._health.report(self.values['publish_rate_hz'],
+                                                self._input_lag_s())
         array.status = [_status_msg(budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             use_envelope=self.values['alert.use_envelope'], stale=dict(self._stale),
-            counters=self.engine.counters, rates=self._rates(),
-            latencies_ms=self.latencies_ms))]
+            counters=counters, rates=self._rates(), latencies_ms=self.latencies_ms,
+            conditions=conditions, extra=extra))]
         self.pub_diag.publish(array)
+
+    def _input_lag_s(self) -> float:
+        """Return how far the budget's input time is behind the node's clock, s."""
+        snap = self.last_snapshot
+        if snap is None or self._stale:
+            return 0.0
+        return max(0.0, self._now_s() - snap.stamp_s)
 
     def _on_timer(self) -> None:
         now = self._now_s()
+        self._check_clock(now)
         timeouts = {'imu': self.values['imu_timeout_s'],
                     'heading': self.values['heading_timeout_s'],
                     'speed': self.values['speed_timeout_s'],
@@ -392,16 +617,20 @@ class NavpropNode(Node):
     def _on_reset(self, request, response):
         self.engine.reset()
         response.success = self.engine.started
-        response.message = ('position budget restarted from the default fix covariance'
+        response.message = ('position budget restarted from the default fix covariance; '
+                            'the clock restarts from the next input'
                             if self.engine.started else 'not aligned yet: nothing to reset')
         self.get_logger().info(f'~/reset: {response.message}')
         return response
 
     def _on_realign(self, request, response):
         self.engine.realign()
-        response.success = self.engine.started
-        response.message = ('budget restarted from alignment (misalignment terms apply again)'
-                            if self.engine.started else 'not aligned yet: nothing to realign')
+        response.success = self.engine.started or self.engine.restart_pending
+        response.message = ('budget restarted from alignment at the next input (misalignment '
+                            'terms apply again)' if response.success
+                            else 'not aligned yet: nothing to realign')
+        if response.success:
+            self.last_snapshot = None
         self.get_logger().info(f'~/realign: {response.message}')
         return response
 
@@ -487,6 +716,7 @@ def _run() -> int:
     """Spin the node on an initialised rclpy; return the exit status."""
     node = None
     status = 0
+    previous = signal.signal(signal.SIGHUP, _on_hangup)
     try:
         executor = SingleThreadedExecutor()
         node = NavpropNode()
@@ -503,10 +733,16 @@ def _run() -> int:
         if rclpy.ok():
             raise
     finally:
+        signal.signal(signal.SIGHUP, previous)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def _on_hangup(signum, frame) -> None:
+    """SIGHUP (a closed terminal): shut down as on SIGTERM."""
+    raise KeyboardInterrupt('SIGHUP')
 
 
 def main_exit() -> None:

@@ -70,10 +70,26 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
     if out['fix.mode'] == 'filter' and out['model'] != 'full':
         raise ConfigError("fix.mode: filter needs model: full; the report model only models a "
                           "navigator that resets its position (fix.mode: reset)")
+    _check_frame_id(out['frame_id'])
     if out['alert.warn_before_s'] > out['alert.lookahead_s']:
         raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
                           f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
     return out
+
+
+#: the longest ``frame_id`` accepted, characters
+MAX_FRAME_ID_LENGTH = 256
+
+
+def _check_frame_id(frame_id: str) -> None:
+    """Refuse an empty, overlong or unprintable ``frame_id``."""
+    if not frame_id:
+        raise ConfigError('frame_id: empty; name the ENU frame of ~/covariance (e.g. map)')
+    if len(frame_id) > MAX_FRAME_ID_LENGTH:
+        raise ConfigError(f'frame_id: {len(frame_id)} characters, more than '
+                          f'{MAX_FRAME_ID_LENGTH}')
+    if not frame_id.isprintable() or any(c.isspace() for c in frame_id):
+        raise ConfigError(f'frame_id: {frame_id!r} holds whitespace or control characters')
 
 
 def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
@@ -140,7 +156,11 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
                         fix_mode=values['fix.mode'],
                         max_dt_s=values['max_dt_s'], speed_hold_s=values['speed.hold_s'],
                         speed_max_mps=values['speed.max_mps'], mat_bi=mounting_matrix(values),
-                        heading_from_imu=values['heading.source'] == 'imu')
+                        heading_from_imu=values['heading.source'] == 'imu',
+                        max_future_s=values['max_future_s'],
+                        imu_max_rate_rps=values['imu.max_rate_rps'],
+                        imu_max_force_mps2=values['imu.max_force_mps2'],
+                        fix_min_sigma_m=values['fix.min_sigma_m'])
 
 
 def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:

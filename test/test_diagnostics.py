@@ -17,11 +17,11 @@ def _snap(radius=100.0, bound=300.0, ttu=math.inf, alert=False, flags=()):
 
 
 @pytest.mark.parametrize('snap, envelope, level, start', [
-    (_snap(), False, OK, 'ok: radius 100 m, update in beyond the lookahead'),
+    (_snap(), False, OK, 'ok: radius 100 m, no update needed within the lookahead'),
     (_snap(ttu=150.0, alert=True), False, WARN, 'update needed in 2.5 min'),
     (_snap(radius=500.0, ttu=0.0, alert=True), False, ERROR,
      'update needed now: radius 500 m >= threshold 500 m'),
-    (_snap(), True, WARN, 'ok: radius 100 m'),  # bound 300 < 500 but flagged below
+    (_snap(), True, WARN, 'time_jump; last radius 100 m'),  # bound 300 < 500, flagged below
     (_snap(bound=600.0, ttu=0.0, alert=True), True, ERROR, 'update needed now: bound 600 m'),
     (_snap(radius=499.9, ttu=1.0, alert=True), False, WARN, 'update needed in 1 s'),
 ])
@@ -52,12 +52,12 @@ def test_keys_and_values():
     keys = [k for k, _ in status.values]
     assert keys.index('stale.speed') < keys.index('rate.imu_hz') < keys.index('count.aligned') \
         < keys.index('rejected_total') < keys.index('latency.p50_ms')
-    # already WARN for the flag: a stale input at WARN adds no prefix
+    # WARN: the conditions, then the budget; no "ok" once the level is not OK
     assert status.level == WARN and status.message == \
-        'ok: radius 100 m, update in beyond the lookahead (speed_assumed_max)'
+        'speed_assumed_max; speed stale; last radius 100 m, bound 300 m'
     quiet = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
                           stale={'speed': 'WARN'})
-    assert quiet.level == WARN and quiet.message.startswith('speed stale; ok: radius 100 m')
+    assert quiet.level == WARN and quiet.message == 'speed stale; last radius 100 m, bound 300 m'
 
 
 def test_stale_imu_and_no_snapshot():
@@ -65,13 +65,14 @@ def test_stale_imu_and_no_snapshot():
     status = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
                            stale={'imu': 'ERROR', 'heading': 'WARN'})
     assert status.level == ERROR
-    assert status.message.startswith('imu stale: budget cannot be trusted; ok:')
+    assert status.message == ('imu stale: budget cannot be trusted; heading stale; '
+                              'last radius 100 m, bound 300 m')
     waiting = budget_status(None, threshold_m=500.0, use_envelope=False)
     assert (waiting.level, waiting.message, waiting.values) == \
         (WARN, 'waiting for heading to align', ())
 
 
 def test_format_duration():
-    """Seconds, minutes, hours and beyond the lookahead."""
+    """Seconds, minutes, hours and not within the lookahead."""
     assert [format_duration(x) for x in (42.0, 90.0, 7200.0, math.inf)] == \
-        ['42 s', '1.5 min', '2.0 h', 'beyond the lookahead']
+        ['42 s', '1.5 min', '2.0 h', 'not within the lookahead']

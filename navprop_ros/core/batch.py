@@ -8,6 +8,8 @@ holding the sample before it, exactly as the per-sample path does.
 :class:`~navprop_ros.core.budget.BudgetEngine`.
 """
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -15,7 +17,7 @@ from navprop_ros.core.config import EngineConfig
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.imu_hold import ImuHold
 from navprop_ros.core.inputs import batch_all_valid, batch_reason_codes, BATCH_REASONS, \
-    StampGuard
+    ImuLimits, StampGuard
 from navprop_ros.core.interleave import HEADING, Interleaved
 from navprop_ros.core.model import ErrorModel
 from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Tally
@@ -31,10 +33,13 @@ class ImuBatchPath:
     config: EngineConfig
     tally: Tally
     guard: StampGuard
+    limits: ImuLimits
     hold: ImuHold
     grid: TimeGrid
     model: ErrorModel | None
     _now: float
+    _rebase: bool
+    _align_next: bool
 
     # -- provided by the engine ------------------------------------------------------
     def _take_heading(self, stamp: float | None, heading_rad: float,
@@ -81,12 +86,23 @@ class ImuBatchPath:
         stamps = np.asarray(stamps, dtype=np.float64)
         events = Interleaved.empty() if interleaved is None else interleaved
         out = ResultBuilder()
-        if self.model is None and self.config.heading_from_imu:
-            # alignment happens inside the batch: take the per-sample path
+        if (self.model is None and self.config.heading_from_imu) or self._rebase \
+                or self._align_next or self._has_future(stamps):
+            # alignment or a rebase happens inside the batch, or a stamp may be refused
+            # as too far ahead (which the vectorised checks do not judge): per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         else:
             self._imu_vectorised(stamps, quaternion, omega, force, events, out)
         return self.tally.add(out.build())
+
+    def _has_future(self, stamps: NDArray[np.float64]) -> bool:
+        """Return True if a sample may lie beyond ``max_future_s`` ahead of the clock."""
+        if stamps.size == 0 or not math.isfinite(self._now):
+            return False
+        limit = self.config.max_future_s
+        with np.errstate(invalid='ignore'):
+            return bool(stamps[0] - self._now > limit
+                        or (stamps.size > 1 and np.any(np.diff(stamps) > limit)))
 
     def _take_interleaved(self, events: Interleaved, j: int, out: ResultBuilder) -> None:
         """Apply interleaved input ``j`` at the engine's clock."""
@@ -113,11 +129,12 @@ class ImuBatchPath:
         """Check a batch at once, then advance over its accepted samples."""
         n = stamps.size
         last = self.guard.last('imu')
-        if n == 0 or batch_all_valid(stamps, last, quaternion, omega, force):
+        limits = self.limits
+        if n == 0 or batch_all_valid(stamps, last, quaternion, omega, force, limits):
             # the common case, checked at once: every sample passes
             accepted = np.arange(n)
         else:
-            codes = batch_reason_codes(stamps, last, quaternion, omega, force)
+            codes = batch_reason_codes(stamps, last, quaternion, omega, force, limits)
             _count_refused(codes, stamps, out)
             accepted = np.flatnonzero(codes == 0)
         out.accept('imu', int(accepted.size))

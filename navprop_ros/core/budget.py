@@ -19,7 +19,18 @@ counters (``<input>.<reason>`` for each rejection). Beyond the checks of
 - a negative speed or one above ``speed_max_mps``: ``speed_out_of_range``;
 - a heading outside [0, 2 pi) is wrapped (counted as ``heading_wrapped``);
 - a stamp behind the engine's clock (another topic ran ahead) is applied now
-  and counted as ``late``.
+  and counted as ``late``;
+- a stamp more than ``max_future_s`` ahead of the engine's clock is refused
+  (``future_stamp``) and never propagated across;
+- a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
+  (counted as ``fix.covariance_floored``).
+
+A gap beyond ``max_dt_s`` (``time_jump``) is propagated in bounded work: a
+few large exact steps to the last publish tick inside it (one snapshot
+there), not one step per grid point. A covariance that turns non-finite is an
+internal error: counted (``internal.non_finite_covariance``), flagged
+``internal_error`` on the next snapshot, and the budget restarts from
+alignment at that time.
 
 Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
 (conservative) and flags ``speed_assumed_max`` rather than assuming zero.
@@ -39,9 +50,11 @@ from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.imu_hold import ImuHold
-from navprop_ros.core.inputs import fix_covariance, imu_sample_problem, StampGuard
+from navprop_ros.core.inputs import fix_covariance, ImuLimits, imu_sample_problem, \
+    StampGuard
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.probability import horizontal_radius
+from navprop_ros.core.report_propagator import ReportModel
 from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Snapshot, Tally
 from navprop_ros.core.triad import mat_lb_from_heading
 
@@ -71,6 +84,8 @@ class BudgetEngine(ImuBatchPath):
         # build the radius table now (tens of ms, once per process and probability),
         # not inside the first published tick
         horizontal_radius(np.eye(2), config.alert.probability)
+        self.limits = ImuLimits(max_rate_rps=config.imu_max_rate_rps,
+                                max_force_mps2=config.imu_max_force_mps2)
         self._clear()
 
     def _clear(self) -> None:
@@ -87,6 +102,8 @@ class BudgetEngine(ImuBatchPath):
         self._temperature: float | None = None
         self._now = -math.inf
         self._flags: set[str] = set()
+        self._rebase = False
+        self._align_next = False
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -165,10 +182,17 @@ class BudgetEngine(ImuBatchPath):
     def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None) -> FeedResult:
         """Accept a position fix with covariance (3, 3) ENU, or None for the default."""
         out = ResultBuilder()
-        cov = fix_covariance(cov_pos_m2, self.config.fix_default_sigma_m)
-        if cov is None:
+        config = self.config
+        cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
+        floored = None if cov is None else fix_covariance(cov, 0.0, config.fix_min_sigma_m)
+        if cov is None or floored is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif self._begin('fix', stamp, cov.ravel().tolist(), out) and self.model is not None:
+            if floored is not cov:
+                out.warn('fix', 'covariance_floored',
+                         f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
+                         'on some axis: raised to it')
+                cov = floored
             self._step_to(stamp)
             self.model.reset_position(cov, mode=self.config.fix_mode)
             self.grid.update_time = stamp
@@ -176,23 +200,42 @@ class BudgetEngine(ImuBatchPath):
         return self.tally.add(out.build())
 
     def reset(self) -> FeedResult:
-        """Record a position update made now (default fix covariance)."""
+        """Record a position update made now (default fix covariance).
+
+        The clock restarts from the next input: the order checks forget the
+        stamps seen, and an input behind the engine's clock (a clock that ran
+        ahead) moves the budget's time base back to it, keeping the budget.
+        """
         out = ResultBuilder()
         if self.model is not None:
             self.model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
                                       mode=self.config.fix_mode)
             self._updated_now()
+            self.guard = StampGuard()
+            self._rebase = True
             out.count('reset')
         return self.tally.add(out.build())
 
     def realign(self) -> FeedResult:
-        """Restart from alignment now: misalignment terms apply again."""
+        """Restart from alignment at the next input: misalignment terms apply again.
+
+        Everything but the last heading, speed, temperature and IMU sample is
+        forgotten (the clock and the order checks too), so the budget
+        restarts at the stamp of the next good input, whatever the clock did.
+        """
         out = ResultBuilder()
-        if self.model is not None:
-            self.model.realign(self._kinematics())
-            self._updated_now()
+        if self.model is not None or self._heading is not None:
+            kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold)
+            self._clear()
+            self._heading, self._speed, self._speed_t, self._temperature, self.hold = kept
+            self._align_next = self._heading is not None
             out.count('realign')
         return self.tally.add(out.build())
+
+    @property
+    def restart_pending(self) -> bool:
+        """Return True when a realign waits for the next input to restart the budget."""
+        return self._align_next
 
     def restart(self) -> FeedResult:
         """Forget everything but the counters (a clock reset): the next heading aligns."""
@@ -213,6 +256,56 @@ class BudgetEngine(ImuBatchPath):
         horizontal_radius(np.eye(2), alert.probability)
         self.latch.config = alert
 
+    def carry_over(self, old: 'BudgetEngine', *, same_model: bool) -> str:
+        """Take over the budget of ``old`` (the engine before a parameter change).
+
+        Parameters
+        ----------
+        old : BudgetEngine
+            The engine built from the previous parameters.
+        same_model : bool
+            The change did not touch the error model (alert, publishing,
+            timeouts, frame, input rules): the model itself is kept.
+
+        Returns
+        -------
+        str
+            What happened to the budget, for the log. With a changed model,
+            a report model whose triad is unchanged gets the new coefficients
+            (exact: its state is per unit coefficient, so this is the
+            re-propagation from the last alignment or fix); any other model
+            restarts with the old position covariance as a position update,
+            so the budget never drops below the old one.
+        """
+        self.tally = old.tally
+        self.guard, self.hold = old.guard, old.hold
+        self._heading, self._speed, self._speed_t = old._heading, old._speed, old._speed_t
+        self._temperature, self._now = old._temperature, old._now
+        if old.model is None:
+            return 'not aligned yet'
+        self.grid.start(old.grid.model_time)
+        self.grid.update_time = old.grid.update_time
+        self.latch.raised = old.latch.raised
+        if same_model:
+            self.model = old.model
+            return 'budget kept'
+        self.model = self.config.make_model(self._kinematics())
+        if self._take_coefficients(old.model):
+            return 're-propagated from the last alignment or fix with the new coefficients'
+        self.model.reset_position(old.model.position_covariance())
+        return ('new error model from now on, starting from the old position covariance '
+                '(the larger budget is kept: the history is not re-propagated)')
+
+    def _take_coefficients(self, old_model: ErrorModel) -> bool:
+        """Give the old report model the new coefficients if only they changed."""
+        new = self.model
+        if isinstance(new, ReportModel) and isinstance(old_model, ReportModel) \
+                and np.array_equal(new.mat_bs, old_model.mat_bs):
+            old_model.set_coefficients(new.coefficients)
+            self.model = old_model
+            return True
+        return False
+
     # -- what the input methods do -------------------------------------------------
     def _updated_now(self) -> None:
         self.grid.update_time = self.grid.model_time
@@ -231,16 +324,53 @@ class BudgetEngine(ImuBatchPath):
         if stamp is None:
             out.accept(source)
             return True
-        reason = self.guard.problem(source, stamp)
+        reason = self._stamp_problem(source, stamp)
         if reason is not None:
-            out.refuse(source, reason, self.guard.describe(source, stamp))
+            out.refuse(source, *reason)
             return False
         out.accept(source)
+        self._clock_to(source, stamp, out)
+        return True
+
+    def _stamp_problem(self, source: str, stamp: float) -> tuple[str, str] | None:
+        """Check a stamp: too far ahead, then the order rule (which remembers it)."""
+        if math.isfinite(stamp) and math.isfinite(self._now) \
+                and stamp - self._now > self.config.max_future_s:
+            return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - self._now:.6g} s '
+                                    f'ahead of the clock {self._now!r} (max_future_s = '
+                                    f'{self.config.max_future_s:g} s)')
+        reason = self.guard.problem(source, stamp)
+        if reason is not None:
+            return reason, self.guard.describe(source, stamp)
+        return None
+
+    def _clock_to(self, source: str, stamp: float, out: ResultBuilder) -> None:
+        """Move the clock to an accepted stamp, or count it late."""
+        if self._rebase:
+            self._rebase_to(stamp)
+        if self._align_next and self._heading is not None:
+            self._align_next = False
+            if self._speed_t is not None:
+                self._speed_t = min(self._speed_t, stamp)
+            self._start(stamp, out)
         if stamp < self._now:
             out.count(f'{source}.late')
         else:
             self._advance(stamp, out)
-        return True
+
+    def _rebase_to(self, stamp: float) -> None:
+        """After a reset: move the time base back to ``stamp`` if the clock ran ahead."""
+        self._rebase = False
+        shift = stamp - self.grid.model_time
+        if shift >= 0:
+            return
+        grid = self.grid
+        grid.t0 += shift
+        grid.model_time = stamp
+        grid.update_time = stamp
+        self._now = stamp
+        if self._speed_t is not None:
+            self._speed_t = min(self._speed_t, stamp)
 
     def _take_heading(self, stamp: float | None, heading_rad: float,
                       out: ResultBuilder) -> None:
@@ -265,21 +395,16 @@ class BudgetEngine(ImuBatchPath):
     def _take_imu(self, stamp: float, quaternion: tuple[float, ...] | None,
                   omega: tuple[float, ...] | None, force: tuple[float, ...] | None,
                   out: ResultBuilder) -> None:
-        problem = imu_sample_problem(quaternion, omega, force)
+        problem = imu_sample_problem(quaternion, omega, force, self.limits)
         if problem is None and not math.isfinite(stamp):
             problem = 'non_finite', 'IMU stamp is NaN or Inf'
         if problem is None:
-            reason = self.guard.problem('imu', stamp)
-            if reason is not None:
-                problem = reason, self.guard.describe('imu', stamp)
+            problem = self._stamp_problem('imu', stamp)
         if problem is not None:
             out.refuse('imu', *problem)
             return
         out.accept('imu')
-        if stamp < self._now:
-            out.count('imu.late')
-        else:
-            self._advance(stamp, out)
+        self._clock_to('imu', stamp, out)
         self.hold.store(quaternion, omega, force)
         if self.config.heading_from_imu and self.hold.quaternion is not None \
                 and self.model is None:
@@ -330,16 +455,89 @@ class BudgetEngine(ImuBatchPath):
         if model is None:
             return
         grid = self.grid
+        if stamp - grid.model_time > self.config.max_dt_s:
+            self._jump(stamp, out)
         while grid.next_point() <= stamp:
             target, step, tick = grid.next_step()
             kin = self._kinematics()
-            model.propagate(step, kin)
+            self._propagate(step, kin)
             grid.model_time = target
             if tick:
-                out.snapshots.append(self._snapshot(model, kin))
+                out.snapshots.append(self._snapshot(kin))
+
+    def _jump(self, stamp: float, out: ResultBuilder) -> None:
+        """Propagate across a gap to its last publish tick in a few large exact steps.
+
+        The held inputs do not change inside a gap; only the speed hold may
+        expire, so there are at most two steps (held speed, then
+        ``speed_max_mps``), each exact for its constant kinematics, and one
+        snapshot at the tick.
+        """
+        grid = self.grid
+        index = int(math.floor((stamp - grid.t0) / grid.step_s))
+        while index > grid.index and grid.point(index) > stamp:  # rounding
+            index -= 1
+        tick = index - index % grid.substeps
+        if tick <= grid.index + grid.substeps:
+            return  # a short gap: the grid steps cost no more than a jump
+        kin = self._kinematics()
+        while grid.index < tick:
+            end = tick
+            expiry = self._speed_expiry_index()
+            if grid.index < expiry < end:
+                end = expiry
+            target = grid.point(end)
+            self._propagate(target - grid.model_time, kin)
+            grid.index, grid.model_time = end, target
+            kin = self._kinematics()
+        out.snapshots.append(self._snapshot(kin))
+
+    def _speed_expiry_index(self) -> int:
+        """Return the first grid index at which the held speed is no longer used."""
+        if self._speed_t is None:
+            return -1
+        grid = self.grid
+        expiry = self._speed_t + self.config.speed_hold_s
+        return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
+
+    def _propagate(self, step_s: float, kin: Kinematics) -> None:
+        """Propagate the model by ``step_s``; an internal error restarts it (see module)."""
+        assert self.model is not None
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                self.model.propagate(step_s, kin)
+            ok = bool(np.all(np.isfinite(self.model.position_covariance())))
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            ok = False
+        if not ok:
+            self._internal_error(kin)
+
+    def _internal_error(self, kin: Kinematics) -> None:
+        """Restart the budget from alignment at the model time after a non-finite state."""
+        grid = self.grid
+        self.model = self.config.make_model(kin)
+        grid.update_time = grid.model_time
+        self.latch.updated()
+        self._flags.add('internal_error')
+        self.tally.add(FeedResult(counts={'internal.non_finite_covariance': 1}))
 
     # -- read-out ------------------------------------------------------------------
-    def _snapshot(self, model: ErrorModel, kin: Kinematics) -> Snapshot:
+    def _snapshot(self, kin: Kinematics) -> Snapshot:
+        """Return the snapshot at the model time; a non-finite read-out is an internal error."""
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                snapshot = self._read_out(kin)
+            if math.isfinite(snapshot.radius_m) and math.isfinite(snapshot.bound_m) \
+                    and not math.isnan(snapshot.time_to_update_s):
+                return snapshot
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            pass
+        self._internal_error(kin)
+        return self._read_out(kin)
+
+    def _read_out(self, kin: Kinematics) -> Snapshot:
+        model = self.model
+        assert model is not None
         alert = self.config.alert
         cov_pos = model.position_covariance()
         cov_env = model.envelope_covariance(kin)

@@ -76,7 +76,10 @@ class AlertConfig:
 _ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation_substeps',
                   'fix_default_sigma_m': 'fix.default_sigma_m', 'fix_mode': 'fix.mode',
                   'max_dt_s': 'max_dt_s',
-                  'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps'}
+                  'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps',
+                  'max_future_s': 'max_future_s', 'imu_max_rate_rps': 'imu.max_rate_rps',
+                  'imu_max_force_mps2': 'imu.max_force_mps2',
+                  'fix_min_sigma_m': 'fix.min_sigma_m'}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,6 +119,18 @@ class EngineConfig:
         IMU frame to body frame (the mounting).
     heading_from_imu : bool
         Take the heading from the IMU orientation (``heading.source: imu``).
+    max_future_s : float
+        A stamp further than this ahead of the engine's clock is refused
+        (``future_stamp``), s; a gap up to it is propagated.
+    imu_max_rate_rps : float
+        An IMU angular rate component beyond this is refused
+        (``out_of_range``), rad/s.
+    imu_max_force_mps2 : float
+        An IMU specific-force component beyond this is refused
+        (``out_of_range``), m/s^2.
+    fix_min_sigma_m : float
+        A fix covariance is raised to at least this 1-sigma on every axis
+        (counted ``covariance_floored``), m.
     """
 
     coefficients: SourceCoefficients = REPORT_TEST_VALUES
@@ -131,6 +146,10 @@ class EngineConfig:
     speed_max_mps: float = default_of('speed.max_mps')
     mat_bi: NDArray[np.float64] = field(default_factory=lambda: np.eye(3))
     heading_from_imu: bool = False
+    max_future_s: float = default_of('max_future_s')
+    imu_max_rate_rps: float = default_of('imu.max_rate_rps')
+    imu_max_force_mps2: float = default_of('imu.max_force_mps2')
+    fix_min_sigma_m: float = default_of('fix.min_sigma_m')
 
     def __post_init__(self) -> None:
         _check_fields(self, _ENGINE_FIELDS)

@@ -7,29 +7,55 @@ Each check names the rule an input broke (the ``<reason>`` of its counter):
   or ``time_repeat``;
 - an orientation whose norm is off 1 by more than
   :data:`QUATERNION_TOLERANCE`: ``non_unit_quaternion``;
+- an angular rate or specific force beyond the plausibility limits
+  (:class:`ImuLimits`): ``out_of_range``;
+- a stamp further ahead of the engine's clock than ``max_future_s``:
+  ``future_stamp`` (checked by the engine);
 - a fix covariance that is not a finite, sane PSD matrix: ``bad_covariance``.
 """
 
 import math
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['QUATERNION_TOLERANCE', 'BATCH_REASONS', 'StampGuard', 'imu_sample_problem',
-           'batch_all_valid', 'batch_reason_codes', 'fix_covariance']
+__all__ = ['QUATERNION_TOLERANCE', 'BATCH_REASONS', 'StampGuard', 'ImuLimits',
+           'imu_sample_problem', 'batch_all_valid', 'batch_reason_codes', 'fix_covariance',
+           'NO_LIMITS', 'floor_covariance']
 
 #: a quaternion whose norm differs from 1 by more than this is rejected
 QUATERNION_TOLERANCE = 1e-2
 
 #: the reason codes of :func:`batch_reason_codes` (0: accepted)
 BATCH_REASONS = {1: 'non_finite', 2: 'non_unit_quaternion', 3: 'time_repeat',
-                 4: 'time_backwards'}
+                 4: 'time_backwards', 5: 'out_of_range'}
 
 #: a fix variance beyond this (a 1e6 m sigma) is not a position update
 _MAX_FIX_VARIANCE_M2 = 1e12
 
 Rows = NDArray[np.float64] | None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImuLimits:
+    """Plausibility limits of an IMU sample, per component, IMU frame.
+
+    Attributes
+    ----------
+    max_rate_rps : float
+        Largest plausible angular rate component, rad/s.
+    max_force_mps2 : float
+        Largest plausible specific-force component, m/s^2.
+    """
+
+    max_rate_rps: float = math.inf
+    max_force_mps2: float = math.inf
+
+
+#: no plausibility limit (finite values only)
+NO_LIMITS = ImuLimits()
 
 
 class StampGuard:
@@ -62,12 +88,18 @@ class StampGuard:
 
 
 def imu_sample_problem(quaternion: Sequence[float] | None, omega: Sequence[float] | None,
-                       force: Sequence[float] | None) -> tuple[str, str] | None:
+                       force: Sequence[float] | None,
+                       limits: ImuLimits = NO_LIMITS) -> tuple[str, str] | None:
     """Check one IMU sample's values; return ``(reason, detail)`` or None if usable."""
     isfinite = math.isfinite
     for group in (quaternion, omega, force):
         if group is not None and not all(isfinite(v) for v in group):
             return 'non_finite', 'IMU value is NaN or Inf'
+    for group, limit, what, unit in ((omega, limits.max_rate_rps, 'angular rate', 'rad/s'),
+                                     (force, limits.max_force_mps2, 'specific force', 'm/s^2')):
+        if group is not None and max(abs(v) for v in group) > limit:
+            return 'out_of_range', (f'IMU {what} {max(abs(v) for v in group):g} {unit} beyond '
+                                    f'the plausible {limit:g} {unit}')
     if quaternion is not None:
         norm = math.sqrt(sum(v * v for v in quaternion))
         if abs(norm - 1.0) > QUATERNION_TOLERANCE:
@@ -76,7 +108,7 @@ def imu_sample_problem(quaternion: Sequence[float] | None, omega: Sequence[float
 
 
 def batch_all_valid(stamps: NDArray[np.float64], last: float, quaternion: Rows,
-                    omega: Rows, force: Rows) -> bool:
+                    omega: Rows, force: Rows, limits: ImuLimits = NO_LIMITS) -> bool:
     """Return True if every sample of a batch passes the per-sample checks.
 
     Parameters
@@ -100,16 +132,21 @@ def batch_all_valid(stamps: NDArray[np.float64], last: float, quaternion: Rows,
         norm = np.sqrt(np.einsum('ij,ij->i', quaternion, quaternion))
         if not np.all(np.abs(norm - 1.0) <= QUATERNION_TOLERANCE):
             return False
+    for group, limit in ((omega, limits.max_rate_rps), (force, limits.max_force_mps2)):
+        if group is not None and group.size and not float(np.max(np.abs(group))) <= limit:
+            return False
     return bool(math.isfinite(stamps[-1]))
 
 
 def batch_reason_codes(stamps: NDArray[np.float64], last: float, quaternion: Rows,
-                       omega: Rows, force: Rows) -> NDArray[np.int8]:
+                       omega: Rows, force: Rows,
+                       limits: ImuLimits = NO_LIMITS) -> NDArray[np.int8]:
     """Apply the per-sample rules to a batch; return each sample's reason code.
 
     The codes are those of :data:`BATCH_REASONS`, 0 for an accepted sample,
-    in the per-sample order of the checks: values, quaternion norm, stamp,
-    stamp order. The arguments are those of :func:`batch_all_valid`.
+    in the per-sample order of the checks: values, plausibility, quaternion
+    norm, stamp, stamp order. The arguments are those of
+    :func:`batch_all_valid`.
     """
     n = stamps.size
     reason = np.zeros(n, dtype=np.int8)
@@ -118,6 +155,11 @@ def batch_reason_codes(stamps: NDArray[np.float64], last: float, quaternion: Row
         if group is not None:
             finite &= np.isfinite(group).all(axis=1)
     reason[~finite] = 1
+    for group, limit in ((omega, limits.max_rate_rps), (force, limits.max_force_mps2)):
+        if group is not None:
+            with np.errstate(invalid='ignore'):
+                beyond = np.any(np.abs(group) > limit, axis=1)
+            reason[(reason == 0) & beyond] = 5
     if quaternion is not None:
         with np.errstate(invalid='ignore'):
             norm = np.sqrt(np.sum(quaternion * quaternion, axis=1))
@@ -133,8 +175,8 @@ def batch_reason_codes(stamps: NDArray[np.float64], last: float, quaternion: Row
     return reason
 
 
-def fix_covariance(cov: NDArray[np.float64] | None,
-                   default_sigma_m: float) -> NDArray[np.float64] | None:
+def fix_covariance(cov: NDArray[np.float64] | None, default_sigma_m: float,
+                   min_sigma_m: float = 0.0) -> NDArray[np.float64] | None:
     """Return a usable fix covariance, or None if it is not finite, PSD and sane.
 
     Parameters
@@ -143,11 +185,14 @@ def fix_covariance(cov: NDArray[np.float64] | None,
         Position covariance, ENU, m^2; None for the default.
     default_sigma_m : float
         1-sigma per axis of a fix without covariance, m.
+    min_sigma_m : float
+        Floor of the 1-sigma along every principal axis, m: a smaller
+        eigenvalue is raised to ``min_sigma_m ** 2`` (:func:`floor_covariance`).
 
     Returns
     -------
     ndarray, shape (3, 3), or None
-        The symmetrised covariance, m^2.
+        The symmetrised (and floored) covariance, m^2.
     """
     if cov is None:
         return np.eye(3) * default_sigma_m ** 2
@@ -162,4 +207,28 @@ def fix_covariance(cov: NDArray[np.float64] | None,
         return None
     if smallest < -1e-9 * max(1.0, float(np.max(np.abs(cov)))):
         return None
-    return cov
+    return floor_covariance(cov, min_sigma_m)
+
+
+def floor_covariance(cov: NDArray[np.float64], min_sigma_m: float) -> NDArray[np.float64]:
+    """Raise every eigenvalue of a symmetric (3, 3) covariance to ``min_sigma_m ** 2``.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (3, 3)
+        Symmetric PSD covariance, m^2.
+    min_sigma_m : float
+        Smallest 1-sigma along any principal axis, m.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        ``cov`` itself when no eigenvalue is below the floor, else the floored
+        matrix, m^2.
+    """
+    floor = min_sigma_m ** 2
+    values, vectors = np.linalg.eigh(cov)
+    if floor <= 0.0 or float(values.min()) >= floor:
+        return cov
+    raised = (vectors * np.maximum(values, floor)) @ vectors.T
+    return np.asarray(0.5 * (raised + raised.T), dtype=np.float64)

@@ -269,6 +269,16 @@ _ALERT = (
                 description="what the navigator does with a fix: 'reset' overwrites its "
                             "position (velocity, tilt and biases carry on); 'filter' is a "
                             "loosely coupled Kalman navigator (model: full only)"),
+    Declaration(name='fix.min_sigma_m', kind='float', default=0.1, unit='m', low=1e-4,
+                high=1e3, description='smallest 1-sigma per axis of a fix covariance; a '
+                                      'smaller one is raised to it (counted)'),
+    Declaration(name='imu.max_rate_rps', kind='float', default=35.0, unit='rad/s', low=0.1,
+                high=1e300, description='largest plausible IMU angular rate component; '
+                                        'beyond it a sample is refused (imu.out_of_range)'),
+    Declaration(name='imu.max_force_mps2', kind='float', default=2000.0, unit='m/s^2',
+                low=1.0, high=1e300,
+                description='largest plausible IMU specific force component; beyond it a '
+                            'sample is refused (imu.out_of_range)'),
 )
 
 _NODE = (
@@ -281,6 +291,9 @@ _NODE = (
                 high=3600.0, description='speed silent this long: diagnostic WARN'),
     Declaration(name='max_dt_s', kind='float', default=1.0, unit='s', low=0.001, high=86400.0,
                 description='input gap that is flagged as a time jump'),
+    Declaration(name='max_future_s', kind='float', default=86400.0, unit='s', low=0.001,
+                high=1e7, description='a stamp this far ahead of the budget clock is '
+                                      'refused (future_stamp); a clock jump beyond it restarts'),
     Declaration(name='publish_rate_hz', kind='float', default=1.0, unit='Hz', low=0.01,
                 high=100.0, description='budget outputs per second of input time'),
     Declaration(name='propagation_substeps', kind='int', default=10, low=1, high=1000,

@@ -198,6 +198,17 @@ class ReportModel:
         self.chi[:] = 0.0
         self.cov_fix = 0.5 * (np.asarray(cov_pos_m2, float) + np.asarray(cov_pos_m2, float).T)
 
+    def set_coefficients(self, coefficients: SourceCoefficients) -> None:
+        """Use new source values from now and for the whole history since alignment.
+
+        The state holds the sensitivity to each coefficient per unit, so
+        this is exactly the budget re-propagated with ``coefficients`` from
+        the last alignment or fix.
+        """
+        self.coefficients = coefficients
+        self.signed = coefficients.as_vector()
+        self.sigma = np.abs(self.signed)
+
     def copy(self) -> 'ReportModel':
         """Return an independent copy."""
         new = object.__new__(ReportModel)

@@ -135,7 +135,7 @@ def test_fix_reset_realign_and_rejected_parameter(make_harness):
     feed.run_until(900.0)
     h.wait_for(lambda: 900.0 in rec.cov, what='covariance after realign')
     # after realign the misalignment terms apply again, from the realign time on
-    since = 900.0 - h.node.engine._update_time
+    since = 900.0 - h.node.engine.grid.update_time
     level = R0 * 30 * ARCSEC * (1 - math.cos(SCHULER_FREQUENCY * since))
     assert float(rec.values_at(900.0)['term.misalignment_x_m']) == pytest.approx(level, rel=1e-3)
 

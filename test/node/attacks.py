@@ -1,0 +1,487 @@
+"""Attacks on the real node over DDS (issue 15), shared by the tests and bench/attack.py.
+
+Each attack takes ``make(values) -> Harness`` (test/node/conftest.py: the node
+spinning on a private ROS domain) or starts the node as a process, plays a
+hostile or broken publisher, and raises AssertionError if the node is
+silenced or fooled. :data:`ATTACKS` lists them by name.
+"""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, NavSatFix
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from feeder import Feeder
+from navprop_ros.core.units import KNOT
+from navprop_ros.node import _time_msg
+
+V80 = 80 * KNOT
+_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class Watch:
+    """Record the node's diagnostics, covariance outputs and its ERROR log lines."""
+
+    def __init__(self, harness):
+        helper = harness.helper
+        self.diag = []
+        self.cov_stamps = []
+        self.errors = []
+        helper.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, _QOS)
+        helper.create_subscription(PoseWithCovarianceStamped, '/navprop/covariance',
+                                   self._on_cov, _QOS)
+        helper.create_subscription(Log, '/rosout', self._on_log, _QOS)
+        harness.wait_for(lambda: harness.node.pub_cov.get_subscription_count() > 0,
+                         what='output discovery')
+
+    def _on_diag(self, array):
+        for status in array.status:
+            if status.hardware_id == 'navprop':
+                self.diag.append((time.monotonic(), status.level[0], status.message,
+                                  {kv.key: kv.value for kv in status.values}))
+
+    def _on_cov(self, msg):
+        self.cov_stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+
+    def _on_log(self, msg):
+        if msg.name == 'navprop' and msg.level >= 40:
+            self.errors.append(msg.msg)
+
+    def last(self):
+        """Return the latest (level, message, values) of the diagnostics."""
+        return self.diag[-1][1:]
+
+
+def _imu(stamp, *, omega=(0.0, 0.0, 0.0), force=(0.0, 0.0, 9.80665), heading_deg=50.0):
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = 'imu'
+    yaw = math.radians(90.0 - heading_deg)
+    msg.orientation.z, msg.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = omega
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = force
+    return msg
+
+
+def _trigger(harness, name):
+    client = harness.helper.create_client(Trigger, f'/navprop/{name}')
+    assert client.wait_for_service(timeout_sec=5.0)
+    return client.call(Trigger.Request(), timeout_sec=5.0)
+
+
+def _set(harness, **values):
+    setter = harness.helper.create_client(SetParameters, '/navprop/set_parameters')
+    assert setter.wait_for_service(timeout_sec=5.0)
+    params = [Parameter(k.replace('__', '.'), value=v).to_parameter_msg()
+              for k, v in values.items()]
+    return setter.call(SetParameters.Request(parameters=params), timeout_sec=10.0).results
+
+
+def _sim(make, **values):
+    h = make({'use_sim_time': True, 'input_qos': 'reliable', **values})
+    watch = Watch(h)
+    feed = Feeder(h, lambda t: (50.0, V80))
+    feed.clock(0.0)
+    return h, watch, feed
+
+
+# -- 1: time attacks ----------------------------------------------------------------------
+def future_stamp_wall_clock(make):
+    """One IMU message 1e6 s ahead of the wall clock: refused, counted, no stall."""
+    h = make({'input_qos': 'reliable'})
+    watch = Watch(h)
+    node = h.node
+    pubs = {role: h.helper.create_publisher(kind, role, _QOS)
+            for role, kind in (('imu', Imu), ('heading', Float64), ('speed', Float64))}
+    h.wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()),
+               what='discovery')
+
+    def burst(seconds, bad=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pubs['heading'].publish(Float64(data=50.0))
+            pubs['speed'].publish(Float64(data=V80))
+            pubs['imu'].publish(_imu(node.get_clock().now().to_msg()))
+            if bad is not None:
+                pubs['imu'].publish(bad)
+                bad = None
+            time.sleep(0.05)
+    now = node.get_clock().now().nanoseconds * 1e-9
+    burst(1.5)
+    h.wait_for(lambda: node.engine.started, what='alignment')
+    burst(3.0, bad=_imu(_time_msg(now + 1e6)))
+    counters = node.engine.counters
+    assert counters['imu.future_stamp'] == 1, counters
+    assert counters['imu.time_backwards'] == 0, counters
+    assert counters['imu.accepted'] >= 40, counters
+    h.wait_for(lambda: watch.cov_stamps and abs(watch.cov_stamps[-1] - time.time()) < 3.0,
+               what='outputs near the wall clock after the attack')
+
+
+def gap_bounded_and_clock_jump(make):
+    """/clock and stamps jump together: +3000 s is propagated in a few steps; +1e6 s restarts."""
+    h, watch, feed = _sim(make)
+    feed.run_until(60.0)
+    h.wait_for(lambda: 60.0 in [round(s, 3) for s in watch.cov_stamps], what='tick at 60 s')
+    before = len(watch.cov_stamps)
+    feed.t = 3060.0
+    started = time.monotonic()
+    feed.run_until(3062.0)
+    h.wait_for(lambda: watch.cov_stamps and watch.cov_stamps[-1] >= 3062.0 - 1e-6,
+               what='tick after the gap')
+    took = time.monotonic() - started
+    # the step-by-step propagation published 3000 ticks and took tens of seconds
+    assert len(watch.cov_stamps) - before <= 5, len(watch.cov_stamps) - before
+    assert took < 8.0, took
+    assert h.node.engine.counters['time_jump'] >= 1
+    snap = h.node.last_snapshot
+    assert snap.elapsed_s == pytest_approx(3062.0, 1.0)
+    # a jump beyond max_future_s (86400 s by default): a clock reset, said as ERROR
+    feed.t = 3062.0 + 1e6
+    feed.run_until(3062.0 + 1e6 + 3.0)
+    h.wait_for(lambda: h.node.last_snapshot is not None
+               and h.node.last_snapshot.stamp_s > 1e6, what='budget at the new time')
+    h.wait_for(lambda: any('clock jumped ahead' in e for e in watch.errors),
+               what='ERROR log of the restart')
+    assert h.node.last_snapshot.elapsed_s < 5.0
+
+
+def pytest_approx(expected, tol):
+    """Return an object equal to numbers within ``tol`` of ``expected``."""
+    class _Near:
+        def __eq__(self, other):
+            return abs(other - expected) <= tol
+
+        def __repr__(self):
+            return f'{expected} +- {tol}'
+    return _Near()
+
+
+def realign_after_clock_ran_ahead(make):
+    """One IMU 30 s ahead (a plausible gap) pushes the clock ahead; ~/realign recovers."""
+    h, watch, feed = _sim(make)
+    feed.run_until(30.0)
+    node = h.node
+    feed.pub_imu.publish(_imu(_time_msg(feed.t + 30.0)))
+    h.wait_for(lambda: node.engine.now >= feed.t + 29.0, what='clock ahead')
+    feed.run_until(35.0)
+    assert node.engine.counters['imu.time_backwards'] > 0
+    assert _trigger(h, 'realign').success
+    backwards = node.engine.counters['imu.time_backwards']
+    feed.run_until(45.0)
+    assert node.engine.counters['imu.time_backwards'] == backwards
+    h.wait_for(lambda: node.last_snapshot is not None and node.last_snapshot.stamp_s <= 46.0,
+               what='budget restarted at the live time')
+    assert node.last_snapshot.elapsed_s < 11.0
+    assert _trigger(h, 'reset').success
+    reset_at = node.engine.grid.model_time
+    feed.run_until(49.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 48.0, what='after reset')
+    assert node.last_snapshot.elapsed_s == pytest_approx(
+        node.last_snapshot.stamp_s - reset_at, 1e-6)
+
+
+# -- 2: huge but finite IMU values ---------------------------------------------------------
+def huge_imu_values_full_model(make):
+    """1e308 rates and forces with model: full: refused as out_of_range; no exit, no "ok"."""
+    h, watch, feed = _sim(make, model='full')
+    feed.run_until(10.0)
+    node = h.node
+    for k in range(30):
+        t = _time_msg(feed.t + 0.01 * k)
+        feed.pub_imu.publish(_imu(t, omega=(1e308, -1e308, 1e308), force=(1e308, 1e308, 0)))
+    h.wait_for(lambda: node.engine.counters['imu.out_of_range'] == 30, what='refusals')
+    feed.t = round(feed.t + 0.5, 9)
+    feed.run_until(20.0)
+    h.wait_for(lambda: watch.cov_stamps and watch.cov_stamps[-1] >= 20.0 - 1e-6,
+               what='outputs after the attack')
+    assert math.isfinite(node.last_snapshot.radius_m)
+    assert node.engine.counters['internal.non_finite_covariance'] == 0
+
+
+def non_finite_covariance_recovers(make):
+    """Limits raised out of the way: the overflow is an internal error, ERROR, then recovery."""
+    h, watch, feed = _sim(make, model='full', **{'imu.max_rate_rps': 1e300,
+                                                 'imu.max_force_mps2': 1e300})
+    feed.run_until(10.0)
+    node = h.node
+    for k in range(30):
+        t = _time_msg(feed.t + 0.01 * k)
+        feed.pub_imu.publish(_imu(t, omega=(1e299, -1e299, 1e299), force=(1e299, 1e299, 0)))
+    h.wait_for(lambda: node.engine.counters['imu.accepted'] >= 51, what='huge samples taken')
+    feed.t = round(feed.t + 0.5, 9)
+    feed.run_until(14.0)
+    assert node.engine.counters['internal.non_finite_covariance'] >= 1
+    h.wait_for(lambda: any(d[1] == 2 and 'internal error' in d[2] for d in watch.diag),
+               what='internal error as ERROR')
+    assert any('internal error' in e for e in watch.errors)
+    assert not any(d[2].startswith('ok') and 'inf' in d[3].get('time_to_update_s', '')
+                   and d[1] == 0 for d in watch.diag[-3:])
+    feed.run_until(20.0)
+    h.wait_for(lambda: node.last_snapshot is not None and node.last_snapshot.stamp_s >= 20.0
+               - 1e-6, what='budget after recovery')
+    assert math.isfinite(node.last_snapshot.radius_m)
+
+
+# -- 4: invalid fixes ---------------------------------------------------------------------
+def invalid_fixes(make):
+    """Refuse NaN or out-of-range positions; floor a zero covariance at 0.1 m."""
+    h, watch, feed = _sim(make)
+    feed.run_until(300.0)
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 300.0 - 1e-6,
+               what='budget at 300 s')
+    radius = node.last_snapshot.radius_m
+    assert radius > 100.0
+
+    def fix(lat, cov):
+        msg = NavSatFix()
+        msg.header.stamp = _time_msg(feed.t)
+        msg.status.status = 0  # STATUS_FIX
+        msg.latitude, msg.longitude, msg.altitude = lat, 10.0, 100.0
+        msg.position_covariance = [float(v) for v in cov]
+        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_KNOWN
+        feed.pub_fix.publish(msg)
+    eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    fix(math.nan, eye)
+    fix(91.0, eye)
+    h.wait_for(lambda: node.engine.counters['fix.bad_position'] == 2, what='refused fixes')
+    feed.run_until(302.0)
+    assert node.last_snapshot.radius_m >= radius
+    assert node.engine.counters['fix.accepted'] == 0
+    fix(45.0, [0.0] * 9)
+    h.wait_for(lambda: node.engine.counters['fix.covariance_floored'] == 1, what='floored')
+    feed.run_until(304.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 304.0 - 1e-6, what='after the fix')
+    # a 0.1 m floor per axis: the 95 % radius of sigma 0.1 m is 0.245 m, plus 2 s of drift
+    assert 0.2 < node.last_snapshot.radius_m < 1.0, node.last_snapshot.radius_m
+
+
+# -- 5: the budget is not reset without a fix ----------------------------------------------
+def parameter_change_keeps_budget(make):
+    """alert.* keeps the budget; a coefficient re-propagates it; a /clock reset says ERROR."""
+    h, watch, feed = _sim(make)
+    feed.run_until(300.0)
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 300.0 - 1e-6, what='budget at 300 s')
+    before = node.last_snapshot
+    assert all(r.successful for r in _set(h, alert__threshold_m=9000.0))
+    feed.run_until(302.0)
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 302.0 - 1e-6,
+               what='budget after alert change')
+    after = node.last_snapshot
+    assert after.elapsed_s == pytest_approx(before.elapsed_s + 2.0, 1e-6)
+    assert after.radius_m >= before.radius_m
+    assert all(r.successful for r in _set(h, **{'sources.gyro_bias_dph': [0.1, 0.1, 0.1]}))
+    feed.run_until(304.0)
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 304.0 - 1e-6,
+               what='budget after a coefficient change')
+    bigger = node.last_snapshot
+    assert bigger.elapsed_s == pytest_approx(before.elapsed_s + 4.0, 1e-6)
+    assert bigger.terms['gyro_bias_z'] > 5.0 * after.terms['gyro_bias_z']
+    # a /clock reset restarts (documented) and logs ERROR naming what it dropped
+    feed.t = 0.0
+    feed.clock(0.0)
+    feed.run_until(3.0)
+    h.wait_for(lambda: any('clock went back' in e and 'dropped a budget' in e
+                           for e in watch.errors), what='ERROR of the clock reset')
+
+
+# -- 6: overload seen -------------------------------------------------------------------
+def overload_refused_and_reported(make):
+    """100 Hz x 1000 substeps is refused saying why; diagnostics carry output rate and lag."""
+    h, watch, feed = _sim(make)
+    results = _set(h, publish_rate_hz=100.0, propagation_substeps=1000)
+    refused = [r for r in results if not r.successful]
+    assert refused and 'steps/s' in refused[0].reason, results
+    values = h.node.values
+    assert values['publish_rate_hz'] * values['propagation_substeps'] <= 1000
+    feed.run_until(5.0)
+    h.wait_for(lambda: watch.diag and 'rate.outputs_hz' in watch.diag[-1][3]
+               and 'lag.input_s' in watch.diag[-1][3], what='rate and lag in diagnostics')
+
+
+# -- 7: smaller ---------------------------------------------------------------------------
+def messages_and_frame_id(make):
+    """No "ok" inside an ERROR, no "in beyond"; empty or 100-kB frame_id refused."""
+    h, watch, feed = _sim(make, **{'alert.threshold_m': 1e7, 'imu_timeout_s': 0.3})
+    feed.run_until(20.0)
+    h.wait_for(lambda: watch.diag and 'radius_m' in watch.diag[-1][3], what='budget diag')
+    assert not any('in beyond' in d[2] for d in watch.diag)
+    feed.run_until(25.0, imu=False)
+    h.wait_for(lambda: any(d[1] == 2 and 'imu stale' in d[2] for d in watch.diag),
+               what='stale ERROR')
+    errors = [d[2] for d in watch.diag if d[1] == 2]
+    assert not any('ok' in m.split(';')[-1].split(':')[0] for m in errors), errors
+    for bad in ('', 'x' * 100_000):
+        result = _set(h, frame_id=bad)[0]
+        assert not result.successful and 'frame_id' in result.reason
+    assert h.node.values['frame_id'] == 'map'
+
+
+# -- process attacks: flood and signals ---------------------------------------------------
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _env(offset):
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(offset + os.getpid() % 30)  # offset + 29 <= 232
+    return env
+
+
+def _node_process(env, *args):
+    return subprocess.Popen([sys.executable, '-m', 'navprop_ros.node', '--ros-args', *args],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _wait_line(proc, needle, timeout=30.0):
+    os.set_blocking(proc.stdout.fileno(), False)
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if line:
+            seen.append(line)
+            if needle in line:
+                return seen
+        elif proc.poll() is not None:
+            break
+        else:
+            time.sleep(0.05)
+    raise AssertionError(f'{needle!r} not seen: {"".join(seen)}')
+
+
+def sighup_is_a_clean_shutdown(make=None):
+    """SIGHUP ends the node like SIGTERM: status 0 and its shutdown, within 1 s (+margin)."""
+    proc = _node_process(_env(200))
+    try:
+        _wait_line(proc, 'model report')
+        time.sleep(0.5)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGHUP)
+        status = proc.wait(timeout=10)
+        took = time.monotonic() - sent
+        assert status == 0, status
+        assert took < 3.0, took
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+FLOOD = r'''
+import sys, time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+rclpy.init()
+node = rclpy.create_node('flood')
+pub = node.create_publisher(Imu, 'imu', QoSProfile(depth=1000,
+                            reliability=ReliabilityPolicy.RELIABLE))
+end = time.monotonic() + 30
+while pub.get_subscription_count() == 0 and time.monotonic() < end:
+    time.sleep(0.05)
+msg = Imu()
+msg.orientation.w = 1.0
+msg.linear_acceleration.z = 9.80665
+clock = node.get_clock()
+stop = time.monotonic() + float(sys.argv[1])
+n = 0
+while time.monotonic() < stop:
+    msg.header.stamp = clock.now().to_msg()
+    pub.publish(msg)
+    n += 1
+print(n, flush=True)
+'''
+
+
+def _rss_mb(pid):
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def reliable_flood(make):
+    """Flood reliable IMU: diagnostics keep coming, say overloaded; SIGTERM acts fast."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    env = _env(170)
+    proc = _node_process(env, '-p', 'input_qos:=reliable', '-p', 'heading.source:=imu')
+    flood = None
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    helper = rclpy.create_node('attack_watch', context=context)
+    diag = []
+    helper.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda a: diag.extend((time.monotonic(), s.level[0], s.message) for s in a.status
+                              if s.hardware_id == 'navprop'), _QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(helper)
+    import threading
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        _wait_line(proc, 'model report')
+        deadline = time.monotonic() + 20
+        while not diag and time.monotonic() < deadline:
+            time.sleep(0.1)
+        rss0 = _rss_mb(proc.pid)
+        seconds = 8.0
+        flood = subprocess.Popen([sys.executable, '-c', FLOOD, str(seconds)], env=env,
+                                 stdout=subprocess.PIPE, text=True)
+        start = time.monotonic()
+        peak = rss0
+        while flood.poll() is None and time.monotonic() - start < seconds + 30:
+            peak = max(peak, _rss_mb(proc.pid))
+            time.sleep(0.25)
+        sent = int(flood.stdout.read().strip() or 0)
+        during = [d for d in diag if start + 2.0 <= d[0] <= start + seconds]
+        stamps = [d[0] for d in during]
+        gaps = [b - a for a, b in zip([start + 2.0] + stamps, stamps + [start + seconds])]
+        assert sent > 5000, sent
+        assert max(gaps) < 3.0, (max(gaps), len(during))
+        assert any('overloaded' in d[2] for d in during), [d[2] for d in during[-3:]]
+        assert peak - rss0 < 120.0, (rss0, peak)
+        sent_at = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0
+        took = time.monotonic() - sent_at
+        assert took < 3.0, took
+    finally:
+        for p in (flood, proc):
+            if p is not None and p.poll() is None:
+                p.kill()
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        helper.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+#: the attacks by name
+ATTACKS = {
+    'future_stamp_wall_clock': future_stamp_wall_clock,
+    'gap_bounded_and_clock_jump': gap_bounded_and_clock_jump,
+    'realign_after_clock_ran_ahead': realign_after_clock_ran_ahead,
+    'huge_imu_values_full_model': huge_imu_values_full_model,
+    'non_finite_covariance_recovers': non_finite_covariance_recovers,
+    'reliable_flood': reliable_flood,
+    'invalid_fixes': invalid_fixes,
+    'parameter_change_keeps_budget': parameter_change_keeps_budget,
+    'overload_refused_and_reported': overload_refused_and_reported,
+    'messages_and_frame_id': messages_and_frame_id,
+    'sighup_is_a_clean_shutdown': sighup_is_a_clean_shutdown,
+}
