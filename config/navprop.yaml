@@ -38,6 +38,8 @@ navprop:
       transport_rate: true
     imu:
       mounting_rpy_deg: [0.0, 0.0, 0.0]
+      max_rate_rps: 35.0
+      max_force_mps2: 2000.0
     heading:
       source: topic
     speed:
@@ -54,10 +56,12 @@ navprop:
     fix:
       default_sigma_m: 5.0
       mode: reset          # reset: the navigator overwrites its position; filter: Kalman (full only)
+      min_sigma_m: 0.1
     imu_timeout_s: 1.0
     heading_timeout_s: 2.0
     speed_timeout_s: 2.0
     max_dt_s: 1.0
+    max_future_s: 86400.0
     publish_rate_hz: 1.0
     propagation_substeps: 10
     time_source: header

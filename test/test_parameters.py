@@ -16,7 +16,7 @@ from navprop_ros.core.strapdown import sample_imu_errors
 from navprop_ros.params import defaults, load_params_file, validate
 
 ROOT = Path(__file__).resolve().parents[1]
-_ROW = re.compile(r'^\| `([a-z_.]+)` \|')
+_ROW = re.compile(r'^\| `([a-z0-9_.]+)` \|')
 
 
 def _readme_rows() -> dict[str, list[str]]:
