@@ -154,7 +154,7 @@ def test_arbitrary_inputs_never_raise_and_keep_covariance_psd(seq):
             assert math.isfinite(s.radius_m) and s.radius_m >= 0
     outcomes = sum(v for k, v in e.counters.items()
                    if k.split('.', 1)[0] in ('heading', 'speed', 'imu', 'fix', 'temperature')
-                   and not k.endswith(('.late', '.heading_wrapped')))
+                   and not k.endswith(('.late', '.heading_wrapped', '.covariance_floored')))
     assert outcomes == fed
 
 
