@@ -266,8 +266,10 @@ def invalid_fixes(make):
     h.wait_for(lambda: node.engine.counters['fix.covariance_floored'] == 1, what='floored')
     feed.run_until(304.0)
     h.wait_for(lambda: node.last_snapshot.stamp_s >= 304.0 - 1e-6, what='after the fix')
-    # a 0.1 m floor per axis: the 95 % radius of sigma 0.1 m is 0.245 m, plus 2 s of drift
-    assert 0.2 < node.last_snapshot.radius_m < 1.0, node.last_snapshot.radius_m
+    # the fix's own term: 0.1 m per axis, sqrt(0.1^2 + 0.1^2) horizontally
+    fix_term = node.last_snapshot.terms['position_update']
+    assert abs(fix_term - math.sqrt(0.02)) < 1e-6, fix_term
+    assert node.last_snapshot.radius_m < radius / 10.0
 
 
 # -- 5: the budget is not reset without a fix ----------------------------------------------
