@@ -108,7 +108,7 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
 
 
 def test_fix_reset_realign_and_rejected_parameter(make_harness):
-    """A fix restarts the budget; the services work; a bad parameter keeps old values."""
+    """A fix resets position; the services work; a bad parameter keeps old values."""
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
     rec = Recorder(h)
     feed = Feeder(h, lambda t: (50.0, V80), rate_hz=2.0)
@@ -122,7 +122,11 @@ def test_fix_reset_realign_and_rejected_parameter(make_harness):
     feed.run_until(602.0)
     h.wait_for(lambda: 602.0 in rec.cov, what='covariance after the fix')
     after = rec.cov[602.0]
-    assert after[0, 0] == pytest.approx(9.0, rel=0.05)
+    # fix.mode reset: position error becomes the fix's own (its term is exactly 3 m per
+    # axis), while velocity and tilt errors stay and regrow position from there
+    fix_term = float(rec.values_at(602.0)['term.position_update_m'])
+    assert fix_term == pytest.approx(math.sqrt(2 * 9.0), abs=5e-4)  # printed to 1 mm
+    assert 9.0 < after[0, 0] < before / 100.0
     assert float(rec.values_at(602.0)['elapsed_s']) == pytest.approx(602.0 - fix_time)
 
     client = h.helper.create_client(Trigger, '/navprop/reset')
