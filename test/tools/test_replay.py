@@ -354,11 +354,13 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
 def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
     """The output /diagnostics: the node's status name and keys, ERROR past the threshold.
 
-    With the default ``alert.use_envelope`` the bound is compared with the threshold.
+    With the default ``alert.use_envelope`` the bound is compared with the threshold: in
+    this bag it runs from 4.8 to 5.5 km (a fix keeps velocity and tilt errors, whose
+    Schuler peak the envelope shows), so 5 km is crossed part-way.
     """
     from navprop_ros.tools.replay import main
     (tmp_path / 'p.yaml').write_text('navprop:\n  ros__parameters:\n    alert:\n'
-                                     '      threshold_m: 3000.0\n')
+                                     '      threshold_m: 5000.0\n')
     assert main([str(sim_bag), '--params', str(tmp_path / 'p.yaml'),
                  '--out', str(tmp_path / 'o')]) == 0
     rows = list(csv.DictReader(io.StringIO((tmp_path / 'o' / 'budget.csv').read_text())))
@@ -376,7 +378,7 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         assert [k for k in values if k.startswith('term.')] == \
             ['term.' + column for column in list(row)[5:]]
         warn = row['update_needed'] == '1' or 'flags' in values
-        expected = 2 if float(row['bound_m']) >= 3000.0 else (1 if warn else 0)
+        expected = 2 if float(row['bound_m']) >= 5000.0 else (1 if warn else 0)
         levels.append((status.level, expected))
     assert [a for a, _ in levels] == [b for _, b in levels]
     assert {a for a, _ in levels} >= {0, 2}  # the bag crosses the threshold
