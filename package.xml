@@ -24,7 +24,6 @@
   <exec_depend>python3-tqdm</exec_depend>
   <!-- rosbags (bag replay) is not in rosdep: pip install rosbags -->
 
-  <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

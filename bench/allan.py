@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-allan on a 2-h, 100-Hz static bag (720 k samples) against a bare rosbags read.
 
 The bag is ``config/scenarios/static_mems.yaml`` simulated once into

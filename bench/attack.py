@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Attack the live node as a hostile or broken publisher would (issue 15).
 
 Runs every attack of ``test/node/attacks.py`` against the real node over DDS,

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Node throughput and CPU against a null rclpy subscriber, measured in one run.
 
 Phases, each with a fresh subscriber process and one publisher in this process:

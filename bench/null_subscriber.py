@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """A null rclpy subscriber to sensor_msgs/Imu: the baseline of the node benchmarks.
 
 Prints ``count cpu_s`` on exit (SIGINT).

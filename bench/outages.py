@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-outages with 10-s outages every 1 s against a bare rosbags read of the same bag.
 
 Default bag: the committed real-rover slice ``test/data/rover_slice``

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark of the full model's propagation step.
 
 ``python bench/propagation.py`` measures, in one run:

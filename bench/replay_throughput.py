@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Replay throughput against a bare rosbags read-and-deserialise loop; peak memory.
 
 Generates (into /tmp, streamed, so generation itself stays small in memory)

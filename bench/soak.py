@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Soak: 1 kHz IMU plus 50 Hz heading and speed through the live node.
 
 Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a

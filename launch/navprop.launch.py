@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Launch the navprop node with its parameter file (for full ROS 2 installs).
 
 Usage: ``ros2 launch navprop_ros navprop.launch.py [params_file:=...] [use_sim_time:=true]``

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Little-endian plain CDR of ``sensor_msgs/msg/Imu`` and ``std_msgs/msg/Float64`` as arrays.
 
 The encoder writes the layout the decoder reads (one packed record per

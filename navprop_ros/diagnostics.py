@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The ``/diagnostics`` status of the budget, built once for the node and the replay.
 
 :func:`budget_status` is pure: from a snapshot and the input health it

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Message conversion and input routing, shared by the node and the replay.
 
 The functions read messages by attribute only, so they work on rclpy messages

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The ``navprop`` node: a live inertial-navigation error budget.
 
 A thin rclpy shell around :class:`navprop_ros.core.budget.BudgetEngine` and

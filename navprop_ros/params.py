@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The node's parameters: names, defaults, ranges, validation and loading.
 
 One schema serves the node (which declares each entry with a

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop_ros.cdr: the array encoder against rosbags' serialiser, round-tripped through a bag."""
 
 import numpy as np

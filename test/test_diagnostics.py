@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop_ros.diagnostics: one status for node and replay, levels from the threshold."""
 
 import math

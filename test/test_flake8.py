@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """flake8 over the package, as the ROS 2 demos do."""
 
 from ament_flake8.main import main_with_errors

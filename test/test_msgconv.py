@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Message conversion and routing under arbitrary message contents (hypothesis)."""
 
 import math

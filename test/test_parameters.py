@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """One declaration per parameter: the README, the shipped files and the SI conversion agree."""
 
 import math

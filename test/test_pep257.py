@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """pep257 docstring style over the package, as the ROS 2 demos do."""
 
 from ament_pep257.main import main

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Plot a level misalignment's position error with earth rate on and off at 45 deg.
 
 Writes ``earth_rate_45deg.png`` next to this script (matplotlib, Agg).

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Pure-numpy core: earth, units, triad geometry, sources and propagators.
 
 Nothing here imports rclpy or rosbags; the node and the tools call into it.

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The alert latch: *update needed* stays raised until a fix clears it."""
 
 from navprop_ros.core.config import AlertConfig

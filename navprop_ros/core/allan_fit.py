@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """IEEE Std 952 noise terms from an Allan deviation curve, with confidence intervals.
 
 The Allan variance of a sensor whose errors are white noise (angle or

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The engine's IMU batch path: many samples at once, the result of one by one.
 
 The replay's fast path: the checks are vectorised and the engine steps only

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The budget engine: inputs in, position-error budget and alerts out.
 
 One engine serves the live node and the bag replay, so both give the same

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The report's Table 2 rows and the simplex triad derived from them.
 
 The report does not print its sensor-triad matrix. Its Table 2 does print, for

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The budget engine's configuration: alert settings and engine settings, SI.
 
 Defaults and ranges are the parameter declarations'

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Earth constants (WGS-84) and the Schuler frequency.
 
 The report's propagator uses a spherical earth of radius ``R0`` and the

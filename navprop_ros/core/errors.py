@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Errors raised by the pure-numpy core."""
 
 __all__ = ['NavpropError', 'ConfigError', 'InputError']

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The full INS error-state model (``model: full``): beyond the report.
 
 A linear error-state model of a free-inertial strapdown INS in the local-level
@@ -279,6 +281,12 @@ class FullModelConfig:
     _POSITIVE = ('gyro_bias_correlation_time_s', 'accel_bias_correlation_time_s')
 
     def __post_init__(self) -> None:
+        self._check_sources()
+        self._check_scalars()
+        self._check_options()
+
+    def _check_sources(self) -> None:
+        """Turn each source into a 3-tuple; refuse negative 1-sigmas and correlation times."""
         for key in self._SIGNED:
             object.__setattr__(self, key, _vec3(key, getattr(self, key)))
         for key in self._NONNEG + self._POSITIVE:
@@ -286,6 +294,9 @@ class FullModelConfig:
         for key in self._POSITIVE:
             if min(getattr(self, key)) <= 0:
                 raise ConfigError(f'{key}: correlation times must be positive')
+
+    def _check_scalars(self) -> None:
+        """Make the scalar settings floats and check their ranges."""
         for key in ('latitude_deg', 'altitude_m', 'baro_sigma_m', 'baro_correlation_time_s',
                     'baro_loop_time_constant_s', 'calibration_temperature_c'):
             value = getattr(self, key)
@@ -300,6 +311,9 @@ class FullModelConfig:
                 raise ConfigError(f'{key}: must be positive')
         if self.baro_sigma_m < 0:
             raise ConfigError('baro_sigma_m: must be non-negative')
+
+    def _check_options(self) -> None:
+        """Refuse switches that are not booleans and modes that are not known."""
         for key in ('earth_rate', 'coriolis', 'transport_rate'):
             if not isinstance(getattr(self, key), bool):
                 raise ConfigError(f'{key}: expected true or false, got {getattr(self, key)!r}')

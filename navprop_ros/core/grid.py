@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The engine's time grid: fixed propagation steps from alignment.
 
 The grid starts at alignment (the first heading): ``substeps`` exact steps

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The latest IMU sample, held raw and turned into body-frame kinematics on demand.
 
 The engine holds the newest sample (zero-order hold); the matrices are built

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Stochastic IMU errors as sample sequences: the noise terms of IEEE Std 952.
 
 Each generator returns one error sequence per axis, sampled at ``rate_hz``,

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The engine's input checks, per sample and vectorised over an IMU batch.
 
 Each check names the rule an input broke (the ``<reason>`` of its counter):

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Headerless inputs that arrived among the samples of an IMU batch.
 
 A heading or speed without a header (``std_msgs/Float64``) is taken at the

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The interface every error model offers to the budget engine.
 
 An error model holds the position-error state of one navigation solution

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Monte Carlo of a navigator: the nonlinear strapdown mechanisation with its aids.
 
 The independent truth of the error models: every run integrates the

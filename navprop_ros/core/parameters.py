@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Every parameter of the budget, declared once: name, type, default, unit, range.
 
 This module is the one home of each parameter's datasheet unit, its factor to

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Probability of a 2-D Gaussian position error: exact horizontal radius.
 
 The horizontal error at probability ``p`` (the ANP/EPU sense) is the radius

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The report's Table 1 closed-form position-error propagator.
 
 Constant heading and speed, level triad at the start (or off level by the

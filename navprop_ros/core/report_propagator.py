@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The report's model, propagated numerically along the heading and speed received.
 
 :mod:`navprop_ros.core.report_model` evaluates Table 1 in closed form for one

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """What feeding the engine returns: snapshots, results, and their tally.
 
 Data flows one way: every input method of

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Deterministic error sources of the report: names, units and test values.
 
 Each source is a random constant per triad axis. Coefficients are stored in SI

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Exact discretisation of linear time-invariant stochastic systems.
 
 For ``dx/dt = A x + w`` with white noise of power spectral density ``Q``

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Nonlinear strapdown mechanisation on WGS-84, vectorised over many runs.
 
 Used to verify :mod:`navprop_ros.core.full_model` by Monte Carlo and to

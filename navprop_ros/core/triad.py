@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Triad geometry: sensor-to-body matrices, attitude and the level frame.
 
 Frames (pyins-style names: ``mat_ab`` takes a vector from frame b to frame a):

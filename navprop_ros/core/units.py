@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Unit conversions: datasheet units to SI.
 
 Every quantity inside the core is SI (m, s, rad, m/s^2, rad/s). Parameter

@@ -1,1 +1,3 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Command-line tools: thin callers of :mod:`navprop_ros.core`."""

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-allan``: IMU noise terms from a static recording (Allan deviation).
 
 The overlapping Allan deviation of each gyro and accelerometer axis

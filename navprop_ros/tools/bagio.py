@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Read bags for the tools: every format rosbags reads, with specific errors.
 
 :class:`Bag` opens a rosbag2 directory (mcap or sqlite3 storage), a bare

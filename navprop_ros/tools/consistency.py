@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Consistency of a predicted budget against an INS output and reference fixes.
 
 At every reference epoch (an accepted fix while the budget runs) the INS

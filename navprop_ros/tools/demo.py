@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-demo``: the main job on the bundled default, the report's 80-kt run.
 
 Prints the report's Table 2 calibration rows next to the model and writes one

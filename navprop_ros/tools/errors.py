@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Errors of the bag tools; each names the offending path, topic, type or key.
 
 Every class derives from :class:`ToolError`, whose ``exit_status`` (2) the

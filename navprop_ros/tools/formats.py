@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Bag file formats: their magic numbers and the ROS 2 typestore the tools use."""
 
 from rosbags.typesys import get_typestore, Stores

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Read a bag's IMU topic into arrays (for navprop-allan and navprop-outages).
 
 The ``imu`` role's topic (``--remap imu:=TOPIC``) is read in log-time order

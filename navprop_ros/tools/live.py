@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-replay --live``: publish bags on ROS 2 with ``/clock`` for a live node.
 
 The topics published are the ones the offline replay would read: each input

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-live-demo``: the node fed the report's 80-kt run through ``/clock``.
 
 Starts ``navprop-node`` with ``use_sim_time``, publishes ``/clock``, IMU,

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-tune BAG --outages S``: fit the budget to GNSS-outage drifts, cross-validated.
 
 The outages of :mod:`navprop_ros.tools.outages` (every ``--every`` s, each

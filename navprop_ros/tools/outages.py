@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-outages``: the GNSS-outage test of a free-inertial navigator against the budget.
 
 For each outage start (every ``--every`` s where the reference covers the

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Reference pairing: each fix with the INS output at its time, for the replay and tune.
 
 A bag with reference fixes (``sensor_msgs/msg/NavSatFix`` on the fix role's

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-replay``: run the budget over recorded bags, offline or live.
 
 Offline (the default) each bag is read in log-time order and every message

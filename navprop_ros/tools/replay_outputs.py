@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The replay's output writers: the output bag, the CSV series, the summary and the plot.
 
 - :class:`OutputBag`: an MCAP rosbag2 with the node's output topics, types and

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The offline replay of one bag: its messages through the node's pipeline, in log-time order.
 
 :class:`Replayer` feeds every message of a routed input topic to

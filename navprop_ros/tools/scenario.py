@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Simulation scenarios: a YAML file read into frozen, checked dataclasses.
 
 The file (safe loader; see ``config/scenarios/``) holds the keys of

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's sensor errors: INS drift, IMU measurements and the aiding inputs.
 
 Every draw comes from the one generator passed in, in the order

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's bag writer: the messages of a run, in log-time order, into MCAP."""
 
 import math

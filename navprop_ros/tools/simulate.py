@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-simulate``: write a realistic rosbag2 (MCAP) from a scenario file.
 
 A scenario (YAML, safe loader; see ``config/scenarios/``) gives the start

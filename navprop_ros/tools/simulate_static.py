@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Static scenarios for ``navprop-simulate``: an IMU at rest with every stochastic error.
 
 A scenario with a ``static:`` section (``config/scenarios/static_*.yaml``)

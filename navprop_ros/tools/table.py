@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-table``: reproduce the report's Table 2 from the Table 1 model.
 
 Reads a CSV of runs (the first 18 columns of ``table2_calibration.csv``, by

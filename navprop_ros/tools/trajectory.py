@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's true trajectory and message times (level legs joined by turns)."""
 
 import math

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-tune``: estimate the source coefficients from the drift between fixes.
 
 Each bag is run through the node's pipeline (as :mod:`navprop_ros.tools.replay`

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Monte Carlo statistics and model mutants for the tests against the strapdown truth.
 
 Tolerances come from the Monte Carlo's own noise: with ``N`` runs, the 95 %

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The budget engine: input rules, speed policy, fixes, alerts and forecasts."""
 
 import math
@@ -209,17 +211,6 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
             pending.clear()
             interleave.clear()
 
-    def side(kind, k):
-        if kind == 'heading_now':
-            return HEADING, (40.0 + 3 * k) * DEG
-        return SPEED, V80 + (200.0 if k % 7 == 0 else 0.1 * k)
-
-    def side_one(engine, kind, k):
-        code, value = side(kind, k)
-        if code == HEADING:
-            return engine.on_heading(None, value).snapshots
-        return engine.on_speed(None, value).snapshots
-
     for k, (kind, delta, quality) in enumerate(seq):
         stamp = t + delta if math.isfinite(delta) else math.nan
         # only the IMU moves the base time, so other inputs run ahead and IMU
@@ -227,8 +218,8 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
         if kind == 'imu' and math.isfinite(delta) and delta > 0:
             t = stamp
         if kind.endswith('_now'):
-            snaps_one += side_one(one, kind, k)
-            interleave.append((len(pending), *side(kind, k)))
+            snaps_one += _side_one(one, kind, k)
+            interleave.append((len(pending), *_side(kind, k)))
             continue
         if kind == 'imu':
             q, w, a = _imu_values(quality, k)
@@ -240,13 +231,37 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
             continue
         flush()
         for engine, snaps in ((one, snaps_one), (batched, snaps_batched)):
-            if kind == 'heading':
-                snaps += engine.on_heading(stamp, 50.0 * DEG).snapshots
-            elif kind == 'speed':
-                snaps += engine.on_speed(stamp, V80).snapshots
-            else:
-                snaps += engine.on_fix(stamp, None).snapshots
+            snaps += _feed_stamped(engine, kind, stamp)
     flush()
+    _assert_same_outputs(one, batched, snaps_one, snaps_batched)
+
+
+def _side(kind, k):
+    """Return the (input code, value) of a headerless heading or speed."""
+    if kind == 'heading_now':
+        return HEADING, (40.0 + 3 * k) * DEG
+    return SPEED, V80 + (200.0 if k % 7 == 0 else 0.1 * k)
+
+
+def _side_one(engine, kind, k):
+    """Feed a headerless heading or speed on its own; return its snapshots."""
+    code, value = _side(kind, k)
+    if code == HEADING:
+        return engine.on_heading(None, value).snapshots
+    return engine.on_speed(None, value).snapshots
+
+
+def _feed_stamped(engine, kind, stamp):
+    """Feed one stamped heading, speed or fix; return its snapshots."""
+    if kind == 'heading':
+        return engine.on_heading(stamp, 50.0 * DEG).snapshots
+    if kind == 'speed':
+        return engine.on_speed(stamp, V80).snapshots
+    return engine.on_fix(stamp, None).snapshots
+
+
+def _assert_same_outputs(one, batched, snaps_one, snaps_batched):
+    """Both engines counted alike and gave identical snapshots."""
     assert one.counters == batched.counters
     assert len(snaps_one) == len(snaps_batched)
     for a, b in zip(snaps_one, snaps_batched):

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The full error-state model against the report, closed-form physics and Monte Carlo."""
 
 import dataclasses

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The error models against a Monte Carlo of navigators: tests that can fail.
 
 Each case runs N sampled navigators through the nonlinear WGS-84 strapdown

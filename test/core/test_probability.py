@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Exact horizontal radius of a 2-D Gaussian against closed forms and Monte Carlo."""
 
 import math

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The report's Table 1 propagator against Table 2 and the report's claims."""
 
 import numpy as np

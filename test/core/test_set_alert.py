@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Changing the alert settings of a running engine keeps the budget and judges it anew."""
 
 from navprop_ros.core.budget import BudgetEngine

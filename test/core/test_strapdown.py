@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The vectorised WGS-84 strapdown mechanisation and trajectory generator."""
 
 import math

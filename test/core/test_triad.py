@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Triad geometry: the derived simplex triad and the frame helpers."""
 
 import numpy as np

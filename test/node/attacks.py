@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Attacks on the real node over DDS (issue 15), shared by the tests and bench/attack.py.
 
 Each attack takes ``make(values) -> Harness`` (test/node/conftest.py: the node

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures for node tests: a real rclpy context, the node spinning in a thread."""
 
 import os

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Publish a simulated constant- or piecewise-heading run to the node, with /clock."""
 
 import math

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Issue 15: the node attacked over DDS as a hostile or broken publisher would.
 
 The attacks live in ``attacks.py`` (bench/attack.py runs them all); each

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Fault tests on real rclpy/DDS: bad values, clock resets, late publishers."""
 
 import math

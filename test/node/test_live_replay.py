@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """``navprop-replay --live`` through the running node equals the offline replay.
 
 Real processes on a real DDS domain of this test process (as the other node

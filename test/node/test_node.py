@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The navprop node on real rclpy and DDS: budget, alerts, services, parameters."""
 
 import math

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The node's parameters on real rclpy: descriptors from the declarations, runtime changes."""
 
 from rcl_interfaces.msg import ParameterType

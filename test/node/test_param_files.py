@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The node process and navprop-replay judge the same parameter files the same way.
 
 Each file is the shipped ``config/jackal.yaml`` plus one change; the real

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The node as a process: colcon install, clean signals, bad parameters exit 2."""
 
 import os

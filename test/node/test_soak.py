@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """A short soak through the live node: no drops, flat memory (bench/soak.py runs 30 min)."""
 
 import importlib.util

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-allan: known noise terms recovered from a simulated static bag.
 
 Also its outputs, its parameter file accepted by the node and the replay,

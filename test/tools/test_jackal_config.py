@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The shipped config/jackal.yaml replays the bundled Jackal bag as the README says.
 
 Independent truth: the azimuth-misalignment term of the report's model is,

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-tune --outages: the variance fit recovers known scales; the split is honest."""
 
 import contextlib

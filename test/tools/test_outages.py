@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-outages: the mechanisation against an exact trajectory, the real rover, refusals."""
 
 import contextlib

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Reference pairing: fixes and INS outputs written to a real bag, read back and paired."""
 
 import math

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-replay: real bags round-tripped through the CLI in tmp_path."""
 
 import csv

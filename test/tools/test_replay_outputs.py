@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """The replay's output writers: snapshots written to a real MCAP bag and CSV, read back."""
 
 import math

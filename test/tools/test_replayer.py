@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Replayer: a simulated bag fed to sinks, against the replay's files and the bag's counts."""
 
 from pathlib import Path

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Scenario files: checked into frozen dataclasses; every bad value names its key."""
 
 import dataclasses

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """navprop-simulate: the bag's content against the scenario, and a fair consistency test."""
 
 import math

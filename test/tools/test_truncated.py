@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Bags cut mid-way in the SQLite and ROS 1 formats: the prefix is read and replayed.
 
 Real bags are built in tmp_path with rosbags' writers (a SQLite rosbag2 from

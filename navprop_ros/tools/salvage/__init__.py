@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """Read what a damaged bag still holds, without the index it lost.
 
 One module per storage format, each a scanner with the same small interface

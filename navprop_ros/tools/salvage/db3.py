@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """A rosbag2 SQLite file that SQLite refuses, read from its complete b-tree pages."""
 
 import mmap

@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
 """A ROS 1 bag without its index (cut, or never closed), read chunk by chunk."""
 
 import bz2
