@@ -231,16 +231,25 @@ def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
         assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1}
 
 
-def test_full_model_replays_like_the_node(sim_bag, tmp_path):
-    """model: full replays (built by params.engine_config, as in the node), batched or not."""
+def test_full_model_replays_like_the_node(tmp_path):
+    """model: full replays (built by params.engine_config, as in the node), batched or not.
+
+    On a 2-min cut of the short scenario (a turn, fixes and an outage): the full
+    model's forecast costs ~0.1 s per tick, so the 12-min bag took 145 s here.
+    """
     from navprop_ros.core.full_model import FULL_TERM_NAMES
     from navprop_ros.tools.replay import load_params, replay_bag
+    legs = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 60.0},
+            {'heading_deg': 120.0, 'speed_kt': 60.0, 'duration_s': 50.0}]
+    bag = tmp_path / 'short4'
+    simulate(load_scenario(SHORT, {'trajectory': {'legs': legs},
+                                   'fixes': {'outages': [[40.0, 100.0]]}}), bag)
     (tmp_path / 'p.yaml').write_text('navprop:\n  ros__parameters:\n    model: full\n')
     params = load_params(tmp_path / 'p.yaml')
     csvs = []
     for batch_imu in (True, False):
         out = tmp_path / f'full_{batch_imu}'
-        result = replay_bag(sim_bag, params, {}, out, batch_imu=batch_imu)
+        result = replay_bag(bag, params, {}, out, batch_imu=batch_imu)
         assert result.snapshots > 10 and not result.rejected
         csvs.append((out / 'budget.csv').read_text())
     assert csvs[0] == csvs[1]
