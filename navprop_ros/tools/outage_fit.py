@@ -35,14 +35,13 @@ import yaml
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.sources import group_of
-from navprop_ros.params import engine_config, mounting_matrix
+from navprop_ros.params import mounting_matrix
 from navprop_ros.tools.bagio import parse_remaps
 from navprop_ros.tools.errors import OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.imu_read import ImuSeries
 from navprop_ros.tools.outages import load_run, mechanise, NoWindowError, OutageRun, \
-    outage_starts, predict, Reference, summarise
+    outage_starts, predict, Reference, start_outage_engine, summarise
 from navprop_ros.tools.replay import load_params
 
 __all__ = ['split_starts', 'term_covariances', 'fit_scales', 'tuned_params', 'run_tune',
@@ -99,18 +98,10 @@ def term_covariances(params: dict[str, Any], imu: ImuSeries, ref: Reference, sta
     The engine is driven as :func:`navprop_ros.tools.outages.predict` drives
     it; the terms are read after the first sample at or after each second.
     """
-    quick = {**params, 'alert.lookahead_s': 1.0, 'alert.warn_before_s': 0.0}
-    engine = BudgetEngine(engine_config(quick))
-    i0 = int(np.searchsorted(imu.t, start))
+    engine, i0 = start_outage_engine(params, imu, ref, start)
     t0 = float(imu.t[i0])
     per = int(round(imu.rate_hz))
     seconds = int(round(outage_s))
-    engine.on_heading(t0, ref.heading_at(t0))
-    engine.on_speed(t0, float(np.hypot(*ref.velocity(t0)[:2])))
-    cov0 = np.zeros((3, 3))
-    cov0[:2, :2] = ref.cov_at(np.array(t0))
-    cov0[2, 2] = max(cov0[0, 0], cov0[1, 1])
-    engine.on_fix(t0, cov0)
     out = []
     a = i0 + 1
     for j in range(1, seconds + 1):

@@ -295,10 +295,14 @@ def mechanise(imu: ImuSeries, ref: Reference, starts: NDArray[np.float64], outag
     return errors
 
 
-def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
-            outage_s: float) -> NDArray[np.float64]:
-    """Return the budget's horizontal covariance at each second of one outage, (S, 2, 2)."""
-    # the forecast (time_to_update) is not compared here: a 1-s lookahead keeps it cheap
+def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
+                        start: float) -> tuple[BudgetEngine, int]:
+    """Return an engine aligned at the outage start from the reference, and the IMU index.
+
+    Heading and speed come from the reference, and a fix with the reference's own
+    covariance sets the initial position error. The forecast (time_to_update) is
+    not compared in an outage: a 1-s lookahead keeps it cheap.
+    """
     quick = {**params, 'alert.lookahead_s': 1.0, 'alert.warn_before_s': 0.0}
     try:
         engine = BudgetEngine(engine_config(quick))
@@ -306,14 +310,21 @@ def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float
         raise ParamsError(f'parameters: {exc}') from None
     i0 = int(np.searchsorted(imu.t, start))
     t0 = float(imu.t[i0])
-    seconds = int(round(outage_s))
-    per = int(round(imu.rate_hz))
     engine.on_heading(t0, ref.heading_at(t0))
     engine.on_speed(t0, float(np.hypot(*ref.velocity(t0)[:2])))
     cov0 = np.zeros((3, 3))
     cov0[:2, :2] = ref.cov_at(np.array(t0))
     cov0[2, 2] = max(cov0[0, 0], cov0[1, 1])
     engine.on_fix(t0, cov0)
+    return engine, i0
+
+
+def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
+            outage_s: float) -> NDArray[np.float64]:
+    """Return the budget's horizontal covariance at each second of one outage, (S, 2, 2)."""
+    engine, i0 = start_outage_engine(params, imu, ref, start)
+    seconds = int(round(outage_s))
+    per = int(round(imu.rate_hz))
     out = np.zeros((seconds, 2, 2))
     quat = imu.quaternion if imu.has_quaternion[i0] else None
     got = 0
