@@ -139,11 +139,14 @@ def test_fix_reset_realign_and_rejected_parameter(make_harness):
     assert realign.wait_for_service(timeout_sec=5.0)
     assert realign.call(Trigger.Request(), timeout_sec=5.0).success
     feed.run_until(900.0)
-    h.wait_for(lambda: 900.0 in rec.cov, what='covariance after realign')
+    # realign restarts from the next good input, so the new grid need not fall on 900 s
+    h.wait_for(lambda: max(rec.cov) >= 899.0, what='covariance after realign')
+    last = max(rec.cov)
     # after realign the misalignment terms apply again, from the realign time on
-    since = 900.0 - h.node.engine.grid.update_time
+    since = last - h.node.engine.grid.update_time
+    assert 0.0 < since < 900.0 - fix_time
     level = R0 * 30 * ARCSEC * (1 - math.cos(SCHULER_FREQUENCY * since))
-    assert float(rec.values_at(900.0)['term.misalignment_x_m']) == pytest.approx(level, rel=1e-3)
+    assert float(rec.values_at(last)['term.misalignment_x_m']) == pytest.approx(level, rel=1e-3)
 
     setter = h.helper.create_client(SetParameters, '/navprop/set_parameters')
     assert setter.wait_for_service(timeout_sec=5.0)
