@@ -65,6 +65,9 @@ _BATCH_MAX = 200
 _BATCH_S = 0.05
 #: an input taken this long after its publication counts as late delivery, s
 _LATE_DELIVERY_S = 1.0
+#: an input waits this long after it is taken, s: one published just before it on another
+#: topic may still be in transit (each topic has its own DDS reader), and is handled first
+_REORDER_S = 0.03
 #: parameters that do not touch the error model: a change keeps the budget
 KEEP_BUDGET_PREFIXES = ('alert.', 'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s',
                         'frame_id', 'publish_rate_hz', 'propagation_substeps', 'max_dt_s',
@@ -266,8 +269,12 @@ class NavpropNode(Node):
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
         self._subs: list = []
         self._pending: list = []
+        # inputs published after this (ns) wait: an input's queue was not emptied
+        self._horizon = math.inf
         self._seq = 0
         self._kick = self.create_guard_condition(self._on_kick)
+        self._reorder = self.create_timer(_REORDER_S, self._on_kick, autostart=False,
+                                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._build()
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
@@ -405,10 +412,12 @@ class NavpropNode(Node):
         late = sum(1 for item in taken if wall_ns - item[0] > _LATE_DELIVERY_S * 1e9)
         self._health.taken(len(taken), late, math.isfinite(horizon),
                            (wall_ns - min(item[0] for item in taken)) * 1e-9)
+        taken_ns = time.monotonic_ns()
         for stamp_ns, item_role, item in taken:
             self._seq += 1
-            heapq.heappush(self._pending, (stamp_ns, self._seq, item_role, item))
-        self._drain(horizon)
+            heapq.heappush(self._pending, (stamp_ns, self._seq, taken_ns, item_role, item))
+        self._horizon = horizon
+        self._drain()
 
     def _take_queued(self, taken: list) -> float:
         """Take queued inputs, at most :data:`_BATCH_MAX` per input.
@@ -432,17 +441,26 @@ class NavpropNode(Node):
                 horizon = min(horizon, taken[-1][0])
         return horizon
 
-    def _drain(self, horizon: float = math.inf) -> None:
-        """Handle pending inputs published up to ``horizon`` (ns), for at most _BATCH_S."""
-        pending = self._pending
+    def _drain(self) -> None:
+        """Handle pending inputs published up to the horizon, for at most _BATCH_S.
+
+        An input is handled :data:`_REORDER_S` after it was taken, in order of
+        publication: the reorder timer runs while inputs wait.
+        """
+        pending, horizon = self._pending, self._horizon
         started = time.monotonic()
-        while pending and pending[0][0] <= horizon:
+        ready_ns = time.monotonic_ns() - int(_REORDER_S * 1e9)
+        while pending and pending[0][0] <= horizon and pending[0][2] <= ready_ns:
             if time.monotonic() - started > _BATCH_S:
                 self._health.cut += 1
                 self._kick.trigger()
                 return
-            _, _, item_role, item = heapq.heappop(pending)
+            item_role, item = heapq.heappop(pending)[3:]
             self._handle(item_role, item)
+        if pending and self._reorder.is_canceled():
+            self._reorder.reset()
+        elif not pending and not self._reorder.is_canceled():
+            self._reorder.cancel()
 
     def _on_kick(self) -> None:
         self._drain()
