@@ -8,7 +8,7 @@ Nothing here imports rclpy or rosbags; the node and the tools call into it.
 from navprop_ros.core.calibration import derive_triad, parse_run, simplex_triad
 from navprop_ros.core.earth import G0, R0, SCHULER_FREQUENCY, SCHULER_PERIOD
 from navprop_ros.core.errors import ConfigError, InputError, NavpropError
-from navprop_ros.core.report_model import report_position_error, report_sensitivity
+from navprop_ros.core.report_closed_form import report_position_error, report_sensitivity
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients, TERM_NAMES
 
 __all__ = [

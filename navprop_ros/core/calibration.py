@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.earth import SCHULER_FREQUENCY
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.report_model import report_sensitivity
+from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.sources import SourceCoefficients
 from navprop_ros.core.triad import mat_lb_from_euler, mat_lb_from_heading, nearest_rotation
 from navprop_ros.core.units import DEG, FOOT, KNOT, MINUTE

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """The report's model, propagated numerically along the heading and speed received.
 
-:mod:`navprop_ros.core.report_model` evaluates Table 1 in closed form for one
+:mod:`navprop_ros.core.report_closed_form` evaluates Table 1 in closed form for one
 constant heading and speed. This module integrates the same terms as a linear
 system, so that a turn or a speed change acts from the moment it happens.
 Per unit coefficient (one column per term) the state is

@@ -18,7 +18,7 @@ import numpy as np
 
 from navprop_ros.core.calibration import RUN_COLUMNS, ReportRun, parse_run, simplex_triad
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.report_model import report_position_error
+from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.units import FOOT, KNOT, MINUTE
 
 __all__ = ['main', 'main_exit', 'read_runs', 'TableInputError']

@@ -15,7 +15,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.full_model import FULL_TERM_NAMES, FullModel, FullModelConfig
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.monte_carlo import run_monte_carlo
-from navprop_ros.core.report_model import report_position_error
+from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.sources import TERM_NAMES
 from navprop_ros.core.stochastic import van_loan
 from navprop_ros.core.strapdown import (Leg, Mechanisation, generate_trajectory,

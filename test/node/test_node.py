@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 from navprop_ros.core.calibration import calibration_rows, parse_run, simplex_triad
 from navprop_ros.core.earth import R0, SCHULER_FREQUENCY
 from navprop_ros.core.probability import horizontal_radius
-from navprop_ros.core.report_model import report_sensitivity
+from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.sources import REPORT_TEST_VALUES, TERM_NAMES
 from navprop_ros.core.triad import mat_lb_from_heading
 from navprop_ros.core.units import ARCSEC, DEG, KNOT
