@@ -19,7 +19,7 @@ from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration, default_of
-from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients
 
 __all__ = ['AlertConfig', 'EngineConfig', 'ModelFactory']

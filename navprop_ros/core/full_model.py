@@ -810,7 +810,7 @@ class FullModel:
         acceleration error it drives now, ``f x phi`` plus its own input) with
         2-D amplitude ``A = sqrt(|u / ws^2|^2 + |dv / ws|^2)``; the column is
         replaced by its peak ``c + A c / |c|`` as in
-        :meth:`navprop_ros.core.report_propagator.ReportModel.envelope_covariance`.
+        :meth:`navprop_ros.core.report_model.ReportModel.envelope_covariance`.
         Unbounded and noise terms stay at their current value.
         """
         sens = self.sens[:2].copy()

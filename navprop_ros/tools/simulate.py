@@ -26,7 +26,7 @@ The bag holds:
 The INS error comes from the report's model, not from a nonlinear strapdown
 mechanisation (``navprop_ros.core.strapdown`` was a first, slow cut being
 written alongside, with no settled API): a
-:class:`~navprop_ros.core.report_propagator.ReportModel` is propagated along
+:class:`~navprop_ros.core.report_model.ReportModel` is propagated along
 the trajectory (heading and speed held as the messages give them, steps of
 ``model_step_s``: 0.1 s, the node's default grid) and its
 sensitivities ``S(t)`` (east, north per unit coefficient) are multiplied by a

@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from navprop_ros.core.budget import BudgetEngine
-from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.parameters import declaration, si_factor
 from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients, \
     TERM_NAMES

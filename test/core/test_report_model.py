@@ -12,7 +12,7 @@ from navprop_ros.core.earth import SCHULER_PERIOD
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_closed_form import report_sensitivity
-from navprop_ros.core.report_propagator import ReportModel
+from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES
 from navprop_ros.core.triad import mat_lb_from_heading
 from navprop_ros.core.units import DEG, KNOT, MINUTE
