@@ -74,7 +74,7 @@ import numpy as np
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.full_model import FullModel, FullModelConfig
 from navprop_ros.core.model import Kinematics
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
 
 #: sources switched on for N = 6, 12, 24 (random constants count per axis)

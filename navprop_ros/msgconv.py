@@ -23,7 +23,7 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.inputs import QUATERNION_TOLERANCE
 from navprop_ros.core.interleave import HEADING, Interleaved, SPEED
 from navprop_ros.core.results import combine, FeedResult, Snapshot
-from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
+from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.core.units import DEG
 
 __all__ = ['stamp_seconds', 'seconds_to_sec_nanosec', 'InputRouter', 'pose_covariance36',

@@ -19,7 +19,7 @@ from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sources import SourceCoefficients
-from navprop_ros.core.triad import check_rotation, mat_from_rpy
+from navprop_ros.core.rotations import check_rotation, mat_from_rpy
 from navprop_ros.core.units import DEG
 
 __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 from navprop_ros.core.full_model import FullModel, FullModelConfig  # noqa: E402
 from navprop_ros.core.model import Kinematics  # noqa: E402
-from navprop_ros.core.triad import mat_lb_from_heading  # noqa: E402
+from navprop_ros.core.rotations import mat_lb_from_heading  # noqa: E402
 
 
 def main():

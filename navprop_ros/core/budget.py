@@ -58,7 +58,7 @@ from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Snapshot, Tally
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 
 __all__ = ['BudgetEngine']
 

@@ -15,7 +15,7 @@ alone, which is enough to rebuild it:
    left after its level term is the azimuth term ``(eps M_i3) v q``, whose
    sign along the velocity is the sign of ``M_i3``.
 4. The three axes are made exactly orthonormal by polar decomposition
-   (:func:`navprop_ros.core.triad.nearest_rotation`).
+   (:func:`navprop_ros.core.rotations.nearest_rotation`).
 """
 
 import csv
@@ -31,7 +31,7 @@ from navprop_ros.core.earth import SCHULER_FREQUENCY
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.sources import SourceCoefficients
-from navprop_ros.core.triad import mat_lb_from_euler, mat_lb_from_heading, nearest_rotation
+from navprop_ros.core.rotations import mat_lb_from_euler, mat_lb_from_heading, nearest_rotation
 from navprop_ros.core.units import DEG, FOOT, KNOT, MINUTE
 
 __all__ = [

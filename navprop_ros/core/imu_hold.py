@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion, rot_z
+from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, rot_z
 
 __all__ = ['ImuHold']
 

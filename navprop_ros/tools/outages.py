@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.strapdown import earth_terms, strapdown_step
-from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
+from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
 from navprop_ros.params import engine_config, mounting_matrix
 from navprop_ros.tools.bagio import Bag, check_roles, parse_remaps, role_topics
 from navprop_ros.tools.errors import NoReferenceError, ParamsError, ToolError

@@ -18,7 +18,7 @@ from navprop_ros.core.earth import G0, OMEGA_IE, radii_of_curvature
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import SourceCoefficients
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG
 from navprop_ros.tools.scenario import Scenario
 from navprop_ros.tools.trajectory import MessageTimes, Trajectory

@@ -29,7 +29,7 @@ import numpy as np
 from navprop_ros.core.earth import OMEGA_IE
 from navprop_ros.core.imu_noise import bias_random_walk, flicker_noise, white_noise
 from navprop_ros.core.strapdown import earth_terms
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
 from navprop_ros.tools.errors import OutputPathError, ScenarioError
 

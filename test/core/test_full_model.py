@@ -20,7 +20,7 @@ from navprop_ros.core.sources import TERM_NAMES
 from navprop_ros.core.stochastic import van_loan
 from navprop_ros.core.strapdown import (Leg, Mechanisation, generate_trajectory,
                                         sample_imu_errors)
-from navprop_ros.core.triad import mat_lb_from_euler, mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_euler, mat_lb_from_heading
 from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, FOOT, HOUR, MICRO_G, \
     MINUTE, MPS_PER_SQRT_H, PPM
 

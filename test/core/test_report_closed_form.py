@@ -9,7 +9,7 @@ from navprop_ros.core.calibration import calibration_rows, parse_run, simplex_tr
 from navprop_ros.core.earth import SCHULER_FREQUENCY, SCHULER_PERIOD
 from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG, FOOT, KNOT, MINUTE
 
 pytestmark = pytest.mark.colcon

@@ -14,7 +14,7 @@ from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import REPORT_TEST_VALUES
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG, KNOT, MINUTE
 
 pytestmark = pytest.mark.colcon

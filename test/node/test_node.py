@@ -19,7 +19,7 @@ from navprop_ros.core.earth import R0, SCHULER_FREQUENCY
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.sources import REPORT_TEST_VALUES, TERM_NAMES
-from navprop_ros.core.triad import mat_lb_from_heading
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import ARCSEC, DEG, KNOT
 
 from feeder import Feeder

@@ -13,7 +13,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from navprop_ros.core.earth import G0
-from navprop_ros.core.triad import heading_from_mat_lb, mat_from_quaternion
+from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.tools.replay import main as replay_main
 from navprop_ros.tools.simulate import load_scenario, simulate
 

@@ -1,6 +1,6 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Triad geometry: sensor-to-body matrices, attitude and the level frame.
+"""Rotation utilities: frame conventions, attitude matrices, quaternions, headings.
 
 Frames (pyins-style names: ``mat_ab`` takes a vector from frame b to frame a):
 

@@ -1,14 +1,15 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Triad geometry: the derived simplex triad and the frame helpers."""
+"""The derived simplex triad and the rotation utilities."""
 
 import numpy as np
 import pytest
 
 from navprop_ros.core.calibration import calibration_rows, derive_triad, simplex_triad
 from navprop_ros.core.errors import ConfigError
-from navprop_ros.core.triad import (check_rotation, heading_from_mat_lb, mat_from_quaternion,
-                                    mat_from_rpy, mat_lb_from_heading, nearest_rotation)
+from navprop_ros.core.rotations import (check_rotation, heading_from_mat_lb,
+                                        mat_from_quaternion, mat_from_rpy, mat_lb_from_heading,
+                                        nearest_rotation)
 
 pytestmark = pytest.mark.colcon
 
