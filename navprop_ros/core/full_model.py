@@ -127,7 +127,7 @@ from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
 
 __all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
-           'NOISE_TERMS', 'BOUNDED_TERMS', 'FIX_MODES']
+           'NOISE_TERMS', 'FULL_BOUNDED_TERMS', 'FIX_MODES']
 
 #: what a navigator does with a position fix (:meth:`FullModel.reset_position`)
 FIX_MODES = ('reset', 'filter')
@@ -147,9 +147,9 @@ FULL_TERM_NAMES = (TERM_NAMES + tuple(f'gyro_scale_factor_{a}' for a in _AXES)
                    + ('accel_bias_temperature', 'gyro_bias_temperature') + NOISE_TERMS
                    + ('position_update',))
 #: terms whose error is a bounded Schuler oscillation in cruise (envelope at the peak)
-BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
-                 'accel_bias_z', 'accel_scale_factor_x', 'accel_scale_factor_y',
-                 'accel_scale_factor_z', 'accel_bias_temperature')
+FULL_BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
+                      'accel_bias_z', 'accel_scale_factor_x', 'accel_scale_factor_y',
+                      'accel_scale_factor_z', 'accel_bias_temperature')
 
 _N = 9            # navigation error states
 _NS = 3           # shaping states per noise term (padded)
@@ -816,7 +816,7 @@ class FullModel:
         sens = self.sens[:2].copy()
         u = (self.system_matrix(kin) @ self.sens + self.input_matrix(kin))[3:5]
         ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]
-        bounded = np.array([FULL_TERM_NAMES[t] in BOUNDED_TERMS for t in _COL_TERM])
+        bounded = np.array([FULL_TERM_NAMES[t] in FULL_BOUNDED_TERMS for t in _COL_TERM])
         c = sens + u / ws2
         amp = np.sqrt(np.sum((u / ws2) ** 2, axis=0)
                       + np.sum(self.sens[3:5] ** 2 / ws2, axis=0))
