@@ -40,8 +40,10 @@ demo-live: setup
 
 test: setup pytest colcon
 
+# Two passes: the node tests (real DDS, timing-sensitive) run alone; the rest on both cores.
 pytest: setup
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n 2 test --ignore=test/node
+	$(PY) -m pytest -q test/node
 
 # A real colcon build + colcon test of the package in a scratch workspace.
 colcon: setup
