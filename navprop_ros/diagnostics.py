@@ -7,7 +7,7 @@ returns a :class:`BudgetStatus` (level, message, key-values), which the node
 turns into an rclpy ``diagnostic_msgs/msg/DiagnosticStatus`` and the replay
 into a rosbags one. Nothing here imports rclpy or rosbags.
 
-Levels: ERROR when the alert quantity (the bound with
+Levels: ERROR when the alert quantity (the elapsed bound with
 ``alert.use_envelope``, else the radius) has reached the threshold, an input
 is stale at ERROR or the node reports an internal error; WARN when an update
 is forecast within the lookahead, before alignment, for a snapshot flag, a

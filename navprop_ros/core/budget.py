@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.alert import AlertLatch
 from navprop_ros.core.batch import ImuBatchPath
+from navprop_ros.core.bound import ElapsedBound
 from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
@@ -97,6 +98,7 @@ class BudgetEngine(ImuBatchPath):
         self.hold = ImuHold(config.mat_bi, config.heading_from_imu)
         self.grid = TimeGrid(config.step_s, int(config.substeps))
         self.latch = AlertLatch(config.alert)
+        self.hull = ElapsedBound()
         self.model = None
         self._heading: float | None = None
         self._speed: float | None = None
@@ -199,6 +201,7 @@ class BudgetEngine(ImuBatchPath):
             self.model.reset_position(cov, mode=self.config.fix_mode)
             self.grid.update_time = stamp
             self.latch.updated()
+            self.hull.restart()
         return self.tally.add(out.build())
 
     def reset(self) -> FeedResult:
@@ -257,6 +260,7 @@ class BudgetEngine(ImuBatchPath):
         self._horizons = forecast_horizons(alert.lookahead_s)
         horizontal_radius(np.eye(2), alert.probability)
         self.latch.config = alert
+        self.hull.at_probability(alert.probability)
 
     def carry_over(self, old: 'BudgetEngine', *, same_model: bool) -> str:
         """Take over the budget of ``old`` (the engine before a parameter change).
@@ -288,6 +292,8 @@ class BudgetEngine(ImuBatchPath):
         self.grid.start(old.grid.model_time)
         self.grid.update_time = old.grid.update_time
         self.latch.raised = old.latch.raised
+        self.hull = old.hull
+        self.hull.at_probability(self.config.alert.probability)
         if same_model:
             self.model = old.model
             return 'budget kept'
@@ -312,6 +318,7 @@ class BudgetEngine(ImuBatchPath):
     def _updated_now(self) -> None:
         self.grid.update_time = self.grid.model_time
         self.latch.updated()
+        self.hull.restart()
 
     def _begin(self, source: str, stamp: float | None, values: Sequence[float],
                out: ResultBuilder) -> bool:
@@ -520,6 +527,7 @@ class BudgetEngine(ImuBatchPath):
         self.model = self.config.make_model(kin)
         grid.update_time = grid.model_time
         self.latch.updated()
+        self.hull.restart()
         self._flags.add('internal_error')
         self.tally.add(FeedResult(counts={'internal.non_finite_covariance': 1}))
 
@@ -542,9 +550,8 @@ class BudgetEngine(ImuBatchPath):
         assert model is not None
         alert = self.config.alert
         cov_pos = model.position_covariance()
-        cov_env = model.envelope_covariance(kin)
         radius = horizontal_radius(cov_pos, alert.probability)
-        bound = max(horizontal_radius(cov_env, alert.probability), radius)
+        bound = self.hull.take(cov_pos[:2, :2], radius)
         quantity = bound if alert.use_envelope else radius
         ttu = time_to_threshold(model, kin, self._horizons, alert, quantity)
         raised = self.latch.judge(quantity, ttu)

@@ -52,7 +52,8 @@ class AlertConfig:
     warn_before_s : float
         Alert when the forecast falls below this, s (at most ``lookahead_s``).
     use_envelope : bool
-        Alert on the Schuler envelope bound instead of the current radius.
+        Alert on the elapsed bound (the largest radius since the last update)
+        instead of the current radius.
     hysteresis : float
         After a fix, the alert clears only below ``(1 - hysteresis)`` of the
         threshold and above ``(1 + hysteresis)`` of ``warn_before_s``.

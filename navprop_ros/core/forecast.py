@@ -62,6 +62,9 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
                       alert: AlertConfig, quantity_m: float) -> float:
     """Return the time (s) until the alert quantity reaches the threshold.
 
+    The alert quantity is the radius or the elapsed bound (its monotone hull
+    since the last update): while it is below the threshold both first reach
+    it when the forecast radius does, so the forecast is of the radius.
     The radius at each forecast horizon comes from the interpolated table
     (relative error below 1e-5), and the crossing is interpolated linearly
     between the horizons that bracket it: 0 once exceeded, +inf beyond the
@@ -69,7 +72,7 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     """
     if quantity_m >= alert.threshold_m:
         return 0.0
-    covs = quantity_covariances(model, kin, horizons, alert.use_envelope)
+    covs = quantity_covariances(model, kin, horizons, False)
     radii = horizontal_radii(covs, alert.probability)
     above = np.flatnonzero(radii >= alert.threshold_m)
     if above.size == 0:

@@ -261,7 +261,8 @@ _ALERT = (
                 description='raise update_needed when the forecast falls below this; '
                             'at most alert.lookahead_s'),
     Declaration(name='alert.use_envelope', kind='bool', default=True,
-                description='alert on the Schuler envelope bound (true) or the radius (false)'),
+                description='alert on the elapsed bound ~/error_bound, the largest radius since '
+                            'the last update (true), or on the current radius (false)'),
     Declaration(name='alert.hysteresis', kind='float', default=0.05, low=0.0, high=0.5,
                 description='fraction below the threshold before a fix clears the alert'),
     Declaration(name='fix.default_sigma_m', kind='float', default=5.0, unit='m', low=1e-3,

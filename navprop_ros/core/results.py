@@ -38,7 +38,8 @@ class Snapshot:
     radius_m : float
         Horizontal radius at the alert probability, m.
     bound_m : float
-        The Schuler envelope bound at the same probability, m.
+        The elapsed bound: the largest ``radius_m`` since the last
+        alignment, fix or reset (:mod:`navprop_ros.core.bound`), m.
     time_to_update_s : float
         Forecast time until the alert quantity reaches the threshold, s
         (0 once exceeded, +inf beyond the lookahead).

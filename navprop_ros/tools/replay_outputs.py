@@ -116,8 +116,9 @@ def _fmt(x: float) -> str:
 class BudgetSeries:
     """Per-snapshot rows for the CSV and the plot.
 
-    The CSV (:meth:`csv`): time, radius, bound, forecast, alert and each
-    term's 1-sigma contribution, fixed formatting (byte-identical for the
+    The CSV (:meth:`csv`): time, radius, bound (the elapsed bound: the
+    largest radius since the last alignment, fix or reset), forecast, alert
+    and each term's 1-sigma contribution, fixed formatting (byte-identical for the
     same snapshots).
     """
 
@@ -225,7 +226,7 @@ def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title:
         total = var.sum(axis=1)
         share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
         ax.stackplot(t, (share * radius[:, None]).T, labels=groups, alpha=0.8)
-        top = max(float(radius.max()), 1e-9) * 1.25
+        top = max(float(bound.max()), 1e-9) * 1.25
         ax.set_ylim(0.0, top)
         if fix_times:
             ft = (np.array(fix_times) - t0) / 60.0
@@ -235,13 +236,9 @@ def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title:
         if alert.any():
             ax.fill_between(t, 0, top, where=alert, color='red', alpha=0.12, step='post',
                             label='update needed')
-        twin = ax.twinx()
-        twin.plot(t, bound, 'k--', lw=1.2, label='Schuler envelope bound')
-        twin.set_ylabel('Schuler envelope bound, m')
-        twin.set_ylim(0.0, max(float(bound.max()), 1e-9) * 1.1)
-        handles, labels = ax.get_legend_handles_labels()
-        more, more_labels = twin.get_legend_handles_labels()
-        ax.legend(handles + more, labels + more_labels, loc='upper left', fontsize=8)
+        # the elapsed bound is the largest radius since the last update: same axis
+        ax.plot(t, bound, 'k--', lw=1.2, label='elapsed bound')
+        ax.legend(loc='upper left', fontsize=8)
     else:
         ax.text(0.5, 0.5, 'no budget (the engine never aligned)', ha='center',
                 transform=ax.transAxes)

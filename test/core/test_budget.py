@@ -102,16 +102,30 @@ def test_forecast_matches_brute_force_crossing():
     assert snaps[-1].time_to_update_s == 0.0
 
 
-def test_bound_never_below_radius_and_equals_envelope_radius():
-    """The bound uses the envelope covariance; it never lies below the radius."""
-    e = BudgetEngine(EngineConfig())
-    snaps = _drive(e, 3000.0)
-    for s in snaps[::60]:
-        assert s.bound_m >= s.radius_m
-    s = snaps[-1]
-    kin = e._kinematics()
-    assert s.bound_m == pytest.approx(
-        max(horizontal_radius(e.model.envelope_covariance(kin)), s.radius_m), rel=1e-9)
+def test_bound_is_the_hull_of_the_radius_since_the_last_update():
+    """The bound is the running maximum of the radius; a fix restarts it at the radius.
+
+    After its peak near 42 min the radius comes back down as the Schuler cycle comes
+    round (so the hull is not the radius itself); the bound never falls back and never
+    leads. With another alert probability the hull is the old peak's radius at it. A
+    tick every 10 s keeps the forecasts cheap.
+    """
+    e = BudgetEngine(EngineConfig(publish_rate_hz=0.1))
+    snaps = _drive(e, 6000.0, rate=0.5)
+    radii = np.array([s.radius_m for s in snaps])
+    bounds = np.array([s.bound_m for s in snaps])
+    np.testing.assert_array_equal(bounds, np.maximum.accumulate(radii))
+    assert bounds[-1] > radii[-1] * 1.05, 'the radius should have fallen back by 100 min'
+    peak = snaps[int(np.argmax(radii))]
+    e.set_alert(AlertConfig(probability=0.5))
+    later = _drive(e, 6020.0, rate=0.5, start=6002.0)
+    assert later[-1].bound_m == pytest.approx(
+        max(horizontal_radius(peak.cov_pos[:2, :2], 0.5), later[-1].radius_m), rel=1e-12)
+    e.on_fix(6020.2, np.eye(3) * 4.0)
+    after = _drive(e, 6600.0, rate=0.5, start=6022.0)
+    assert after[0].bound_m == after[0].radius_m < bounds[-1] / 10
+    np.testing.assert_array_equal([s.bound_m for s in after],
+                                  np.maximum.accumulate([s.radius_m for s in after]))
 
 
 def test_bad_configuration_is_refused_with_the_key():

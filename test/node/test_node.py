@@ -58,15 +58,9 @@ class Recorder:
         return self._by_stamp[round(t, 3)]
 
 
-def _closed_form_cov(t, heading_deg, envelope=False):
+def _closed_form_cov(t, heading_deg):
     az = heading_deg * DEG
     sens = report_sensitivity(t, az, V80, mat_lb_from_heading(az) @ simplex_triad())[0]
-    if envelope:
-        # bounded terms at their peak: (1 - cos ws t) -> 2
-        from navprop_ros.core.earth import SCHULER_FREQUENCY as ws
-        oc = 1 - math.cos(ws * t)
-        for k in (0, 1, 3, 4, 5):
-            sens[:, k] *= 2.0 / oc
     scaled = sens * np.abs(REPORT_TEST_VALUES.as_vector())[None, :]
     return scaled @ scaled.T
 
@@ -74,7 +68,7 @@ def _closed_form_cov(t, heading_deg, envelope=False):
 def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     """95 min at 80 kt through /clock: covariance, per-row budget and alert timing."""
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'alert.warn_before_s': 0.0,
-                      'alert.threshold_m': 5556.0})
+                      'alert.threshold_m': 4000.0})
     rec = Recorder(h)
     feed = Feeder(h, lambda t: (5.0, V80), rate_hz=2.0)
     feed.clock(0.0)
@@ -95,11 +89,11 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
                                       run.mat_ls(simplex_triad()))[0][:, k]
             rss = abs(run.coefficients.as_vector()[k]) * np.hypot(*sens)
             assert float(values[f'term.{TERM_NAMES[k]}_m']) == pytest.approx(rss, rel=5e-3)
-    # the alert: bound (envelope) crosses the threshold per the closed form
+    # the alert: the elapsed bound (the hull of the closed-form radius) crosses the threshold
     ts = np.arange(0.0, 5701.0, 1.0)
-    bound = np.array([horizontal_radius(_closed_form_cov(max(t, 1e-3), 5.0, True), 0.95)
-                      for t in ts])
-    crossing = ts[np.argmax(bound >= 5556.0)]
+    bound = np.maximum.accumulate([horizontal_radius(_closed_form_cov(max(t, 1e-3), 5.0), 0.95)
+                                   for t in ts])
+    crossing = ts[np.argmax(bound >= 4000.0)]
     assert 1000 < crossing < 5000
     fired = min(t for t in rec.cov if rec.values_at(t)['update_needed'] == 'true')
     assert abs(fired - crossing) <= 1.0 + 1e-6

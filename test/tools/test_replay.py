@@ -365,13 +365,15 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
 def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
     """The output /diagnostics: the node's status name and keys, ERROR past the threshold.
 
-    With the default ``alert.use_envelope`` the bound is compared with the threshold: in
-    this bag it runs from 4.8 to 5.5 km (a fix keeps velocity and tilt errors, whose
-    Schuler peak the envelope shows), so 5 km is crossed part-way.
+    With the default ``alert.use_envelope`` the elapsed bound is compared with the
+    threshold. Fixes every 30 s hold the radius below 60 m; in the 2-min outage it grows
+    past 100 m, so the bound reaches 100 m there, stays (it does not fall back) until the
+    first fix after the outage, and the level is OK before and after (the forecast lead is
+    off: ``warn_before_s: 0``).
     """
     from navprop_ros.tools.replay import main
     (tmp_path / 'p.yaml').write_text('navprop:\n  ros__parameters:\n    alert:\n'
-                                     '      threshold_m: 5000.0\n')
+                                     '      threshold_m: 100.0\n      warn_before_s: 0.0\n')
     assert main([str(sim_bag), '--params', str(tmp_path / 'p.yaml'),
                  '--out', str(tmp_path / 'o')]) == 0
     rows = list(csv.DictReader(io.StringIO((tmp_path / 'o' / 'budget.csv').read_text())))
@@ -389,7 +391,13 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         assert [k for k in values if k.startswith('term.')] == \
             ['term.' + column for column in list(row)[5:]]
         warn = row['update_needed'] == '1' or 'flags' in values
-        expected = 2 if float(row['bound_m']) >= 5000.0 else (1 if warn else 0)
+        expected = 2 if float(row['bound_m']) >= 100.0 else (1 if warn else 0)
         levels.append((status.level, expected))
     assert [a for a, _ in levels] == [b for _, b in levels]
-    assert {a for a, _ in levels} >= {0, 2}  # the bag crosses the threshold
+    got = ''.join(str(a) for a, _ in levels)
+    # one ERROR stretch (the outage, from the crossing to the next fix), OK around it; the
+    # first tick is WARN for its flag (speed_assumed_max: no speed yet)
+    assert re.fullmatch(r'10+2+0+', got), got
+    t0 = float(rows[0]['time_s'])
+    error_times = [float(r['time_s']) - t0 for r, (a, _) in zip(rows, levels) if a == 2]
+    assert 200.0 < error_times[0] < error_times[-1] < 330.0
