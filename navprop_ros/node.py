@@ -40,6 +40,7 @@ from sensor_msgs.msg import Imu, NavSatFix, Temperature
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
+from navprop_ros import __version__
 from navprop_ros import params as params_mod
 from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.parameters import Declaration
@@ -656,7 +657,8 @@ class NavpropNode(Node):
 
 
 USAGE = """\
-usage: navprop-node [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]
+usage: navprop-node [-h] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
+                    [-r FROM:=TO] ...]
 
 The navprop node: a live inertial-navigation error budget. Parameters (see the
 README's table) come from a ros__parameters file (--params-file) or -p; an
@@ -714,6 +716,9 @@ def main(args: list[str] | None = None) -> int:
     plain = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
     if {'-h', '--help'} & set(plain):
         print(USAGE, end='')
+        return 0
+    if '--version' in plain:
+        print(f'navprop-node (navprop_ros) {__version__}')
         return 0
     if {'-h', '--help'} & set(_ros_args(argv)):
         print(USAGE, end='', file=sys.stderr)

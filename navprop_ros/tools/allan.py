@@ -40,6 +40,7 @@ from navprop_ros.core.imu_noise import FLICKER_FLOOR
 from navprop_ros.core.parameters import declaration, si_factor
 from navprop_ros.core.units import DPH, MICRO_G
 from navprop_ros.tools.bagio import parse_remaps
+from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
 from navprop_ros.tools.errors import ToolError
 from navprop_ros.tools.imu_read import ImuSeries, read_imu
 from navprop_ros.tools.replay import safe_output_dir
@@ -361,21 +362,24 @@ def _cut(imu: ImuSeries, start: float | None, end: float | None) -> ImuSeries:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='navprop-allan', description=__doc__.split('\n\n')[0])
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='static recording(s)')
-    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC',
-                        help='topic remapping, e.g. imu:=/imu/data_raw (repeatable)')
+    parser = tool_parser('navprop-allan', __doc__, examples=[
+        'navprop-simulate config/scenarios/static_mems.yaml --out out/static_mems',
+        'navprop-allan out/static_mems --out out/allan',
+        'navprop-allan BAG --remap imu:=/imu/data_raw --start 60 --fit noise',
+    ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C',))
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='static recording(s)')
+    add_remap(parser)
     parser.add_argument('--start', type=float, help='seconds after the first IMU sample')
     parser.add_argument('--end', type=float, help='seconds after the first IMU sample')
     parser.add_argument('--fit', choices=('all', 'instability', 'noise'), default='all',
-                        help='terms needed: all (default), instability (no RRW check), noise')
+                        help='terms needed: all, instability (no RRW check), noise')
     parser.add_argument('--out', type=Path, default=Path('out/allan'), help='output directory')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the Allan analysis; return the exit status."""
-    args = _parser().parse_args(argv)
+    args = parse_tool_args(_parser(), argv)
     try:
         remaps = parse_remaps(args.remap)
         out = safe_output_dir(args.out)

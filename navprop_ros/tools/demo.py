@@ -1,12 +1,13 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""``navprop-demo``: the main job on the bundled default, the report's 80-kt run.
+"""``navprop-demo``: print the report's Table 2 (its 80-kt calibration runs) next to the model.
 
-Prints the report's Table 2 calibration rows next to the model and writes one
-error plot per run under ``out/demo``.
+Prints each run's X, Y and RSS error from the Table 1 model beside the
+report's values, in feet, and writes one error-versus-time plot per run
+under ``--out`` (``out/demo-table``; ``make demo-table``), each titled with
+its error source and marked with the report's value at the read-out time.
 """
 
-import argparse
 import csv
 import io
 import sys
@@ -15,14 +16,16 @@ from importlib import resources
 from pathlib import Path
 
 from navprop_ros.tools import table
+from navprop_ros.tools.cli import tool_parser
 
 __all__ = ['main']
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the demo; return the exit status."""
-    parser = argparse.ArgumentParser(prog='navprop-demo', description=__doc__.split('\n\n')[0])
-    parser.add_argument('--out', type=Path, default=Path('out/demo'), help='output directory')
+    parser = tool_parser('navprop-demo', __doc__, examples=[
+        'navprop-demo', 'navprop-demo --out out/my-table'])
+    parser.add_argument('--out', type=Path, default=Path('out/demo-table'), help='output directory')
     args = parser.parse_args(argv)
     runs = resources.files('navprop_ros.data').joinpath('table2_calibration.csv')
     with resources.as_file(runs) as path:

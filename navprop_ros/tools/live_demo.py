@@ -8,7 +8,6 @@ times real time, and prints the radius, the forecast and the alert timeline
 from the node's ``/diagnostics``.
 """
 
-import argparse
 import math
 import os
 import signal
@@ -16,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from navprop_ros.tools.cli import tool_parser
 
 __all__ = ['main']
 
@@ -63,78 +63,128 @@ def _wait_for_node(node_proc, pub_imu, pub_clock, timeout_s: float = 30.0) -> bo
     return True
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the live demo; return the exit status."""
-    parser = argparse.ArgumentParser(prog='navprop-live-demo',
-                                     description=__doc__.split('\n\n')[0])
+def _parser():
+    parser = tool_parser('navprop-live-demo', __doc__, examples=[
+        'navprop-live-demo', 'navprop-live-demo --minutes 20 --speedup 120'],
+        exits=('0 success', '1 the node did not start', '2 bad usage'))
     parser.add_argument('--speedup', type=float, default=60.0, help='times real time')
     parser.add_argument('--minutes', type=float, default=95.0, help='simulated duration')
     parser.add_argument('--rate', type=float, default=2.0, help='input rate, Hz of sim time')
-    args = parser.parse_args(argv)
+    return parser
 
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Imu
-    from std_msgs.msg import Float64
 
-    from navprop_ros.node import _time_msg
-    from navprop_ros.core.units import KNOT
-
+def _start_node() -> subprocess.Popen:
+    """Start navprop-node with use_sim_time on this process's ROS domain."""
     env = dict(os.environ)
     env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     # the node's defaults are config/navprop.yaml's values
     cmd = [sys.executable, '-m', 'navprop_ros.node', '--ros-args', '-p', 'use_sim_time:=true',
            '-p', 'input_qos:=reliable']
-    node_proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                 text=True)
-    rclpy.init()
-    node = rclpy.create_node('navprop_live_demo')
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pub_clock = node.create_publisher(Clock, '/clock', qos)
-    pub_imu = node.create_publisher(Imu, 'imu', qos)
-    pub_heading = node.create_publisher(Float64, 'heading', qos)
-    pub_speed = node.create_publisher(Float64, 'speed', qos)
-    watch = _DiagnosticsWatch()
-    node.create_subscription(DiagnosticArray, '/diagnostics', watch.on_array, qos)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+
+
+class _Feeder:
+    """The demo's rclpy node: publishers of the inputs, the /diagnostics watch, a spin thread."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Imu
+        from std_msgs.msg import Float64
+
+        rclpy.init(args=['navprop-live-demo'])  # not sys.argv: the options are not ROS args
+        self.node = rclpy.create_node('navprop_live_demo')
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.clock = self.node.create_publisher(Clock, '/clock', qos)
+        self.imu = self.node.create_publisher(Imu, 'imu', qos)
+        self.heading = self.node.create_publisher(Float64, 'heading', qos)
+        self.speed = self.node.create_publisher(Float64, 'speed', qos)
+        self.watch = _DiagnosticsWatch()
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.watch.on_array, qos)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
+
+    def close(self) -> None:
+        """Stop the spin thread, then rclpy.
+
+        A daemon thread still waiting inside rcl when the interpreter exits
+        aborts the process (status 134), so it is joined first.
+        """
+        import rclpy
+        self.executor.shutdown()
+        self.spinner.join(timeout=10.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _feed(feeder: _Feeder, args) -> None:
+    """Publish the run at ``args.speedup`` times real time, printing a row every 5 min."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+    from std_msgs.msg import Float64
+
+    from navprop_ros.core.units import KNOT
+
+    heading, speed = 50.0, 80 * KNOT
+    yaw = math.radians(90.0 - heading)
+    imu = Imu()
+    imu.orientation.z, imu.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    imu.linear_acceleration.z = 9.80665
+    start = time.monotonic()
+    steps = int(args.minutes * 60 * args.rate)
+    next_print = 0.0
+    for i in range(steps + 1):
+        t = i / args.rate
+        sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
+        stamp = Time(sec=sec, nanosec=nanosec)
+        feeder.clock.publish(Clock(clock=stamp))
+        imu.header.stamp = stamp
+        feeder.imu.publish(imu)
+        feeder.heading.publish(Float64(data=heading))
+        feeder.speed.publish(Float64(data=speed))
+        delay = start + t / args.speedup - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        if t >= next_print and feeder.watch.latest:
+            print(_row(feeder.watch.latest), flush=True)
+            next_print += 300.0
+
+
+def _wait_for_stamp(watch: _DiagnosticsWatch, stamp_s: float, timeout_s: float) -> None:
+    """Wait until the node's diagnostics reach ``stamp_s`` (at most ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if watch.latest and float(watch.latest['budget_stamp_s']) >= stamp_s:
+            return
+        time.sleep(0.05)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the live demo; return the exit status."""
+    args = _parser().parse_args(argv)
+    node_proc = _start_node()
+    feeder = _Feeder()
     try:
-        if not _wait_for_node(node_proc, pub_imu, pub_clock):
+        if not _wait_for_node(node_proc, feeder.imu, feeder.clock):
             return 1
-        time.sleep(1.0)
-        heading, speed = 50.0, 80 * KNOT
-        yaw = math.radians(90.0 - heading)
-        imu = Imu()
-        imu.orientation.z, imu.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-        imu.linear_acceleration.z = 9.80665
+        while feeder.node.count_publishers('/diagnostics') == 0 and node_proc.poll() is None:
+            time.sleep(0.05)
+        time.sleep(0.2)
         print(f'feeding {args.minutes:g} min at 80 kt, heading 50 deg, {args.speedup:g}x '
               'real time')
         print(f'{"time":>8} {"radius":>9} {"bound":>9} {"forecast":>12}  status')
-        start = time.monotonic()
-        steps = int(args.minutes * 60 * args.rate)
-        next_print = 0.0
-        for i in range(steps + 1):
-            t = i / args.rate
-            stamp = _time_msg(t)
-            pub_clock.publish(Clock(clock=stamp))
-            imu.header.stamp = stamp
-            pub_imu.publish(imu)
-            pub_heading.publish(Float64(data=heading))
-            pub_speed.publish(Float64(data=speed))
-            delay = start + t / args.speedup - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            if t >= next_print and watch.latest:
-                print(_row(watch.latest), flush=True)
-                next_print += 300.0
-        time.sleep(2.0)
+        _feed(feeder, args)
+        _wait_for_stamp(feeder.watch, math.floor(args.minutes * 60), timeout_s=5.0)
         print('alert timeline:')
-        for line in watch.timeline:
+        for line in feeder.watch.timeline:
             print('  ' + line)
         return 0
     finally:
@@ -143,9 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             node_proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             node_proc.kill()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        feeder.close()
 
 
 def main_exit() -> None:

@@ -290,6 +290,10 @@ def main_outages(args) -> int:
         return exc.exit_status
     text = report(result, params, params['alert.probability'])
     print(text)
+    if all(result.params.get(key) == params.get(key) for key, _ in GROUP_PARAMS.values()):
+        print('nothing tuned: every fitted variance scale leaves the coefficients at the '
+              'prior' + (f'; {args.out} not written' if args.out is not None else ''))
+        return 1
     if args.out is not None:
         _write(args.out, result.params, result.scales,
                f'navprop-tune --outages {args.outages:g}: fitted on '

@@ -46,6 +46,7 @@ from navprop_ros.core.strapdown import earth_terms, strapdown_step
 from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
 from navprop_ros.params import engine_config, mounting_matrix
 from navprop_ros.tools.bagio import Bag, check_roles, parse_remaps, role_topics
+from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
 from navprop_ros.tools.errors import NoReferenceError, ParamsError, ToolError
 from navprop_ros.tools.imu_read import ImuSeries, imu_from_bag
 from navprop_ros.tools.replay import load_params, safe_output_dir
@@ -481,12 +482,13 @@ def load_run(bags: list[Path], remaps: dict[str, str], params: dict[str, Any], *
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='navprop-outages',
-                                     description=__doc__.split('\n\n')[0])
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='the recording')
+    parser = tool_parser('navprop-outages', __doc__, examples=[
+        'navprop-outages test/data/rover_slice --params config/rover_datasheet.yaml \\',
+        '    --remap imu:=/imu/data_raw --outage 10 --out out/outages',
+    ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C',))
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='the recording')
     parser.add_argument('--params', type=Path, required=True, help='ros__parameters YAML')
-    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC',
-                        help='topic remapping, e.g. imu:=/imu/data_raw (repeatable)')
+    add_remap(parser)
     parser.add_argument('--reference', choices=('fix', 'odom'),
                         help='position reference (default: fix if present, else odom)')
     parser.add_argument('--outage', type=float, default=10.0, help='outage length, s')
@@ -497,7 +499,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the outage test; return the exit status."""
-    args = _parser().parse_args(argv)
+    args = parse_tool_args(_parser(), argv)
     try:
         if not (args.outage >= 1.0 and args.every > 0 and math.isfinite(args.outage)):
             raise ToolError(f'--outage {args.outage:g} (>= 1 s) and --every {args.every:g} '

@@ -42,6 +42,8 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.tools.bagio import Bag, parse_remaps
+from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, split_ros_args, \
+    tool_parser
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.replay_outputs import BudgetSeries, OUTPUT_TOPICS, OutputBag, \
     plot_budget, summary_line, summary_text
@@ -57,12 +59,22 @@ def safe_output_dir(out: Path, name: str | None = None) -> Path:
     if '..' in out.parts:
         raise OutputPathError(f'--out {out}: a path with .. is refused; name the directory '
                               f'directly')
+    _check_directory(out)
     if name is None:
         return out
     target = (out / name).resolve()
     if out.resolve() not in target.parents:
         raise OutputPathError(f'{name}: output path escapes --out {out}')
     return out / name
+
+
+def _check_directory(out: Path) -> None:
+    """Refuse ``--out`` when it, or the nearest part of it that exists, is not a directory."""
+    existing = next((p for p in (out, *out.parents) if p.exists() or p.is_symlink()), None)
+    if existing is not None and not existing.is_dir():
+        what = 'exists and is not a directory' if existing == out else \
+            f'{existing} is not a directory'
+        raise OutputPathError(f'--out {out}: {what}; name a directory (it is created)')
 
 
 def output_dirs(out: Path, bags: list[Path]) -> list[Path]:
@@ -84,7 +96,11 @@ def output_dirs(out: Path, bags: list[Path]) -> list[Path]:
 
 # -- one bag -----------------------------------------------------------------------------
 def _output_bag(out_dir: Path, params: dict[str, Any]) -> OutputBag:
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f'--out {out_dir}: cannot create the directory: '
+                              f'{exc.strerror}') from None
     return OutputBag(out_dir / 'outputs', params['frame_id'],
                      threshold_m=params['alert.threshold_m'],
                      use_envelope=params['alert.use_envelope'])
@@ -152,14 +168,21 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
 
 # -- command line ------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='navprop-replay', description=__doc__.split('\n\n')[0])
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bags to replay')
+    parser = tool_parser('navprop-replay', __doc__, examples=[
+        'navprop-replay bags/report_run --out out/demo',
+        'navprop-replay bags/jackal_imu_odom.bag --params config/jackal.yaml \\',
+        '    --remap imu:=/imu/data odom:=/jackal_velocity_controller/odom',
+        'navprop-replay bags/report_run --live --rate 10 --ros-args -r __ns:=/sim',
+    ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C (the outputs of what was done are '
+                              'valid)',))
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='bags to replay')
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (as the node)')
-    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC',
-                        help='topic remapping, e.g. imu:=/imu/data (repeatable)')
+    add_remap(parser)
     parser.add_argument('--out', type=Path, default=Path('out/replay'), help='output directory')
     parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
-    parser.add_argument('--live', action='store_true', help='publish the bag for a live node')
+    parser.add_argument('--live', action='store_true',
+                        help='publish the bag for a live node; ROS arguments (--ros-args ...) '
+                             'go to rclpy')
     parser.add_argument('--rate', type=float, default=1.0, help='--live: times real time')
     return parser
 
@@ -173,8 +196,12 @@ def _job(args: tuple) -> ReplayResult | ToolError:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the replay; return the exit status."""
-    args = _parser().parse_args(argv)
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = parse_tool_args(_parser(), own)
     try:
+        if ros_args and not args.live:
+            raise ToolError('--ros-args: ROS arguments are for --live only (the offline '
+                            'replay starts no ROS node)')
         remaps = parse_remaps(args.remap)
         params = load_params(args.params)
         if args.jobs < 1:
@@ -183,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             if not args.rate > 0 or not math.isfinite(args.rate):
                 raise ToolError(f'--rate {args.rate}: must be positive')
             from navprop_ros.tools.live import publish_bags
-            return publish_bags(args.bags, remaps, params, rate=args.rate)
+            return publish_bags(args.bags, remaps, params, rate=args.rate,
+                                ros_args=ros_args)
         dirs = output_dirs(args.out, args.bags)
     except ToolError as exc:
         print(f'navprop-replay: error: {exc}', file=sys.stderr)

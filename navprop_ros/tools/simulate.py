@@ -48,7 +48,6 @@ coefficients themselves (signed) as ``c``. Fixes and INS outputs are stamped
 the prediction for it.
 """
 
-import argparse
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -57,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.units import DEG
+from navprop_ros.tools.cli import tool_parser
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.scenario import load_scenario, positive, Scenario
 from navprop_ros.tools.sensor_errors import aiding_inputs, draw_ins_errors, \
@@ -122,8 +122,10 @@ def _with_options(sc: Scenario, imu_rate: float | None, duration_scale: float | 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the simulator; return the exit status."""
-    parser = argparse.ArgumentParser(prog='navprop-simulate',
-                                     description=__doc__.split('\n\n')[0])
+    parser = tool_parser('navprop-simulate', __doc__, examples=[
+        'navprop-simulate config/scenarios/report_run.yaml --out out/report_run',
+        'navprop-simulate config/scenarios/survey.yaml --out out/survey --duration-scale 0.1',
+    ])
     parser.add_argument('scenario', type=Path, help='scenario YAML')
     parser.add_argument('--out', type=Path, required=True, help='rosbag2 directory to create')
     parser.add_argument('--imu-rate', type=float, help='override rates.imu_hz')

@@ -7,7 +7,6 @@ name), prints ``run,dx_ft,dy_ft,rss_ft`` (or ``_m``), one row per input row in
 input order, and optionally writes one error-versus-time plot per run.
 """
 
-import argparse
 import csv
 import io
 import os
@@ -20,6 +19,7 @@ from navprop_ros.core.calibration import RUN_COLUMNS, ReportRun, parse_run, simp
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.units import FOOT, KNOT, MINUTE
+from navprop_ros.tools.cli import tool_parser
 
 __all__ = ['main', 'main_exit', 'read_runs', 'TableInputError']
 
@@ -93,12 +93,13 @@ def _plot_run(run: ReportRun, mat_bs, directory: Path, unit: str, scale: float) 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the tool; return the exit status (0, or 2 on bad input)."""
-    parser = argparse.ArgumentParser(
-        prog='navprop-table', description=__doc__.split('\n\n')[0])
+    parser = tool_parser('navprop-table', __doc__, examples=[
+        'navprop-table --runs navprop_ros/data/table2_calibration.csv --plot out/table',
+    ])
     parser.add_argument('--runs', required=True, type=Path, metavar='FILE.csv',
                         help='runs to evaluate (Table 2 columns, by name)')
     parser.add_argument('--units', choices=('ft', 'm'), default='ft',
-                        help='output unit (default: ft, as the report)')
+                        help='output unit; ft as the report')
     parser.add_argument('--plot', type=Path, metavar='DIR',
                         help='write one PNG per run of error versus time, 0-120 min')
     args = parser.parse_args(argv)

@@ -30,7 +30,6 @@ before the first fix. The publish rate is lowered inside the tool (the
 propagation step stays the node's) because only the sensitivities are used.
 """
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -47,6 +46,7 @@ from navprop_ros.msgconv import InputRouter
 from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics, roles_by_topic
+from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
 from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.reference import fix_record, InsTrack
 from navprop_ros.tools.replay import load_params
@@ -54,6 +54,7 @@ from navprop_ros.tools.replay import load_params
 __all__ = ['main', 'main_exit', 'collect', 'estimate', 'TuneResult', 'write_params']
 
 _BOUND = 20.0
+_NOTHING_TUNED_EXIT = '1 nothing tuned: no coefficient is observed (no file is written)'
 
 
 class _RecordingModel(ReportModel):
@@ -137,16 +138,22 @@ class TuneResult:
     epochs : int
         Fixes used.
     rms_before, rms_after : float
-        RMS drift residual with zero coefficients and with the estimate, m.
+        RMS drift residual with zero coefficients and with the whole
+        estimate (the solver's fit), m.
+    rms_applied : float
+        RMS drift residual with the observed coefficients' estimates and the
+        others at zero: the fit that the written file applies, m.
     """
 
-    def __init__(self, estimate, sigma, prior, epochs, rms_before, rms_after) -> None:
+    def __init__(self, estimate, sigma, prior, epochs, rms_before, rms_after,
+                 rms_applied=None) -> None:
         self.estimate = estimate
         self.sigma = sigma
         self.prior = prior
         self.epochs = epochs
         self.rms_before = rms_before
         self.rms_after = rms_after
+        self.rms_applied = rms_before if rms_applied is None else rms_applied
 
     @property
     def observed(self) -> np.ndarray:
@@ -173,8 +180,11 @@ def estimate(a: np.ndarray, y: np.ndarray, r: np.ndarray, prior: np.ndarray) -> 
     est = sol.x * scale
     sigma = np.sqrt(np.diag(cov_z)) * scale
     resid_after = y.reshape(-1) - a.reshape(-1, 12) @ est
+    observed = sigma < 0.5 * np.abs(prior)
+    resid_applied = y.reshape(-1) - a.reshape(-1, 12) @ np.where(observed, est, 0.0)
     return TuneResult(est, sigma, np.abs(prior), len(a), float(np.sqrt(np.mean(y ** 2))),
-                      float(np.sqrt(np.mean(resid_after ** 2))))
+                      float(np.sqrt(np.mean(resid_after ** 2))),
+                      float(np.sqrt(np.mean(resid_applied ** 2))))
 
 
 def _nest(flat: dict[str, Any]) -> dict[str, Any]:
@@ -204,15 +214,28 @@ def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -
     Path(path).write_text(text)
 
 
+def _headline(result: TuneResult) -> str:
+    """Return the first line: what was tuned and the drift with what is applied."""
+    used = int(result.observed.sum())
+    if not used:
+        return (f'{result.epochs} fixes; nothing tuned: no coefficient is observed (each '
+                f'1-sigma stays above half its prior), so every term keeps its prior; drift '
+                f'RMS {result.rms_before:.3f} m')
+    return (f'{result.epochs} fixes; {used} of {len(TERM_NAMES)} coefficients tuned; drift '
+            f'RMS {result.rms_before:.3f} m without, {result.rms_applied:.3f} m with the '
+            f'tuned ones')
+
+
 def _report(result: TuneResult) -> str:
+    """Return the printed table; an unobserved term shows no estimate (none is applied)."""
     sheet = {group: (declaration(f'sources.{key}').unit, 1.0 / si_factor(f'sources.{key}'))
              for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)}
-    lines = [f'{result.epochs} fixes; drift RMS {result.rms_before:.3f} m without, '
-             f'{result.rms_after:.3f} m with the estimate',
+    lines = [_headline(result),
              f'{"term":24s} {"estimate":>12s} {"1-sigma":>10s} {"prior":>10s}  unit    used']
     for k, name in enumerate(TERM_NAMES):
         unit, factor = sheet[name.rsplit('_', 1)[0]]
-        lines.append(f'{name:24s} {result.estimate[k] * factor:12.4g} '
+        est = f'{result.estimate[k] * factor:12.4g}' if result.observed[k] else f'{"-":>12s}'
+        lines.append(f'{name:24s} {est} '
                      f'{result.sigma[k] * factor:10.3g} {result.prior[k] * factor:10.3g}  '
                      f'{unit:7s} {"estimate" if result.observed[k] else "prior (unobserved)"}')
     return '\n'.join(lines)
@@ -220,18 +243,22 @@ def _report(result: TuneResult) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the tuning; return the exit status."""
-    parser = argparse.ArgumentParser(prog='navprop-tune', description=__doc__.split('\n\n')[0])
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG')
+    parser = tool_parser('navprop-tune', __doc__, examples=[
+        'navprop-tune BAG --reference fix --out tuned.yaml',
+        'navprop-tune test/data/rover_slice --params config/rover_datasheet.yaml \\',
+        '    --remap imu:=/imu/data_raw --outages 10 --out tuned.yaml',
+    ], exits=(EXIT_STATUSES[0], _NOTHING_TUNED_EXIT, EXIT_STATUSES[1]))
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='recordings')
     parser.add_argument('--reference', default='fix',
                         help='reference fixes: an input role (fix) or a topic')
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (prior and setup)')
-    parser.add_argument('--remap', action='append', default=[], metavar='NAME:=TOPIC')
+    add_remap(parser)
     parser.add_argument('--out', type=Path, help='write the tuned parameters YAML here')
     parser.add_argument('--outages', type=float, metavar='S',
                         help='fit to S-second GNSS outages instead (navprop-outages), '
                              'cross-validated on half of them')
     parser.add_argument('--every', type=float, default=10.0, help='--outages: start spacing, s')
-    args = parser.parse_args(argv)
+    args = parse_tool_args(parser, argv)
     if args.outages is not None:
         from navprop_ros.tools.outage_fit import main_outages
         return main_outages(args)
@@ -252,6 +279,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f'navprop-tune: error: {exc}', file=sys.stderr)
         return exc.exit_status
     print(_report(result))
+    if not result.observed.any():
+        if args.out is not None:
+            print(f'navprop-tune: nothing tuned; {args.out} not written (it would equal the '
+                  f'prior)', file=sys.stderr)
+        return 1
     if args.out is not None:
         write_params(args.out, params, result.tuned())
         print(f'wrote {args.out}')

@@ -284,6 +284,13 @@ def _cases(tmp, sim_bag):
         ([sim_bag, '--params', tmp / 'range.yaml'], 'alert.probability'),
         ([JACKAL, *JACKAL_REMAP], 'no heading'),
         ([sim_bag, '--out', 'out/../../escape'], 'with .. is refused'),
+        ([sim_bag, '--out', tmp / 'unknown.yaml'], 'exists and is not a directory'),
+        ([sim_bag, sim_bag, '--out', tmp / 'unknown.yaml'], 'exists and is not a directory'),
+        ([sim_bag, '--out', tmp / 'unknown.yaml' / 'sub'], 'unknown.yaml is not a directory'),
+        # several rules after one flag, the bag after them: the second rule applies
+        (['--remap', 'imu:=/imu', 'fix:=/gps/fix', sim_bag], 'topic /gps/fix'),
+        ([sim_bag, '--remap', 'imu:=/imu', 'fix=/gps/fix'], 'NAME:=TOPIC'),
+        ([sim_bag, '--ros-args', '-r', '/imu:=/x'], '--ros-args: ROS arguments are for --live'),
     ]
 
 
@@ -294,7 +301,7 @@ def test_bad_inputs_exit_2(sim_bag, tmp_path, capsys):
         if '--out' not in args:
             args = [*args, '--out', tmp_path / 'o']
         args = [str(a) for a in args]
-        if k < 2:  # the real command line for a few
+        if k < 2 or 'not a directory' in message:  # the real command line for a few
             proc = _run(*args)
             status, err = proc.returncode, proc.stderr
             assert 'Traceback' not in err
@@ -326,7 +333,7 @@ def test_truncated_bag_prefix(sim_bag, replayed, tmp_path, capsys):
 
 
 def test_live_publishes_with_clock(sim_bag, tmp_path):
-    """--live publishes the bag's topics and /clock for a plain rclpy subscriber."""
+    """--live publishes the bag's topics and /clock; rclpy gets the ROS arguments only."""
     rclpy = pytest.importorskip('rclpy')
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
@@ -338,10 +345,13 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
         node = rclpy.create_node('live_probe')
         got = {'imu': [], 'clock': []}
         qos = rclpy.qos.QoSProfile(depth=1000, reliability=rclpy.qos.ReliabilityPolicy.RELIABLE)
-        node.create_subscription(Imu, '/imu', lambda m: got['imu'].append(m), qos)
+        node.create_subscription(Imu, '/imu_moved', lambda m: got['imu'].append(m), qos)
         node.create_subscription(Clock, '/clock', lambda m: got['clock'].append(m), qos)
+        # the tool's --remap (several rules after one flag) is not for rcl; the ROS
+        # arguments after --ros-args are: the IMU goes out remapped to /imu_moved
         proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.tools.replay', str(sim_bag),
-                                 '--live', '--rate', '200'],
+                                 '--live', '--rate', '200', '--remap', 'imu:=/imu',
+                                 'heading:=/heading', '--ros-args', '-r', '/imu:=/imu_moved'],
                                 cwd=ROOT, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         import time
@@ -352,6 +362,7 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
             rclpy.spin_once(node, timeout_sec=0.05)
         out, err = proc.communicate(timeout=10)
         assert proc.returncode == 0, err
+        assert 'deprecated' not in err, err  # rcl took no tool argument for a remap rule
         assert len(got['imu']) > 100 and len(got['clock']) > 10
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got['imu']]
         assert stamps == sorted(stamps)

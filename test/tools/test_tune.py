@@ -73,6 +73,14 @@ def test_recovers_dominant_coefficients(tune_bag, capsys):
     assert np.linalg.norm(level_est - level_ref) <= 0.1 * np.linalg.norm(level_ref)
     assert result.rms_after < 0.05 * result.rms_before
     assert np.all(result.sigma[9:12] < 0.1 * np.abs(truth[9:12]))
+    # the printed headline counts the terms applied, and its drift RMS "with the tuned
+    # ones" is the residual of exactly those estimates (the others at zero)
+    applied = np.where(result.observed, result.estimate, 0.0)
+    resid = y.reshape(-1) - a.reshape(-1, 12) @ applied
+    assert result.rms_applied == pytest.approx(np.sqrt(np.mean(resid ** 2)), rel=1e-12)
+    assert 0 < result.observed.sum() < 12
+    assert f'{result.observed.sum()} of 12 coefficients tuned' in report
+    assert f'{result.rms_applied:.3f} m with the tuned ones' in report
 
 
 def test_no_reference_exit_2(tmp_path):
@@ -84,3 +92,28 @@ def test_no_reference_exit_2(tmp_path):
                            '--reference', 'fix'], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert 'no reference fixes: topic /fix' in proc.stderr
+
+
+def test_nothing_tuned_says_so_and_writes_nothing(tmp_path, capsys):
+    """Fixes too noisy for a 20-min leg's drift: no term is observed, so nothing is tuned.
+
+    The report says so plainly, prints no estimate (none is applied), the
+    file is not written and the status is 1; the drift without an estimate
+    is still given.
+    """
+    sc = load_scenario(SCENARIO, {'trajectory': {'legs': [
+        {'heading_deg': 0.0, 'speed_kt': 80.0, 'duration_s': 1200.0}]},
+        'fixes': {'sigma_m': 500.0, 'sigma_up_m': 500.0, 'times_s': [300, 600, 900, 1150]}})
+    simulate(sc, tmp_path / 'noisy')
+    (tmp_path / 'prior.yaml').write_text(PRIOR)
+    status = main([str(tmp_path / 'noisy'), '--params', str(tmp_path / 'prior.yaml'),
+                   '--out', str(tmp_path / 'tuned.yaml')])
+    captured = capsys.readouterr()
+    assert status == 1, captured
+    first = captured.out.splitlines()[0]
+    assert 'nothing tuned: no coefficient is observed' in first
+    assert 'with the' not in first  # no fit that is not applied
+    rows = captured.out.splitlines()[2:]
+    assert len(rows) == 12 and all(r.split()[1] == '-' for r in rows), captured.out
+    assert 'not written' in captured.err
+    assert not (tmp_path / 'tuned.yaml').exists()
