@@ -11,7 +11,8 @@ from navprop_ros.core.config import AlertConfig
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.probability import horizontal_radii
 
-__all__ = ['forecast_horizons', 'quantity_covariances', 'time_to_threshold']
+__all__ = ['crossing_time', 'forecast_horizons', 'quantity_covariances', 'stepped_covariances',
+           'time_to_threshold']
 
 
 def forecast_horizons(lookahead_s: float) -> tuple[float, ...]:
@@ -47,6 +48,17 @@ def quantity_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[flo
     forecast = getattr(model, 'forecast_covariances', None)
     if forecast is not None:
         return np.asarray(forecast(kin, horizons, envelope=envelope), dtype=np.float64)
+    return stepped_covariances(model, kin, horizons, envelope)
+
+
+def stepped_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[float, ...],
+                        envelope: bool) -> NDArray[np.float64]:
+    """Return :func:`quantity_covariances` by propagating a copy from horizon to horizon.
+
+    Any model's forecast, one step per horizon; a model's own
+    ``forecast_covariances`` gives the same (the full model's to rounding,
+    tested against this).
+    """
     covs = []
     twin = model.copy()
     previous = 0.0
@@ -73,8 +85,20 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     if quantity_m >= alert.threshold_m:
         return 0.0
     covs = quantity_covariances(model, kin, horizons, False)
-    radii = horizontal_radii(covs, alert.probability)
-    above = np.flatnonzero(radii >= alert.threshold_m)
+    return crossing_time(horizontal_radii(covs, alert.probability), horizons,
+                         alert.threshold_m, quantity_m)
+
+
+def crossing_time(radii: NDArray[np.float64], horizons: tuple[float, ...],
+                  threshold_m: float, quantity_m: float) -> float:
+    """Return the time (s) at which ``radii`` (m, one per horizon) first reach the threshold.
+
+    Linear between the bracketing horizons (from ``quantity_m`` now at 0 s);
+    0 if ``quantity_m`` is already there, +inf if no horizon reaches it.
+    """
+    if quantity_m >= threshold_m:
+        return 0.0
+    above = np.flatnonzero(radii >= threshold_m)
     if above.size == 0:
         return math.inf
     j = int(above[0])
@@ -82,4 +106,4 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     t_lo, r_lo = (0.0, quantity_m) if j == 0 else (horizons[j - 1], float(radii[j - 1]))
     if r_hi <= r_lo:
         return t_hi
-    return t_lo + (t_hi - t_lo) * (alert.threshold_m - r_lo) / (r_hi - r_lo)
+    return t_lo + (t_hi - t_lo) * (threshold_m - r_lo) / (r_hi - r_lo)

@@ -107,9 +107,11 @@ Position fix (:meth:`FullModel.reset_position`), two navigators:
   ``position_update``. The parts still add up to the total.
 
 Each step is exact for kinematics held constant over it (matrix exponential
-and Van Loan over the whole step, with doubling for long steps); transitions
-are cached on (dt, kinematics), so forecasts with constant kinematics cost one
-matrix product per step.
+and Van Loan over the whole step, with doubling for long steps); the system
+and input matrices and the transitions are cached on (dt, kinematics), and
+the forecast at held kinematics composes them once per kinematics into maps
+from the state now to each horizon (:mod:`navprop_ros.core.full_forecast`),
+so a forecast costs a few batched matrix products.
 """
 
 from collections import OrderedDict
@@ -121,6 +123,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.full_forecast import ForecastPlan
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.parameters import default_of, to_si
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
@@ -159,6 +162,7 @@ _MIS, _AB, _ASF, _GB, _GSF, _AT, _GT = (slice(0, 3), slice(3, 6), slice(6, 9), s
                                         slice(12, 15), slice(15, 18), slice(18, 21))
 _NC = len(CONSTANT_COLUMNS)
 _COL_TERM = np.array([FULL_TERM_NAMES.index(t) for t, _ in CONSTANT_COLUMNS])
+_BOUNDED_INDEX = np.flatnonzero([FULL_TERM_NAMES[t] in FULL_BOUNDED_TERMS for t in _COL_TERM])
 _ZETA = 1.0 / math.sqrt(2.0)
 
 
@@ -716,17 +720,40 @@ class FullModel:
                 q[j, _VEL, _VEL] = (mat_ls * self._psd[name]) @ mat_ls.T
         return a * self._mask1212, q * self._mask1212
 
+    def _matrices(self, kin: Kinematics
+                  ) -> tuple[tuple, NDArray[np.float64], NDArray[np.float64]]:
+        """Return ``(key, F, B)`` for ``kin``, cached on the kinematics.
+
+        ``key`` identifies the kinematics (bit for bit); ``F`` is
+        :meth:`system_matrix` (9, 9) and ``B`` :meth:`input_matrix` (9, 21),
+        read-only.
+        """
+        temp = kin.temperature_c
+        key = (kin.heading_rad, kin.speed_mps, np.asarray(kin.mat_lb, float).tobytes(),
+               np.asarray(kin.omega_ib_b, float).tobytes(),
+               np.asarray(kin.f_ib_b, float).tobytes(), None if temp is None else float(temp))
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = (key, self.system_matrix(kin), self.input_matrix(kin))
+            for arr in hit[1:]:
+                arr.setflags(write=False)
+            self._remember(key, hit)
+        return hit
+
+    def _remember(self, key: tuple, value: tuple) -> None:
+        """Store ``value`` in the transition cache, dropping the oldest entry when full."""
+        self._cache[key] = value
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+
     def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
         """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, cached on the kinematics."""
-        temp = kin.temperature_c
-        key = (dt_s, kin.heading_rad, kin.speed_mps,
-               np.asarray(kin.mat_lb, float).tobytes(), np.asarray(kin.omega_ib_b, float).tobytes(),
-               np.asarray(kin.f_ib_b, float).tobytes(), None if temp is None else float(temp))
+        kin_key, f_nav, b = self._matrices(kin)
+        key = (dt_s, kin_key)
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        f_nav = self.system_matrix(kin)
         phi, psi, _ = taylor_discretise(f_nav * self._sa9, None, dt_s)
         phi = phi / self._sa9
         psi = psi / self._sa9
@@ -737,12 +764,10 @@ class FullModel:
             q_d = q_d / self._sq
         else:
             phi_j = q_d = np.zeros((0, _NA, _NA))
-        out = (phi, psi @ self.input_matrix(kin), phi_j, q_d)
+        out = (phi, psi @ b, phi_j, q_d)
         for arr in out:
             arr.setflags(write=False)
-        self._cache[key] = out
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
+        self._remember(key, out)
         return out
 
     def propagate(self, dt_s: float, kin: Kinematics) -> None:
@@ -813,16 +838,65 @@ class FullModel:
         :meth:`navprop_ros.core.report_model.ReportModel.envelope_covariance`.
         Unbounded and noise terms stay at their current value.
         """
-        sens = self.sens[:2].copy()
-        u = (self.system_matrix(kin) @ self.sens + self.input_matrix(kin))[3:5]
-        ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]
-        bounded = np.array([FULL_TERM_NAMES[t] in FULL_BOUNDED_TERMS for t in _COL_TERM])
-        c = sens + u / ws2
-        amp = np.sqrt(np.sum((u / ws2) ** 2, axis=0)
-                      + np.sum(self.sens[3:5] ** 2 / ws2, axis=0))
-        norm = np.hypot(c[0], c[1])
-        with np.errstate(invalid='ignore', divide='ignore'):
-            peak = np.where(norm > 0, c + amp * c / norm, 0.0)
-        sens[:, bounded] = peak[:, bounded]
+        _, f_nav, b = self._matrices(kin)
+        u = (f_nav @ self.sens + b)[3:5]
+        sens = self.envelope_columns(self.sens[:2], self.sens[3:5], u)
         scaled = sens * self.sigma[None, :]
         return scaled @ scaled.T + self.cov_fix[:2, :2] + self.noise_cov[:, :2, :2].sum(axis=0)
+
+    def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
+                         u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the horizontal position columns with the bounded ones at their peak.
+
+        Parameters
+        ----------
+        pos, vel : ndarray, shape (..., 2, 21)
+            East-north position (m) and velocity (m/s) error per unit random
+            constant, in :data:`CONSTANT_COLUMNS` order.
+        u : ndarray, shape (..., 2, 21)
+            East-north acceleration error each column drives now, m/s^2.
+
+        Returns
+        -------
+        ndarray, shape (..., 2, 21)
+            ``pos`` with the bounded columns replaced by their Schuler peak, m.
+        """
+        ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]
+        k = _BOUNDED_INDEX
+        offset = u[..., k] / ws2
+        c = pos[..., k] + offset
+        amp = np.sqrt(np.sum(offset ** 2, axis=-2) + np.sum(vel[..., k] ** 2 / ws2, axis=-2))
+        norm = np.hypot(c[..., 0, :], c[..., 1, :])
+        out = np.array(pos)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            out[..., k] = np.where(norm[..., None, :] > 0,
+                                   c + amp[..., None, :] * c / norm[..., None, :], 0.0)
+        return out
+
+    def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
+                             envelope: bool) -> NDArray[np.float64]:
+        """Return the horizontal covariance at each future horizon, (J, 2, 2), m^2.
+
+        With ``kin`` held, the state at every horizon is a fixed linear map
+        of the state now (:class:`~navprop_ros.core.full_forecast.ForecastPlan`,
+        built once per kinematics and horizon set from the same cached step
+        transitions as :meth:`propagate`), so a forecast is a few batched
+        matrix products instead of a propagation.
+
+        Parameters
+        ----------
+        kin : Kinematics
+            Held constant over the forecast.
+        horizons_s : tuple of float
+            Times ahead, s, rising.
+        envelope : bool
+            Bounded terms at their envelope (:meth:`envelope_covariance`).
+        """
+        kin_key, f_nav, b = self._matrices(kin)
+        key = ('forecast', kin_key, tuple(horizons_s))
+        plan = self._cache.get(key)
+        if plan is None:
+            plan = ForecastPlan.build(lambda dt_s: self._transition(dt_s, kin), f_nav[3:5],
+                                      b[3:5], key[2])
+            self._remember(key, plan)
+        return plan.covariances(self, envelope=envelope)

@@ -1,0 +1,262 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The full model's forecast at held kinematics: the future as a linear map of now.
+
+With the kinematics held, one step of :class:`~navprop_ros.core.full_model.FullModel`
+is affine in its state (``S <- Phi S + Gamma`` for the random-constant
+columns, ``P <- Phi P Phi^T`` for the fix part, ``P_j <- Phi_j P_j Phi_j^T +
+Q_j`` for each noise term), so the state at every forecast horizon is a
+fixed map of the state now: ``S_h = Phi_h S + Gamma_h``. A
+:class:`ForecastPlan` holds those maps, restricted to the rows a forecast
+reads (east-north position and velocity, and the acceleration error of the
+envelope), built once per kinematics and horizon set from the same step
+transitions :meth:`~navprop_ros.core.full_model.FullModel.propagate` uses.
+Each forecast is then a few batched matrix products. It is the stepped
+forecast (copy, propagate, read) reassociated: equal to rounding.
+"""
+
+from dataclasses import dataclass
+import functools
+from typing import Callable, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['ForecastPlan', 'PlannedModel']
+
+#: one step's ``(Phi (9, 9), Gamma (9, 21), Phi_j (m, 12, 12), Q_j (m, 12, 12))`` for dt (s)
+StepFunction = Callable[[float], tuple[NDArray[np.float64], ...]]
+
+_POS_VEL = [0, 1, 3, 4]
+#: most equal steps composed at once (bounds the memory of a long look-ahead)
+_CHUNK = 256
+
+
+class PlannedModel(Protocol):
+    """The state a plan maps (that of :class:`~navprop_ros.core.full_model.FullModel`)."""
+
+    sens: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    cov_fix: NDArray[np.float64]
+    noise_cov: NDArray[np.float64]
+
+    def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
+                         u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return ``pos`` (..., 2, 21) with the bounded columns at their peak."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForecastPlan:
+    """The maps from the state now to the state at each horizon, kinematics held.
+
+    Attributes
+    ----------
+    nav : ndarray, shape (H, 6, 9)
+        Rows of ``Phi_h`` for east-north position (0:2, m) and velocity (2:4,
+        m/s), and ``F[3:5] Phi_h`` (4:6, the east-north acceleration error,
+        m/s^2), applied to the navigation state now.
+    inputs : ndarray, shape (H, 6, 21)
+        The same rows of ``Gamma_h`` (``F[3:5] Gamma_h + B[3:5]`` for 4:6):
+        the response to each unit random constant over the horizon.
+    noise_nav : ndarray, shape (H, m, 2, 12)
+        East-north position rows of each noise term's ``Phi_j,h``.
+    noise_added : ndarray, shape (H, 2, 2)
+        East-north block of the noise covariance added over the horizon,
+        summed over the terms, m^2.
+    """
+
+    nav: NDArray[np.float64]
+    inputs: NDArray[np.float64]
+    noise_nav: NDArray[np.float64]
+    noise_added: NDArray[np.float64]
+
+    @classmethod
+    def build(cls, step: StepFunction, f_acc: NDArray[np.float64],
+              b_acc: NDArray[np.float64], horizons_s: tuple[float, ...]) -> 'ForecastPlan':
+        """Compose the step transitions up to each horizon.
+
+        The horizons are split into runs of equal steps (:func:`_runs`); within
+        a run the ``k``-step maps come from the powers of one step
+        (:func:`_powers`, a few stacked products, not one per horizon), and
+        each run starts from the maps at the end of the one before.
+
+        Parameters
+        ----------
+        step : callable
+            ``step(dt_s)`` returns the transitions of one step of ``dt_s``
+            seconds with the kinematics held (cached by the model).
+        f_acc : ndarray, shape (2, 9)
+            East-north velocity rows of the system matrix ``F``, 1/s.
+        b_acc : ndarray, shape (2, 21)
+            East-north velocity rows of the input matrix ``B``.
+        horizons_s : tuple of float
+            Times ahead, s, rising.
+        """
+        phi, gamma, phi_j, q_j = step(float(horizons_s[0]))
+        total = _Total(phi=np.eye(phi.shape[0]), gamma=np.zeros(gamma.shape),
+                       phi_j=np.broadcast_to(np.eye(phi_j.shape[-1]), phi_j.shape).copy(),
+                       q_j=np.zeros(q_j.shape))
+        parts = []
+        for dt_s, count in _runs(horizons_s):
+            for chunk in range(0, count, _CHUNK):
+                size = min(_CHUNK, count - chunk)
+                run, total = _run(step(dt_s), size, total) if dt_s > 0.0 \
+                    else (_repeat(total, size), total)
+                parts.append(run)
+        phi_h, gamma_h, noise_rows, noise_added = (np.concatenate(arrs, axis=axis) for arrs, axis
+                                                   in zip(zip(*parts), (0, 0, 1, 0)))
+        n_h = phi_h.shape[0]
+        nav = np.concatenate([phi_h[:, _POS_VEL], np.einsum('ak,hkb->hab', f_acc, phi_h)], 1)
+        inputs = np.concatenate([gamma_h[:, _POS_VEL],
+                                 np.einsum('ak,hkb->hab', f_acc, gamma_h) + b_acc], 1)
+        plan = cls(nav=nav.reshape(n_h * 6, -1), inputs=inputs,
+                   noise_nav=noise_rows.reshape(phi_j.shape[0], 2 * n_h, phi_j.shape[-1]),
+                   noise_added=noise_added)
+        for arr in (plan.nav, plan.inputs, plan.noise_nav, plan.noise_added):
+            arr.setflags(write=False)
+        return plan
+
+    def covariances(self, model: PlannedModel, *, envelope: bool) -> NDArray[np.float64]:
+        """Return the east-north covariance (H, 2, 2) of ``model``'s state at each horizon, m^2.
+
+        Parameters
+        ----------
+        model : PlannedModel
+            The model now (read, not changed).
+        envelope : bool
+            Bounded random-constant columns at their Schuler peak
+            (:meth:`~navprop_ros.core.full_model.FullModel.envelope_covariance`).
+        """
+        n_h = self.inputs.shape[0]
+        x = (self.nav @ model.sens).reshape(n_h, 6, -1) + self.inputs
+        pos = x[:, 0:2]
+        if envelope:
+            pos = model.envelope_columns(pos, x[:, 2:4], x[:, 4:6])
+        scaled = pos * model.sigma
+        cov = _gram(scaled)
+        phi_pos = self.nav.reshape(n_h, 6, -1)[:, 0:2]
+        cov += _pair_sum((phi_pos.reshape(2 * n_h, -1) @ model.cov_fix).reshape(n_h, 2, -1),
+                         phi_pos)
+        m = self.noise_nav.shape[0]
+        if m:
+            rows = self.noise_nav
+            left = (rows @ model.noise_cov).reshape(m, n_h, 2, -1)
+            cov += _pair_sum(left, rows.reshape(m, n_h, 2, -1)).sum(axis=0) + self.noise_added
+        return cov
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Total:
+    """The maps from the state now to the end of the runs so far (full matrices).
+
+    ``phi`` (9, 9) and ``gamma`` (9, 21) of the navigation state and its
+    random-constant columns; ``phi_j`` and ``q_j`` (m, 12, 12) of each noise
+    term.
+    """
+
+    phi: NDArray[np.float64]
+    gamma: NDArray[np.float64]
+    phi_j: NDArray[np.float64]
+    q_j: NDArray[np.float64]
+
+
+#: one run's per-horizon maps: ``(Phi_h (k, 9, 9), Gamma_h (k, 9, 21), position rows of
+#: Phi_j,h (m, k, 2, 12), east-north noise covariance added (k, 2, 2))``
+RunMaps = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                NDArray[np.float64]]
+
+
+@functools.lru_cache(maxsize=8)
+def _runs(horizons_s: tuple[float, ...]) -> tuple[tuple[float, int], ...]:
+    """Split the horizons into runs of equal steps: ``[(dt_s, count), ...]``."""
+    runs: list[list] = []
+    previous = 0.0
+    for horizon in horizons_s:
+        dt = max(float(horizon) - previous, 0.0)
+        previous = max(previous, float(horizon))
+        if runs and runs[-1][0] == dt:
+            runs[-1][1] += 1
+        else:
+            runs.append([dt, 1])
+    return tuple((dt, count) for dt, count in runs)
+
+
+def _powers(phi: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+    """Return ``phi^0 .. phi^count`` of each of (m, d, d): (m, count + 1, d, d).
+
+    By doubling: with ``phi^0 .. phi^(k-1)`` known, ``phi^(k+i) = phi^i
+    phi^k`` for all ``i`` at once is one product of the stacked rows.
+    """
+    m, d = phi.shape[0], phi.shape[-1]
+    out = np.empty((m, count + 1, d, d))
+    out[:, 0] = np.eye(d)
+    known, power = 1, phi
+    while known <= count:
+        j = min(known, count + 1 - known)
+        out[:, known:known + j] = (out[:, :j].reshape(m, j * d, d) @ power).reshape(m, j, d, d)
+        known += j
+        if known <= count:
+            power = power @ power
+    return out
+
+
+def _psd_root(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``L`` with ``L L^T = q`` for each PSD (m, d, d).
+
+    The states have mixed units (m, m/s, rad, biases), so the root is taken
+    of the correlation matrix and scaled back; eigenvalues below zero by
+    rounding are clipped.
+    """
+    q = 0.5 * (q + np.swapaxes(q, -1, -2))
+    scale = np.sqrt(np.clip(np.diagonal(q, axis1=-2, axis2=-1), 0.0, None))
+    scale = np.where(scale > 0.0, scale, 1.0)
+    w, v = np.linalg.eigh(q / (scale[..., :, None] * scale[..., None, :]))
+    return scale[..., :, None] * (v * np.sqrt(np.clip(w, 0.0, None))[..., None, :])
+
+
+def _run(one: tuple[NDArray[np.float64], ...], count: int,
+         total: _Total) -> tuple[RunMaps, _Total]:
+    """Return the maps after 1..count equal steps following ``total``, and the new total.
+
+    With ``P_k`` the ``k``-th power of the step: ``Phi = P_k T_phi``, ``Gamma
+    = P_k T_gamma + sum_(i<k) P_i gamma`` and, per noise term, ``Q = P_k T_q
+    P_k^T + sum_(i<k) (P_i L)(P_i L)^T`` with ``L L^T = q``.
+    """
+    phi, gamma, phi_j, q_j = one
+    d, m, dj = phi.shape[0], phi_j.shape[0], phi_j.shape[-1]
+    p = _powers(phi[None], count)[0]
+    ahead = (p[1:].reshape(count * d, d) @ total.phi).reshape(count, d, d)
+    steps = np.cumsum((p[:count].reshape(count * d, d) @ gamma).reshape(count, d, -1), axis=0)
+    gamma_h = (p[1:].reshape(count * d, d) @ total.gamma).reshape(count, d, -1) + steps
+    pj = _powers(np.asarray(phi_j), count)
+    rows = pj[:, 1:, :2].reshape(m, 2 * count, dj)
+    noise_rows = (rows @ total.phi_j).reshape(m, count, 2, dj)
+    carried = _pair_sum((rows @ total.q_j).reshape(m, count, 2, dj),
+                        rows.reshape(m, count, 2, dj))
+    driven = (pj[:, :count].reshape(m, count * dj, dj) @ _psd_root(q_j)).reshape(
+        m, count, dj, dj)
+    added = np.cumsum(_pair_sum(driven[:, :, :2], driven[:, :, :2]), axis=1)
+    q_run = np.swapaxes(driven, 1, 2).reshape(m, dj, count * dj)
+    end = pj[:, count]
+    q_total = end @ total.q_j @ np.swapaxes(end, -1, -2) + q_run @ np.swapaxes(q_run, -1, -2)
+    new = _Total(phi=ahead[-1], gamma=gamma_h[-1], phi_j=end @ total.phi_j,
+                 q_j=0.5 * (q_total + np.swapaxes(q_total, -1, -2)))
+    return (ahead, gamma_h, noise_rows, (carried + added).sum(axis=0)), new
+
+
+def _repeat(total: _Total, count: int) -> RunMaps:
+    """Return the maps of ``count`` horizons that add no time: the total each."""
+    rows = total.phi_j[:, :2]
+    block = _pair_sum(rows @ total.q_j, rows).sum(axis=0)
+    return (np.repeat(total.phi[None], count, 0), np.repeat(total.gamma[None], count, 0),
+            np.repeat(rows[:, None], count, 1), np.repeat(block[None], count, 0))
+
+
+def _gram(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``a a^T`` for each of (H, 2, n): (H, 2, 2)."""
+    return _pair_sum(a, a)
+
+
+def _pair_sum(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``a b^T`` over the last axis for stacks of two rows, (..., 2, 2)."""
+    return np.sum(a[..., :, None, :] * b[..., None, :, :], axis=-1)
