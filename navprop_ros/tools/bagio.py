@@ -317,6 +317,13 @@ class Bag:
         return out
 
     @property
+    def start_s(self) -> float | None:
+        """Return the bag's first log time, s (None when a scan reads a damaged bag)."""
+        if self._reader is None or not any(t.count for t in self.topics.values()):
+            return None
+        return self._reader.start_time * 1e-9
+
+    @property
     def _active_scan(self) -> McapScan | Sqlite3Scan | Ros1Scan:
         """Return the scan that reads this bag when rosbags could not open it."""
         if self._scan is None:

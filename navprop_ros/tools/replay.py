@@ -22,8 +22,10 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
   bag has reference fixes and an INS output (``--remap ins:=TOPIC``, default
   ``/ins/fix``), the consistency statistics
   (:mod:`navprop_ros.tools.consistency`);
-- ``budget.png``: the radius stacked by source group, the bound, fixes and
-  alerts.
+- ``budget.png``: over minutes since the bag's start, the radius stacked by
+  source group with the bound and ``alert.threshold_m`` on one axis, and
+  under it ``~/time_to_update`` with the warning lead; update-needed
+  intervals shaded, fixes marked.
 
 ``--live`` publishes the bag instead, on its topics (after remapping) with
 ``/clock``, for a running node (:mod:`navprop_ros.tools.live`).
@@ -46,7 +48,7 @@ from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, spl
     tool_parser
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.replay_outputs import BudgetSeries, OUTPUT_TOPICS, OutputBag, \
-    plot_budget, summary_line, summary_text
+    plot_budget, PlotSettings, summary_line, summary_text
 from navprop_ros.tools.replayer import load_params, make_pipeline, Replayer, ReplayResult
 
 __all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params', 'make_pipeline',
@@ -156,13 +158,15 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
             if outputs is not None:
                 outputs.close()
         result = replayer.result(bag_path, out_dir, len(series.rows), interrupted=not finished)
-    result.line = summary_line(result, series)
+        start_s = bag.start_s
+    result.line = summary_line(result, series, start_s)
     if write_outputs:
         (out_dir / 'budget.csv').write_text(series.csv())
         (out_dir / 'summary.txt').write_text(
             summary_text(result, bag_path, params_name, replayer.inputs, series,
-                         time.perf_counter() - started))
-        plot_budget(out_dir / 'budget.png', series, replayer.fix_times, Path(bag_path).name)
+                         time.perf_counter() - started, start_s))
+        plot_budget(out_dir / 'budget.png', series, replayer.fix_times, Path(bag_path).name,
+                    PlotSettings.from_params(params, start_s))
     return result
 
 

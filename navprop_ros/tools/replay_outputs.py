@@ -10,11 +10,16 @@
 - :class:`BudgetSeries`: ``budget.csv``;
 - :func:`summary_text` and :func:`summary_line`: ``summary.txt`` and the line
   printed per bag;
-- :func:`plot_budget`: ``budget.png``.
+- :func:`plot_budget`: ``budget.png``, two panels over minutes since the
+  bag's start: the radius stacked by source group with the bound and
+  ``alert.threshold_m`` on the same axis, and ``~/time_to_update`` (capped
+  at the lookahead) with the warning lead; update-needed intervals shaded
+  behind both, fixes marked.
 """
 
 import io
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +32,7 @@ from navprop_ros.tools.errors import OutputPathError
 from navprop_ros.tools.replayer import BagInputs, ReplayResult
 
 __all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'summary_text', 'summary_line',
-           'plot_budget']
+           'alert_intervals', 'plot_budget', 'PlotSettings']
 
 #: the node's output topics and types
 OUTPUT_TOPICS = {
@@ -118,8 +123,9 @@ class BudgetSeries:
 
     The CSV (:meth:`csv`): time, radius, bound (the elapsed bound: the
     largest radius since the last alignment, fix or reset), forecast, alert
-    and each term's 1-sigma contribution, fixed formatting (byte-identical for the
-    same snapshots).
+    and each term's 1-sigma contribution, fixed formatting (byte-identical for
+    the same snapshots). :attr:`rows` holds per snapshot ``(stamp_s, radius_m,
+    bound_m, update_needed, groups, time_to_update_s)``.
     """
 
     def __init__(self) -> None:
@@ -139,7 +145,7 @@ class BudgetSeries:
                                     '1' if snap.update_needed else '0']
                                    + [_fmt(snap.terms[n]) for n in self.term_names]) + '\n')
         self.rows.append((snap.stamp_s, snap.radius_m, snap.bound_m, snap.update_needed,
-                          snap.groups))
+                          snap.groups, snap.time_to_update_s))
 
     def csv(self) -> str:
         """Return the CSV text (empty before the first snapshot)."""
@@ -149,15 +155,18 @@ class BudgetSeries:
         """Nothing to finish (a sink, as :class:`OutputBag`)."""
 
 
-def summary_line(result: ReplayResult, series: BudgetSeries) -> str:
-    """Return the one-line summary printed per bag."""
+def summary_line(result: ReplayResult, series: BudgetSeries,
+                 start_s: float | None = None) -> str:
+    """Return the one-line summary printed per bag (times in minutes since ``start_s``)."""
     radii = [r[1] for r in series.rows]
-    alerts = sum(1 for r in series.rows if r[3])
     parts = [f'{result.bag}: {result.read} messages ({result.processed} processed, '
              f'{sum(result.rejected.values())} rejected), {result.snapshots} snapshots']
     if radii:
         parts.append(f'radius final {radii[-1]:.1f} m max {max(radii):.1f} m')
-    parts.append(f'alert ticks {alerts}')
+        t0 = series.rows[0][0] if start_s is None else start_s
+        alerts = _alert_lines(series.rows, t0)
+        parts.append(alerts[0].removeprefix('alert: ') + (
+            f' (+{len(alert_intervals(series.rows)) - 1} more)' if len(alerts) > 1 else ''))
     if result.consistency is not None and result.consistency.epochs:
         parts.append(f'containment {100 * result.consistency.containment:.1f}% '
                      f'mean NEES {result.consistency.mean_nees:.2f}')
@@ -168,9 +177,51 @@ def summary_line(result: ReplayResult, series: BudgetSeries) -> str:
     return '; '.join(parts)
 
 
+def alert_intervals(rows: list[tuple]) -> list[tuple[float, float | None]]:
+    """Return the update-needed intervals as ``(start_s, end_s)``, stamps of the rows.
+
+    An interval starts at the first row with ``update_needed`` and ends at
+    the next row without it; ``end_s`` is None when it lasts to the last row.
+    """
+    out: list[tuple[float, float | None]] = []
+    start = None
+    for row in rows:
+        if row[3] and start is None:
+            start = row[0]
+        elif not row[3] and start is not None:
+            out.append((start, row[0]))
+            start = None
+    if start is not None:
+        out.append((start, None))
+    return out
+
+
+def _alert_lines(rows: list[tuple], start_s: float) -> list[str]:
+    """Return the summary's alert lines: each interval in minutes since the bag's start."""
+    intervals = alert_intervals(rows)
+    if not intervals:
+        return ['alert: update never needed']
+    lines = []
+    for begin, end in intervals[:20]:
+        if end is None:
+            lines.append(f'alert: update needed from {(begin - start_s) / 60:.1f} min to the '
+                         f'end ({(rows[-1][0] - begin) / 60:.1f} min)')
+        else:
+            lines.append(f'alert: update needed from {(begin - start_s) / 60:.1f} min for '
+                         f'{(end - begin) / 60:.1f} min')
+    if len(intervals) > 20:
+        lines.append(f'alert: and {len(intervals) - 20} more intervals')
+    return lines
+
+
 def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
-                 inputs: BagInputs, series: BudgetSeries, elapsed: float) -> str:
-    """Return ``summary.txt``: accounting, counters, budget figures, consistency."""
+                 inputs: BagInputs, series: BudgetSeries, elapsed: float,
+                 start_s: float | None = None) -> str:
+    """Return ``summary.txt``: accounting, counters, budget figures, consistency.
+
+    Times are given in minutes since ``start_s``, the bag's start (its first
+    log time; the first output's time when None).
+    """
     topics, by_topic = inputs.topics, inputs.by_topic
     lines = [f'bag: {bag_path}', f'parameters: {params_name}', 'inputs:']
     for role, topic in topics.items():
@@ -189,14 +240,13 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     if rows:
         radii = [r[1] for r in rows]
         bounds = [r[2] for r in rows]
-        lines.append(f'time: {rows[0][0]:.3f} s to {rows[-1][0]:.3f} s '
-                     f'({rows[-1][0] - rows[0][0]:.1f} s)')
+        t0 = rows[0][0] if start_s is None else start_s
+        lines.append(f'time: outputs from {(rows[0][0] - t0) / 60:.1f} to '
+                     f'{(rows[-1][0] - t0) / 60:.1f} min since the bag\'s start '
+                     f'(stamps {rows[0][0]:.3f} s to {rows[-1][0]:.3f} s)')
         lines.append(f'radius: final {radii[-1]:.3f} m, max {max(radii):.3f} m')
         lines.append(f'bound: final {bounds[-1]:.3f} m, max {max(bounds):.3f} m')
-        first = next((r[0] for r in rows if r[3]), None)
-        lines.append('alert: ' + ('never raised' if first is None else
-                                  f'first raised at {first:.3f} s, '
-                                  f'{sum(1 for r in rows if r[3])} ticks raised'))
+        lines.extend(_alert_lines(rows, t0))
     if result.consistency is not None:
         lines.append(result.consistency.describe())
     if result.stopped:
@@ -207,44 +257,160 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     return '\n'.join(lines) + '\n'
 
 
-def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title: str) -> None:
-    """Write ``budget.png``: the radius stacked by source group, the bound, fixes, alerts."""
+#: colours of the source groups (red marks alerts and the threshold, cyan the fixes)
+_GROUP_COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:purple', 'tab:brown', 'tab:pink',
+                  'tab:olive', 'tab:gray', 'navy', 'gold', 'teal', 'salmon')
+_FIX_COLOUR = 'tab:cyan'
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlotSettings:
+    """What ``budget.png`` draws beside the series: the alert set-up and the time origin.
+
+    Parameters
+    ----------
+    threshold_m : float
+        ``alert.threshold_m``, m.
+    probability : float
+        ``alert.probability`` (0.95: the radius holds 95 % of the error).
+    lookahead_s, warn_before_s : float
+        ``alert.lookahead_s`` (the forecast's cap) and ``alert.warn_before_s``
+        (the warning lead), s.
+    use_envelope : bool
+        ``alert.use_envelope``: the alert watches the elapsed bound (True) or
+        the radius.
+    start_s : float or None
+        The bag's start (its first log time), s; None: the first output.
+    """
+
+    threshold_m: float
+    probability: float
+    lookahead_s: float
+    warn_before_s: float
+    use_envelope: bool
+    start_s: float | None = None
+
+    @classmethod
+    def from_params(cls, params: dict, start_s: float | None) -> 'PlotSettings':
+        """Return the settings of validated parameters."""
+        return cls(threshold_m=params['alert.threshold_m'],
+                   probability=params['alert.probability'],
+                   lookahead_s=params['alert.lookahead_s'],
+                   warn_before_s=params['alert.warn_before_s'],
+                   use_envelope=params['alert.use_envelope'], start_s=start_s)
+
+
+def _minutes(stamps, t0: float) -> np.ndarray:
+    return (np.asarray(stamps, dtype=float) - t0) / 60.0
+
+
+def _stack(rows: list[tuple], radius: np.ndarray,
+           top: float) -> tuple[list[str], np.ndarray, list[str]]:
+    """Return the visible groups, their layers (rows x groups, m) and colours.
+
+    A layer is the group's share of the variance times the radius; a group
+    whose layer never reaches 0.2 % of ``top`` is left out (it could not be
+    seen, so it gets no legend entry). The colours follow the sorted group
+    names, so a group keeps its colour whichever others are visible.
+    """
+    groups = sorted({g for r in rows for g in r[4]})
+    var = np.array([[r[4].get(g, 0.0) ** 2 for g in groups] for r in rows])
+    total = var.sum(axis=1)
+    share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
+    layers = share * radius[:, None]
+    keep = [k for k in range(len(groups)) if layers[:, k].max() >= 0.002 * top]
+    colours = [_GROUP_COLOURS[k % len(_GROUP_COLOURS)] for k in keep]
+    return [groups[k] for k in keep], layers[:, keep], colours
+
+
+def _draw_radius(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -> float:
+    """Draw the stack by group, the bound and the threshold on one axis; return its top."""
+    radius = np.array([r[1] for r in rows])
+    bound = np.array([r[2] for r in rows])
+    watched = bound if settings.use_envelope else radius
+    top = max(float(radius.max()), float(bound.max()), 1e-9)
+    if settings.threshold_m <= 4.0 * top or watched.max() >= 0.25 * settings.threshold_m:
+        top = max(top, settings.threshold_m)
+    top *= 1.08
+    groups, layers, colours = _stack(rows, radius, top)
+    if groups:
+        ax.stackplot(t, layers.T, labels=[f'radius: {g}' for g in groups], colors=colours,
+                     alpha=0.85, zorder=2)
+    # the elapsed bound is the largest radius since the last update: same axis
+    ax.plot(t, bound, 'k--', lw=1.4, label='elapsed bound', zorder=3)
+    if settings.threshold_m <= top:
+        ax.axhline(settings.threshold_m, color='red', lw=1.2, zorder=3,
+                   label=f'alert.threshold_m {settings.threshold_m:g} m')
+    ax.set_ylim(0.0, top)
+    return top
+
+
+def _draw_alerts(axes, rows: list[tuple], t0: float) -> None:
+    """Shade each update-needed interval behind everything on every panel."""
+    end = rows[-1][0]
+    for k, (begin, stop) in enumerate(alert_intervals(rows)):
+        lo, hi = _minutes([begin, end if stop is None else stop], t0)
+        for ax in axes:
+            ax.axvspan(lo, hi, color='red', alpha=0.12, lw=0, zorder=0,
+                       label='update needed' if k == 0 and ax is axes[0] else None)
+
+
+def _draw_forecast(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -> None:
+    """Draw ~/time_to_update in minutes, capped at the lookahead, and the warning lead."""
+    cap = settings.lookahead_s / 60.0
+    ttu = np.minimum(np.array([r[5] for r in rows], dtype=float) / 60.0, cap)
+    ax.plot(t, ttu, color='tab:blue', lw=1.4, label='time to update', zorder=2)
+    ax.axhline(settings.warn_before_s / 60.0, color='red', ls=':', lw=1.2, zorder=3,
+               label=f'warning lead {settings.warn_before_s / 60:g} min')
+    ax.set_ylim(0.0, cap * 1.05)
+    ax.set_ylabel(f'time to update, min\n(capped at {cap:g})')
+
+
+def _draw_fixes(ax, minutes: np.ndarray, top: float) -> None:
+    """Mark the fixes in their own colour: a dotted line each when few, else ticks."""
+    if minutes.size == 0:
+        return
+    if minutes.size <= 20:
+        ax.vlines(minutes, 0.0, top, colors=_FIX_COLOUR, linestyles=':', lw=1.4, label='fix',
+                  zorder=4)
+    else:
+        ax.plot(minutes, np.full(minutes.size, 0.015 * top), '|', color=_FIX_COLOUR, ms=10,
+                mew=1.5, label='fix', zorder=4)
+
+
+def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title: str,
+                settings: PlotSettings):
+    """Write ``budget.png`` and return its matplotlib Figure.
+
+    The radius by source group with the bound and the threshold, and under
+    it the forecast time to update; alerts shaded, fixes marked, time in
+    minutes since the bag's start.
+    """
     # the object API with the Agg canvas: no pyplot state, and a third less import time
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(9, 4.8), dpi=100)
+    fig = Figure(figsize=(11, 6.4), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.subplots()
+    ax, low = fig.subplots(2, 1, sharex=True, gridspec_kw={'height_ratios': (3, 1.3)})
     rows = series.rows
+    percent = f'{100 * settings.probability:g} %'
     if rows:
-        t0 = rows[0][0]
-        t = np.array([r[0] - t0 for r in rows]) / 60.0
-        radius = np.array([r[1] for r in rows])
-        bound = np.array([r[2] for r in rows])
-        groups = sorted({g for r in rows for g in r[4]})
-        var = np.array([[r[4].get(g, 0.0) ** 2 for g in groups] for r in rows])
-        total = var.sum(axis=1)
-        share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
-        ax.stackplot(t, (share * radius[:, None]).T, labels=groups, alpha=0.8)
-        top = max(float(bound.max()), 1e-9) * 1.25
-        ax.set_ylim(0.0, top)
-        if fix_times:
-            ft = (np.array(fix_times) - t0) / 60.0
-            ax.plot(ft, np.full(ft.size, 0.02 * top), '|', color='tab:green', ms=8,
-                    label='fix')
-        alert = np.array([r[3] for r in rows])
-        if alert.any():
-            ax.fill_between(t, 0, top, where=alert, color='red', alpha=0.12, step='post',
-                            label='update needed')
-        # the elapsed bound is the largest radius since the last update: same axis
-        ax.plot(t, bound, 'k--', lw=1.2, label='elapsed bound')
-        ax.legend(loc='upper left', fontsize=8)
+        t0 = rows[0][0] if settings.start_s is None else settings.start_s
+        t = _minutes([r[0] for r in rows], t0)
+        _draw_alerts((ax, low), rows, t0)
+        top = _draw_radius(ax, rows, t, settings)
+        _draw_fixes(ax, _minutes(fix_times, t0), top)
+        _draw_forecast(low, rows, t, settings)
+        ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+        low.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     else:
         ax.text(0.5, 0.5, 'no budget (the engine never aligned)', ha='center',
                 transform=ax.transAxes)
-    ax.set_xlabel('time since first output, min')
-    ax.set_ylabel('horizontal error at alert probability, m')
-    ax.set_title(f'{title}: radius by source group')
-    ax.grid(alpha=0.3)
+    low.set_xlabel("time since the bag's start, min")
+    ax.set_ylabel(f'horizontal error, m\n({percent} probability)')
+    ax.set_title(f'{title}: radius by source group, bound and alert threshold')
+    for axis in (ax, low):
+        axis.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
+    return fig

@@ -4,7 +4,9 @@
 
 Reads a CSV of runs (the first 18 columns of ``table2_calibration.csv``, by
 name), prints ``run,dx_ft,dy_ft,rss_ft`` (or ``_m``), one row per input row in
-input order, and optionally writes one error-versus-time plot per run.
+input order, and optionally writes one error-versus-time plot per run (its
+error source in the title, the report's value marked at the read-out time
+when the file has the ``report_*_ft`` columns).
 """
 
 import csv
@@ -17,11 +19,13 @@ import numpy as np
 
 from navprop_ros.core.calibration import RUN_COLUMNS, ReportRun, parse_run, simplex_triad
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.parameters import declaration
 from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.units import FOOT, KNOT, MINUTE
 from navprop_ros.tools.cli import tool_parser
 
-__all__ = ['main', 'main_exit', 'read_runs', 'TableInputError']
+__all__ = ['main', 'main_exit', 'read_runs', 'TableInputError', 'run_figure', 'source_label',
+           'report_values']
 
 
 class TableInputError(Exception):
@@ -62,32 +66,79 @@ def read_runs(path: Path) -> list[ReportRun]:
     return runs
 
 
-def _plot_run(run: ReportRun, mat_bs, directory: Path, unit: str, scale: float) -> Path:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+def source_label(run: ReportRun) -> str:
+    """Return the run's excited error sources in datasheet units ("misalignment x 30 arcsec")."""
+    parts = []
+    for key, values in run.coefficients.to_datasheet().items():
+        group = key.rsplit('_', 1)[0]
+        unit = declaration(f'sources.{key}').unit
+        for axis, value in zip('xyz', values):
+            if value != 0.0:
+                parts.append(f'{group.replace("_", " ")} {axis} {value:.4g} {unit}')
+    return ', '.join(parts) or 'no error source'
+
+
+def report_values(path: Path) -> dict[str, tuple[float | None, float | None, float | None]]:
+    """Return the report's dx, dy, rss (ft) per run from the optional ``report_*_ft`` columns."""
+    out = {}
+    reader = csv.DictReader(io.StringIO(path.read_text(encoding='utf-8-sig')))
+    for row in reader:
+        row = {(k or '').strip(): (v or '').strip() for k, v in row.items()
+               if isinstance(v, str)}
+        values = []
+        for name in ('report_dx_ft', 'report_dy_ft', 'report_rss_ft'):
+            try:
+                values.append(float(row.get(name, '')))
+            except ValueError:
+                values.append(None)
+        out[row.get('run', '')] = tuple(values)
+    return out
+
+
+def run_figure(run: ReportRun, mat_bs, unit: str, scale: float,
+               report: tuple[float | None, ...] = (None, None, None)):
+    """Return the figure of one run: X, Y and RSS error over 0-120 min and the report's values.
+
+    The title names the run's error source; the report's Table 2 values
+    (ft, converted to ``unit``) are marked at the read-out time.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     t = np.linspace(0.0, 120.0 * MINUTE, 721)
     breakdown = report_position_error(t, run.heading_rad, run.speed_mps,
                                       run.coefficients, run.mat_ls(mat_bs))
     total = breakdown.total / scale
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig = Figure(figsize=(8, 4.8))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     minutes = t / MINUTE
-    ax.plot(minutes, total[:, 0], label='X (east)')
-    ax.plot(minutes, total[:, 1], label='Y (north)')
-    ax.plot(minutes, breakdown.rss / scale, 'k', lw=2, label='RSS')
+    colours = ('tab:blue', 'tab:orange', 'k')
+    ax.plot(minutes, total[:, 0], color=colours[0], label='X (east)')
+    ax.plot(minutes, total[:, 1], color=colours[1], label='Y (north)')
+    ax.plot(minutes, breakdown.rss / scale, color=colours[2], lw=2, label='RSS')
     ax.axvline(run.time_s / MINUTE, color='grey', ls=':', label='read-out time')
+    label = 'report (Table 2)'
+    for value, colour in zip(report, colours):
+        if value is not None:
+            ax.plot([run.time_s / MINUTE], [value * FOOT / scale], 'D', color=colour, mfc='none',
+                    ms=8, mew=1.5, label=label)
+            label = None
     ax.set_xlabel('time since alignment (min)')
     ax.set_ylabel(f'position error ({unit})')
-    ax.set_title(f'run {run.run}: heading {np.degrees(run.heading_rad):g} deg, '
-                 f'{run.speed_mps / KNOT:.0f} kt')
+    ax.set_title(f'run {run.run}: {source_label(run)}\nheading '
+                 f'{np.degrees(run.heading_rad):g} deg, {run.speed_mps / KNOT:.0f} kt', fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def _plot_run(run: ReportRun, mat_bs, directory: Path, unit: str, scale: float,
+              report: tuple[float | None, ...]) -> Path:
     safe = ''.join(ch if ch.isalnum() or ch in '-_' else '_' for ch in run.run) or 'run'
     out = directory / f'run_{safe}.png'
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    run_figure(run, mat_bs, unit, scale, report).savefig(out, dpi=100)
     return out
 
 
@@ -123,8 +174,10 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             print(f'navprop-table: error: {args.plot}: cannot create: {exc}', file=sys.stderr)
             return 2
+        report = report_values(args.runs)
         for run in runs:
-            _plot_run(run, mat_bs, args.plot, args.units, scale)
+            _plot_run(run, mat_bs, args.plot, args.units, scale,
+                      report.get(run.run, (None, None, None)))
     return 0
 
 

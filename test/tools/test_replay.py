@@ -69,6 +69,14 @@ def test_outputs_written_and_accounted(sim_bag, replayed):
     assert read == routed and processed + rejected == read and rejected == 0
     assert len(proc.stdout.strip().splitlines()) == 1
     assert f'{routed} messages' in proc.stdout
+    # times in minutes since the bag's first log time (the CSV keeps the stamps)
+    with AnyReader([sim_bag]) as reader:
+        start_s = reader.start_time * 1e-9
+    stamps = [float(line.split(',')[0])
+              for line in (out / 'budget.csv').read_text().splitlines()[1:]]
+    assert (f'time: outputs from {(stamps[0] - start_s) / 60:.1f} to '
+            f'{(stamps[-1] - start_s) / 60:.1f} min since the bag\'s start'
+            in (out / 'summary.txt').read_text())
 
 
 def test_output_bag_types_and_stamps(replayed):

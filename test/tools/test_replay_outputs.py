@@ -70,3 +70,83 @@ def test_budget_series_csv(tmp_path):
         '1700000000.500000,100,250,inf,0,0.333333333,2',
         '1700000001.500000,200,500,0,1,0.333333333,2']
     assert [r[1] for r in series.rows] == [100.0, 200.0]
+
+
+def _series(alerts, ttu_s, *, step_s=60.0, t0=1_700_000_000.0):
+    """Return a series of one snapshot per minute: the radius grows, gyro 3x misalignment_z."""
+    series = BudgetSeries()
+    for k, (alert, ttu) in enumerate(zip(alerts, ttu_s)):
+        series.write(Snapshot(stamp_s=t0 + 30.0 + k * step_s, elapsed_s=k * step_s,
+                              cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
+                              radius_m=100.0 * (k + 1), bound_m=100.0 * (k + 1),
+                              time_to_update_s=ttu, update_needed=alert,
+                              terms={'gyro_bias_x': 3.0, 'misalignment_z': 1.0,
+                                     'accel_scale_factor_x': 1e-9},
+                              heading_rad=0.0, speed_mps=41.0))
+    return series
+
+
+def test_summary_alert_intervals_in_minutes_since_the_start():
+    """Alerts as intervals from the bag's start: from 2.5 min for 2 min, from 6.5 to the end."""
+    from navprop_ros.tools.replay_outputs import alert_intervals, summary_text
+    from navprop_ros.tools.replayer import ReplayResult
+    alerts = [False, False, True, True, False, False, True, True]
+    series = _series(alerts, [600.0] * 8)
+    t0 = 1_700_000_000.0
+    assert alert_intervals(series.rows) == [(t0 + 150.0, t0 + 270.0), (t0 + 390.0, None)]
+    result = ReplayResult(bag='b', out_dir='o', read=8, processed=8, counters={},
+                          snapshots=8)
+    text = summary_text(result, 'b', 'defaults', _Inputs(), series, 0.1, start_s=t0)
+    assert 'alert: update needed from 2.5 min for 2.0 min\n' in text
+    assert 'alert: update needed from 6.5 min to the end (1.0 min)\n' in text
+    assert 'time: outputs from 0.5 to 7.5 min since the bag\'s start' in text
+    assert 'ticks' not in text
+
+
+class _Inputs:
+    topics = {'imu': '/imu'}
+    by_topic = {'/imu': ['imu']}
+
+
+def test_budget_plot_tells_the_story(tmp_path):
+    """Radius and bound on one axis with the threshold; the forecast panel under it."""
+    from matplotlib.colors import to_rgba
+    from navprop_ros.tools.replay_outputs import plot_budget, PlotSettings
+    t0 = 1_700_000_000.0
+    alerts = [False] * 5 + [True] * 3
+    ttu = [math.inf, 9000.0, 3000.0, 1200.0, 700.0, 500.0, 60.0, 0.0]
+    settings = PlotSettings(threshold_m=750.0, probability=0.95, lookahead_s=7200.0,
+                            warn_before_s=600.0, use_envelope=True, start_s=t0)
+    fig = plot_budget(tmp_path / 'budget.png', _series(alerts, ttu), [t0 + 200.0], 'probe',
+                      settings)
+    assert (tmp_path / 'budget.png').stat().st_size > 10_000
+    top, low = fig.axes
+    assert '95 % probability' in top.get_ylabel()
+    assert low.get_xlabel() == "time since the bag's start, min"
+    minutes = (30.0 + 60.0 * np.arange(8)) / 60.0
+    lines = {line.get_label(): line for line in top.get_lines()}
+    np.testing.assert_allclose(lines['elapsed bound'].get_xdata(), minutes)
+    np.testing.assert_allclose(lines['elapsed bound'].get_ydata(), 100.0 * np.arange(1, 9))
+    assert list(lines['alert.threshold_m 750 m'].get_ydata()) == [750.0, 750.0]
+    assert top.get_ylim()[1] >= 800.0  # radius, bound and threshold share one axis
+    assert len(fig.axes) == 2  # no twin axis
+    # one legend entry per visible group (accel_scale_factor at 1e-9 m is not visible),
+    # outside the data (anchored right of the axes)
+    labels = top.get_legend_handles_labels()[1]
+    assert [x for x in labels if x.startswith('radius: ')] == [
+        'radius: gyro_bias', 'radius: misalignment']
+    assert len(labels) == len(set(labels))
+    assert top.get_legend().get_bbox_to_anchor().x0 > top.get_window_extent().x1
+    # the fix in a colour of no group, the update-needed band behind the stack
+    fix = next(c for c in top.collections if c.get_label() == 'fix')
+    stack_colours = {tuple(c.get_facecolor()[0][:3]) for c in top.collections
+                     if c.get_label().startswith('radius: ')}
+    assert tuple(to_rgba(fix.get_color()[0])[:3]) not in stack_colours
+    band = next(p for p in top.patches if p.get_label() == 'update needed')
+    assert band.get_zorder() < min(c.get_zorder() for c in top.collections)
+    np.testing.assert_allclose(band.get_x(), 5.5)  # from the first alert row
+    # the forecast in minutes, capped at the lookahead, with the warning lead
+    forecast = {line.get_label(): line for line in low.get_lines()}
+    np.testing.assert_allclose(forecast['time to update'].get_ydata(),
+                               np.minimum(np.array(ttu) / 60.0, 120.0))
+    assert list(forecast['warning lead 10 min'].get_ydata()) == [10.0, 10.0]

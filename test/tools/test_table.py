@@ -91,3 +91,33 @@ def test_bad_input_names_file_row_column(tmp_path, case, expect):
     assert expect in proc.stderr
     assert 'Traceback' not in proc.stderr
     assert proc.stdout == ''
+
+
+def test_plot_names_the_source_and_marks_the_report(tmp_path):
+    """Each plot's title names its error source; the report's values sit at the read-out time."""
+    from navprop_ros.core.calibration import parse_run, simplex_triad
+    from navprop_ros.core.units import FOOT
+    from navprop_ros.tools.table import report_values, run_figure
+    rows = {r['run']: r for r in calibration_rows()}
+    path = _write(tmp_path, list(rows.values()), columns=list(next(iter(rows.values()))))
+    report = report_values(path)
+    for run_id, source in (('602', 'misalignment x 30 arcsec'), ('613', 'gyro bias z 0.01 deg/h'),
+                           ('608', 'accel scale factor')):
+        run = parse_run(rows[run_id])
+        fig = run_figure(run, simplex_triad(), 'm', 1.0, report[run_id])
+        ax = fig.axes[0]
+        assert ax.get_title().startswith(f'run {run_id}: {source}'), ax.get_title()
+        marks = [line for line in ax.get_lines() if line.get_marker() == 'D']
+        expected = [float(rows[run_id][k]) * FOOT for k in ('report_dx_ft', 'report_dy_ft',
+                                                            'report_rss_ft') if rows[run_id][k]]
+        assert [m.get_xdata()[0] for m in marks] == [float(rows[run_id]['t_min'])] * len(expected)
+        assert [m.get_ydata()[0] for m in marks] == pytest.approx(expected)
+
+
+def test_demo_writes_its_own_directory(tmp_path):
+    """navprop-demo --out DIR: one plot per Table 2 run there, and the table printed."""
+    proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.demo', '--out',
+                           str(tmp_path / 'table')], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "The report's 80-kt runs (Table 2)" in proc.stdout
+    assert len(list((tmp_path / 'table').glob('run_*.png'))) == len(calibration_rows())
