@@ -3,19 +3,125 @@
 """Little-endian plain CDR of ``sensor_msgs/msg/Imu`` and ``std_msgs/msg/Float64`` as arrays.
 
 The encoder writes the layout the decoder reads (one packed record per
-message, :func:`imu_dtype`); both give exactly the bytes and values of a
-CDR serialiser. Pure numpy: nothing here imports rclpy or rosbags.
+message, :func:`_imu_dtype`); both give exactly the bytes and values of a
+CDR serialiser. :func:`decode_imu_cdr` reads serialised IMU messages
+straight into an :class:`ImuBatch` (the replay's fast path);
+:meth:`ImuBatch.from_messages` gathers deserialised ones the same way.
+Pure numpy: nothing here imports rclpy or rosbags.
 """
+
+import functools
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.msgconv import _imu_dtype
+from navprop_ros.msgconv import stamp_seconds
 
-__all__ = ['encode_imu_cdr', 'encode_float64_cdr', 'CDR_LE']
+__all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr', 'CDR_LE']
 
 #: the CDR encapsulation header of little-endian plain CDR
 CDR_LE = b'\x00\x01\x00\x00'
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImuBatch:
+    """Consecutive IMU messages as arrays (the replay's fast path).
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (N,)
+        Header stamps, s.
+    quaternion : ndarray, shape (N, 4)
+        Orientation ``(x, y, z, w)``, IMU frame to ENU.
+    omega, force : ndarray, shape (N, 3)
+        Angular rate (rad/s) and specific force (m/s^2), IMU frame.
+    has_quaternion, has_omega, has_force : ndarray of bool, shape (N,)
+        The field is present: its covariance does not start with -1 (REP-145).
+    """
+
+    stamps: NDArray[np.float64]
+    quaternion: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    force: NDArray[np.float64]
+    has_quaternion: NDArray[np.bool_]
+    has_omega: NDArray[np.bool_]
+    has_force: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        """Return the number of messages."""
+        return int(self.stamps.size)
+
+    @classmethod
+    def from_messages(cls, msgs: Sequence[Any]) -> 'ImuBatch':
+        """Gather ``sensor_msgs/msg/Imu`` messages (read by attribute) into arrays.
+
+        The same numbers as :func:`decode_imu_cdr` and as
+        :meth:`navprop_ros.routing.InputRouter.feed` reads, for messages that
+        do not share one CDR layout.
+        """
+        def rows(name: str, fields: str) -> NDArray[np.float64]:
+            return np.array([[float(getattr(getattr(m, name), f)) for f in fields]
+                             for m in msgs], dtype=np.float64).reshape(len(msgs), len(fields))
+
+        def present(name: str) -> NDArray[np.bool_]:
+            return np.array([getattr(m, name)[0] != -1.0 for m in msgs], dtype=bool)
+
+        return cls(stamps=np.array([stamp_seconds(m) for m in msgs], dtype=np.float64),
+                   quaternion=rows('orientation', 'xyzw'), omega=rows('angular_velocity', 'xyz'),
+                   force=rows('linear_acceleration', 'xyz'),
+                   has_quaternion=present('orientation_covariance'),
+                   has_omega=present('angular_velocity_covariance'),
+                   has_force=present('linear_acceleration_covariance'))
+
+
+@functools.lru_cache(maxsize=8)
+def _imu_dtype(frame_len: int) -> np.dtype:
+    """Return the packed layout of a little-endian CDR ``sensor_msgs/msg/Imu``.
+
+    After the 4-byte encapsulation: stamp (int32 sec, uint32 nanosec), the
+    frame id (uint32 length including its NUL, then the bytes), padding to an
+    8-byte boundary of the CDR body, then 40 float64 fields.
+    """
+    body = 12 + frame_len
+    pad = -body % 8
+    fields = [('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+              ('frame_len', '<u4'), ('frame', f'V{frame_len}')]
+    if pad:
+        fields.append(('pad', f'V{pad}'))
+    fields += [('q', '<f8', (4,)), ('q_cov', '<f8', (9,)), ('w', '<f8', (3,)),
+               ('w_cov', '<f8', (9,)), ('a', '<f8', (3,)), ('a_cov', '<f8', (9,))]
+    return np.dtype(fields)
+
+
+def decode_imu_cdr(raws: Sequence[bytes]) -> ImuBatch | None:
+    """Decode serialised ``sensor_msgs/msg/Imu`` messages (CDR) into an :class:`ImuBatch`.
+
+    Gives exactly the values a CDR deserialiser gives. Returns None when the
+    messages do not share one little-endian layout (another encapsulation,
+    frame ids of different lengths, or a length that does not match); the
+    caller then deserialises them one by one.
+    """
+    if not raws:
+        return None
+    first = raws[0]
+    if len(first) < 16 or first[:4] != CDR_LE:
+        return None
+    frame_len = int.from_bytes(first[12:16], 'little')
+    dtype = _imu_dtype(frame_len)
+    size = dtype.itemsize
+    if any(len(raw) != size for raw in raws):
+        return None
+    rec = np.frombuffer(b''.join(raws), dtype=dtype)
+    if np.any(rec['frame_len'] != frame_len) or \
+            np.any(rec['encapsulation'] != rec['encapsulation'][0]):
+        return None
+    stamps = rec['sec'].astype(np.float64) + 1e-9 * rec['nanosec'].astype(np.float64)
+    return ImuBatch(stamps=stamps, quaternion=rec['q'], omega=rec['w'], force=rec['a'],
+                    has_quaternion=rec['q_cov'][:, 0] != -1.0,
+                    has_omega=rec['w_cov'][:, 0] != -1.0,
+                    has_force=rec['a_cov'][:, 0] != -1.0)
 
 
 def encode_imu_cdr(stamps_ns: NDArray[np.int64], quaternion: NDArray[np.float64],

@@ -3,11 +3,11 @@
 """The ``navprop`` node: a live inertial-navigation error budget.
 
 A thin rclpy shell around :class:`navprop_ros.core.budget.BudgetEngine` and
-:class:`navprop_ros.msgconv.InputRouter`, which the bag replay uses too, so
-live and replay give the same numbers from the same inputs. The node adds
-what only a live process has: parameters with descriptors, QoS, services,
-stale-input detection on the node's clock (``use_sim_time`` honoured), a
-``/clock`` reset detector, and ``/diagnostics``.
+:class:`navprop_ros.routing.InputRouter`, built by :mod:`navprop_ros.pipeline`
+as the bag replay builds them, so live and replay give the same numbers from
+the same inputs. The node adds what only a live process has: parameters
+with descriptors, QoS, services, stale-input detection on the node's clock
+(``use_sim_time`` honoured), a ``/clock`` reset detector, and ``/diagnostics``.
 """
 
 import heapq
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
+from rclpy._rclpy_pybind11 import InvalidHandle, RCLError, UnknownROSArgsError
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
@@ -42,12 +42,12 @@ from std_srvs.srv import Trigger
 
 from navprop_ros import __version__
 from navprop_ros import params as params_mod
-from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import Rejection, Snapshot
-from navprop_ros.core.errors import ConfigError
 from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
-from navprop_ros.msgconv import InputRouter, pose_covariance36, seconds_to_sec_nanosec
+from navprop_ros.msgconv import pose_covariance36, time_msg
+from navprop_ros.pipeline import build_pipeline
 
 __all__ = ['NavpropNode', 'main']
 
@@ -124,11 +124,6 @@ def _as_declared(param: Parameter) -> Parameter:
         return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
                          [float(v) for v in param.value])
     return param
-
-
-def _time_msg(stamp_s: float) -> TimeMsg:
-    sec, nanosec = seconds_to_sec_nanosec(stamp_s)
-    return TimeMsg(sec=sec, nanosec=nanosec)
 
 
 def _status_msg(report: BudgetStatus) -> DiagnosticStatus:
@@ -341,8 +336,9 @@ class NavpropNode(Node):
     def _build(self) -> None:
         """(Re)create engine, router and subscriptions from the parameters."""
         values = self.values
-        self.engine = BudgetEngine(params_mod.engine_config(values))
-        self.router = InputRouter(self.engine, values)
+        pipeline = build_pipeline(values)
+        self.engine = pipeline.engine
+        self.router = pipeline.router
         if self.get_parameter('use_sim_time').value:
             # /clock is read between callbacks, so the sim clock of a batch of inputs lags
             # their stamps: only the engine's max_future_s judges stamps ahead
@@ -433,7 +429,7 @@ class NavpropNode(Node):
                 try:
                     with sub.handle:
                         got = sub.handle.take_message(sub.msg_type, sub.raw)
-                except Exception:  # destroyed by a parameter change: the executor takes over
+                except InvalidHandle:  # destroyed by a parameter change: the executor takes over
                     break
                 if got is None:
                     break
@@ -549,7 +545,7 @@ class NavpropNode(Node):
                 'speed_assumed_max': f'no speed for speed.hold_s: assuming speed.max_mps = '
                                      f'{self.values["speed.max_mps"]:g} m/s (conservative)',
             }.get(flag, flag))
-        stamp = _time_msg(snapshot.stamp_s)
+        stamp = time_msg(snapshot.stamp_s, TimeMsg)
         cov = PoseWithCovarianceStamped()
         cov.header.stamp = stamp
         cov.header.frame_id = self.values['frame_id']

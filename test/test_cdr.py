@@ -7,8 +7,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros.cdr import encode_float64_cdr, encode_imu_cdr
-from navprop_ros.msgconv import decode_imu_cdr
+from navprop_ros.cdr import decode_imu_cdr, encode_float64_cdr, encode_imu_cdr
 from navprop_ros.tools.bagio import TYPESTORE
 
 T = TYPESTORE.types

@@ -13,8 +13,10 @@ from sensor_msgs.msg import Imu, NavSatFix
 from std_msgs.msg import Float64
 
 from navprop_ros import params as params_mod
+from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.core.budget import BudgetEngine
-from navprop_ros.msgconv import decode_imu_cdr, InputRouter, seconds_to_sec_nanosec
+from navprop_ros.msgconv import seconds_to_sec_nanosec
+from navprop_ros.routing import InputRouter
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 stamps = st.tuples(st.integers(min_value=0, max_value=2 ** 31 - 1),

@@ -41,7 +41,7 @@ from typing import Any
 import yaml
 from rosbags.highlevel import AnyReader
 
-from navprop_ros.msgconv import ROLES
+from navprop_ros.routing import ROLES
 from navprop_ros.tools.errors import BagFormatError, BagNotFoundError, EmptyBagError, \
     NoImuError, RemapError, RenamedBagError, StoragePluginError, TopicMissingError, \
     TopicTypeError, UnknownMessageTypeError

@@ -3,7 +3,7 @@
 """Read a bag's IMU topic into arrays (for navprop-allan and navprop-outages).
 
 The ``imu`` role's topic (``--remap imu:=TOPIC``) is read in log-time order
-with the replay's fast CDR decoder (:func:`navprop_ros.msgconv.decode_imu_cdr`),
+with the replay's fast CDR decoder (:func:`navprop_ros.cdr.decode_imu_cdr`),
 falling back to deserialising message by message; several bags are
 concatenated in order. Stamps are the header stamps.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.msgconv import decode_imu_cdr
+from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.tools.bagio import Bag, check_roles, role_topics
 from navprop_ros.tools.errors import NoImuError, ToolError
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, TYPESTORE
-from navprop_ros.tools.replayer import make_pipeline
+from navprop_ros.tools.replayer import tool_pipeline
 
 __all__ = ['publish_bags', 'to_ros2']
 
@@ -93,7 +93,7 @@ def _publish_messages(bag: Bag, names: set[str], pubs: dict, clock_pub, rate: fl
 def _publish_bag(node, path: Path, remaps: dict[str, str], params: dict[str, Any], clock_pub,
                  qos, *, rate: float, wait_s: float) -> int:
     """Publish one bag; return 0, or 2 for a truncated one (the prefix is published)."""
-    _, router = make_pipeline(params)
+    router = tool_pipeline(params).router
     status = 0
     with Bag(path) as bag:
         topics = role_topics(router.roles(), remaps)

@@ -132,6 +132,7 @@ def _feed(feeder: _Feeder, args) -> None:
     from std_msgs.msg import Float64
 
     from navprop_ros.core.units import KNOT
+    from navprop_ros.msgconv import time_msg
 
     heading, speed = 50.0, 80 * KNOT
     yaw = math.radians(90.0 - heading)
@@ -143,8 +144,7 @@ def _feed(feeder: _Feeder, args) -> None:
     next_print = 0.0
     for i in range(steps + 1):
         t = i / args.rate
-        sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
-        stamp = Time(sec=sec, nanosec=nanosec)
+        stamp = time_msg(t, Time)
         feeder.clock.publish(Clock(clock=stamp))
         imu.header.stamp = stamp
         feeder.imu.publish(imu)

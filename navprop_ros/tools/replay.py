@@ -4,7 +4,7 @@
 
 Offline (the default) each bag is read in log-time order and every message
 of a routed input topic goes through the node's own pipeline,
-:class:`~navprop_ros.msgconv.InputRouter` into
+:class:`~navprop_ros.routing.InputRouter` into
 :class:`~navprop_ros.core.budget.BudgetEngine`, with the same parameters
 file (:func:`navprop_ros.params.load_params_file`) and the same remap syntax
 (``--remap imu:=/imu/data``); the receive time is the bag's log time. Per bag
@@ -49,9 +49,9 @@ from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, spl
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.replay_outputs import BudgetSeries, OUTPUT_TOPICS, OutputBag, \
     plot_budget, PlotSettings, summary_line, summary_text
-from navprop_ros.tools.replayer import load_params, make_pipeline, Replayer, ReplayResult
+from navprop_ros.tools.replayer import load_params, Replayer, ReplayResult, tool_pipeline
 
-__all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params', 'make_pipeline',
+__all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params',
            'OUTPUT_TOPICS', 'safe_output_dir', 'output_dirs']
 
 
@@ -144,11 +144,11 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         For a bad bag, topic or type (before any output is written).
     """
     started = time.perf_counter()
-    engine, router = make_pipeline(params)
+    pipeline = tool_pipeline(params)
     out_dir = Path(out_dir)
     series = BudgetSeries()
     with Bag(bag_path) as bag:
-        replayer = Replayer(bag, engine, router, params, remaps, [series], batch_imu=batch_imu)
+        replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu)
         outputs = _output_bag(out_dir, params) if write_outputs else None
         if outputs is not None:
             replayer.sinks.append(outputs)

@@ -26,7 +26,7 @@ import numpy as np
 
 from navprop_ros.core.results import Snapshot
 from navprop_ros.diagnostics import budget_status
-from navprop_ros.msgconv import pose_covariance36, seconds_to_sec_nanosec
+from navprop_ros.msgconv import pose_covariance36, seconds_to_sec_nanosec, time_msg
 from navprop_ros.tools.bagio import TYPESTORE
 from navprop_ros.tools.errors import OutputPathError
 from navprop_ros.tools.replayer import BagInputs, ReplayResult
@@ -44,11 +44,6 @@ OUTPUT_TOPICS = {
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 _T = TYPESTORE.types
-
-
-def _time_msg(stamp_s: float):
-    sec, nanosec = seconds_to_sec_nanosec(stamp_s)
-    return _T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
 
 
 class OutputBag:
@@ -81,7 +76,7 @@ class OutputBag:
         """Write the six outputs of one snapshot, stamped and logged at its time."""
         sec, nanosec = seconds_to_sec_nanosec(snap.stamp_s)
         ns = sec * 1_000_000_000 + nanosec
-        stamp = _time_msg(snap.stamp_s)
+        stamp = time_msg(snap.stamp_s, _T['builtin_interfaces/msg/Time'])
         header = _T['std_msgs/msg/Header'](stamp=stamp, frame_id=self.frame_id)
         pose = _T['geometry_msgs/msg/Pose'](
             position=_T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),

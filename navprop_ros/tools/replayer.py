@@ -3,8 +3,8 @@
 """The offline replay of one bag: its messages through the node's pipeline, in log-time order.
 
 :class:`Replayer` feeds every message of a routed input topic to
-:class:`~navprop_ros.msgconv.InputRouter` (the node's router and engine, built
-as the node builds them) with the bag's log time as the receive time,
+:class:`~navprop_ros.routing.InputRouter` (the node's router and engine, built
+by :mod:`navprop_ros.pipeline` as the node builds them) with the bag's log time as the receive time,
 accounts for each message from the :class:`~navprop_ros.core.results.FeedResult`
 it gets back, pairs reference fixes with the INS output
 (:mod:`navprop_ros.tools.reference`) and hands every snapshot to its sinks
@@ -25,19 +25,20 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
-from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.cdr import decode_imu_cdr, ImuBatch
+from navprop_ros.core.config import ModelFactory
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.results import FeedResult, Snapshot
-from navprop_ros.msgconv import decode_imu_cdr, ImuBatch, InputRouter
-from navprop_ros.params import defaults, engine_config, load_params_file, validate
+from navprop_ros.pipeline import build_pipeline, load_parameters, Pipeline
+from navprop_ros.routing import InputRouter
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic
 from navprop_ros.tools.consistency import ConsistencyResult, Epoch, evaluate
 from navprop_ros.tools.errors import NoHeadingError, ParamsError
 from navprop_ros.tools.reference import fix_record, FixRecord, InsTrack
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
-           'load_params', 'make_pipeline']
+           'load_params', 'tool_pipeline']
 
 #: IMU messages decoded and fed at once, at most
 BATCH = 4096
@@ -48,20 +49,18 @@ _CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
 def load_params(path: Path | None) -> dict[str, Any]:
     """Return validated parameters from a file (or the defaults); ParamsError if bad."""
     try:
-        if path is None:
-            return validate(defaults())
-        return load_params_file(Path(path))
+        return load_parameters(path)
     except ConfigError as exc:
         raise ParamsError(f'parameters: {exc}') from None
 
 
-def make_pipeline(params: dict[str, Any]) -> tuple[BudgetEngine, InputRouter]:
-    """Build the engine and router exactly as the node does (``model: full`` included)."""
+def tool_pipeline(params: dict[str, Any], *,
+                  model_factory: ModelFactory | None = None) -> Pipeline:
+    """Return :func:`navprop_ros.pipeline.build_pipeline` of ``params``; ParamsError if bad."""
     try:
-        engine = BudgetEngine(engine_config(params))
+        return build_pipeline(params, model_factory=model_factory)
     except ConfigError as exc:
         raise ParamsError(f'parameters: {exc}') from None
-    return engine, InputRouter(engine, params)
 
 
 class SnapshotSink(Protocol):
@@ -205,10 +204,9 @@ class Replayer:
     ----------
     bag : Bag
         The open bag.
-    engine, router : BudgetEngine, InputRouter
-        From :func:`make_pipeline` with ``params``.
-    params : dict
-        Validated parameters.
+    pipeline : Pipeline
+        The engine, its router and the validated parameters they were built
+        from (:func:`tool_pipeline`).
     remaps : dict
         Name to topic (:func:`navprop_ros.tools.bagio.parse_remaps`).
     sinks : sequence of SnapshotSink
@@ -223,14 +221,13 @@ class Replayer:
         For a bad topic or type (before anything is fed).
     """
 
-    def __init__(self, bag: Bag, engine: BudgetEngine, router: InputRouter, params: dict[str, Any],
-                 remaps: dict[str, str], sinks: Sequence[SnapshotSink], *,
-                 batch_imu: bool = True) -> None:
+    def __init__(self, bag: Bag, pipeline: Pipeline, remaps: dict[str, str],
+                 sinks: Sequence[SnapshotSink], *, batch_imu: bool = True) -> None:
         self.bag = bag
-        self.engine = engine
-        self.router = router
-        self.params = params
-        self.inputs = bag_inputs(bag, router, params, remaps)
+        self.engine = pipeline.engine
+        self.router = pipeline.router
+        self.params = pipeline.params
+        self.inputs = bag_inputs(bag, self.router, self.params, remaps)
         self.sinks = list(sinks)
         self.read = self.processed = self.reference_read = 0
         self.rejected: Counter[str] = Counter()
@@ -242,7 +239,7 @@ class Replayer:
         self.imu_topic = self.inputs.topics['imu']
         self.fast_imu = batch_imu and not bag.is_ros1 and by_topic.get(self.imu_topic) == ['imu']
         self.headerless = {t for t, roles in by_topic.items()
-                           if router.use_header and roles and all(
+                           if self.router.use_header and roles and all(
                                r in ('heading', 'speed') for r in roles)}
         self._run = _ImuRun()
 

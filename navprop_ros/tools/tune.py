@@ -37,19 +37,18 @@ from typing import Any
 import numpy as np
 import yaml
 
-from navprop_ros.core.budget import BudgetEngine
-from navprop_ros.core.report_model import ReportModel
+from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration, si_factor
+from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients, \
     TERM_NAMES
-from navprop_ros.msgconv import InputRouter
 from navprop_ros.params import engine_config, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics, roles_by_topic
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
 from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.reference import fix_record, InsTrack
-from navprop_ros.tools.replay import load_params
+from navprop_ros.tools.replayer import load_params, tool_pipeline
 
 __all__ = ['main', 'main_exit', 'collect', 'estimate', 'TuneResult', 'write_params']
 
@@ -83,10 +82,12 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
                propagation_substeps=max(1, min(1000, round(
                    params['propagation_substeps'] * params['publish_rate_hz'] / 0.01))))
     log: list[np.ndarray] = []
-    config = engine_config(run, model_factory=lambda kin: _RecordingModel(
-        config.coefficients, config.mat_bs, kin, log=log))
-    engine = BudgetEngine(config)
-    router = InputRouter(engine, run)
+
+    def recording_model(kin: Kinematics) -> ErrorModel:
+        config = pipeline.engine.config
+        return _RecordingModel(config.coefficients, config.mat_bs, kin, log=log)
+    pipeline = tool_pipeline(run, model_factory=recording_model)
+    router = pipeline.router
     remaps = dict(remaps)
     if reference != 'fix':  # a topic name: the reference fixes are read from it
         remaps['fix'] = resolve_name(reference)

@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rcl_interfaces.msg import Log
@@ -28,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from feeder import Feeder
 from navprop_ros.core.units import KNOT
-from navprop_ros.node import _time_msg
+from navprop_ros.msgconv import time_msg
 
 V80 = 80 * KNOT
 _QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -124,7 +125,7 @@ def future_stamp_wall_clock(make):
     now = node.get_clock().now().nanoseconds * 1e-9
     burst(1.5)
     h.wait_for(lambda: node.engine.started, what='alignment')
-    burst(3.0, bad=_imu(_time_msg(now + 1e6)))
+    burst(3.0, bad=_imu(time_msg(now + 1e6, Time)))
     counters = node.engine.counters
     assert counters['imu.future_stamp'] == 1, counters
     assert counters['imu.time_backwards'] == 0, counters
@@ -177,7 +178,7 @@ def realign_after_clock_ran_ahead(make):
     h, watch, feed = _sim(make)
     feed.run_until(30.0)
     node = h.node
-    feed.pub_imu.publish(_imu(_time_msg(feed.t + 30.0)))
+    feed.pub_imu.publish(_imu(time_msg(feed.t + 30.0, Time)))
     h.wait_for(lambda: node.engine.now >= feed.t + 29.0, what='clock ahead')
     feed.run_until(35.0)
     assert node.engine.counters['imu.time_backwards'] > 0
@@ -203,7 +204,7 @@ def huge_imu_values_full_model(make):
     feed.run_until(10.0)
     node = h.node
     for k in range(30):
-        t = _time_msg(feed.t + 0.01 * k)
+        t = time_msg(feed.t + 0.01 * k, Time)
         feed.pub_imu.publish(_imu(t, omega=(1e308, -1e308, 1e308), force=(1e308, 1e308, 0)))
     h.wait_for(lambda: node.engine.counters['imu.out_of_range'] == 30, what='refusals')
     feed.t = round(feed.t + 0.5, 9)
@@ -221,7 +222,7 @@ def non_finite_covariance_recovers(make):
     feed.run_until(10.0)
     node = h.node
     for k in range(30):
-        t = _time_msg(feed.t + 0.01 * k)
+        t = time_msg(feed.t + 0.01 * k, Time)
         feed.pub_imu.publish(_imu(t, omega=(1e299, -1e299, 1e299), force=(1e299, 1e299, 0)))
     h.wait_for(lambda: node.engine.counters['imu.accepted'] >= 51, what='huge samples taken')
     feed.t = round(feed.t + 0.5, 9)
@@ -251,7 +252,7 @@ def invalid_fixes(make):
 
     def fix(lat, cov):
         msg = NavSatFix()
-        msg.header.stamp = _time_msg(feed.t)
+        msg.header.stamp = time_msg(feed.t, Time)
         msg.status.status = 0  # STATUS_FIX
         msg.latitude, msg.longitude, msg.altitude = lat, 10.0, 100.0
         msg.position_covariance = [float(v) for v in cov]

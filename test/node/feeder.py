@@ -4,12 +4,13 @@
 
 import math
 
+from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, NavSatFix
 from std_msgs.msg import Float64
 
-from navprop_ros.node import _time_msg
+from navprop_ros.msgconv import time_msg
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -51,7 +52,7 @@ class Feeder:
 
     def clock(self, t):
         """Publish /clock at ``t`` and wait until the node's clock shows it."""
-        self.pub_clock.publish(Clock(clock=_time_msg(t)))
+        self.pub_clock.publish(Clock(clock=time_msg(t, Time)))
         self.h.wait_for(lambda: self.h.node.get_clock().now().nanoseconds >= int(t * 1e9) - 1000,
                         what=f'/clock {t}')
 
@@ -63,8 +64,8 @@ class Feeder:
         while self.t <= t_end + 1e-9:
             t = self.t
             heading, speed = self.profile(t)
-            self.pub_clock.publish(Clock(clock=_time_msg(t)))
-            stamp = _time_msg(t)
+            self.pub_clock.publish(Clock(clock=time_msg(t, Time)))
+            stamp = time_msg(t, Time)
             if imu:
                 self.pub_imu.publish(self._imu(stamp, heading))
             self.pub_heading.publish(Float64(data=heading))
@@ -81,7 +82,7 @@ class Feeder:
     def fix(self, sigma_m=None):
         """Publish a fix at the current time (covariance sigma^2 I, or unknown)."""
         msg = NavSatFix()
-        msg.header.stamp = _time_msg(self.t)
+        msg.header.stamp = time_msg(self.t, Time)
         msg.status.status = 0
         if sigma_m is not None:
             msg.position_covariance = [sigma_m ** 2, 0.0, 0.0, 0.0, sigma_m ** 2, 0.0,

@@ -4,6 +4,7 @@
 
 import math
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -12,7 +13,7 @@ from std_msgs.msg import Float64
 
 from feeder import Feeder, QOS
 from navprop_ros.core.units import KNOT
-from navprop_ros.node import _time_msg
+from navprop_ros.msgconv import time_msg
 
 V80 = 80 * KNOT
 
@@ -38,7 +39,7 @@ def test_bad_values_are_rejected_counted_and_the_node_keeps_publishing(make_harn
     feed.run_until(10.0)
     node = h.node
     t = feed.t
-    stamp = _time_msg(t)
+    stamp = time_msg(t, Time)
 
     nan_imu = Imu()
     nan_imu.header.stamp = stamp
@@ -47,12 +48,12 @@ def test_bad_values_are_rejected_counted_and_the_node_keeps_publishing(make_harn
     feed.pub_imu.publish(nan_imu)
 
     quat = Imu()
-    quat.header.stamp = _time_msg(t + 0.1)
+    quat.header.stamp = time_msg(t + 0.1, Time)
     quat.orientation.w = 2.0
     feed.pub_imu.publish(quat)
 
     unknown = Imu()  # REP-145: no orientation; accepted, tilt kept
-    unknown.header.stamp = _time_msg(t + 0.2)
+    unknown.header.stamp = time_msg(t + 0.2, Time)
     unknown.orientation_covariance[0] = -1.0
     feed.pub_imu.publish(unknown)
 
@@ -104,14 +105,14 @@ def test_node_started_before_its_publishers_and_publishers_that_come_and_go(make
     h.wait_for(lambda: first.get_subscription_count() > 0, what='discovery of a late publisher')
     msg = Imu()
     msg.orientation.w = 1.0
-    clock.publish(Clock(clock=_time_msg(1.0)))
-    msg.header.stamp = _time_msg(1.0)
+    clock.publish(Clock(clock=time_msg(1.0, Time)))
+    msg.header.stamp = time_msg(1.0, Time)
     first.publish(msg)
     h.wait_for(lambda: node.received['imu'] >= 1, what='first message')
     helper.destroy_publisher(first)
     again = helper.create_publisher(Imu, 'imu', QOS)
     h.wait_for(lambda: again.get_subscription_count() > 0, what='rediscovery')
-    msg.header.stamp = _time_msg(2.0)
+    msg.header.stamp = time_msg(2.0, Time)
     again.publish(msg)
     h.wait_for(lambda: node.received['imu'] >= 2, what='message from the returned publisher')
     assert node.engine.counters['imu.accepted'] == 2

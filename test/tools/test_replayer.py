@@ -8,7 +8,7 @@ from rosbags.highlevel import AnyReader
 
 from navprop_ros.tools.bagio import Bag
 from navprop_ros.tools.replay import replay_bag
-from navprop_ros.tools.replayer import load_params, make_pipeline, Replayer
+from navprop_ros.tools.replayer import load_params, Replayer, tool_pipeline
 from navprop_ros.tools.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,9 +30,8 @@ def test_sinks_get_every_snapshot_and_messages_are_accounted(tmp_path):
     simulate(sc, tmp_path / 'bag')
     params = load_params(None)
     first, second = _Collect(), _Collect()
-    engine, router = make_pipeline(params)
     with Bag(tmp_path / 'bag') as bag:
-        replayer = Replayer(bag, engine, router, params, {}, [first, second])
+        replayer = Replayer(bag, tool_pipeline(params), {}, [first, second])
         assert replayer.run() is True
         result = replayer.result(tmp_path / 'bag', tmp_path / 'o', len(first.snaps),
                                  interrupted=False)
