@@ -48,6 +48,7 @@ from navprop_ros.core.results import Rejection, Snapshot
 from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
+from navprop_ros.position import VehiclePosition
 
 __all__ = ['NavpropNode', 'main']
 
@@ -242,6 +243,8 @@ class NavpropNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
+        #: where ~/covariance is drawn (navprop_ros.position): odometry, else fixes
+        self.position = VehiclePosition()
         # no default QoS-event handlers: each is one more waitable polled per message
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self.pub_cov = self.create_publisher(PoseWithCovarianceStamped, '~/covariance',
@@ -504,6 +507,7 @@ class NavpropNode(Node):
         if result.accepted:
             self.last_receive[role] = now
             self.last_receive_wall[role] = time.monotonic()
+            self.position.take(role, msg)
         if result.rejection is not None:
             self._log_rejection(result.rejection)
         for snapshot in result.snapshots:
@@ -549,6 +553,9 @@ class NavpropNode(Node):
         cov = PoseWithCovarianceStamped()
         cov.header.stamp = stamp
         cov.header.frame_id = self.values['frame_id']
+        # the ellipse around the vehicle: odometry, else the last fix, else the origin
+        position = cov.pose.pose.position
+        position.x, position.y, position.z = self.position.xyz()
         cov.pose.pose.orientation.w = 1.0
         cov.pose.covariance = np.array(pose_covariance36(snapshot))
         self.pub_cov.publish(cov)

@@ -40,9 +40,11 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from navprop_ros.position import PositionTap, VehiclePosition
 from navprop_ros.tools.bagio import Bag, parse_remaps
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, split_ros_args, \
     tool_parser
@@ -97,7 +99,7 @@ def output_dirs(out: Path, bags: list[Path]) -> list[Path]:
 
 
 # -- one bag -----------------------------------------------------------------------------
-def _output_bag(out_dir: Path, params: dict[str, Any]) -> OutputBag:
+def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition) -> OutputBag:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -105,7 +107,7 @@ def _output_bag(out_dir: Path, params: dict[str, Any]) -> OutputBag:
                               f'{exc.strerror}') from None
     return OutputBag(out_dir / 'outputs', params['frame_id'],
                      threshold_m=params['alert.threshold_m'],
-                     use_envelope=params['alert.use_envelope'])
+                     use_envelope=params['alert.use_envelope'], position=position)
 
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
@@ -145,11 +147,13 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     """
     started = time.perf_counter()
     pipeline = tool_pipeline(params)
+    position = VehiclePosition()  # the covariance pose follows odometry or fixes, as the node's
     out_dir = Path(out_dir)
     series = BudgetSeries()
     with Bag(bag_path) as bag:
-        replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu)
-        outputs = _output_bag(out_dir, params) if write_outputs else None
+        tapped = replace(pipeline, router=PositionTap(pipeline.router, position))
+        replayer = Replayer(bag, tapped, remaps, [series], batch_imu=batch_imu)
+        outputs = _output_bag(out_dir, params, position) if write_outputs else None
         if outputs is not None:
             replayer.sinks.append(outputs)
         try:

@@ -27,6 +27,7 @@ import numpy as np
 from navprop_ros.core.results import Snapshot
 from navprop_ros.diagnostics import budget_status
 from navprop_ros.msgconv import pose_covariance36, seconds_to_sec_nanosec, time_msg
+from navprop_ros.position import VehiclePosition
 from navprop_ros.tools.bagio import TYPESTORE
 from navprop_ros.tools.errors import OutputPathError
 from navprop_ros.tools.replayer import BagInputs, ReplayResult
@@ -50,7 +51,7 @@ class OutputBag:
     """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`)."""
 
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
-                 use_envelope: bool) -> None:
+                 use_envelope: bool, position: VehiclePosition | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
         if path.exists():
@@ -58,6 +59,8 @@ class OutputBag:
                 raise OutputPathError(f'{path}: exists and is not an output bag; not replacing')
             shutil.rmtree(path)
         self.frame_id = frame_id
+        #: where the covariance pose is put (the origin without one), as the node does
+        self.position = position
         self.threshold_m = threshold_m
         self.use_envelope = use_envelope
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -78,8 +81,9 @@ class OutputBag:
         ns = sec * 1_000_000_000 + nanosec
         stamp = time_msg(snap.stamp_s, _T['builtin_interfaces/msg/Time'])
         header = _T['std_msgs/msg/Header'](stamp=stamp, frame_id=self.frame_id)
+        x, y, z = self.position.xyz() if self.position is not None else (0.0, 0.0, 0.0)
         pose = _T['geometry_msgs/msg/Pose'](
-            position=_T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+            position=_T['geometry_msgs/msg/Point'](x=x, y=y, z=z),
             orientation=_T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
         cov = _T['geometry_msgs/msg/PoseWithCovariance'](
             pose=pose, covariance=np.array(pose_covariance36(snap), dtype=np.float64))

@@ -68,7 +68,7 @@ def short_bag(tmp_path_factory):
 
 
 def _offline(bag: Path, out: Path) -> dict[int, np.ndarray]:
-    """Replay offline; return ``{stamp ns: covariance (36) + radius, bound, forecast}``."""
+    """Replay offline; return ``{stamp ns: covariance (36), pose (3), radius, bound, forecast}``."""
     assert replay_main([str(bag), '--out', str(out)]) == 0
     per_topic: dict[str, dict[int, object]] = {}
     with AnyReader([out / 'outputs']) as reader:
@@ -77,7 +77,9 @@ def _offline(bag: Path, out: Path) -> dict[int, np.ndarray]:
             if conn.topic == '/navprop/covariance':
                 stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
                 assert stamp == t
-                per_topic.setdefault(conn.topic, {})[t] = np.asarray(msg.pose.covariance)
+                p = msg.pose.pose.position  # at the vehicle (the last fix), as the node's
+                per_topic.setdefault(conn.topic, {})[t] = np.concatenate([
+                    msg.pose.covariance, [p.x, p.y, p.z]])
             elif conn.topic in SCALARS:
                 per_topic.setdefault(conn.topic, {})[t] = msg.data
     return {t: np.concatenate([cov] + [[per_topic[s][t]] for s in SCALARS])
@@ -109,8 +111,9 @@ class _Recorder:
 
     def _on_cov(self, msg):
         with self.lock:
+            p = msg.pose.pose.position
             self.cov.append((msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec,
-                             np.array(msg.pose.covariance, dtype=float)))
+                             np.array([*msg.pose.covariance, p.x, p.y, p.z], dtype=float)))
             self.last = time.monotonic()
 
     def _on_scalar(self, topic, msg):

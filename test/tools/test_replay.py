@@ -153,6 +153,76 @@ def test_jackal_ros1_with_remaps(tmp_path):
     assert 'aligned=1' in text
     rows = (tmp_path / 'j' / 'budget.csv').read_text().splitlines()
     assert len(rows) - 1 == 61  # 60 s of data at 1 Hz from alignment, both ends
+    # the covariance pose sits at the vehicle: the last odometry position read before it
+    with AnyReader([JACKAL]) as reader:
+        conns = [c for c in reader.connections if c.topic == JACKAL_REMAP[3].split(':=')[1]]
+        odom = [(t, reader.deserialize(raw, c.msgtype).pose.pose.position)
+                for c, t, raw in reader.messages(connections=conns)]
+    poses = _covariance_poses(tmp_path / 'j' / 'outputs')
+    assert len(poses) == 61
+    moved = 0
+    for stamp, xyz in poses:
+        # the odometry read just before the snapshot was written: within 0.1 s of its stamp
+        near = [(p.x, p.y, p.z) for t, p in odom if abs(t - stamp) <= 100_000_000]
+        assert xyz in near, (stamp, xyz)
+        moved += math.hypot(xyz[0], xyz[1]) > 1.0
+    assert moved > 30  # the Jackal drives off: the pose is not the origin
+
+
+def _covariance_poses(outputs):
+    """Return ``[(stamp ns, (x, y, z))]`` of /navprop/covariance in an output bag."""
+    with AnyReader([outputs]) as reader:
+        conns = [c for c in reader.connections if c.topic == '/navprop/covariance']
+        out = []
+        for c, t, raw in reader.messages(connections=conns):
+            p = reader.deserialize(raw, c.msgtype).pose.pose.position
+            out.append((t, (p.x, p.y, p.z)))
+    return out
+
+
+def _enu_exact(lat0, lon0, alt0, lat, lon, alt):
+    """Return east, north, up: the WGS-84 ECEF difference rotated at the origin."""
+    a, e2 = 6378137.0, 6.69437999014e-3
+
+    def ecef(la, lo, h):
+        la, lo = math.radians(la), math.radians(lo)
+        n = a / math.sqrt(1 - e2 * math.sin(la) ** 2)
+        return np.array([(n + h) * math.cos(la) * math.cos(lo),
+                         (n + h) * math.cos(la) * math.sin(lo), (n * (1 - e2) + h) * math.sin(la)])
+    d = ecef(lat, lon, alt) - ecef(lat0, lon0, alt0)
+    la, lo = math.radians(lat0), math.radians(lon0)
+    rot = np.array([[-math.sin(lo), math.cos(lo), 0.0],
+                    [-math.sin(la) * math.cos(lo), -math.sin(la) * math.sin(lo), math.cos(la)],
+                    [math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)]])
+    return rot @ d
+
+
+def test_covariance_pose_at_the_last_fix(sim_bag, replayed):
+    """Without odometry the pose is the last fix in the tangent plane at the first fix.
+
+    The truth here is the ECEF difference rotated into ENU at the first fix,
+    written out again; before the first fix the pose is the origin.
+    """
+    out, _ = replayed
+    with AnyReader([sim_bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == '/fix']
+        fixes = [(t, reader.deserialize(raw, c.msgtype))
+                 for c, t, raw in reader.messages(connections=conns)]
+    fix_t = np.array([t for t, _ in fixes])
+    first = fixes[0][1]
+    checked = 0
+    for stamp, xyz in _covariance_poses(out / 'outputs'):
+        k = int(np.searchsorted(fix_t, stamp, side='right')) - 1
+        if k < 0:
+            assert xyz == (0.0, 0.0, 0.0)
+            continue
+        f = fixes[k][1]
+        want = _enu_exact(first.latitude, first.longitude, first.altitude,
+                          f.latitude, f.longitude, f.altitude)
+        got = np.array(xyz)
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
+        checked += 1
+    assert checked > 100 and np.linalg.norm(got[:2]) > 1000.0  # it moved kilometres
 
 
 def _bad_imu_bag(path, frame_ids=('imu',)):

@@ -1,0 +1,109 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Where ``~/covariance`` is drawn: at the vehicle, so RViz and Foxglove show the ellipse there.
+
+The budget is an error about the vehicle, so the pose of ``~/covariance``
+(and of the replay's ``/navprop/covariance``) is placed at the best known
+vehicle position, in this order:
+
+1. the latest accepted ``odom`` message's ``pose.pose.position`` (taken as
+   it is: set ``frame_id`` to the odometry's frame, e.g. ``odom``);
+2. otherwise the latest accepted ``fix``, as east, north, up (m) from the
+   first accepted fix (the WGS-84 ECEF difference rotated into the ENU
+   frame at the first fix: exact at any distance);
+3. otherwise the origin of ``frame_id``.
+
+Only messages the router accepted move the pose, so a refused odometry or
+fix does not.
+"""
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.earth import E2, R0
+
+__all__ = ['VehiclePosition', 'PositionTap', 'ecef_m', 'mat_ne']
+
+
+def ecef_m(lat_deg: float, lon_deg: float, alt_m: float) -> NDArray[np.float64]:
+    """Return the WGS-84 earth-centred, earth-fixed position, shape (3,), m."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    r_transverse = R0 / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+    return np.array([(r_transverse + alt_m) * math.cos(lat) * math.cos(lon),
+                     (r_transverse + alt_m) * math.cos(lat) * math.sin(lon),
+                     (r_transverse * (1.0 - E2) + alt_m) * math.sin(lat)])
+
+
+def mat_ne(lat_deg: float, lon_deg: float) -> NDArray[np.float64]:
+    """Return the rotation from ECEF to east, north, up at a point, shape (3, 3)."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    return np.array([
+        [-math.sin(lon), math.cos(lon), 0.0],
+        [-math.sin(lat) * math.cos(lon), -math.sin(lat) * math.sin(lon), math.cos(lat)],
+        [math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)]])
+
+
+class VehiclePosition:
+    """The vehicle's position for the covariance pose: odometry, else fixes, else the origin."""
+
+    def __init__(self) -> None:
+        self._odom: tuple[float, float, float] | None = None
+        self._fix: tuple[float, float, float] | None = None
+        self._origin: NDArray[np.float64] | None = None
+        self._mat_ne: NDArray[np.float64] | None = None
+
+    def take(self, role: str, msg: Any) -> None:
+        """Take an accepted input: ``odom`` and ``fix`` carry a position, others are ignored."""
+        if role == 'odom':
+            p = msg.pose.pose.position
+            xyz = (float(p.x), float(p.y), float(p.z))
+            if all(math.isfinite(v) for v in xyz):
+                self._odom = xyz
+        elif role == 'fix':
+            self._take_fix(float(msg.latitude), float(msg.longitude), float(msg.altitude))
+
+    def _take_fix(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        if not all(math.isfinite(v) for v in (lat_deg, lon_deg)):
+            return
+        alt_m = alt_m if math.isfinite(alt_m) else 0.0
+        ecef = ecef_m(lat_deg, lon_deg, alt_m)
+        if self._origin is None:
+            self._origin = ecef
+            self._mat_ne = mat_ne(lat_deg, lon_deg)
+        enu = self._mat_ne @ (ecef - self._origin)
+        self._fix = (float(enu[0]), float(enu[1]), float(enu[2]))
+
+    @property
+    def source(self) -> str:
+        """Return what the position comes from: ``odom``, ``fix`` or ``origin``."""
+        return 'odom' if self._odom is not None else ('fix' if self._fix is not None
+                                                      else 'origin')
+
+    def xyz(self) -> tuple[float, float, float]:
+        """Return the position for the pose, m, in ``frame_id`` (see the module)."""
+        return self._odom or self._fix or (0.0, 0.0, 0.0)
+
+
+class PositionTap:
+    """An input router that also gives every accepted message to a :class:`VehiclePosition`.
+
+    Everything else is the wrapped router's (``roles()``, ``use_header``,
+    ``feed_imu_batch`` ...), so the replay and the node use it in its place.
+    """
+
+    def __init__(self, router: Any, position: VehiclePosition) -> None:
+        self._router = router
+        self.position = position
+
+    def feed(self, role: str, msg: Any, receive_s: float):
+        """Feed the router; an accepted message with a position moves the pose."""
+        result = self._router.feed(role, msg, receive_s)
+        if result.accepted:
+            self.position.take(role, msg)
+        return result
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._router, name)
