@@ -45,7 +45,7 @@ def _row(latest: dict[str, str]) -> str:
     ttu = float(latest['time_to_update_s'])
     forecast = 'now' if ttu == 0 else ('> lookahead' if math.isinf(ttu)
                                        else f'{ttu / 60:.1f} min')
-    return (f'{float(latest["budget_stamp_s"]) / 60:6.1f} m '
+    return (f'{float(latest["budget_stamp_s"]) / 60:6.1f} min '
             f'{float(latest["radius_m"]):7.0f} m {float(latest["bound_m"]):7.0f} m '
             f'{forecast:>12}  {latest["message"]}')
 
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         time.sleep(0.2)
         print(f'feeding {args.minutes:g} min at 80 kt, heading 50 deg, {args.speedup:g}x '
               'real time')
-        print(f'{"time":>8} {"radius":>9} {"bound":>9} {"forecast":>12}  status')
+        print(f'{"time":>10} {"radius":>9} {"bound":>9} {"forecast":>12}  status')
         _feed(feeder, args)
         _wait_for_stamp(feeder.watch, math.floor(args.minutes * 60), timeout_s=5.0)
         print('alert timeline:')
