@@ -12,6 +12,7 @@ with descriptors, QoS, services, stale-input detection on the node's clock
 
 import heapq
 import math
+import os
 import signal
 import sys
 import time
@@ -36,19 +37,23 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
     qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, NavSatFix, Temperature
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from navprop_ros import __version__
 from navprop_ros import params as params_mod
+from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.parameters import Declaration
-from navprop_ros.core.results import Rejection, Snapshot
+from navprop_ros.core.results import FeedResult, Rejection, Snapshot
 from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
 from navprop_ros.position import VehiclePosition
+from navprop_ros.routing import InputRouter
 
 __all__ = ['NavpropNode', 'main']
 
@@ -231,6 +236,35 @@ class _Health:
         return conditions, extra
 
 
+#: the headerless inputs, taken at the IMU clock: they can ride in a batch of IMU messages
+_HEADERLESS = ('heading', 'speed')
+
+
+class _ImuRun:
+    """Serialised IMU messages waiting to be fed as one batch, with the inputs among them."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, Any]] = []
+        self.raws: list[bytes] = []
+        self.interleaved: list[tuple[int, int, float]] = []
+
+    def add(self, raw: bytes) -> None:
+        """Add a serialised IMU message."""
+        self.items.append(('imu', raw))
+        self.raws.append(raw)
+
+    def interleave(self, router: InputRouter, role: str, msg: Any) -> None:
+        """Add a headerless heading or speed after the IMU messages so far."""
+        self.interleaved.append((len(self.raws), *router.interleaved_value(role, msg)))
+        self.items.append((role, msg))
+
+    def take(self) -> tuple[list[tuple[str, Any]], list[bytes], Interleaved]:
+        """Return the inputs in order, the IMU messages, the interleaved ones; empty the run."""
+        out = (self.items, self.raws, Interleaved.of(self.interleaved))
+        self.items, self.raws, self.interleaved = [], [], []
+        return out
+
+
 class NavpropNode(Node):
     """Subscribe to IMU, heading and speed; publish the error budget."""
 
@@ -271,6 +305,9 @@ class NavpropNode(Node):
         # inputs published after this (ns) wait: an input's queue was not emptied
         self._horizon = math.inf
         self._seq = 0
+        # bench/node_throughput.py --baseline-deserialize: the IMU deserialised by rclpy and
+        # handled one by one, the path before the serialised batches (for comparison only)
+        self._imu_raw = not os.environ.get('NAVPROP_IMU_DESERIALIZE')
         self._kick = self.create_guard_condition(self._on_kick)
         self._reorder = self.create_timer(_REORDER_S, self._on_kick, autostart=False,
                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -354,8 +391,10 @@ class NavpropNode(Node):
         for role in self.router.roles():
             events = SubscriptionEventCallbacks(use_default_callbacks=False,
                                                 message_lost=self._lost_callback(role))
+            # the IMU arrives serialised and is decoded by the replay's CDR decoder, in batches
             sub = self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
-                                           event_callbacks=events)
+                                           event_callbacks=events,
+                                           raw=role == 'imu' and self._imu_raw)
             self._subs.append(sub)
         self._input_subs = list(zip(self.router.roles(), self._subs))
         self.last_snapshot: Snapshot | None = None
@@ -450,13 +489,22 @@ class NavpropNode(Node):
         pending, horizon = self._pending, self._horizon
         started = time.monotonic()
         ready_ns = time.monotonic_ns() - int(_REORDER_S * 1e9)
+        run = _ImuRun()
         while pending and pending[0][0] <= horizon and pending[0][2] <= ready_ns:
             if time.monotonic() - started > _BATCH_S:
+                self._feed_run(run)
                 self._health.cut += 1
                 self._kick.trigger()
                 return
             item_role, item = heapq.heappop(pending)[3:]
-            self._handle(item_role, item)
+            if item_role == 'imu' and self.router.use_header and self._imu_raw:
+                run.add(item)
+            elif run.raws and item_role in _HEADERLESS and math.isfinite(self.engine.now):
+                run.interleave(self.router, item_role, item)
+            else:
+                self._feed_run(run)
+                self._handle_serialised(item_role, item)
+        self._feed_run(run)
         if pending and self._reorder.is_canceled():
             self._reorder.reset()
         elif not pending and not self._reorder.is_canceled():
@@ -508,6 +556,56 @@ class NavpropNode(Node):
             self.last_receive[role] = now
             self.last_receive_wall[role] = time.monotonic()
             self.position.take(role, msg)
+        self._report(result, started)
+
+    def _feed_run(self, run: _ImuRun) -> None:
+        """Feed a run of serialised IMU messages (and the headings and speeds among them).
+
+        Decoded at once (:func:`~navprop_ros.cdr.decode_imu_cdr`) and fed
+        through the router's batch path, which gives what :meth:`_handle`
+        gives one by one (the replay feeds its bags the same way). Messages
+        that do not share one CDR layout are handled one by one.
+        """
+        if not run.raws:
+            return
+        items, raws, interleaved = run.take()
+        batch = decode_imu_cdr(raws)
+        if batch is None:
+            for role, item in items:
+                self._handle_serialised(role, item)
+            return
+        now = self._now_s()
+        self._check_clock(now)
+        started = time.perf_counter()
+        try:
+            result = self.router.feed_imu_batch(batch, np.full(len(batch), now), interleaved)
+        except Exception as exc:  # noqa: B902 - an engine bug must not end the node
+            self._internal_error(f'{type(exc).__name__}: {exc} (handling imu)')
+            return
+        finally:
+            # counted once handled: a reader of the counts sees the engine's state after them
+            self.received.update(role for role, _ in items)
+        for role in {role for role, _ in items}:  # each feeds the engine input of its name
+            if result.counts.get(f'{role}.accepted', 0):
+                self.last_receive[role] = now
+                self.last_receive_wall[role] = time.monotonic()
+        self._report(result, started)
+
+    def _handle_serialised(self, role: str, msg: Any) -> None:
+        """Handle one input; a serialised IMU message is deserialised first."""
+        if role == 'imu' and self._imu_raw:
+            try:
+                msg = deserialize_message(msg, Imu)
+            except Exception as exc:  # noqa: B902 - whatever rclpy raises on bad bytes
+                self.received[role] += 1
+                self._log_rejection(self.engine.reject(
+                    'imu', 'conversion_error', f'imu message not a CDR sensor_msgs/msg/Imu: '
+                    f'{exc}').rejection)
+                return
+        self._handle(role, msg)
+
+    def _report(self, result: FeedResult, started: float) -> None:
+        """Log what the engine refused and publish the snapshots it completed."""
         if result.rejection is not None:
             self._log_rejection(result.rejection)
         for snapshot in result.snapshots:
