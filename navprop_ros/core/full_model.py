@@ -424,6 +424,10 @@ class FullModel:
                              if n in ('gyro_bias_instability', 'rate_random_walk')]
         self._accel_shaped = [j for j, n in enumerate(active)
                               if n in ('accel_bias_instability', 'accel_bias_random_walk')]
+        #: the terms without shaping states (white noise into the navigation state), and the rest
+        self._white = [j for j, n in enumerate(active)
+                       if n in ('angle_random_walk', 'velocity_random_walk')]
+        self._shaped = [j for j in range(len(active)) if j not in self._white]
         for j, name in enumerate(active):
             if name in decay:
                 self._a_tpl[j, _N:, _N:] = -np.diag(decay[name])
@@ -477,6 +481,7 @@ class FullModel:
         for j in self._accel_shaped:
             d[j, _N:] = 1.0 / ws ** 2
         self._sa9 = d_nav[:, None] / d_nav[None, :]
+        self._sq9 = d_nav[:, None] * d_nav[None, :]
         self._sa = d[:, :, None] / d[:, None, :]
         self._sq = d[:, :, None] * d[:, None, :]
         self._baro_coupling = None
@@ -754,16 +759,26 @@ class FullModel:
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        phi, psi, _ = taylor_discretise(f_nav * self._sa9, None, dt_s)
+        m = len(self.active_noise)
+        a_j, q_j = self.noise_system(kin, f_nav) if m else (None, None)
+        white, shaped = self._white, self._shaped
+        # the white-noise terms drive the navigation state directly: their transition is
+        # the navigation one, so their Q_d comes from the same series
+        q_white = q_j[white, :_N, :_N] * self._sq9 if white else None
+        phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s)
         phi = phi / self._sa9
         psi = psi / self._sa9
-        if self.active_noise:
-            a_j, q_j = self.noise_system(kin, f_nav)
-            phi_j, _, q_d = taylor_discretise(a_j * self._sa, q_j * self._sq, dt_s)
-            phi_j = phi_j / self._sa
-            q_d = q_d / self._sq
-        else:
-            phi_j = q_d = np.zeros((0, _NA, _NA))
+        phi_j = np.zeros((m, _NA, _NA))
+        q_d = np.zeros((m, _NA, _NA))
+        if white:
+            phi_j[white, :_N, :_N] = phi
+            phi_j[white, _N:, _N:] = np.eye(_NS)
+            q_d[white, :_N, :_N] = q_w / self._sq9
+        if shaped:
+            sa, sq = self._sa[shaped], self._sq[shaped]
+            phi_s, _, q_s = taylor_discretise(a_j[shaped] * sa, q_j[shaped] * sq, dt_s)
+            phi_j[shaped] = phi_s / sa
+            q_d[shaped] = q_s / sq
         out = (phi, psi @ b, phi_j, q_d)
         for arr in out:
             arr.setflags(write=False)
