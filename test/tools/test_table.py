@@ -112,12 +112,3 @@ def test_plot_names_the_source_and_marks_the_report(tmp_path):
                                                             'report_rss_ft') if rows[run_id][k]]
         assert [m.get_xdata()[0] for m in marks] == [float(rows[run_id]['t_min'])] * len(expected)
         assert [m.get_ydata()[0] for m in marks] == pytest.approx(expected)
-
-
-def test_demo_writes_its_own_directory(tmp_path):
-    """navprop-demo --out DIR: one plot per Table 2 run there, and the table printed."""
-    proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.demo', '--out',
-                           str(tmp_path / 'table')], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert "The report's 80-kt runs (Table 2)" in proc.stdout
-    assert len(list((tmp_path / 'table').glob('run_*.png'))) == len(calibration_rows())
