@@ -441,12 +441,19 @@ class NavpropNode(Node):
         the timers (diagnostics, stale checks), the services and the signals,
         and memory stays bounded (DDS keeps, and drops, what is not taken).
         """
-        taken = [(info['source_timestamp'], role, msg)]
+        self._collect([(info['source_timestamp'], role, msg)])
+        self._drain()
+
+    def _collect(self, taken: list) -> None:
+        """Add ``taken`` and the inputs queued in DDS to the pending inputs."""
         horizon = math.inf
         if len(self._pending) < _BATCH_MAX * len(self._input_subs):
             horizon = self._take_queued(taken)
-        else:
+        elif taken:
             self._health.cut += 1
+        self._horizon = horizon
+        if not taken:
+            return
         wall_ns = time.time_ns()
         late = sum(1 for item in taken if wall_ns - item[0] > _LATE_DELIVERY_S * 1e9)
         self._health.taken(len(taken), late, math.isfinite(horizon),
@@ -455,8 +462,6 @@ class NavpropNode(Node):
         for stamp_ns, item_role, item in taken:
             self._seq += 1
             heapq.heappush(self._pending, (stamp_ns, self._seq, taken_ns, item_role, item))
-        self._horizon = horizon
-        self._drain()
 
     def _take_queued(self, taken: list) -> float:
         """Take queued inputs, at most :data:`_BATCH_MAX` per input.
@@ -511,6 +516,9 @@ class NavpropNode(Node):
             self._reorder.cancel()
 
     def _on_kick(self) -> None:
+        # take what is queued first: the executor serves timers before subscriptions, and an
+        # input queued now was published before (or after) those waiting
+        self._collect([])
         self._drain()
 
     def _check_clock(self, now: float) -> None:
