@@ -58,18 +58,24 @@ class FixPlan:
     gains : tuple of ndarray, shape (9, 2) each
         ``filter``: the navigator's gain at each fix, ``[dr, dv, phi]`` (m,
         m/s, rad, ENU) per metre of east and north innovation.
+    noise_m : tuple of ndarray, shape (2,) each
+        The fixes' own errors (east, north, m), one per fix, shared by every
+        run (a recorded fix); empty: each run draws its own from ``sigma_m``.
     """
 
     steps: tuple[int, ...]
     mode: str = 'reset'
     sigma_m: tuple[float, float] = (0.0, 0.0)
     gains: tuple[NDArray[np.float64], ...] = ()
+    noise_m: tuple[NDArray[np.float64], ...] = ()
 
     def __post_init__(self) -> None:
         if self.mode not in ('reset', 'filter'):
             raise ConfigError(f'fixes.mode: {self.mode!r} is not one of (reset, filter)')
         if self.mode == 'filter' and len(self.gains) != len(self.steps):
             raise ConfigError('fixes: filter mode needs one (9, 2) gain per fix')
+        if self.noise_m and len(self.noise_m) != len(self.steps):
+            raise ConfigError('fixes: noise_m needs one (east, north) error per fix')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -241,7 +247,10 @@ def _apply_fix(j: int, plan: FixPlan, state: list, traj: Trajectory, k: int,
     """Apply fix ``j`` after step ``k`` to ``state = [lat, lon, alt, vel, mat]`` in place."""
     lat, lon, alt, vel, mat = state
     n = lat.shape[0]
-    noise = rng.standard_normal((n, 2)) * np.asarray(plan.sigma_m, float)
+    if plan.noise_m:
+        noise = np.broadcast_to(np.asarray(plan.noise_m[j], float), (n, 2))
+    else:
+        noise = rng.standard_normal((n, 2)) * np.asarray(plan.sigma_m, float)
     _, _, _, r_n, r_e = earth_terms(traj.lat[k], traj.alt[k], np.zeros(3))
     if plan.mode == 'reset':
         state[0] = traj.lat[k] + noise[:, 1] / r_n
@@ -274,7 +283,8 @@ def run_monte_carlo(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuEr
     rng : numpy.random.Generator
         Noise source.
     output_steps : sequence of int
-        Record the errors after these many steps (0: at alignment).
+        Record the errors after these many steps (0: at alignment; at a fix's
+        step, before the fix: the error the fix sees).
     alignment : str
         ``'optical'`` or ``'self'`` (module docstring).
     mech : Mechanisation
@@ -311,13 +321,13 @@ def run_monte_carlo(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuEr
     for k in range(int(out_steps.max()) + 1):
         if k:
             _step(state, traj, k - 1, sensors, d_t[k - 1], mech, loop)
-        if k in fix_at:
-            _apply_fix(fix_at[k], fixes, state, traj, k, rng)
         i = np.searchsorted(out_steps, k)
         if i < out_steps.size and out_steps[i] == k:
             pos[:, i] = position_error_enu(state[0], state[1], state[2], traj.lat[k],
                                            traj.lon[k], traj.alt[k])
             vel[:, i] = state[3] - traj.vel[k]
+        if k in fix_at:
+            _apply_fix(fix_at[k], fixes, state, traj, k, rng)
     return MonteCarloResult(steps=out_steps, time_s=out_steps * dt, pos_err=pos, vel_err=vel)
 
 

@@ -8,8 +8,10 @@ time), ``rates`` (message rates, Hz), ``trajectory`` (level ``legs`` of
 heading, speed and duration joined by turns at ``turn_rate_dps``),
 ``coefficients`` (1-sigma, datasheet units as in the node's parameters),
 ``realisation``, ``model_step_s``, ``imu`` (noise, LSB, frame), ``temperature``,
-``fixes`` (a period or a list of times, noise, outage windows; none when
-absent) and ``topics``. Every bad key or value raises
+``fixes`` (a period or a list of times, noise, outage windows, what the
+navigator does with a fix: ``mode``; none when absent), ``ins_truth``
+(``strapdown``, the default, or the circular ``report_model`` of the tuner's
+self-test) and ``topics``. Every bad key or value raises
 :class:`~navprop_ros.tools.errors.ScenarioError` naming the file and the key.
 """
 
@@ -26,6 +28,7 @@ from navprop_ros.tools.errors import ScenarioError
 
 __all__ = ['load_scenario', 'scenario_from_tree', 'Scenario', 'Start', 'Rates', 'Leg', 'Route',
            'ImuSpec', 'TemperatureSpec', 'FixSpec', 'Topics', 'DEFAULTS', 'REALISATIONS',
+           'FIX_MODES', 'INS_TRUTHS',
            'positive']
 
 #: the scenario keys and their defaults
@@ -46,13 +49,18 @@ DEFAULTS: dict[str, Any] = {
             'accel_lsb_mps2': 2.0 ** -12, 'frame_id': 'imu_link'},
     'temperature': {'mean_c': 20.0, 'amplitude_c': 2.0, 'period_s': 3600.0},
     'fixes': None,
+    'ins_truth': 'strapdown',
     'topics': {'imu': '/imu', 'heading': '/heading', 'speed': '/speed',
                'temperature': '/temperature', 'fix': '/fix', 'ins': '/ins/fix'},
 }
 _FIX_DEFAULTS: dict[str, Any] = {'period_s': 60.0, 'times_s': None, 'sigma_m': 1.0,
-                                 'sigma_up_m': 2.0, 'outages': []}
+                                 'sigma_up_m': 2.0, 'outages': [], 'mode': 'reset'}
+#: what the simulated navigator does with a fix (see :mod:`navprop_ros.tools.strapdown_ins`)
+FIX_MODES = ('reset', 'filter')
 #: the ways to draw the error coefficients (see :mod:`navprop_ros.tools.simulate`)
 REALISATIONS = ('per_segment', 'constant', 'nominal')
+#: where the INS solution comes from (see :mod:`navprop_ros.tools.simulate`)
+INS_TRUTHS = ('strapdown', 'report_model')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -117,7 +125,9 @@ class TemperatureSpec:
 class FixSpec:
     """Reference fixes: every ``period_s`` or at ``times_s`` (s from start), noise in m.
 
-    ``outages`` are ``(start_s, end_s)`` windows without fixes.
+    ``outages`` are ``(start_s, end_s)`` windows without fixes. ``mode`` is
+    what the simulated navigator does with a fix: ``reset`` overwrites its
+    position, ``filter`` is a loosely coupled error-state Kalman filter.
     """
 
     period_s: float
@@ -125,6 +135,7 @@ class FixSpec:
     sigma_m: float
     sigma_up_m: float
     outages: tuple[tuple[float, float], ...]
+    mode: str = 'reset'
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -159,6 +170,7 @@ class Scenario:
     temperature: TemperatureSpec
     fixes: FixSpec | None
     topics: Topics
+    ins_truth: str = 'strapdown'
 
 
 def positive(value: Any, name: str, *, zero: bool = False) -> float:
@@ -250,6 +262,12 @@ def _outage(window: Any, j: int) -> tuple[float, float]:
     return start, end
 
 
+def _ins_truth(value: Any) -> str:
+    if value not in INS_TRUTHS:
+        raise ScenarioError(f'ins_truth: {value!r} is not one of {", ".join(INS_TRUTHS)}')
+    return str(value)
+
+
 def _fixes(value: Any) -> FixSpec | None:
     if value is None:
         return None
@@ -260,7 +278,10 @@ def _fixes(value: Any) -> FixSpec | None:
     outages = tree['outages']
     if not isinstance(outages, list):
         raise ScenarioError('fixes.outages: expected a list of [start_s, end_s]')
+    if tree['mode'] not in FIX_MODES:
+        raise ScenarioError(f"fixes.mode: {tree['mode']!r} is not one of {', '.join(FIX_MODES)}")
     return FixSpec(
+        mode=str(tree['mode']),
         period_s=positive(tree['period_s'], 'fixes.period_s'),
         times_s=None if times is None else tuple(
             _finite(x, f'fixes.times_s[{k}]') for k, x in enumerate(times)),
@@ -315,6 +336,7 @@ def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
             amplitude_c=_finite(temp['amplitude_c'], 'temperature.amplitude_c'),
             period_s=positive(temp['period_s'], 'temperature.period_s')),
         fixes=_fixes(sc['fixes']),
+        ins_truth=_ins_truth(sc['ins_truth']),
         topics=Topics(**{k: _text(v, f'topics.{k}') for k, v in sc['topics'].items()}))
 
 

@@ -15,16 +15,16 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.earth import G0, OMEGA_IE, radii_of_curvature
-from navprop_ros.core.model import Kinematics
-from navprop_ros.core.report_model import ReportModel
-from navprop_ros.core.sources import SourceCoefficients
-from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG
 from navprop_ros.tools.scenario import Scenario
+from navprop_ros.tools.strapdown_ins import run_strapdown_ins, scenario_errors
 from navprop_ros.tools.trajectory import MessageTimes, Trajectory
 
 __all__ = ['AidingInputs', 'InsErrors', 'ImuSamples', 'aiding_inputs', 'draw_ins_errors',
            'imu_samples', 'noisy_speed', 'fix_altitude_noise']
+
+#: the navigators' random stream (with the scenario's seed)
+_NAV_STREAM = 12
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,7 +52,8 @@ class InsErrors:
     Attributes
     ----------
     segments : list of ndarray, shape (12,)
-        The coefficient vector of each segment between fixes, SI.
+        Each navigator's random constants (one per segment between fixes
+        with ``realisation: per_segment``), SI.
     ins : dict
         INS position error (east, north), m, by INS message time (ns from start).
     fix : dict
@@ -99,74 +100,24 @@ def aiding_inputs(traj: Trajectory, times: MessageTimes) -> AidingInputs:
                         speed_held_mps=held(times.speed, speed))
 
 
-def _kinematics(heading_rad: float, speed_mps: float) -> Kinematics:
-    return Kinematics(heading_rad=heading_rad, speed_mps=speed_mps,
-                      mat_lb=mat_lb_from_heading(heading_rad))
+def draw_ins_errors(sc: Scenario, times: MessageTimes, rng: np.random.Generator) -> InsErrors:
+    """Draw the fixes' errors; return them and the strapdown navigators' INS error.
 
-
-class _Drift:
-    """The report's model along the grid, with the drawn coefficients of the segment."""
-
-    def __init__(self, sc: Scenario, traj: Trajectory, inputs: AidingInputs,
-                 rng: np.random.Generator) -> None:
-        self.sc = sc
-        self.rng = rng
-        self.sigma = sc.coefficients.as_vector()
-        self.grid_ns = np.round(traj.t_s * 1e9).astype(np.int64)
-        self.inputs = inputs
-        self.model = ReportModel(SourceCoefficients.from_vector(np.abs(self.sigma) + 1e-30),
-                                 simplex_triad(), _kinematics(float(inputs.heading_held_rad[0]),
-                                                              float(inputs.speed_held_mps[0])))
-        self.j = 0
-        self.coeff = self.draw()
-        self.segments = [self.coeff.copy()]
-        self.e_prev = np.zeros(2)
-
-    def draw(self) -> NDArray[np.float64]:
-        if self.sc.realisation == 'nominal':
-            return self.sigma.copy()
-        return self.rng.standard_normal(12) * np.abs(self.sigma)
-
-    def error_at(self, ev_ns: int) -> NDArray[np.float64]:
-        """Propagate to the last grid point at or before ``ev_ns``; return the INS error."""
-        step = self.sc.model_step_s
-        held_h, held_v = self.inputs.heading_held_rad, self.inputs.speed_held_mps
-        while self.j + 1 < self.grid_ns.size and self.grid_ns[self.j + 1] <= ev_ns:
-            self.model.propagate(step, _kinematics(float(held_h[self.j]), float(held_v[self.j])))
-            self.j += 1
-        return self.model.position_sensitivity() @ self.coeff + self.e_prev
-
-    def fix(self, sigma_m: float, sigma_up_m: float) -> NDArray[np.float64]:
-        """Draw a fix's noise; the INS restarts from it (a new segment if per_segment)."""
-        noise = self.rng.standard_normal(2) * sigma_m
-        self.model.reset_position(np.diag([sigma_m ** 2, sigma_m ** 2, sigma_up_m ** 2]))
-        self.e_prev = noise
-        if self.sc.realisation == 'per_segment':
-            self.coeff = self.draw()
-            self.segments.append(self.coeff.copy())
-        return noise
-
-
-def draw_ins_errors(sc: Scenario, traj: Trajectory, times: MessageTimes, inputs: AidingInputs,
-                    rng: np.random.Generator) -> InsErrors:
-    """Draw the coefficients and fix noise; return the INS error at each INS output and fix.
-
-    The INS is position-updated at every fix, as the node's budget is (see
-    :mod:`navprop_ros.tools.simulate`).
+    The fix errors come from ``rng`` (east, north per fix, ``fixes.sigma_m``);
+    the navigators (:mod:`navprop_ros.tools.strapdown_ins`) draw their sensor
+    errors from a generator of their own, seeded from ``sc.seed``.
     """
-    drift = _Drift(sc, traj, inputs, rng)
     fixes = sc.fixes
-    ins_set = set(int(x) for x in times.ins)
-    fix_set = set(int(x) for x in times.fix)
-    ins_err: dict[int, NDArray[np.float64]] = {}
-    fix_err: dict[int, NDArray[np.float64]] = {}
-    for ev in sorted(ins_set | fix_set):
-        err = drift.error_at(ev)
-        if ev in ins_set:
-            ins_err[ev] = err
-        if ev in fix_set and fixes is not None:
-            fix_err[ev] = drift.fix(fixes.sigma_m, fixes.sigma_up_m)
-    return InsErrors(segments=drift.segments, ins=ins_err, fix=fix_err)
+    nav_rng = np.random.default_rng([sc.seed, _NAV_STREAM])
+    if fixes is None:  # no INS output: one navigator's constants for the IMU messages
+        errors = scenario_errors(sc, 1, nav_rng)
+        return InsErrors(segments=[np.concatenate([
+            errors.misalignment[0], errors.accel_bias[0], errors.accel_scale_factor[0],
+            errors.gyro_bias[0]])], ins={}, fix={})
+    noise = rng.standard_normal((times.fix.size, 2)) * fixes.sigma_m
+    run = run_strapdown_ins(sc, times, noise, nav_rng)
+    return InsErrors(segments=run.segments, ins=run.ins,
+                     fix={int(ns): e for ns, e in zip(times.fix, noise)})
 
 
 def _true_imu(sc: Scenario, traj: Trajectory, imu_ns: NDArray[np.int64]):

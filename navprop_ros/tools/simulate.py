@@ -20,32 +20,24 @@ The bag holds:
   ``sensor_msgs/msg/Temperature``;
 - ``/fix`` ``sensor_msgs/msg/NavSatFix``: the reference, true position plus
   drawn noise with its diagonal covariance, none inside an outage;
-- ``/ins/fix`` ``sensor_msgs/msg/NavSatFix``: the free-inertial navigation
-  solution, true position plus the INS error.
+- ``/ins/fix`` ``sensor_msgs/msg/NavSatFix``: the navigation solution of a
+  strapdown navigator, true position plus its error.
 
-The INS error comes from the report's model, not from a nonlinear strapdown
-mechanisation (``navprop_ros.core.strapdown`` was a first, slow cut being
-written alongside, with no settled API): a
-:class:`~navprop_ros.core.report_model.ReportModel` is propagated along
-the trajectory (heading and speed held as the messages give them, steps of
-``model_step_s``: 0.1 s, the node's default grid) and its
-sensitivities ``S(t)`` (east, north per unit coefficient) are multiplied by a
-drawn coefficient vector ``c`` (each coefficient normal with the scenario's
-value as 1-sigma, from ``seed``).
-
-Design for a fair consistency statement: the INS is position-updated at
-every fix, as the node's budget is: its error restarts from that fix's error
-(the model's ``reset_position``), and with ``realisation: per_segment`` a new
-independent ``c`` is drawn for each segment between fixes. The INS error at
-the end of a segment, ``S c + e_prev``, minus the new fix's noise ``e``, then
-has exactly the covariance the budget predicts plus the fix covariance, and
-the epochs are independent draws (neighbours share one fix noise, small
-against the drift), so containment at 95 % is a binomial fraction about
-0.95. ``realisation: constant`` keeps one ``c`` for the whole bag: the case
-:mod:`navprop_ros.tools.tune` recovers. ``realisation: nominal`` uses the
-coefficients themselves (signed) as ``c``. Fixes and INS outputs are stamped
-10 ms after the node's 1-s publish ticks, so the last budget before a fix is
-the prediction for it.
+The INS error comes from no error model: sampled navigators integrate the
+nonlinear WGS-84 strapdown mechanisation along the scenario's motion with
+sampled sensor errors (the coefficients as 1-sigma random constants, the
+IMU's white noise as random walks) and do with each fix what ``fixes.mode``
+says (``reset``: overwrite the position; ``filter``: a loosely coupled
+error-state Kalman filter); see :mod:`navprop_ros.tools.strapdown_ins`. With
+``realisation: per_segment`` each segment between fixes is published from
+another independent navigator (each carried through every earlier fix), so
+the epochs of a consistency check are independent draws; ``constant``
+publishes one navigator; ``nominal`` uses the coefficients themselves.
+The ``/imu`` messages carry the first navigator's constant biases; the
+navigators integrate the motion's exact increments (at 1-s steps), not the
+quantised 10-Hz messages. Fixes and INS outputs are stamped 10 ms after the
+node's 1-s publish ticks, so the last budget before a fix is the prediction
+for it.
 """
 
 import sys
@@ -74,7 +66,7 @@ class SimResult:
     Attributes
     ----------
     segments : list of ndarray
-        The coefficient vector (12,) of each segment, SI.
+        Each navigator's random constants (12,), SI.
     fix_times : list of float
         Stamps of the published fixes, s.
     messages : dict
@@ -95,8 +87,13 @@ def simulate(sc: Scenario, out: Path) -> SimResult:
     traj = build_trajectory(sc)
     times = message_times(sc, traj.duration_s)
     inputs = aiding_inputs(traj, times)
-    # the draws, in this order: coefficients and fix noise, IMU noise, speed noise, fix height
-    ins = draw_ins_errors(sc, traj, times, inputs, rng)
+    # the draws, in this order: fix noise, IMU noise, speed noise, fix height (the
+    # navigators draw from a stream of their own)
+    if sc.ins_truth == 'report_model':
+        from navprop_ros.tools.report_model_ins import draw_report_model_ins_errors
+        ins = draw_report_model_ins_errors(sc, traj, times, inputs, rng)
+    else:
+        ins = draw_ins_errors(sc, times, rng)
     imu = imu_samples(sc, traj, times.imu, ins.segments[0], rng)
     speed = noisy_speed(inputs.speed_mps, rng)
     fix_up = fix_altitude_noise(sc, times.fix.size, rng)

@@ -12,7 +12,8 @@ from navprop_ros.core.earth import radii_of_curvature
 from navprop_ros.core.units import DEG
 from navprop_ros.tools.scenario import FixSpec, Route, Scenario, Start
 
-__all__ = ['Trajectory', 'MessageTimes', 'build_trajectory', 'profile', 'positions',
+__all__ = ['Trajectory', 'MessageTimes', 'build_trajectory', 'profile', 'route_pieces',
+           'positions',
            'sample_times_ns', 'message_times', 'TICK_OFFSET_S']
 
 #: fixes and INS outputs come this long after the node's 1-s publish ticks, s
@@ -62,7 +63,7 @@ class MessageTimes:
     fix: NDArray[np.int64]
 
 
-def _pieces(route: Route) -> list[tuple[float, float, float, float, float]]:
+def route_pieces(route: Route) -> list[tuple[float, float, float, float, float]]:
     """Return ``(duration, h0, dh/dt, v0, dv/dt)`` of each leg and turn (rad, m/s)."""
     rate = route.turn_rate_dps * DEG
     pieces = []
@@ -86,7 +87,7 @@ _Arrays3 = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 def profile(route: Route, step_s: float) -> _Arrays3:
     """Return ``(t, heading_rad, speed_mps)`` sampled every ``step_s`` along the route."""
-    pieces = _pieces(route)
+    pieces = route_pieces(route)
     total = sum(p[0] for p in pieces)
     t = np.arange(0.0, total + 1e-9, step_s)
     hdg = np.zeros_like(t)

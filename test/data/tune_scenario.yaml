@@ -36,3 +36,4 @@ fixes:
   sigma_m: 0.2
   sigma_up_m: 0.5
   times_s: [900, 3000, 4500, 7200, 8400, 10800, 12600, 13600, 16200, 17600, 19800, 21500, 24000, 25100, 27000, 29300]
+ins_truth: report_model  # the tuner fits the report model: its INS is the report model's (circular)
