@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 5700000000000
     message_count: 86645
-    path: rr.mcap
+    path: report_run.mcap
     starting_time:
       nanoseconds_since_epoch: 1700000000000000000
   message_count: 86645
   relative_file_paths:
-  - rr.mcap
+  - report_run.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 1700000000000000000

@@ -4,6 +4,9 @@
 name: fixes
 seed: 11
 start: {lat_deg: 45.0, lon_deg: 7.6, alt_m: 500.0, time_s: 1700200000.0}
+# the IMU of the report's test values: the four random constants below and no white
+# noise (the report's Table 1 has none), so the default parameters describe it
+imu: {gyro_noise_rps: 0.0, accel_noise_mps2: 0.0}
 rates: {imu_hz: 10.0, heading_hz: 2.0, speed_hz: 2.0, temperature_hz: 0.2, ins_hz: 1.0}
 trajectory:
   turn_rate_dps: 3.0

@@ -4,6 +4,9 @@
 name: survey
 seed: 7
 start: {lat_deg: 52.0, lon_deg: 4.4, alt_m: 150.0, time_s: 1700100000.0}
+# the IMU of the report's test values: the four random constants below and no white
+# noise (the report's Table 1 has none), so the default parameters describe it
+imu: {gyro_noise_rps: 0.0, accel_noise_mps2: 0.0}
 rates: {imu_hz: 10.0, heading_hz: 2.0, speed_hz: 2.0, temperature_hz: 0.2, ins_hz: 1.0}
 trajectory:
   turn_rate_dps: 3.0

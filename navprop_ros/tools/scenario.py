@@ -38,7 +38,7 @@ DEFAULTS: dict[str, Any] = {
     'start': {'lat_deg': 37.4, 'lon_deg': -122.0, 'alt_m': 300.0, 'time_s': 1.7e9},
     'rates': {'imu_hz': 10.0, 'heading_hz': 2.0, 'speed_hz': 2.0, 'temperature_hz': 0.2,
               'ins_hz': 1.0},
-    'trajectory': {'legs': [], 'turn_rate_dps': 3.0},
+    'trajectory': {'legs': [], 'turn_rate_dps': 3.0, 'accel_mps2': 0.5},
     'coefficients': {'misalignment_arcsec': [30.0, 30.0, 30.0],
                      'accel_bias_ug': [50.0, 50.0, 50.0],
                      'accel_scale_factor_ppm': [60.0, 60.0, 60.0],
@@ -95,10 +95,16 @@ class Leg:
 
 @dataclass(frozen=True, kw_only=True)
 class Route:
-    """The legs in order, joined by turns at ``turn_rate_dps`` (deg/s)."""
+    """The legs in order, joined by turns at ``turn_rate_dps`` (deg/s).
+
+    Between two legs of one heading and different speeds the speed changes
+    along track at ``accel_mps2`` (m/s^2); in a turn it changes evenly over
+    the turn.
+    """
 
     legs: tuple[Leg, ...]
     turn_rate_dps: float
+    accel_mps2: float = 0.5
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,7 +248,8 @@ def _route(tree: Mapping[str, Any]) -> Route:
     if not isinstance(legs, list) or not legs:
         raise ScenarioError('trajectory.legs: expected a non-empty list of legs')
     return Route(legs=tuple(_leg(leg, i) for i, leg in enumerate(legs)),
-                 turn_rate_dps=positive(tree['turn_rate_dps'], 'trajectory.turn_rate_dps'))
+                 turn_rate_dps=positive(tree['turn_rate_dps'], 'trajectory.turn_rate_dps'),
+                 accel_mps2=positive(tree['accel_mps2'], 'trajectory.accel_mps2'))
 
 
 def _coefficients(tree: Mapping[str, Any]) -> SourceCoefficients:

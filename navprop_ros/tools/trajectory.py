@@ -77,6 +77,10 @@ def route_pieces(route: Route) -> list[tuple[float, float, float, float, float]]
                 duration = abs(turn) / rate
                 pieces.append((duration, heading, math.copysign(rate, turn), speed,
                                (v - speed) / duration))
+            elif abs(v - speed) > 1e-12:  # along track, at the route's acceleration
+                duration = abs(v - speed) / route.accel_mps2
+                pieces.append((duration, heading, 0.0, speed,
+                               math.copysign(route.accel_mps2, v - speed)))
         pieces.append((leg.duration_s, h, 0.0, v, 0.0))
         heading, speed = h, v
     return pieces
