@@ -9,7 +9,13 @@ Phases, each with a fresh subscriber process and one publisher in this process:
    messages per second received/processed, and their ratio;
 2. IMU paced at 1 kHz into each: CPU time per wall second, drops.
 
-Run: ``.venv/bin/python bench/node_throughput.py [--seconds 8]``.
+Run: ``.venv/bin/python bench/node_throughput.py [--seconds 8] [--model full|report]
+[--all-sources] [--baseline-deserialize]``. ``--baseline-deserialize`` runs the
+node with the old IMU path (rclpy deserialises each message into a Python
+object, handled one by one) so the gain of the serialised, batched path shows
+side by side. The last line is machine-readable:
+``cpu_ratio=R throughput_ratio=T drops=N model=M sources=K`` (``K``: budget
+terms with a non-zero source).
 """
 
 import argparse
@@ -34,21 +40,64 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def _start_subscriber(kind: str, env: dict) -> subprocess.Popen:
+#: every stochastic and temperature source on (``--all-sources``), datasheet units
+ALL_SOURCES = {
+    'sources.gyro_scale_factor_ppm': 20.0, 'sources.angle_random_walk_deg_per_sqrt_h': 0.005,
+    'sources.velocity_random_walk_mps_per_sqrt_h': 0.01,
+    'sources.gyro_bias_instability_dph': 0.005, 'sources.accel_bias_instability_ug': 20.0,
+    'sources.rate_random_walk_dph_per_sqrt_h': 0.001,
+    'sources.accel_bias_random_walk_ug_per_sqrt_h': 5.0,
+    'sources.accel_bias_temp_coeff_ug_per_degc': 10.0,
+    'sources.gyro_bias_temp_coeff_dph_per_degc': 0.001,
+}
+
+
+def node_overrides(model: str, all_sources: bool) -> dict:
+    """Return the node's parameters (besides the defaults) for a run."""
+    out = {'input_qos': 'reliable', 'publish_rate_hz': 1.0, 'model': model}
+    if all_sources:
+        out.update({key: [value] * 3 for key, value in ALL_SOURCES.items()})
+    return out
+
+
+def active_sources(overrides: dict) -> int:
+    """Return the number of budget terms with a non-zero source under these parameters.
+
+    Counted on the model itself: terms whose covariance is non-zero after a
+    minute of turning cruise with the sensor 10 degC off its calibration
+    temperature.
+    """
+    import numpy as np
+    from navprop_ros import params as params_mod
+    from navprop_ros.core.model import Kinematics
+    values = params_mod.validate(overrides)
+    kin = Kinematics(heading_rad=0.9, speed_mps=41.0, mat_lb=np.eye(3),
+                     omega_ib_b=np.array([0.01, -0.01, 0.02]),
+                     temperature_c=values['temperature.calibration_c'] + 10.0)
+    model = params_mod.engine_config(values).make_model(kin)
+    model.propagate(60.0, kin)
+    return int(np.count_nonzero(np.trace(model.term_covariances(), axis1=1, axis2=2) > 0))
+
+
+def _start_subscriber(kind: str, env: dict, overrides: dict) -> subprocess.Popen:
     if kind == 'null':
         cmd = [sys.executable, str(HERE / 'null_subscriber.py'), 'reliable']
     else:
         profile = ['-m', 'cProfile', '-o', os.environ['NAVPROP_PROFILE']] \
             if os.environ.get('NAVPROP_PROFILE') else []
-        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args',
-               '-p', 'input_qos:=reliable', '-p', 'publish_rate_hz:=1.0',
+        params = []
+        for key, value in overrides.items():
+            text = '[' + ', '.join(map(str, value)) + ']' if isinstance(value, list) else value
+            params += ['-p', f'{key}:={text}']
+        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args', *params,
                '--log-level', 'navprop:=error']
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             env=env)
 
 
-def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: dict) -> dict:
-    proc = _start_subscriber(kind, env)
+def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: dict,
+           overrides: dict) -> dict:
+    proc = _start_subscriber(kind, env, overrides)
     imu_pub, heading_pub, speed_pub = pubs
     deadline = time.monotonic() + 20
     while imu_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -89,8 +138,22 @@ def main() -> int:
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=8.0)
+    parser.add_argument('--model', choices=('report', 'full'), default=None,
+                        help='error model (default: the parameters\' default)')
+    parser.add_argument('--all-sources', action='store_true',
+                        help='every stochastic and temperature source on')
+    parser.add_argument('--baseline-deserialize', action='store_true',
+                        help='the old IMU path: deserialised by rclpy, one by one')
     args = parser.parse_args()
+    from navprop_ros.core.parameters import default_of
+    model = args.model or default_of('model')
+    overrides = node_overrides(model, args.all_sources)
+    sources = active_sources(overrides)
     env = dict(os.environ)
+    if args.baseline_deserialize:
+        env['NAVPROP_IMU_DESERIALIZE'] = '1'
+    else:
+        env.pop('NAVPROP_IMU_DESERIALIZE', None)
     env['ROS_DOMAIN_ID'] = str(200 + os.getpid() % 30)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     rclpy.init()
@@ -118,7 +181,7 @@ def main() -> int:
     for label, rate in (('1kHz', 1000.0), ('blast', None)):
         for kind in ('null', 'node'):
             counts.clear()
-            r = _phase(node, pubs, kind, args.seconds, rate, env)
+            r = _phase(node, pubs, kind, args.seconds, rate, env, overrides)
             if kind == 'node':
                 r['received'] = counts.get('imu', 0)
             results[(label, kind)] = r
@@ -130,9 +193,15 @@ def main() -> int:
     ratio = (node_b['received'] / node_b['elapsed']) / (null_b['received'] / null_b['elapsed'])
     cpu_ratio = (node_k['cpu'] / node_k['elapsed']) / (null_k['cpu'] / null_k['elapsed'])
     drops = node_k['sent'] - node_k['received']
-    print(f'throughput ratio node/null (blast): {ratio:.2f} (target >= 0.80)')
-    print(f'CPU ratio node/null at 1 kHz: {cpu_ratio:.2f} (target <= 1.5)')
+    path = 'deserialised one by one (baseline)' if args.baseline_deserialize \
+        else 'serialised, batched'
+    print(f'node: model {model}, {sources} sources, IMU {path}; load average '
+          f'{" ".join(f"{x:.2f}" for x in os.getloadavg())}')
+    print(f'throughput ratio node/null (blast): {ratio:.2f} (target >= 3)')
+    print(f'CPU ratio node/null at 1 kHz: {cpu_ratio:.2f} (target <= 0.8)')
     print(f'drops at 1 kHz: {drops} of {node_k["sent"]} (target 0)')
+    print(f'cpu_ratio={cpu_ratio:.3f} throughput_ratio={ratio:.3f} drops={drops} model={model} '
+          f'sources={sources}', flush=True)
     # stop and join the spin thread before the context goes: a thread still in
     # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()

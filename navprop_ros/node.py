@@ -436,13 +436,16 @@ class NavpropNode(Node):
 
         The work per callback is bounded: at most :data:`_BATCH_MAX` messages
         are taken from each input, and handling stops after :data:`_BATCH_S`
-        (the rest waits in order, handled by the next callback or the drain
-        guard condition), so under any input load the executor comes back to
+        (the rest waits in order, handled by the drain guard condition), so
+        under any input load the executor comes back to
         the timers (diagnostics, stale checks), the services and the signals,
         and memory stays bounded (DDS keeps, and drops, what is not taken).
         """
         self._collect([(info['source_timestamp'], role, msg)])
-        self._drain()
+        # handled by the reorder timer, every _REORDER_S: what has waited by then goes as
+        # one batch (at 1 kHz some 30 IMU messages), not one message per callback
+        if self._reorder.is_canceled():
+            self._reorder.reset()
 
     def _collect(self, taken: list) -> None:
         """Add ``taken`` and the inputs queued in DDS to the pending inputs."""
@@ -488,8 +491,9 @@ class NavpropNode(Node):
     def _drain(self) -> None:
         """Handle pending inputs published up to the horizon, for at most _BATCH_S.
 
-        An input is handled :data:`_REORDER_S` after it was taken, in order of
-        publication: the reorder timer runs while inputs wait.
+        An input is handled :data:`_REORDER_S` to twice that after it was
+        taken, in order of publication: the reorder timer runs while inputs
+        wait, and each of its calls handles what is ready as one batch.
         """
         pending, horizon = self._pending, self._horizon
         started = time.monotonic()
