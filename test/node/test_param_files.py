@@ -140,6 +140,6 @@ def test_ros_args_help_prints_usage_and_exits_2():
     proc = subprocess.run([str(BIN / 'navprop-node'), '--ros-args', '--help'],
                           capture_output=True, text=True, timeout=60, env=_env())
     assert proc.returncode == 2
-    assert proc.stderr.startswith('usage: navprop-node [--ros-args')
+    assert proc.stderr.startswith('usage: navprop-node [-h] [--version] [--ros-args')
     assert 'Traceback' not in proc.stderr
     assert '--params-file' in proc.stderr and 'exit status' in proc.stderr
