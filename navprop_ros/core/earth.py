@@ -1,6 +1,9 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Earth constants (WGS-84) and the Schuler frequency.
+"""Earth constants (WGS-84), the Schuler frequency, normal gravity and radii.
+
+The one home of the earth formulas: the error models, the strapdown
+mechanisation and the tools all use these (element-wise over arrays).
 
 The report's propagator uses a spherical earth of radius ``R0`` and the
 standard gravity ``G0``; with WGS-84's semi-major axis this gives the
@@ -8,12 +11,19 @@ standard gravity ``G0``; with WGS-84's semi-major axis this gives the
 """
 
 import math
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     'R0', 'G0', 'OMEGA_IE', 'FLATTENING', 'E2', 'SCHULER_FREQUENCY',
     'SCHULER_PERIOD', 'schuler_frequency', 'gravity_wgs84',
     'radii_of_curvature',
 ]
+
+#: a scalar, or an array of any shape (element-wise)
+FloatOrArray = TypeVar('FloatOrArray', float, NDArray[np.float64])
 
 #: WGS-84 semi-major axis, m
 R0 = 6378137.0
@@ -51,39 +61,43 @@ SCHULER_FREQUENCY = schuler_frequency()
 SCHULER_PERIOD = 2.0 * math.pi / SCHULER_FREQUENCY
 
 
-def gravity_wgs84(lat_rad: float, alt_m: float = 0.0) -> float:
+def gravity_wgs84(lat_rad: FloatOrArray, alt_m: FloatOrArray = 0.0) -> FloatOrArray:
     """Return normal gravity on the WGS-84 ellipsoid (Somigliana, free-air).
 
     Parameters
     ----------
-    lat_rad : float
+    lat_rad : float or ndarray, shape (...)
         Geodetic latitude, rad.
-    alt_m : float
+    alt_m : float or ndarray, shape (...)
         Height above the ellipsoid, m.
 
     Returns
     -------
-    float
+    float or ndarray, shape (...)
         Gravity magnitude, m/s^2.
     """
-    sin2 = math.sin(lat_rad) ** 2
-    g_surface = 9.7803253359 * (1.0 + 0.00193185265241 * sin2) / math.sqrt(1.0 - E2 * sin2)
-    return g_surface * (1.0 - 2.0 * alt_m / R0)
+    sin = np.sin(lat_rad)
+    sin2 = sin * sin
+    g_surface = 9.7803253359 * (1.0 + 0.00193185265241 * sin2) / np.sqrt(1.0 - E2 * sin2)
+    out: FloatOrArray = g_surface * (1.0 - 2.0 * alt_m / R0)
+    return out
 
 
-def radii_of_curvature(lat_rad: float) -> tuple[float, float]:
+def radii_of_curvature(lat_rad: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """Return the meridian and transverse radii of curvature of WGS-84.
 
     Parameters
     ----------
-    lat_rad : float
+    lat_rad : float or ndarray, shape (...)
         Geodetic latitude, rad.
 
     Returns
     -------
-    tuple of float
+    tuple of float or ndarray, shape (...)
         ``(r_meridian_m, r_transverse_m)``, m.
     """
-    sin2 = math.sin(lat_rad) ** 2
-    denom = 1.0 - E2 * sin2
-    return R0 * (1.0 - E2) / denom ** 1.5, R0 / math.sqrt(denom)
+    sin = np.sin(lat_rad)
+    denom = 1.0 - E2 * sin * sin
+    r_meridian: FloatOrArray = R0 * (1.0 - E2) / denom ** 1.5
+    r_transverse: FloatOrArray = R0 / np.sqrt(denom)
+    return r_meridian, r_transverse

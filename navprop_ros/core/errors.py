@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Errors raised by the pure-numpy core."""
 
-__all__ = ['NavpropError', 'ConfigError', 'InputError']
+__all__ = ['NavpropError', 'ConfigError']
 
 
 class NavpropError(Exception):
@@ -12,6 +12,3 @@ class NavpropError(Exception):
 class ConfigError(NavpropError, ValueError):
     """A coefficient, matrix or option is out of range or inconsistent."""
 
-
-class InputError(NavpropError, ValueError):
-    """An input sample (time, heading, speed, IMU) cannot be used."""

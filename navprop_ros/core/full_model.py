@@ -473,7 +473,6 @@ class FullModel:
         # every coupling of the Schuler loop is ~ws and the norm is physical
         ws, r = self.ws_e, self.r_e
         d_nav = np.array([1.0, 1.0, 1.0, 1.0 / ws, 1.0 / ws, 1.0 / ws, r, r, r])
-        self._d9 = d_nav
         d = np.ones((len(self.active_noise), _NA))
         d[:, :_N] = d_nav
         for j in self._gyro_shaped:
@@ -484,7 +483,6 @@ class FullModel:
         self._sq9 = d_nav[:, None] * d_nav[None, :]
         self._sa = d[:, :, None] / d[:, None, :]
         self._sq = d[:, :, None] * d[:, None, :]
-        self._baro_coupling = None
         if 'baro' in self.active_noise:
             wn = 1.0 / cfg.baro_loop_time_constant_s
             j = self.active_noise.index('baro')
@@ -505,7 +503,6 @@ class FullModel:
         # the velocity error's transport rate about up is as physical as the level ones:
         # without it, earth rate alone turns the stationary 24-h mode into Omega cos(lat)
         d_in[2, 3] = self._tan / re
-        self._d_in_static = d_in
         d_cor = d_in.copy()
         d_cor[1, 1] += -w[2] / rn   # 2 dW: the earth-rate part counted twice
         d_cor[2, 1] += w[1] / rn
@@ -819,10 +816,6 @@ class FullModel:
         """
         return self.nav_covariance()[_POS, _POS]
 
-    def velocity_covariance(self) -> NDArray[np.float64]:
-        """Return the (3, 3) velocity-error covariance, ENU, (m/s)^2."""
-        return self.nav_covariance()[_VEL, _VEL]
-
     def attitude_covariance(self) -> NDArray[np.float64]:
         """Return the (3, 3) attitude-error covariance about E, N, U, rad^2."""
         return self.nav_covariance()[_ATT, _ATT]
@@ -837,10 +830,6 @@ class FullModel:
     def position_error(self) -> NDArray[np.float64]:
         """Return the deterministic (east, north) error of the signed random constants, m."""
         return self.sens[:2] @ self.signed
-
-    def constant_sensitivity(self) -> NDArray[np.float64]:
-        """Return d(state)/d(constant), shape (9, 21), in :data:`CONSTANT_COLUMNS` order."""
-        return self.sens.copy()
 
     def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
         """Return the (2, 2) horizontal covariance with bounded terms at their peak.

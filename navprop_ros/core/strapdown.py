@@ -36,8 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.earth import E2, OMEGA_IE, R0
+from navprop_ros.core.earth import gravity_wgs84, OMEGA_IE, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG
 
 __all__ = [
@@ -137,14 +138,13 @@ def earth_terms(lat: NDArray[np.float64], alt: NDArray[np.float64],
     lat = np.asarray(lat, float)
     alt = np.asarray(alt, float)
     sin, cos = np.sin(lat), np.cos(lat)
-    denom = 1.0 - E2 * sin * sin
-    r_n = R0 * (1.0 - E2) / denom ** 1.5 + alt
-    r_e = R0 / np.sqrt(denom) + alt
+    r_meridian, r_transverse = radii_of_curvature(lat)
+    r_n = r_meridian + alt
+    r_e = r_transverse + alt
     omega_ie = OMEGA_IE * np.stack([np.zeros_like(lat), cos, sin], axis=-1)
     omega_el = np.stack([-vel[..., 1] / r_n, vel[..., 0] / r_e, vel[..., 0] * sin / cos / r_e],
                         axis=-1)
-    g_surface = 9.7803253359 * (1.0 + 0.00193185265241 * sin * sin) / np.sqrt(denom)
-    g = g_surface * (1.0 - 2.0 * alt / R0)
+    g = gravity_wgs84(lat, alt)
     gravity = np.stack([np.zeros_like(lat), np.zeros_like(lat), -g], axis=-1)
     return omega_ie, omega_el, gravity, r_n, r_e
 
@@ -270,16 +270,6 @@ class Trajectory:
     dv_b: NDArray[np.float64]
 
 
-def _mat_lb_from_heading(heading: NDArray[np.float64]) -> NDArray[np.float64]:
-    yaw = 0.5 * np.pi - np.asarray(heading, float)
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros(yaw.shape + (3, 3))
-    out[..., 0, 0], out[..., 0, 1] = c, -s
-    out[..., 1, 0], out[..., 1, 1] = s, c
-    out[..., 2, 2] = 1.0
-    return out
-
-
 def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 45.0,
                         lon_deg: float = 0.0, alt_m: float = 0.0, heading_deg: float = 0.0,
                         speed_mps: float = 0.0,
@@ -321,7 +311,7 @@ def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 
     if np.any(speed < -1e-9):
         raise ConfigError('trajectory: speed goes negative')
     vel = np.stack([speed * np.sin(heading), speed * np.cos(heading), np.zeros(n + 1)], axis=1)
-    mat_lb = _mat_lb_from_heading(heading)
+    mat_lb = np.array([mat_lb_from_heading(h) for h in heading.tolist()])
     lat = np.empty(n + 1)
     lon = np.empty(n + 1)
     alt = np.full(n + 1, float(alt_m))
