@@ -11,4 +11,3 @@ class NavpropError(Exception):
 
 class ConfigError(NavpropError, ValueError):
     """A coefficient, matrix or option is out of range or inconsistent."""
-
