@@ -19,7 +19,7 @@ from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.tools.bagio import Bag, check_roles, role_topics
 from navprop_ros.tools.errors import NoImuError, ToolError
 
-__all__ = ['ImuSeries', 'read_imu', 'imu_from_bag']
+__all__ = ['ImuSeries', 'read_imu', 'imu_from_bag', 'series_from_pieces']
 
 _BATCH = 8192
 
@@ -73,9 +73,10 @@ def _decode(bag: Bag, raws: list[bytes], msgtype: str) -> list[NDArray[np.float6
     return [arr[:, :1], arr[:, 1:4], arr[:, 4:7], arr[:, 7:11], arr[:, 11:12]]
 
 
-def imu_from_bag(bag: Bag, topic: str, *, progress: bool = False) -> list[list]:
+def imu_from_bag(bag: Bag, topic: str, *,
+                 progress: bool = False) -> list[list[NDArray[np.float64]]]:
     """Return the decoded pieces of one open bag's IMU topic (see :func:`read_imu`)."""
-    pieces: list[list] = []
+    pieces: list[list[NDArray[np.float64]]] = []
     raws: list[bytes] = []
     msgtype = bag.topics[topic].msgtype
     bar = None
@@ -98,6 +99,13 @@ def imu_from_bag(bag: Bag, topic: str, *, progress: bool = False) -> list[list]:
     return pieces
 
 
+def series_from_pieces(pieces: list[list[NDArray[np.float64]]], topic: str) -> ImuSeries:
+    """Return the decoded pieces of :func:`imu_from_bag` joined in order as one series."""
+    cols = [np.concatenate([p[i] for p in pieces]) for i in range(5)]
+    return ImuSeries(t=cols[0][:, 0], omega=cols[1], force=cols[2], quaternion=cols[3],
+                     has_quaternion=cols[4][:, 0] > 0.5, topic=topic)
+
+
 def read_imu(paths: Sequence[Path], remaps: dict[str, str], *,
              progress: bool = False) -> ImuSeries:
     """Read the ``imu`` role of the bags, in order, into one :class:`ImuSeries`.
@@ -108,7 +116,7 @@ def read_imu(paths: Sequence[Path], remaps: dict[str, str], *,
         A bad bag, a missing or wrong IMU topic, stamps that go backwards.
     """
     topic = role_topics(('imu',), remaps)['imu']
-    pieces: list[list] = []
+    pieces: list[list[NDArray[np.float64]]] = []
     for path in paths:
         with Bag(Path(path)) as bag:
             check_roles(bag, {'imu': topic}, remapped=set(remaps) & {'imu'},
@@ -116,12 +124,11 @@ def read_imu(paths: Sequence[Path], remaps: dict[str, str], *,
             pieces += imu_from_bag(bag, topic, progress=progress)
     if not pieces:
         raise NoImuError(f'{", ".join(map(str, paths))}: no IMU: topic {topic} has no messages')
-    cols = [np.concatenate([p[i] for p in pieces]) for i in range(5)]
-    t = cols[0][:, 0]
+    series = series_from_pieces(pieces, topic)
+    t = series.t
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         k = int(back[0])
         raise ToolError(f'{topic}: stamps do not increase at message {k + 1} '
                         f'({t[k]:.6f} s then {t[k + 1]:.6f} s)')
-    return ImuSeries(t=t, omega=cols[1], force=cols[2], quaternion=cols[3],
-                     has_quaternion=cols[4][:, 0] > 0.5, topic=topic)
+    return series

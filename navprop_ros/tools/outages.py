@@ -14,7 +14,7 @@ the outage with the WGS-84 strapdown mechanisation of
 time), and its horizontal error against the reference taken each second.
 
 The prediction is the node's own: a :class:`~navprop_ros.core.budget.BudgetEngine`
-built from ``--params`` (``params.engine_config``, as the node) is started
+built from ``--params`` by the node's pipeline (:mod:`navprop_ros.pipeline`) is started
 at the outage start with the reference heading and speed, position-reset
 with the reference covariance there, and fed the same IMU samples and the
 reference heading and speed through the outage. The reference's covariance
@@ -44,12 +44,13 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.strapdown import earth_terms, strapdown_step
 from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
-from navprop_ros.params import engine_config, mounting_matrix
+from navprop_ros.params import mounting_matrix
 from navprop_ros.tools.bagio import Bag, check_roles, parse_remaps, role_topics
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
-from navprop_ros.tools.errors import NoReferenceError, ParamsError, ToolError
-from navprop_ros.tools.imu_read import ImuSeries, imu_from_bag
-from navprop_ros.tools.replay import load_params, safe_output_dir
+from navprop_ros.tools.errors import NoReferenceError, ToolError
+from navprop_ros.tools.imu_read import ImuSeries, imu_from_bag, series_from_pieces
+from navprop_ros.tools.replay import safe_output_dir
+from navprop_ros.tools.replayer import load_params, tool_pipeline
 
 __all__ = ['main', 'main_exit', 'Reference', 'OutageRun', 'read_reference', 'run_outages',
            'outage_starts', 'summarise', 'NoWindowError']
@@ -305,10 +306,7 @@ def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
     not compared in an outage: a 1-s lookahead keeps it cheap.
     """
     quick = {**params, 'alert.lookahead_s': 1.0, 'alert.warn_before_s': 0.0}
-    try:
-        engine = BudgetEngine(engine_config(quick))
-    except Exception as exc:  # noqa: BLE001 - ConfigError from the parameter file
-        raise ParamsError(f'parameters: {exc}') from None
+    engine = tool_pipeline(quick).engine
     i0 = int(np.searchsorted(imu.t, start))
     t0 = float(imu.t[i0])
     engine.on_heading(t0, ref.heading_at(t0))
@@ -475,10 +473,7 @@ def load_run(bags: list[Path], remaps: dict[str, str], params: dict[str, Any], *
                               'odom': 'nav_msgs/msg/Odometry'})
         ref, _ = read_reference(bag, topics, reference, params['position.latitude_deg'])
         pieces = imu_from_bag(bag, topics['imu'], progress=progress)
-    cols = [np.concatenate([p[i] for p in pieces]) for i in range(5)]
-    imu = ImuSeries(t=cols[0][:, 0], omega=cols[1], force=cols[2], quaternion=cols[3],
-                    has_quaternion=cols[4][:, 0] > 0.5, topic=topics['imu'])
-    return imu, ref
+    return series_from_pieces(pieces, topics['imu']), ref
 
 
 def _parser() -> argparse.ArgumentParser:
