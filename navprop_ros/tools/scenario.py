@@ -18,13 +18,16 @@ self-test) and ``topics``. Every bad key or value raises
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, TYPE_CHECKING
 
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sources import SourceCoefficients
 from navprop_ros.core.units import KNOT
 from navprop_ros.params import read_yaml_mapping
 from navprop_ros.tools.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from navprop_ros.tools.simulate_static import StaticScenario
 
 __all__ = ['load_scenario', 'scenario_from_tree', 'Scenario', 'Start', 'Rates', 'Leg', 'Route',
            'ImuSpec', 'TemperatureSpec', 'FixSpec', 'Topics', 'DEFAULTS', 'REALISATIONS',
@@ -348,11 +351,12 @@ def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
 
 
 def load_scenario(path: Path,
-                  overrides: Mapping[str, Any] | None = None) -> Scenario | dict[str, Any]:
+                  overrides: Mapping[str, Any] | None = None) -> 'Scenario | StaticScenario':
     """Read and check a scenario file; ScenarioError names the file and the key.
 
     A file with a ``static:`` section is a static scenario
-    (:func:`navprop_ros.tools.simulate_static.load_static`, a checked mapping).
+    (:func:`navprop_ros.tools.simulate_static.load_static`, a frozen
+    :class:`~navprop_ros.tools.simulate_static.StaticScenario`).
 
     Parameters
     ----------

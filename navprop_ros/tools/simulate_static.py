@@ -21,19 +21,26 @@ tool (``navprop-allan``) is tested by recovering these values.
 """
 
 import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navprop_ros.core.earth import OMEGA_IE
 from navprop_ros.core.imu_noise import bias_random_walk, flicker_noise, white_noise
+from navprop_ros.core.parameters import si_factor
 from navprop_ros.core.strapdown import earth_terms
 from navprop_ros.core.rotations import mat_lb_from_heading
-from navprop_ros.core.units import DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
+from navprop_ros.core.units import DEG
 from navprop_ros.tools.errors import OutputPathError, ScenarioError
+from navprop_ros.tools.scenario import positive, Start
 
-__all__ = ['STATIC_DEFAULTS', 'load_static', 'simulate_static', 'static_overrides', 'imu_errors']
+__all__ = ['STATIC_DEFAULTS', 'load_static', 'simulate_static', 'static_overrides', 'imu_errors',
+           'StaticScenario', 'StaticSpec', 'GyroErrors', 'AccelErrors']
+
+Triple = tuple[float, float, float]
 
 _ZERO = [0.0, 0.0, 0.0]
 STATIC_DEFAULTS: dict[str, Any] = {
@@ -49,13 +56,64 @@ STATIC_DEFAULTS: dict[str, Any] = {
                   'bias_instability_ug': _ZERO, 'bias_random_walk_ug_per_sqrt_h': _ZERO},
     },
 }
-#: SI factor of each per-axis key (multiply the scenario value)
-_FACTORS = {
-    'bias_dph': DPH, 'angle_random_walk_deg_per_sqrt_h': DEG_PER_SQRT_H,
-    'bias_instability_dph': DPH, 'rate_random_walk_dph_per_sqrt_h': DPH / 60.0,
-    'bias_ug': MICRO_G, 'velocity_random_walk_mps_per_sqrt_h': MPS_PER_SQRT_H,
-    'bias_instability_ug': MICRO_G, 'bias_random_walk_ug_per_sqrt_h': MICRO_G / 60.0,
+#: the ``sources.*`` parameter whose unit each per-axis key has
+_SOURCE_OF = {
+    'bias_dph': 'sources.gyro_bias_dph',
+    'angle_random_walk_deg_per_sqrt_h': 'sources.angle_random_walk_deg_per_sqrt_h',
+    'bias_instability_dph': 'sources.gyro_bias_instability_dph',
+    'rate_random_walk_dph_per_sqrt_h': 'sources.rate_random_walk_dph_per_sqrt_h',
+    'bias_ug': 'sources.accel_bias_ug',
+    'velocity_random_walk_mps_per_sqrt_h': 'sources.velocity_random_walk_mps_per_sqrt_h',
+    'bias_instability_ug': 'sources.accel_bias_instability_ug',
+    'bias_random_walk_ug_per_sqrt_h': 'sources.accel_bias_random_walk_ug_per_sqrt_h',
 }
+#: SI factor of each per-axis key (multiply the scenario value), from the declarations
+_FACTORS = {key: si_factor(name) for key, name in _SOURCE_OF.items()}
+
+
+@dataclass(frozen=True, kw_only=True)
+class GyroErrors:
+    """Gyro errors per IMU axis (x, y, z), in the keys' units."""
+
+    bias_dph: Triple
+    angle_random_walk_deg_per_sqrt_h: Triple
+    bias_instability_dph: Triple
+    rate_random_walk_dph_per_sqrt_h: Triple
+
+
+@dataclass(frozen=True, kw_only=True)
+class AccelErrors:
+    """Accelerometer errors per IMU axis (x, y, z), in the keys' units."""
+
+    bias_ug: Triple
+    velocity_random_walk_mps_per_sqrt_h: Triple
+    bias_instability_ug: Triple
+    bias_random_walk_ug_per_sqrt_h: Triple
+
+
+@dataclass(frozen=True, kw_only=True)
+class StaticSpec:
+    """The ``static:`` section: duration (s), IMU rate (Hz), heading (deg), frame, topic."""
+
+    duration_s: float
+    imu_hz: float
+    heading_deg: float
+    frame_id: str
+    topic: str
+    gyro_lsb_rps: float
+    accel_lsb_mps2: float
+    gyro: GyroErrors
+    accel: AccelErrors
+
+
+@dataclass(frozen=True, kw_only=True)
+class StaticScenario:
+    """A checked static scenario (see the module docstring for the keys)."""
+
+    name: str
+    seed: int
+    start: Start
+    static: StaticSpec
 
 
 def _merge(base: dict, over: dict, where: str) -> dict:
@@ -73,90 +131,111 @@ def _merge(base: dict, over: dict, where: str) -> dict:
     return out
 
 
-def _number(value: Any, name: str, *, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value < 0 or (positive and value == 0):
-        kind = 'positive' if positive else 'non-negative'
-        raise ScenarioError(f'{name}: {value!r} must be a {kind} number')
+def _finite(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f'{name}: {value!r} must be a finite number')
     return float(value)
 
 
-def _triple(value: Any, name: str, *, signed: bool) -> np.ndarray:
+def _triple(value: Any, name: str, *, signed: bool) -> Triple:
     if not isinstance(value, list) or len(value) != 3:
         raise ScenarioError(f'{name}: expected 3 numbers (x, y, z)')
     if signed:
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                    and math.isfinite(v) for v in value):
             raise ScenarioError(f'{name}: expected 3 finite numbers')
-        return np.array(value, dtype=float)
-    return np.array([_number(v, f'{name}[{i}]', positive=False) for i, v in enumerate(value)])
+        x, y, z = (float(v) for v in value)
+    else:
+        x, y, z = (positive(v, f'{name}[{i}]', zero=True) for i, v in enumerate(value))
+    return x, y, z
 
 
-def load_static(tree: dict[str, Any], path: Path) -> dict[str, Any]:
+def _sensor(values: dict[str, Any], sensor: str) -> dict[str, Triple]:
+    """Return a sensor's per-axis errors checked (biases signed, the rest >= 0)."""
+    return {key: _triple(value, f'static.{sensor}.{key}', signed=key in ('bias_dph', 'bias_ug'))
+            for key, value in values.items()}
+
+
+def _seed(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ScenarioError(f'seed: {value!r} must be a non-negative integer')
+    return value
+
+
+def _static_spec(st: dict[str, Any]) -> StaticSpec:
+    return StaticSpec(
+        duration_s=positive(st['duration_s'], 'static.duration_s'),
+        imu_hz=positive(st['imu_hz'], 'static.imu_hz'),
+        heading_deg=_finite(st['heading_deg'], 'static.heading_deg'),
+        frame_id=str(st['frame_id']), topic=str(st['topic']),
+        gyro_lsb_rps=positive(st['gyro_lsb_rps'], 'static.gyro_lsb_rps', zero=True),
+        accel_lsb_mps2=positive(st['accel_lsb_mps2'], 'static.accel_lsb_mps2', zero=True),
+        gyro=GyroErrors(**_sensor(st['gyro'], 'gyro')),
+        accel=AccelErrors(**_sensor(st['accel'], 'accel')))
+
+
+def load_static(tree: dict[str, Any], path: Path) -> StaticScenario:
     """Check a static scenario (already read); ScenarioError names the file and key."""
     try:
         sc = _merge(STATIC_DEFAULTS, tree, '')
-        st = sc['static']
-        for key in ('duration_s', 'imu_hz'):
-            _number(st[key], f'static.{key}', positive=True)
-        for key in ('gyro_lsb_rps', 'accel_lsb_mps2'):
-            _number(st[key], f'static.{key}', positive=False)
-        for sensor in ('gyro', 'accel'):
-            for key, value in st[sensor].items():
-                st[sensor][key] = _triple(value, f'static.{sensor}.{key}',
-                                          signed=key.startswith('bias_') and
-                                          key in ('bias_dph', 'bias_ug'))
+        return StaticScenario(
+            name=str(sc['name']), seed=_seed(sc['seed']),
+            start=Start(**{k: _finite(v, f'start.{k}') for k, v in sc['start'].items()}),
+            static=_static_spec(sc['static']))
     except ScenarioError as exc:
         raise ScenarioError(f'{path}: {exc}') from None
-    sc['kind'] = 'static'
-    return sc
 
 
-def _truth(sc: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _truth(sc: StaticScenario) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                        NDArray[np.float64]]:
     """Return ``(mat_lb, omega_b, force_b)`` of the IMU at rest."""
-    lat = sc['start']['lat_deg'] * DEG
-    alt = float(sc['start']['alt_m'])
-    mat_lb = mat_lb_from_heading(float(sc['static']['heading_deg']) * DEG)
+    lat = sc.start.lat_deg * DEG
+    alt = sc.start.alt_m
+    mat_lb = mat_lb_from_heading(sc.static.heading_deg * DEG)
     _, _, gravity, _, _ = earth_terms(np.array(lat), np.array(alt), np.zeros(3))
     omega_l = OMEGA_IE * np.array([0.0, math.cos(lat), math.sin(lat)])
     return mat_lb, mat_lb.T @ omega_l, mat_lb.T @ (-np.asarray(gravity))
 
 
-def imu_errors(sc: dict[str, Any], n_samples: int,
-               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def imu_errors(sc: StaticScenario, n_samples: int,
+               rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Return the gyro (rad/s) and accelerometer (m/s^2) errors, each shape (n, 3)."""
-    st = sc['static']
-    rate = float(st['imu_hz'])
+    st = sc.static
+    rate = st.imu_hz
     out = []
     for sensor, bias, white, flicker, walk in (
             ('gyro', 'bias_dph', 'angle_random_walk_deg_per_sqrt_h', 'bias_instability_dph',
              'rate_random_walk_dph_per_sqrt_h'),
             ('accel', 'bias_ug', 'velocity_random_walk_mps_per_sqrt_h', 'bias_instability_ug',
              'bias_random_walk_ug_per_sqrt_h')):
-        values = st[sensor]
-        err = np.tile(values[bias] * _FACTORS[bias], (n_samples, 1))
-        err += white_noise(rng, n_samples, rate, values[white] * _FACTORS[white])
-        err += flicker_noise(rng, n_samples, rate, values[flicker] * _FACTORS[flicker])
-        err += bias_random_walk(rng, n_samples, rate, values[walk] * _FACTORS[walk])
+        errors = getattr(st, sensor)
+
+        def si(key: str) -> NDArray[np.float64]:
+            return np.array(getattr(errors, key), dtype=float) * _FACTORS[key]
+        err = np.tile(si(bias), (n_samples, 1))
+        err += white_noise(rng, n_samples, rate, si(white))
+        err += flicker_noise(rng, n_samples, rate, si(flicker))
+        err += bias_random_walk(rng, n_samples, rate, si(walk))
         out.append(err)
     return out[0], out[1]
 
 
-def static_overrides(sc: dict[str, Any], imu_rate: float | None,
-                     duration_scale: float | None) -> dict[str, Any]:
-    """Apply ``--imu-rate`` (Hz) and ``--duration-scale`` to a static scenario."""
+def static_overrides(sc: StaticScenario, imu_rate: float | None,
+                     duration_scale: float | None) -> StaticScenario:
+    """Return a static scenario with ``--imu-rate`` (Hz) and ``--duration-scale`` applied."""
+    st = sc.static
     if imu_rate:
-        sc['static']['imu_hz'] = _number(imu_rate, '--imu-rate', positive=True)
+        st = replace(st, imu_hz=positive(imu_rate, '--imu-rate'))
     if duration_scale:
-        sc['static']['duration_s'] *= _number(duration_scale, '--duration-scale', positive=True)
-    return sc
+        st = replace(st, duration_s=st.duration_s * positive(duration_scale, '--duration-scale'))
+    return replace(sc, static=st)
 
 
 def _quantise(values: np.ndarray, lsb: float) -> np.ndarray:
     return np.round(values / lsb) * lsb if lsb > 0 else values
 
 
-def simulate_static(sc: dict[str, Any], out: Path):
+def simulate_static(sc: StaticScenario, out: Path):
     """Write the static scenario's bag to ``out`` (a new rosbag2 directory).
 
     Returns
@@ -174,25 +253,25 @@ def simulate_static(sc: dict[str, Any], out: Path):
     out = Path(out)
     if out.exists():
         raise OutputPathError(f'{out}: exists already; not overwriting')
-    st = sc['static']
-    rate = float(st['imu_hz'])
-    n = int(math.floor(float(st['duration_s']) * rate + 1e-9)) + 1
-    rng = np.random.default_rng(int(sc['seed']))
+    st = sc.static
+    rate = st.imu_hz
+    n = int(math.floor(st.duration_s * rate + 1e-9)) + 1
+    rng = np.random.default_rng(sc.seed)
     _, omega_b, force_b = _truth(sc)
     gyro_err, accel_err = imu_errors(sc, n, rng)
-    omega = _quantise(omega_b[None, :] + gyro_err, float(st['gyro_lsb_rps']))
-    force = _quantise(force_b[None, :] + accel_err, float(st['accel_lsb_mps2']))
-    yaw = math.pi / 2 - float(st['heading_deg']) * DEG  # ENU yaw of the FLU body
+    omega = _quantise(omega_b[None, :] + gyro_err, st.gyro_lsb_rps)
+    force = _quantise(force_b[None, :] + accel_err, st.accel_lsb_mps2)
+    yaw = math.pi / 2 - st.heading_deg * DEG  # ENU yaw of the FLU body
     quat = np.tile([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], (n, 1))
-    start_ns = int(round(float(sc['start']['time_s']) * 1e9))
+    start_ns = int(round(sc.start.time_s * 1e9))
     stamps = start_ns + np.round(np.arange(n) * (1e9 / rate)).astype(np.int64)
-    blob = encode_imu_cdr(stamps, quat, omega, force, frame_id=str(st['frame_id']),
+    blob = encode_imu_cdr(stamps, quat, omega, force, frame_id=st.frame_id,
                           covariances=IMU_COVARIANCES)
     writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     writer.open()
     try:
-        conn = writer.add_connection(str(st['topic']), 'sensor_msgs/msg/Imu',
+        conn = writer.add_connection(st.topic, 'sensor_msgs/msg/Imu',
                                      typestore=TYPESTORE)
         write = writer.write
         for k in range(n):

@@ -76,23 +76,23 @@ def allan_run(static_bag, tmp_path_factory):
 
 def test_recovers_the_simulated_noise_terms(allan_run):
     """ARW/VRW within 10 %, bias instability 30 %, RRW 25 %; each truth in its 95 % CI."""
-    scenario = load_scenario(STATIC)['static']
+    scenario = load_scenario(STATIC).static
     _, rows = allan_run
     for key, sensor, known_key, tolerance in KNOWN:
         for axis in range(3):
             value, low, high = rows[key, axis]
-            known = float(scenario[sensor][known_key][axis])
+            known = float(getattr(getattr(scenario, sensor), known_key)[axis])
             assert abs(value / known - 1.0) < tolerance, (key, axis, value, known)
             assert low <= known <= high, (key, axis, low, known, high)
 
 
 def test_accel_bias_random_walk_within_25_percent(allan_run):
     """The accelerometer twin of the rate random walk (no node parameter), within 25 %."""
-    scenario = load_scenario(STATIC)['static']
+    scenario = load_scenario(STATIC).static
     _, rows = allan_run
     for axis in range(3):
         value = rows['accel_bias_random_walk_ug_per_sqrt_h', axis][0]
-        known = float(scenario['accel']['bias_random_walk_ug_per_sqrt_h'][axis])
+        known = float(scenario.accel.bias_random_walk_ug_per_sqrt_h[axis])
         assert abs(value / known - 1.0) < 0.25, (axis, value, known)
 
 
@@ -116,8 +116,8 @@ def test_outputs_agree_with_the_table(allan_run):
     assert np.all(np.diff(csv['tau_s']) > 0)
     assert csv['clusters'][-1] >= 3
     # white gyro noise at the shortest tau: N / sqrt(tau)
-    scenario = load_scenario(STATIC)['static']
-    arw = scenario['gyro']['angle_random_walk_deg_per_sqrt_h'][0] * math.pi / 180 / 60
+    scenario = load_scenario(STATIC).static
+    arw = scenario.gyro.angle_random_walk_deg_per_sqrt_h[0] * math.pi / 180 / 60
     assert csv['gyro_x_rps'][0] == pytest.approx(arw / math.sqrt(0.01), rel=0.02)
     png = (out / 'allan.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000
