@@ -9,5 +9,5 @@ def pytest_configure(config):
         'markers', 'colcon: fast, ROS-free tests that colcon test also runs')
     config.addinivalue_line(
         'markers', 'slow: long Monte Carlo tests (minutes); they run in make test too')
-    for name in ('linter', 'flake8', 'pep257'):
+    for name in ('linter', 'flake8', 'pep257', 'mypy'):
         config.addinivalue_line('markers', f'{name}: lint checks')

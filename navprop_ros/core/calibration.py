@@ -106,7 +106,8 @@ def parse_run(row: dict[str, str]) -> ReportRun:
         raise ConfigError(f"column 'speed_kt': speed {values['speed_kt']:g} is negative")
 
     def triple(prefix: str, suffix: str) -> tuple[float, float, float]:
-        return tuple(values[f'{prefix}_{axis}_{suffix}'] for axis in 'xyz')
+        x, y, z = (values[f'{prefix}_{axis}_{suffix}'] for axis in 'xyz')
+        return x, y, z
 
     coefficients = SourceCoefficients.from_datasheet(
         misalignment_arcsec=triple('mis', 'arcsec'), accel_bias_ug=triple('acc_bias', 'ug'),
@@ -170,6 +171,7 @@ def derive_triad(rows: list[dict[str, str]]) -> NDArray[np.float64]:
         if col is None:
             raise ConfigError(f'no accelerometer-bias run for sensor axis {"xyz"[axis]}')
         col[2] = np.sqrt(max(0.0, 1.0 - col[0] ** 2 - col[1] ** 2))
+    axes = [col for col in columns if col is not None]  # all three
 
     signs: list[float | None] = [None, None, None]
     for row in rows:
@@ -178,7 +180,7 @@ def derive_triad(rows: list[dict[str, str]]) -> NDArray[np.float64]:
         if axis is None or signs[axis] is not None:
             continue
         eps = run.coefficients.gyro_bias[axis]
-        mat_ls = mat_lb_from_heading(run.heading_rad) @ np.column_stack(columns)
+        mat_ls = mat_lb_from_heading(run.heading_rad) @ np.column_stack(axes)
         sens = report_sensitivity(run.time_s, run.heading_rad, run.speed_mps, mat_ls)[0]
         level_part = sens[:, 9 + axis] - _azimuth_part(run, mat_ls[:, axis])
         observed = np.array([float(row['report_dx_ft']), float(row['report_dy_ft'])]) * FOOT
@@ -188,8 +190,8 @@ def derive_triad(rows: list[dict[str, str]]) -> NDArray[np.float64]:
     for axis, sign in enumerate(signs):
         if sign is None:
             raise ConfigError(f'no gyro-bias run for sensor axis {"xyz"[axis]}')
-        columns[axis][2] *= sign
-    return nearest_rotation(np.column_stack(columns))
+        axes[axis][2] *= sign
+    return nearest_rotation(np.column_stack(axes))
 
 
 def _azimuth_part(run: ReportRun, axis_l: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -198,7 +200,8 @@ def _azimuth_part(run: ReportRun, axis_l: NDArray[np.float64]) -> NDArray[np.flo
     t = run.time_s
     q = t * t - 2.0 * (1.0 - np.cos(ws * t)) / ws ** 2
     vel_l = run.speed_mps * np.array([np.sin(run.heading_rad), np.cos(run.heading_rad)])
-    return axis_l[2] * vel_l * q
+    out: NDArray[np.float64] = axis_l[2] * vel_l * q
+    return out
 
 
 @functools.cache

@@ -61,7 +61,8 @@ SCHULER_FREQUENCY = schuler_frequency()
 SCHULER_PERIOD = 2.0 * math.pi / SCHULER_FREQUENCY
 
 
-def gravity_wgs84(lat_rad: FloatOrArray, alt_m: FloatOrArray = 0.0) -> FloatOrArray:
+def gravity_wgs84(lat_rad: FloatOrArray, alt_m: float | NDArray[np.float64] = 0.0
+                  ) -> FloatOrArray:
     """Return normal gravity on the WGS-84 ellipsoid (Somigliana, free-air).
 
     Parameters

@@ -169,16 +169,16 @@ RunMaps = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
 @functools.lru_cache(maxsize=8)
 def _runs(horizons_s: tuple[float, ...]) -> tuple[tuple[float, int], ...]:
     """Split the horizons into runs of equal steps: ``[(dt_s, count), ...]``."""
-    runs: list[list] = []
+    runs: list[tuple[float, int]] = []
     previous = 0.0
     for horizon in horizons_s:
         dt = max(float(horizon) - previous, 0.0)
         previous = max(previous, float(horizon))
         if runs and runs[-1][0] == dt:
-            runs[-1][1] += 1
+            runs[-1] = (dt, runs[-1][1] + 1)
         else:
-            runs.append([dt, 1])
-    return tuple((dt, count) for dt, count in runs)
+            runs.append((dt, 1))
+    return tuple(runs)
 
 
 def _powers(phi: NDArray[np.float64], count: int) -> NDArray[np.float64]:
@@ -211,7 +211,9 @@ def _psd_root(q: NDArray[np.float64]) -> NDArray[np.float64]:
     scale = np.sqrt(np.clip(np.diagonal(q, axis1=-2, axis2=-1), 0.0, None))
     scale = np.where(scale > 0.0, scale, 1.0)
     w, v = np.linalg.eigh(q / (scale[..., :, None] * scale[..., None, :]))
-    return scale[..., :, None] * (v * np.sqrt(np.clip(w, 0.0, None))[..., None, :])
+    root: NDArray[np.float64] = scale[..., :, None] * (v * np.sqrt(np.clip(w, 0.0, None))
+                                                       [..., None, :])
+    return root
 
 
 def _run(one: tuple[NDArray[np.float64], ...], count: int,
@@ -259,4 +261,5 @@ def _gram(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def _pair_sum(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return ``a b^T`` over the last axis for stacks of two rows, (..., 2, 2)."""
-    return np.sum(a[..., :, None, :] * b[..., None, :, :], axis=-1)
+    out: NDArray[np.float64] = np.sum(a[..., :, None, :] * b[..., None, :, :], axis=-1)
+    return out

@@ -117,9 +117,10 @@ so a forecast costs a few batched matrix products.
 from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 import math
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from navprop_ros.core.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
@@ -170,7 +171,7 @@ def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _vec3(key: str, value, *, nonneg: bool = False) -> tuple[float, float, float]:
+def _vec3(key: str, value: ArrayLike, *, nonneg: bool = False) -> tuple[float, float, float]:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.size == 1:
         arr = np.repeat(arr, 3)
@@ -178,7 +179,7 @@ def _vec3(key: str, value, *, nonneg: bool = False) -> tuple[float, float, float
         raise ConfigError(f'{key}: expected one or three finite numbers, got {value!r}')
     if nonneg and np.any(arr < 0):
         raise ConfigError(f'{key}: values must be non-negative, got {arr.tolist()}')
-    return tuple(float(x) for x in arr)
+    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _zeros() -> tuple[float, float, float]:
@@ -328,7 +329,7 @@ class FullModelConfig:
                 raise ConfigError(f'{key}: {getattr(self, key)!r} is not one of {allowed}')
 
     @classmethod
-    def from_params(cls, params: dict) -> 'FullModelConfig':
+    def from_params(cls, params: dict[str, Any]) -> 'FullModelConfig':
         """Build from a parameter dictionary (e.g. ROS parameters under ``full.``).
 
         Raises
@@ -344,9 +345,9 @@ class FullModelConfig:
 
     @classmethod
     def from_coefficients(cls, coefficients: SourceCoefficients,
-                          **kwargs) -> 'FullModelConfig':
+                          **kwargs: Any) -> 'FullModelConfig':
         """Build with the report's sources (SI :class:`SourceCoefficients`) and options."""
-        data = coefficients.to_datasheet()
+        data: dict[str, Any] = dict(coefficients.to_datasheet())
         return cls(**data, **kwargs)
 
     def si(self, key: str) -> NDArray[np.float64]:
@@ -386,7 +387,8 @@ class FullModel:
         self.signed = config.constants_si()
         self.sigma = np.abs(self.signed)
         self._noise_setup()
-        self._cache: OrderedDict = OrderedDict()
+        # kinematics' matrices, step transitions and forecast plans, by key
+        self._cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
         self._cache_size = 512
         self.set_position(float(to_si('position.latitude_deg', config.latitude_deg)),
                           config.altitude_m)
@@ -627,7 +629,8 @@ class FullModel:
         p = self.nav_covariance()
         h = np.eye(_N)[:k]
         s = h @ p @ h.T + r
-        return np.linalg.lstsq(s, h @ p, rcond=1e-15)[0].T
+        gain = np.asarray(np.linalg.lstsq(s, h @ p, rcond=1e-15)[0].T, dtype=np.float64)
+        return gain
 
     def _kalman_update(self, rows: list[int], r: NDArray[np.float64]) -> None:
         """Joseph-form update of every part with the gain of the whole covariance."""
@@ -723,7 +726,7 @@ class FullModel:
         return a * self._mask1212, q * self._mask1212
 
     def _matrices(self, kin: Kinematics
-                  ) -> tuple[tuple, NDArray[np.float64], NDArray[np.float64]]:
+                  ) -> tuple[tuple[Any, ...], NDArray[np.float64], NDArray[np.float64]]:
         """Return ``(key, F, B)`` for ``kin``, cached on the kinematics.
 
         ``key`` identifies the kinematics (bit for bit); ``F`` is
@@ -734,7 +737,8 @@ class FullModel:
         key = (kin.heading_rad, kin.speed_mps, np.asarray(kin.mat_lb, float).tobytes(),
                np.asarray(kin.omega_ib_b, float).tobytes(),
                np.asarray(kin.f_ib_b, float).tobytes(), None if temp is None else float(temp))
-        hit = self._cache.get(key)
+        hit: tuple[tuple[Any, ...], NDArray[np.float64], NDArray[np.float64]] | None = \
+            self._cache.get(key)
         if hit is None:
             hit = (key, self.system_matrix(kin), self.input_matrix(kin))
             for arr in hit[1:]:
@@ -742,7 +746,7 @@ class FullModel:
             self._remember(key, hit)
         return hit
 
-    def _remember(self, key: tuple, value: tuple) -> None:
+    def _remember(self, key: tuple[Any, ...], value: Any) -> None:
         """Store ``value`` in the transition cache, dropping the oldest entry when full."""
         self._cache[key] = value
         if len(self._cache) > self._cache_size:
@@ -752,7 +756,7 @@ class FullModel:
         """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, cached on the kinematics."""
         kin_key, f_nav, b = self._matrices(kin)
         key = (dt_s, kin_key)
-        hit = self._cache.get(key)
+        hit: tuple[NDArray[np.float64], ...] | None = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
@@ -807,7 +811,9 @@ class FullModel:
     def nav_covariance(self) -> NDArray[np.float64]:
         """Return the (9, 9) covariance of ``[dr, dv, phi]`` (ENU; m, m/s, rad)."""
         scaled = self.sens * self.sigma[None, :]
-        return scaled @ scaled.T + self.cov_fix + self.noise_cov[:, :_N, :_N].sum(axis=0)
+        out: NDArray[np.float64] = (scaled @ scaled.T + self.cov_fix
+                                    + self.noise_cov[:, :_N, :_N].sum(axis=0))
+        return out
 
     def position_covariance(self) -> NDArray[np.float64]:
         """Return the (3, 3) position-error covariance, ENU, m^2.
@@ -846,7 +852,9 @@ class FullModel:
         u = (f_nav @ self.sens + b)[3:5]
         sens = self.envelope_columns(self.sens[:2], self.sens[3:5], u)
         scaled = sens * self.sigma[None, :]
-        return scaled @ scaled.T + self.cov_fix[:2, :2] + self.noise_cov[:, :2, :2].sum(axis=0)
+        out: NDArray[np.float64] = (scaled @ scaled.T + self.cov_fix[:2, :2]
+                                    + self.noise_cov[:, :2, :2].sum(axis=0))
+        return out
 
     def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
                          u: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -898,7 +906,7 @@ class FullModel:
         """
         kin_key, f_nav, b = self._matrices(kin)
         key = ('forecast', kin_key, tuple(horizons_s))
-        plan = self._cache.get(key)
+        plan: ForecastPlan | None = self._cache.get(key)
         if plan is None:
             plan = ForecastPlan.build(lambda dt_s: self._transition(dt_s, kin), f_nav[3:5],
                                       b[3:5], key[2])

@@ -45,7 +45,9 @@ def white_noise(rng: np.random.Generator, n_samples: int, rate_hz: float,
         Per-sample standard deviation ``density * sqrt(rate_hz)``.
     """
     density = np.asarray(density, dtype=float)
-    return rng.standard_normal((n_samples, density.size)) * density * np.sqrt(rate_hz)
+    out: NDArray[np.float64] = (rng.standard_normal((n_samples, density.size)) * density
+                                * np.sqrt(rate_hz))
+    return out
 
 
 def flicker_noise(rng: np.random.Generator, n_samples: int, rate_hz: float,

@@ -29,6 +29,7 @@ random-walk biases, all on the sensor axes.
 
 from dataclasses import dataclass
 import math
+from typing import Iterable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +41,8 @@ from navprop_ros.core.strapdown import (FULL_MECHANISATION, ImuErrors, Mechanisa
 
 __all__ = ['FixPlan', 'BaroLoop', 'MonteCarloResult', 'run_monte_carlo', 'triad_attitude']
 
+#: a float64 array (leading axis: runs)
+Array = NDArray[np.float64]
 _ZETA = 1.0 / math.sqrt(2.0)
 
 
@@ -135,11 +138,12 @@ def triad_attitude(f_b: NDArray[np.float64], w_b: NDArray[np.float64],
     -------
     ndarray, shape (..., 3, 3)
     """
-    def frame(f, w):
+    def frame(f: Array, w: Array) -> Array:
         a = f / np.linalg.norm(f, axis=-1, keepdims=True)
         b = np.cross(a, w)
         b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-        return np.stack([a, b, np.cross(a, b)], axis=-1)
+        out: Array = np.stack([a, b, np.cross(a, b)], axis=-1)
+        return out
 
     return frame(np.asarray(f_l, float), np.asarray(w_l, float)) @ np.swapaxes(
         frame(np.asarray(f_b, float), np.asarray(w_b, float)), -1, -2)
@@ -167,7 +171,8 @@ class _Sensors:
         acc = e.accel_bias + self.gm_a + self.rw_a + e.accel_temp_coeff * d_t
         return gyro, acc
 
-    def measure(self, dtheta_b, dv_b, d_t: float, *, noise: bool = True):
+    def measure(self, dtheta_b: Array, dv_b: Array, d_t: float, *,
+                noise: bool = True) -> tuple[Array, Array]:
         """Return the measured increments of one step, body axes, (n, 3) each."""
         e, dt = self.e, self.dt
         th_s = self.mat_sb @ dtheta_b
@@ -209,7 +214,7 @@ class _Baro:
         self.err = np.zeros(n)
         self.rng, self.dt = rng, dt
 
-    def correct(self, alt, vel, alt_true: float) -> None:
+    def correct(self, alt: Array, vel: Array, alt_true: float) -> None:
         """Apply half a step of the loop to ``alt`` (n,) and ``vel[:, 2]`` in place.
 
         Half before and half after each mechanisation step (Strang
@@ -230,7 +235,8 @@ def _initial_attitude(traj: Trajectory, sensors: _Sensors, errors: ImuErrors, d_
     """Return each run's attitude at alignment, (n, 3, 3)."""
     residual = rotvec_to_mat(errors.misalignment)
     if alignment == 'optical':
-        return traj.mat_lb[0] @ residual
+        optical: Array = traj.mat_lb[0] @ residual
+        return optical
     if alignment != 'self':
         raise ConfigError(f'alignment: {alignment!r} is not one of (optical, self)')
     th_m, dv_m = sensors.measure(traj.dtheta_b[0], traj.dv_b[0], d_t, noise=False)
@@ -242,7 +248,7 @@ def _initial_attitude(traj: Trajectory, sensors: _Sensors, errors: ImuErrors, d_
     return triad_attitude(dv_m, th_m, f_l, w_l) @ residual
 
 
-def _apply_fix(j: int, plan: FixPlan, state: list, traj: Trajectory, k: int,
+def _apply_fix(j: int, plan: FixPlan, state: list[Array], traj: Trajectory, k: int,
                rng: np.random.Generator) -> None:
     """Apply fix ``j`` after step ``k`` to ``state = [lat, lon, alt, vel, mat]`` in place."""
     lat, lon, alt, vel, mat = state
@@ -265,7 +271,8 @@ def _apply_fix(j: int, plan: FixPlan, state: list, traj: Trajectory, k: int,
 
 
 def run_monte_carlo(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuErrors,
-                    rng: np.random.Generator, *, output_steps, alignment: str = 'optical',
+                    rng: np.random.Generator, *, output_steps: Iterable[int],
+                    alignment: str = 'optical',
                     mech: Mechanisation = FULL_MECHANISATION,
                     temperature_c: NDArray[np.float64] | None = None,
                     fixes: FixPlan | None = None,
@@ -327,17 +334,20 @@ def run_monte_carlo(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuEr
                                            traj.lon[k], traj.alt[k])
             vel[:, i] = state[3] - traj.vel[k]
         if k in fix_at:
+            assert fixes is not None  # fix_at is empty without a plan
             _apply_fix(fix_at[k], fixes, state, traj, k, rng)
-    return MonteCarloResult(steps=out_steps, time_s=out_steps * dt, pos_err=pos, vel_err=vel)
+    return MonteCarloResult(steps=out_steps, time_s=np.asarray(out_steps * dt, dtype=np.float64),
+                            pos_err=pos, vel_err=vel)
 
 
-def _step(state: list, traj: Trajectory, k: int, sensors: _Sensors, d_t: float,
+def _step(state: list[Array], traj: Trajectory, k: int, sensors: _Sensors, d_t: float,
           mech: Mechanisation, loop: _Baro | None) -> None:
     """Advance every run by step ``k`` (from ``k`` to ``k + 1``) in place."""
     th_m, dv_m = sensors.measure(traj.dtheta_b[k], traj.dv_b[k], d_t)
     if loop is not None:
         loop.correct(state[2], state[3], traj.alt[k])
-    lat, lon, alt, vel, mat = strapdown_step(*state, th_m, dv_m, traj.dt_s, mech)
+    lat, lon, alt, vel, mat = strapdown_step(state[0], state[1], state[2], state[3], state[4],
+                                             th_m, dv_m, traj.dt_s, mech)
     if loop is None:
         alt = np.full(lat.shape, traj.alt[k + 1])
         vel[:, 2] = traj.vel[k + 1, 2]

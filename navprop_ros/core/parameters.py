@@ -340,7 +340,8 @@ def si_factor(name: str) -> float:
 
 def to_si(name: str, value: Any) -> NDArray[np.float64] | float:
     """Return ``value`` of parameter ``name`` in SI (an ndarray for a list)."""
-    return declaration(name).to_si(value)
+    out: NDArray[np.float64] | float = declaration(name).to_si(value)
+    return out
 
 
 def _cell(value: Any) -> str:

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import erf, ndtri
+from scipy.special import erf, ndtri  # type: ignore[import-untyped]
 
 from navprop_ros.core.errors import ConfigError
 
@@ -57,7 +57,7 @@ def _principal_sigmas(cov: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     return np.sqrt(l1), np.sqrt(l2)
 
 
-def containment_probability(cov: NDArray[np.float64], radius_m, *,
+def containment_probability(cov: NDArray[np.float64], radius_m: float | NDArray[np.float64], *,
                             nodes: int = 96) -> NDArray[np.float64]:
     """Return ``P(|x| <= radius)`` for ``x ~ N(0, cov[:2, :2])``.
 
@@ -113,7 +113,7 @@ def _radius_table(p: float) -> NDArray[np.float64]:
     covs[:, 0, 0] = 1.0
     covs[:, 1, 1] = _RATIOS[1:-1] ** 2
 
-    def excess(r):
+    def excess(r: NDArray[np.float64]) -> NDArray[np.float64]:
         return containment_probability(covs, r) - p
 
     lo = np.full(_RATIOS.size - 2, lo_end)

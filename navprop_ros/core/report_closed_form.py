@@ -27,7 +27,7 @@ including the ones that are not strictly physical (see docs/physics.md).
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from navprop_ros.core.earth import G0, R0, schuler_frequency
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
@@ -53,7 +53,8 @@ class ReportBreakdown:
     @property
     def total(self) -> NDArray[np.float64]:
         """Component-wise sum of all terms, shape (n, 2), m."""
-        return self.per_term.sum(axis=0)
+        out: NDArray[np.float64] = self.per_term.sum(axis=0)
+        return out
 
     @property
     def rss(self) -> NDArray[np.float64]:
@@ -62,10 +63,11 @@ class ReportBreakdown:
 
     def term(self, name: str) -> NDArray[np.float64]:
         """Return one term's (n, 2) error by name."""
-        return self.per_term[TERM_NAMES.index(name)]
+        out: NDArray[np.float64] = self.per_term[TERM_NAMES.index(name)]
+        return out
 
 
-def report_sensitivity(time_s, heading_rad: float, speed_mps: float,
+def report_sensitivity(time_s: ArrayLike, heading_rad: float, speed_mps: float,
                        mat_ls: NDArray[np.float64], *, radius_m: float = R0,
                        gravity_mps2: float = G0) -> NDArray[np.float64]:
     """Return the position error per unit coefficient (Table 1).
@@ -116,9 +118,9 @@ def report_sensitivity(time_s, heading_rad: float, speed_mps: float,
     return sens
 
 
-def report_position_error(time_s, heading_rad: float, speed_mps: float,
+def report_position_error(time_s: ArrayLike, heading_rad: float, speed_mps: float,
                           coefficients: SourceCoefficients,
-                          mat_ls: NDArray[np.float64], **loop) -> ReportBreakdown:
+                          mat_ls: NDArray[np.float64], **loop: float) -> ReportBreakdown:
     """Return the closed-form error of every term for the given coefficients.
 
     Parameters

@@ -40,7 +40,7 @@ import functools
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
+from scipy.linalg import expm  # type: ignore[import-untyped]
 
 from navprop_ros.core.earth import G0, R0, schuler_frequency
 from navprop_ros.core.errors import ConfigError
@@ -82,7 +82,7 @@ def _generator(ws: float, gravity: float) -> NDArray[np.float64]:
 @functools.lru_cache(maxsize=64)
 def _block_exponential(dt_s: float, ws: float, gravity: float) -> NDArray[np.float64]:
     """Return ``expm(G dt)`` of :func:`_generator` (read-only)."""
-    e = expm(_generator(ws, gravity) * dt_s)
+    e: NDArray[np.float64] = expm(_generator(ws, gravity) * dt_s)
     e.setflags(write=False)
     return e
 
@@ -288,7 +288,8 @@ class ReportModel:
         north does, so ``phi_N = theta_X`` and ``phi_E = -theta_Y``.
         """
         att = np.stack([-self.sens[5], self.sens[4], self.psi]) * self.sigma[None, :]
-        return att @ att.T
+        out: NDArray[np.float64] = att @ att.T
+        return out
 
     def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
         """Return the horizontal covariance with bounded terms at their envelope.
@@ -300,7 +301,8 @@ class ReportModel:
         """
         pos = self._envelope_sensitivity(self.sens[None], kin)[0]
         scaled = pos * self.sigma[None, :]
-        return scaled @ scaled.T + self.cov_fix[:2, :2]
+        out: NDArray[np.float64] = scaled @ scaled.T + self.cov_fix[:2, :2]
+        return out
 
     def _envelope_sensitivity(self, sens: NDArray[np.float64],
                               kin: Kinematics) -> NDArray[np.float64]:
@@ -373,4 +375,6 @@ class ReportModel:
         sens = self._future_state(kin, np.asarray(horizons_s, dtype=float))
         pos = self._envelope_sensitivity(sens, kin) if envelope else sens[:, 0:2] + sens[:, 6:8]
         scaled = pos * self.sigma[None, None, :]
-        return np.einsum('jak,jbk->jab', scaled, scaled) + self.cov_fix[None, :2, :2]
+        out: NDArray[np.float64] = (np.einsum('jak,jbk->jab', scaled, scaled)
+                                    + self.cov_fix[None, :2, :2])
+        return out

@@ -165,7 +165,8 @@ def nearest_rotation(mat: NDArray[np.float64]) -> NDArray[np.float64]:
     """
     u, _, vt = np.linalg.svd(np.asarray(mat, dtype=float))
     d = np.sign(np.linalg.det(u @ vt))
-    return u @ np.diag([1.0, 1.0, d]) @ vt
+    out: NDArray[np.float64] = u @ np.diag([1.0, 1.0, d]) @ vt
+    return out
 
 
 def check_rotation(mat: NDArray[np.float64], *, name: str = 'matrix',

@@ -10,7 +10,7 @@ every term.
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.parameters import si_factor
@@ -40,7 +40,7 @@ def group_of(term: str) -> str:
     return base if base and axis in AXES else term
 
 
-def _vec3(name: str, value) -> NDArray[np.float64]:
+def _vec3(name: str, value: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (3,):
         raise ConfigError(f'{name}: expected 3 numbers (x, y, z), got {arr.size}')
@@ -76,9 +76,10 @@ class SourceCoefficients:
             object.__setattr__(self, group, _vec3(group, getattr(self, group)))
 
     @classmethod
-    def from_datasheet(cls, *, misalignment_arcsec=(0, 0, 0), accel_bias_ug=(0, 0, 0),
-                       accel_scale_factor_ppm=(0, 0, 0),
-                       gyro_bias_dph=(0, 0, 0)) -> 'SourceCoefficients':
+    def from_datasheet(cls, *, misalignment_arcsec: ArrayLike = (0, 0, 0),
+                       accel_bias_ug: ArrayLike = (0, 0, 0),
+                       accel_scale_factor_ppm: ArrayLike = (0, 0, 0),
+                       gyro_bias_dph: ArrayLike = (0, 0, 0)) -> 'SourceCoefficients':
         """Build from datasheet units: arcsec, micro-g, ppm, deg/h.
 
         The factors are those of the ``sources.*`` parameter declarations

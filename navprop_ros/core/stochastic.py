@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
+from scipy.linalg import expm  # type: ignore[import-untyped]
 
 __all__ = [
     'doublings', 'van_loan', 'phi_and_integral', 'gauss_markov_psd',
@@ -145,7 +145,8 @@ def gauss_markov_psd(sigma: NDArray[np.float64] | float,
     ndarray
         PSD, ``u^2 / s``.
     """
-    return 2.0 * np.asarray(sigma, float) ** 2 / np.asarray(tau_s, float)
+    psd: NDArray[np.float64] = 2.0 * np.asarray(sigma, float) ** 2 / np.asarray(tau_s, float)
+    return psd
 
 
 def gauss_markov_discrete(sigma: NDArray[np.float64] | float, tau_s: NDArray[np.float64] | float,

@@ -32,6 +32,7 @@ out, even with a 1-s step).
 """
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,12 +42,18 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG
 
+if TYPE_CHECKING:
+    from navprop_ros.core.full_model import FullModelConfig
+
 __all__ = [
     'rotvec_to_mat', 'mat_to_rotvec', 'earth_terms', 'Mechanisation', 'FULL_MECHANISATION',
     'Leg', 'Trajectory',
     'generate_trajectory', 'strapdown_step', 'ImuErrors', 'sample_imu_errors',
     'simulate', 'position_error_enu',
 ]
+
+#: a float64 array (any shape; the leading axes are runs)
+Array = NDArray[np.float64]
 
 
 def rotvec_to_mat(rv: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -69,7 +76,7 @@ def rotvec_to_mat(rv: NDArray[np.float64]) -> NDArray[np.float64]:
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
     # I + a K + b K^2 with K^2 = v v^T - theta^2 I, written out (no stacked matmul)
-    out = b[..., None, None] * (rv[..., :, None] * rv[..., None, :])
+    out: Array = b[..., None, None] * (rv[..., :, None] * rv[..., None, :])
     diag = 1.0 - b * theta2
     x, y, z = a * rv[..., 0], a * rv[..., 1], a * rv[..., 2]
     out[..., 0, 0] += diag
@@ -92,7 +99,8 @@ def _rotate(rv: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArray[np.flo
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
     cross = np.cross(rv, vec)
-    return vec + a[..., None] * cross + b[..., None] * np.cross(rv, cross)
+    out: Array = vec + a[..., None] * cross + b[..., None] * np.cross(rv, cross)
+    return out
 
 
 def mat_to_rotvec(mat: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -114,7 +122,8 @@ def mat_to_rotvec(mat: NDArray[np.float64]) -> NDArray[np.float64]:
     sin = np.sin(theta)
     small = theta < 1e-6
     factor = np.where(small, 0.5 + theta ** 2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
-    return axis * factor[..., None]
+    out: NDArray[np.float64] = axis * factor[..., None]
+    return out
 
 
 def earth_terms(lat: NDArray[np.float64], alt: NDArray[np.float64],
@@ -171,7 +180,9 @@ class Mechanisation:
 FULL_MECHANISATION = Mechanisation()
 
 
-def _step_terms(lat, alt, vel, dt, mech: Mechanisation = FULL_MECHANISATION):
+def _step_terms(lat: Array, alt: Array, vel: Array, dt: float,
+                mech: Mechanisation = FULL_MECHANISATION
+                ) -> tuple[Array, Array, Array, Array, Array]:
     omega_ie, omega_el, gravity, r_n, r_e = earth_terms(lat, alt, vel)
     if not mech.earth_rate:
         omega_ie = np.zeros_like(omega_ie)
@@ -180,8 +191,10 @@ def _step_terms(lat, alt, vel, dt, mech: Mechanisation = FULL_MECHANISATION):
     return rotvec_to_mat(rv_in), rv_in, accel, r_n, r_e
 
 
-def strapdown_step(lat, lon, alt, vel, mat_lb, dtheta_b, dv_b, dt: float,
-                   mech: Mechanisation = FULL_MECHANISATION):
+def strapdown_step(lat: Array, lon: Array, alt: Array, vel: Array, mat_lb: Array,
+                   dtheta_b: Array, dv_b: Array, dt: float,
+                   mech: Mechanisation = FULL_MECHANISATION
+                   ) -> tuple[Array, Array, Array, Array, Array]:
     """Integrate one step of the mechanisation (module docstring); vectorised.
 
     Parameters
@@ -327,8 +340,9 @@ def generate_trajectory(legs: list[Leg], *, dt_s: float = 1.0, lat_deg: float = 
         half = rotvec_to_mat(0.5 * dtheta[k])
         dv[k] = half.T @ mat_lb[k].T @ rot_in.T @ (
             vel[k + 1] - vel[k] - acc * dt_s)
-    return Trajectory(dt_s=dt_s, time_s=np.arange(n + 1) * dt_s, heading_rad=heading,
-                      speed_mps=speed, lat=lat, lon=lon, alt=alt, vel=vel, mat_lb=mat_lb,
+    return Trajectory(dt_s=dt_s, time_s=np.arange(n + 1, dtype=np.float64) * dt_s,
+                      heading_rad=heading, speed_mps=speed, lat=lat, lon=lon, alt=alt, vel=vel,
+                      mat_lb=mat_lb,
                       dtheta_b=dtheta, dv_b=dv)
 
 
@@ -371,7 +385,8 @@ class ImuErrors:
     calibration_temperature_c: float = 20.0
 
 
-def sample_imu_errors(config, n_runs: int, rng: np.random.Generator) -> ImuErrors:
+def sample_imu_errors(config: 'FullModelConfig', n_runs: int,
+                      rng: np.random.Generator) -> ImuErrors:
     """Draw ``n_runs`` error sets from a :class:`~navprop_ros.core.full_model.FullModelConfig`.
 
     Each random constant is Gaussian with the configured magnitude as sigma.
@@ -389,8 +404,9 @@ def sample_imu_errors(config, n_runs: int, rng: np.random.Generator) -> ImuError
     -------
     ImuErrors
     """
-    def draw(key: str) -> NDArray[np.float64]:
-        return rng.standard_normal((n_runs, 3)) * np.abs(config.si(key))
+    def draw(key: str) -> Array:
+        out: Array = rng.standard_normal((n_runs, 3)) * np.abs(config.si(key))
+        return out
 
     return ImuErrors(
         misalignment=draw('misalignment_arcsec'),
@@ -411,7 +427,8 @@ def sample_imu_errors(config, n_runs: int, rng: np.random.Generator) -> ImuError
         calibration_temperature_c=config.calibration_temperature_c)
 
 
-def position_error_enu(lat_hat, lon_hat, alt_hat, lat, lon, alt) -> NDArray[np.float64]:
+def position_error_enu(lat_hat: Array, lon_hat: Array, alt_hat: Array, lat: Array, lon: Array,
+                       alt: Array) -> Array:
     """Return the position error in metres along E, N, U (the full model's ``dr``).
 
     ``dr_E = (R_E + h) cos(lat) dlon``, ``dr_N = (R_N + h) dlat``, ``dr_U = dh``.
