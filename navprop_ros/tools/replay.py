@@ -163,7 +163,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
                 outputs.close()
         result = replayer.result(bag_path, out_dir, len(series.rows), interrupted=not finished)
         start_s = bag.start_s
-    result.line = summary_line(result, series, start_s)
+    result = replace(result, line=summary_line(result, series, start_s))
     if write_outputs:
         (out_dir / 'budget.csv').write_text(series.csv())
         (out_dir / 'summary.txt').write_text(

@@ -70,7 +70,7 @@ class SnapshotSink(Protocol):
         """Take one snapshot."""
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class ReplayResult:
     """What a replay of one bag did (picklable, for the process pool).
 
@@ -106,9 +106,9 @@ class ReplayResult:
     out_dir: str
     read: int = 0
     processed: int = 0
-    rejected: Counter = field(default_factory=Counter)
+    rejected: Counter[str] = field(default_factory=Counter)
     snapshots: int = 0
-    counters: dict = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=dict)
     consistency: ConsistencyResult | None = None
     stopped: str | None = None
     interrupted: bool = False
@@ -366,13 +366,13 @@ class Replayer:
     def result(self, bag_path: Path, out_dir: Path, snapshots: int, *,
                interrupted: bool) -> ReplayResult:
         """Return the accounting (``line`` is left to the caller)."""
-        result = ReplayResult(bag=str(bag_path), out_dir=str(out_dir), read=self.read,
-                              processed=self.processed, rejected=self.rejected,
-                              snapshots=snapshots,
-                              counters=dict(sorted(self.engine.counters.items())),
-                              interrupted=interrupted, reference_read=self.reference_read)
-        if self.bag.stopped is not None:
-            result.stopped = self.bag.stopped.describe()
-        if self.inputs.with_reference:
-            result.consistency = evaluate(self.epochs(), self.params['alert.probability'])
-        return result
+        stopped = self.bag.stopped
+        consistency = evaluate(self.epochs(), self.params['alert.probability']) \
+            if self.inputs.with_reference else None
+        return ReplayResult(bag=str(bag_path), out_dir=str(out_dir), read=self.read,
+                            processed=self.processed, rejected=Counter(self.rejected),
+                            snapshots=snapshots,
+                            counters=dict(sorted(self.engine.counters.items())),
+                            consistency=consistency,
+                            stopped=None if stopped is None else stopped.describe(),
+                            interrupted=interrupted, reference_read=self.reference_read)
