@@ -86,8 +86,8 @@ def _imu_dtype(frame_len: int) -> np.dtype:
     """
     body = 12 + frame_len
     pad = -body % 8
-    fields = [('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
-              ('frame_len', '<u4'), ('frame', f'V{frame_len}')]
+    fields: list[tuple[Any, ...]] = [('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+                                     ('frame_len', '<u4'), ('frame', f'V{frame_len}')]
     if pad:
         fields.append(('pad', f'V{pad}'))
     fields += [('q', '<f8', (4,)), ('q_cov', '<f8', (9,)), ('w', '<f8', (3,)),

@@ -268,6 +268,9 @@ class _ImuRun:
 class NavpropNode(Node):
     """Subscribe to IMU, heading and speed; publish the error budget."""
 
+    #: the last snapshot published (None before the first)
+    last_snapshot: Snapshot | None
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(params_mod.NODE_NAME, **kwargs)
         self.values = self._declare_parameters()
@@ -397,7 +400,7 @@ class NavpropNode(Node):
                                            raw=role == 'imu' and self._imu_raw)
             self._subs.append(sub)
         self._input_subs = list(zip(self.router.roles(), self._subs))
-        self.last_snapshot: Snapshot | None = None
+        self.last_snapshot = None
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
         self._last_clock = -math.inf

@@ -133,7 +133,8 @@ def check_static(imu: ImuSeries) -> None:
 def _taus(rate_hz: float, duration_s: float) -> NDArray[np.float64]:
     longest = duration_s / 3.0
     count = int(math.floor(math.log2(longest * rate_hz))) + 1
-    return (2.0 ** np.arange(count)) / rate_hz
+    taus: NDArray[np.float64] = np.power(2.0, np.arange(count, dtype=np.float64)) / rate_hz
+    return taus
 
 
 def _check_length(result_terms: dict, duration_s: float, fit: str) -> None:

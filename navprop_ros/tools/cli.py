@@ -112,7 +112,7 @@ def parse_tool_args(parser: argparse.ArgumentParser, argv: list[str] | None,
     if hasattr(args, '_after_remap'):
         delattr(args, '_after_remap')
     action = next(a for a in parser._actions if a.dest == positional)
-    convert = action.type or str
+    convert = action.type if callable(action.type) else str
     setattr(args, positional, list(getattr(args, positional)) + [convert(v) for v in extra])
     if not getattr(args, positional):
         parser.error(f'the following arguments are required: {action.metavar or positional}')

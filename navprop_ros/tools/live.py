@@ -33,8 +33,9 @@ def to_ros2(obj: Any) -> Any:
             return [to_ros2(x) for x in obj]
         return obj
     cls = TYPESTORE.types[msgtype]
-    return cls(**{name: to_ros2(getattr(obj, name)) for name in cls.__dataclass_fields__
-                  if name != '__msgtype__'})
+    # rosbags' types are dataclasses; its MsgType protocol does not declare the fields
+    names = cls.__dataclass_fields__  # type: ignore[attr-defined]
+    return cls(**{name: to_ros2(getattr(obj, name)) for name in names if name != '__msgtype__'})
 
 
 def _msg_class(msgtype: str):

@@ -112,8 +112,10 @@ def term_covariances(params: dict[str, Any], imu: ImuSeries, ref: Reference, sta
             th = float(imu.t[hi - 1])
             engine.on_heading(th, ref.heading_at(th))
             engine.on_speed(th, float(np.hypot(*ref.velocity(th)[:2])))
+        assert engine.model is not None  # aligned at the outage start
         out.append(engine.model.term_covariances())
         a = b
+    assert engine.model is not None
     return tuple(engine.model.term_names), np.stack(out)
 
 
@@ -239,6 +241,7 @@ def run_tune(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, outage_s
     for s in starts[fit]:
         names, cov = term_covariances(params, imu, ref, float(s), outage_s)
         terms.append(cov)
+    assert names is not None  # at least one outage is fitted
     scales = fit_scales(names, np.stack(terms), cov_ref[fit], errors[fit])
     tuned = tuned_params(params, scales)
     fit_run = OutageRun(starts=starts[fit] - imu.t[0], seconds=seconds, error_en=errors[fit],

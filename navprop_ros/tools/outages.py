@@ -184,11 +184,14 @@ def read_reference(bag: Bag, topics: dict[str, str], kind: str | None,
         if odom is not None:
             ref = _with_odom(ref, odom)
         return ref, odom
+    if odom is None:
+        raise NoReferenceError(f'{bag.path}: no reference: {topics["odom"]} has no messages')
     return odom, odom
 
 
 def _with_odom(ref: Reference, odom: Reference) -> Reference:
     """Take velocity and heading from odom, resampled at the reference stamps."""
+    assert odom.vel is not None and odom.heading is not None  # an odom reference has both
     vel = np.stack([np.interp(ref.t, odom.t, odom.vel[:, k]) for k in range(3)], axis=-1)
     k = np.clip(np.searchsorted(odom.t, ref.t), 0, odom.t.size - 1)
     return Reference(**{**ref.__dict__, 'vel': vel, 'heading': odom.heading[k]})

@@ -21,9 +21,10 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, Sequence
+from typing import Any, cast, Protocol, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navprop_ros.cdr import decode_imu_cdr, ImuBatch
 from navprop_ros.core.config import ModelFactory
@@ -310,8 +311,8 @@ class Replayer:
         if batch is None:  # not one CDR layout: deserialised one by one
             batch = ImuBatch.from_messages(
                 [self.bag.deserialize(raw, 'sensor_msgs/msg/Imu') for raw in run.raws])
-        fed = self.router.feed_imu_batch(batch, np.array(run.log_ns, dtype=np.int64) * 1e-9,
-                                         Interleaved.of(run.interleaved))
+        receive_s = cast(NDArray[np.float64], np.array(run.log_ns, dtype=np.int64) * 1e-9)
+        fed = self.router.feed_imu_batch(batch, receive_s, Interleaved.of(run.interleaved))
         self._account(fed, len(batch) + len(run.interleaved))
         self._emit(fed.snapshots)
         run.clear()

@@ -92,7 +92,7 @@ class _Serialiser:
         }
         self.lat_deg = traj.lat_rad / DEG
         self.lon_deg = traj.lon_rad / DEG
-        self.calls: dict[str, Callable[[int], bytes]] = {
+        self.calls: dict[str, Callable[[int], memoryview]] = {
             'temperature': self._temperature, 'ins': self._ins, 'fix': self._fix}
 
     def data(self, role: str, k: int) -> bytes:
@@ -101,7 +101,7 @@ class _Serialiser:
             return self.rows[role][k].tobytes()
         return bytes(self.calls[role](k))
 
-    def _temperature(self, k: int) -> bytes:
+    def _temperature(self, k: int) -> memoryview:
         spec = self.sc.temperature
         ns = int(self.msgs.times.temperature[k])
         tc = spec.mean_c + spec.amplitude_c * math.sin(2 * math.pi * ns * 1e-9 / spec.period_s)
@@ -121,13 +121,13 @@ class _Serialiser:
         lo += err[0] / ((r_e + alt) * math.cos(la * DEG)) / DEG
         return la, lo
 
-    def _ins(self, k: int) -> bytes:
+    def _ins(self, k: int) -> memoryview:
         ns = int(self.msgs.times.ins[k])
         la, lo = self._position_deg(ns, self.msgs.ins.ins[ns])
         msg = _navsatfix(self.start_ns + ns, la, lo, self.traj.alt_m, np.zeros(9), 'ins')
         return TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/NavSatFix')
 
-    def _fix(self, k: int) -> bytes:
+    def _fix(self, k: int) -> memoryview:
         assert self.sc.fixes is not None
         ns = int(self.msgs.times.fix[k])
         la, lo = self._position_deg(ns, self.msgs.ins.fix[ns])

@@ -80,18 +80,18 @@ def source_label(run: ReportRun) -> str:
 
 def report_values(path: Path) -> dict[str, tuple[float | None, float | None, float | None]]:
     """Return the report's dx, dy, rss (ft) per run from the optional ``report_*_ft`` columns."""
-    out = {}
+    out: dict[str, tuple[float | None, float | None, float | None]] = {}
     reader = csv.DictReader(io.StringIO(path.read_text(encoding='utf-8-sig')))
     for row in reader:
         row = {(k or '').strip(): (v or '').strip() for k, v in row.items()
                if isinstance(v, str)}
-        values = []
+        values: list[float | None] = []
         for name in ('report_dx_ft', 'report_dy_ft', 'report_rss_ft'):
             try:
                 values.append(float(row.get(name, '')))
             except ValueError:
                 values.append(None)
-        out[row.get('run', '')] = tuple(values)
+        out[row.get('run', '')] = (values[0], values[1], values[2])
     return out
 
 
@@ -118,7 +118,7 @@ def run_figure(run: ReportRun, mat_bs, unit: str, scale: float,
     ax.plot(minutes, total[:, 1], color=colours[1], label='Y (north)')
     ax.plot(minutes, breakdown.rss / scale, color=colours[2], lw=2, label='RSS')
     ax.axvline(run.time_s / MINUTE, color='grey', ls=':', label='read-out time')
-    label = 'report (Table 2)'
+    label: str | None = 'report (Table 2)'
     for value, colour in zip(report, colours):
         if value is not None:
             ax.plot([run.time_s / MINUTE], [value * FOOT / scale], 'D', color=colour, mfc='none',
