@@ -613,9 +613,11 @@ class NavpropNode(Node):
                 msg = deserialize_message(msg, Imu)
             except Exception as exc:  # noqa: B902 - whatever rclpy raises on bad bytes
                 self.received[role] += 1
-                self._log_rejection(self.engine.reject(
+                rejection = self.engine.reject(
                     'imu', 'conversion_error', f'imu message not a CDR sensor_msgs/msg/Imu: '
-                    f'{exc}').rejection)
+                    f'{exc}').rejection
+                if rejection is not None:  # a rejection always carries one
+                    self._log_rejection(rejection)
                 return
         self._handle(role, msg)
 

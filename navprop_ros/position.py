@@ -70,7 +70,7 @@ class VehiclePosition:
             return
         alt_m = alt_m if math.isfinite(alt_m) else 0.0
         ecef = ecef_m(lat_deg, lon_deg, alt_m)
-        if self._origin is None:
+        if self._origin is None or self._mat_ne is None:
             self._origin = ecef
             self._mat_ne = mat_ne(lat_deg, lon_deg)
         enu = self._mat_ne @ (ecef - self._origin)

@@ -765,19 +765,20 @@ class FullModel:
         white, shaped = self._white, self._shaped
         # the white-noise terms drive the navigation state directly: their transition is
         # the navigation one, so their Q_d comes from the same series
-        q_white = q_j[white, :_N, :_N] * self._sq9 if white else None
+        q_white = q_j[white, :_N, :_N] * self._sq9 if white and q_j is not None else None
         phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s)
         phi = phi / self._sa9
         psi = psi / self._sa9
         phi_j = np.zeros((m, _NA, _NA))
         q_d = np.zeros((m, _NA, _NA))
-        if white:
+        if white and q_w is not None:  # q_w is None only without white terms
             phi_j[white, :_N, :_N] = phi
             phi_j[white, _N:, _N:] = np.eye(_NS)
             q_d[white, :_N, :_N] = q_w / self._sq9
-        if shaped:
+        if shaped and a_j is not None and q_j is not None:  # None only without noise terms
             sa, sq = self._sa[shaped], self._sq[shaped]
             phi_s, _, q_s = taylor_discretise(a_j[shaped] * sa, q_j[shaped] * sq, dt_s)
+            assert q_s is not None  # given a Q, the discretisation returns one
             phi_j[shaped] = phi_s / sa
             q_d[shaped] = q_s / sq
         out = (phi, psi @ b, phi_j, q_d)

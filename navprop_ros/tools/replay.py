@@ -42,9 +42,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from navprop_ros.position import PositionTap, VehiclePosition
+from navprop_ros.routing import InputRouter
 from navprop_ros.tools.bagio import Bag, parse_remaps
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, split_ros_args, \
     tool_parser
@@ -151,7 +152,9 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     out_dir = Path(out_dir)
     series = BudgetSeries()
     with Bag(bag_path) as bag:
-        tapped = replace(pipeline, router=PositionTap(pipeline.router, position))
+        # the tap stands in for the router: it forwards everything but feed
+        tap = cast(InputRouter, PositionTap(pipeline.router, position))
+        tapped = replace(pipeline, router=tap)
         replayer = Replayer(bag, tapped, remaps, [series], batch_imu=batch_imu)
         outputs = _output_bag(out_dir, params, position) if write_outputs else None
         if outputs is not None:
