@@ -29,7 +29,8 @@ from navprop_ros.tools.errors import ScenarioError
 if TYPE_CHECKING:
     from navprop_ros.tools.simulate_static import StaticScenario
 
-__all__ = ['load_scenario', 'scenario_from_tree', 'Scenario', 'Start', 'Rates', 'Leg', 'Route',
+__all__ = ['load_scenario', 'merge_keys', 'scenario_from_tree', 'Scenario', 'Start', 'Rates',
+           'Leg', 'Route',
            'ImuSpec', 'TemperatureSpec', 'FixSpec', 'Topics', 'DEFAULTS', 'REALISATIONS',
            'FIX_MODES', 'INS_TRUTHS',
            'positive']
@@ -203,7 +204,8 @@ def _text(value: Any, name: str) -> str:
     return value
 
 
-def _merge(base: Mapping[str, Any], over: Any, where: str) -> dict[str, Any]:
+def merge_keys(base: Mapping[str, Any], over: Any, where: str) -> dict[str, Any]:
+    """Return ``base`` updated by ``over``; a key not in ``base`` is a ScenarioError."""
     if not isinstance(over, Mapping):
         raise ScenarioError(f'{where.rstrip(".") or "scenario"}: expected a mapping')
     out = dict(base)
@@ -212,7 +214,7 @@ def _merge(base: Mapping[str, Any], over: Any, where: str) -> dict[str, Any]:
             raise ScenarioError(f'{where}{key}: unknown scenario key (known: '
                                 f'{", ".join(sorted(base))})')
         if isinstance(base[key], dict):
-            out[key] = _merge(base[key], value, f'{where}{key}.')
+            out[key] = merge_keys(base[key], value, f'{where}{key}.')
         else:
             out[key] = value
     return out
@@ -281,7 +283,7 @@ def _ins_truth(value: Any) -> str:
 def _fixes(value: Any) -> FixSpec | None:
     if value is None:
         return None
-    tree = _merge(_FIX_DEFAULTS, value, 'fixes.')
+    tree = merge_keys(_FIX_DEFAULTS, value, 'fixes.')
     times = tree['times_s']
     if times is not None and not isinstance(times, list):
         raise ScenarioError('fixes.times_s: expected a list of times, s')
@@ -329,7 +331,7 @@ def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
     ScenarioError
         Naming the first unknown or bad key.
     """
-    sc = _merge(DEFAULTS, tree, '')
+    sc = merge_keys(DEFAULTS, tree, '')
     start, temp = sc['start'], sc['temperature']
     return Scenario(
         name=_text(sc['name'], 'name'),

@@ -35,7 +35,7 @@ from navprop_ros.core.strapdown import earth_terms
 from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG
 from navprop_ros.tools.errors import OutputPathError, ScenarioError
-from navprop_ros.tools.scenario import positive, Start
+from navprop_ros.tools.scenario import merge_keys, positive, Start
 
 __all__ = ['STATIC_DEFAULTS', 'load_static', 'simulate_static', 'static_overrides', 'imu_errors',
            'StaticScenario', 'StaticSpec', 'GyroErrors', 'AccelErrors']
@@ -116,21 +116,6 @@ class StaticScenario:
     static: StaticSpec
 
 
-def _merge(base: dict, over: dict, where: str) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        if key not in base:
-            raise ScenarioError(f'{where}{key}: unknown scenario key (known: '
-                                f'{", ".join(sorted(base))})')
-        if isinstance(base[key], dict):
-            if not isinstance(value, dict):
-                raise ScenarioError(f'{where}{key}: expected a mapping')
-            out[key] = _merge(base[key], value, f'{where}{key}.')
-        else:
-            out[key] = value
-    return out
-
-
 def _finite(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError(f'{name}: {value!r} must be a finite number')
@@ -177,7 +162,7 @@ def _static_spec(st: dict[str, Any]) -> StaticSpec:
 def load_static(tree: dict[str, Any], path: Path) -> StaticScenario:
     """Check a static scenario (already read); ScenarioError names the file and key."""
     try:
-        sc = _merge(STATIC_DEFAULTS, tree, '')
+        sc = merge_keys(STATIC_DEFAULTS, tree, '')
         return StaticScenario(
             name=str(sc['name']), seed=_seed(sc['seed']),
             start=Start(**{k: _finite(v, f'start.{k}') for k, v in sc['start'].items()}),
