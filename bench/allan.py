@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from bare_read import bare_read, child_json
+
 ROOT = Path(__file__).resolve().parents[1]
 BAG = Path('/tmp/navprop_bench/static_mems')
 TARGET_S = 30.0
@@ -28,12 +30,7 @@ TARGET_S = 30.0
 def _child(mode: str) -> None:
     t0 = time.perf_counter()
     if mode == 'bare':
-        from rosbags.highlevel import AnyReader
-
-        from navprop_ros.tools.bagio import TYPESTORE
-        with AnyReader([BAG], default_typestore=TYPESTORE) as reader:
-            for conn, _, raw in reader.messages():
-                reader.deserialize(raw, conn.msgtype)
+        bare_read(BAG)
     else:
         import contextlib
         import io
@@ -46,9 +43,8 @@ def _child(mode: str) -> None:
 
 
 def _measure(mode: str) -> float:
-    proc = subprocess.run([sys.executable, __file__, '--child', mode], capture_output=True,
-                          text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])['seconds']
+    seconds: float = child_json(__file__, mode)['seconds']
+    return seconds
 
 
 def main() -> int:

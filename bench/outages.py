@@ -18,10 +18,11 @@ the target scales 60 s by the bag's length over 362 s.
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from bare_read import bare_read, child_json
 
 ROOT = Path(__file__).resolve().parents[1]
 FULL_S = 362.0
@@ -30,15 +31,8 @@ TARGET_FULL_S = 60.0
 
 def _child(mode: str, bag: str) -> None:
     t0 = time.perf_counter()
-    count = 0
     if mode == 'bare':
-        from rosbags.highlevel import AnyReader
-
-        from navprop_ros.tools.bagio import TYPESTORE
-        with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
-            for conn, _, raw in reader.messages():
-                reader.deserialize(raw, conn.msgtype)
-                count += 1
+        count = bare_read(Path(bag))
     else:
         import contextlib
         import io
@@ -55,9 +49,7 @@ def _child(mode: str, bag: str) -> None:
 
 
 def _measure(mode: str, bag: Path) -> dict:
-    proc = subprocess.run([sys.executable, __file__, '--child', mode, str(bag)],
-                          capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return child_json(__file__, mode, str(bag))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,12 +19,13 @@ import argparse
 import json
 import math
 import resource
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from bare_read import bare_read, child_json
 
 TARGETS = {'ratio': 0.7, 'long_s': 60.0, 'rss_mb': 50.0}
 
@@ -82,15 +83,8 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
 def _child(mode: str, bag: str, out: str) -> None:
     """Run one measurement in this process and print JSON."""
     t0 = time.perf_counter()
-    count = 0
     if mode == 'bare':
-        from rosbags.highlevel import AnyReader
-
-        from navprop_ros.tools.bagio import TYPESTORE
-        with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
-            for conn, _, raw in reader.messages():
-                reader.deserialize(raw, conn.msgtype)
-                count += 1
+        count = bare_read(Path(bag))
     else:
         from navprop_ros.tools.replay import load_params, replay_bag
         params = load_params(None)
@@ -103,9 +97,7 @@ def _child(mode: str, bag: str, out: str) -> None:
 
 
 def _measure(mode: str, bag: Path, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, __file__, '--child', mode, str(bag), str(out)],
-                          capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return child_json(__file__, mode, str(bag), str(out))
 
 
 def main(argv: list[str] | None = None) -> int:
