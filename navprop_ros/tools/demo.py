@@ -27,6 +27,12 @@ def main(argv: list[str] | None = None) -> int:
         'navprop-demo', 'navprop-demo --out out/my-table'])
     parser.add_argument('--out', type=Path, default=Path('out/demo-table'), help='output directory')
     args = parser.parse_args(argv)
+    try:  # checked here so that the message names this tool, not navprop-table
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f'navprop-demo: error: {args.out}: cannot create the output directory: {exc}',
+              file=sys.stderr)
+        return 2
     runs = resources.files('navprop_ros.data').joinpath('table2_calibration.csv')
     with resources.as_file(runs) as path:
         buffer = io.StringIO()

@@ -71,6 +71,18 @@ def test_defaults_shown_and_demo_says_what_it_does(capsys):
     assert '(default: out/demo-table)' in out
 
 
+def test_demo_out_file_is_refused_in_its_own_name(tmp_path, capsys):
+    """``navprop-demo --out FILE``: exit 2, the message names navprop-demo and the file."""
+    from navprop_ros.tools import demo
+    target = tmp_path / 'a_file'
+    target.write_text('not a directory')
+    assert demo.main(['--out', str(target)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith(f'navprop-demo: error: {target}: cannot create')
+    assert 'navprop-table' not in captured.err and captured.out == ''
+    assert target.read_text() == 'not a directory'
+
+
 def _remap_parser():
     parser = tool_parser('probe', 'probe.', examples=['probe BAG'])
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG')
