@@ -157,41 +157,54 @@ def derive_triad(rows: list[dict[str, str]]) -> NDArray[np.float64]:
         If an axis lacks its accelerometer or gyro run.
     """
     ws = SCHULER_FREQUENCY
-    columns: list[NDArray[np.float64] | None] = [None, None, None]
-    for row in rows:
-        run = parse_run(row)
-        axis = _single_axis(run, 'accel_bias')
-        if axis is None or columns[axis] is not None:
-            continue
+    axes: list[NDArray[np.float64]] = []
+    for run, observed in _first_run_per_axis(rows, 'accel_bias', 'accelerometer-bias'):
+        axis = len(axes)
         bias = run.coefficients.accel_bias[axis]
         scale = bias * (1.0 - np.cos(ws * run.time_s)) / ws ** 2
-        level = np.array([float(row['report_dx_ft']), float(row['report_dy_ft']), 0.0]) * FOOT
-        columns[axis] = mat_lb_from_heading(run.heading_rad).T @ (level / scale)
-    for axis, col in enumerate(columns):
-        if col is None:
-            raise ConfigError(f'no accelerometer-bias run for sensor axis {"xyz"[axis]}')
+        col = mat_lb_from_heading(run.heading_rad).T @ (np.append(observed, 0.0) / scale)
         col[2] = np.sqrt(max(0.0, 1.0 - col[0] ** 2 - col[1] ** 2))
-    axes = [col for col in columns if col is not None]  # all three
+        axes.append(col)
 
-    signs: list[float | None] = [None, None, None]
-    for row in rows:
-        run = parse_run(row)
-        axis = _single_axis(run, 'gyro_bias')
-        if axis is None or signs[axis] is not None:
-            continue
+    signs: list[float] = []
+    for axis, (run, observed) in enumerate(_first_run_per_axis(rows, 'gyro_bias', 'gyro-bias')):
         eps = run.coefficients.gyro_bias[axis]
         mat_ls = mat_lb_from_heading(run.heading_rad) @ np.column_stack(axes)
         sens = report_sensitivity(run.time_s, run.heading_rad, run.speed_mps, mat_ls)[0]
         level_part = sens[:, 9 + axis] - _azimuth_part(run, mat_ls[:, axis])
-        observed = np.array([float(row['report_dx_ft']), float(row['report_dy_ft'])]) * FOOT
         residual = observed - eps * level_part
         velocity = np.array([np.sin(run.heading_rad), np.cos(run.heading_rad)])
-        signs[axis] = 1.0 if residual @ velocity * eps >= 0 else -1.0
+        signs.append(1.0 if residual @ velocity * eps >= 0 else -1.0)
     for axis, sign in enumerate(signs):
-        if sign is None:
-            raise ConfigError(f'no gyro-bias run for sensor axis {"xyz"[axis]}')
         axes[axis][2] *= sign
     return nearest_rotation(np.column_stack(axes))
+
+
+def _first_run_per_axis(rows: list[dict[str, str]], source: str,
+                        what: str) -> list[tuple[ReportRun, NDArray[np.float64]]]:
+    """Return, per sensor axis, the first run with ``source`` on that axis alone.
+
+    Each item is the run and its observed level error ``(east, north)``, m.
+    ``what`` names the run kind in the error.
+
+    Raises
+    ------
+    ConfigError
+        If an axis has no such run.
+    """
+    found: list[tuple[ReportRun, NDArray[np.float64]] | None] = [None, None, None]
+    for row in rows:
+        run = parse_run(row)
+        axis = _single_axis(run, source)
+        if axis is not None and found[axis] is None:
+            observed = np.array([float(row['report_dx_ft']), float(row['report_dy_ft'])]) * FOOT
+            found[axis] = (run, observed)
+    runs: list[tuple[ReportRun, NDArray[np.float64]]] = []
+    for axis, item in enumerate(found):
+        if item is None:
+            raise ConfigError(f'no {what} run for sensor axis {"xyz"[axis]}')
+        runs.append(item)
+    return runs
 
 
 def _azimuth_part(run: ReportRun, axis_l: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -17,7 +17,7 @@ import threading
 import time
 from navprop_ros.tools.cli import tool_parser
 
-__all__ = ['main']
+__all__ = ['main', 'stop_node']
 
 
 class _DiagnosticsWatch:
@@ -83,6 +83,18 @@ def _start_node() -> subprocess.Popen:
            '-p', 'input_qos:=reliable']
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
+
+
+def stop_node(proc: subprocess.Popen, *, timeout_s: float = 10.0) -> None:
+    """Stop a node process as Ctrl-C does; kill it if it has not exited after ``timeout_s``."""
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 class _Feeder:
@@ -188,11 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             print('  ' + line)
         return 0
     finally:
-        node_proc.send_signal(signal.SIGINT)
-        try:
-            node_proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
+        stop_node(node_proc)
         feeder.close()
 
 

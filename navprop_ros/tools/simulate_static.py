@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.earth import OMEGA_IE
-from navprop_ros.core.imu_noise import bias_random_walk, flicker_noise, white_noise
+from navprop_ros.core.imu_noise import sensor_errors
 from navprop_ros.core.parameters import si_factor
 from navprop_ros.core.strapdown import earth_terms
 from navprop_ros.core.rotations import mat_lb_from_heading
@@ -197,11 +197,8 @@ def imu_errors(sc: StaticScenario, n_samples: int,
 
         def si(key: str) -> NDArray[np.float64]:
             return np.array(getattr(errors, key), dtype=float) * _FACTORS[key]
-        err = np.tile(si(bias), (n_samples, 1))
-        err += white_noise(rng, n_samples, rate, si(white))
-        err += flicker_noise(rng, n_samples, rate, si(flicker))
-        err += bias_random_walk(rng, n_samples, rate, si(walk))
-        out.append(err)
+        out.append(sensor_errors(rng, n_samples, rate, bias=si(bias), density=si(white),
+                                 instability=si(flicker), walk=si(walk)))
     return out[0], out[1]
 
 

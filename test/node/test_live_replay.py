@@ -18,7 +18,6 @@ to that.
 """
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -32,6 +31,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 
+from navprop_ros.tools.live_demo import stop_node
 from navprop_ros.tools.replay import main as replay_main
 from navprop_ros.tools.simulate import load_scenario, simulate
 
@@ -139,13 +139,7 @@ class _Recorder:
 
 
 def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_node(proc)
     return proc.stdout.read() if proc.stdout else ''
 
 

@@ -65,13 +65,19 @@ def _closed_form_cov(t, heading_deg):
     return scaled @ scaled.T
 
 
+def _flying(make_harness, heading_deg, params=None):
+    """Start a sim-time node, its recorder and an 80-kt feeder at /clock 0; return all three."""
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', **(params or {})})
+    rec = Recorder(h)
+    feed = Feeder(h, lambda t: (heading_deg, V80), rate_hz=2.0)
+    feed.clock(0.0)
+    return h, rec, feed
+
+
 def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     """95 min at 80 kt through /clock: covariance, per-row budget and alert timing."""
-    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'alert.warn_before_s': 0.0,
-                      'alert.threshold_m': 4000.0})
-    rec = Recorder(h)
-    feed = Feeder(h, lambda t: (5.0, V80), rate_hz=2.0)
-    feed.clock(0.0)
+    h, rec, feed = _flying(make_harness, 5.0,
+                           {'alert.warn_before_s': 0.0, 'alert.threshold_m': 4000.0})
     feed.run_until(95 * 60 + 1)
     h.wait_for(lambda: 5700.0 in rec.cov, what='covariance at 95 min')
     rows = {r['run']: parse_run(r) for r in calibration_rows() if r['azimuth_deg'] == '5'}
@@ -105,10 +111,7 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
 
 def test_fix_reset_realign_and_rejected_parameter(make_harness):
     """A fix resets position; the services work; a bad parameter keeps old values."""
-    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
-    rec = Recorder(h)
-    feed = Feeder(h, lambda t: (50.0, V80), rate_hz=2.0)
-    feed.clock(0.0)
+    h, rec, feed = _flying(make_harness, 50.0)
     feed.run_until(600.0)
     h.wait_for(lambda: 600.0 in rec.cov, what='covariance at 10 min')
     before = rec.cov[600.0][0, 0]
@@ -159,11 +162,7 @@ def test_fix_reset_realign_and_rejected_parameter(make_harness):
 
 def test_stale_imu_gives_error_and_update_needed(make_harness):
     """No IMU for imu_timeout_s: diagnostics ERROR and update_needed latched true."""
-    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'imu_timeout_s': 0.5,
-                      'alert.threshold_m': 1e6})
-    rec = Recorder(h)
-    feed = Feeder(h, lambda t: (50.0, V80), rate_hz=2.0)
-    feed.clock(0.0)
+    h, rec, feed = _flying(make_harness, 50.0, {'imu_timeout_s': 0.5, 'alert.threshold_m': 1e6})
     feed.run_until(60.0)
     h.wait_for(lambda: 60.0 in rec.cov, what='covariance at 60 s')
     assert rec.values_at(60.0)['update_needed'] == 'false'
