@@ -12,7 +12,8 @@ from pathlib import Path
 from mypy import api
 import pytest
 
-pytestmark = [pytest.mark.colcon, pytest.mark.linter, pytest.mark.mypy]
+# not marked colcon: make pytest runs it once; colcon test need not type-check it again
+pytestmark = [pytest.mark.linter, pytest.mark.mypy]
 
 ROOT = Path(__file__).resolve().parents[1]
 _COMMON = ['--no-incremental', '--cache-dir', '/dev/null', '--config-file', '']

@@ -436,8 +436,13 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
-        for _ in range(20):
+        # drain what is still queued: one callback per spin_once, and the IMU topic holds
+        # hundreds, so a fixed number of spins can leave the last /clock messages untaken
+        idle_since, seen = time.monotonic(), -1
+        while time.monotonic() - idle_since < 1.0 and time.monotonic() < deadline + 30:
             rclpy.spin_once(node, timeout_sec=0.05)
+            if len(got['imu']) + len(got['clock']) != seen:
+                idle_since, seen = time.monotonic(), len(got['imu']) + len(got['clock'])
         out, err = proc.communicate(timeout=10)
         assert proc.returncode == 0, err
         assert 'deprecated' not in err, err  # rcl took no tool argument for a remap rule
