@@ -412,7 +412,7 @@ def test_truncated_bag_prefix(sim_bag, replayed, tmp_path, capsys):
 
 def test_live_publishes_with_clock(sim_bag, tmp_path):
     """--live publishes the bag's topics and /clock; rclpy gets the ROS arguments only."""
-    rclpy = pytest.importorskip('rclpy')
+    import rclpy  # real rclpy: a missing ROS is a failure here, never a skip
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
     # a domain of this test run's own, so that parallel runs do not hear each other
