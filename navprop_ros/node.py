@@ -29,14 +29,14 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
     SetParametersResult
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, \
-    qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, NavSatFix, Temperature
 from std_msgs.msg import Bool, Float64
@@ -63,6 +63,10 @@ _RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 _RELIABLE_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST)
+#: ``input_qos: sensor_data``: rclpy's sensor-data profile (best effort, volatile) with room
+#: for what arrives while the inputs wait for the reorder timer (its depth 5 would drop)
+_SENSOR_INPUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CLOCK_RESET_S = 1.0
@@ -240,6 +244,34 @@ class _Health:
 _HEADERLESS = ('heading', 'speed')
 
 
+class _InputGroup(CallbackGroup):
+    """The inputs' callback group: the executor waits on their subscriptions only when open.
+
+    Closed while inputs wait for the reorder timer, which takes what is queued
+    in DDS itself: at 1 kHz the executor then wakes once per timer period, not
+    once per message (each wake-up rebuilds rclpy's wait set, which cost more
+    than the node's own work). The subscriptions' event handlers (lost
+    messages) are in the group too: with Fast DDS an event in the wait set
+    wakes it at every message of its subscription. The health timer opens the
+    group every 0.2 s, so lost messages are still counted while inputs stream.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.open = True
+
+    def can_execute(self, entity: Any) -> bool:
+        """Return whether the executor may wait on and call ``entity`` now."""
+        return self.open
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Let a callback run (its message is taken; the node orders it)."""
+        return True
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release."""
+
+
 class _ImuRun:
     """Serialised IMU messages waiting to be fed as one batch, with the inputs among them."""
 
@@ -312,6 +344,7 @@ class NavpropNode(Node):
         # handled one by one, the path before the serialised batches (for comparison only)
         self._imu_raw = not os.environ.get('NAVPROP_IMU_DESERIALIZE')
         self._kick = self.create_guard_condition(self._on_kick)
+        self._inputs_group = _InputGroup()
         self._reorder = self.create_timer(_REORDER_S, self._on_kick, autostart=False,
                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._build()
@@ -388,8 +421,7 @@ class NavpropNode(Node):
             self.router.max_ahead_s = math.inf
         for sub in self._subs:
             self.destroy_subscription(sub)
-        qos = qos_profile_sensor_data if values['input_qos'] == 'sensor_data' \
-            else _RELIABLE_INPUT
+        qos = _SENSOR_INPUT if values['input_qos'] == 'sensor_data' else _RELIABLE_INPUT
         self._subs = []
         for role in self.router.roles():
             events = SubscriptionEventCallbacks(use_default_callbacks=False,
@@ -397,6 +429,7 @@ class NavpropNode(Node):
             # the IMU arrives serialised and is decoded by the replay's CDR decoder, in batches
             sub = self.create_subscription(_MSG_TYPES[role], role, self._callback(role), qos,
                                            event_callbacks=events,
+                                           callback_group=self._inputs_group,
                                            raw=role == 'imu' and self._imu_raw)
             self._subs.append(sub)
         self._input_subs = list(zip(self.router.roles(), self._subs))
@@ -449,6 +482,8 @@ class NavpropNode(Node):
         # one batch (at 1 kHz some 30 IMU messages), not one message per callback
         if self._reorder.is_canceled():
             self._reorder.reset()
+        # until the inputs are drained, the reorder timer takes them from DDS
+        self._inputs_group.open = False
 
     def _collect(self, taken: list) -> None:
         """Add ``taken`` and the inputs queued in DDS to the pending inputs."""
@@ -521,6 +556,9 @@ class NavpropNode(Node):
             self._reorder.reset()
         elif not pending and not self._reorder.is_canceled():
             self._reorder.cancel()
+        # the subscriptions call back again once nothing waits, or when an input's queue
+        # was not emptied (more arrives than the timer takes)
+        self._inputs_group.open = not pending or math.isfinite(self._horizon)
 
     def _on_kick(self) -> None:
         # take what is queued first: the executor serves timers before subscriptions, and an
@@ -722,6 +760,9 @@ class NavpropNode(Node):
         return max(0.0, self._now_s() - snap.stamp_s)
 
     def _on_timer(self) -> None:
+        # one wait with the inputs and their lost-message events, which the reorder timer
+        # keeps out while inputs stream (an input ready closes the group again)
+        self._inputs_group.open = True
         now = self._now_s()
         self._check_clock(now)
         timeouts = {'imu': self.values['imu_timeout_s'],
