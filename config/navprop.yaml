@@ -7,6 +7,7 @@ navprop:
     model: report
     sources:
       misalignment_arcsec: [30.0, 30.0, 30.0]
+      initial_velocity_mps: [0.0, 0.0, 0.0]
       accel_bias_ug: [50.0, 50.0, 50.0]
       accel_scale_factor_ppm: [60.0, 60.0, 60.0]
       gyro_bias_dph: [0.01, 0.01, 0.01]

@@ -2,12 +2,15 @@
 # ../shared/bags/rover_imu_gnss), from typical consumer-MEMS datasheet values,
 # not from the recording: levelling from the accelerometers (0.1 deg) and a
 # reference heading good to 0.5 deg; 2 mg accelerometer and 500 deg/h gyro
-# turn-on biases. navprop-tune --outages fits these to half the outages.
+# turn-on biases; the outage's initial velocity (odom's twist, or the reference
+# differenced over 1 s) good to 0.1 m/s per axis. navprop-tune --outages fits
+# these to half the outages.
 navprop:
   ros__parameters:
     model: full
     sources:
       misalignment_arcsec: [360.0, 360.0, 1800.0]
+      initial_velocity_mps: [0.1, 0.1, 0.1]
       accel_bias_ug: [2000.0, 2000.0, 2000.0]
       accel_scale_factor_ppm: [1000.0, 1000.0, 1000.0]
       gyro_bias_dph: [500.0, 500.0, 500.0]

@@ -147,7 +147,8 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
         misalignment_arcsec=values['sources.misalignment_arcsec'],
         accel_bias_ug=values['sources.accel_bias_ug'],
         accel_scale_factor_ppm=values['sources.accel_scale_factor_ppm'],
-        gyro_bias_dph=values['sources.gyro_bias_dph'])
+        gyro_bias_dph=values['sources.gyro_bias_dph'],
+        initial_velocity_mps=values['sources.initial_velocity_mps'])
     alert = alert_config(values)
     mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
     return EngineConfig(coefficients=coefficients, mat_bs=mat_bs, alert=alert,

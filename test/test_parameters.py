@@ -88,6 +88,7 @@ _FACTORS = {
     'sources.accel_bias_temp_coeff_ug_per_degc': 9.80665e-6,
     'sources.gyro_bias_temp_coeff_dph_per_degc': _RAD_PER_DEG / 3600.0,
     'position.latitude_deg': _RAD_PER_DEG,
+    'sources.initial_velocity_mps': 1.0,
 }
 
 
@@ -117,6 +118,12 @@ def test_core_configs_and_the_simulator_convert_with_the_declared_factors():
         'sources.rate_random_walk_dph_per_sqrt_h'], rtol=1e-12)
     np.testing.assert_allclose(errors.accel_rw, 2.0 * _FACTORS[
         'sources.accel_bias_random_walk_ug_per_sqrt_h'], rtol=1e-12)
+    assert errors.initial_velocity is None  # not configured: nothing drawn for it
+    with_iv = sample_imu_errors(FullModelConfig(**values, initial_velocity_mps=(0.1, 0.2, 0.3)),
+                                4, np.random.default_rng(5))
+    np.testing.assert_array_equal(with_iv.misalignment, errors.misalignment)
+    z = np.random.default_rng(5).standard_normal((8, 4, 3))[7]  # the eighth draw: last
+    np.testing.assert_allclose(with_iv.initial_velocity, z * [0.1, 0.2, 0.3], rtol=1e-12)
 
 
 def test_integers_accepted_for_floats_then_range_checked():

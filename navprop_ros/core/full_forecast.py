@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 __all__ = ['ForecastPlan', 'PlannedModel']
 
-#: one step's ``(Phi (9, 9), Gamma (9, 21), Phi_j (m, 12, 12), Q_j (m, 12, 12))`` for dt (s)
+#: one step's ``(Phi (9, 9), Gamma (9, 24), Phi_j (m, 12, 12), Q_j (m, 12, 12))`` for dt (s)
 StepFunction = Callable[[float], tuple[NDArray[np.float64], ...]]
 
 _POS_VEL = [0, 1, 3, 4]
@@ -42,7 +42,7 @@ class PlannedModel(Protocol):
 
     def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
                          u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return ``pos`` (..., 2, 21) with the bounded columns at their peak."""
+        """Return ``pos`` (..., 2, 24) with the bounded columns at their peak."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,7 +55,7 @@ class ForecastPlan:
         Rows of ``Phi_h`` for east-north position (0:2, m) and velocity (2:4,
         m/s), and ``F[3:5] Phi_h`` (4:6, the east-north acceleration error,
         m/s^2), applied to the navigation state now.
-    inputs : ndarray, shape (H, 6, 21)
+    inputs : ndarray, shape (H, 6, 24)
         The same rows of ``Gamma_h`` (``F[3:5] Gamma_h + B[3:5]`` for 4:6):
         the response to each unit random constant over the horizon.
     noise_nav : ndarray, shape (H, m, 2, 12)
@@ -87,7 +87,7 @@ class ForecastPlan:
             seconds with the kinematics held (cached by the model).
         f_acc : ndarray, shape (2, 9)
             East-north velocity rows of the system matrix ``F``, 1/s.
-        b_acc : ndarray, shape (2, 21)
+        b_acc : ndarray, shape (2, 24)
             East-north velocity rows of the input matrix ``B``.
         horizons_s : tuple of float
             Times ahead, s, rising.
@@ -149,7 +149,7 @@ class ForecastPlan:
 class _Total:
     """The maps from the state now to the end of the runs so far (full matrices).
 
-    ``phi`` (9, 9) and ``gamma`` (9, 21) of the navigation state and its
+    ``phi`` (9, 9) and ``gamma`` (9, 24) of the navigation state and its
     random-constant columns; ``phi_j`` and ``q_j`` (m, 12, 12) of each noise
     term.
     """
@@ -160,7 +160,7 @@ class _Total:
     q_j: NDArray[np.float64]
 
 
-#: one run's per-horizon maps: ``(Phi_h (k, 9, 9), Gamma_h (k, 9, 21), position rows of
+#: one run's per-horizon maps: ``(Phi_h (k, 9, 9), Gamma_h (k, 9, 24), position rows of
 #: Phi_j,h (m, k, 2, 12), east-north noise covariance added (k, 2, 2))``
 RunMaps = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                 NDArray[np.float64]]

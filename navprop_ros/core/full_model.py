@@ -61,7 +61,11 @@ Sources (one budget term each):
   roll, pitch and azimuth misalignment: ``C_hat_lb = C_lb exp([psi x])``,
   ``phi(0) = -C_lb psi``), ``accel_bias_*``, ``accel_scale_factor_*``,
   ``gyro_bias_*``, ``gyro_scale_factor_*`` on the sensor-triad axes through
-  ``C_ls = mat_lb @ mat_bs``, and the temperature terms
+  ``C_ls = mat_lb @ mat_bs``, ``initial_velocity`` (the velocity error at
+  alignment, east, north, up: ``dv(0) = c``, so its columns start with
+  ``s[dv] = I`` at every alignment and realign; a fix in ``reset`` mode
+  leaves it in the velocity error, ``filter`` updates it like the others),
+  and the temperature terms
   ``accel_bias_temperature``, ``gyro_bias_temperature``: a random-constant
   coefficient per axis times ``temperature_c - calibration_temperature_c``.
   The report quotes temperature sensitivity per degF; per degC the number is
@@ -142,14 +146,15 @@ CONSTANT_COLUMNS: tuple[tuple[str, int], ...] = (
     tuple((name, TERM_NAMES.index(name) % 3) for name in TERM_NAMES)
     + tuple((f'gyro_scale_factor_{a}', i) for i, a in enumerate(_AXES))
     + tuple(('accel_bias_temperature', i) for i in range(3))
-    + tuple(('gyro_bias_temperature', i) for i in range(3)))
+    + tuple(('gyro_bias_temperature', i) for i in range(3))
+    + tuple(('initial_velocity', i) for i in range(3)))
 #: the noise terms, each with its own covariance
 NOISE_TERMS = ('angle_random_walk', 'velocity_random_walk', 'gyro_bias_instability',
                'accel_bias_instability', 'rate_random_walk', 'accel_bias_random_walk', 'baro')
 #: every budget term, in order: the report's 12 first
 FULL_TERM_NAMES = (TERM_NAMES + tuple(f'gyro_scale_factor_{a}' for a in _AXES)
-                   + ('accel_bias_temperature', 'gyro_bias_temperature') + NOISE_TERMS
-                   + ('position_update',))
+                   + ('accel_bias_temperature', 'gyro_bias_temperature', 'initial_velocity')
+                   + NOISE_TERMS + ('position_update',))
 #: terms whose error is a bounded Schuler oscillation in cruise (envelope at the peak)
 FULL_BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
                       'accel_bias_z', 'accel_scale_factor_x', 'accel_scale_factor_y',
@@ -159,8 +164,9 @@ _N = 9            # navigation error states
 _NS = 3           # shaping states per noise term (padded)
 _NA = _N + _NS
 _POS, _VEL, _ATT = slice(0, 3), slice(3, 6), slice(6, 9)
-_MIS, _AB, _ASF, _GB, _GSF, _AT, _GT = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
-                                        slice(12, 15), slice(15, 18), slice(18, 21))
+_MIS, _AB, _ASF, _GB, _GSF, _AT, _GT, _IV = (slice(0, 3), slice(3, 6), slice(6, 9),
+                                             slice(9, 12), slice(12, 15), slice(15, 18),
+                                             slice(18, 21), slice(21, 24))
 _NC = len(CONSTANT_COLUMNS)
 _COL_TERM = np.array([FULL_TERM_NAMES.index(t) for t, _ in CONSTANT_COLUMNS])
 _BOUNDED_INDEX = np.flatnonzero([FULL_TERM_NAMES[t] in FULL_BOUNDED_TERMS for t in _COL_TERM])
@@ -235,6 +241,8 @@ class FullModelConfig:
         Gauss-Markov accelerometer bias.
     rate_random_walk_dph_per_sqrt_h, accel_bias_random_walk_ug_per_sqrt_h : tuple
         Random walk of the gyro and accelerometer biases.
+    initial_velocity_mps : tuple
+        Velocity error at alignment, east, north, up, m/s (a random constant).
     initial_position_sigma_m : tuple
         Position sigma at alignment, east, north, up, m.
     """
@@ -274,11 +282,12 @@ class FullModelConfig:
         default_factory=_zeros)
     accel_bias_random_walk_ug_per_sqrt_h: tuple[float, float, float] = field(
         default_factory=_zeros)
+    initial_velocity_mps: tuple[float, float, float] = field(default_factory=_zeros)
     initial_position_sigma_m: tuple[float, float, float] = field(default_factory=_zeros)
 
     _SIGNED = ('misalignment_arcsec', 'accel_bias_ug', 'accel_scale_factor_ppm',
                'gyro_bias_dph', 'gyro_scale_factor_ppm', 'accel_bias_temp_coeff_ug_per_degc',
-               'gyro_bias_temp_coeff_dph_per_degc')
+               'gyro_bias_temp_coeff_dph_per_degc', 'initial_velocity_mps')
     _NONNEG = ('angle_random_walk_deg_per_sqrt_h', 'velocity_random_walk_mps_per_sqrt_h',
                'gyro_bias_instability_dph', 'accel_bias_instability_ug',
                'rate_random_walk_dph_per_sqrt_h', 'accel_bias_random_walk_ug_per_sqrt_h',
@@ -348,7 +357,9 @@ class FullModelConfig:
                           **kwargs: Any) -> 'FullModelConfig':
         """Build with the report's sources (SI :class:`SourceCoefficients`) and options."""
         data: dict[str, Any] = dict(coefficients.to_datasheet())
-        return cls(**data, **kwargs)
+        data['initial_velocity_mps'] = tuple(coefficients.initial_velocity / float(
+            to_si('sources.initial_velocity_mps', 1.0)))
+        return cls(**{**data, **kwargs})
 
     def si(self, key: str) -> NDArray[np.float64]:
         """Return the three-axis field ``key`` (a ``sources.<key>`` parameter) in SI, (3,).
@@ -358,7 +369,7 @@ class FullModelConfig:
         return np.asarray(to_si(f'sources.{key}', getattr(self, key)), dtype=float)
 
     def constants_si(self) -> NDArray[np.float64]:
-        """Return the signed random constants, SI, in :data:`CONSTANT_COLUMNS` order (21,)."""
+        """Return the signed random constants, SI, in :data:`CONSTANT_COLUMNS` order (24,)."""
         return np.concatenate([self.si(key) for key in self._SIGNED])
 
 
@@ -537,9 +548,10 @@ class FullModel:
         return phi
 
     def realign(self, kin: Kinematics) -> None:
-        """Restart from alignment now: misalignment terms apply again."""
+        """Restart from alignment now: misalignment and initial velocity apply again."""
         self.sens = np.zeros((_N, _NC))
         self.sens[_ATT, _MIS] = -np.asarray(kin.mat_lb, float)
+        self.sens[_VEL, _IV] = np.eye(3)
         self.noise_cov = np.zeros((len(self.active_noise), _NA, _NA))
         for j, name in enumerate(self.active_noise):
             if name in self._p0_shaping:
@@ -688,7 +700,7 @@ class FullModel:
         return a * self._mask99
 
     def input_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the (9, 21) response rate of the state to each unit random constant."""
+        """Return the (9, 24) response rate of the state to each unit random constant."""
         mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
         f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
         w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
@@ -730,7 +742,7 @@ class FullModel:
         """Return ``(key, F, B)`` for ``kin``, cached on the kinematics.
 
         ``key`` identifies the kinematics (bit for bit); ``F`` is
-        :meth:`system_matrix` (9, 9) and ``B`` :meth:`input_matrix` (9, 21),
+        :meth:`system_matrix` (9, 9) and ``B`` :meth:`input_matrix` (9, 24),
         read-only.
         """
         temp = kin.temperature_c
@@ -863,15 +875,15 @@ class FullModel:
 
         Parameters
         ----------
-        pos, vel : ndarray, shape (..., 2, 21)
+        pos, vel : ndarray, shape (..., 2, 24)
             East-north position (m) and velocity (m/s) error per unit random
             constant, in :data:`CONSTANT_COLUMNS` order.
-        u : ndarray, shape (..., 2, 21)
+        u : ndarray, shape (..., 2, 24)
             East-north acceleration error each column drives now, m/s^2.
 
         Returns
         -------
-        ndarray, shape (..., 2, 21)
+        ndarray, shape (..., 2, 24)
             ``pos`` with the bounded columns replaced by their Schuler peak, m.
         """
         ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]

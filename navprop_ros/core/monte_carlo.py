@@ -7,8 +7,10 @@ mechanisation of :mod:`navprop_ros.core.strapdown` from IMU increments
 corrupted by sampled sensor errors, and does with its aids what a navigator
 does:
 
-- **alignment**: ``optical`` starts from the true attitude rotated by the
-  sampled misalignment; ``self`` levels on the measured specific force and
+- **alignment**: the velocity starts at the true one plus the sampled
+  initial velocity error (:attr:`ImuErrors.initial_velocity`); ``optical``
+  starts from the true attitude rotated by the sampled misalignment; ``self``
+  levels on the measured specific force and
   gyrocompasses on the measured rate of the first step (TRIAD of the measured
   vectors against gravity and earth rate), then applies the misalignment as
   the residual error;
@@ -316,7 +318,7 @@ def run_monte_carlo(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuEr
     d_t = temps - errors.calibration_temperature_c
     sensors = _Sensors(errors, mat_bs, dt, rng)
     state = [np.full(n, traj.lat[0]), np.full(n, traj.lon[0]), np.full(n, traj.alt[0]),
-             np.tile(traj.vel[0], (n, 1)),
+             np.tile(traj.vel[0], (n, 1)) + errors.initial_velocity_or_zero(),
              _initial_attitude(traj, sensors, errors, d_t[0], alignment)]
     loop = None
     if baro is not None:

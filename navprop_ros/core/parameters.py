@@ -177,6 +177,10 @@ def _three(name: str, default: float, unit: str, low: float, high: float,
 _SOURCES = (
     _sigmas('misalignment_arcsec', 30.0, 'arcsec', ARCSEC, 36000.0,
             "initial misalignment 1-sigma: the report's X, Y (level) and Z (azimuth)"),
+    Declaration(name='sources.initial_velocity_mps', kind='floats', length=3,
+                default=[0.0] * 3, unit='m/s', low=0.0, high=1000.0, sigma=True,
+                description='initial velocity error 1-sigma at alignment (and ~/realign), '
+                            'east, north, up (up: vertical.mode baro_aided, full)'),
     _sigmas('accel_bias_ug', 50.0, 'ug', MICRO_G, 1e6, 'accelerometer bias 1-sigma'),
     _sigmas('accel_scale_factor_ppm', 60.0, 'ppm', PPM, 1e6,
             'accelerometer scale-factor error 1-sigma'),

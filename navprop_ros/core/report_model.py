@@ -9,6 +9,9 @@ Per unit coefficient (one column per term) the state is
 
 ``x = [p_s (2), v_s (2), theta (2), p_d (2)]`` (level east, north)
 
+over 14 columns: the report's 12 coefficients (:data:`TERM_NAMES`) and the
+initial velocity error east and north (term ``initial_velocity``)
+
 with ``p_s`` and ``v_s`` the Schuler-loop position and velocity error,
 ``theta`` the equivalent level tilt, and ``p_d`` the report's direct
 (non-Schuler) azimuth-misalignment position error. Dynamics::
@@ -23,6 +26,8 @@ where the inputs are, for the current attitude ``M = mat_ls`` and velocity
 
 - level misalignment: ``theta(0) = (psi_Y s + psi_X c, psi_Y c - psi_X s)`` at
   the alignment heading (the tilt stays fixed in the level frame);
+- initial velocity error (east, north): ``v_s(0) = dv``, a free Schuler
+  oscillation ``p_s = dv sin(ws t) / ws`` (the up component is not modelled);
 - azimuth misalignment: ``d_in = psi_Z (v_N, v_E) = psi_Z V (cos Az, sin Az)``;
 - accelerometer bias on axis ``i``: ``a_in = M[:2, i] b``;
 - scale factor on axis ``i``: ``r_in = -M[:2, i] (M[:2, i] . v) dK / R0``;
@@ -56,6 +61,9 @@ _BOUNDED = np.array([TERM_NAMES.index(name) for name in BOUNDED_TERMS])
 _N_STATE = 8
 _N_INPUT = 6
 _GYRO = slice(9, 12)
+#: the initial velocity error's columns (east, north), after the report's 12
+_IV = slice(12, 14)
+_N_COL = 14
 #: longest single exact step, s
 _MAX_STEP_S = 60.0
 
@@ -130,12 +138,14 @@ class ReportModel:
     """Table 1 as a numerically propagated covariance model.
 
     Each coefficient is the 1-sigma of a random constant, so term ``k`` adds
-    ``sigma_k^2 s_k s_k^T`` with ``s_k`` its position sensitivity.
+    ``sigma_k^2 s_k s_k^T`` with ``s_k`` its position sensitivity; the
+    ``initial_velocity`` term is the sum of its east and north columns.
 
     Parameters
     ----------
     coefficients : SourceCoefficients
-        Source values, SI; their magnitudes are the 1-sigma values.
+        Source values, SI; their magnitudes are the 1-sigma values (with the
+        initial velocity error's east and north components).
     mat_bs : ndarray, shape (3, 3)
         Sensor triad to body (FLU).
     kin : Kinematics
@@ -144,7 +154,7 @@ class ReportModel:
         Schuler-loop radius and gravity.
     """
 
-    term_names = TERM_NAMES + ('position_update',)
+    term_names = TERM_NAMES + ('initial_velocity', 'position_update')
 
     def __init__(self, coefficients: SourceCoefficients, mat_bs: NDArray[np.float64],
                  kin: Kinematics, *, radius_m: float = R0, gravity_mps2: float = G0) -> None:
@@ -155,17 +165,22 @@ class ReportModel:
         self.radius_m = float(radius_m)
         self.gravity = float(gravity_mps2)
         self.ws = schuler_frequency(radius_m, gravity_mps2)
-        self.signed = coefficients.as_vector()
+        self.signed = self._signed(coefficients)
         self.sigma = np.abs(self.signed)
-        self.sens = np.zeros((_N_STATE, 12))
-        self.psi = np.zeros(12)
-        self.chi = np.zeros(12)
+        self.sens = np.zeros((_N_STATE, _N_COL))
+        self.psi = np.zeros(_N_COL)
+        self.chi = np.zeros(_N_COL)
         self.cov_fix = np.zeros((3, 3))
         self.realign(kin)
 
+    @staticmethod
+    def _signed(coefficients: SourceCoefficients) -> NDArray[np.float64]:
+        """Return the signed column values (14,): the report's 12, initial velocity E, N."""
+        return np.concatenate([coefficients.as_vector(), coefficients.initial_velocity[:2]])
+
     # -- lifecycle -----------------------------------------------------------------
     def realign(self, kin: Kinematics) -> None:
-        """Restart from alignment: zero state, misalignment tilt applied again."""
+        """Restart from alignment: zero state, misalignment tilt and velocity error again."""
         self.sens[:] = 0.0
         self.psi[:] = 0.0
         self.chi[:] = 0.0
@@ -173,6 +188,7 @@ class ReportModel:
         c, s = np.cos(kin.heading_rad), np.sin(kin.heading_rad)
         self.sens[4:6, 0] = (c, -s)
         self.sens[4:6, 1] = (s, c)
+        self.sens[2:4, _IV] = np.eye(2)
 
     def reset_position(self, cov_pos_m2: NDArray[np.float64], *, mode: str = 'reset') -> None:
         """Overwrite the position with a fix of covariance (3, 3) ENU, m^2.
@@ -208,7 +224,7 @@ class ReportModel:
         the last alignment or fix.
         """
         self.coefficients = coefficients
-        self.signed = coefficients.as_vector()
+        self.signed = self._signed(coefficients)
         self.sigma = np.abs(self.signed)
 
     def copy(self) -> 'ReportModel':
@@ -221,13 +237,13 @@ class ReportModel:
 
     # -- propagation ---------------------------------------------------------------
     def inputs(self, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
-        """Return the polynomial input matrices ``(u0, u1, u2)``, each (6, 12)."""
+        """Return the polynomial input matrices ``(u0, u1, u2)``, each (6, 14)."""
         mat_ls = kin.mat_lb @ self.mat_bs
         m_h = mat_ls[:2]
         vel = kin.velocity_l
-        u0 = np.zeros((_N_INPUT, 12))
-        u1 = np.zeros((_N_INPUT, 12))
-        u2 = np.zeros((_N_INPUT, 12))
+        u0 = np.zeros((_N_INPUT, _N_COL))
+        u1 = np.zeros((_N_INPUT, _N_COL))
+        u2 = np.zeros((_N_INPUT, _N_COL))
         u0[4:6, 2] = (vel[1], vel[0])
         u0[0:2, 3:6] = m_h
         u0[2:4, 6:9] = -m_h * (vel @ m_h)[None, :] / self.radius_m
@@ -262,7 +278,11 @@ class ReportModel:
 
     # -- read-out -------------------------------------------------------------------
     def position_sensitivity(self) -> NDArray[np.float64]:
-        """Return d(east, north)/d(coefficient), shape (2, 12), m per SI unit."""
+        """Return d(east, north)/d(column), shape (2, 14), m per SI unit.
+
+        Columns: the report's 12 coefficients (:data:`TERM_NAMES`), then the
+        initial velocity error east and north (m per m/s).
+        """
         return self.sens[0:2] + self.sens[6:8]
 
     def position_error(self) -> NDArray[np.float64]:
@@ -270,10 +290,15 @@ class ReportModel:
         return self.position_sensitivity() @ self.signed
 
     def term_covariances(self) -> NDArray[np.float64]:
-        """Return each term's (2, 2) horizontal covariance, shape (13, 2, 2), m^2."""
+        """Return each term's (2, 2) horizontal covariance, shape (14, 2, 2), m^2.
+
+        In :attr:`term_names` order: the report's 12, ``initial_velocity``
+        (its east and north columns together), ``position_update``.
+        """
         scaled = self.position_sensitivity() * self.sigma[None, :]
         terms = np.einsum('ik,jk->kij', scaled, scaled)
-        return np.concatenate([terms, self.cov_fix[None, :2, :2]])
+        return np.concatenate([terms[:12], terms[_IV].sum(axis=0)[None],
+                               self.cov_fix[None, :2, :2]])
 
     def position_covariance(self) -> NDArray[np.float64]:
         """Return the (3, 3) ENU position covariance, m^2 (vertical not modelled)."""
@@ -306,10 +331,10 @@ class ReportModel:
 
     def _envelope_sensitivity(self, sens: NDArray[np.float64],
                               kin: Kinematics) -> NDArray[np.float64]:
-        """Return position sensitivities (J, 2, 12) with bounded columns at their peak."""
+        """Return position sensitivities (J, 2, 14) with bounded columns at their peak."""
         pos = sens[:, 0:2] + sens[:, 6:8]
         mat_ls = kin.mat_lb @ self.mat_bs
-        a_in = np.zeros((2, 12))
+        a_in = np.zeros((2, _N_COL))
         a_in[:, 3:6] = mat_ls[:2]
         k = _BOUNDED
         ws2 = self.ws ** 2
@@ -330,7 +355,7 @@ class ReportModel:
         return out
 
     def _future_state(self, kin: Kinematics, tau: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return the state (J, 8, 12) after each ``tau`` (s) with ``kin`` held.
+        """Return the state (J, 8, 14) after each ``tau`` (s) with ``kin`` held.
 
         The tilt and direct terms are polynomials; the Schuler loop's response
         to a forcing ``f_k tau^k / k!`` is ``S_k(tau)`` with ``S_k'' + ws^2 S_k

@@ -4,7 +4,9 @@
 
 Each source is a random constant per triad axis. Coefficients are stored in SI
 (rad, m/s^2, dimensionless, rad/s) in a fixed order so that a budget can name
-every term.
+every term. The initial velocity error (``sources.initial_velocity_mps``, not
+one of the report's sources) travels with them: a random constant per ENU
+axis at alignment, its own budget term ``initial_velocity`` in both models.
 """
 
 from dataclasses import dataclass, field
@@ -64,31 +66,39 @@ class SourceCoefficients:
         Accelerometer scale-factor error, dimensionless.
     gyro_bias : ndarray, shape (3,)
         Gyro bias about each sensor axis, rad/s.
+    initial_velocity : ndarray, shape (3,)
+        Velocity error at alignment, east, north, up (ENU), m/s; not part of
+        :meth:`as_vector` (the report's 12) nor of :meth:`to_datasheet`.
     """
 
     misalignment: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     accel_bias: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     accel_scale_factor: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     gyro_bias: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    initial_velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        for group in SOURCE_GROUPS:
+        for group in SOURCE_GROUPS + ('initial_velocity',):
             object.__setattr__(self, group, _vec3(group, getattr(self, group)))
 
     @classmethod
     def from_datasheet(cls, *, misalignment_arcsec: ArrayLike = (0, 0, 0),
                        accel_bias_ug: ArrayLike = (0, 0, 0),
                        accel_scale_factor_ppm: ArrayLike = (0, 0, 0),
-                       gyro_bias_dph: ArrayLike = (0, 0, 0)) -> 'SourceCoefficients':
-        """Build from datasheet units: arcsec, micro-g, ppm, deg/h.
+                       gyro_bias_dph: ArrayLike = (0, 0, 0),
+                       initial_velocity_mps: ArrayLike = (0, 0, 0)) -> 'SourceCoefficients':
+        """Build from datasheet units: arcsec, micro-g, ppm, deg/h (and m/s).
 
         The factors are those of the ``sources.*`` parameter declarations
         (:mod:`navprop_ros.core.parameters`).
         """
         given = {'misalignment_arcsec': misalignment_arcsec, 'accel_bias_ug': accel_bias_ug,
                  'accel_scale_factor_ppm': accel_scale_factor_ppm, 'gyro_bias_dph': gyro_bias_dph}
-        return cls(**{group: _vec3(key, given[key]) * si_factor(f'sources.{key}')
-                      for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)})
+        groups = {group: _vec3(key, given[key]) * si_factor(f'sources.{key}')
+                  for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)}
+        initial = _vec3('initial_velocity_mps', initial_velocity_mps) * si_factor(
+            'sources.initial_velocity_mps')
+        return cls(**groups, initial_velocity=initial)
 
     @classmethod
     def from_vector(cls, vector: NDArray[np.float64]) -> 'SourceCoefficients':

@@ -365,6 +365,8 @@ class ImuErrors:
     gyro_rw, accel_rw : ndarray, shape (3,)
         Bias random-walk densities (rad/s/sqrt(s), m/s^2/sqrt(s)).
     calibration_temperature_c : float
+    initial_velocity : ndarray, shape (n, 3), or None
+        The navigator's velocity error at alignment, ENU, m/s (None: zero).
     """
 
     misalignment: NDArray[np.float64]
@@ -383,6 +385,13 @@ class ImuErrors:
     gyro_rw: NDArray[np.float64]
     accel_rw: NDArray[np.float64]
     calibration_temperature_c: float = 20.0
+    initial_velocity: NDArray[np.float64] | None = None
+
+    def initial_velocity_or_zero(self) -> NDArray[np.float64]:
+        """Return :attr:`initial_velocity`, zeros (n, 3) when it is None."""
+        if self.initial_velocity is None:
+            return np.zeros_like(self.accel_bias)
+        return np.asarray(self.initial_velocity, dtype=float)
 
 
 def sample_imu_errors(config: 'FullModelConfig', n_runs: int,
@@ -390,6 +399,8 @@ def sample_imu_errors(config: 'FullModelConfig', n_runs: int,
     """Draw ``n_runs`` error sets from a :class:`~navprop_ros.core.full_model.FullModelConfig`.
 
     Each random constant is Gaussian with the configured magnitude as sigma.
+    The initial velocity error is drawn last and only when configured, so a
+    configuration without it draws the same numbers as before it existed.
 
     Parameters
     ----------
@@ -424,7 +435,9 @@ def sample_imu_errors(config: 'FullModelConfig', n_runs: int,
         accel_gm_tau=np.array(config.accel_bias_correlation_time_s),
         gyro_rw=config.si('rate_random_walk_dph_per_sqrt_h'),
         accel_rw=config.si('accel_bias_random_walk_ug_per_sqrt_h'),
-        calibration_temperature_c=config.calibration_temperature_c)
+        calibration_temperature_c=config.calibration_temperature_c,
+        initial_velocity=(draw('initial_velocity_mps')
+                          if np.any(config.si('initial_velocity_mps')) else None))
 
 
 def position_error_enu(lat_hat: Array, lon_hat: Array, alt_hat: Array, lat: Array, lon: Array,
@@ -480,7 +493,7 @@ def simulate(traj: Trajectory, mat_bs: NDArray[np.float64], errors: ImuErrors,
     lat = np.full(n_runs, traj.lat[0])
     lon = np.full(n_runs, traj.lon[0])
     alt = np.full(n_runs, traj.alt[0])
-    vel = np.tile(traj.vel[0], (n_runs, 1))
+    vel = np.tile(traj.vel[0], (n_runs, 1)) + errors.initial_velocity_or_zero()
     mat = traj.mat_lb[0] @ rotvec_to_mat(errors.misalignment)
     gm_g = rng.standard_normal((n_runs, 3)) * errors.gyro_gm_sigma
     gm_a = rng.standard_normal((n_runs, 3)) * errors.accel_gm_sigma

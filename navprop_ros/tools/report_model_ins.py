@@ -58,7 +58,7 @@ class _Drift:
         while self.j + 1 < self.grid_ns.size and self.grid_ns[self.j + 1] <= ev_ns:
             self.model.propagate(step, _kinematics(float(held_h[self.j]), float(held_v[self.j])))
             self.j += 1
-        return self.model.position_sensitivity() @ self.coeff + self.e_prev
+        return self.model.position_sensitivity()[:, :12] @ self.coeff + self.e_prev
 
     def fix(self, sigma_m: float, sigma_up_m: float) -> NDArray[np.float64]:
         """Draw a fix's noise; the INS restarts from it (a new segment if per_segment)."""

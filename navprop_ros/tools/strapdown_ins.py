@@ -12,7 +12,9 @@ constants on the simplex triad (misalignment, accelerometer bias and scale
 factor, gyro bias) and the IMU's white noise as angle and velocity random
 walk (``imu.gyro_noise_rps`` and ``imu.accel_noise_mps2`` per sample at
 ``rates.imu_hz``). The navigators are aligned optically at the start, with
-the true velocity, and do with each fix what ``fixes.mode`` says:
+the true velocity plus the scenario's ``initial_velocity_mps`` (a 1-sigma
+random constant per ENU axis, drawn last and only when given), and do with
+each fix what ``fixes.mode`` says:
 
 - ``reset`` (the default): the navigator overwrites its position with the
   published fix (true position plus the fix's drawn error); velocity,
@@ -119,7 +121,9 @@ def scenario_errors(sc: Scenario, n_runs: int, rng: np.random.Generator) -> ImuE
                      accel_temp_coeff=zeros, gyro_temp_coeff=zeros, arw=arw, vrw=vrw,
                      gyro_gm_sigma=np.zeros(3), gyro_gm_tau=np.full(3, 3600.0),
                      accel_gm_sigma=np.zeros(3), accel_gm_tau=np.full(3, 3600.0),
-                     gyro_rw=np.zeros(3), accel_rw=np.zeros(3))
+                     gyro_rw=np.zeros(3), accel_rw=np.zeros(3),
+                     initial_velocity=(draw(coeff.initial_velocity)
+                                       if np.any(coeff.initial_velocity) else None))
 
 
 def _kinematics(traj: Trajectory, k: int) -> Kinematics:

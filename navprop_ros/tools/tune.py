@@ -65,7 +65,7 @@ class _RecordingModel(ReportModel):
 
     def reset_position(self, cov_pos_m2, *, mode: str = 'reset') -> None:
         """Record the sensitivity, then reset as the report model does."""
-        self.log.append(self.position_sensitivity().copy())
+        self.log.append(self.position_sensitivity()[:, :len(TERM_NAMES)].copy())
         super().reset_position(cov_pos_m2, mode=mode)
 
 

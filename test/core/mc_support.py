@@ -141,13 +141,16 @@ class Mutant(FullModel):
     ``position_only_gain``: the filter's gain without the velocity and tilt
     rows (their correlation with the position error ignored);
     ``frozen_sensor_axes``: the sensor errors stay resolved along the level
-    axes of the alignment attitude (a turn does not turn them).
+    axes of the alignment attitude (a turn does not turn them);
+    ``no_initial_velocity``: alignment without the initial velocity error
+    (its columns scaled by 1e-6, so that the covariance stays invertible).
     """
 
     def __init__(self, *args, drop=(), no_gyrocompass=False, restart_at_fix=False,
                  no_fix_noise=False, no_gravity_gradient=False, position_only_gain=False,
-                 frozen_sensor_axes=False, **kwargs):
+                 frozen_sensor_axes=False, no_initial_velocity=False, **kwargs):
         self._drop = tuple(drop)
+        self._no_initial_velocity = no_initial_velocity
         self._frozen = None
         if frozen_sensor_axes:
             self._frozen = np.asarray(args[2].mat_lb, float)
@@ -166,6 +169,12 @@ class Mutant(FullModel):
         if self._no_gradient:
             a[5, 2] -= 2.0 * self.gravity / self.r_e
         return a
+
+    def realign(self, kin):
+        """Align, without the initial velocity error's columns if so mutated."""
+        super().realign(kin)
+        if self._no_initial_velocity:
+            self.sens[:, 21:24] *= 1e-6
 
     def _alignment_tilt(self, kin, accel_l, gyro_l):
         phi = super()._alignment_tilt(kin, accel_l, gyro_l)

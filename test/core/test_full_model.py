@@ -411,6 +411,54 @@ def test_reset_regrows_faster_than_filter():
     assert models['reset'] > 1.5 * models['filter']
 
 
+def test_initial_velocity_closed_form_and_its_own_term():
+    """Schuler loop (OFF): a level dv at alignment gives dv sin(ws t) / ws; its own term.
+
+    The terms still add up to the total. A reset zeroes the position
+    ``p0 = dv sin(ws t0) / ws`` and leaves the velocity ``v0 = dv cos(ws t0)``
+    and the tilt the loop built, ``phi = p0 / R``, which keeps pulling: ``p(t0
+    + tau) = p0 (cos(ws tau) - 1) + v0 sin(ws tau) / ws``. A realign applies
+    dv again.
+    """
+    dv = np.array([0.3, -0.2])
+    kin = _kin(0.7, 0.0)
+    model = FullModel(FullModelConfig(initial_velocity_mps=(0.3, -0.2, 0.0), **OFF),
+                      simplex_triad(), kin)
+    t = 25 * MINUTE
+    model.propagate(t, kin)
+    np.testing.assert_allclose(model.position_error(), dv * math.sin(WS * t) / WS, rtol=1e-6)
+    terms = dict(zip(FULL_TERM_NAMES, model.term_covariances()))
+    np.testing.assert_allclose(terms['initial_velocity'],
+                               np.diag(dv ** 2) * (math.sin(WS * t) / WS) ** 2, rtol=1e-6)
+    assert sum(np.trace(c) for n, c in terms.items() if n != 'initial_velocity') == 0.0
+    _check_budget(model)
+    model.reset_position(np.zeros((3, 3)))
+    tau = 10 * MINUTE
+    model.propagate(tau, kin)
+    p0, v0 = dv * math.sin(WS * t) / WS, dv * math.cos(WS * t)
+    np.testing.assert_allclose(model.position_error(), p0 * (math.cos(WS * tau) - 1.0)
+                               + v0 * math.sin(WS * tau) / WS, rtol=1e-6)
+    model.realign(kin)
+    model.propagate(tau, kin)
+    np.testing.assert_allclose(model.position_error(), dv * math.sin(WS * tau) / WS, rtol=1e-6)
+
+
+def test_filter_fix_updates_the_initial_velocity_term():
+    """fix.mode filter: the position fix observes the velocity error; its term shrinks."""
+    kin = _kin(0.2, 40.0)
+    model = FullModel(FullModelConfig(initial_velocity_mps=0.5, accel_bias_ug=50,
+                                      latitude_deg=45.0), simplex_triad(), kin)
+    model.propagate(300.0, kin)
+    k = FULL_TERM_NAMES.index('initial_velocity')
+    before = model.term_nav_covariances()[k, 3:5, 3:5]
+    model.reset_position(np.eye(3) * 0.01, mode='filter')
+    after = model.term_nav_covariances()[k, 3:5, 3:5]
+    assert np.trace(after) < 0.5 * np.trace(before)
+    total = model.position_covariance()[:2, :2]
+    np.testing.assert_allclose(model.term_covariances().sum(axis=0), total, rtol=1e-12,
+                               atol=1e-12 * np.trace(total))
+
+
 def test_vertical_modes():
     """'ignore' reports 0 vertical variance; 'baro_aided' stays bounded near the baro sigma."""
     kin = _kin(0.2, 20.0)

@@ -161,6 +161,15 @@ def manoeuvring_2h():
     return _run(cfg, traj, simplex_triad(), (720, 1440), 505, temps=temps)
 
 
+@functools.lru_cache(maxsize=None)
+def initial_velocity():
+    """80 kt at 45 deg for 1 h with only an initial velocity error (0.5, 0.3 m/s E, N)."""
+    cfg = FullModelConfig(initial_velocity_mps=(0.5, 0.3, 0.0), latitude_deg=45.0)
+    traj = generate_trajectory([Leg(3600.0)], dt_s=10.0, lat_deg=45.0, heading_deg=30.0,
+                               speed_mps=80 * KNOT)
+    return _run(cfg, traj, simplex_triad(), (60, 150, 360), 606)
+
+
 CASES = {
     'free_inertial_24h': (free_inertial_24h, {'drop': [(8, 3)]}),
     'self_alignment': (self_alignment, {'no_gyrocompass': True}),
@@ -169,6 +178,7 @@ CASES = {
                    {'position_only_gain': True}),
     'baro_aided': (baro_aided, {'no_gravity_gradient': True}),
     'manoeuvring_2h': (manoeuvring_2h, {'frozen_sensor_axes': True}),
+    'initial_velocity': (initial_velocity, {'no_initial_velocity': True}),
 }
 
 

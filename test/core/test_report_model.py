@@ -13,7 +13,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_closed_form import report_sensitivity
 from navprop_ros.core.report_model import ReportModel
-from navprop_ros.core.sources import REPORT_TEST_VALUES
+from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients
 from navprop_ros.core.rotations import mat_lb_from_heading
 from navprop_ros.core.units import DEG, KNOT, MINUTE
 
@@ -46,7 +46,7 @@ def test_constant_heading_matches_closed_form(heading):
             elapsed += 10.0
         ref = report_sensitivity(elapsed, heading * DEG, V80,
                                  mat_lb_from_heading(heading * DEG) @ simplex_triad())[0]
-        got = model.position_sensitivity()
+        got = model.position_sensitivity()[:, :12]
         scale = np.abs(ref).max(axis=0)
         np.testing.assert_allclose(got / scale, ref / scale, rtol=0, atol=5e-3)
         np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-9 * scale.max())
@@ -78,7 +78,6 @@ def test_turn_halfway_differs_from_both_constant_headings():
 
 def test_envelope_is_twice_the_equilibrium_and_does_not_fall_back():
     """Bounded terms at their envelope: 2c from rest, flat over a Schuler period."""
-    from navprop_ros.core.sources import SourceCoefficients
     coeffs = SourceCoefficients.from_datasheet(accel_bias_ug=(50.0, 0.0, 0.0))
     model = ReportModel(coeffs, simplex_triad(), _kin(50.0))
     kin = _kin(50.0)
@@ -114,6 +113,33 @@ def test_fix_resets_position_and_carries_velocity_and_tilt():
     assert np.trace(terms['gyro_bias_x']) > 0.0
     total = sum(terms.values())
     np.testing.assert_allclose(total, model.position_covariance()[:2, :2], rtol=1e-12)
+
+
+def test_initial_velocity_is_a_free_schuler_oscillation():
+    """A level velocity error dv at alignment: p = dv sin(ws t) / ws, its own term.
+
+    Through a turn (the loop does not see the heading) and after a realign
+    (dv again). ``ws`` is written out: sqrt(g / R), the report's sphere.
+    """
+    dv = np.array([0.3, -0.2])
+    coeffs = SourceCoefficients.from_datasheet(initial_velocity_mps=(0.3, -0.2, 0.5))
+    model = ReportModel(coeffs, simplex_triad(), _kin(50.0))
+    ws = math.sqrt(9.80665 / 6378137.0)
+    t = 0.0
+    while t < 30 * MINUTE - 1e-9:
+        model.propagate(10.0, _kin(50.0 if t < 10 * MINUTE else 140.0))
+        t += 10.0
+    np.testing.assert_allclose(model.position_error(), dv * math.sin(ws * t) / ws, rtol=1e-6)
+    terms = dict(zip(model.term_names, model.term_covariances()))
+    np.testing.assert_allclose(terms['initial_velocity'],
+                               np.diag(dv ** 2) * (math.sin(ws * t) / ws) ** 2, rtol=1e-6)
+    assert sum(np.trace(c) for n, c in terms.items() if n != 'initial_velocity') == 0.0
+    np.testing.assert_allclose(sum(terms.values()), model.position_covariance()[:2, :2],
+                               rtol=1e-12)
+    tau = 15 * MINUTE
+    model.realign(_kin(140.0))
+    model.propagate(tau, _kin(140.0))
+    np.testing.assert_allclose(model.position_error(), dv * math.sin(ws * tau) / ws, rtol=1e-6)
 
 
 def test_report_model_refuses_filter_fixes():

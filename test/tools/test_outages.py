@@ -12,7 +12,8 @@ import pytest
 
 from navprop_ros.core.strapdown import generate_trajectory, Leg
 from navprop_ros.tools.imu_read import ImuSeries
-from navprop_ros.tools.outages import main as outages_main, mechanise, Reference
+from navprop_ros.tools.outages import main as outages_main, mechanise, predict, Reference
+from navprop_ros.tools.replayer import load_params
 from navprop_ros.tools.simulate import main as simulate_main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -62,6 +63,29 @@ def test_levelling_alone_errs_only_by_what_it_reads_as_tilt():
     imu, ref = _exact(with_orientation=False)
     errors = mechanise(imu, ref, np.array([1.0, 9.0, 15.0]), 10.0, np.eye(3))
     assert np.max(np.hypot(errors[..., 0], errors[..., 1])) < 0.05
+
+
+def test_prediction_carries_the_parameter_files_initial_velocity_error():
+    """sources.initial_velocity_mps adds (dv sin(ws t) / ws)^2 per level axis to the budget.
+
+    The navigator starts each outage with the reference's velocity, whose
+    error is the parameter file's 1-sigma; the difference of two predictions
+    is that term alone (east 0.2, north 0.1 m/s; ``ws`` written out).
+    """
+    imu, ref = _exact(with_orientation=True)
+    params = load_params(PARAMS)
+    base = predict({**params, 'sources.initial_velocity_mps': [0.0, 0.0, 0.0]}, imu, ref,
+                   9.0, 10.0)
+    moved = predict({**params, 'sources.initial_velocity_mps': [0.2, 0.1, 0.0]}, imu, ref,
+                    9.0, 10.0)
+    t = np.arange(1.0, 11.0)
+    ws = math.sqrt(9.80665 / 6.371e6)
+    grow = (np.sin(ws * t) / ws) ** 2
+    diff = moved - base
+    np.testing.assert_allclose(diff[:, 0, 0], 0.04 * grow, rtol=1e-3)
+    np.testing.assert_allclose(diff[:, 1, 1], 0.01 * grow, rtol=1e-3)
+    # Coriolis turns the velocity error by 2 Omega sin(lat) t: a small correlation
+    assert np.all(np.abs(diff[:, 0, 1]) < 1e-3 * (diff[:, 0, 0] + diff[:, 1, 1]))
 
 
 @pytest.fixture(scope='module')
