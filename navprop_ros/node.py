@@ -53,7 +53,7 @@ from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
 from navprop_ros.position import VehiclePosition
-from navprop_ros.routing import InputRouter
+from navprop_ros.routing import InputRouter, Router
 
 __all__ = ['NavpropNode', 'main']
 
@@ -285,7 +285,7 @@ class _ImuRun:
         self.items.append(('imu', raw))
         self.raws.append(raw)
 
-    def interleave(self, router: InputRouter, role: str, msg: Any) -> None:
+    def interleave(self, router: Router, role: str, msg: Any) -> None:
         """Add a headerless heading or speed after the IMU messages so far."""
         self.interleaved.append((len(self.raws), *router.interleaved_value(role, msg)))
         self.items.append((role, msg))

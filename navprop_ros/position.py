@@ -23,7 +23,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from navprop_ros.cdr import ImuBatch
 from navprop_ros.core.earth import E2, R0
+from navprop_ros.core.interleave import Interleaved
+from navprop_ros.core.results import FeedResult
+from navprop_ros.routing import Router
 
 __all__ = ['VehiclePosition', 'PositionTap', 'ecef_m', 'mat_ne']
 
@@ -88,22 +92,44 @@ class VehiclePosition:
 
 
 class PositionTap:
-    """An input router that also gives every accepted message to a :class:`VehiclePosition`.
+    """A :class:`~navprop_ros.routing.Router` that also moves a :class:`VehiclePosition`.
 
-    Everything else is the wrapped router's (``roles()``, ``use_header``,
-    ``feed_imu_batch`` ...), so the replay and the node use it in its place.
+    Every accepted message is given to the position; everything else is the
+    wrapped router's, so the replay uses it in the router's place.
+
+    Parameters
+    ----------
+    router : Router
+        The router wrapped.
+    position : VehiclePosition
+        The position moved.
     """
 
-    def __init__(self, router: Any, position: VehiclePosition) -> None:
+    def __init__(self, router: Router, position: VehiclePosition) -> None:
         self._router = router
         self.position = position
 
-    def feed(self, role: str, msg: Any, receive_s: float):
+    @property
+    def use_header(self) -> bool:
+        """Return the wrapped router's ``use_header``."""
+        return self._router.use_header
+
+    def roles(self) -> tuple[str, ...]:
+        """Return the wrapped router's roles."""
+        return self._router.roles()
+
+    def feed(self, role: str, msg: Any, receive_s: float) -> FeedResult:
         """Feed the router; an accepted message with a position moves the pose."""
         result = self._router.feed(role, msg, receive_s)
         if result.accepted:
             self.position.take(role, msg)
         return result
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._router, name)
+    def interleaved_value(self, role: str, msg: Any) -> tuple[int, float]:
+        """Return the wrapped router's ``interleaved_value``."""
+        return self._router.interleaved_value(role, msg)
+
+    def feed_imu_batch(self, batch: ImuBatch, receive_s: NDArray[np.float64],
+                       interleaved: Interleaved | None = None) -> FeedResult:
+        """Feed the router (IMU messages carry no position)."""
+        return self._router.feed_imu_batch(batch, receive_s, interleaved)

@@ -11,7 +11,7 @@ The node and the replay route through the same router.
 
 import math
 from dataclasses import replace
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +24,7 @@ from navprop_ros.msgconv import fix_covariance_m2, fix_position_problem, fix_usa
     float_heading_rad, float_speed_mps, imu_fields, odom_heading_rad, odom_speed_mps, \
     stamp_seconds, twist_speed_mps
 
-__all__ = ['ROLES', 'InputRouter']
+__all__ = ['ROLES', 'Router', 'InputRouter']
 
 #: input roles and their ROS message types
 ROLES = {
@@ -36,6 +36,31 @@ ROLES = {
     'temperature': 'sensor_msgs/msg/Temperature',
     'fix': 'sensor_msgs/msg/NavSatFix',
 }
+
+
+class Router(Protocol):
+    """What the node, the replay and the tools call on a router.
+
+    :class:`InputRouter` is one; :class:`navprop_ros.position.PositionTap`
+    wraps one.
+    """
+
+    @property
+    def use_header(self) -> bool:
+        """Inputs with a header take its stamp (``time_source: header``)."""
+
+    def roles(self) -> tuple[str, ...]:
+        """Return the input roles subscribed to."""
+
+    def feed(self, role: str, msg: Any, receive_s: float) -> FeedResult:
+        """Feed one message of ``role`` received at ``receive_s`` (s)."""
+
+    def interleaved_value(self, role: str, msg: Any) -> tuple[int, float]:
+        """Return the ``(kind, value)`` of a headerless heading or speed message."""
+
+    def feed_imu_batch(self, batch: ImuBatch, receive_s: NDArray[np.float64],
+                       interleaved: Interleaved | None = None) -> FeedResult:
+        """Feed consecutive IMU messages at once, with the headerless inputs among them."""
 
 
 class InputRouter:

@@ -42,10 +42,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 from navprop_ros.position import PositionTap, VehiclePosition
-from navprop_ros.routing import InputRouter
 from navprop_ros.tools.bagio import Bag, parse_remaps
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, split_ros_args, \
     tool_parser
@@ -152,10 +151,9 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     out_dir = Path(out_dir)
     series = BudgetSeries()
     with Bag(bag_path) as bag:
-        # the tap stands in for the router: it forwards everything but feed
-        tap = cast(InputRouter, PositionTap(pipeline.router, position))
-        tapped = replace(pipeline, router=tap)
-        replayer = Replayer(bag, tapped, remaps, [series], batch_imu=batch_imu)
+        # the tap stands in for the router: accepted odometry and fixes move the position
+        replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu,
+                            router=PositionTap(pipeline.router, position))
         outputs = _output_bag(out_dir, params, position) if write_outputs else None
         if outputs is not None:
             replayer.sinks.append(outputs)

@@ -32,7 +32,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.results import FeedResult, Snapshot
 from navprop_ros.pipeline import build_pipeline, load_parameters, Pipeline
-from navprop_ros.routing import InputRouter
+from navprop_ros.routing import Router
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic
 from navprop_ros.tools.consistency import ConsistencyResult, Epoch, evaluate
 from navprop_ros.tools.errors import NoHeadingError, ParamsError
@@ -155,7 +155,7 @@ def _check_heading(bag: Bag, topics: dict[str, str], source: str) -> None:
             f'orientation) or --remap {role}:=TOPIC')
 
 
-def bag_inputs(bag: Bag, router: InputRouter, params: dict[str, Any],
+def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
                remaps: dict[str, str]) -> BagInputs:
     """Check the bag against the router's roles; return its topics.
 
@@ -215,6 +215,9 @@ class Replayer:
     batch_imu : bool
         Decode and feed runs of IMU messages as arrays (False: one by one,
         as the node does; the results are identical).
+    router : Router, optional
+        Feed through this router instead of the pipeline's (the replay's
+        :class:`~navprop_ros.position.PositionTap` wraps the pipeline's).
 
     Raises
     ------
@@ -223,10 +226,11 @@ class Replayer:
     """
 
     def __init__(self, bag: Bag, pipeline: Pipeline, remaps: dict[str, str],
-                 sinks: Sequence[SnapshotSink], *, batch_imu: bool = True) -> None:
+                 sinks: Sequence[SnapshotSink], *, batch_imu: bool = True,
+                 router: Router | None = None) -> None:
         self.bag = bag
         self.engine = pipeline.engine
-        self.router = pipeline.router
+        self.router: Router = pipeline.router if router is None else router
         self.params = pipeline.params
         self.inputs = bag_inputs(bag, self.router, self.params, remaps)
         self.sinks = list(sinks)
