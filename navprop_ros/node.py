@@ -53,7 +53,7 @@ from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
 from navprop_ros.position import VehiclePosition
-from navprop_ros.routing import InputRouter, Router
+from navprop_ros.routing import Router
 
 __all__ = ['NavpropNode', 'main']
 

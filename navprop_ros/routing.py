@@ -47,7 +47,7 @@ class Router(Protocol):
 
     @property
     def use_header(self) -> bool:
-        """Inputs with a header take its stamp (``time_source: header``)."""
+        """Return whether inputs with a header take its stamp (``time_source: header``)."""
 
     def roles(self) -> tuple[str, ...]:
         """Return the input roles subscribed to."""
