@@ -438,9 +438,10 @@ class FullModel:
         self._accel_shaped = [j for j, n in enumerate(active)
                               if n in ('accel_bias_instability', 'accel_bias_random_walk')]
         #: the terms without shaping states (white noise into the navigation state), and the rest
-        self._white = [j for j, n in enumerate(active)
-                       if n in ('angle_random_walk', 'velocity_random_walk')]
-        self._shaped = [j for j in range(len(active)) if j not in self._white]
+        #: the terms without shaping states (white noise into the navigation state) come first
+        self._n_white = sum(n in ('angle_random_walk', 'velocity_random_walk') for n in active)
+        assert all(n in ('angle_random_walk', 'velocity_random_walk')
+                   for n in active[:self._n_white])
         for j, name in enumerate(active):
             if name in decay:
                 self._a_tpl[j, _N:, _N:] = -np.diag(decay[name])
@@ -455,6 +456,12 @@ class FullModel:
             mask[[2, 5]] = 0.0
         self._mask9 = mask
         self._mask99 = np.outer(mask, mask)
+        # f x phi: F[i, j] = sum_k _f_basis[9 i + j, k] f_l[k], masked
+        basis = np.zeros((_N, _N, 3))
+        for (i, j), k, sign in (((3, 7), 2, -1.0), ((3, 8), 1, 1.0), ((4, 6), 2, 1.0),
+                                ((4, 8), 0, -1.0), ((5, 6), 1, -1.0), ((5, 7), 0, 1.0)):
+            basis[i, j, k] = sign * self._mask99[i, j]
+        self._f_basis = basis.reshape(_N * _N, 3)
         mask12 = np.concatenate([mask, np.ones(_NS)])
         self._mask1212 = np.outer(mask12, mask12)
 
@@ -665,16 +672,30 @@ class FullModel:
 
     # -- dynamics ------------------------------------------------------------------
     def system_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the (9, 9) navigation error dynamics ``F`` for ``kin`` (SI, 1/s)."""
+        """Return the (9, 9) navigation error dynamics ``F`` for ``kin`` (SI, 1/s).
+
+        The part of the heading and speed (:meth:`_moving_matrix`, cached)
+        plus the specific-force coupling ``f x phi``, one product with the
+        constant basis ``_F_BASIS``.
+        """
+        f_l = np.asarray(kin.mat_lb, float) @ np.asarray(kin.f_ib_b, float)
+        moving = self._moving_matrix(kin.heading_rad, kin.speed_mps)
+        out: NDArray[np.float64] = moving + (self._f_basis @ f_l).reshape(_N, _N)
+        return out
+
+    def _moving_matrix(self, heading: float, speed: float) -> NDArray[np.float64]:
+        """Return ``F`` without ``f x phi`` for a heading (rad) and speed (m/s), (9, 9), cached.
+
+        Masked (``vertical_mode='ignore'``) and read-only.
+        """
+        key = ('moving', heading, speed)
+        hit: NDArray[np.float64] | None = self._cache.get(key)
+        if hit is not None:
+            return hit
         cfg = self.config
-        heading, speed = kin.heading_rad, kin.speed_mps
         ve, vn = speed * math.sin(heading), speed * math.cos(heading)
         rn, re, tl = self.r_n, self.r_e, self._tan
         a = self._f_static.copy()
-        f_l = np.asarray(kin.mat_lb, float) @ np.asarray(kin.f_ib_b, float)
-        a[3, 7], a[3, 8] = -f_l[2], f_l[1]        # f x phi
-        a[4, 6], a[4, 8] = f_l[2], -f_l[0]
-        a[5, 6], a[5, 7] = -f_l[1], f_l[0]
         d_cor = self._d_cor_static
         if cfg.transport_rate and speed != 0.0:
             rho = np.array([-vn / rn, ve / re, ve * tl / re])
@@ -697,23 +718,51 @@ class FullModel:
         if cfg.coriolis and speed != 0.0:
             # -(2 dW + drho) x v = v x (2 dW + drho)
             a[_VEL] += _skew(np.array([ve, vn, 0.0])) @ d_cor
-        return a * self._mask99
+        out: NDArray[np.float64] = a * self._mask99
+        out.setflags(write=False)
+        self._remember(key, out)
+        return out
 
     def input_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the (9, 24) response rate of the state to each unit random constant."""
-        mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
+        """Return the (9, 24) response rate of the state to each unit random constant.
+
+        The columns of the attitude and temperature (:meth:`_attitude_inputs`,
+        cached) with the scale-factor columns of the specific force and rate.
+        """
         f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
         w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
-        temp = kin.temperature_c
+        b_fixed, ls_vel, ls_att = self._attitude_inputs(np.asarray(kin.mat_lb, float),
+                                                        kin.temperature_c)
+        b = b_fixed.copy()
+        b[_VEL, _ASF] = ls_vel * f_s[None, :]
+        b[_ATT, _GSF] = ls_att * w_s[None, :]
+        return b
+
+    def _attitude_inputs(self, mat_lb: NDArray[np.float64], temp: float | None
+                         ) -> tuple[NDArray[np.float64], ...]:
+        """Return the inputs that depend on the attitude and temperature only, cached.
+
+        ``(B0, C_ls, -C_ls)``: ``B0`` (9, 24) with the bias and temperature
+        columns (the scale-factor and initial-velocity ones zero), and ``C_ls = mat_lb @ mat_bs``
+        with the rows of the velocity and of the attitude, masked.
+        """
+        key = ('inputs', mat_lb.tobytes(), temp)
+        hit: tuple[NDArray[np.float64], ...] | None = self._cache.get(key)
+        if hit is not None:
+            return hit
+        mat_ls = mat_lb @ self.mat_bs
         d_t = 0.0 if temp is None else float(temp) - self.config.calibration_temperature_c
         b = np.zeros((_N, _NC))
         b[_VEL, _AB] = mat_ls
-        b[_VEL, _ASF] = mat_ls * f_s[None, :]
         b[_ATT, _GB] = -mat_ls
-        b[_ATT, _GSF] = -mat_ls * w_s[None, :]
         b[_VEL, _AT] = mat_ls * d_t
         b[_ATT, _GT] = -mat_ls * d_t
-        return b * self._mask9[:, None]
+        out = (b * self._mask9[:, None], mat_ls * self._mask9[_VEL, None],
+               -mat_ls * self._mask9[_ATT, None])
+        for arr in out:
+            arr.setflags(write=False)
+        self._remember(key, out)
+        return out
 
     def noise_system(self, kin: Kinematics, f_nav: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -721,11 +770,23 @@ class FullModel:
 
         The state is ``[dr, dv, phi, shaping (3)]``; the shaping states are the
         Gauss-Markov or random-walk bias on the sensor axes (or the baro error).
+        ``Q`` is read-only (cached on the attitude).
         """
-        mat_ls = np.asarray(kin.mat_lb, float) @ self.mat_bs
+        a_fixed, q = self._noise_inputs(np.asarray(kin.mat_lb, float))
+        a = a_fixed.copy()
+        a[:, :_N, :_N] = f_nav * self._mask99
+        return a, q
+
+    def _noise_inputs(self, mat_lb: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return the noise terms' ``A`` without ``F`` and their ``Q``, (m, 12, 12), cached."""
+        key = ('noise', mat_lb.tobytes())
+        hit: tuple[NDArray[np.float64], NDArray[np.float64]] | None = self._cache.get(key)
+        if hit is not None:
+            return hit
+        mat_ls = mat_lb @ self.mat_bs
         a = self._a_tpl.copy()
         q = self._q_tpl.copy()
-        a[:, :_N, :_N] = f_nav
         for j in self._gyro_shaped:
             a[j, _ATT, _N:] = -mat_ls
         for j in self._accel_shaped:
@@ -735,7 +796,11 @@ class FullModel:
                 q[j, _ATT, _ATT] = (mat_ls * self._psd[name]) @ mat_ls.T
             elif name == 'velocity_random_walk':
                 q[j, _VEL, _VEL] = (mat_ls * self._psd[name]) @ mat_ls.T
-        return a * self._mask1212, q * self._mask1212
+        out = (a * self._mask1212, q * self._mask1212)
+        for arr in out:
+            arr.setflags(write=False)
+        self._remember(key, out)
+        return out
 
     def _matrices(self, kin: Kinematics
                   ) -> tuple[tuple[Any, ...], NDArray[np.float64], NDArray[np.float64]]:
@@ -764,51 +829,84 @@ class FullModel:
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
 
-    def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
-        """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, cached on the kinematics."""
+    def _step(self, dt_s: float, kin: Kinematics) -> tuple[Any, ...]:
+        """Return the parts of one step, cached on the kinematics.
+
+        ``(Phi, Psi B, Q_white, Phi_shaped, Q_shaped)``: the navigation
+        transition (9, 9) and input response (9, 24); the white-noise terms'
+        (angle and velocity random walk, first in :attr:`active_noise`) added
+        covariance (w, 9, 9), which share ``Phi``, or None; the shaped terms'
+        transitions and added covariances (s, 12, 12), all discretised in one
+        stacked series, or None.
+        """
         kin_key, f_nav, b = self._matrices(kin)
-        key = (dt_s, kin_key)
-        hit: tuple[NDArray[np.float64], ...] | None = self._cache.get(key)
+        key = ('step', dt_s, kin_key)
+        hit: tuple[Any, ...] | None = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        m = len(self.active_noise)
-        a_j, q_j = self.noise_system(kin, f_nav) if m else (None, None)
-        white, shaped = self._white, self._shaped
+        n_white = self._n_white
+        a_j, q_j = self.noise_system(kin, f_nav) if self.active_noise else (None, None)
         # the white-noise terms drive the navigation state directly: their transition is
         # the navigation one, so their Q_d comes from the same series
-        q_white = q_j[white, :_N, :_N] * self._sq9 if white and q_j is not None else None
+        q_white = q_j[:n_white, :_N, :_N] * self._sq9 if n_white and q_j is not None else None
         phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s)
         phi = phi / self._sa9
-        psi = psi / self._sa9
-        phi_j = np.zeros((m, _NA, _NA))
-        q_d = np.zeros((m, _NA, _NA))
-        if white and q_w is not None:  # q_w is None only without white terms
-            phi_j[white, :_N, :_N] = phi
-            phi_j[white, _N:, _N:] = np.eye(_NS)
-            q_d[white, :_N, :_N] = q_w / self._sq9
-        if shaped and a_j is not None and q_j is not None:  # None only without noise terms
-            sa, sq = self._sa[shaped], self._sq[shaped]
-            phi_s, _, q_s = taylor_discretise(a_j[shaped] * sa, q_j[shaped] * sq, dt_s)
+        gamma = (psi / self._sa9) @ b
+        if q_w is not None:
+            q_w = q_w / self._sq9
+        phi_s = q_s = None
+        if a_j is not None and q_j is not None and len(a_j) > n_white:
+            sa, sq = self._sa[n_white:], self._sq[n_white:]
+            phi_s, _, q_s = taylor_discretise(a_j[n_white:] * sa, q_j[n_white:] * sq, dt_s)
             assert q_s is not None  # given a Q, the discretisation returns one
-            phi_j[shaped] = phi_s / sa
-            q_d[shaped] = q_s / sq
-        out = (phi, psi @ b, phi_j, q_d)
+            phi_s = phi_s / sa
+            q_s = q_s / sq
+        out = (phi, gamma, q_w, phi_s, q_s)
         for arr in out:
-            arr.setflags(write=False)
+            if arr is not None:
+                arr.setflags(write=False)
         self._remember(key, out)
         return out
 
+    def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
+        """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, every noise term (m, 12, 12)."""
+        phi, gamma, q_w, phi_s, q_s = self._step(dt_s, kin)
+        m, n_white = len(self.active_noise), self._n_white
+        phi_j = np.zeros((m, _NA, _NA))
+        q_d = np.zeros((m, _NA, _NA))
+        if q_w is not None:
+            phi_j[:n_white, :_N, :_N] = phi
+            phi_j[:n_white, _N:, _N:] = np.eye(_NS)
+            q_d[:n_white, :_N, :_N] = q_w
+        if phi_s is not None:
+            phi_j[n_white:] = phi_s
+            q_d[n_white:] = q_s
+        return phi, gamma, phi_j, q_d
+
     def propagate(self, dt_s: float, kin: Kinematics) -> None:
-        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact."""
+        """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact.
+
+        A white-noise term's shaping rows and columns stay zero (its
+        transition is ``diag(Phi, I)`` and its added covariance is on the
+        navigation block), so only its navigation block is propagated.
+        """
         if not dt_s > 0.0:
             return
-        phi, gamma, phi_j, q_j = self._transition(float(dt_s), kin)
+        phi, gamma, q_w, phi_s, q_s = self._step(float(dt_s), kin)
         self.sens = phi @ self.sens + gamma
         self.cov_fix = phi @ self.cov_fix @ phi.T
-        if phi_j.shape[0]:
-            p = phi_j @ self.noise_cov @ np.swapaxes(phi_j, 1, 2) + q_j
-            self.noise_cov = 0.5 * (p + np.swapaxes(p, 1, 2))
+        if not self.active_noise:
+            return
+        noise = self.noise_cov.copy()
+        n_white = self._n_white
+        if q_w is not None:
+            p = phi @ noise[:n_white, :_N, :_N] @ phi.T + q_w
+            noise[:n_white, :_N, :_N] = 0.5 * (p + p.mT)
+        if phi_s is not None:
+            p = phi_s @ noise[n_white:] @ phi_s.mT + q_s
+            noise[n_white:] = 0.5 * (p + p.mT)
+        self.noise_cov = noise
 
     # -- read-out ------------------------------------------------------------------
     def term_nav_covariances(self) -> NDArray[np.float64]:

@@ -171,6 +171,43 @@ def gauss_markov_discrete(sigma: NDArray[np.float64] | float, tau_s: NDArray[np.
     return a, np.asarray(sigma, float) * np.sqrt(1.0 - a * a)
 
 
+_EYES: dict[int, NDArray[np.float64]] = {}
+
+
+def _eye(n: int) -> NDArray[np.float64]:
+    """Return the (n, n) identity, read-only (shared by the series)."""
+    eye = _EYES.get(n)
+    if eye is None:
+        eye = np.eye(n)
+        eye.setflags(write=False)
+        _EYES[n] = eye
+    return eye
+
+
+def _horner_with_noise(ah: NDArray[np.float64], eye: NDArray[np.float64],
+                       q: NDArray[np.float64], terms: int
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``Psi / h`` and ``Q_d / h`` of :func:`taylor_discretise` by one stacked Horner.
+
+    ``Psi / h = sum_i (Ah)^i / (i+1)!`` and ``Q_d / h = sum_i L^i(Q) / (i+1)!``
+    with ``L(X) = Ah X + X (Ah)^T``: the same recursion ``X <- C + op(X) / j``
+    (``C`` = I or Q), so both go through one product with ``Ah`` per term,
+    the transposed half added to the noise part only.
+    """
+    if ah.ndim == 2:  # one system for all the noise terms: psi once, then each Q
+        start = np.concatenate((eye[None], q.reshape(-1, *eye.shape)))
+        weight = np.ones((len(start), 1, 1))
+    else:  # one system per noise term
+        start = np.stack((np.broadcast_to(eye, ah.shape), np.broadcast_to(q, ah.shape)))
+        weight = np.ones((2,) + (1,) * ah.ndim)
+    weight[0] = 0.0
+    acc = start
+    for j in range(terms + 1, 1, -1):
+        prod = ah @ acc
+        acc = start + (prod + weight * prod.mT) / j
+    return acc[0], acc[1:].reshape(q.shape) if ah.ndim == 2 else acc[1]
+
+
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
                       *, tol: float = 1e-17, max_norm: float = 0.5
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
@@ -213,7 +250,7 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
     """
     a = np.asarray(a, dtype=float)
     n = a.shape[-1]
-    norm = float(np.max(np.sum(np.abs(a), axis=-1))) if a.size else 0.0
+    norm = float(np.abs(a).sum(axis=-1).max()) if a.size else 0.0
     k = 0 if norm * dt_s <= max_norm else int(math.ceil(math.log2(norm * dt_s / max_norm)))
     h = dt_s / 2 ** k
     x = norm * h
@@ -223,26 +260,24 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
         terms += 1
         bound *= x / terms
     ah = a * h
-    eye = np.eye(n)
-    # Horner: Psi / h = I + Ah/2 (I + Ah/3 (...))
-    acc = eye + ah / (terms + 1)
-    for j in range(terms, 1, -1):
-        acc = eye + (ah @ acc) / j
-    psi = acc * h
+    eye = _eye(n)
+    if q is None:
+        # Horner: Psi / h = I + Ah/2 (I + Ah/3 (...))
+        acc = eye + ah / (terms + 1)
+        for j in range(terms, 1, -1):
+            acc = eye + (ah @ acc) / j
+        psi = acc * h
+        q_d = None
+    else:
+        psi, q_d = _horner_with_noise(ah, eye, np.asarray(q, dtype=float), terms)
+        psi = psi * h
+        q_d = q_d * h
     phi = eye + a @ psi
-    q_d = None
-    if q is not None:
-        m = np.asarray(q, dtype=float) * h
-        q_d = m.copy()
-        for j in range(1, terms + 1):
-            am = ah @ m
-            m = (am + np.swapaxes(am, -1, -2)) / (j + 1)
-            q_d = q_d + m
     for _ in range(k):
         if q_d is not None:
-            q_d = phi @ q_d @ np.swapaxes(phi, -1, -2) + q_d
+            q_d = phi @ q_d @ phi.mT + q_d
         psi = psi + phi @ psi
         phi = phi @ phi
     if q_d is not None:
-        q_d = 0.5 * (q_d + np.swapaxes(q_d, -1, -2))
+        q_d = 0.5 * (q_d + q_d.mT)
     return phi, psi, q_d
