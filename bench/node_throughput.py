@@ -10,15 +10,21 @@ Phases, each with a fresh subscriber process and one publisher in this process:
 2. IMU paced at 1 kHz into each: CPU time per wall second, drops.
 
 Run: ``.venv/bin/python bench/node_throughput.py [--seconds 8] [--model full|report]
-[--all-sources] [--baseline-deserialize]``. ``--baseline-deserialize`` runs the
-node with the old IMU path (rclpy deserialises each message into a Python
-object, handled one by one) so the gain of the serialised, batched path shows
-side by side. The last line is machine-readable:
-``cpu_ratio=R throughput_ratio=T drops=N model=M sources=K`` (``K``: budget
-terms with a non-zero source).
+[--sources default|all] [--baseline-deserialize]``. ``--sources all`` (or
+``--all-sources``) switches every stochastic and temperature source on (24
+budget terms with the full model). The node publishes at ``publish_rate_hz: 1``.
+``--baseline-deserialize`` runs the node with the old IMU path (rclpy
+deserialises each message into a Python object, handled one by one) so the
+gain of the serialised, batched path shows side by side. The last line is
+machine-readable: ``cpu_ratio=R throughput_ratio=T drops=N model=M sources=K
+p99_ms=L max_ms=X`` (``K``: budget terms with a non-zero source; ``L``, ``X``:
+the node's publish latency over the ticks of the 1-kHz phase, from taking the
+message that completes a tick to having published it, as its ``/diagnostics``
+report it).
 """
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -40,7 +46,8 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-#: every stochastic and temperature source on (``--all-sources``), datasheet units
+#: every stochastic and temperature source on (``--sources all``), datasheet units; with
+#: the baro-aided vertical channel (its baro error) and the defaults' 12, 24 budget terms
 ALL_SOURCES = {
     'sources.gyro_scale_factor_ppm': 20.0, 'sources.angle_random_walk_deg_per_sqrt_h': 0.005,
     'sources.velocity_random_walk_mps_per_sqrt_h': 0.01,
@@ -57,6 +64,8 @@ def node_overrides(model: str, all_sources: bool) -> dict:
     out = {'input_qos': 'reliable', 'publish_rate_hz': 1.0, 'model': model}
     if all_sources:
         out.update({key: [value] * 3 for key, value in ALL_SOURCES.items()})
+        # the baro-aided vertical channel: the baro error is a source (a Gauss-Markov term)
+        out['vertical.mode'] = 'baro_aided'
     return out
 
 
@@ -140,14 +149,15 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=8.0)
     parser.add_argument('--model', choices=('report', 'full'), default=None,
                         help='error model (default: the parameters\' default)')
-    parser.add_argument('--all-sources', action='store_true',
-                        help='every stochastic and temperature source on')
+    parser.add_argument('--sources', choices=('default', 'all'), default='default',
+                        help="'all': every stochastic and temperature source on")
+    parser.add_argument('--all-sources', action='store_true', help='the same as --sources all')
     parser.add_argument('--baseline-deserialize', action='store_true',
                         help='the old IMU path: deserialised by rclpy, one by one')
     args = parser.parse_args()
     from navprop_ros.core.parameters import default_of
     model = args.model or default_of('model')
-    overrides = node_overrides(model, args.all_sources)
+    overrides = node_overrides(model, args.all_sources or args.sources == 'all')
     sources = active_sources(overrides)
     env = dict(os.environ)
     if args.baseline_deserialize:
@@ -168,6 +178,8 @@ def main() -> int:
             for kv in status.values:
                 if kv.key == 'count.imu.accepted':
                     counts['imu'] = int(kv.value)
+                elif kv.key in ('latency.p50_ms', 'latency.p99_ms', 'latency.max_ms'):
+                    counts[kv.key] = float(kv.value)
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
     from rclpy.executors import SingleThreadedExecutor
@@ -184,6 +196,9 @@ def main() -> int:
             r = _phase(node, pubs, kind, args.seconds, rate, env, overrides)
             if kind == 'node':
                 r['received'] = counts.get('imu', 0)
+                r['p50_ms'] = counts.get('latency.p50_ms', math.nan)
+                r['p99_ms'] = counts.get('latency.p99_ms', math.nan)
+                r['max_ms'] = counts.get('latency.max_ms', math.nan)
             results[(label, kind)] = r
             print(f'{label:5s} {kind:4s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, '
                   f'processed {r["received"]:7d} ({r["received"] / r["elapsed"]:8.0f} msg/s), '
@@ -200,8 +215,12 @@ def main() -> int:
     print(f'throughput ratio node/null (blast): {ratio:.2f} (target >= 3)')
     print(f'CPU ratio node/null at 1 kHz: {cpu_ratio:.2f} (target <= 0.8)')
     print(f'drops at 1 kHz: {drops} of {node_k["sent"]} (target 0)')
+    print(f'publish latency at 1 kHz: p50 {node_k["p50_ms"]:.2f} ms, p99 {node_k["p99_ms"]:.2f} '
+          f'ms, max {node_k["max_ms"]:.2f} ms over {int(node_k["elapsed"])} ticks '
+          f'(target p99 < 10 ms with every source)')
     print(f'cpu_ratio={cpu_ratio:.3f} throughput_ratio={ratio:.3f} drops={drops} model={model} '
-          f'sources={sources}', flush=True)
+          f'sources={sources} p99_ms={node_k["p99_ms"]:.3f} max_ms={node_k["max_ms"]:.3f}',
+          flush=True)
     # stop and join the spin thread before the context goes: a thread still in
     # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()

@@ -14,8 +14,9 @@ Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
   any queue in front of the node;
 - drops: IMU messages sent minus IMU messages the node accepted.
 
-Run: ``.venv/bin/python bench/soak.py [--minutes 30] [--speedup 1]``. Targets:
-RSS growth within 10 MB, p99 under 5 ms, no drops.
+Run: ``.venv/bin/python bench/soak.py [--minutes 30] [--speedup 1] [--model full]``.
+Targets: RSS growth within 10 MB, p99 under 5 ms and max under 20 ms, no drops. The last
+line is machine-readable: ``p99_ms=P max_ms=X rss_growth_mb=R drops=N model=M``.
 """
 
 import argparse
@@ -69,14 +70,17 @@ def _latencies_ms(received: dict[int, float], sent_at: np.ndarray, step_ns: int)
                      for k, i in zip(ticks[keep], completing[keep])])
 
 
-def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0) -> dict:
-    """Run the soak; return the figures."""
+def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0,
+        model: str | None = None) -> dict:
+    """Run the soak with the error model ``model`` (None: the default); return the figures."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or str(180 + os.getpid() % 40)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.node', '--ros-args',
                              '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable',
-                             '-p', 'alert.threshold_m:=1e7', '--log-level', 'navprop:=error'],
+                             '-p', 'alert.threshold_m:=1e7',
+                             *(['-p', f'model:={model}'] if model else []),
+                             '--log-level', 'navprop:=error'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = rclpy.create_node('navprop_soak')
@@ -168,8 +172,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=30.0, help='simulated minutes')
     parser.add_argument('--speedup', type=float, default=1.0, help='times real time')
+    parser.add_argument('--model', choices=('report', 'full'), default=None,
+                        help="error model (default: the parameters' default)")
     args = parser.parse_args()
-    r = run(args.minutes, speedup=args.speedup)
+    r = run(args.minutes, speedup=args.speedup, model=args.model)
+    from navprop_ros.core.parameters import default_of
+    print(f'soak: model {args.model or default_of("model")}, load average '
+          f'{" ".join(f"{x:.2f}" for x in os.getloadavg())}')
     print(f'soak: {args.minutes:g} simulated min at {args.speedup:g}x real time, '
           f'{r["wall_s"]:.0f} s wall, {r["messages"]} IMU messages, '
           f'{r["accepted"]} accepted, drops {r["messages"] - r["accepted"]}')
@@ -179,6 +188,10 @@ def main() -> int:
           f'{r["node_p99_ms"]:.2f} ms, max {r["node_max_ms"]:.2f} ms (target p99 < 5 ms)')
     print(f'end to end over {r["ticks"]} ticks: p50 '
           f'{r["latency_p50_ms"]:.2f} ms, p99 {r["latency_p99_ms"]:.2f} ms')
+    print(f'p99_ms={r["node_p99_ms"]:.3f} max_ms={r["node_max_ms"]:.3f} '
+          f'rss_growth_mb={r["rss_end_mb"] - r["rss_1min_mb"]:.1f} '
+          f'drops={r["messages"] - r["accepted"]} model={args.model or default_of("model")}',
+          flush=True)
     return 0
 
 
