@@ -661,6 +661,26 @@ class FullModel:
         self.noise_cov = t @ self.noise_cov @ t.T
         self.cov_fix = a @ self.cov_fix @ a.T + gain @ r @ gain.T
 
+    def share_transitions(self, other: 'FullModel') -> bool:
+        """Use ``other``'s transition cache from now on if both are the same system.
+
+        The cache holds the matrices, step transitions and forecast plans by
+        kinematics and step; they depend on the configuration, the triad and
+        the position too, so the cache is shared only when those are equal
+        (then every entry is exactly what this model would compute). For many
+        models along one recording (``navprop-outages``' overlapping outages).
+
+        Returns
+        -------
+        bool
+            Whether the cache is now shared.
+        """
+        if self.config != other.config or not np.array_equal(self.mat_bs, other.mat_bs) \
+                or (self.lat, self.alt) != (other.lat, other.alt):
+            return False
+        self._cache = other._cache
+        return True
+
     def copy(self) -> 'FullModel':
         """Return an independent copy (sharing the read-only transition cache)."""
         new = object.__new__(FullModel)

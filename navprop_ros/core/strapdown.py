@@ -91,6 +91,17 @@ def rotvec_to_mat(rv: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``np.cross(a, b)`` of shapes (..., 3), bit for bit, without its overhead.
+
+    ``np.cross`` costs tens of microseconds per call in argument handling; the
+    mechanisation calls it five times per step.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _rotate(rv: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return ``rotvec_to_mat(rv) @ vec`` (shapes (..., 3)) without forming the matrix."""
     theta2 = np.sum(rv * rv, axis=-1)
@@ -98,8 +109,8 @@ def _rotate(rv: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArray[np.flo
     safe = np.sqrt(np.where(small, 1.0, theta2))
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    cross = np.cross(rv, vec)
-    out: Array = vec + a[..., None] * cross + b[..., None] * np.cross(rv, cross)
+    cross = _cross(rv, vec)
+    out: Array = vec + a[..., None] * cross + b[..., None] * _cross(rv, cross)
     return out
 
 
@@ -187,7 +198,7 @@ def _step_terms(lat: Array, alt: Array, vel: Array, dt: float,
     if not mech.earth_rate:
         omega_ie = np.zeros_like(omega_ie)
     rv_in = -(omega_ie + omega_el) * dt
-    accel = gravity - np.cross(2.0 * omega_ie + omega_el, vel) if mech.coriolis else gravity
+    accel = gravity - _cross(2.0 * omega_ie + omega_el, vel) if mech.coriolis else gravity
     return rotvec_to_mat(rv_in), rv_in, accel, r_n, r_e
 
 

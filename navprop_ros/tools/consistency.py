@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from navprop_ros.core.earth import radii_of_curvature
 from navprop_ros.core.probability import horizontal_radius
@@ -110,5 +109,7 @@ def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
         if float(np.hypot(*epoch.error_en)) <= radius:
             inside += 1
         nees.append(float(epoch.error_en @ np.linalg.solve(epoch.cov_pred, epoch.error_en)))
+    # scipy.stats takes seconds to import: only the tools that evaluate epochs pay for it
+    from scipy.stats import chi2
     lo, hi = chi2.ppf([0.025, 0.975], 2 * n) / n
     return ConsistencyResult(n, probability, inside, float(np.mean(nees)), (float(lo), float(hi)))

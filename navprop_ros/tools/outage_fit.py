@@ -41,7 +41,7 @@ from navprop_ros.tools.bagio import parse_remaps
 from navprop_ros.tools.errors import OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.imu_read import ImuSeries
 from navprop_ros.tools.outages import load_run, mechanise, NoWindowError, OutageRun, \
-    outage_starts, predict, Reference, start_outage_engine, summarise
+    outage_starts, predict, Reference, start_outage_engine, summarise, TransitionPool
 from navprop_ros.tools.replay import load_params
 
 __all__ = ['split_starts', 'term_covariances', 'fit_scales', 'tuned_params', 'run_tune',
@@ -92,13 +92,14 @@ def split_starts(starts: NDArray[np.float64], outage_s: float) -> NDArray[np.int
 
 
 def term_covariances(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
-                     outage_s: float) -> tuple[tuple[str, ...], NDArray[np.float64]]:
+                     outage_s: float, *, pool: TransitionPool | None = None
+                     ) -> tuple[tuple[str, ...], NDArray[np.float64]]:
     """Return the term names and each term's (2, 2) covariance per second, (S, K, 2, 2).
 
     The engine is driven as :func:`navprop_ros.tools.outages.predict` drives
     it; the terms are read after the first sample at or after each second.
     """
-    engine, i0 = start_outage_engine(params, imu, ref, start)
+    engine, i0 = start_outage_engine(params, imu, ref, start, pool=pool)
     t0 = float(imu.t[i0])
     per = int(round(imu.rate_hz))
     seconds = int(round(outage_s))
@@ -213,7 +214,9 @@ class OutageTune:
 
 def _run_of(imu, ref, params, starts, errors, outage_s) -> OutageRun:
     seconds = np.arange(1, int(round(outage_s)) + 1, dtype=float)
-    cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s) for s in starts])
+    pool = TransitionPool()
+    cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s, pool=pool)
+                         for s in starts])
     i0 = np.searchsorted(imu.t, starts)
     cov_ref = np.stack([ref.cov_at(imu.t[i] + seconds) for i in i0])
     return OutageRun(starts=starts - imu.t[0], seconds=seconds, error_en=errors,
@@ -238,8 +241,9 @@ def run_tune(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, outage_s
     i0 = np.searchsorted(imu.t, starts)
     cov_ref = np.stack([ref.cov_at(imu.t[i] + seconds) for i in i0])
     names, terms = None, []
+    pool = TransitionPool()
     for s in starts[fit]:
-        names, cov = term_covariances(params, imu, ref, float(s), outage_s)
+        names, cov = term_covariances(params, imu, ref, float(s), outage_s, pool=pool)
         terms.append(cov)
     assert names is not None  # at least one outage is fitted
     scales = fit_scales(names, np.stack(terms), cov_ref[fit], errors[fit])

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.budget import BudgetEngine
+from navprop_ros.core.full_model import FullModel
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.strapdown import earth_terms, strapdown_step
 from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
@@ -53,7 +54,7 @@ from navprop_ros.tools.replay import safe_output_dir
 from navprop_ros.tools.replayer import load_params, tool_pipeline
 
 __all__ = ['main', 'main_exit', 'Reference', 'OutageRun', 'read_reference', 'run_outages',
-           'outage_starts', 'summarise', 'NoWindowError']
+           'outage_starts', 'summarise', 'NoWindowError', 'TransitionPool']
 
 _LEVEL_S = 1.0
 
@@ -300,13 +301,41 @@ def mechanise(imu: ImuSeries, ref: Reference, starts: NDArray[np.float64], outag
     return errors
 
 
+class TransitionPool:
+    """One transition cache for the error models of every outage of a run.
+
+    Overlapping outages step through the same kinematics: a full model joining
+    the pool reuses the transitions the earlier outages computed
+    (:meth:`~navprop_ros.core.full_model.FullModel.share_transitions`, only for
+    the same configuration, triad and position), so the predictions are the
+    same numbers at a fraction of the cost.
+    """
+
+    def __init__(self) -> None:
+        self.donor: FullModel | None = None
+        #: how many models joined the donor's cache
+        self.shared = 0
+
+    def join(self, model: object) -> None:
+        """Share the pool's cache with ``model`` (a full model), or make it the donor."""
+        if not isinstance(model, FullModel):
+            return
+        if self.donor is not None and model.share_transitions(self.donor):
+            self.shared += 1
+        else:
+            self.donor = model
+
+
 def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
-                        start: float) -> tuple[BudgetEngine, int]:
+                        start: float, *, pool: TransitionPool | None = None
+                        ) -> tuple[BudgetEngine, int]:
     """Return an engine aligned at the outage start from the reference, and the IMU index.
 
     Heading and speed come from the reference, and a fix with the reference's own
     covariance sets the initial position error. The forecast (time_to_update) is
-    not compared in an outage: a 1-s lookahead keeps it cheap.
+    not compared in an outage: a 1-s lookahead keeps it cheap. With a ``pool``
+    the engine's error model shares the transitions of the pool's earlier
+    outages.
     """
     quick = {**params, 'alert.lookahead_s': 1.0, 'alert.warn_before_s': 0.0}
     engine = tool_pipeline(quick).engine
@@ -318,13 +347,15 @@ def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
     cov0[:2, :2] = ref.cov_at(np.array(t0))
     cov0[2, 2] = max(cov0[0, 0], cov0[1, 1])
     engine.on_fix(t0, cov0)
+    if pool is not None:
+        pool.join(engine.model)
     return engine, i0
 
 
 def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
-            outage_s: float) -> NDArray[np.float64]:
+            outage_s: float, *, pool: TransitionPool | None = None) -> NDArray[np.float64]:
     """Return the budget's horizontal covariance at each second of one outage, (S, 2, 2)."""
-    engine, i0 = start_outage_engine(params, imu, ref, start)
+    engine, i0 = start_outage_engine(params, imu, ref, start, pool=pool)
     seconds = int(round(outage_s))
     per = int(round(imu.rate_hz))
     out = np.zeros((seconds, 2, 2))
@@ -359,7 +390,9 @@ def run_outages(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, outag
             f's) over {_LEVEL_S:g} s before and the whole outage, without reference gaps')
     mat_bi = mounting_matrix(params)
     errors = mechanise(imu, ref, starts, outage_s, mat_bi)
-    cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s) for s in starts])
+    pool = TransitionPool()
+    cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s, pool=pool)
+                         for s in starts])
     seconds = np.arange(1, int(round(outage_s)) + 1, dtype=float)
     i0 = np.searchsorted(imu.t, starts)
     cov_ref = np.stack([ref.cov_at(imu.t[i] + seconds) for i in i0])

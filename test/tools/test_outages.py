@@ -12,7 +12,8 @@ import pytest
 
 from navprop_ros.core.strapdown import generate_trajectory, Leg
 from navprop_ros.tools.imu_read import ImuSeries
-from navprop_ros.tools.outages import main as outages_main, mechanise, predict, Reference
+from navprop_ros.tools.outages import main as outages_main, mechanise, predict, Reference, \
+    TransitionPool
 from navprop_ros.tools.replayer import load_params
 from navprop_ros.tools.simulate import main as simulate_main
 
@@ -86,6 +87,22 @@ def test_prediction_carries_the_parameter_files_initial_velocity_error():
     np.testing.assert_allclose(diff[:, 1, 1], 0.01 * grow, rtol=1e-3)
     # Coriolis turns the velocity error by 2 Omega sin(lat) t: a small correlation
     assert np.all(np.abs(diff[:, 0, 1]) < 1e-3 * (diff[:, 0, 0] + diff[:, 1, 1]))
+
+
+def test_overlapping_outages_share_transitions_and_predict_the_same():
+    """A pool of shared transitions changes no number; later outages use the first's cache."""
+    imu, ref = _exact(with_orientation=True)
+    params = load_params(PARAMS)
+    alone = [predict(params, imu, ref, s, 10.0) for s in (1.0, 2.0, 3.0)]
+    pool = TransitionPool()
+    pooled = [predict(params, imu, ref, s, 10.0, pool=pool) for s in (1.0, 2.0, 3.0)]
+    for a, b in zip(alone, pooled):
+        np.testing.assert_array_equal(a, b)
+    assert pool.shared == 2  # the second and third outage used the first one's cache
+    other = TransitionPool()
+    predict({**params, 'sources.gyro_bias_dph': [1.0, 1.0, 1.0]}, imu, ref, 2.0, 10.0,
+            pool=other)
+    assert not other.donor.share_transitions(pool.donor)  # another system: not shared
 
 
 @pytest.fixture(scope='module')
