@@ -11,13 +11,15 @@ subprocess:
 - ``outages``: ``navprop-outages BAG --params config/rover_datasheet.yaml
   --remap imu:=/imu/data_raw --outage 10 --every 1`` with every output.
 
-Ends with one machine-readable line
-``outages_s=... bare_read_s=... ratio=... outages=... target_s=... met=...``;
-the target scales 60 s by the bag's length over 362 s.
+Ends with one machine-readable line ``outages_s=... outages_cpu_s=...
+bare_read_s=... bare_read_cpu_s=... ratio=... cpu_ratio=... load=... outages=...
+target_s=... met=... met_cpu=...``; the target scales 60 s by the bag's length
+over 362 s (on a shared, loaded machine the CPU time is the figure to judge).
 """
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,7 +32,7 @@ TARGET_FULL_S = 60.0
 
 
 def _child(mode: str, bag: str) -> None:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if mode == 'bare':
         count = bare_read(Path(bag))
     else:
@@ -45,7 +47,8 @@ def _child(mode: str, bag: str) -> None:
                            '--out', '/tmp/navprop_bench/outages_out'])
         assert status == 0
         count = int(buf.getvalue().split(':', 1)[1].split()[0])
-    print(json.dumps({'seconds': time.perf_counter() - t0, 'count': count}))
+    print(json.dumps({'seconds': time.perf_counter() - t0, 'cpu': time.process_time() - c0,
+                      'count': count}))
 
 
 def _measure(mode: str, bag: Path) -> dict:
@@ -69,12 +72,18 @@ def main(argv: list[str] | None = None) -> int:
     run = _measure('outages', args.bag)
     target = TARGET_FULL_S * length_s / FULL_S
     ratio = run['seconds'] / bare['seconds']
+    cpu_ratio = run['cpu'] / bare['cpu']
+    load = os.getloadavg()[0]
     print(f'{args.bag} ({length_s:.0f} s): bare rosbags read+deserialise {bare["seconds"]:.1f} s '
-          f'({bare["count"]} messages); navprop-outages {run["seconds"]:.1f} s for '
-          f'{run["count"]} outages of 10 s ({ratio:.2f} x the bare read; target < {target:.0f} s)')
-    print(f'outages_s={run["seconds"]:.2f} bare_read_s={bare["seconds"]:.2f} ratio={ratio:.3f} '
-          f'outages={run["count"]} target_s={target:.1f} '
-          f'met={str(run["seconds"] < target).lower()}')
+          f'({bare["cpu"]:.1f} s CPU, {bare["count"]} messages); navprop-outages '
+          f'{run["seconds"]:.1f} s ({run["cpu"]:.1f} s CPU) for {run["count"]} outages of 10 s '
+          f'({ratio:.2f} x the bare read, {cpu_ratio:.2f} x in CPU; load average {load:.1f}; '
+          f'target < {target:.0f} s)')
+    print(f'outages_s={run["seconds"]:.2f} outages_cpu_s={run["cpu"]:.2f} '
+          f'bare_read_s={bare["seconds"]:.2f} bare_read_cpu_s={bare["cpu"]:.2f} '
+          f'ratio={ratio:.3f} cpu_ratio={cpu_ratio:.3f} load={load:.1f} outages={run["count"]} '
+          f'target_s={target:.1f} met={str(run["seconds"] < target).lower()} '
+          f'met_cpu={str(run["cpu"] < target).lower()}')
     return 0
 
 
