@@ -11,7 +11,7 @@ from navprop_ros.core.config import AlertConfig
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.probability import horizontal_radii
 
-__all__ = ['crossing_time', 'forecast_horizons', 'quantity_covariances', 'stepped_covariances',
+__all__ = ['crossing_time', 'forecast_horizons', 'horizon_covariances', 'stepped_covariances',
            'time_to_threshold']
 
 
@@ -25,9 +25,12 @@ def forecast_horizons(lookahead_s: float) -> tuple[float, ...]:
     return tuple(float(x) for x in out)
 
 
-def quantity_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[float, ...],
-                         envelope: bool) -> NDArray[np.float64]:
-    """Return the horizontal covariance of the alert quantity at each horizon.
+def horizon_covariances(model: ErrorModel, kin: Kinematics,
+                        horizons: tuple[float, ...]) -> NDArray[np.float64]:
+    """Return the horizontal position covariance at each horizon.
+
+    The model's own ``forecast_covariances`` if it has one, else
+    :func:`stepped_covariances`.
 
     Parameters
     ----------
@@ -37,8 +40,6 @@ def quantity_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[flo
         Held over the forecast.
     horizons : tuple of float
         Times ahead, s, rising.
-    envelope : bool
-        The envelope covariance rather than the position covariance.
 
     Returns
     -------
@@ -47,13 +48,13 @@ def quantity_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[flo
     """
     forecast = getattr(model, 'forecast_covariances', None)
     if forecast is not None:
-        return np.asarray(forecast(kin, horizons, envelope=envelope), dtype=np.float64)
-    return stepped_covariances(model, kin, horizons, envelope)
+        return np.asarray(forecast(kin, horizons), dtype=np.float64)
+    return stepped_covariances(model, kin, horizons)
 
 
-def stepped_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[float, ...],
-                        envelope: bool) -> NDArray[np.float64]:
-    """Return :func:`quantity_covariances` by propagating a copy from horizon to horizon.
+def stepped_covariances(model: ErrorModel, kin: Kinematics,
+                        horizons: tuple[float, ...]) -> NDArray[np.float64]:
+    """Return :func:`horizon_covariances` by propagating a copy from horizon to horizon.
 
     Any model's forecast, one step per horizon; a model's own
     ``forecast_covariances`` gives the same (the full model's to rounding,
@@ -65,8 +66,7 @@ def stepped_covariances(model: ErrorModel, kin: Kinematics, horizons: tuple[floa
     for horizon in horizons:
         twin.propagate(horizon - previous, kin)
         previous = horizon
-        covs.append(twin.envelope_covariance(kin) if envelope
-                    else twin.position_covariance()[:2, :2])
+        covs.append(twin.position_covariance()[:2, :2])
     return np.array(covs)
 
 
@@ -84,7 +84,7 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     """
     if quantity_m >= alert.threshold_m:
         return 0.0
-    covs = quantity_covariances(model, kin, horizons, False)
+    covs = horizon_covariances(model, kin, horizons)
     return crossing_time(horizontal_radii(covs, alert.probability), horizons,
                          alert.threshold_m, quantity_m)
 

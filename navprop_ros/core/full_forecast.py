@@ -8,8 +8,8 @@ columns, ``P <- Phi P Phi^T`` for the fix part, ``P_j <- Phi_j P_j Phi_j^T +
 Q_j`` for each noise term), so the state at every forecast horizon is a
 fixed map of the state now: ``S_h = Phi_h S + Gamma_h``. A
 :class:`ForecastPlan` holds those maps, restricted to the rows a forecast
-reads (east-north position and velocity, and the acceleration error of the
-envelope), built once per kinematics and horizon set from the same step
+reads (east-north position), built once per kinematics and horizon set from
+the same step
 transitions :meth:`~navprop_ros.core.full_model.FullModel.propagate` uses.
 Each forecast is then a few batched matrix products. It is the stepped
 forecast (copy, propagate, read) reassociated: equal to rounding.
@@ -27,7 +27,7 @@ __all__ = ['ForecastPlan', 'PlannedModel']
 #: one step's ``(Phi (9, 9), Gamma (9, 24), Phi_j (m, 12, 12), Q_j (m, 12, 12))`` for dt (s)
 StepFunction = Callable[[float], tuple[NDArray[np.float64], ...]]
 
-_POS_VEL = [0, 1, 3, 4]
+_POS = [0, 1]
 #: most equal steps composed at once (bounds the memory of a long look-ahead)
 _CHUNK = 256
 
@@ -40,10 +40,6 @@ class PlannedModel(Protocol):
     cov_fix: NDArray[np.float64]
     noise_cov: NDArray[np.float64]
 
-    def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
-                         u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return ``pos`` (..., 2, 24) with the bounded columns at their peak."""
-
 
 @dataclass(frozen=True, kw_only=True)
 class ForecastPlan:
@@ -51,13 +47,12 @@ class ForecastPlan:
 
     Attributes
     ----------
-    nav : ndarray, shape (H, 6, 9)
-        Rows of ``Phi_h`` for east-north position (0:2, m) and velocity (2:4,
-        m/s), and ``F[3:5] Phi_h`` (4:6, the east-north acceleration error,
-        m/s^2), applied to the navigation state now.
-    inputs : ndarray, shape (H, 6, 24)
-        The same rows of ``Gamma_h`` (``F[3:5] Gamma_h + B[3:5]`` for 4:6):
-        the response to each unit random constant over the horizon.
+    nav : ndarray, shape (H * 2, 9)
+        The east-north position rows of ``Phi_h`` (m per unit state), applied
+        to the navigation state now, horizon after horizon.
+    inputs : ndarray, shape (H, 2, 24)
+        The same rows of ``Gamma_h``: the east-north position response to
+        each unit random constant over the horizon, m.
     noise_nav : ndarray, shape (H, m, 2, 12)
         East-north position rows of each noise term's ``Phi_j,h``.
     noise_added : ndarray, shape (H, 2, 2)
@@ -71,8 +66,7 @@ class ForecastPlan:
     noise_added: NDArray[np.float64]
 
     @classmethod
-    def build(cls, step: StepFunction, f_acc: NDArray[np.float64],
-              b_acc: NDArray[np.float64], horizons_s: tuple[float, ...]) -> 'ForecastPlan':
+    def build(cls, step: StepFunction, horizons_s: tuple[float, ...]) -> 'ForecastPlan':
         """Compose the step transitions up to each horizon.
 
         The horizons are split into runs of equal steps (:func:`_runs`); within
@@ -85,10 +79,6 @@ class ForecastPlan:
         step : callable
             ``step(dt_s)`` returns the transitions of one step of ``dt_s``
             seconds with the kinematics held (cached by the model).
-        f_acc : ndarray, shape (2, 9)
-            East-north velocity rows of the system matrix ``F``, 1/s.
-        b_acc : ndarray, shape (2, 24)
-            East-north velocity rows of the input matrix ``B``.
         horizons_s : tuple of float
             Times ahead, s, rising.
         """
@@ -106,35 +96,26 @@ class ForecastPlan:
         phi_h, gamma_h, noise_rows, noise_added = (np.concatenate(arrs, axis=axis) for arrs, axis
                                                    in zip(zip(*parts), (0, 0, 1, 0)))
         n_h = phi_h.shape[0]
-        nav = np.concatenate([phi_h[:, _POS_VEL], np.einsum('ak,hkb->hab', f_acc, phi_h)], 1)
-        inputs = np.concatenate([gamma_h[:, _POS_VEL],
-                                 np.einsum('ak,hkb->hab', f_acc, gamma_h) + b_acc], 1)
-        plan = cls(nav=nav.reshape(n_h * 6, -1), inputs=inputs,
+        plan = cls(nav=phi_h[:, _POS].reshape(n_h * 2, -1), inputs=gamma_h[:, _POS],
                    noise_nav=noise_rows.reshape(phi_j.shape[0], 2 * n_h, phi_j.shape[-1]),
                    noise_added=noise_added)
         for arr in (plan.nav, plan.inputs, plan.noise_nav, plan.noise_added):
             arr.setflags(write=False)
         return plan
 
-    def covariances(self, model: PlannedModel, *, envelope: bool) -> NDArray[np.float64]:
+    def covariances(self, model: PlannedModel) -> NDArray[np.float64]:
         """Return the east-north covariance (H, 2, 2) of ``model``'s state at each horizon, m^2.
 
         Parameters
         ----------
         model : PlannedModel
             The model now (read, not changed).
-        envelope : bool
-            Bounded random-constant columns at their Schuler peak
-            (:meth:`~navprop_ros.core.full_model.FullModel.envelope_covariance`).
         """
         n_h = self.inputs.shape[0]
-        x = (self.nav @ model.sens).reshape(n_h, 6, -1) + self.inputs
-        pos = x[:, 0:2]
-        if envelope:
-            pos = model.envelope_columns(pos, x[:, 2:4], x[:, 4:6])
+        pos = (self.nav @ model.sens).reshape(n_h, 2, -1) + self.inputs
         scaled = pos * model.sigma
         cov = _gram(scaled)
-        phi_pos = self.nav.reshape(n_h, 6, -1)[:, 0:2]
+        phi_pos = self.nav.reshape(n_h, 2, -1)
         cov += _pair_sum((phi_pos.reshape(2 * n_h, -1) @ model.cov_fix).reshape(n_h, 2, -1),
                          phi_pos)
         m = self.noise_nav.shape[0]

@@ -135,7 +135,7 @@ from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
 
 __all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
-           'NOISE_TERMS', 'FULL_BOUNDED_TERMS', 'FIX_MODES']
+           'NOISE_TERMS', 'FIX_MODES']
 
 #: what a navigator does with a position fix (:meth:`FullModel.reset_position`)
 FIX_MODES = ('reset', 'filter')
@@ -155,10 +155,6 @@ NOISE_TERMS = ('angle_random_walk', 'velocity_random_walk', 'gyro_bias_instabili
 FULL_TERM_NAMES = (TERM_NAMES + tuple(f'gyro_scale_factor_{a}' for a in _AXES)
                    + ('accel_bias_temperature', 'gyro_bias_temperature', 'initial_velocity')
                    + NOISE_TERMS + ('position_update',))
-#: terms whose error is a bounded Schuler oscillation in cruise (envelope at the peak)
-FULL_BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
-                      'accel_bias_z', 'accel_scale_factor_x', 'accel_scale_factor_y',
-                      'accel_scale_factor_z', 'accel_bias_temperature')
 
 _N = 9            # navigation error states
 _NS = 3           # shaping states per noise term (padded)
@@ -169,7 +165,6 @@ _MIS, _AB, _ASF, _GB, _GSF, _AT, _GT, _IV = (slice(0, 3), slice(3, 6), slice(6, 
                                              slice(18, 21), slice(21, 24))
 _NC = len(CONSTANT_COLUMNS)
 _COL_TERM = np.array([FULL_TERM_NAMES.index(t) for t, _ in CONSTANT_COLUMNS])
-_BOUNDED_INDEX = np.flatnonzero([FULL_TERM_NAMES[t] in FULL_BOUNDED_TERMS for t in _COL_TERM])
 _ZETA = 1.0 / math.sqrt(2.0)
 
 
@@ -968,56 +963,8 @@ class FullModel:
         """Return the deterministic (east, north) error of the signed random constants, m."""
         return self.sens[:2] @ self.signed
 
-    def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the (2, 2) horizontal covariance with bounded terms at their peak.
-
-        For a bounded random-constant column each horizontal channel is a
-        Schuler oscillation about ``c = p + u / ws^2`` (``u`` the horizontal
-        acceleration error it drives now, ``f x phi`` plus its own input) with
-        2-D amplitude ``A = sqrt(|u / ws^2|^2 + |dv / ws|^2)``; the column is
-        replaced by its peak ``c + A c / |c|`` as in
-        :meth:`navprop_ros.core.report_model.ReportModel.envelope_covariance`.
-        Unbounded and noise terms stay at their current value.
-        """
-        _, f_nav, b = self._matrices(kin)
-        u = (f_nav @ self.sens + b)[3:5]
-        sens = self.envelope_columns(self.sens[:2], self.sens[3:5], u)
-        scaled = sens * self.sigma[None, :]
-        out: NDArray[np.float64] = (scaled @ scaled.T + self.cov_fix[:2, :2]
-                                    + self.noise_cov[:, :2, :2].sum(axis=0))
-        return out
-
-    def envelope_columns(self, pos: NDArray[np.float64], vel: NDArray[np.float64],
-                         u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return the horizontal position columns with the bounded ones at their peak.
-
-        Parameters
-        ----------
-        pos, vel : ndarray, shape (..., 2, 24)
-            East-north position (m) and velocity (m/s) error per unit random
-            constant, in :data:`CONSTANT_COLUMNS` order.
-        u : ndarray, shape (..., 2, 24)
-            East-north acceleration error each column drives now, m/s^2.
-
-        Returns
-        -------
-        ndarray, shape (..., 2, 24)
-            ``pos`` with the bounded columns replaced by their Schuler peak, m.
-        """
-        ws2 = np.array([self.ws_e ** 2, self.ws_n ** 2])[:, None]
-        k = _BOUNDED_INDEX
-        offset = u[..., k] / ws2
-        c = pos[..., k] + offset
-        amp = np.sqrt(np.sum(offset ** 2, axis=-2) + np.sum(vel[..., k] ** 2 / ws2, axis=-2))
-        norm = np.hypot(c[..., 0, :], c[..., 1, :])
-        out = np.array(pos)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            out[..., k] = np.where(norm[..., None, :] > 0,
-                                   c + amp[..., None, :] * c / norm[..., None, :], 0.0)
-        return out
-
-    def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
-                             envelope: bool) -> NDArray[np.float64]:
+    def forecast_covariances(self, kin: Kinematics,
+                             horizons_s: tuple[float, ...]) -> NDArray[np.float64]:
         """Return the horizontal covariance at each future horizon, (J, 2, 2), m^2.
 
         With ``kin`` held, the state at every horizon is a fixed linear map
@@ -1032,14 +979,11 @@ class FullModel:
             Held constant over the forecast.
         horizons_s : tuple of float
             Times ahead, s, rising.
-        envelope : bool
-            Bounded terms at their envelope (:meth:`envelope_covariance`).
         """
-        kin_key, f_nav, b = self._matrices(kin)
+        kin_key, _, _ = self._matrices(kin)
         key = ('forecast', kin_key, tuple(horizons_s))
         plan: ForecastPlan | None = self._cache.get(key)
         if plan is None:
-            plan = ForecastPlan.build(lambda dt_s: self._transition(dt_s, kin), f_nav[3:5],
-                                      b[3:5], key[2])
+            plan = ForecastPlan.build(lambda dt_s: self._transition(dt_s, kin), key[2])
             self._remember(key, plan)
-        return plan.covariances(self, envelope=envelope)
+        return plan.covariances(self)

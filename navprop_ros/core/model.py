@@ -85,6 +85,3 @@ class ErrorModel(Protocol):
         The terms add up to the horizontal block of
         :meth:`position_covariance`.
         """
-
-    def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the (2, 2) horizontal covariance with bounded terms at their peak."""

@@ -52,12 +52,8 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
 
-__all__ = ['ReportModel', 'BOUNDED_TERMS']
+__all__ = ['ReportModel']
 
-#: terms whose error is a bounded Schuler oscillation (level misalignment, accel bias)
-BOUNDED_TERMS = ('misalignment_x', 'misalignment_y', 'accel_bias_x', 'accel_bias_y',
-                 'accel_bias_z')
-_BOUNDED = np.array([TERM_NAMES.index(name) for name in BOUNDED_TERMS])
 _N_STATE = 8
 _N_INPUT = 6
 _GYRO = slice(9, 12)
@@ -316,44 +312,6 @@ class ReportModel:
         out: NDArray[np.float64] = att @ att.T
         return out
 
-    def envelope_covariance(self, kin: Kinematics) -> NDArray[np.float64]:
-        """Return the horizontal covariance with bounded terms at their envelope.
-
-        A bounded term oscillates about its equilibrium ``c = (g theta + a_in)
-        / ws^2`` with amplitude ``A = sqrt(|p - c|^2 + |v / ws|^2)``; its peak
-        over the oscillation's phase is ``c + A c/|c|`` (``2 c`` from rest).
-        Unbounded terms keep their current value.
-        """
-        pos = self._envelope_sensitivity(self.sens[None], kin)[0]
-        scaled = pos * self.sigma[None, :]
-        out: NDArray[np.float64] = scaled @ scaled.T + self.cov_fix[:2, :2]
-        return out
-
-    def _envelope_sensitivity(self, sens: NDArray[np.float64],
-                              kin: Kinematics) -> NDArray[np.float64]:
-        """Return position sensitivities (J, 2, 14) with bounded columns at their peak."""
-        pos = sens[:, 0:2] + sens[:, 6:8]
-        mat_ls = kin.mat_lb @ self.mat_bs
-        a_in = np.zeros((2, _N_COL))
-        a_in[:, 3:6] = mat_ls[:2]
-        k = _BOUNDED
-        ws2 = self.ws ** 2
-        p_k = pos[:, :, k]
-        c = (self.gravity * sens[:, 4:6][:, :, k] + a_in[None, :, k]) / ws2
-        d = p_k - c
-        v_k = sens[:, 2:4][:, :, k]
-        # sums over two components written out: np.sum's overhead dominates here
-        amp = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (v_k[:, 0] ** 2 + v_k[:, 1] ** 2) / ws2)
-        c_norm = np.hypot(c[:, 0], c[:, 1])
-        p_norm = np.hypot(p_k[:, 0], p_k[:, 1])
-        has_c = c_norm > 0
-        # the peak lies along c; from rest at equilibrium zero, along the current error
-        unit = np.where(has_c[:, None], c / np.where(has_c, c_norm, 1.0)[:, None],
-                        p_k / np.where(p_norm > 0, p_norm, 1.0)[:, None])
-        out = pos.copy()
-        out[:, :, k] = c + amp[:, None] * unit
-        return out
-
     def _future_state(self, kin: Kinematics, tau: NDArray[np.float64]) -> NDArray[np.float64]:
         """Return the state (J, 8, 14) after each ``tau`` (s) with ``kin`` held.
 
@@ -380,8 +338,8 @@ class ReportModel:
         out[:, 6:8] = (poly_basis @ direct).reshape(-1, 2, n_col)
         return out
 
-    def forecast_covariances(self, kin: Kinematics, horizons_s: tuple[float, ...], *,
-                             envelope: bool) -> NDArray[np.float64]:
+    def forecast_covariances(self, kin: Kinematics,
+                             horizons_s: tuple[float, ...]) -> NDArray[np.float64]:
         """Return the horizontal covariance at each future horizon, (J, 2, 2), m^2.
 
         With the kinematics held constant, ``chi`` stays a quadratic in time
@@ -394,11 +352,9 @@ class ReportModel:
             Held constant over the forecast.
         horizons_s : tuple of float
             Times ahead, s (positive, a fixed set so transitions are cached).
-        envelope : bool
-            Bounded terms at their envelope (:meth:`envelope_covariance`).
         """
         sens = self._future_state(kin, np.asarray(horizons_s, dtype=float))
-        pos = self._envelope_sensitivity(sens, kin) if envelope else sens[:, 0:2] + sens[:, 6:8]
+        pos = sens[:, 0:2] + sens[:, 6:8]
         scaled = pos * self.sigma[None, None, :]
         out: NDArray[np.float64] = (np.einsum('jak,jbk->jab', scaled, scaled)
                                     + self.cov_fix[None, :2, :2])

@@ -84,9 +84,8 @@ def _crossings(covs, horizons, quantity):
             for j in picks]
 
 
-@pytest.mark.parametrize('envelope', [True, False], ids=['envelope', 'radius'])
 @pytest.mark.parametrize('case', CASES)
-def test_planned_forecast_is_the_stepped_one(case, envelope):
+def test_planned_forecast_is_the_stepped_one(case):
     """The same covariances to rounding and the same crossing times within 1 s.
 
     Twice: once building the plan, and again from a later state with the
@@ -94,12 +93,11 @@ def test_planned_forecast_is_the_stepped_one(case, envelope):
     """
     model, kin, horizons = CASES[case]()
     for _ in range(2):
-        planned = model.forecast_covariances(kin, horizons, envelope=envelope)
-        stepped = stepped_covariances(model, kin, horizons, envelope)
+        planned = model.forecast_covariances(kin, horizons)
+        stepped = stepped_covariances(model, kin, horizons)
         scale = np.abs(stepped).max(axis=(1, 2))[:, None, None]
         assert np.max(np.abs(planned - stepped) / scale) < 1e-9
-        now = (model.envelope_covariance(kin) if envelope
-               else model.position_covariance()[:2, :2])
+        now = model.position_covariance()[:2, :2]
         quantity = float(horizontal_radii(now[None], 0.95)[0])
         times = _crossings(planned, horizons, quantity)
         assert all(math.isfinite(t) for t in times)
@@ -110,8 +108,8 @@ def test_planned_forecast_is_the_stepped_one(case, envelope):
 def test_forecast_follows_the_kinematics():
     """Check a changed heading is a new plan (not the cached one): it forecasts another budget."""
     model, kin, horizons = _cruise_case()
-    east = model.forecast_covariances(_cruise(90.0), horizons, envelope=True)
-    north = model.forecast_covariances(kin, horizons, envelope=True)
-    assert np.allclose(east, stepped_covariances(model, _cruise(90.0), horizons, True),
+    east = model.forecast_covariances(_cruise(90.0), horizons)
+    north = model.forecast_covariances(kin, horizons)
+    assert np.allclose(east, stepped_covariances(model, _cruise(90.0), horizons),
                        rtol=1e-9, atol=0)
     assert not np.allclose(east, north, rtol=1e-3)

@@ -476,16 +476,6 @@ def test_vertical_modes():
     assert np.sqrt(var[-1]) > 2.0
 
 
-def test_envelope_of_accel_bias_is_the_peak():
-    """Right after alignment an accelerometer bias's envelope is its peak 2 b / ws^2."""
-    kin = _kin(0.5 * math.pi)
-    model = FullModel(FullModelConfig(accel_bias_ug=(100, 0, 0), **OFF), np.eye(3), kin)
-    model.propagate(1.0, kin)
-    env = model.envelope_covariance(kin)
-    assert math.sqrt(env[0, 0]) == pytest.approx(2 * 100 * MICRO_G / WS ** 2, rel=1e-3)
-    assert env[1, 1] < 1e-6
-
-
 def test_copy_is_independent():
     """A copy propagates without touching the original."""
     kin = _kin(0.2, 20.0)

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from navprop_ros.core.calibration import simplex_triad
-from navprop_ros.core.earth import SCHULER_PERIOD
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.report_closed_form import report_sensitivity
@@ -76,21 +75,6 @@ def test_turn_halfway_differs_from_both_constant_headings():
                            first.position_sensitivity()[:, gyro], rtol=0.05)
 
 
-def test_envelope_is_twice_the_equilibrium_and_does_not_fall_back():
-    """Bounded terms at their envelope: 2c from rest, flat over a Schuler period."""
-    coeffs = SourceCoefficients.from_datasheet(accel_bias_ug=(50.0, 0.0, 0.0))
-    model = ReportModel(coeffs, simplex_triad(), _kin(50.0))
-    kin = _kin(50.0)
-    peak = 2 * 50e-6 * 9.80665 / (2 * math.pi / SCHULER_PERIOD) ** 2 * np.hypot(
-        *(kin.mat_lb @ simplex_triad())[:2, 0])
-    traces = []
-    for _ in range(int(SCHULER_PERIOD / 60.0)):
-        model.propagate(60.0, kin)
-        traces.append(math.sqrt(np.trace(model.envelope_covariance(kin))))
-    np.testing.assert_allclose(traces, peak, rtol=1e-9)
-    assert math.sqrt(np.trace(model.position_covariance())) < 0.01 * peak
-
-
 def test_fix_resets_position_and_carries_velocity_and_tilt():
     """After reset_position the covariance is the fix's; the tilt's loop carries on.
 
@@ -154,7 +138,7 @@ def test_forecast_equals_propagation():
     model = _run(lambda t: 50.0, 10 * MINUTE)
     kin = _kin(50.0)
     horizons = (60.0, 600.0, 3600.0)
-    fc = model.forecast_covariances(kin, horizons, envelope=False)
+    fc = model.forecast_covariances(kin, horizons)
     for h, cov in zip(horizons, fc):
         twin = model.copy()
         twin.propagate(h, kin)
