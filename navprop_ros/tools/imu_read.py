@@ -8,9 +8,12 @@ falling back to deserialising message by message; several bags are
 concatenated in order. Stamps are the header stamps.
 """
 
+import mmap
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,8 +21,9 @@ from numpy.typing import NDArray
 from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.tools.bagio import Bag, check_roles, role_topics
 from navprop_ros.tools.errors import NoImuError, ToolError
+from navprop_ros.tools.formats import MCAP_MAGIC
 
-__all__ = ['ImuSeries', 'read_imu', 'imu_from_bag', 'series_from_pieces']
+__all__ = ['ImuSeries', 'read_imu', 'imu_from_bag', 'series_from_pieces', 'mcap_raws']
 
 _BATCH = 8192
 
@@ -57,14 +61,16 @@ class ImuSeries:
         return float(1.0 / np.median(np.diff(self.t)))
 
 
-def _decode(bag: Bag, raws: list[bytes], msgtype: str) -> list[NDArray[np.float64]]:
-    batch = decode_imu_cdr(raws) if not bag.is_ros1 else None
+def _decode(bag: Bag, raws: Sequence[bytes] | Sequence[memoryview],
+            msgtype: str) -> list[NDArray[np.float64]]:
+    # the bulk read's memoryviews act as bytes for the decoder (length, slices, join)
+    batch = decode_imu_cdr(cast(Sequence[bytes], raws)) if not bag.is_ros1 else None
     if batch is not None:
         return [batch.stamps[:, None], batch.omega, batch.force, batch.quaternion,
                 batch.has_quaternion[:, None].astype(float)]
     rows = []
     for raw in raws:
-        msg = bag.deserialize(raw, msgtype)
+        msg = bag.deserialize(bytes(raw), msgtype)
         w, a, q = msg.angular_velocity, msg.linear_acceleration, msg.orientation
         rows.append([msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, w.x, w.y, w.z,
                      a.x, a.y, a.z, q.x, q.y, q.z, q.w,
@@ -73,9 +79,133 @@ def _decode(bag: Bag, raws: list[bytes], msgtype: str) -> list[NDArray[np.float6
     return [arr[:, :1], arr[:, 1:4], arr[:, 4:7], arr[:, 7:11], arr[:, 11:12]]
 
 
+#: bytes before a message record's data: opcode, length, channel, sequence, log and publish time
+_MESSAGE_HEAD = 31
+
+
+class _Layout(Exception):
+    """An MCAP layout the bulk read does not take (the caller reads through rosbags)."""
+
+
+def _chunk_records(buf: memoryview, body: int) -> bytes:
+    """Return the decompressed records of the chunk whose body starts at ``body``."""
+    p = body + 28
+    n, = struct.unpack_from('<I', buf, p)
+    compression = bytes(buf[p + 4:p + 4 + n]).decode()
+    p += 4 + n
+    size, = struct.unpack_from('<Q', buf, p)
+    data = bytes(buf[p + 8:p + 8 + size])
+    if compression == 'zstd':
+        from rosbags.rosbag2.storage_mcap import zstd
+        out: bytes = zstd.decompress(data)
+        return out
+    if compression == 'lz4':
+        from lz4.frame import decompress
+        return bytes(decompress(data))
+    if compression:
+        raise _Layout(compression)
+    return data
+
+
+class _McapBulk:
+    """The messages of one topic of a healthy MCAP file, cut out of each chunk with numpy."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.channels: set[int] = set()
+        self.times: list[NDArray[np.uint64]] = []
+        self.rows: list[NDArray[np.uint8]] = []
+
+    def records(self, buf: memoryview, pos: int, end: int, top: bool) -> None:
+        """Read the records in ``buf[pos:end]`` (a chunk's, or the file's if ``top``)."""
+        while pos < end:
+            op, length = struct.unpack_from('<BQ', buf, pos)
+            body = pos + 9
+            if body + length > end:
+                raise _Layout('cut record')
+            if op == 0x04:
+                cid, = struct.unpack_from('<H', buf, body)
+                n, = struct.unpack_from('<I', buf, body + 4)
+                if bytes(buf[body + 8:body + 8 + n]).decode() == self.topic:
+                    self.channels.add(cid)
+            elif op == 0x05:
+                if top or not self._regular(buf, pos, end, length):
+                    raise _Layout('messages of several sizes or channels in a chunk')
+                return
+            elif op == 0x06 and top:
+                data = memoryview(_chunk_records(buf, body))
+                self.records(data, 0, len(data), False)
+            elif op in (0x02, 0x0F) and top:  # footer, data end
+                return
+            pos = body + length
+
+    def _regular(self, buf: memoryview, pos: int, end: int, length: int) -> bool:
+        """Take every record from ``pos`` to ``end`` at once if all are messages of one size."""
+        size = 9 + length
+        if (end - pos) % size:
+            return False
+        arr = np.frombuffer(buf, dtype=np.uint8, count=end - pos, offset=pos).reshape(-1, size)
+        if np.any(arr[:, 0] != 0x05) or \
+                np.any(arr[:, 1:9].copy().view('<u8')[:, 0] != length):
+            return False
+        keep = np.isin(arr[:, 9:11].copy().view('<u2')[:, 0], list(self.channels))
+        if not np.any(keep):
+            return True
+        self.times.append(arr[keep, 15:23].copy().view('<u8')[:, 0])
+        self.rows.append(arr[keep, _MESSAGE_HEAD:])
+        return True
+
+
+def mcap_raws(bag: Bag, topic: str) -> list[memoryview] | None:
+    """Return a topic's raw messages of a healthy one-file MCAP bag in log-time order, or None.
+
+    The rosbags reader costs about 10 us per message in Python; a recording
+    whose chunks each hold messages of one size (an IMU alone in its bag, as
+    a static recording for ``navprop-allan`` is) is cut out of each chunk at
+    once here. None (read through rosbags instead) for another format, a
+    damaged bag (:attr:`Bag.partial`), chunks that mix sizes or channels
+    (other topics interleaved), an unknown chunk compression, any record that
+    does not parse, or a message count other than the bag's own.
+    """
+    if bag.format != 'mcap' or bag.partial or len(bag.files) != 1 or topic not in bag.topics:
+        return None
+    bulk = _McapBulk(topic)
+    try:
+        with bag.files[0].open('rb') as f, \
+                mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            view = memoryview(mm)
+            try:
+                if bytes(view[:8]) != MCAP_MAGIC:
+                    return None
+                bulk.records(view, 8, len(view), True)
+                if len({r.shape[1] for r in bulk.rows}) != 1:
+                    return None
+                flat = np.concatenate(bulk.rows)  # one copy, out of the file's pages
+                bulk.rows = []
+            finally:
+                view.release()
+    except (_Layout, struct.error, ValueError, OSError):
+        return None
+    if flat.shape[0] != bag.topics[topic].count:
+        return None
+    times = np.concatenate(bulk.times)
+    if np.any(times[1:] < times[:-1]):
+        flat = flat[np.argsort(times, kind='stable')]
+    size = flat.shape[1]
+    whole = flat.reshape(-1).data
+    return [whole[i:i + size] for i in range(0, len(whole), size)]
+
+
 def imu_from_bag(bag: Bag, topic: str, *,
                  progress: bool = False) -> list[list[NDArray[np.float64]]]:
-    """Return the decoded pieces of one open bag's IMU topic (see :func:`read_imu`)."""
+    """Return the decoded pieces of one open bag's IMU topic (see :func:`read_imu`).
+
+    A healthy MCAP bag of fixed-size messages is read in bulk (:func:`mcap_raws`).
+    """
+    bulk = mcap_raws(bag, topic)
+    if bulk is not None:
+        msgtype = bag.topics[topic].msgtype
+        return [_decode(bag, bulk[i:i + _BATCH], msgtype) for i in range(0, len(bulk), _BATCH)]
     pieces: list[list[NDArray[np.float64]]] = []
     raws: list[bytes] = []
     msgtype = bag.topics[topic].msgtype

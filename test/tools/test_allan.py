@@ -24,6 +24,8 @@ import yaml
 from navprop_ros.core.allan_fit import NoiseTerms
 from navprop_ros.tools.allan import AllanResult, kalibr_fields, main as allan_main, \
     write_kalibr
+from navprop_ros.tools.bagio import Bag
+from navprop_ros.tools.imu_read import mcap_raws
 from navprop_ros.tools.replay import main as replay_main
 from navprop_ros.tools.simulate import load_scenario, main as simulate_main
 
@@ -72,6 +74,17 @@ def allan_run(static_bag, tmp_path_factory):
             key, axis = match.group(1), match.group(2)
             rows[key, 'xyz'.index(axis)] = tuple(float(match.group(k)) for k in (3, 4, 5))
     return out, rows
+
+
+def test_static_bag_is_read_in_bulk_as_rosbags_reads_it(static_bag):
+    """The bulk MCAP read gives rosbags' raw messages in their order; mixed chunks do not."""
+    with Bag(static_bag) as bag:
+        bulk = mcap_raws(bag, '/imu')
+        ref = [raw for _, _, _, raw in bag.raw_messages({'/imu'})]
+    assert bulk is not None and len(bulk) == len(ref) == 720001
+    assert all(bytes(a) == b for a, b in zip(bulk, ref))
+    with Bag(ROVER) as bag:  # IMU, fix and odom interleaved in each chunk: through rosbags
+        assert mcap_raws(bag, '/imu/data_raw') is None
 
 
 def test_recovers_the_simulated_noise_terms(allan_run):
