@@ -52,7 +52,7 @@ navprop:
       probability: 0.95
       lookahead_s: 7200.0
       warn_before_s: 600.0
-      use_envelope: true
+      quantity: bound
       hysteresis: 0.05
     fix:
       default_sigma_m: 5.0

@@ -7,8 +7,8 @@ returns a :class:`BudgetStatus` (level, message, key-values), which the node
 turns into an rclpy ``diagnostic_msgs/msg/DiagnosticStatus`` and the replay
 into a rosbags one. Nothing here imports rclpy or rosbags.
 
-Levels: ERROR when the alert quantity (the elapsed bound with
-``alert.use_envelope``, else the radius) has reached the threshold, an input
+Levels: ERROR when the alert quantity (``alert.quantity``: the elapsed
+bound or the radius) has reached the threshold, an input
 is stale at ERROR or the node reports an internal error; WARN when an update
 is forecast within the lookahead, before alignment, for a snapshot flag, a
 stale input at WARN or an overload the node reports; OK otherwise. The
@@ -67,10 +67,8 @@ def format_duration(seconds: float) -> str:
     return f'{seconds:.0f} s'
 
 
-def _budget_level(snapshot: Snapshot, threshold_m: float,
-                  use_envelope: bool) -> tuple[int, str]:
-    quantity = snapshot.bound_m if use_envelope else snapshot.radius_m
-    name = 'bound' if use_envelope else 'radius'
+def _budget_level(snapshot: Snapshot, threshold_m: float, name: str) -> tuple[int, str]:
+    quantity = snapshot.bound_m if name == 'bound' else snapshot.radius_m
     ttu = snapshot.time_to_update_s
     if quantity >= threshold_m:
         return ERROR, f'update needed now: {name} {quantity:.0f} m >= threshold {threshold_m:.0f} m'
@@ -140,7 +138,7 @@ def _latency_values(latencies_ms: Sequence[float]) -> list[tuple[str, str]]:
             ('latency.max_ms', f'{lat.max():.3f}')]
 
 
-def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope: bool,
+def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: str,
                   stale: Mapping[str, str] | None = None,
                   counters: Mapping[str, int] | None = None,
                   rates: Mapping[str, float] | None = None,
@@ -155,8 +153,8 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope
         The latest budget (None before alignment).
     threshold_m : float
         ``alert.threshold_m``, m.
-    use_envelope : bool
-        ``alert.use_envelope``: the bound, not the radius, is compared.
+    quantity : str
+        ``alert.quantity``: ``'bound'`` or ``'radius'``, the one compared.
     stale : mapping, optional
         Input role to ``'WARN'`` or ``'ERROR'`` (the node's silence checks).
     counters : mapping, optional
@@ -182,7 +180,7 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, use_envelope
     if snapshot is None:
         found, values = [(WARN, 'waiting for heading to align')], []
     else:
-        found = [_budget_level(snapshot, threshold_m, use_envelope)]
+        found = [_budget_level(snapshot, threshold_m, quantity)]
         if snapshot.flags:
             found.append((WARN, ', '.join(snapshot.flags)))
         summary = f'radius {snapshot.radius_m:.0f} m, bound {snapshot.bound_m:.0f} m'

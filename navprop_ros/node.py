@@ -747,7 +747,7 @@ class NavpropNode(Node):
                                                 self._input_lag_s())
         array.status = [_status_msg(budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
-            use_envelope=self.values['alert.use_envelope'], stale=dict(self._stale),
+            quantity=self.values['alert.quantity'], stale=dict(self._stale),
             counters=counters, rates=self._rates(), latencies_ms=self.latencies_ms,
             conditions=conditions, extra=extra))]
         self.pub_diag.publish(array)

@@ -18,20 +18,20 @@ def _snap(radius=100.0, bound=300.0, ttu=math.inf, alert=False, flags=()):
                     heading_rad=math.pi / 2, speed_mps=41.0, flags=flags)
 
 
-@pytest.mark.parametrize('snap, envelope, level, start', [
-    (_snap(), False, OK, 'ok: radius 100 m, no update needed within the lookahead'),
-    (_snap(ttu=150.0, alert=True), False, WARN, 'update needed in 2.5 min'),
-    (_snap(radius=500.0, ttu=0.0, alert=True), False, ERROR,
+@pytest.mark.parametrize('snap, quantity, level, start', [
+    (_snap(), 'radius', OK, 'ok: radius 100 m, no update needed within the lookahead'),
+    (_snap(ttu=150.0, alert=True), 'radius', WARN, 'update needed in 2.5 min'),
+    (_snap(radius=500.0, ttu=0.0, alert=True), 'radius', ERROR,
      'update needed now: radius 500 m >= threshold 500 m'),
-    (_snap(), True, WARN, 'time_jump; last radius 100 m'),  # bound 300 < 500, flagged below
-    (_snap(bound=600.0, ttu=0.0, alert=True), True, ERROR, 'update needed now: bound 600 m'),
-    (_snap(radius=499.9, ttu=1.0, alert=True), False, WARN, 'update needed in 1 s'),
+    (_snap(), 'bound', WARN, 'time_jump; last radius 100 m'),  # bound 300 < 500, flagged below
+    (_snap(bound=600.0, ttu=0.0, alert=True), 'bound', ERROR, 'update needed now: bound 600 m'),
+    (_snap(radius=499.9, ttu=1.0, alert=True), 'radius', WARN, 'update needed in 1 s'),
 ])
-def test_levels_past_the_threshold(snap, envelope, level, start):
+def test_levels_past_the_threshold(snap, quantity, level, start):
     """ERROR once the alert quantity reaches the threshold, WARN for a forecast, else OK."""
-    if envelope and level == WARN:
+    if quantity == 'bound' and level == WARN:
         snap = _snap(flags=('time_jump',))
-    status = budget_status(snap, threshold_m=500.0, use_envelope=envelope)
+    status = budget_status(snap, threshold_m=500.0, quantity=quantity)
     assert status.level == level
     assert status.message.startswith(start), status.message
     assert status.name == 'navprop: inertial error budget' and status.hardware_id == 'navprop'
@@ -40,7 +40,7 @@ def test_levels_past_the_threshold(snap, envelope, level, start):
 def test_keys_and_values():
     """The snapshot's figures, groups (root-sum-square) and terms, then health keys in order."""
     status = budget_status(_snap(flags=('speed_assumed_max',)), threshold_m=500.0,
-                           use_envelope=False, stale={'speed': 'WARN'},
+                           quantity='radius', stale={'speed': 'WARN'},
                            counters={'imu.accepted': 10, 'imu.non_finite': 2, 'fix.late': 1,
                                      'aligned': 1, 'speed.time_repeat': 3},
                            rates={'imu': 10.0}, latencies_ms=[1.0, 2.0, 3.0])
@@ -57,19 +57,19 @@ def test_keys_and_values():
     # WARN: the conditions, then the budget; no "ok" once the level is not OK
     assert status.level == WARN and status.message == \
         'speed_assumed_max; speed stale; last radius 100 m, bound 300 m'
-    quiet = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
+    quiet = budget_status(_snap(), threshold_m=500.0, quantity='radius',
                           stale={'speed': 'WARN'})
     assert quiet.level == WARN and quiet.message == 'speed stale; last radius 100 m, bound 300 m'
 
 
 def test_stale_imu_and_no_snapshot():
     """An IMU stale at ERROR overrides OK; before alignment WARN without budget keys."""
-    status = budget_status(_snap(), threshold_m=500.0, use_envelope=False,
+    status = budget_status(_snap(), threshold_m=500.0, quantity='radius',
                            stale={'imu': 'ERROR', 'heading': 'WARN'})
     assert status.level == ERROR
     assert status.message == ('imu stale: budget cannot be trusted; heading stale; '
                               'last radius 100 m, bound 300 m')
-    waiting = budget_status(None, threshold_m=500.0, use_envelope=False)
+    waiting = budget_status(None, threshold_m=500.0, quantity='radius')
     assert (waiting.level, waiting.message, waiting.values) == \
         (WARN, 'waiting for heading to align', ())
 

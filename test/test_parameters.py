@@ -147,6 +147,21 @@ def test_negative_sigma_refused_with_the_key_and_the_reason():
         validate({'sources.gyro_bias_correlation_time_s': [0.5, 1.0, 1.0]})
 
 
+def test_renamed_key_refused_with_its_replacement(tmp_path):
+    """alert.use_envelope is alert.quantity now: a file with the old key is told the new one."""
+    message = (r"^alert.use_envelope: renamed: use alert.quantity: 'bound' \(was use_envelope: "
+               r"true\) or 'radius' \(was false\)$")
+    with pytest.raises(ConfigError, match=message):
+        validate({'alert.use_envelope': True})
+    path = tmp_path / 'old.yaml'
+    path.write_text('navprop:\n  ros__parameters:\n    alert:\n      use_envelope: false\n')
+    with pytest.raises(ConfigError, match=message.replace('^', '^' + re.escape(f'{path}: '))):
+        load_params_file(path)
+    assert validate({'alert.quantity': 'radius'})['alert.quantity'] == 'radius'
+    with pytest.raises(ConfigError, match=r"^alert.quantity: 'envelope' is not one of"):
+        validate({'alert.quantity': 'envelope'})
+
+
 def test_core_config_defaults_are_the_declared_defaults():
     """EngineConfig(), AlertConfig() and FullModelConfig()'s options: the parameters' defaults."""
     from navprop_ros.core.config import AlertConfig, EngineConfig

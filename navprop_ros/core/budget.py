@@ -552,7 +552,7 @@ class BudgetEngine(ImuBatchPath):
         cov_pos = model.position_covariance()
         radius = horizontal_radius(cov_pos, alert.probability)
         bound = self.hull.take(cov_pos[:2, :2], radius)
-        quantity = bound if alert.use_envelope else radius
+        quantity = bound if alert.quantity == 'bound' else radius
         ttu = time_to_threshold(model, kin, self._horizons, alert, quantity)
         raised = self.latch.judge(quantity, ttu)
         contributions = {name: math.sqrt(max(0.0, float(np.trace(block))))

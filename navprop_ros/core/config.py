@@ -51,9 +51,10 @@ class AlertConfig:
         Forecast horizon, s; beyond it the forecast is +inf.
     warn_before_s : float
         Alert when the forecast falls below this, s (at most ``lookahead_s``).
-    use_envelope : bool
-        Alert on the elapsed bound (the largest radius since the last update)
-        instead of the current radius.
+    quantity : str
+        What is compared with the threshold: ``'bound'``, the elapsed bound
+        (the largest radius since the last update), or ``'radius'``, the
+        current radius.
     hysteresis : float
         After a fix, the alert clears only below ``(1 - hysteresis)`` of the
         threshold and above ``(1 + hysteresis)`` of ``warn_before_s``.
@@ -63,12 +64,12 @@ class AlertConfig:
     probability: float = default_of('alert.probability')
     lookahead_s: float = default_of('alert.lookahead_s')
     warn_before_s: float = default_of('alert.warn_before_s')
-    use_envelope: bool = default_of('alert.use_envelope')
+    quantity: str = default_of('alert.quantity')
     hysteresis: float = default_of('alert.hysteresis')
 
     def __post_init__(self) -> None:
         _check_fields(self, {key: f'alert.{key}' for key in (
-            'threshold_m', 'probability', 'lookahead_s', 'warn_before_s', 'use_envelope',
+            'threshold_m', 'probability', 'lookahead_s', 'warn_before_s', 'quantity',
             'hysteresis')})
         if self.warn_before_s > self.lookahead_s:
             raise ConfigError(f'alert.warn_before_s: {self.warn_before_s:g} exceeds '

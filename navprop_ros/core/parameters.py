@@ -264,9 +264,10 @@ _ALERT = (
                 high=864000.0,
                 description='raise update_needed when the forecast falls below this; '
                             'at most alert.lookahead_s'),
-    Declaration(name='alert.use_envelope', kind='bool', default=True,
-                description='alert on the elapsed bound ~/error_bound, the largest radius since '
-                            'the last update (true), or on the current radius (false)'),
+    Declaration(name='alert.quantity', kind='str', default='bound', choices=('bound', 'radius'),
+                description="what the alert compares with the threshold: 'bound', the elapsed "
+                            "bound ~/error_bound (the largest radius since the last update), "
+                            "or 'radius', the current radius"),
     Declaration(name='alert.hysteresis', kind='float', default=0.05, low=0.0, high=0.5,
                 description='fraction below the threshold before a fix clears the alert'),
     Declaration(name='fix.default_sigma_m', kind='float', default=5.0, unit='m', low=1e-3,
@@ -324,11 +325,27 @@ DECLARATIONS: tuple[Declaration, ...] = (
 _BY_NAME = {d.name: d for d in DECLARATIONS}
 
 
+#: parameters renamed: old name -> how to write it now (a file with the old name is refused)
+RENAMED = {
+    'alert.use_envelope': "alert.quantity: 'bound' (was use_envelope: true) or 'radius' "
+                          "(was false)",
+}
+
+
 def declaration(name: str) -> Declaration:
-    """Return the declaration of ``name``; ConfigError ``"<name>: unknown parameter"``."""
+    """Return the declaration of ``name``.
+
+    Raises
+    ------
+    ConfigError
+        ``"<name>: unknown parameter"``, or ``"<name>: renamed: use ..."``
+        for a name in :data:`RENAMED`.
+    """
     try:
         return _BY_NAME[name]
     except KeyError:
+        if name in RENAMED:
+            raise ConfigError(f'{name}: renamed: use {RENAMED[name]}') from None
         raise ConfigError(f'{name}: unknown parameter') from None
 
 

@@ -51,7 +51,7 @@ class OutputBag:
     """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`)."""
 
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
-                 use_envelope: bool, position: VehiclePosition | None = None) -> None:
+                 quantity: str, position: VehiclePosition | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
         if path.exists():
@@ -62,7 +62,7 @@ class OutputBag:
         #: where the covariance pose is put (the origin without one), as the node does
         self.position = position
         self.threshold_m = threshold_m
-        self.use_envelope = use_envelope
+        self.quantity = quantity
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
@@ -101,7 +101,7 @@ class OutputBag:
 
     def _status(self, snap: Snapshot):
         report = budget_status(snap, threshold_m=self.threshold_m,
-                               use_envelope=self.use_envelope)
+                               quantity=self.quantity)
         kv = _T['diagnostic_msgs/msg/KeyValue']
         return _T['diagnostic_msgs/msg/DiagnosticStatus'](
             level=report.level, name=report.name, message=report.message,
@@ -275,9 +275,9 @@ class PlotSettings:
     lookahead_s, warn_before_s : float
         ``alert.lookahead_s`` (the forecast's cap) and ``alert.warn_before_s``
         (the warning lead), s.
-    use_envelope : bool
-        ``alert.use_envelope``: the alert watches the elapsed bound (True) or
-        the radius.
+    quantity : str
+        ``alert.quantity``: the alert watches the elapsed bound (``'bound'``)
+        or the radius (``'radius'``).
     start_s : float or None
         The bag's start (its first log time), s; None: the first output.
     """
@@ -286,7 +286,7 @@ class PlotSettings:
     probability: float
     lookahead_s: float
     warn_before_s: float
-    use_envelope: bool
+    quantity: str
     start_s: float | None = None
 
     @classmethod
@@ -296,7 +296,7 @@ class PlotSettings:
                    probability=params['alert.probability'],
                    lookahead_s=params['alert.lookahead_s'],
                    warn_before_s=params['alert.warn_before_s'],
-                   use_envelope=params['alert.use_envelope'], start_s=start_s)
+                   quantity=params['alert.quantity'], start_s=start_s)
 
 
 def _minutes(stamps, t0: float) -> np.ndarray:
@@ -326,7 +326,7 @@ def _draw_radius(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -
     """Draw the stack by group, the bound and the threshold on one axis; return its top."""
     radius = np.array([r[1] for r in rows])
     bound = np.array([r[2] for r in rows])
-    watched = bound if settings.use_envelope else radius
+    watched = bound if settings.quantity == 'bound' else radius
     top = max(float(radius.max()), float(bound.max()), 1e-9)
     if settings.threshold_m <= 4.0 * top or watched.max() >= 0.25 * settings.threshold_m:
         top = max(top, settings.threshold_m)

@@ -71,7 +71,7 @@ def test_time_jump_is_flagged():
 def test_alert_latches_until_fix_and_clears_with_hysteresis():
     """update_needed stays true until a fix; a fix near the threshold does not clear it."""
     cfg = EngineConfig(alert=AlertConfig(threshold_m=5000.0, warn_before_s=0.0,
-                                         use_envelope=False))
+                                         quantity='radius'))
     e = BudgetEngine(cfg)
     snaps = _drive(e, 3000.0)
     fired = [s for s in snaps if s.update_needed]
@@ -93,7 +93,7 @@ def test_alert_latches_until_fix_and_clears_with_hysteresis():
 def test_forecast_matches_brute_force_crossing():
     """time_to_update predicts when the radius reaches the threshold (within 5 s)."""
     cfg = EngineConfig(alert=AlertConfig(threshold_m=4000.0, warn_before_s=0.0,
-                                         use_envelope=False))
+                                         quantity='radius'))
     e = BudgetEngine(cfg)
     snaps = _drive(e, 3000.0)
     early = next(s for s in snaps if s.stamp_s == 600.0)

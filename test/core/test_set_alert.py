@@ -18,7 +18,7 @@ def _drive(engine, start, end, rate=1.0):
 
 def test_set_alert_mid_run_equals_an_engine_started_with_those_settings():
     """Same radius and bound throughout; from the change on, the other engine's forecast."""
-    tight = AlertConfig(threshold_m=4000.0, warn_before_s=0.0, use_envelope=False)
+    tight = AlertConfig(threshold_m=4000.0, warn_before_s=0.0, quantity='radius')
     changed = BudgetEngine(EngineConfig())
     reference = BudgetEngine(EngineConfig(alert=tight))
     before = _drive(changed, 0.0, 1200.0)

@@ -40,6 +40,9 @@ CASES = {
                      'alert.probability: 0.3 is below the minimum 0.5'),
     'unknown_section': ({'alerts': {'threshold_m': 1000.0}},
                         'alerts.threshold_m: unknown parameter'),
+    'renamed': ({'alert': {'use_envelope': True}},
+                "alert.use_envelope: renamed: use alert.quantity: 'bound' (was use_envelope: "
+                "true) or 'radius' (was false)"),
     'inconsistent': ({'alert': {'warn_before_s': 9000.0}},
                      'alert.warn_before_s: 9000 exceeds alert.lookahead_s = 7200'),
     'other_node_only': ('navprp', "no 'navprop: ros__parameters:' section"),
@@ -124,6 +127,10 @@ def test_node_and_replay_give_the_same_verdict_and_message(tmp_path, case):
 
 @pytest.mark.parametrize('arg,expected', [
     ('alert.treshold_m:=100.0', (2, 'parameters: alert.treshold_m: unknown parameter')),
+    ('alert.use_envelope:=false', (2, "parameters: alert.use_envelope: renamed: use "
+                                      "alert.quantity: 'bound' (was use_envelope: true) or "
+                                      "'radius' (was false)")),
+    ('alert.quantity:=radius', (0, '')),
     ('alert.threshold_m:=1000', (0, '')),
     ('sources.accel_bias_ug:=[50,50,50]', (0, '')),
     ('alert.threshold_m:=-1', (2, 'parameters: alert.threshold_m: -1 is below the minimum 0.001')),

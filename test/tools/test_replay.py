@@ -459,7 +459,7 @@ def test_live_publishes_with_clock(sim_bag, tmp_path):
 def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
     """The output /diagnostics: the node's status name and keys, ERROR past the threshold.
 
-    With the default ``alert.use_envelope`` the elapsed bound is compared with the
+    With the default ``alert.quantity: bound`` the elapsed bound is compared with the
     threshold. Fixes every 30 s hold the radius below 60 m; in the 2-min outage it grows
     past 100 m, so the bound reaches 100 m there, stays (it does not fall back) until the
     first fix after the outage, and the level is OK before and after (the forecast lead is

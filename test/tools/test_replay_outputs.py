@@ -25,7 +25,7 @@ def _snap(k):
 
 def test_output_bag_round_trip(tmp_path):
     """Six topics per snapshot, stamped and logged at its time, with its numbers."""
-    out = OutputBag(tmp_path / 'outputs', 'map', threshold_m=400.0, use_envelope=True)
+    out = OutputBag(tmp_path / 'outputs', 'map', threshold_m=400.0, quantity='bound')
     for k in range(3):
         out.write(_snap(k))
     out.close()
@@ -53,7 +53,7 @@ def test_output_bag_refuses_a_foreign_directory(tmp_path):
     (tmp_path / 'outputs').mkdir()
     (tmp_path / 'outputs' / 'keep.txt').write_text('mine')
     with pytest.raises(OutputPathError, match='exists and is not an output bag'):
-        OutputBag(tmp_path / 'outputs', 'map', threshold_m=1.0, use_envelope=False)
+        OutputBag(tmp_path / 'outputs', 'map', threshold_m=1.0, quantity='radius')
     assert (tmp_path / 'outputs' / 'keep.txt').read_text() == 'mine'
 
 
@@ -116,7 +116,7 @@ def test_budget_plot_tells_the_story(tmp_path):
     alerts = [False] * 5 + [True] * 3
     ttu = [math.inf, 9000.0, 3000.0, 1200.0, 700.0, 500.0, 60.0, 0.0]
     settings = PlotSettings(threshold_m=750.0, probability=0.95, lookahead_s=7200.0,
-                            warn_before_s=600.0, use_envelope=True, start_s=t0)
+                            warn_before_s=600.0, quantity='bound', start_s=t0)
     fig = plot_budget(tmp_path / 'budget.png', _series(alerts, ttu), [t0 + 200.0], 'probe',
                       settings)
     assert (tmp_path / 'budget.png').stat().st_size > 10_000
