@@ -157,6 +157,8 @@ def fit_scales(names: tuple[str, ...], terms: NDArray[np.float64], cov_ref: NDAr
     unit = np.einsum('gk,rskij->rsgij', member, terms)
     fixed = np.einsum('k,rskij->rsij', 1.0 - member.sum(axis=0), terms) + cov_ref
     live = [i for i in range(len(groups)) if np.any(unit[:, :, i] != 0.0)]
+    if not live:  # every prior coefficient zero: nothing to scale
+        return {}
     fixed = fixed + np.eye(2) * 1e-12
     start = np.zeros(len(live))
     res = minimize(_nll, start, args=(unit[:, :, live], fixed, errors), method='L-BFGS-B',

@@ -71,3 +71,22 @@ def test_cross_validated_fit_on_the_real_rover(tmp_path):
     head = out.read_text().splitlines()[0]
     assert head.startswith('# navprop-tune --outages 10')
     assert yaml.safe_load(out.read_text())['navprop']['ros__parameters']['sources']
+
+
+def test_nothing_tuned_writes_nothing_and_exits_1(tmp_path):
+    """Every prior coefficient zero: no term to scale, 'nothing tuned', exit 1, no file."""
+    tree = yaml.safe_load(PARAMS.read_text())
+    sources = tree['navprop']['ros__parameters']['sources']
+    for key in sources:
+        sources[key] = [0.0, 0.0, 0.0]
+    zero = tmp_path / 'zero.yaml'
+    zero.write_text(yaml.safe_dump(tree))
+    out = tmp_path / 'tuned.yaml'
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        status = tune_main([str(ROVER), '--params', str(zero), '--remap', 'imu:=/imu/data_raw',
+                            '--outages', '10', '--every', '10', '--out', str(out)])
+    assert status == 1, err.getvalue()
+    assert f'nothing tuned: every fitted variance scale leaves the coefficients at the prior; ' \
+           f'{out} not written' in buf.getvalue()
+    assert not out.exists()
