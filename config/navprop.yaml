@@ -4,7 +4,7 @@
 # the names; sources are 1-sigma values per sensor axis.
 navprop:
   ros__parameters:
-    model: report
+    model: full
     sources:
       misalignment_arcsec: [30.0, 30.0, 30.0]
       initial_velocity_mps: [0.0, 0.0, 0.0]

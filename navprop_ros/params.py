@@ -23,6 +23,7 @@ from navprop_ros.core.rotations import check_rotation, mat_from_rpy
 from navprop_ros.core.units import DEG
 
 __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
+           'read_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
            'IGNORED', 'alert_config']
 
@@ -195,16 +196,17 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
     return tree
 
 
-def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
+def read_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Return the parameters a ``ros__parameters`` YAML file sets, by dotted name.
 
     Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
-    that order.
+    that order. Nothing is checked but the file's shape (see
+    :func:`load_params_file`).
 
     Raises
     ------
     ConfigError
-        With the file name and the offending key.
+        With the file name.
     """
     tree = read_yaml_mapping(path, what='parameters',
                              expected='a mapping of node names to ros__parameters')
@@ -217,6 +219,21 @@ def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any
             found = True
     if not found:
         raise ConfigError(f"{path}: no '{node_name}: ros__parameters:' section")
+    return values
+
+
+def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
+
+    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
+    that order.
+
+    Raises
+    ------
+    ConfigError
+        With the file name and the offending key.
+    """
+    values = read_params_file(path, node_name=node_name)
     try:
         return validate(values)
     except ConfigError as exc:

@@ -168,7 +168,11 @@ def test_core_config_defaults_are_the_declared_defaults():
     from navprop_ros.params import engine_config, full_model_config
 
     values = validate({})
+    assert values['model'] == 'full'
+    assert all(values[f'full.{switch}'] for switch in ('earth_rate', 'coriolis', 'transport_rate'))
     built, default = engine_config(values), EngineConfig()
+    # the default model is the full one; a bare EngineConfig() drives the report model
+    assert built.model_factory is not None and default.model_factory is None
     assert default.alert == built.alert == AlertConfig()
     assert AlertConfig().threshold_m == 5556.0
     for name in ('publish_rate_hz', 'substeps', 'fix_default_sigma_m', 'max_dt_s',
@@ -179,6 +183,7 @@ def test_core_config_defaults_are_the_declared_defaults():
     np.testing.assert_array_equal(default.mat_bs, built.mat_bs)
     np.testing.assert_array_equal(default.mat_bi, built.mat_bi)
     full, bare = full_model_config(values), FullModelConfig()
+    assert full.earth_model == 'wgs84'
     for name in ('latitude_deg', 'altitude_m', 'earth_rate', 'coriolis', 'transport_rate',
                  'vertical_mode', 'baro_sigma_m', 'alignment_mode', 'calibration_temperature_c',
                  'gyro_bias_correlation_time_s', 'accel_bias_correlation_time_s'):
@@ -199,9 +204,10 @@ def test_core_configs_refuse_with_the_declared_ranges():
 
 
 def test_fix_mode_filter_needs_the_full_model():
-    """fix.mode: filter is refused with model: report, accepted with model: full."""
+    """fix.mode: filter is refused with model: report, accepted with model: full (the default)."""
     with pytest.raises(ConfigError, match='fix.mode: filter needs model: full'):
-        validate({'fix.mode': 'filter'})
+        validate({'fix.mode': 'filter', 'model': 'report'})
+    assert validate({'fix.mode': 'filter'})['fix.mode'] == 'filter'
     assert validate({'fix.mode': 'filter', 'model': 'full'})['fix.mode'] == 'filter'
     with pytest.raises(ConfigError, match='fix.mode'):
         validate({'fix.mode': 'snap'})

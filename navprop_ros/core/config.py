@@ -100,7 +100,10 @@ class EngineConfig:
     mat_bs : ndarray, shape (3, 3)
         Sensor triad to body (FLU).
     model_factory : callable or None
-        ``factory(kin) -> ErrorModel``; None builds the report model.
+        ``factory(kin) -> ErrorModel``; None builds the report model (for
+        code that drives the report model directly: the parameters' default
+        ``model: full`` gets its factory from
+        :func:`navprop_ros.params.engine_config`).
     alert : AlertConfig
         Alert settings.
     publish_rate_hz : float

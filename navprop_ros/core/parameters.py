@@ -317,9 +317,10 @@ _NODE = (
 
 #: every parameter, in the order of the README table and the node's declarations
 DECLARATIONS: tuple[Declaration, ...] = (
-    (Declaration(name='model', kind='str', default='report', choices=('report', 'full'),
-                 description="error model: 'report' (the report's Table 1) or 'full' "
-                             "(the error-state model)"),)
+    (Declaration(name='model', kind='str', default='full', choices=('report', 'full'),
+                 description="error model: 'full' (the error-state model: WGS-84, earth "
+                             "rate, Coriolis, transport rate) or 'report' (the report's "
+                             "Table 1 as printed)"),)
     + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE)
 
 _BY_NAME = {d.name: d for d in DECLARATIONS}

@@ -37,12 +37,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration, si_factor
 from navprop_ros.core.report_model import ReportModel
 from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients, \
     TERM_NAMES
-from navprop_ros.params import engine_config, validate
+from navprop_ros.params import engine_config, read_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics, roles_by_topic
 from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
@@ -67,6 +68,24 @@ class _RecordingModel(ReportModel):
         """Record the sensitivity, then reset as the report model does."""
         self.log.append(self.position_sensitivity()[:, :len(TERM_NAMES)].copy())
         super().reset_position(cov_pos_m2, mode=mode)
+
+
+def _report_params(path: Path | None) -> dict[str, Any]:
+    """Return the parameters of ``path`` with ``model: report`` (the model tuning fits).
+
+    A file that sets ``model: full`` is refused (ParamsError): its
+    coefficients would be fitted to another model than its own. Without
+    ``model`` in the file, tuning uses the report model (the default
+    ``model: full`` is not tuned).
+    """
+    params = load_params(path)
+    given = {} if path is None else read_params_file(path)
+    if given.get('model', 'report') != 'report':
+        raise ParamsError(f"{path}: model: tuning fits the report's model; set model: report")
+    try:
+        return validate(dict(params, model='report'))
+    except ConfigError as exc:
+        raise ParamsError(f'{path}: {exc}') from None
 
 
 def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
@@ -265,9 +284,7 @@ def main(argv: list[str] | None = None) -> int:
         return main_outages(args)
     try:
         remaps = parse_remaps(args.remap)
-        params = load_params(args.params)
-        if params['model'] != 'report':
-            raise ParamsError("model: tuning uses the report's model; set model: report")
+        params = _report_params(args.params)
         if args.out is not None and '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
         parts = [collect(bag, params, remaps, args.reference) for bag in args.bags]

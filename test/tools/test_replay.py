@@ -480,7 +480,8 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
     for status, row in zip(statuses, rows):
         values = {kv.key: kv.value for kv in status.values}
         assert status.name == 'navprop: inertial error budget'
-        assert float(values['radius_m']) == pytest.approx(float(row['radius_m']), abs=5e-4)
+        # both rounded: 3 decimals in the diagnostics, 4 in the CSV
+        assert float(values['radius_m']) == pytest.approx(float(row['radius_m']), abs=5.5e-4)
         assert float(values['budget_stamp_s']) == pytest.approx(float(row['time_s']), abs=1e-6)
         assert [k for k in values if k.startswith('term.')] == \
             ['term.' + column for column in list(row)[5:]]
