@@ -22,9 +22,10 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from navprop_ros.core.budget import Snapshot
+from navprop_ros.core.results import Linearisation
 
 __all__ = ['BudgetStatus', 'budget_status', 'OK', 'WARN', 'ERROR', 'STATUS_NAME', 'HARDWARE_ID',
-           'format_duration']
+           'format_duration', 'latitude_text']
 
 #: diagnostic_msgs/msg/DiagnosticStatus levels
 OK, WARN, ERROR = 0, 1, 2
@@ -80,6 +81,15 @@ def _budget_level(snapshot: Snapshot, threshold_m: float, name: str) -> tuple[in
     return OK, f'ok: radius {snapshot.radius_m:.0f} m, {forecast}'
 
 
+def latitude_text(where: Linearisation | None) -> str:
+    """Return where the model is linearised, for the log and the ``latitude`` key.
+
+    ``45.000 deg (position.latitude_deg)`` or ``60.000 deg (first fix)``;
+    ``not used (model: report)`` for a model without a position.
+    """
+    return 'not used (model: report)' if where is None else where.describe()
+
+
 def _snapshot_values(snapshot: Snapshot) -> list[tuple[str, str]]:
     values = [('budget_stamp_s', f'{snapshot.stamp_s:.6f}'),
               ('elapsed_s', f'{snapshot.elapsed_s:.3f}'),
@@ -88,7 +98,8 @@ def _snapshot_values(snapshot: Snapshot) -> list[tuple[str, str]]:
               ('time_to_update_s', f'{snapshot.time_to_update_s:.3f}'),
               ('update_needed', str(snapshot.update_needed).lower()),
               ('heading_deg', f'{math.degrees(snapshot.heading_rad):.3f}'),
-              ('speed_mps', f'{snapshot.speed_mps:.3f}')]
+              ('speed_mps', f'{snapshot.speed_mps:.3f}'),
+              ('latitude', latitude_text(snapshot.linearisation))]
     values += [(f'source.{k}_m', f'{v:.3f}') for k, v in snapshot.groups.items()]
     values += [(f'term.{k}_m', f'{v:.3f}') for k, v in snapshot.terms.items()]
     if snapshot.flags:

@@ -49,7 +49,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import FeedResult, Rejection, Snapshot
-from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, WARN
+from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, latitude_text, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
 from navprop_ros.position import VehiclePosition
@@ -663,6 +663,9 @@ class NavpropNode(Node):
         """Log what the engine refused and publish the snapshots it completed."""
         if result.rejection is not None:
             self._log_rejection(result.rejection)
+        if result.counts.get('aligned'):
+            self.get_logger().info(f'budget aligned (model: {self.values["model"]}); latitude: '
+                                   f'{latitude_text(result.aligned_at)}')
         for snapshot in result.snapshots:
             self._publish(snapshot)
         if result.snapshots:

@@ -9,6 +9,7 @@ are in the names; :func:`engine_config` converts to SI. Nothing here imports
 rclpy.
 """
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -134,7 +135,8 @@ def alert_config(values: dict[str, Any]) -> AlertConfig:
 def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
     """Build the engine's SI configuration from validated parameters.
 
-    ``model: full`` builds :class:`~navprop_ros.core.full_model.FullModel`
+    ``model: full`` builds :class:`~navprop_ros.core.full_model.FullModel`,
+    linearised where the engine says (``position.*`` or the first fix),
     unless a ``model_factory`` is given.
     """
     mat_bs_full = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
@@ -142,8 +144,11 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
         from navprop_ros.core.full_model import FullModel
         config = full_model_config(values)
 
-        def model_factory(kin):
-            return FullModel(config, mat_bs_full, kin)
+        def model_factory(kin, where):
+            at = config if (where.latitude_deg, where.altitude_m) == (
+                config.latitude_deg, config.altitude_m) else replace(
+                config, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
+            return FullModel(at, mat_bs_full, kin)
     coefficients = SourceCoefficients.from_datasheet(
         misalignment_arcsec=values['sources.misalignment_arcsec'],
         accel_bias_ug=values['sources.accel_bias_ug'],
@@ -164,7 +169,9 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
                         max_future_s=values['max_future_s'],
                         imu_max_rate_rps=values['imu.max_rate_rps'],
                         imu_max_force_mps2=values['imu.max_force_mps2'],
-                        fix_min_sigma_m=values['fix.min_sigma_m'])
+                        fix_min_sigma_m=values['fix.min_sigma_m'],
+                        latitude_deg=values['position.latitude_deg'],
+                        altitude_m=values['position.altitude_m'])
 
 
 def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:

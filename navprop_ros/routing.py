@@ -235,7 +235,8 @@ class InputRouter:
         problem = fix_position_problem(msg)
         if problem is not None:
             return self.engine.reject('fix', 'bad_position', problem)
-        return self.engine.on_fix(stamp, fix_covariance_m2(msg))
+        return self.engine.on_fix(stamp, fix_covariance_m2(msg), latitude_deg=float(msg.latitude),
+                                  altitude_m=float(msg.altitude))
 
 
 def _drop_rows(batch: ImuBatch, receive_s: NDArray[np.float64], events: Interleaved,

@@ -86,6 +86,24 @@ def test_router_never_raises_and_accounts_for_every_message(events):
     assert counted['speed'] == seen['speed']
 
 
+def test_a_navsatfix_before_alignment_gives_the_full_model_its_latitude():
+    """The router passes the fix's latitude and altitude: the model aligns there, and says so."""
+    router, engine = _router()
+    fix = NavSatFix()
+    fix.header.stamp.sec = 1
+    fix.latitude, fix.longitude, fix.altitude = 10.0, 10.0, 0.0
+    fix.status.status = -1  # NO_FIX: refused, its position not used
+    assert router.feed('fix', fix, 1.0).accepted == 0
+    fix.latitude, fix.altitude, fix.status.status = 60.0, 120.0, 0
+    assert router.feed('fix', fix, 1.0).accepted == 1
+    aligned = router.feed('imu', _imu((2, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 9.8), 0.0), 2.0)
+    aligned = router.feed('heading', Float64(data=50.0), 2.0)
+    assert aligned.counts.get('aligned') == 1
+    assert (aligned.aligned_at.latitude_deg, aligned.aligned_at.altitude_m) == (60.0, 120.0)
+    assert aligned.aligned_at.describe() == '60.000 deg (first fix)'
+    assert (engine.model.lat, engine.model.alt) == (pytest.approx(math.radians(60.0)), 120.0)
+
+
 def test_float_heading_and_speed_take_the_imu_clock():
     """Headerless inputs are applied at the engine clock that the IMU stamps drive."""
     router, engine = _router()

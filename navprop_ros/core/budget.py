@@ -36,6 +36,15 @@ alignment at that time.
 
 Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
 (conservative) and flags ``speed_assumed_max`` rather than assuming zero.
+
+A model that uses a position (the full model) is linearised at alignment at
+the latitude and altitude of the first valid fix accepted before alignment,
+else at ``position.latitude_deg`` and ``position.altitude_m`` (a fix latitude
+outside the parameter's range keeps the parameters'; a fix altitude outside
+``position.altitude_m``'s range keeps that parameter). A fix after alignment
+does not move it; a realign keeps the first fix, a clock reset forgets it.
+:attr:`BudgetEngine.linearisation`, every snapshot and the
+:class:`~navprop_ros.core.results.FeedResult` of the alignment say which.
 """
 
 import math
@@ -56,9 +65,11 @@ from navprop_ros.core.imu_hold import ImuHold
 from navprop_ros.core.inputs import fix_covariance, ImuLimits, imu_sample_problem, \
     StampGuard
 from navprop_ros.core.model import ErrorModel, Kinematics
+from navprop_ros.core.parameters import declaration
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.report_model import ReportModel
-from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Snapshot, Tally
+from navprop_ros.core.results import FeedResult, FIRST_FIX_SOURCE, Linearisation, Rejection, \
+    ResultBuilder, Snapshot, Tally
 from navprop_ros.core.rotations import mat_lb_from_heading
 
 __all__ = ['BudgetEngine']
@@ -108,12 +119,19 @@ class BudgetEngine(ImuBatchPath):
         self._flags: set[str] = set()
         self._rebase = False
         self._align_next = False
+        self._first_fix: Linearisation | None = None
+        self._linearisation: Linearisation | None = None
 
     # -- state ---------------------------------------------------------------------
     @property
     def started(self) -> bool:
         """Return True once the budget runs (heading known)."""
         return self.model is not None
+
+    @property
+    def linearisation(self) -> Linearisation | None:
+        """Return where the model is linearised since alignment (None: no position used)."""
+        return self._linearisation
 
     @property
     def now(self) -> float:
@@ -183,15 +201,26 @@ class BudgetEngine(ImuBatchPath):
             self._temperature = float(temperature_c)
         return self.tally.add(out.build())
 
-    def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None) -> FeedResult:
-        """Accept a position fix with covariance (3, 3) ENU, or None for the default."""
+    def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
+               latitude_deg: float | None = None,
+               altitude_m: float | None = None) -> FeedResult:
+        """Accept a position fix with covariance (3, 3) ENU, or None for the default.
+
+        ``latitude_deg`` (deg) and ``altitude_m`` (m, ellipsoid) are the
+        fix's position: the first valid one before alignment is where the
+        model is linearised (see the module).
+        """
         out = ResultBuilder()
         config = self.config
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
         floored = None if cov is None else fix_covariance(cov, 0.0, config.fix_min_sigma_m)
         if cov is None or floored is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
-        elif self._begin('fix', stamp, cov.ravel().tolist(), out) and self.model is not None:
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
+            pass
+        elif self.model is None:
+            self._remember_fix_position(latitude_deg, altitude_m)
+        else:
             if floored is not cov:
                 out.warn('fix', 'covariance_floored',
                          f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
@@ -203,6 +232,32 @@ class BudgetEngine(ImuBatchPath):
             self.latch.updated()
             self.hull.restart()
         return self.tally.add(out.build())
+
+    def _remember_fix_position(self, latitude_deg: float | None,
+                               altitude_m: float | None) -> None:
+        """Keep the first valid fix's position before alignment (the linearisation point)."""
+        if self._first_fix is not None or latitude_deg is None \
+                or not math.isfinite(latitude_deg):
+            return
+        lat, alt = declaration('position.latitude_deg'), declaration('position.altitude_m')
+        if not lat.low <= latitude_deg <= lat.high:
+            return
+        if altitude_m is None or not (math.isfinite(altitude_m)
+                                      and alt.low <= altitude_m <= alt.high):
+            altitude_m = self.config.altitude_m
+        self._first_fix = Linearisation(latitude_deg=float(latitude_deg),
+                                        altitude_m=float(altitude_m), source=FIRST_FIX_SOURCE)
+
+    def _where(self) -> Linearisation:
+        """Return where the next model is linearised: the first fix, else the parameters."""
+        return self._first_fix or self.config.parameter_position
+
+    def _build_model(self, kin: Kinematics) -> ErrorModel:
+        """Build the model at alignment where :meth:`_where` says; keep where it is."""
+        where = self._where()
+        model = self.config.make_model(kin, where)
+        self._linearisation = where if model.uses_position else None
+        return model
 
     def reset(self) -> FeedResult:
         """Record a position update made now (default fix covariance).
@@ -230,9 +285,11 @@ class BudgetEngine(ImuBatchPath):
         """
         out = ResultBuilder()
         if self.model is not None or self._heading is not None:
-            kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold)
+            kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
+                    self._first_fix)
             self._clear()
-            self._heading, self._speed, self._speed_t, self._temperature, self.hold = kept
+            (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
+             self._first_fix) = kept
             self._align_next = self._heading is not None
             out.count('realign')
         return self.tally.add(out.build())
@@ -287,6 +344,7 @@ class BudgetEngine(ImuBatchPath):
         self.guard, self.hold = old.guard, old.hold
         self._heading, self._speed, self._speed_t = old._heading, old._speed, old._speed_t
         self._temperature, self._now = old._temperature, old._now
+        self._first_fix = old._first_fix
         if old.model is None:
             return 'not aligned yet'
         self.grid.start(old.grid.model_time)
@@ -295,9 +353,9 @@ class BudgetEngine(ImuBatchPath):
         self.hull = old.hull
         self.hull.at_probability(self.config.alert.probability)
         if same_model:
-            self.model = old.model
+            self.model, self._linearisation = old.model, old._linearisation
             return 'budget kept'
-        self.model = self.config.make_model(self._kinematics())
+        self.model = self._build_model(self._kinematics())
         if self._take_coefficients(old.model):
             return 're-propagated from the last alignment or fix with the new coefficients'
         self.model.reset_position(old.model.position_covariance())
@@ -443,8 +501,9 @@ class BudgetEngine(ImuBatchPath):
     def _start(self, stamp: float, out: ResultBuilder) -> None:
         self.grid.start(stamp)
         self._now = max(self._now, stamp)
-        self.model = self.config.make_model(self._kinematics())
+        self.model = self._build_model(self._kinematics())
         out.count('aligned')
+        out.aligned_at = self._linearisation
 
     def _step_to(self, stamp: float) -> None:
         """Propagate from the model time to ``stamp`` (not past the next grid point)."""
@@ -524,7 +583,7 @@ class BudgetEngine(ImuBatchPath):
     def _internal_error(self, kin: Kinematics) -> None:
         """Restart the budget from alignment at the model time after a non-finite state."""
         grid = self.grid
-        self.model = self.config.make_model(kin)
+        self.model = self._build_model(kin)
         grid.update_time = grid.model_time
         self.latch.updated()
         self.hull.restart()
@@ -564,4 +623,5 @@ class BudgetEngine(ImuBatchPath):
                         cov_pos=cov_pos, cov_att=model.attitude_covariance(), radius_m=radius,
                         bound_m=bound, time_to_update_s=ttu, update_needed=raised,
                         terms=contributions, heading_rad=kin.heading_rad,
-                        speed_mps=kin.speed_mps, flags=flags)
+                        speed_mps=kin.speed_mps, flags=flags,
+                        linearisation=self._linearisation)

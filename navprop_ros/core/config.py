@@ -20,12 +20,14 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration, default_of
 from navprop_ros.core.report_model import ReportModel
+from navprop_ros.core.results import Linearisation
 from navprop_ros.core.sources import REPORT_TEST_VALUES, SourceCoefficients
 
 __all__ = ['AlertConfig', 'EngineConfig', 'ModelFactory']
 
-#: ``factory(kin) -> ErrorModel``: builds the error model at alignment
-ModelFactory = Callable[[Kinematics], ErrorModel]
+#: ``factory(kin, where) -> ErrorModel``: builds the error model at alignment, linearised
+#: at ``where`` (a model that uses no position ignores it)
+ModelFactory = Callable[[Kinematics, Linearisation], ErrorModel]
 
 
 def _check_fields(config: object, fields: dict[str, str]) -> None:
@@ -83,7 +85,8 @@ _ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation
                   'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps',
                   'max_future_s': 'max_future_s', 'imu_max_rate_rps': 'imu.max_rate_rps',
                   'imu_max_force_mps2': 'imu.max_force_mps2',
-                  'fix_min_sigma_m': 'fix.min_sigma_m'}
+                  'fix_min_sigma_m': 'fix.min_sigma_m', 'latitude_deg': 'position.latitude_deg',
+                  'altitude_m': 'position.altitude_m'}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,7 +103,7 @@ class EngineConfig:
     mat_bs : ndarray, shape (3, 3)
         Sensor triad to body (FLU).
     model_factory : callable or None
-        ``factory(kin) -> ErrorModel``; None builds the report model (for
+        ``factory(kin, where) -> ErrorModel``; None builds the report model (for
         code that drives the report model directly: the parameters' default
         ``model: full`` gets its factory from
         :func:`navprop_ros.params.engine_config`).
@@ -138,6 +141,9 @@ class EngineConfig:
     fix_min_sigma_m : float
         A fix covariance is raised to at least this 1-sigma on every axis
         (counted ``covariance_floored``), m.
+    latitude_deg, altitude_m : float
+        ``position.latitude_deg`` and ``position.altitude_m``: where the
+        model is linearised unless a fix arrives before alignment, deg, m.
     """
 
     coefficients: SourceCoefficients = REPORT_TEST_VALUES
@@ -157,6 +163,8 @@ class EngineConfig:
     imu_max_rate_rps: float = default_of('imu.max_rate_rps')
     imu_max_force_mps2: float = default_of('imu.max_force_mps2')
     fix_min_sigma_m: float = default_of('fix.min_sigma_m')
+    latitude_deg: float = default_of('position.latitude_deg')
+    altitude_m: float = default_of('position.altitude_m')
 
     def __post_init__(self) -> None:
         _check_fields(self, _ENGINE_FIELDS)
@@ -169,8 +177,13 @@ class EngineConfig:
         """Propagation step, s."""
         return 1.0 / (self.publish_rate_hz * self.substeps)
 
-    def make_model(self, kin: Kinematics) -> ErrorModel:
-        """Build the error model at alignment."""
+    @property
+    def parameter_position(self) -> Linearisation:
+        """Return the linearisation point of the parameters (``position.*``)."""
+        return Linearisation(latitude_deg=self.latitude_deg, altitude_m=self.altitude_m)
+
+    def make_model(self, kin: Kinematics, where: Linearisation | None = None) -> ErrorModel:
+        """Build the error model at alignment, linearised at ``where`` (None: the parameters')."""
         if self.model_factory is not None:
-            return self.model_factory(kin)
+            return self.model_factory(kin, self.parameter_position if where is None else where)
         return ReportModel(self.coefficients, self.mat_bs, kin)

@@ -382,6 +382,7 @@ class FullModel:
     """
 
     term_names = FULL_TERM_NAMES
+    uses_position = True
 
     def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64],
                  kin: Kinematics) -> None:

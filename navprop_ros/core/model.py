@@ -60,6 +60,8 @@ class ErrorModel(Protocol):
 
     #: names of the budget terms, in a fixed order
     term_names: tuple[str, ...]
+    #: the model is linearised at a latitude and altitude (the factory's ``where``)
+    uses_position: bool
 
     def realign(self, kin: Kinematics) -> None:
         """Restart from alignment now: misalignment terms apply again."""

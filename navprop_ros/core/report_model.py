@@ -151,6 +151,7 @@ class ReportModel:
     """
 
     term_names = TERM_NAMES + ('initial_velocity', 'position_update')
+    uses_position = False
 
     def __init__(self, coefficients: SourceCoefficients, mat_bs: NDArray[np.float64],
                  kin: Kinematics, *, radius_m: float = R0, gravity_mps2: float = G0) -> None:

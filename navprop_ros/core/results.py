@@ -18,7 +18,36 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.sources import group_of
 
-__all__ = ['Snapshot', 'Rejection', 'FeedResult', 'ResultBuilder', 'combine', 'Tally']
+__all__ = ['Linearisation', 'Snapshot', 'Rejection', 'FeedResult', 'ResultBuilder', 'combine',
+           'Tally', 'PARAMETER_SOURCE', 'FIRST_FIX_SOURCE']
+
+#: where the linearisation point came from: the parameters, or the first fix before alignment
+PARAMETER_SOURCE, FIRST_FIX_SOURCE = 'position.latitude_deg', 'first fix'
+
+
+@dataclass(frozen=True, kw_only=True)
+class Linearisation:
+    """Where an error model is linearised (the full model's latitude and altitude).
+
+    Attributes
+    ----------
+    latitude_deg : float
+        Geodetic latitude, deg.
+    altitude_m : float
+        Height above the ellipsoid, m.
+    source : str
+        :data:`PARAMETER_SOURCE` (``position.latitude_deg`` and
+        ``position.altitude_m``) or :data:`FIRST_FIX_SOURCE` (the first
+        valid fix before alignment).
+    """
+
+    latitude_deg: float
+    altitude_m: float
+    source: str = PARAMETER_SOURCE
+
+    def describe(self) -> str:
+        """Return the latitude and its source, e.g. ``45.000 deg (position.latitude_deg)``."""
+        return f'{self.latitude_deg:.3f} deg ({self.source})'
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +80,9 @@ class Snapshot:
         Kinematics used for the step that ended here.
     flags : tuple of str
         Conditions such as ``speed_assumed_max`` or ``time_jump``.
+    linearisation : Linearisation or None
+        Where the model is linearised since its alignment; None for a model
+        that uses no position (the report model).
     """
 
     stamp_s: float
@@ -65,6 +97,7 @@ class Snapshot:
     heading_rad: float
     speed_mps: float
     flags: tuple[str, ...] = ()
+    linearisation: Linearisation | None = None
 
     @property
     def groups(self) -> dict[str, float]:
@@ -117,6 +150,9 @@ class FeedResult:
     counts : mapping of str to int
         Every counter increment, including ``accepted``, ``rejected`` and
         events such as ``time_jump``, ``late`` or ``aligned``.
+    aligned_at : Linearisation or None
+        Set when the call aligned a model that uses a position: where it is
+        linearised (the last alignment of the call).
     """
 
     snapshots: tuple[Snapshot, ...] = ()
@@ -124,6 +160,7 @@ class FeedResult:
     rejected: Mapping[str, int] = field(default_factory=dict)
     rejection: Rejection | None = None
     counts: Mapping[str, int] = field(default_factory=dict)
+    aligned_at: Linearisation | None = None
 
 
 def combine(results: Iterable[FeedResult]) -> FeedResult:
@@ -133,20 +170,22 @@ def combine(results: Iterable[FeedResult]) -> FeedResult:
     rejected: Counter[str] = Counter()
     counts: Counter[str] = Counter()
     rejection: Rejection | None = None
+    aligned_at: Linearisation | None = None
     for result in results:
+        aligned_at = result.aligned_at or aligned_at
         snapshots += result.snapshots
         accepted += result.accepted
         rejected.update(result.rejected)
         counts.update(result.counts)
         rejection = result.rejection or rejection
     return FeedResult(snapshots=tuple(snapshots), accepted=accepted, rejected=dict(rejected),
-                      rejection=rejection, counts=dict(counts))
+                      rejection=rejection, counts=dict(counts), aligned_at=aligned_at)
 
 
 class ResultBuilder:
     """Collects what one call into the engine does, then builds its :class:`FeedResult`."""
 
-    __slots__ = ('snapshots', 'accepted', 'rejected', 'rejection', 'counts')
+    __slots__ = ('snapshots', 'accepted', 'rejected', 'rejection', 'counts', 'aligned_at')
 
     def __init__(self) -> None:
         self.snapshots: list[Snapshot] = []
@@ -154,6 +193,7 @@ class ResultBuilder:
         self.rejected: dict[str, int] = {}
         self.rejection: Rejection | None = None
         self.counts: dict[str, int] = {}
+        self.aligned_at: Linearisation | None = None
 
     def count(self, key: str, n: int = 1) -> None:
         """Count ``n`` of an event (kept even when ``n`` is 0, as a Counter's ``+=``)."""
@@ -180,7 +220,7 @@ class ResultBuilder:
         """Return the result."""
         return FeedResult(snapshots=tuple(self.snapshots), accepted=self.accepted,
                           rejected=self.rejected, rejection=self.rejection,
-                          counts=self.counts)
+                          counts=self.counts, aligned_at=self.aligned_at)
 
 
 class Tally:

@@ -160,6 +160,8 @@ def summary_line(result: ReplayResult, series: BudgetSeries,
     radii = [r[1] for r in series.rows]
     parts = [f'{result.bag}: {result.read} messages ({result.processed} processed, '
              f'{sum(result.rejected.values())} rejected), {result.snapshots} snapshots']
+    if result.latitude:
+        parts.append(f'model {result.model}, latitude {result.latitude}')
     if radii:
         parts.append(f'radius final {radii[-1]:.1f} m max {max(radii):.1f} m')
         t0 = series.rows[0][0] if start_s is None else start_s
@@ -234,6 +236,8 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     if result.reference_read:
         lines.append(f'reference (INS output) messages read: {result.reference_read}')
     lines.append('engine counters: ' + ', '.join(f'{k}={v}' for k, v in result.counters.items()))
+    if result.latitude:
+        lines.append(f'model: {result.model}; latitude: {result.latitude}')
     rows = series.rows
     lines.append(f'snapshots: {len(rows)}')
     if rows:

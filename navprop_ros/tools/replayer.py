@@ -31,6 +31,7 @@ from navprop_ros.core.config import ModelFactory
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.results import FeedResult, Snapshot
+from navprop_ros.diagnostics import latitude_text
 from navprop_ros.pipeline import build_pipeline, load_parameters, Pipeline
 from navprop_ros.routing import Router
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic
@@ -101,6 +102,12 @@ class ReplayResult:
         The one-line summary.
     reference_read : int
         INS output messages read.
+    model : str
+        The ``model`` parameter.
+    latitude : str
+        Where the model was linearised at the last alignment
+        (:func:`~navprop_ros.diagnostics.latitude_text`); empty if it never
+        aligned.
     """
 
     bag: str
@@ -115,6 +122,8 @@ class ReplayResult:
     interrupted: bool = False
     line: str = ''
     reference_read: int = 0
+    model: str = ''
+    latitude: str = ''
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -372,6 +381,7 @@ class Replayer:
                interrupted: bool) -> ReplayResult:
         """Return the accounting (``line`` is left to the caller)."""
         stopped = self.bag.stopped
+        latitude = '' if self.last_snap is None else latitude_text(self.last_snap.linearisation)
         consistency = evaluate(self.epochs(), self.params['alert.probability']) \
             if self.inputs.with_reference else None
         return ReplayResult(bag=str(bag_path), out_dir=str(out_dir), read=self.read,
@@ -380,4 +390,5 @@ class Replayer:
                             counters=dict(sorted(self.engine.counters.items())),
                             consistency=consistency,
                             stopped=None if stopped is None else stopped.describe(),
-                            interrupted=interrupted, reference_read=self.reference_read)
+                            interrupted=interrupted, reference_read=self.reference_read,
+                            model=self.params['model'], latitude=latitude)

@@ -41,6 +41,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration, si_factor
 from navprop_ros.core.report_model import ReportModel
+from navprop_ros.core.results import Linearisation
 from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients, \
     TERM_NAMES
 from navprop_ros.params import engine_config, read_params_file, validate
@@ -102,7 +103,7 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
                    params['propagation_substeps'] * params['publish_rate_hz'] / 0.01))))
     log: list[np.ndarray] = []
 
-    def recording_model(kin: Kinematics) -> ErrorModel:
+    def recording_model(kin: Kinematics, where: Linearisation) -> ErrorModel:
         config = pipeline.engine.config
         return _RecordingModel(config.coefficients, config.mat_bs, kin, log=log)
     pipeline = tool_pipeline(run, model_factory=recording_model)

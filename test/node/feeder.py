@@ -79,11 +79,12 @@ class Feeder:
         target = self.sent
         self.h.wait_for(lambda: node.received['speed'] >= target, what='catch-up')
 
-    def fix(self, sigma_m=None):
+    def fix(self, sigma_m=None, latitude_deg=45.0):
         """Publish a fix at the current time (covariance sigma^2 I, or unknown)."""
         msg = NavSatFix()
         msg.header.stamp = time_msg(self.t, Time)
         msg.status.status = 0
+        msg.latitude = latitude_deg
         if sigma_m is not None:
             msg.position_covariance = [sigma_m ** 2, 0.0, 0.0, 0.0, sigma_m ** 2, 0.0,
                                        0.0, 0.0, sigma_m ** 2]

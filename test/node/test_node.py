@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
+from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -76,8 +77,9 @@ def _flying(make_harness, heading_deg, params=None):
 
 def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     """95 min at 80 kt through /clock: covariance, per-row budget and alert timing."""
-    h, rec, feed = _flying(make_harness, 5.0,
-                           {'alert.warn_before_s': 0.0, 'alert.threshold_m': 4000.0})
+    # the report's own closed form and Table 2: the report model (not the default)
+    h, rec, feed = _flying(make_harness, 5.0, {'alert.warn_before_s': 0.0,
+                                               'alert.threshold_m': 4000.0, 'model': 'report'})
     feed.run_until(95 * 60 + 1)
     h.wait_for(lambda: 5700.0 in rec.cov, what='covariance at 95 min')
     rows = {r['run']: parse_run(r) for r in calibration_rows() if r['azimuth_deg'] == '5'}
@@ -107,6 +109,25 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     early = crossing - 600.0
     ttu = float(rec.values_at(early)['time_to_update_s'])
     assert early + ttu == pytest.approx(crossing, abs=10.0)
+
+
+def test_alignment_logs_and_diagnoses_the_latitude_of_the_first_fix(make_harness):
+    """A fix before alignment: the full model aligns at its latitude; INFO and /diagnostics say so."""
+    h, rec, feed = _flying(make_harness, 50.0)
+    logs = []
+    h.helper.create_subscription(Log, '/rosout', logs.append,
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    h.wait_for(lambda: h.node.count_publishers('fix') > 0 and
+               h.helper.count_subscribers('/rosout') > 0, what='fix and rosout discovery')
+    feed.fix(sigma_m=3.0, latitude_deg=60.0)
+    feed.run_until(3.0)
+    h.wait_for(lambda: 3.0 in rec.cov, what='covariance at 3 s')
+    assert rec.values_at(3.0)['latitude'] == '60.000 deg (first fix)'
+    h.wait_for(lambda: any('budget aligned' in m.msg for m in logs), what='the alignment log')
+    line = next(m for m in logs if 'budget aligned' in m.msg)
+    assert line.level == Log.INFO
+    assert line.msg == 'budget aligned (model: full); latitude: 60.000 deg (first fix)'
+    assert h.node.engine.model.lat == pytest.approx(math.radians(60.0))
 
 
 def test_fix_reset_realign_and_rejected_parameter(make_harness):
