@@ -62,8 +62,8 @@ from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.imu_hold import ImuHold
-from navprop_ros.core.inputs import fix_covariance, ImuLimits, imu_sample_problem, \
-    StampGuard
+from navprop_ros.core.inputs import fix_covariance, floor_covariance, ImuLimits, \
+    imu_sample_problem, StampGuard
 from navprop_ros.core.model import ErrorModel, Kinematics
 from navprop_ros.core.parameters import declaration
 from navprop_ros.core.probability import horizontal_radius
@@ -213,14 +213,15 @@ class BudgetEngine(ImuBatchPath):
         out = ResultBuilder()
         config = self.config
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
-        floored = None if cov is None else fix_covariance(cov, 0.0, config.fix_min_sigma_m)
-        if cov is None or floored is None:
+        if cov is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
             pass
         elif self.model is None:
             self._remember_fix_position(latitude_deg, altitude_m)
         else:
+            # the same array unless an eigenvalue is below the floor (counted then only)
+            floored = floor_covariance(cov, config.fix_min_sigma_m)
             if floored is not cov:
                 out.warn('fix', 'covariance_floored',
                          f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '

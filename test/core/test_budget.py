@@ -293,3 +293,19 @@ def test_fix_mode_filter_needs_the_full_model():
         EngineConfig(fix_mode='filter')
     with pytest.raises(ConfigError, match='fix.mode'):
         EngineConfig(fix_mode='snap')
+
+
+def test_only_a_fix_covariance_below_the_floor_is_counted_floored():
+    """0.5 m fixes are used as given (not counted); a 1-cm one is raised to fix.min_sigma_m.
+
+    (The check compared a symmetrised copy with itself by identity, so every fix
+    counted as floored: ``fix.covariance_floored=120`` of 120 on ``bags/fixes``.)
+    """
+    e = BudgetEngine(EngineConfig(fix_min_sigma_m=0.1))
+    _drive(e, 10.0)
+    e.on_fix(10.2, np.diag([0.25, 0.25, 1.0]))
+    assert e.counters['fix.accepted'] == 1 and e.counters['fix.covariance_floored'] == 0
+    np.testing.assert_allclose(e.model.position_covariance()[:2, :2], np.eye(2) * 0.25)
+    e.on_fix(10.4, np.eye(3) * 1e-4)
+    assert e.counters['fix.covariance_floored'] == 1
+    np.testing.assert_allclose(e.model.position_covariance()[:2, :2], np.eye(2) * 0.01)

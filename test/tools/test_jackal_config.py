@@ -59,8 +59,12 @@ def _displacement(imu, odom, t_start, stamps, dt=0.01):
 
 def test_jackal_yaml_replays_the_jackal_bag_with_heading_from_imu_and_speed_from_odom(tmp_path):
     """Every message used; alignment at the first IMU sample; the azimuth term is psi * |d|."""
+    # psi * |d| is the report model's azimuth term: config/jackal.yaml with model: report
+    # (the full model's term also integrates the recorded specific force)
+    params = tmp_path / 'jackal.yaml'
+    params.write_text((ROOT / 'config' / 'jackal.yaml').read_text() + '    model: report\n')
     proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.replay', str(JACKAL),
-                           '--params', str(ROOT / 'config' / 'jackal.yaml'),
+                           '--params', str(params),
                            '--remap', 'imu:=/imu/data',
                            '--remap', 'odom:=/jackal_velocity_controller/odom',
                            '--out', str(tmp_path / 'j')], capture_output=True, text=True,
