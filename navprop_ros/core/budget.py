@@ -75,6 +75,12 @@ from navprop_ros.core.rotations import mat_lb_from_heading
 __all__ = ['BudgetEngine']
 
 
+def _declared_range_holds(name: str, value: float) -> bool:
+    """Return True if ``value`` is within the declared range of parameter ``name``."""
+    spec = declaration(name)
+    return (spec.low is None or value >= spec.low) and (spec.high is None or value <= spec.high)
+
+
 class BudgetEngine(ImuBatchPath):
     """Check inputs, propagate the model on a grid and emit snapshots.
 
@@ -240,11 +246,10 @@ class BudgetEngine(ImuBatchPath):
         if self._first_fix is not None or latitude_deg is None \
                 or not math.isfinite(latitude_deg):
             return
-        lat, alt = declaration('position.latitude_deg'), declaration('position.altitude_m')
-        if not lat.low <= latitude_deg <= lat.high:
+        if not _declared_range_holds('position.latitude_deg', latitude_deg):
             return
-        if altitude_m is None or not (math.isfinite(altitude_m)
-                                      and alt.low <= altitude_m <= alt.high):
+        if altitude_m is None or not (math.isfinite(altitude_m) and _declared_range_holds(
+                'position.altitude_m', altitude_m)):
             altitude_m = self.config.altitude_m
         self._first_fix = Linearisation(latitude_deg=float(latitude_deg),
                                         altitude_m=float(altitude_m), source=FIRST_FIX_SOURCE)

@@ -278,7 +278,8 @@ def invalid_fixes(make):
 # -- 5: the budget is not reset without a fix ----------------------------------------------
 def parameter_change_keeps_budget(make):
     """alert.* keeps the budget; a coefficient re-propagates it; a /clock reset says ERROR."""
-    h, watch, feed = _sim(make)
+    # the re-propagation with new coefficients is the report model's (carry_over)
+    h, watch, feed = _sim(make, model='report')
     feed.run_until(300.0)
     node = h.node
     h.wait_for(lambda: node.last_snapshot.stamp_s >= 300.0 - 1e-6, what='budget at 300 s')
@@ -374,7 +375,7 @@ def sighup_is_a_clean_shutdown(make=None):
     """SIGHUP ends the node like SIGTERM: status 0 and its shutdown, within 1 s (+margin)."""
     proc = _node_process(_env(200))
     try:
-        _wait_line(proc, 'model report')
+        _wait_line(proc, 'model full')
         time.sleep(0.5)
         sent = time.monotonic()
         proc.send_signal(signal.SIGHUP)
@@ -440,7 +441,7 @@ def reliable_flood(make):
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
-        _wait_line(proc, 'model report')
+        _wait_line(proc, 'model full')
         deadline = time.monotonic() + 20
         while not diag and time.monotonic() < deadline:
             time.sleep(0.1)

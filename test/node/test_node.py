@@ -112,7 +112,7 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
 
 
 def test_alignment_logs_and_diagnoses_the_latitude_of_the_first_fix(make_harness):
-    """A fix before alignment: the full model aligns at its latitude; INFO and /diagnostics say so."""
+    """A fix before alignment: the model aligns at its latitude; the log and diagnostics say so."""
     h, rec, feed = _flying(make_harness, 50.0)
     logs = []
     h.helper.create_subscription(Log, '/rosout', logs.append,

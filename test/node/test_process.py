@@ -79,7 +79,7 @@ def test_colcon_installed_node_runs_and_exits_cleanly(colcon_install, sig):
                   f'--ros-args --params-file install/navprop_ros/share/navprop_ros/config/'
                   f'navprop.yaml', env=env, shell=True)
     try:
-        _wait_for_line(proc, 'model report')
+        _wait_for_line(proc, 'model full')
         proc.send_signal(sig)
         assert proc.wait(timeout=20) == 0
     finally:
