@@ -93,16 +93,16 @@ def test_the_diagnostics_say_which_latitude():
     engine.on_fix(0.0, FIX_COV, latitude_deg=60.0, altitude_m=0.0)
     engine.on_heading(0.5, 50.0 * DEG)
     snap = _drive(engine, 20.0, start=1.0)[-1]
-    values = dict(budget_status(snap, threshold_m=5556.0, use_envelope=True).values)
+    values = dict(budget_status(snap, threshold_m=5556.0, quantity='bound').values)
     assert values['latitude'] == '60.000 deg (first fix)'
     default = _engine()
     default.on_heading(0.0, 50.0 * DEG)
     values = dict(budget_status(_drive(default, 20.0, start=1.0)[-1], threshold_m=5556.0,
-                                use_envelope=True).values)
+                                quantity='bound').values)
     assert values['latitude'] == '45.000 deg (position.latitude_deg)'
     report = _engine(model='report')
     report.on_fix(0.0, FIX_COV, latitude_deg=60.0, altitude_m=0.0)
     assert report.on_heading(0.5, 50.0 * DEG).aligned_at is None
     values = dict(budget_status(_drive(report, 20.0, start=1.0)[-1], threshold_m=5556.0,
-                                use_envelope=True).values)
+                                quantity='bound').values)
     assert values['latitude'] == 'not used (model: report)'

@@ -48,6 +48,14 @@ class Recorder:
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         self.cov[round(t, 3)] = np.array(msg.pose.covariance).reshape(6, 6)
 
+    def has_values(self, t):
+        """Return True once the diagnostics of the tick stamped ``t`` arrived."""
+        try:
+            self.values_at(t)
+        except KeyError:
+            return False
+        return True
+
     def values_at(self, t):
         """Return the diagnostic key-values of the status stamped ``t``."""
         if self._indexed < len(self.diag):  # index new arrays once, the latest wins
@@ -160,6 +168,8 @@ def test_fix_reset_realign_and_rejected_parameter(make_harness):
     # realign restarts from the next good input, so the new grid need not fall on 900 s
     h.wait_for(lambda: max(rec.cov) >= 899.0, what='covariance after realign')
     last = max(rec.cov)
+    # the diagnostics of a tick follow its covariance
+    h.wait_for(lambda: rec.has_values(last), what='diagnostics of the last tick')
     # after realign the misalignment terms apply again, from the realign time on
     since = last - h.node.engine.grid.update_time
     assert 0.0 < since < 900.0 - fix_time
