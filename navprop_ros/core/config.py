@@ -9,7 +9,7 @@ parameter; :func:`navprop_ros.params.engine_config` builds both classes from
 parameters.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
@@ -70,9 +70,7 @@ class AlertConfig:
     hysteresis: float = default_of('alert.hysteresis')
 
     def __post_init__(self) -> None:
-        _check_fields(self, {key: f'alert.{key}' for key in (
-            'threshold_m', 'probability', 'lookahead_s', 'warn_before_s', 'quantity',
-            'hysteresis')})
+        _check_fields(self, {f.name: f'alert.{f.name}' for f in fields(self)})
         if self.warn_before_s > self.lookahead_s:
             raise ConfigError(f'alert.warn_before_s: {self.warn_before_s:g} exceeds '
                               f'alert.lookahead_s = {self.lookahead_s:g}')
