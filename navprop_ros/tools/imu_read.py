@@ -22,6 +22,7 @@ from navprop_ros.cdr import decode_imu_cdr
 from navprop_ros.tools.bagio import Bag, check_roles, role_topics
 from navprop_ros.tools.errors import NoImuError, ToolError
 from navprop_ros.tools.formats import MCAP_MAGIC
+from navprop_ros.tools.salvage.mcap import chunk_records
 
 __all__ = ['ImuSeries', 'read_imu', 'imu_from_bag', 'series_from_pieces', 'mcap_raws']
 
@@ -87,26 +88,6 @@ class _Layout(Exception):
     """An MCAP layout the bulk read does not take (the caller reads through rosbags)."""
 
 
-def _chunk_records(buf: memoryview, body: int) -> bytes:
-    """Return the decompressed records of the chunk whose body starts at ``body``."""
-    p = body + 28
-    n, = struct.unpack_from('<I', buf, p)
-    compression = bytes(buf[p + 4:p + 4 + n]).decode()
-    p += 4 + n
-    size, = struct.unpack_from('<Q', buf, p)
-    data = bytes(buf[p + 8:p + 8 + size])
-    if compression == 'zstd':
-        from rosbags.rosbag2.storage_mcap import zstd
-        out: bytes = zstd.decompress(data)
-        return out
-    if compression == 'lz4':
-        from lz4.frame import decompress
-        return bytes(decompress(data))
-    if compression:
-        raise _Layout(compression)
-    return data
-
-
 class _McapBulk:
     """The messages of one topic of a healthy MCAP file, cut out of each chunk with numpy."""
 
@@ -133,7 +114,7 @@ class _McapBulk:
                     raise _Layout('messages of several sizes or channels in a chunk')
                 return
             elif op == 0x06 and top:
-                data = memoryview(_chunk_records(buf, body))
+                data = memoryview(chunk_records(buf, body))
                 self.records(data, 0, len(data), False)
             elif op in (0x02, 0x0F) and top:  # footer, data end
                 return

@@ -10,7 +10,7 @@ from typing import Any
 
 from navprop_ros.tools.formats import MCAP_MAGIC, TYPESTORE
 
-__all__ = ['McapScan']
+__all__ = ['McapScan', 'chunk_records', 'UnknownCompressionError']
 
 
 class McapScan:
@@ -118,22 +118,8 @@ class McapScan:
 
     def _chunk_data(self, buf, pos: int, body: int) -> bytes | None:
         """Return the decompressed records of the chunk at ``pos`` (None: cannot, and why)."""
-        p = body + 28
-        n, = struct.unpack_from('<I', buf, p)
-        compression = bytes(buf[p + 4:p + 4 + n]).decode()
-        p += 4 + n
-        size, = struct.unpack_from('<Q', buf, p)
-        data = bytes(buf[p + 8:p + 8 + size])
         try:
-            if compression == 'zstd':
-                from rosbags.rosbag2.storage_mcap import zstd
-                return zstd.decompress(data)
-            if compression == 'lz4':
-                from lz4.frame import decompress
-                return decompress(data)
-            if compression:
-                raise ValueError(f'unknown chunk compression {compression!r}')
-            return data
+            return chunk_records(buf, body)
         except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
             self.error = f'chunk at byte {pos} cannot be decompressed: {exc}'
             self.offset = pos
@@ -145,3 +131,33 @@ class McapScan:
         for cid, log_time, data in self._records():
             if cid in channel_ids:
                 yield cid, log_time, data
+
+
+class UnknownCompressionError(ValueError):
+    """A chunk compressed with something other than zstd, lz4 or nothing."""
+
+
+def chunk_records(buf: Any, body: int) -> bytes:
+    """Return the decompressed records of the MCAP chunk whose body starts at byte ``body``.
+
+    Raises
+    ------
+    UnknownCompressionError
+        For a compression other than ``zstd``, ``lz4`` or none.
+    """
+    p = body + 28
+    n, = struct.unpack_from('<I', buf, p)
+    compression = bytes(buf[p + 4:p + 4 + n]).decode()
+    p += 4 + n
+    size, = struct.unpack_from('<Q', buf, p)
+    data = bytes(buf[p + 8:p + 8 + size])
+    if compression == 'zstd':
+        from rosbags.rosbag2.storage_mcap import zstd
+        out: bytes = zstd.decompress(data)
+        return out
+    if compression == 'lz4':
+        from lz4.frame import decompress
+        return bytes(decompress(data))
+    if compression:
+        raise UnknownCompressionError(f'unknown chunk compression {compression!r}')
+    return data
