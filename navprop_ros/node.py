@@ -649,7 +649,7 @@ class NavpropNode(Node):
         if role == 'imu' and self._imu_raw:
             try:
                 msg = deserialize_message(msg, Imu)
-            except Exception as exc:  # noqa: B902 - whatever rclpy raises on bad bytes
+            except RuntimeError as exc:  # rclpy's RMWError: Fast CDR refused the bytes
                 self.received[role] += 1
                 rejection = self.engine.reject(
                     'imu', 'conversion_error', f'imu message not a CDR sensor_msgs/msg/Imu: '
