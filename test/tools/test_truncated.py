@@ -80,10 +80,14 @@ def replayed(sqlite_bag, tmp_path_factory):
     tmp = tmp_path_factory.mktemp('full')
     params = tmp / 'jackal.yaml'
     params.write_text(JACKAL_PARAMS)
-    assert main([str(sqlite_bag), '--out', str(tmp / 'sqlite')]) == 0
+    # the reading of cut bags is checked, not the model: the report model's replay is
+    # about twice as fast as the default full model's
+    report = tmp / 'report.yaml'
+    report.write_text('navprop:\n  ros__parameters:\n    model: report\n')
+    assert main([str(sqlite_bag), '--params', str(report), '--out', str(tmp / 'sqlite')]) == 0
     assert main([str(JACKAL), '--params', str(params), *JACKAL_REMAP,
                  '--out', str(tmp / 'ros1')]) == 0
-    return {'sqlite': tmp / 'sqlite', 'ros1': tmp / 'ros1', 'params': params}
+    return {'sqlite': tmp / 'sqlite', 'ros1': tmp / 'ros1', 'params': params, 'report': report}
 
 
 def _cut(source: Path, target: Path, fraction: float) -> Path:
@@ -250,8 +254,8 @@ def _check_replay(cut: Path, args: list[str], full_out: Path, routed: set[str], 
 def test_replay_truncated_sqlite(sqlite_bag, replayed, tmp_path, capsys, fraction):
     """navprop-replay on a cut .db3: exit 2, every output, the prefix's numbers."""
     cut = _cut(sqlite_bag / 'short.db3', tmp_path / 'cut.db3', fraction)
-    _check_replay(cut, [], replayed['sqlite'], SIM_ROUTED, tmp_path / 'o', _all(sqlite_bag),
-                  capsys)
+    _check_replay(cut, ['--params', str(replayed['report'])], replayed['sqlite'], SIM_ROUTED,
+                  tmp_path / 'o', _all(sqlite_bag), capsys)
 
 
 @pytest.mark.parametrize('fraction', FRACTIONS)
@@ -264,6 +268,7 @@ def test_replay_truncated_ros1(replayed, tmp_path, capsys, fraction):
 
 def test_intact_sqlite_replays_as_its_mcap(sqlite_bag, replayed, tmp_path):
     """The SQLite copy replays to the same CSV as the MCAP it was copied from."""
-    assert main([str(sqlite_bag.parent / 'sim'), '--out', str(tmp_path / 'mcap')]) == 0
+    assert main([str(sqlite_bag.parent / 'sim'), '--params', str(replayed['report']),
+                 '--out', str(tmp_path / 'mcap')]) == 0
     assert (tmp_path / 'mcap' / 'budget.csv').read_bytes() == \
         (replayed['sqlite'] / 'budget.csv').read_bytes()
