@@ -114,14 +114,13 @@ def test_containment_fair(tmp_path, mode):
     chi-square interval fails one right model in 20: seed 21 in filter mode gives 1.680,
     just below its lower end 1.692, and 94.6 % containment).
 
-    Seed study (seeds 1-19 and 21 of this set-up, docs/physics.md): the mean NEES over
-    seeds is 2.008 +- 0.025 in reset mode and 1.901 +- 0.035 in filter mode, with a
-    spread per seed (0.11, 0.16) no larger than ``sqrt(4 / 149) = 0.16``. In filter mode
-    the fix noise is a third of the predicted covariance and the filter's error is made
-    of earlier fixes' noise, so a seed's NEES follows its fix draws (correlation 0.76);
-    those 20 seeds' fix draws alone have a mean NEES of 1.932 against R (seed 21: 1.668).
-    Corrected for the draws, filter mode is 1.949 +- 0.024: the low values are the
-    truth's own noise, within 3 standard errors, so the band stays.
+    Seed study (docs/physics.md): over seeds 1-19 and 21 the mean NEES is 2.008 +- 0.025
+    in reset mode; over seeds 1-40 it is 1.941 +- 0.027 in filter mode, with a spread per
+    seed (0.11, 0.17) no larger than ``sqrt(4 / 149) = 0.16``. In filter mode the fix
+    noise is a third of the predicted covariance and the filter's error is made of earlier
+    fixes' noise, so a seed's NEES follows its own fix draws (correlation 0.79; seed 21's
+    draws alone have a mean NEES of 1.668 against R). Corrected for the draws filter mode
+    is 1.970 +- 0.017: the low values are the truth's own noise, so the band stays.
     """
     sc = load_scenario(SHORT, {
         'seed': 21, 'rates': {'imu_hz': 1.0, 'heading_hz': 1.0, 'speed_hz': 1.0},
