@@ -117,3 +117,13 @@ def test_nothing_tuned_says_so_and_writes_nothing(tmp_path, capsys):
     assert len(rows) == 12 and all(r.split()[1] == '-' for r in rows), captured.out
     assert 'not written' in captured.err
     assert not (tmp_path / 'tuned.yaml').exists()
+
+
+def test_a_file_with_model_full_is_refused_without_it_the_report_model_is_fitted(tmp_path,
+                                                                                 capsys):
+    """Tuning fits the report model: a file setting model: full is refused (exit 2, named)."""
+    params = tmp_path / 'full.yaml'
+    params.write_text(PRIOR + '    model: full\n')
+    assert main([str(tmp_path / 'no_bag'), '--params', str(params)]) == 2
+    err = capsys.readouterr().err
+    assert f"{params}: model: tuning fits the report's model; set model: report" in err
