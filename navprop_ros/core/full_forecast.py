@@ -71,8 +71,10 @@ class ForecastPlan:
 
         The horizons are split into runs of equal steps (:func:`_runs`); within
         a run the ``k``-step maps come from the powers of one step
-        (:func:`_powers`, a few stacked products, not one per horizon), and
-        each run starts from the maps at the end of the one before.
+        (:func:`_powers`; of each noise term only the position rows,
+        :func:`_row_powers`, and the run's end by doubling), a few stacked
+        products, not one per horizon, and each run starts from the maps at
+        the end of the one before.
 
         Parameters
         ----------
@@ -181,20 +183,51 @@ def _powers(phi: NDArray[np.float64], count: int) -> NDArray[np.float64]:
     return out
 
 
-def _psd_root(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return ``L`` with ``L L^T = q`` for each PSD (m, d, d).
+def _row_powers(phi: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+    """Return the east-north position rows of ``phi^0 .. phi^count``: (m, count + 1, 2, d).
 
-    The states have mixed units (m, m/s, rad, biases), so the root is taken
-    of the correlation matrix and scaled back; eigenvalues below zero by
-    rounding are clipped.
+    By doubling, as :func:`_powers`, but carrying only the two rows a
+    forecast reads: ``rows(phi^(k+i)) = rows(phi^i) phi^k``.
     """
-    q = 0.5 * (q + np.swapaxes(q, -1, -2))
-    scale = np.sqrt(np.clip(np.diagonal(q, axis1=-2, axis2=-1), 0.0, None))
-    scale = np.where(scale > 0.0, scale, 1.0)
-    w, v = np.linalg.eigh(q / (scale[..., :, None] * scale[..., None, :]))
-    root: NDArray[np.float64] = scale[..., :, None] * (v * np.sqrt(np.clip(w, 0.0, None))
-                                                       [..., None, :])
-    return root
+    m, d = phi.shape[0], phi.shape[-1]
+    out = np.empty((m, count + 1, 2, d))
+    out[:, 0] = np.eye(d)[:2]
+    known, power = 1, phi
+    while known <= count:
+        j = min(known, count + 1 - known)
+        out[:, known:known + j] = (out[:, :j].reshape(m, j * 2, d) @ power).reshape(m, j, 2, d)
+        known += j
+        if known <= count:
+            power = power @ power
+    return out
+
+
+def _power_and_sum(phi: NDArray[np.float64], q: NDArray[np.float64], count: int
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``phi^count`` and ``sum_(i<count) phi^i q phi^i^T`` of each of (m, d, d).
+
+    By binary doubling: ``count`` steps of ``(phi, q)`` compose as
+    ``(Phi_b Phi_a, Phi_b Q_a Phi_b^T + Q_b)``, a few stacked products.
+    """
+    acc: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    base = (phi, q)
+    while count:
+        if count & 1:
+            acc = base if acc is None else _compose(acc, base)
+        count >>= 1
+        if count:
+            base = _compose(base, base)
+    assert acc is not None  # count >= 1
+    return acc
+
+
+def _compose(first: tuple[NDArray[np.float64], NDArray[np.float64]],
+             then: tuple[NDArray[np.float64], NDArray[np.float64]]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the transition and added covariance of ``first`` followed by ``then``."""
+    (phi_a, q_a), (phi_b, q_b) = first, then
+    q = phi_b @ q_a @ np.swapaxes(phi_b, -1, -2) + q_b
+    return phi_b @ phi_a, 0.5 * (q + np.swapaxes(q, -1, -2))
 
 
 def _run(one: tuple[NDArray[np.float64], ...], count: int,
@@ -203,7 +236,8 @@ def _run(one: tuple[NDArray[np.float64], ...], count: int,
 
     With ``P_k`` the ``k``-th power of the step: ``Phi = P_k T_phi``, ``Gamma
     = P_k T_gamma + sum_(i<k) P_i gamma`` and, per noise term, ``Q = P_k T_q
-    P_k^T + sum_(i<k) (P_i L)(P_i L)^T`` with ``L L^T = q``.
+    P_k^T + sum_(i<k) P_i q P_i^T``; of the noise terms only the position rows
+    of ``P_k`` are composed per horizon, the run's end by doubling.
     """
     phi, gamma, phi_j, q_j = one
     d, m, dj = phi.shape[0], phi_j.shape[0], phi_j.shape[-1]
@@ -211,17 +245,17 @@ def _run(one: tuple[NDArray[np.float64], ...], count: int,
     ahead = (p[1:].reshape(count * d, d) @ total.phi).reshape(count, d, d)
     steps = np.cumsum((p[:count].reshape(count * d, d) @ gamma).reshape(count, d, -1), axis=0)
     gamma_h = (p[1:].reshape(count * d, d) @ total.gamma).reshape(count, d, -1) + steps
-    pj = _powers(np.asarray(phi_j), count)
-    rows = pj[:, 1:, :2].reshape(m, 2 * count, dj)
+    q_j = np.asarray(q_j)
+    rows_all = _row_powers(np.asarray(phi_j), count)
+    rows = rows_all[:, 1:].reshape(m, 2 * count, dj)
     noise_rows = (rows @ total.phi_j).reshape(m, count, 2, dj)
     carried = _pair_sum((rows @ total.q_j).reshape(m, count, 2, dj),
                         rows.reshape(m, count, 2, dj))
-    driven = (pj[:, :count].reshape(m, count * dj, dj) @ _psd_root(q_j)).reshape(
-        m, count, dj, dj)
-    added = np.cumsum(_pair_sum(driven[:, :, :2], driven[:, :, :2]), axis=1)
-    q_run = np.swapaxes(driven, 1, 2).reshape(m, dj, count * dj)
-    end = pj[:, count]
-    q_total = end @ total.q_j @ np.swapaxes(end, -1, -2) + q_run @ np.swapaxes(q_run, -1, -2)
+    before = rows_all[:, :count].reshape(m, 2 * count, dj)
+    added = np.cumsum(_pair_sum((before @ q_j).reshape(m, count, 2, dj),
+                                before.reshape(m, count, 2, dj)), axis=1)
+    end, q_sum = _power_and_sum(np.asarray(phi_j), q_j, count)
+    q_total = end @ total.q_j @ np.swapaxes(end, -1, -2) + q_sum
     new = _Total(phi=ahead[-1], gamma=gamma_h[-1], phi_j=end @ total.phi_j,
                  q_j=0.5 * (q_total + np.swapaxes(q_total, -1, -2)))
     return (ahead, gamma_h, noise_rows, (carried + added).sum(axis=0)), new
