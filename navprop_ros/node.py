@@ -466,9 +466,10 @@ class NavpropNode(Node):
         clock, so the order of handling matters: the inputs queued are taken
         and handled by DDS source timestamp (the order of publication, for one
         publisher such as a bag replay), which is also what makes ``--live``
-        give the offline replay's numbers. Taking the queue in one callback
-        also saves the executor's wait-set round per message at high IMU
-        rates.
+        give the offline replay's numbers. After this callback the inputs'
+        group (:class:`_InputGroup`) is closed until nothing waits: the
+        reorder timer takes what is queued, so at high IMU rates the executor
+        does not rebuild its wait set per message.
 
         The work per callback is bounded: at most :data:`_BATCH_MAX` messages
         are taken from each input, and handling stops after :data:`_BATCH_S`
