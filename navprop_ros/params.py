@@ -139,16 +139,14 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
     linearised where the engine says (``position.*`` or the first fix),
     unless a ``model_factory`` is given.
     """
-    mat_bs_full = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
+    mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
     if model_factory is None and values['model'] == 'full':
         from navprop_ros.core.full_model import FullModel
         config = full_model_config(values)
 
         def model_factory(kin, where):
-            at = config if (where.latitude_deg, where.altitude_m) == (
-                config.latitude_deg, config.altitude_m) else replace(
-                config, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
-            return FullModel(at, mat_bs_full, kin)
+            at = replace(config, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
+            return FullModel(at, mat_bs, kin)
     coefficients = SourceCoefficients.from_datasheet(
         misalignment_arcsec=values['sources.misalignment_arcsec'],
         accel_bias_ug=values['sources.accel_bias_ug'],
@@ -156,7 +154,6 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
         gyro_bias_dph=values['sources.gyro_bias_dph'],
         initial_velocity_mps=values['sources.initial_velocity_mps'])
     alert = alert_config(values)
-    mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
     return EngineConfig(coefficients=coefficients, mat_bs=mat_bs, alert=alert,
                         model_factory=model_factory,
                         publish_rate_hz=values['publish_rate_hz'],
