@@ -144,8 +144,8 @@ def _latency_values(latencies_ms: Sequence[float]) -> list[tuple[str, str]]:
     if not len(latencies_ms):
         return []
     lat = np.asarray(latencies_ms, dtype=float)
-    return [('latency.p50_ms', f'{np.percentile(lat, 50):.3f}'),
-            ('latency.p99_ms', f'{np.percentile(lat, 99):.3f}'),
+    p50, p99 = np.percentile(lat, [50, 99])  # one partition for both, at every tick
+    return [('latency.p50_ms', f'{p50:.3f}'), ('latency.p99_ms', f'{p99:.3f}'),
             ('latency.max_ms', f'{lat.max():.3f}')]
 
 
