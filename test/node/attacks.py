@@ -230,7 +230,9 @@ def non_finite_covariance_recovers(make):
     assert node.engine.counters['internal.non_finite_covariance'] >= 1
     h.wait_for(lambda: any(d[1] == 2 and 'internal error' in d[2] for d in watch.diag),
                what='internal error as ERROR')
-    assert any('internal error' in e for e in watch.errors)
+    # /rosout is a topic of its own: the log may arrive after the diagnostics
+    h.wait_for(lambda: any('internal error' in e for e in watch.errors),
+               what='internal error logged')
     assert not any(d[2].startswith('ok') and 'inf' in d[3].get('time_to_update_s', '')
                    and d[1] == 0 for d in watch.diag[-3:])
     feed.run_until(20.0)

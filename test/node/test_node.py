@@ -195,7 +195,8 @@ def test_stale_imu_gives_error_and_update_needed(make_harness):
     """No IMU for imu_timeout_s: diagnostics ERROR and update_needed latched true."""
     h, rec, feed = _flying(make_harness, 50.0, {'imu_timeout_s': 0.5, 'alert.threshold_m': 1e6})
     feed.run_until(60.0)
-    h.wait_for(lambda: 60.0 in rec.cov, what='covariance at 60 s')
+    # the covariance and the diagnostics of a tick are separate topics: wait for both
+    h.wait_for(lambda: 60.0 in rec.cov and rec.has_values(60.0), what='tick at 60 s')
     assert rec.values_at(60.0)['update_needed'] == 'false'
     feed.run_until(62.0, imu=False)
     h.wait_for(lambda: any(s.level == DiagnosticStatus.ERROR and 'imu stale' in s.message
