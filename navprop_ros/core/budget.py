@@ -614,19 +614,20 @@ class BudgetEngine(ImuBatchPath):
         model = self.model
         assert model is not None
         alert = self.config.alert
-        cov_pos = model.position_covariance()
+        cov_pos, cov_att = model.covariances()
         radius = horizontal_radius(cov_pos, alert.probability)
         bound = self.hull.take(cov_pos[:2, :2], radius)
         quantity = bound if alert.quantity == 'bound' else radius
         ttu = time_to_threshold(model, kin, self._horizons, alert, quantity)
         raised = self.latch.judge(quantity, ttu)
-        contributions = {name: math.sqrt(max(0.0, float(np.trace(block))))
-                         for name, block in zip(model.term_names, model.term_covariances())}
+        contributions = {name: math.sqrt(max(0.0, variance))
+                         for name, variance in zip(model.term_names,
+                                                   model.term_variances().tolist())}
         flags = tuple(sorted(self._flags))
         self._flags = set()
         grid = self.grid
         return Snapshot(stamp_s=grid.model_time, elapsed_s=grid.model_time - grid.update_time,
-                        cov_pos=cov_pos, cov_att=model.attitude_covariance(), radius_m=radius,
+                        cov_pos=cov_pos, cov_att=cov_att, radius_m=radius,
                         bound_m=bound, time_to_update_s=ttu, update_needed=raised,
                         terms=contributions, heading_rad=kin.heading_rad,
                         speed_mps=kin.speed_mps, flags=flags,

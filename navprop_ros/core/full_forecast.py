@@ -108,6 +108,11 @@ class ForecastPlan:
     def covariances(self, model: PlannedModel) -> NDArray[np.float64]:
         """Return the east-north covariance (H, 2, 2) of ``model``'s state at each horizon, m^2.
 
+        One stacked product ``L R^T`` per horizon: ``L = [pos sigma, Phi_h
+        P_fix, Phi_j,h P_j]`` and ``R = [pos sigma, Phi_h, Phi_j,h]`` side by
+        side (``pos = Phi_h S + Gamma_h``, the position rows only), the noise
+        terms' rows laid out by horizon once per plan.
+
         Parameters
         ----------
         model : PlannedModel
@@ -116,16 +121,35 @@ class ForecastPlan:
         n_h = self.inputs.shape[0]
         pos = (self.nav @ model.sens).reshape(n_h, 2, -1) + self.inputs
         scaled = pos * model.sigma
-        cov = _gram(scaled)
-        phi_pos = self.nav.reshape(n_h, 2, -1)
-        cov += _pair_sum((phi_pos.reshape(2 * n_h, -1) @ model.cov_fix).reshape(n_h, 2, -1),
-                         phi_pos)
-        m = self.noise_nav.shape[0]
-        if m:
-            rows = self.noise_nav
-            left = (rows @ model.noise_cov).reshape(m, n_h, 2, -1)
-            cov += _pair_sum(left, rows.reshape(m, n_h, 2, -1)).sum(axis=0) + self.noise_added
+        left = [scaled, (self.nav @ model.cov_fix).reshape(n_h, 2, -1)]
+        right = [scaled, self._nav_rows]
+        noisy = self.noise_nav.shape[0] > 0
+        if noisy:
+            left.append(_by_horizon(self.noise_nav @ model.noise_cov, n_h))
+            right.append(self._noise_rows)
+        cov: NDArray[np.float64] = np.concatenate(left, axis=-1) \
+            @ np.concatenate(right, axis=-1).mT
+        if noisy:
+            cov += self.noise_added
         return cov
+
+    @functools.cached_property
+    def _nav_rows(self) -> NDArray[np.float64]:
+        """:attr:`nav` by horizon, (H, 2, 9)."""
+        return self.nav.reshape(self.inputs.shape[0], 2, -1)
+
+    @functools.cached_property
+    def _noise_rows(self) -> NDArray[np.float64]:
+        """:attr:`noise_nav` by horizon, the terms side by side: (H, 2, m * 12)."""
+        return _by_horizon(self.noise_nav, self.inputs.shape[0])
+
+
+def _by_horizon(rows: NDArray[np.float64], n_h: int) -> NDArray[np.float64]:
+    """Return rows (m, H * 2, d) laid out by horizon, the terms side by side: (H, 2, m * d)."""
+    m, d = rows.shape[0], rows.shape[-1]
+    out: NDArray[np.float64] = rows.reshape(m, n_h, 2, d).transpose(1, 2, 0, 3).reshape(
+        n_h, 2, m * d)
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -267,11 +291,6 @@ def _repeat(total: _Total, count: int) -> RunMaps:
     block = _pair_sum(rows @ total.q_j, rows).sum(axis=0)
     return (np.repeat(total.phi[None], count, 0), np.repeat(total.gamma[None], count, 0),
             np.repeat(rows[:, None], count, 1), np.repeat(block[None], count, 0))
-
-
-def _gram(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return ``a a^T`` for each of (H, 2, n): (H, 2, 2)."""
-    return _pair_sum(a, a)
 
 
 def _pair_sum(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

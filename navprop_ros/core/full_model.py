@@ -425,6 +425,7 @@ class FullModel:
         if cfg.vertical_mode == 'baro_aided' and cfg.baro_sigma_m > 0:
             active.append('baro')
         self.active_noise = tuple(active)
+        self._noise_terms = np.array([FULL_TERM_NAMES.index(n) for n in active], dtype=np.intp)
         m = len(active)
         self._psd = psd
         self._a_tpl = np.zeros((m, _NA, _NA))
@@ -959,6 +960,31 @@ class FullModel:
         They add up to the horizontal block of :meth:`position_covariance`.
         """
         return self.term_nav_covariances()[:, :2, :2]
+
+    def term_variances(self) -> NDArray[np.float64]:
+        """Return each term's horizontal variance, the trace of its :meth:`term_covariances`.
+
+        Shape (n_terms,), m^2; equal to the traces (the same sums in the same
+        order) without forming the (9, 9) blocks, and they add up to the
+        trace of the horizontal block of :meth:`position_covariance`.
+        """
+        n_terms = len(FULL_TERM_NAMES)
+        scaled = self.sens[:2] * self.sigma[None, :]
+        squares = scaled * scaled
+        out = (np.bincount(_COL_TERM, weights=squares[0], minlength=n_terms)
+               + np.bincount(_COL_TERM, weights=squares[1], minlength=n_terms))
+        noise = self.noise_cov
+        out[self._noise_terms] = noise[:, 0, 0] + noise[:, 1, 1]
+        out[-1] = self.cov_fix[0, 0] + self.cov_fix[1, 1]
+        return out
+
+    def covariances(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return :meth:`position_covariance` and :meth:`attitude_covariance` at once.
+
+        Both (3, 3), ENU (m^2, rad^2), from one :meth:`nav_covariance`.
+        """
+        nav = self.nav_covariance()
+        return nav[_POS, _POS], nav[_ATT, _ATT]
 
     def position_error(self) -> NDArray[np.float64]:
         """Return the deterministic (east, north) error of the signed random constants, m."""

@@ -87,3 +87,12 @@ class ErrorModel(Protocol):
         The terms add up to the horizontal block of
         :meth:`position_covariance`.
         """
+
+    def term_variances(self) -> NDArray[np.float64]:
+        """Return each term's horizontal variance (the trace of its covariance), (n_terms,).
+
+        Equal to the traces of :meth:`term_covariances`, cheaper.
+        """
+
+    def covariances(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return :meth:`position_covariance` and :meth:`attitude_covariance` at once."""

@@ -297,6 +297,16 @@ class ReportModel:
         return np.concatenate([terms[:12], terms[_IV].sum(axis=0)[None],
                                self.cov_fix[None, :2, :2]])
 
+    def term_variances(self) -> NDArray[np.float64]:
+        """Return each term's horizontal variance, the trace of :meth:`term_covariances`, m^2."""
+        terms = self.term_covariances()
+        out: NDArray[np.float64] = terms[:, 0, 0] + terms[:, 1, 1]
+        return out
+
+    def covariances(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return :meth:`position_covariance` and :meth:`attitude_covariance`, (3, 3) each."""
+        return self.position_covariance(), self.attitude_covariance()
+
     def position_covariance(self) -> NDArray[np.float64]:
         """Return the (3, 3) ENU position covariance, m^2 (vertical not modelled)."""
         cov = self.cov_fix.copy()

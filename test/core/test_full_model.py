@@ -338,6 +338,14 @@ def _check_budget(model):
     assert np.linalg.eigvalsh(corr).min() > -1e-9
     np.testing.assert_allclose(model.term_covariances().sum(axis=0),
                                model.position_covariance()[:2, :2], rtol=1e-12)
+    # the read-out's shortcuts: the traces themselves (same sums, same order), one nav covariance
+    variances = model.term_variances()
+    assert np.array_equal(variances, np.trace(model.term_covariances(), axis1=1, axis2=2))
+    np.testing.assert_allclose(variances.sum(), np.trace(model.position_covariance()[:2, :2]),
+                               rtol=1e-12)
+    cov_pos, cov_att = model.covariances()
+    assert np.array_equal(cov_pos, model.position_covariance())
+    assert np.array_equal(cov_att, model.attitude_covariance())
 
 
 def test_fix_is_a_joseph_update():

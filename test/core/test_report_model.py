@@ -97,6 +97,10 @@ def test_fix_resets_position_and_carries_velocity_and_tilt():
     assert np.trace(terms['gyro_bias_x']) > 0.0
     total = sum(terms.values())
     np.testing.assert_allclose(total, model.position_covariance()[:2, :2], rtol=1e-12)
+    assert np.array_equal(model.term_variances(),
+                          np.trace(model.term_covariances(), axis1=1, axis2=2))
+    assert all(np.array_equal(a, b) for a, b in zip(
+        model.covariances(), (model.position_covariance(), model.attitude_covariance())))
 
 
 def test_initial_velocity_is_a_free_schuler_oscillation():
