@@ -1,25 +1,31 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Little-endian plain CDR of ``sensor_msgs/msg/Imu`` and ``std_msgs/msg/Float64`` as arrays.
+"""Little-endian plain CDR: ``Imu`` and ``Float64`` as arrays, the budget's ``DiagnosticArray``.
 
 The encoder writes the layout the decoder reads (one packed record per
 message, :func:`_imu_dtype`); both give exactly the bytes and values of a
 CDR serialiser. :func:`decode_imu_cdr` reads serialised IMU messages
 straight into an :class:`ImuBatch` (the replay's fast path);
 :meth:`ImuBatch.from_messages` gathers deserialised ones the same way.
+:func:`encode_diagnostics_cdr` writes the node's ``/diagnostics`` message
+from a :class:`~navprop_ros.diagnostics.BudgetStatus` without building
+the ~60 ``KeyValue`` message objects rclpy would convert one by one.
 Pure numpy: nothing here imports rclpy or rosbags.
 """
 
 import functools
+import struct
 from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from navprop_ros.diagnostics import BudgetStatus
 from navprop_ros.msgconv import stamp_seconds
 
-__all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr', 'CDR_LE']
+__all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr',
+           'encode_diagnostics_cdr', 'CDR_LE']
 
 #: the CDR encapsulation header of little-endian plain CDR
 CDR_LE = b'\x00\x01\x00\x00'
@@ -171,3 +177,59 @@ def encode_float64_cdr(values: NDArray[np.float64]) -> NDArray[np.uint8]:
     blob[:, :4] = np.frombuffer(CDR_LE, dtype=np.uint8)
     blob[:, 4:12] = np.ascontiguousarray(values, dtype='<f8').view(np.uint8).reshape(-1, 8)
     return blob
+
+
+_U32 = struct.Struct('<I')
+_TIME = struct.Struct('<iI')
+_PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
+
+
+@functools.lru_cache(maxsize=1024)
+def _string_cdr(text: str) -> bytes:
+    """Return a CDR string without its alignment: length (with the NUL), UTF-8, NUL."""
+    data = text.encode('utf-8')
+    return _U32.pack(len(data) + 1) + data + b'\x00'
+
+
+def _put_string(buf: bytearray, text: str) -> None:
+    """Append a 4-aligned CDR string (the stream's data start after the 4-byte header)."""
+    buf += _PADS[-len(buf) % 4]
+    data = text.encode('utf-8')
+    buf += _U32.pack(len(data) + 1)
+    buf += data
+    buf += b'\x00'
+
+
+def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
+                           frame_id: str = '') -> bytes:
+    """Return a serialised ``diagnostic_msgs/msg/DiagnosticArray`` holding one status.
+
+    The bytes a CDR serialiser writes for ``DiagnosticArray(header=(stamp,
+    frame_id), status=[DiagnosticStatus(level, name, message, hardware_id,
+    values=[KeyValue(key, value), ...])])``; keys (a fixed set) are encoded
+    once and cached.
+
+    Parameters
+    ----------
+    sec, nanosec : int
+        Header stamp.
+    status : BudgetStatus
+        The status; its ``values`` in order.
+    frame_id : str
+        Header frame id.
+    """
+    buf = bytearray(CDR_LE)
+    buf += _TIME.pack(sec, nanosec)
+    _put_string(buf, frame_id)
+    buf += _PADS[-len(buf) % 4]
+    buf += _U32.pack(1)
+    buf.append(status.level)
+    for text in (status.name, status.message, status.hardware_id):
+        _put_string(buf, text)
+    buf += _PADS[-len(buf) % 4]
+    buf += _U32.pack(len(status.values))
+    for key, value in status.values:
+        buf += _PADS[-len(buf) % 4]
+        buf += _string_cdr(key)
+        _put_string(buf, value)
+    return bytes(buf)

@@ -24,7 +24,7 @@ import numpy as np
 import rclpy
 from rclpy._rclpy_pybind11 import InvalidHandle, RCLError, UnknownROSArgsError
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
@@ -44,12 +44,12 @@ from std_srvs.srv import Trigger
 
 from navprop_ros import __version__
 from navprop_ros import params as params_mod
-from navprop_ros.cdr import decode_imu_cdr
+from navprop_ros.cdr import decode_imu_cdr, encode_diagnostics_cdr
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.parameters import Declaration
 from navprop_ros.core.results import FeedResult, Rejection, Snapshot
-from navprop_ros.diagnostics import budget_status, BudgetStatus, ERROR, latitude_text, WARN
+from navprop_ros.diagnostics import budget_status, ERROR, latitude_text, WARN
 from navprop_ros.msgconv import pose_covariance36, time_msg
 from navprop_ros.pipeline import build_pipeline
 from navprop_ros.position import VehiclePosition
@@ -134,13 +134,6 @@ def _as_declared(param: Parameter) -> Parameter:
         return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
                          [float(v) for v in param.value])
     return param
-
-
-def _status_msg(report: BudgetStatus) -> DiagnosticStatus:
-    """Return the rclpy message of a :class:`~navprop_ros.diagnostics.BudgetStatus`."""
-    return DiagnosticStatus(level=bytes([report.level]), name=report.name,
-                            message=report.message, hardware_id=report.hardware_id,
-                            values=[KeyValue(key=k, value=v) for k, v in report.values])
 
 
 #: seconds of one core a propagation step and a publish tick take, by model (measured on
@@ -743,18 +736,19 @@ class NavpropNode(Node):
 
     def _publish_diagnostics(self, stamp: TimeMsg | None = None) -> None:
         self._diag_wall = time.monotonic()
-        array = DiagnosticArray()
-        array.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         counters = self.engine.counters
         counters.update(self._health.counters())
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
                                                 self._input_lag_s())
-        array.status = [_status_msg(budget_status(
+        status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
             counters=counters, rates=self._rates(), latencies_ms=self.latencies_ms,
-            conditions=conditions, extra=extra))]
-        self.pub_diag.publish(array)
+            conditions=conditions, extra=extra)
+        # serialised here (rclpy publishes the bytes as they are): the same message as a
+        # DiagnosticArray of ~60 KeyValue objects, without converting each of them
+        self.pub_diag.publish(encode_diagnostics_cdr(stamp.sec, stamp.nanosec, status))
 
     def _input_lag_s(self) -> float:
         """Return how far the budget's input time is behind the node's clock, s."""

@@ -1,13 +1,18 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""navprop_ros.cdr: the array encoder against rosbags' serialiser, round-tripped through a bag."""
+"""navprop_ros.cdr: the encoders against rosbags' serialiser, round-tripped through a bag."""
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros.cdr import decode_imu_cdr, encode_float64_cdr, encode_imu_cdr
+from navprop_ros.cdr import decode_imu_cdr, encode_diagnostics_cdr, encode_float64_cdr, \
+    encode_imu_cdr
+from navprop_ros.core.results import Snapshot
+from navprop_ros.diagnostics import budget_status, BudgetStatus
 from navprop_ros.tools.bagio import TYPESTORE
 
 T = TYPESTORE.types
@@ -73,3 +78,49 @@ def test_bag_round_trip(tmp_path):
             w[k].tolist()
         assert msg.orientation.z == q[k, 2] and msg.linear_acceleration.z == 9.8
         assert np.array_equal(msg.orientation_covariance, COV[0].reshape(-1))
+
+
+def _diagnostics_reference(sec, nanosec, status, frame_id):
+    msg = T['diagnostic_msgs/msg/DiagnosticArray'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=sec, nanosec=nanosec), frame_id=frame_id),
+        status=[T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=status.level, name=status.name, message=status.message,
+            hardware_id=status.hardware_id,
+            values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v) for k, v in status.values])])
+    return bytes(TYPESTORE.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray'))
+
+
+def _budget():
+    snapshot = Snapshot(stamp_s=12.5, elapsed_s=12.5, cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
+                        radius_m=2.45, bound_m=2.45, time_to_update_s=float('inf'),
+                        update_needed=False, terms={'gyro_bias_x': 1.0, 'gyro_bias_y': 0.5},
+                        heading_rad=0.3, speed_mps=4.0, flags=('time_jump',))
+    return budget_status(snapshot, threshold_m=100.0, quantity='bound', stale={'speed': 'WARN'},
+                         counters={'imu.accepted': 12000, 'imu.non_finite': 3},
+                         rates={'imu': 1000.0}, latencies_ms=[1.0, 2.5])
+
+
+@pytest.mark.parametrize('text', ['', 'a', 'ab', 'abc', 'abcd', 'deg \u00b0 \u00e9'])
+def test_diagnostics_are_the_serialisers_bytes(text):
+    """The /diagnostics encoder writes rosbags' CDR, for strings of every padding and UTF-8."""
+    statuses = [BudgetStatus(level=level, message=text, values=values) for level, values in (
+        (0, ()), (1, ((text, text),)), (2, (('k', text), (text + 'x', 'v' + text), ('z', ''))))]
+    statuses.append(_budget())
+    for status in statuses:
+        for frame_id in ('', text):
+            assert encode_diagnostics_cdr(1_700_000_000, 999_999_999, status,
+                                          frame_id=frame_id) == \
+                _diagnostics_reference(1_700_000_000, 999_999_999, status, frame_id)
+
+
+def test_diagnostics_read_back_by_rclpy():
+    """rclpy's deserialiser reads the budget's status back: level, strings, every key-value."""
+    status = _budget()
+    msg = deserialize_message(encode_diagnostics_cdr(7, 42, status), DiagnosticArray)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 42, '')
+    (got,) = msg.status
+    assert got.level == bytes([status.level]) and got.message == status.message
+    assert (got.name, got.hardware_id) == (status.name, status.hardware_id)
+    assert [(kv.key, kv.value) for kv in got.values] == list(status.values)
+    assert len(status.values) > 20 and status.level == 1
