@@ -115,7 +115,7 @@ def test_diagnostics_are_the_serialisers_bytes(text):
 
 
 def test_diagnostics_read_back_by_rclpy():
-    """rclpy's deserialiser reads the budget's status back: level, strings, every key-value."""
+    """The rclpy deserialiser reads the budget's status back: level, strings, every key-value."""
     status = _budget()
     msg = deserialize_message(encode_diagnostics_cdr(7, 42, status), DiagnosticArray)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 42, '')
