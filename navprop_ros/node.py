@@ -10,6 +10,7 @@ with descriptors, QoS, services, stale-input detection on the node's clock
 (``use_sim_time`` honoured), a ``/clock`` reset detector, and ``/diagnostics``.
 """
 
+import gc
 import heapq
 import math
 import os
@@ -903,6 +904,10 @@ def _run() -> int:
         executor = SingleThreadedExecutor()
         node = NavpropNode()
         executor.add_node(node)
+        # the ~60 k objects of start-up (modules, rclpy, numpy) move out of the collector's
+        # reach: a full collection scanning them took about 25 ms, inside a tick's latency
+        gc.collect()
+        gc.freeze()
         executor.spin()
     except (ConfigError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         print(f'navprop-node: error: parameters: {exc}', file=sys.stderr)
