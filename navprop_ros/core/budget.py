@@ -61,6 +61,7 @@ from navprop_ros.core.bound import ElapsedBound
 from navprop_ros.core.config import AlertConfig, EngineConfig
 from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
+from navprop_ros.core.held_motion import held_kinematics
 from navprop_ros.core.imu_hold import ImuHold
 from navprop_ros.core.inputs import fix_covariance, floor_covariance, ImuLimits, \
     imu_sample_problem, StampGuard
@@ -610,6 +611,20 @@ class BudgetEngine(ImuBatchPath):
         self._internal_error(kin)
         return self._read_out(kin)
 
+    def _forecast_kinematics(self, model: ErrorModel, kin: Kinematics) -> Kinematics:
+        """Return the kinematics the forecast holds: the unaccelerated motion, rounded.
+
+        For a model whose dynamics read the specific force and rate, the tick's
+        raw IMU sample (vibration included) is not held for the look-ahead:
+        :func:`~navprop_ros.core.held_motion.held_kinematics` at the
+        linearisation point; other models get ``kin``.
+        """
+        if not model.forecast_holds_motion:
+            return kin
+        where = self._linearisation or self._where()
+        return held_kinematics(kin, lat_rad=math.radians(where.latitude_deg),
+                               alt_m=where.altitude_m)
+
     def _read_out(self, kin: Kinematics) -> Snapshot:
         model = self.model
         assert model is not None
@@ -618,7 +633,8 @@ class BudgetEngine(ImuBatchPath):
         radius = horizontal_radius(cov_pos, alert.probability)
         bound = self.hull.take(cov_pos[:2, :2], radius)
         quantity = bound if alert.quantity == 'bound' else radius
-        ttu = time_to_threshold(model, kin, self._horizons, alert, quantity)
+        ttu = time_to_threshold(model, self._forecast_kinematics(model, kin), self._horizons,
+                                alert, quantity)
         raised = self.latch.judge(quantity, ttu)
         contributions = {name: math.sqrt(max(0.0, variance))
                          for name, variance in zip(model.term_names,

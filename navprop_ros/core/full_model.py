@@ -383,6 +383,7 @@ class FullModel:
 
     term_names = FULL_TERM_NAMES
     uses_position = True
+    forecast_holds_motion = True
 
     def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64],
                  kin: Kinematics) -> None:
@@ -1014,4 +1015,7 @@ class FullModel:
         if plan is None:
             plan = ForecastPlan.build(lambda dt_s: self._transition(dt_s, kin), key[2])
             self._remember(key, plan)
+        else:
+            # kept while in use: the propagation's per-sample entries must not evict it
+            self._cache.move_to_end(key)
         return plan.covariances(self)

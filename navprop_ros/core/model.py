@@ -62,6 +62,9 @@ class ErrorModel(Protocol):
     term_names: tuple[str, ...]
     #: the model is linearised at a latitude and altitude (the factory's ``where``)
     uses_position: bool
+    #: the dynamics read the measured specific force and rate: the forecast holds the
+    #: unaccelerated motion (:func:`~navprop_ros.core.held_motion.held_kinematics`) instead
+    forecast_holds_motion: bool
 
     def realign(self, kin: Kinematics) -> None:
         """Restart from alignment now: misalignment terms apply again."""

@@ -152,6 +152,8 @@ class ReportModel:
 
     term_names = TERM_NAMES + ('initial_velocity', 'position_update')
     uses_position = False
+    #: its forecast reads the heading, speed and attitude only, in closed form (no plan)
+    forecast_holds_motion = False
 
     def __init__(self, coefficients: SourceCoefficients, mat_bs: NDArray[np.float64],
                  kin: Kinematics, *, radius_m: float = R0, gravity_mps2: float = G0) -> None:
