@@ -228,8 +228,13 @@ def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
         _put_string(buf, text)
     buf += _PADS[-len(buf) % 4]
     buf += _U32.pack(len(status.values))
-    for key, value in status.values:
-        buf += _PADS[-len(buf) % 4]
-        buf += _string_cdr(key)
-        _put_string(buf, value)
+    pads, pack, key_cdr = _PADS, _U32.pack, _string_cdr
+    for key, value in status.values:  # _put_string inlined: ~60 pairs at every tick
+        buf += pads[-len(buf) % 4]
+        buf += key_cdr(key)
+        buf += pads[-len(buf) % 4]
+        data = value.encode('utf-8')
+        buf += pack(len(data) + 1)
+        buf += data
+        buf += b'\x00'
     return bytes(buf)

@@ -20,12 +20,13 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navprop_ros.core.budget import Snapshot
 from navprop_ros.core.results import Linearisation
 
 __all__ = ['BudgetStatus', 'budget_status', 'OK', 'WARN', 'ERROR', 'STATUS_NAME', 'HARDWARE_ID',
-           'format_duration', 'latitude_text']
+           'format_duration', 'latitude_text', 'percentiles']
 
 #: diagnostic_msgs/msg/DiagnosticStatus levels
 OK, WARN, ERROR = 0, 1, 2
@@ -140,13 +141,39 @@ def _count_values(counters: Mapping[str, int]) -> list[tuple[str, str]]:
     return values
 
 
+def percentiles(values: NDArray[np.float64], qs: Sequence[float]) -> list[float]:
+    """Return ``np.percentile(values, qs)`` (its default, linear method), exactly.
+
+    The same order statistics and the same interpolation (numpy's ``_lerp``:
+    from the upper neighbour once the weight reaches 1/2) after one
+    partition, without numpy's general machinery, which cost more than the
+    rest of the ``/diagnostics`` status at every tick. ``values`` (finite,
+    not empty) is partitioned in place.
+    """
+    n = values.size
+    picks = []
+    for q in qs:
+        virtual = (n - 1) * (q / 100)
+        lower = math.floor(virtual)
+        picks.append((n - 1, n - 1, virtual + 1.0) if virtual >= n - 1
+                     else (lower, lower + 1, virtual - lower))
+    values.partition(sorted({k for lo, hi, _ in picks for k in (lo, hi)}))
+    out = []
+    for lo, hi, gamma in picks:
+        a, b = float(values[lo]), float(values[hi])
+        diff = b - a
+        out.append(a + diff * gamma if gamma < 0.5 else b - diff * (1.0 - gamma))
+    return out
+
+
 def _latency_values(latencies_ms: Sequence[float]) -> list[tuple[str, str]]:
     if not len(latencies_ms):
         return []
-    lat = np.asarray(latencies_ms, dtype=float)
-    p50, p99 = np.percentile(lat, [50, 99])  # one partition for both, at every tick
+    lat = np.fromiter(latencies_ms, dtype=np.float64, count=len(latencies_ms))
+    top = float(lat.max())
+    p50, p99 = percentiles(lat, (50, 99))  # one partition for both, at every tick
     return [('latency.p50_ms', f'{p50:.3f}'), ('latency.p99_ms', f'{p99:.3f}'),
-            ('latency.max_ms', f'{lat.max():.3f}')]
+            ('latency.max_ms', f'{top:.3f}')]
 
 
 def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: str,

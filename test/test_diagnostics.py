@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from navprop_ros.core.budget import Snapshot
-from navprop_ros.diagnostics import budget_status, ERROR, format_duration, OK, WARN
+from navprop_ros.diagnostics import budget_status, ERROR, format_duration, OK, percentiles, WARN
 
 
 def _snap(radius=100.0, bound=300.0, ttu=math.inf, alert=False, flags=()):
@@ -78,3 +78,18 @@ def test_format_duration():
     """Seconds, minutes, hours and not within the lookahead."""
     assert [format_duration(x) for x in (42.0, 90.0, 7200.0, math.inf)] == \
         ['42 s', '1.5 min', '2.0 h', 'not within the lookahead']
+
+
+def test_latency_percentiles_are_numpys():
+    """The tick latencies' p50 and p99 equal np.percentile's, bit for bit, ties and sizes alike."""
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 99, 100, 101, 999, 1000):
+        for values in (rng.uniform(0.5, 9.0, n), np.round(rng.lognormal(0.0, 1.0, n), 1)):
+            qs = (50, 99) + tuple(rng.uniform(0.0, 100.0, 2))
+            expected = np.percentile(values, qs).tolist()
+            assert percentiles(values.copy(), qs) == expected
+            keys = dict(budget_status(None, threshold_m=1.0, quantity='bound',
+                                      latencies_ms=list(values)).values)
+            assert keys['latency.p50_ms'] == f'{expected[0]:.3f}'
+            assert keys['latency.p99_ms'] == f'{expected[1]:.3f}'
+            assert keys['latency.max_ms'] == f'{values.max():.3f}'

@@ -9,6 +9,7 @@ one of the report's sources) travels with them: a random constant per ENU
 axis at alignment, its own budget term ``initial_velocity`` in both models.
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,7 @@ DATASHEET_KEYS = ('misalignment_arcsec', 'accel_bias_ug', 'accel_scale_factor_pp
                   'gyro_bias_dph')
 
 
+@functools.lru_cache(maxsize=256)
 def group_of(term: str) -> str:
     """Return the source group of a term name (``gyro_bias_x`` -> ``gyro_bias``).
 
