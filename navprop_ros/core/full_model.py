@@ -972,9 +972,9 @@ class FullModel:
         n_terms = len(FULL_TERM_NAMES)
         scaled = self.sens[:2] * self.sigma[None, :]
         squares = scaled * scaled
-        out: NDArray[np.float64] = (
-            np.bincount(_COL_TERM, weights=squares[0], minlength=n_terms)
-            + np.bincount(_COL_TERM, weights=squares[1], minlength=n_terms)).astype(np.float64, copy=False)
+        east = np.bincount(_COL_TERM, weights=squares[0], minlength=n_terms)
+        north = np.bincount(_COL_TERM, weights=squares[1], minlength=n_terms)
+        out: NDArray[np.float64] = (east + north).astype(np.float64, copy=False)
         noise = self.noise_cov
         out[self._noise_terms] = noise[:, 0, 0] + noise[:, 1, 1]
         out[-1] = self.cov_fix[0, 0] + self.cov_fix[1, 1]
