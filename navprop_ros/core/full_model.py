@@ -507,6 +507,7 @@ class FullModel:
             self._a_tpl[j, 2, _N] = 2.0 * _ZETA * wn
             self._a_tpl[j, 5, _N] = wn ** 2 + 2.0 * self.gravity / self.r_e
         self._cache = OrderedDict()   # a new dict: copies may share the old one
+        self._white_held: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     def _static_matrix(self) -> None:
         """Precompute the velocity-independent part of ``F`` and ``d omega_in``."""
@@ -867,8 +868,8 @@ class FullModel:
         a_j, q_j = self.noise_system(kin, f_nav) if self.active_noise else (None, None)
         # the white-noise terms drive the navigation state directly: their transition is
         # the navigation one, so their Q_d comes from the same series
-        q_white = q_j[:n_white, :_N, :_N] * self._sq9 if n_white and q_j is not None else None
-        phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s)
+        q_white = self._white_psd(q_j) if n_white and q_j is not None else None
+        phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s, q_symmetric=True)
         phi = phi / self._sa9
         gamma = (psi / self._sa9) @ b
         if q_w is not None:
@@ -886,6 +887,21 @@ class FullModel:
                 arr.setflags(write=False)
         self._remember(key, out)
         return out
+
+    def _white_psd(self, q_j: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the white-noise terms' scaled, symmetric navigation PSD (w, 9, 9), cached.
+
+        ``q_j`` is a read-only array of the cache (:meth:`noise_system`), so the
+        result is kept for the same object (identity, as long as it is held).
+        """
+        held = self._white_held
+        if held is not None and held[0] is q_j:
+            return held[1]
+        q = q_j[:self._n_white, :_N, :_N] * self._sq9
+        q = 0.5 * (q + q.mT)
+        q.setflags(write=False)
+        self._white_held = (q_j, q)
+        return q
 
     def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
         """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, every noise term (m, 12, 12)."""
@@ -913,7 +929,8 @@ class FullModel:
             return
         phi, gamma, q_w, phi_s, q_s = self._step(float(dt_s), kin)
         self.sens = phi @ self.sens + gamma
-        self.cov_fix = phi @ self.cov_fix @ phi.T
+        if self.cov_fix.any():  # zero (no initial sigma, no fix yet) stays exactly zero
+            self.cov_fix = phi @ self.cov_fix @ phi.T
         if not self.active_noise:
             return
         noise = self.noise_cov.copy()

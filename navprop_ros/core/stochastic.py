@@ -184,6 +184,13 @@ def _eye(n: int) -> NDArray[np.float64]:
     return eye
 
 
+def _divided(ah: NDArray[np.float64], terms: int) -> NDArray[np.float64]:
+    """Return ``Ah / j`` for ``j = terms + 1 .. 2``, stacked: (terms, ...) of ``ah``'s shape."""
+    div = np.arange(terms + 1, 1, -1, dtype=float).reshape((terms,) + (1,) * ah.ndim)
+    out: NDArray[np.float64] = ah[None] / div
+    return out
+
+
 def _horner_with_noise(ah: NDArray[np.float64], eye: NDArray[np.float64],
                        q: NDArray[np.float64], terms: int
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -191,25 +198,28 @@ def _horner_with_noise(ah: NDArray[np.float64], eye: NDArray[np.float64],
 
     ``Psi / h = sum_i (Ah)^i / (i+1)!`` and ``Q_d / h = sum_i L^i(Q) / (i+1)!``
     with ``L(X) = Ah X + X (Ah)^T``: the same recursion ``X <- C + op(X) / j``
-    (``C`` = I or Q), so both go through one product with ``Ah`` per term,
-    the transposed half added to the noise part only.
+    (``C`` = I or Q), so both go through one product with ``Ah / j`` per term
+    (the divisions done at once beforehand), the transposed half added to the
+    noise part only, in place in one preallocated stack.
     """
     if ah.ndim == 2:  # one system for all the noise terms: psi once, then each Q
-        start = np.concatenate((eye[None], q.reshape(-1, *eye.shape)))
-        weight = np.ones((len(start), 1, 1))
+        acc = np.empty((1 + q.size // eye.size,) + eye.shape)
     else:  # one system per noise term
-        start = np.stack((np.broadcast_to(eye, ah.shape), np.broadcast_to(q, ah.shape)))
-        weight = np.ones((2,) + (1,) * ah.ndim)
-    weight[0] = 0.0
-    acc = start
-    for j in range(terms + 1, 1, -1):
-        prod = ah @ acc
-        acc = start + (prod + weight * prod.mT) / j
-    return acc[0], acc[1:].reshape(q.shape) if ah.ndim == 2 else acc[1]
+        acc = np.empty((2,) + ah.shape)
+    acc[0] = eye
+    noise = acc[1:]
+    noise[...] = q.reshape(noise.shape)
+    start = noise.copy()
+    for ah_j in _divided(ah, terms):
+        prod = ah_j @ acc
+        np.add(eye, prod[0], out=acc[0])
+        np.add(prod[1:], prod[1:].mT, out=noise)
+        noise += start
+    return acc[0], noise.reshape(q.shape)
 
 
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
-                      *, tol: float = 1e-17, max_norm: float = 0.5
+                      *, tol: float = 1e-17, max_norm: float = 0.5, q_symmetric: bool = False
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                  NDArray[np.float64] | None]:
     """Return ``(Phi, Psi, Q_d)`` by Taylor series with doubling; batched and exact.
@@ -240,6 +250,10 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
         Relative truncation tolerance.
     max_norm : float
         Largest ``||A h||_inf`` of the base step.
+    q_symmetric : bool
+        The caller's ``Q`` is exactly symmetric: then without doubling the
+        series' ``Q_d`` is too (each term adds a matrix and its transpose), and
+        the final symmetrisation, which would return it unchanged, is skipped.
 
     Returns
     -------
@@ -278,6 +292,6 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
             q_d = phi @ q_d @ phi.mT + q_d
         psi = psi + phi @ psi
         phi = phi @ phi
-    if q_d is not None:
+    if q_d is not None and (k or not q_symmetric):
         q_d = 0.5 * (q_d + q_d.mT)
     return phi, psi, q_d
