@@ -897,8 +897,8 @@ class FullModel:
         held = self._white_held
         if held is not None and held[0] is q_j:
             return held[1]
-        q = q_j[:self._n_white, :_N, :_N] * self._sq9
-        q = 0.5 * (q + q.mT)
+        scaled = q_j[:self._n_white, :_N, :_N] * self._sq9
+        q: NDArray[np.float64] = 0.5 * (scaled + scaled.mT)
         q.setflags(write=False)
         self._white_held = (q_j, q)
         return q
