@@ -35,7 +35,7 @@ from navprop_ros.core.earth import OMEGA_IE, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.rotations import mat_lb_from_heading, rot_y, rot_z, tilt_matrix
 
-__all__ = ['HoldSteps', 'DEFAULT_HOLD_STEPS', 'held_kinematics', 'quantise', 'tilt_angles',
+__all__ = ['HoldSteps', 'DEFAULT_HOLD_STEPS', 'EXACT', 'held_kinematics', 'quantise', 'tilt_angles',
            'unaccelerated_motion']
 
 
