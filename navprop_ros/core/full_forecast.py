@@ -27,7 +27,6 @@ __all__ = ['ForecastPlan', 'PlannedModel']
 #: one step's ``(Phi (9, 9), Gamma (9, 24), Phi_j (m, 12, 12), Q_j (m, 12, 12))`` for dt (s)
 StepFunction = Callable[[float], tuple[NDArray[np.float64], ...]]
 
-_POS = [0, 1]
 #: most equal steps composed at once (bounds the memory of a long look-ahead)
 _CHUNK = 256
 
@@ -85,20 +84,27 @@ class ForecastPlan:
             Times ahead, s, rising.
         """
         phi, gamma, phi_j, q_j = step(float(horizons_s[0]))
-        total = _Total(phi=np.eye(phi.shape[0]), gamma=np.zeros(gamma.shape),
-                       phi_j=np.broadcast_to(np.eye(phi_j.shape[-1]), phi_j.shape).copy(),
-                       q_j=np.zeros(q_j.shape))
+        total: _Total | None = None   # the start: identity maps, nothing added
+        steps: dict[float, tuple[NDArray[np.float64], ...]] = {}
         parts = []
         for dt_s, count in _runs(horizons_s):
             for chunk in range(0, count, _CHUNK):
                 size = min(_CHUNK, count - chunk)
-                run, total = _run(step(dt_s), size, total) if dt_s > 0.0 \
-                    else (_repeat(total, size), total)
+                if dt_s > 0.0:
+                    one = steps.get(dt_s) or _multiple(steps, dt_s) or step(dt_s)
+                    steps[dt_s] = one
+                    run, total = _run(one, size, total)
+                else:
+                    total = total or _Total(
+                        phi=np.eye(phi.shape[0]), gamma=np.zeros(gamma.shape),
+                        phi_j=np.broadcast_to(np.eye(phi_j.shape[-1]), phi_j.shape).copy(),
+                        q_j=np.zeros(q_j.shape))
+                    run = _repeat(total, size)
                 parts.append(run)
         phi_h, gamma_h, noise_rows, noise_added = (np.concatenate(arrs, axis=axis) for arrs, axis
                                                    in zip(zip(*parts), (0, 0, 1, 0)))
         n_h = phi_h.shape[0]
-        plan = cls(nav=phi_h[:, _POS].reshape(n_h * 2, -1), inputs=gamma_h[:, _POS],
+        plan = cls(nav=phi_h.reshape(n_h * 2, -1), inputs=gamma_h,
                    noise_nav=noise_rows.reshape(phi_j.shape[0], 2 * n_h, phi_j.shape[-1]),
                    noise_added=noise_added)
         for arr in (plan.nav, plan.inputs, plan.noise_nav, plan.noise_added):
@@ -167,8 +173,8 @@ class _Total:
     q_j: NDArray[np.float64]
 
 
-#: one run's per-horizon maps: ``(Phi_h (k, 9, 9), Gamma_h (k, 9, 24), position rows of
-#: Phi_j,h (m, k, 2, 12), east-north noise covariance added (k, 2, 2))``
+#: one run's per-horizon maps, east-north position rows: ``(Phi_h (k, 2, 9), Gamma_h (k, 2,
+#: 24), Phi_j,h (m, k, 2, 12), noise covariance added (k, 2, 2))``
 RunMaps = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                 NDArray[np.float64]]
 
@@ -186,6 +192,24 @@ def _runs(horizons_s: tuple[float, ...]) -> tuple[tuple[float, int], ...]:
         else:
             runs.append((dt, 1))
     return tuple(runs)
+
+
+def _multiple(steps: dict[float, tuple[NDArray[np.float64], ...]], dt_s: float
+              ) -> tuple[NDArray[np.float64], ...] | None:
+    """Return the step of ``dt_s`` composed of ``n`` known shorter ones, if it is a multiple.
+
+    ``dt_s = n h`` exactly for a known step ``h`` (``n <= 64``): ``Phi^n``,
+    ``sum_(i<n) Phi^i Gamma`` and, per noise term, by doubling
+    (:func:`_power_and_sum`); the same step to rounding as discretising
+    ``dt_s`` anew, at a fraction of the cost. None if there is no such step.
+    """
+    for h, (phi, gamma, phi_j, q_j) in steps.items():
+        n = round(dt_s / h)
+        if 2 <= n <= 64 and n * h == dt_s:
+            p = _powers(phi[None], n)[0]
+            end, q_sum = _power_and_sum(np.asarray(phi_j), np.asarray(q_j), n)
+            return p[n], p[:n].sum(axis=0) @ gamma, end, q_sum
+    return None
 
 
 def _powers(phi: NDArray[np.float64], count: int) -> NDArray[np.float64]:
@@ -255,41 +279,57 @@ def _compose(first: tuple[NDArray[np.float64], NDArray[np.float64]],
 
 
 def _run(one: tuple[NDArray[np.float64], ...], count: int,
-         total: _Total) -> tuple[RunMaps, _Total]:
+         total: _Total | None) -> tuple[RunMaps, _Total]:
     """Return the maps after 1..count equal steps following ``total``, and the new total.
 
     With ``P_k`` the ``k``-th power of the step: ``Phi = P_k T_phi``, ``Gamma
     = P_k T_gamma + sum_(i<k) P_i gamma`` and, per noise term, ``Q = P_k T_q
-    P_k^T + sum_(i<k) P_i q P_i^T``; of the noise terms only the position rows
-    of ``P_k`` are composed per horizon, the run's end by doubling.
+    P_k^T + sum_(i<k) P_i q P_i^T``; per horizon only the position rows are
+    composed (of the noise terms' ``P_k`` too), the run's end in full (by
+    doubling for the noise terms). ``total`` None is the start (identity
+    maps, nothing added): its products are skipped, the result is the same.
     """
     phi, gamma, phi_j, q_j = one
     d, m, dj = phi.shape[0], phi_j.shape[0], phi_j.shape[-1]
     p = _powers(phi[None], count)[0]
-    ahead = (p[1:].reshape(count * d, d) @ total.phi).reshape(count, d, d)
-    steps = np.cumsum((p[:count].reshape(count * d, d) @ gamma).reshape(count, d, -1), axis=0)
-    gamma_h = (p[1:].reshape(count * d, d) @ total.gamma).reshape(count, d, -1) + steps
+    rows_p = p[1:, :2].reshape(count * 2, d)
+    steps = np.cumsum((p[:count, :2].reshape(count * 2, d) @ gamma).reshape(count, 2, -1),
+                      axis=0)
+    steps_end = p[:count].sum(axis=0) @ gamma
     q_j = np.asarray(q_j)
     rows_all = _row_powers(np.asarray(phi_j), count)
     rows = rows_all[:, 1:].reshape(m, 2 * count, dj)
-    noise_rows = (rows @ total.phi_j).reshape(m, count, 2, dj)
-    carried = _pair_sum((rows @ total.q_j).reshape(m, count, 2, dj),
-                        rows.reshape(m, count, 2, dj))
     before = rows_all[:, :count].reshape(m, 2 * count, dj)
-    added = np.cumsum(_pair_sum((before @ q_j).reshape(m, count, 2, dj),
-                                before.reshape(m, count, 2, dj)), axis=1)
+    added = np.cumsum(_term_sum(before @ q_j, before, count), axis=0)
     end, q_sum = _power_and_sum(np.asarray(phi_j), q_j, count)
+    if total is None:
+        new = _Total(phi=p[count], gamma=steps_end, phi_j=end, q_j=q_sum)
+        return (rows_p.reshape(count, 2, d), steps, rows.reshape(m, count, 2, dj), added), new
+    ahead = (rows_p @ total.phi).reshape(count, 2, d)
+    gamma_h = (rows_p @ total.gamma).reshape(count, 2, -1) + steps
+    noise_rows = (rows @ total.phi_j).reshape(m, count, 2, dj)
     q_total = end @ total.q_j @ np.swapaxes(end, -1, -2) + q_sum
-    new = _Total(phi=ahead[-1], gamma=gamma_h[-1], phi_j=end @ total.phi_j,
-                 q_j=0.5 * (q_total + np.swapaxes(q_total, -1, -2)))
-    return (ahead, gamma_h, noise_rows, (carried + added).sum(axis=0)), new
+    new = _Total(phi=p[count] @ total.phi, gamma=p[count] @ total.gamma + steps_end,
+                 phi_j=end @ total.phi_j, q_j=0.5 * (q_total + np.swapaxes(q_total, -1, -2)))
+    maps = (ahead, gamma_h, noise_rows, _term_sum(rows @ total.q_j, rows, count) + added)
+    return maps, new
+
+
+def _term_sum(a: NDArray[np.float64], b: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+    """Return ``sum_j a_j b_j^T`` per horizon of rows (m, count * 2, d): (count, 2, 2).
+
+    The terms side by side (:func:`_by_horizon`), so one batched product does
+    the sum over them.
+    """
+    out: NDArray[np.float64] = _by_horizon(a, count) @ _by_horizon(b, count).mT
+    return out
 
 
 def _repeat(total: _Total, count: int) -> RunMaps:
     """Return the maps of ``count`` horizons that add no time: the total each."""
     rows = total.phi_j[:, :2]
     block = _pair_sum(rows @ total.q_j, rows).sum(axis=0)
-    return (np.repeat(total.phi[None], count, 0), np.repeat(total.gamma[None], count, 0),
+    return (np.repeat(total.phi[None, :2], count, 0), np.repeat(total.gamma[None, :2], count, 0),
             np.repeat(rows[:, None], count, 1), np.repeat(block[None], count, 0))
 
 
