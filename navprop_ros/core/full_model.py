@@ -865,7 +865,7 @@ class FullModel:
             self._cache.move_to_end(key)
             return hit
         n_white = self._n_white
-        a_j, q_j = self.noise_system(kin, f_nav) if self.active_noise else (None, None)
+        a_j, q_j = self._noise_parts(kin, f_nav)
         # the white-noise terms drive the navigation state directly: their transition is
         # the navigation one, so their Q_d comes from the same series
         q_white = self._white_psd(q_j) if n_white and q_j is not None else None
@@ -887,6 +887,21 @@ class FullModel:
                 arr.setflags(write=False)
         self._remember(key, out)
         return out
+
+    def _noise_parts(self, kin: Kinematics, f_nav: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """Return :meth:`noise_system`'s ``(A, Q)``; ``A`` None when no term needs it.
+
+        With only white-noise terms active their ``A`` is never used (they
+        share ``Phi``), so unless a subclass changes :meth:`noise_system` only
+        its cached ``Q`` is looked up, the same array.
+        """
+        if not self.active_noise:
+            return None, None
+        if len(self.active_noise) == self._n_white \
+                and type(self).noise_system is FullModel.noise_system:
+            return None, self._noise_inputs(np.asarray(kin.mat_lb, float))[1]
+        return self.noise_system(kin, f_nav)
 
     def _white_psd(self, q_j: NDArray[np.float64]) -> NDArray[np.float64]:
         """Return the white-noise terms' scaled, symmetric navigation PSD (w, 9, 9), cached.
