@@ -114,10 +114,10 @@ class ForecastPlan:
     def covariances(self, model: PlannedModel) -> NDArray[np.float64]:
         """Return the east-north covariance (H, 2, 2) of ``model``'s state at each horizon, m^2.
 
-        One stacked product ``L R^T`` per horizon: ``L = [pos sigma, Phi_h
-        P_fix, Phi_j,h P_j]`` and ``R = [pos sigma, Phi_h, Phi_j,h]`` side by
-        side (``pos = Phi_h S + Gamma_h``, the position rows only), the noise
-        terms' rows laid out by horizon once per plan.
+        Three stacked products per horizon: ``(pos sigma)(pos sigma)^T``
+        (``pos = Phi_h S + Gamma_h``, the position rows only), ``(Phi_h
+        P_fix) Phi_h^T`` and, the noise terms side by side (their rows laid
+        out by horizon once per plan), ``(Phi_j,h P_j) Phi_j,h^T``.
 
         Parameters
         ----------
@@ -127,15 +127,10 @@ class ForecastPlan:
         n_h = self.inputs.shape[0]
         pos = (self.nav @ model.sens).reshape(n_h, 2, -1) + self.inputs
         scaled = pos * model.sigma
-        left = [scaled, (self.nav @ model.cov_fix).reshape(n_h, 2, -1)]
-        right = [scaled, self._nav_rows]
-        noisy = self.noise_nav.shape[0] > 0
-        if noisy:
-            left.append(_by_horizon(self.noise_nav @ model.noise_cov, n_h))
-            right.append(self._noise_rows)
-        cov: NDArray[np.float64] = np.concatenate(left, axis=-1) \
-            @ np.concatenate(right, axis=-1).mT
-        if noisy:
+        cov: NDArray[np.float64] = scaled @ scaled.mT
+        cov += (self.nav @ model.cov_fix).reshape(n_h, 2, -1) @ self._nav_rows.mT
+        if self.noise_nav.shape[0]:
+            cov += _by_horizon(self.noise_nav @ model.noise_cov, n_h) @ self._noise_rows.mT
             cov += self.noise_added
         return cov
 
