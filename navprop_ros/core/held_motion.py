@@ -26,6 +26,7 @@ using the measured samples; only the forecast reads these.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -156,10 +157,27 @@ def held_kinematics(kin: Kinematics, *, lat_rad: float, alt_m: float,
     heading = quantise(kin.heading_rad, steps.heading_rad) % (2.0 * math.pi)
     speed = max(0.0, quantise(kin.speed_mps, steps.speed_mps))
     beta, theta = tilt_angles(np.asarray(kin.mat_lb, dtype=np.float64))
-    mat_lb = mat_lb_from_heading(heading) @ tilt_matrix(quantise(beta, steps.tilt_rad),
-                                                        quantise(theta, steps.tilt_rad))
-    f_l, omega_l = unaccelerated_motion(heading, speed, lat_rad, alt_m)
     temp = kin.temperature_c
-    return Kinematics(heading_rad=heading, speed_mps=speed, mat_lb=mat_lb,
-                      omega_ib_b=mat_lb.T @ omega_l, f_ib_b=mat_lb.T @ f_l,
-                      temperature_c=None if temp is None else quantise(temp, steps.temperature_c))
+    return _held_motion(heading, speed, quantise(beta, steps.tilt_rad),
+                        quantise(theta, steps.tilt_rad),
+                        None if temp is None else quantise(temp, steps.temperature_c),
+                        float(lat_rad), float(alt_m))
+
+
+@functools.lru_cache(maxsize=64)
+def _held_motion(heading: float, speed: float, beta: float, theta: float,
+                 temperature_c: float | None, lat_rad: float, alt_m: float) -> Kinematics:
+    """Return the held kinematics of rounded inputs, cached (read-only arrays).
+
+    A pure function of its arguments: within a bin every tick gets the same
+    object, so the forecast does not redo the earth-rate and transport-rate
+    algebra at each tick.
+    """
+    mat_lb = mat_lb_from_heading(heading) @ tilt_matrix(beta, theta)
+    f_l, omega_l = unaccelerated_motion(heading, speed, lat_rad, alt_m)
+    out = Kinematics(heading_rad=heading, speed_mps=speed, mat_lb=mat_lb,
+                     omega_ib_b=mat_lb.T @ omega_l, f_ib_b=mat_lb.T @ f_l,
+                     temperature_c=temperature_c)
+    for arr in (out.mat_lb, out.omega_ib_b, out.f_ib_b):
+        arr.setflags(write=False)
+    return out
