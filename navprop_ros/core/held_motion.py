@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.earth import OMEGA_IE, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.model import Kinematics
-from navprop_ros.core.rotations import mat_lb_from_heading, rot_y, rot_z, tilt_matrix
+from navprop_ros.core.rotations import level_tilt, mat_lb_from_euler, rot_y
 
 __all__ = ['HoldSteps', 'DEFAULT_HOLD_STEPS', 'EXACT', 'held_kinematics', 'quantise', 'tilt_angles',
            'unaccelerated_motion']
@@ -96,8 +96,7 @@ def tilt_angles(mat_lb: NDArray[np.float64]) -> tuple[float, float]:
         ``mat_lb = mat_lb_from_heading(h) @ tilt_matrix(beta, theta)`` for the
         heading ``h`` of the forward axis (:func:`~navprop_ros.core.rotations.tilt_matrix`).
     """
-    fwd = mat_lb[:, 0]
-    tilt = rot_z(-math.atan2(fwd[1], fwd[0])) @ mat_lb
+    tilt = level_tilt(mat_lb)
     theta = math.atan2(tilt[2, 0], tilt[0, 0])
     rolled = rot_y(theta) @ tilt
     return math.atan2(rolled[2, 1], rolled[1, 1]), theta
@@ -173,7 +172,7 @@ def _held_motion(heading: float, speed: float, beta: float, theta: float,
     object, so the forecast does not redo the earth-rate and transport-rate
     algebra at each tick.
     """
-    mat_lb = mat_lb_from_heading(heading) @ tilt_matrix(beta, theta)
+    mat_lb = mat_lb_from_euler(heading, beta, theta)
     f_l, omega_l = unaccelerated_motion(heading, speed, lat_rad, alt_m)
     out = Kinematics(heading_rad=heading, speed_mps=speed, mat_lb=mat_lb,
                      omega_ib_b=mat_lb.T @ omega_l, f_ib_b=mat_lb.T @ f_l,

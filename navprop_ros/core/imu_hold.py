@@ -6,12 +6,10 @@ The engine holds the newest sample (zero-order hold); the matrices are built
 only when a propagation step reads them, not per message.
 """
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, rot_z
+from navprop_ros.core.rotations import heading_from_mat_lb, level_tilt, mat_from_quaternion
 
 __all__ = ['ImuHold']
 
@@ -82,8 +80,7 @@ class ImuHold:
             mat_lb = mat_from_quaternion(*self.quaternion) @ mat_bi.T
             if self.heading_from_imu:
                 heading = heading_from_mat_lb(mat_lb)
-            fwd = mat_lb[:, 0]
-            self.tilt = rot_z(-math.atan2(fwd[1], fwd[0])) @ mat_lb
+            self.tilt = level_tilt(mat_lb)
         if self.omega is not None:
             self.omega_b = mat_bi @ np.array(self.omega)
         if self.force is not None:

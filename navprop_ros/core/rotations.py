@@ -23,7 +23,7 @@ from navprop_ros.core.errors import ConfigError
 __all__ = [
     'rot_x', 'rot_y', 'rot_z', 'mat_lb_from_heading', 'mat_lb_from_euler',
     'tilt_matrix', 'heading_from_mat_lb', 'nearest_rotation',
-    'check_rotation', 'mat_from_rpy', 'mat_from_quaternion',
+    'check_rotation', 'level_tilt', 'mat_from_rpy', 'mat_from_quaternion',
 ]
 
 
@@ -111,6 +111,22 @@ def heading_from_mat_lb(mat_lb: NDArray[np.float64]) -> float:
     """
     forward_l = mat_lb[:, 0]
     return math.atan2(forward_l[0], forward_l[1]) % (2.0 * math.pi)
+
+
+def level_tilt(mat_lb: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the attitude without its heading: roll and pitch only, (3, 3).
+
+    ``mat_lb`` turned about the vertical so that its forward axis points
+    east in the level projection, i.e. ``tilt`` with ``mat_lb =
+    rot_z(psi) @ tilt`` for the forward axis' azimuth ``psi`` from east.
+
+    Parameters
+    ----------
+    mat_lb : ndarray, shape (3, 3)
+        FLU body to ENU level.
+    """
+    fwd = mat_lb[:, 0]
+    return rot_z(-math.atan2(fwd[1], fwd[0])) @ mat_lb
 
 
 def mat_from_rpy(roll_rad: float, pitch_rad: float, yaw_rad: float) -> NDArray[np.float64]:
