@@ -184,20 +184,20 @@ _TIME = struct.Struct('<iI')
 _PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
 
 
-@functools.lru_cache(maxsize=1024)
-def _string_cdr(text: str) -> bytes:
+def _string_bytes(text: str) -> bytes:
     """Return a CDR string without its alignment: length (with the NUL), UTF-8, NUL."""
     data = text.encode('utf-8')
     return _U32.pack(len(data) + 1) + data + b'\x00'
 
 
+#: the keys are a fixed set: each encoded once
+_string_cdr = functools.lru_cache(maxsize=1024)(_string_bytes)
+
+
 def _put_string(buf: bytearray, text: str) -> None:
     """Append a 4-aligned CDR string (the stream's data start after the 4-byte header)."""
     buf += _PADS[-len(buf) % 4]
-    data = text.encode('utf-8')
-    buf += _U32.pack(len(data) + 1)
-    buf += data
-    buf += b'\x00'
+    buf += _string_bytes(text)
 
 
 def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
@@ -228,13 +228,10 @@ def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
         _put_string(buf, text)
     buf += _PADS[-len(buf) % 4]
     buf += _U32.pack(len(status.values))
-    pads, pack, key_cdr = _PADS, _U32.pack, _string_cdr
+    pads, key_cdr, value_cdr = _PADS, _string_cdr, _string_bytes
     for key, value in status.values:  # _put_string inlined: ~60 pairs at every tick
         buf += pads[-len(buf) % 4]
         buf += key_cdr(key)
         buf += pads[-len(buf) % 4]
-        data = value.encode('utf-8')
-        buf += pack(len(data) + 1)
-        buf += data
-        buf += b'\x00'
+        buf += value_cdr(value)
     return bytes(buf)
