@@ -323,12 +323,6 @@ def _term_sum(a: NDArray[np.float64], b: NDArray[np.float64], count: int) -> NDA
 def _repeat(total: _Total, count: int) -> RunMaps:
     """Return the maps of ``count`` horizons that add no time: the total each."""
     rows = total.phi_j[:, :2]
-    block = _pair_sum(rows @ total.q_j, rows).sum(axis=0)
+    block = _term_sum(rows @ total.q_j, rows, 1)[0]
     return (np.repeat(total.phi[None, :2], count, 0), np.repeat(total.gamma[None, :2], count, 0),
             np.repeat(rows[:, None], count, 1), np.repeat(block[None], count, 0))
-
-
-def _pair_sum(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return ``a b^T`` over the last axis for stacks of two rows, (..., 2, 2)."""
-    out: NDArray[np.float64] = np.sum(a[..., :, None, :] * b[..., None, :, :], axis=-1)
-    return out
