@@ -171,13 +171,23 @@ class InputRouter:
         results: list[FeedResult] = []
         if self.use_header:
             ahead = batch.stamps - receive_s > self.max_ahead_s
-            if np.any(ahead):
+            if ahead.any():
                 results.append(self.engine.reject(
                     'imu', 'future_stamp', f'imu header stamps more than max_dt_s = '
                     f'{self.max_ahead_s:g} s ahead of their receive time', int(ahead.sum())))
                 batch, receive_s, events = _drop_rows(batch, receive_s, events, ~ahead)
+        if not results and _all_fields(batch):
+            # the common case: one run of messages that carry every field
+            return self.engine.on_imu_batch(
+                batch.stamps if self.use_header else receive_s, quaternion=batch.quaternion,
+                omega=batch.omega, force=batch.force, interleaved=events)
+        self._feed_runs(batch, receive_s, events, results)
+        return combine(results)
+
+    def _feed_runs(self, batch: ImuBatch, receive_s: NDArray[np.float64], events: Interleaved,
+                   results: list[FeedResult]) -> None:
+        """Feed a batch as runs of messages that carry the same fields; append the results."""
         masks = np.stack([batch.has_quaternion, batch.has_omega, batch.has_force], axis=1)
-        # runs of messages that carry the same fields
         change = np.flatnonzero(np.any(masks[1:] != masks[:-1], axis=1)) + 1
         bounds = [0, *change.tolist(), len(batch)]
         for start, stop in zip(bounds[:-1], bounds[1:]):
@@ -193,7 +203,6 @@ class InputRouter:
                 omega=batch.omega[start:stop] if has_w else None,
                 force=batch.force[start:stop] if has_f else None,
                 interleaved=events.within(start, stop, last=stop == len(batch))))
-        return combine(results)
 
     # -- handlers ------------------------------------------------------------------
     def _on_imu(self, msg: Any, stamp: float) -> FeedResult:
@@ -237,6 +246,14 @@ class InputRouter:
             return self.engine.reject('fix', 'bad_position', problem)
         return self.engine.on_fix(stamp, fix_covariance_m2(msg), latitude_deg=float(msg.latitude),
                                   altitude_m=float(msg.altitude))
+
+
+def _all_fields(batch: ImuBatch) -> bool:
+    """Return True if a non-empty batch's every message carries all three fields."""
+    n = len(batch)
+    count = np.count_nonzero
+    return bool(n and count(batch.has_quaternion) == n and count(batch.has_omega) == n
+                and count(batch.has_force) == n)
 
 
 def _drop_rows(batch: ImuBatch, receive_s: NDArray[np.float64], events: Interleaved,

@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 from navprop_ros.core.config import EngineConfig
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.imu_hold import ImuHold
-from navprop_ros.core.inputs import batch_all_valid, batch_reason_codes, BATCH_REASONS, \
-    ImuLimits, StampGuard
+from navprop_ros.core.inputs import batch_all_valid, batch_plainly_valid, \
+    batch_reason_codes, BATCH_REASONS, ImuLimits, StampGuard
 from navprop_ros.core.interleave import HEADING, Interleaved
 from navprop_ros.core.model import ErrorModel
 from navprop_ros.core.results import FeedResult, Rejection, ResultBuilder, Tally
@@ -89,13 +89,48 @@ class ImuBatchPath:
         events = Interleaved.empty() if interleaved is None else interleaved
         out = ResultBuilder()
         if (self.model is None and self.config.heading_from_imu) or self._rebase \
-                or self._align_next or self._has_future(stamps):
-            # alignment or a rebase happens inside the batch, or a stamp may be refused
-            # as too far ahead (which the vectorised checks do not judge): per sample
+                or self._align_next:
+            # alignment or a rebase happens inside the batch: per sample
+            self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
+        elif self._plain(stamps, quaternion, omega, force):
+            self._imu_plain(stamps, (quaternion, omega, force), events, out)
+        elif self._has_future(stamps):
+            # a stamp may be refused as too far ahead (which the vectorised checks do
+            # not judge): per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         else:
             self._imu_vectorised(stamps, quaternion, omega, force, events, out)
         return self.tally.add(out.build())
+
+    def _plain(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,
+               force: Rows) -> bool:
+        """Return True for the common batch that needs no per-sample judgement.
+
+        Every sample passes the checks (:func:`batch_plainly_valid`), the
+        first is neither late nor a time jump nor too far ahead of the
+        clock, and no step between samples exceeds ``max_dt_s`` or
+        ``max_future_s``. False says nothing: the general path judges.
+        """
+        if not stamps.size:
+            return False
+        config = self.config
+        ahead = float(stamps[0]) - self._now
+        if not (0.0 <= ahead <= config.max_dt_s and ahead <= config.max_future_s):
+            return False
+        largest = batch_plainly_valid(stamps, self.guard.last('imu'), quaternion, omega, force,
+                                      self.limits)
+        return largest is not None and largest <= config.max_dt_s \
+            and largest <= config.max_future_s
+
+    def _imu_plain(self, stamps: NDArray[np.float64], fields: tuple[Rows, Rows, Rows],
+                   events: Interleaved, out: ResultBuilder) -> None:
+        """Advance over a batch :meth:`_plain` found plain: all accepted, none late, no jump."""
+        n = stamps.size
+        out.accept('imu', n)
+        self.guard.accept('imu', float(stamps[-1]))
+        # with every sample accepted, an input's position among them is its index
+        self._batch_advance(stamps, np.arange(n), 0, events.index.tolist(), events, fields,
+                            out, [n])
 
     def _has_future(self, stamps: NDArray[np.float64]) -> bool:
         """Return True if a sample may lie beyond ``max_future_s`` ahead of the clock."""
@@ -149,7 +184,7 @@ class ImuBatchPath:
         # the interleaved inputs by position among the accepted samples
         positions = np.searchsorted(accepted, events.index).tolist()
         self._batch_advance(times, accepted, late, positions, events,
-                            (quaternion, omega, force), out)
+                            (quaternion, omega, force), out, self._jumps(times, late))
 
     def _jumps(self, times: NDArray[np.float64], late: int) -> list[int]:
         """Return the positions of the samples that jump beyond ``max_dt_s``, and N."""
@@ -164,23 +199,26 @@ class ImuBatchPath:
 
     def _batch_advance(self, times: NDArray[np.float64], rows: NDArray[np.int64], late: int,
                        positions: list[int], events: Interleaved,
-                       fields: tuple[Rows, Rows, Rows], out: ResultBuilder) -> None:
+                       fields: tuple[Rows, Rows, Rows], out: ResultBuilder,
+                       jumps: list[int]) -> None:
         """Advance over the accepted samples ``times`` (rows ``rows`` of the batch).
 
         Only a sample that passes a grid point or jumps beyond ``max_dt_s``,
         and an interleaved input, does anything but move the clock; each is
         taken as the per-sample path would, holding the sample before it.
         ``positions[j]``: interleaved input ``j`` comes before accepted sample
-        ``positions[j]``.
+        ``positions[j]``; ``jumps``: the samples that jump, then N
+        (:meth:`_jumps`).
         """
         size = times.size
-        jumps = self._jumps(times, late)
+        newest = float(times[-1]) if size else math.inf
         calls = positions + [size + 1]
         j = c = k = 0
         while True:
             crossing = size
-            if self.model is not None:
-                crossing = max(k, int(np.searchsorted(times, self.grid.next_point())))
+            point = self.grid.next_point() if self.model is not None else math.inf
+            if point <= newest:  # else no sample reaches the next grid point
+                crossing = max(k, int(np.searchsorted(times, point)))
             while jumps[j] < k:
                 j += 1
             event = min(crossing, jumps[j], calls[c])

@@ -24,8 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ['QUATERNION_TOLERANCE', 'BATCH_REASONS', 'StampGuard', 'ImuLimits',
-           'imu_sample_problem', 'batch_all_valid', 'batch_reason_codes', 'fix_covariance',
-           'NO_LIMITS', 'floor_covariance']
+           'imu_sample_problem', 'batch_all_valid', 'batch_plainly_valid', 'batch_reason_codes',
+           'fix_covariance', 'NO_LIMITS', 'floor_covariance']
 
 #: a quaternion whose norm differs from 1 by more than this is rejected
 QUATERNION_TOLERANCE = 1e-2
@@ -33,6 +33,9 @@ QUATERNION_TOLERANCE = 1e-2
 #: the reason codes of :func:`batch_reason_codes` (0: accepted)
 BATCH_REASONS = {1: 'non_finite', 2: 'non_unit_quaternion', 3: 'time_repeat',
                  4: 'time_backwards', 5: 'out_of_range'}
+
+#: the largest finite float64
+_LARGEST_FLOAT = float(np.finfo(np.float64).max)
 
 #: a fix variance beyond this (a 1e6 m sigma) is not a position update
 _MAX_FIX_VARIANCE_M2 = 1e12
@@ -138,6 +141,55 @@ def batch_all_valid(stamps: NDArray[np.float64], last: float, quaternion: Rows,
         if group is not None and group.size and not float(np.max(np.abs(group))) <= limit:
             return False
     return bool(math.isfinite(stamps[-1]))
+
+
+def batch_plainly_valid(stamps: NDArray[np.float64], last: float, quaternion: Rows,
+                        omega: Rows, force: Rows,
+                        limits: ImuLimits = NO_LIMITS) -> float | None:
+    """Return the largest step between samples if every one plainly passes, else None.
+
+    The fast path's check, a few reductions over the whole batch: a float
+    only where every sample passes the per-sample checks (where
+    :func:`batch_all_valid` is True, unless one of its sums overflows), and
+    None also where it cannot tell at once (a sum or a step that
+    overflows). The arguments are those of :func:`batch_all_valid`.
+
+    Returns
+    -------
+    float or None
+        ``max(diff(stamps))``, s (0 for one sample); None: judge the batch
+        with :func:`batch_all_valid` or :func:`batch_reason_codes`.
+    """
+    first = float(stamps[0])
+    # a sum is finite only if every term is; the steps between finite stamps raise nothing
+    if not first > last or not math.isfinite(float(np.add.reduce(stamps))):
+        return None
+    largest = 0.0
+    if stamps.size > 1:
+        steps = stamps[1:] - stamps[:-1]
+        if not float(np.minimum.reduce(steps)) > 0.0:
+            return None
+        largest = float(np.maximum.reduce(steps))
+    for group, limit in ((omega, limits.max_rate_rps), (force, limits.max_force_mps2)):
+        # NaN propagates to the maximum and fails the comparison
+        if group is not None and not float(np.maximum.reduce(np.abs(group), None)) <= \
+                min(limit, _LARGEST_FLOAT):
+            return None
+    if quaternion is not None and not _norms_plain(quaternion):
+        return None
+    return largest if math.isfinite(largest) else None
+
+
+def _norms_plain(quaternion: NDArray[np.float64]) -> bool:
+    """Return True if every row's norm is within :data:`QUATERNION_TOLERANCE` of 1.
+
+    ``|sqrt(x) - 1|`` rounds monotonically on each side of 1, so the
+    smallest and largest squared norms decide for every row (the same
+    numbers as :func:`batch_all_valid`'s).
+    """
+    squares = np.einsum('ij,ij->i', quaternion, quaternion)
+    return abs(math.sqrt(float(np.minimum.reduce(squares))) - 1.0) <= QUATERNION_TOLERANCE \
+        and abs(math.sqrt(float(np.maximum.reduce(squares))) - 1.0) <= QUATERNION_TOLERANCE
 
 
 def batch_reason_codes(stamps: NDArray[np.float64], last: float, quaternion: Rows,

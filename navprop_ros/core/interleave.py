@@ -11,7 +11,7 @@ vectorised path and sample by sample alike (:meth:`Interleaved.arrival`).
 """
 
 from dataclasses import dataclass
-from typing import Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,12 +53,14 @@ class Interleaved:
 
     @classmethod
     def empty(cls) -> 'Interleaved':
-        """Return no interleaved inputs."""
-        return cls.of(())
+        """Return no interleaved inputs (one shared, read-only instance)."""
+        return _EMPTY
 
     @classmethod
     def of(cls, items: Sequence[tuple[int, int, float]]) -> 'Interleaved':
         """Build from ``(index, kind, value)`` tuples in arrival order."""
+        if not items:
+            return _EMPTY
         return cls(index=np.array([i[0] for i in items], dtype=np.int64),
                    kind=np.array([i[1] for i in items], dtype=np.int8),
                    value=np.array([i[2] for i in items], dtype=np.float64))
@@ -73,6 +75,8 @@ class Interleaved:
         An input at ``stop`` belongs to the next run (before its first
         sample), unless this run is the ``last``.
         """
+        if not self.index.size:
+            return _EMPTY
         lo = int(np.searchsorted(self.index, start, side='left'))
         hi = self.index.size if last else int(np.searchsorted(self.index, stop, side='left'))
         return Interleaved(index=self.index[lo:hi] - start, kind=self.kind[lo:hi],
@@ -98,3 +102,15 @@ class Interleaved:
             yield True, k
         for rest in range(j, size):
             yield False, rest
+
+
+def _read_only(values: NDArray[Any]) -> NDArray[Any]:
+    """Return ``values`` made read-only (shared by every caller)."""
+    values.flags.writeable = False
+    return values
+
+
+#: no interleaved inputs (what :meth:`Interleaved.empty` returns)
+_EMPTY = Interleaved(index=_read_only(np.zeros(0, dtype=np.int64)),
+                     kind=_read_only(np.zeros(0, dtype=np.int8)),
+                     value=_read_only(np.zeros(0, dtype=np.float64)))

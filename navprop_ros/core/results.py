@@ -167,19 +167,26 @@ def combine(results: Iterable[FeedResult]) -> FeedResult:
     """Return the results of consecutive calls as one (in their order)."""
     snapshots: list[Snapshot] = []
     accepted = 0
-    rejected: Counter[str] = Counter()
-    counts: Counter[str] = Counter()
+    rejected: dict[str, int] = {}
+    counts: dict[str, int] = {}
     rejection: Rejection | None = None
     aligned_at: Linearisation | None = None
     for result in results:
         aligned_at = result.aligned_at or aligned_at
         snapshots += result.snapshots
         accepted += result.accepted
-        rejected.update(result.rejected)
-        counts.update(result.counts)
+        _add_counts(rejected, result.rejected)
+        _add_counts(counts, result.counts)
         rejection = result.rejection or rejection
-    return FeedResult(snapshots=tuple(snapshots), accepted=accepted, rejected=dict(rejected),
-                      rejection=rejection, counts=dict(counts), aligned_at=aligned_at)
+    return FeedResult(snapshots=tuple(snapshots), accepted=accepted, rejected=rejected,
+                      rejection=rejection, counts=counts, aligned_at=aligned_at)
+
+
+def _add_counts(total: dict[str, int], counts: Mapping[str, int]) -> None:
+    """Add ``counts`` into ``total`` key by key (a Counter's ``update``, first keys first)."""
+    get = total.get
+    for key, n in counts.items():
+        total[key] = get(key, 0) + n
 
 
 class ResultBuilder:
@@ -233,12 +240,12 @@ class Tally:
     """
 
     def __init__(self) -> None:
-        self._counters: Counter[str] = Counter()
+        self._counters: dict[str, int] = {}
         self.last_rejection: Rejection | None = None
 
     def add(self, result: FeedResult) -> FeedResult:
         """Count a result; return it unchanged."""
-        self._counters.update(result.counts)
+        _add_counts(self._counters, result.counts)
         if result.rejection is not None:
             self.last_rejection = result.rejection
         return result
@@ -250,4 +257,4 @@ class Tally:
 
     def __getitem__(self, key: str) -> int:
         """Return one counter (0 if never counted)."""
-        return self._counters[key]
+        return self._counters.get(key, 0)
