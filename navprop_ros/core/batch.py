@@ -143,8 +143,11 @@ class ImuBatchPath:
 
     def _take_interleaved(self, events: Interleaved, j: int, out: ResultBuilder) -> None:
         """Apply interleaved input ``j`` at the engine's clock."""
-        value = float(events.value[j])
-        if int(events.kind[j]) == HEADING:
+        self._take_entry(int(events.kind[j]), float(events.value[j]), out)
+
+    def _take_entry(self, kind: int, value: float, out: ResultBuilder) -> None:
+        """Apply an interleaved heading or speed (its kind code and value) at the clock."""
+        if kind == HEADING:
             self._take_heading(None, value, out)
         else:
             self._take_speed(None, value, out)
@@ -213,6 +216,7 @@ class ImuBatchPath:
         size = times.size
         newest = float(times[-1]) if size else math.inf
         calls = positions + [size + 1]
+        kinds, values = events.kind.tolist(), events.value.tolist()
         j = c = k = 0
         while True:
             crossing = size
@@ -230,7 +234,7 @@ class ImuBatchPath:
             if event > late:
                 self._now = max(self._now, float(times[event - 1]))
             if calls[c] == event:
-                self._take_interleaved(events, c, out)
+                self._take_entry(kinds[c], values[c], out)
                 c, k = c + 1, event
             elif event < size:
                 self._advance(float(times[event]), out)

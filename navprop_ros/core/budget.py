@@ -581,7 +581,10 @@ class BudgetEngine(ImuBatchPath):
         try:
             with np.errstate(over='ignore', invalid='ignore'):
                 self.model.propagate(step_s, kin)
-            ok = bool(np.all(np.isfinite(self.model.position_covariance())))
+                cov = self.model.position_covariance()
+                # a finite sum has finite terms (one that overflows is looked at in full)
+                ok = math.isfinite(float(np.add.reduce(cov, None))) \
+                    or bool(np.all(np.isfinite(cov)))
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             ok = False
         if not ok:

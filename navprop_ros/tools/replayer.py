@@ -349,13 +349,8 @@ class Replayer:
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=self.total, unit='msg', desc=Path(self.bag.path).name, leave=False)
-        progress_at = 2000
         try:
-            for topic, msgtype, t_ns, raw in self.bag.raw_messages(self.inputs.read_topics):
-                self.step(topic, msgtype, t_ns, raw)
-                if bar is not None and self.read >= progress_at:
-                    bar.update(self.read - bar.n)
-                    progress_at = self.read + 2000
+            self._feed_all(bar)
             self.flush()
         except KeyboardInterrupt:
             return False
@@ -363,6 +358,24 @@ class Replayer:
             if bar is not None:
                 bar.close()
         return True
+
+    def _feed_all(self, bar: Any) -> None:
+        """Take every message of the bag, as :meth:`step` does; IMU runs are gathered inline."""
+        imu_topic = self.imu_topic if self.fast_imu else None
+        raws, log_ns = self._run.raws, self._run.log_ns
+        progress_at = 2000
+        for topic, msgtype, t_ns, raw in self.bag.raw_messages(self.inputs.read_topics):
+            if topic == imu_topic:
+                raws.append(raw)
+                log_ns.append(t_ns)
+                if len(raws) < BATCH:
+                    continue  # nothing fed, nothing to show
+                self.flush()
+            else:
+                self.step(topic, msgtype, t_ns, raw)
+            if bar is not None and self.read >= progress_at:
+                bar.update(self.read - bar.n)
+                progress_at = self.read + 2000
 
     # -- results -----------------------------------------------------------------------
     def epochs(self) -> list[Epoch]:

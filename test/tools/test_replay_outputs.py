@@ -150,3 +150,62 @@ def test_budget_plot_tells_the_story(tmp_path):
     np.testing.assert_allclose(forecast['time to update'].get_ydata(),
                                np.minimum(np.array(ttu) / 60.0, 120.0))
     assert list(forecast['warning lead 10 min'].get_ydata()) == [10.0, 10.0]
+
+
+def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
+    """Return the six output messages of a snapshot serialised by rosbags, by topic."""
+    from navprop_ros.diagnostics import budget_status
+    from navprop_ros.msgconv import pose_covariance36, time_msg
+    t = TYPESTORE.types
+    stamp = time_msg(snap.stamp_s, t['builtin_interfaces/msg/Time'])
+    pose = t['geometry_msgs/msg/Pose'](
+        position=t['geometry_msgs/msg/Point'](x=xyz[0], y=xyz[1], z=xyz[2]),
+        orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+    report = budget_status(snap, threshold_m=threshold_m, quantity=quantity)
+    kv = t['diagnostic_msgs/msg/KeyValue']
+    msgs = {
+        '/navprop/covariance': t['geometry_msgs/msg/PoseWithCovarianceStamped'](
+            header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id),
+            pose=t['geometry_msgs/msg/PoseWithCovariance'](
+                pose=pose, covariance=np.array(pose_covariance36(snap)))),
+        '/navprop/horizontal_error': t['std_msgs/msg/Float64'](data=snap.radius_m),
+        '/navprop/error_bound': t['std_msgs/msg/Float64'](data=snap.bound_m),
+        '/navprop/time_to_update': t['std_msgs/msg/Float64'](data=snap.time_to_update_s),
+        '/navprop/update_needed': t['std_msgs/msg/Bool'](data=snap.update_needed),
+        '/diagnostics': t['diagnostic_msgs/msg/DiagnosticArray'](
+            header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=''),
+            status=[t['diagnostic_msgs/msg/DiagnosticStatus'](
+                level=report.level, name=report.name, message=report.message,
+                hardware_id=report.hardware_id,
+                values=[kv(key=k, value=v) for k, v in report.values])]),
+    }
+    return {topic: bytes(TYPESTORE.serialize_cdr(msg, OUTPUT_TOPICS[topic]))
+            for topic, msg in msgs.items()}
+
+
+@pytest.mark.parametrize('frame_id', ['', 'm', 'map', 'odom', 'base_lnk', 'navprop_map'])
+def test_output_bag_writes_the_bytes_of_rosbags_serialiser(tmp_path, frame_id):
+    """Every output message, written as CDR directly, is byte for byte rosbags' own."""
+    from types import SimpleNamespace
+
+    from navprop_ros.position import VehiclePosition
+    position = VehiclePosition()
+    out = OutputBag(tmp_path / 'outputs', frame_id, threshold_m=400.0, quantity='bound',
+                    position=position)
+    snaps = [_snap(k) for k in range(3)]
+    where = []
+    for k, snap in enumerate(snaps):
+        if k:  # an odometry position, then another
+            point = SimpleNamespace(x=12.5 * k, y=-3.25, z=0.1 * k)
+            position.take('odom', SimpleNamespace(pose=SimpleNamespace(
+                pose=SimpleNamespace(position=point))))
+        where.append(position.xyz())
+        out.write(snap)
+    out.close()
+    got: dict[str, list] = {}
+    with AnyReader([tmp_path / 'outputs'], default_typestore=TYPESTORE) as reader:
+        for conn, _, raw in reader.messages():
+            got.setdefault(conn.topic, []).append(bytes(raw))
+    for k, snap in enumerate(snaps):
+        want = _rosbags_outputs(snap, frame_id, where[k], 400.0, 'bound')
+        assert {topic: raws[k] for topic, raws in got.items()} == want
