@@ -11,7 +11,7 @@ fixed map of the state now: ``S_h = Phi_h S + Gamma_h``. A
 reads (east-north position), built once per kinematics and horizon set from
 the same step
 transitions :meth:`~navprop_ros.core.full_model.FullModel.propagate` uses.
-Each forecast is then a few batched matrix products. It is the stepped
+Each forecast is then a few matrix products and dot products of rows. It is the stepped
 forecast (copy, propagate, read) reassociated: equal to rounding.
 """
 
@@ -46,14 +46,16 @@ class ForecastPlan:
 
     Attributes
     ----------
-    nav : ndarray, shape (H * 2, 9)
+    nav : ndarray, shape (2 * H, 9)
         The east-north position rows of ``Phi_h`` (m per unit state), applied
-        to the navigation state now, horizon after horizon.
-    inputs : ndarray, shape (H, 2, 24)
-        The same rows of ``Gamma_h``: the east-north position response to
-        each unit random constant over the horizon, m.
-    noise_nav : ndarray, shape (H, m, 2, 12)
-        East-north position rows of each noise term's ``Phi_j,h``.
+        to the navigation state now: the east rows of every horizon, then the
+        north rows (so that a product with the state gives each component's
+        horizons contiguous).
+    inputs : ndarray, shape (2 * H, 24)
+        The same rows of ``Gamma_h``, laid out as :attr:`nav`: the east-north
+        position response to each unit random constant over the horizon, m.
+    noise_nav : ndarray, shape (m, 2 * H, 12)
+        The same rows of each noise term's ``Phi_j,h``, laid out as :attr:`nav`.
     noise_added : ndarray, shape (H, 2, 2)
         East-north block of the noise covariance added over the horizon,
         summed over the terms, m^2.
@@ -103,10 +105,9 @@ class ForecastPlan:
                 parts.append(run)
         phi_h, gamma_h, noise_rows, noise_added = (np.concatenate(arrs, axis=axis) for arrs, axis
                                                    in zip(zip(*parts), (0, 0, 1, 0)))
-        n_h = phi_h.shape[0]
-        plan = cls(nav=phi_h.reshape(n_h * 2, -1), inputs=gamma_h,
-                   noise_nav=noise_rows.reshape(phi_j.shape[0], 2 * n_h, phi_j.shape[-1]),
-                   noise_added=noise_added)
+        plan = cls(nav=_by_component(phi_h), inputs=_by_component(gamma_h),
+                   noise_nav=_by_component(noise_rows),
+                   noise_added=np.ascontiguousarray(noise_added))
         for arr in (plan.nav, plan.inputs, plan.noise_nav, plan.noise_added):
             arr.setflags(write=False)
         return plan
@@ -114,35 +115,82 @@ class ForecastPlan:
     def covariances(self, model: PlannedModel) -> NDArray[np.float64]:
         """Return the east-north covariance (H, 2, 2) of ``model``'s state at each horizon, m^2.
 
-        Three stacked products per horizon: ``(pos sigma)(pos sigma)^T``
-        (``pos = Phi_h S + Gamma_h``, the position rows only), ``(Phi_h
-        P_fix) Phi_h^T`` and, the noise terms side by side (their rows laid
-        out by horizon once per plan), ``(Phi_j,h P_j) Phi_j,h^T``.
+        Each part is the rows ``A_h`` of a map times a covariance times
+        ``A_h^T``: of the random constants ``(pos sigma)(pos sigma)^T`` (``pos
+        = Phi_h S + Gamma_h``, the position rows only, the constants of zero
+        sigma left out), of the fix part ``(Phi_h P_fix) Phi_h^T`` (skipped
+        while ``P_fix`` is zero, which adds exactly nothing) and of each
+        noise term ``(Phi_j,h P_j) Phi_j,h^T``. One product per part gives the
+        left factors of all horizons; the 2 x 2 outputs are then dot products
+        of rows (:func:`_row_dots`), the rows being laid out by component.
 
         Parameters
         ----------
         model : PlannedModel
             The model now (read, not changed).
         """
-        n_h = self.inputs.shape[0]
-        pos = (self.nav @ model.sens).reshape(n_h, 2, -1) + self.inputs
-        scaled = pos * model.sigma
-        cov: NDArray[np.float64] = scaled @ scaled.mT
-        cov += (self.nav @ model.cov_fix).reshape(n_h, 2, -1) @ self._nav_rows.mT
+        active, inputs = self._scaled_inputs(model.sigma)
+        scaled = self.nav @ (model.sens[:, active] * model.sigma[active])
+        scaled += inputs
+        diag, cross = _row_dots(scaled, scaled)
+        if model.cov_fix.any():
+            more = _row_dots(self.nav @ model.cov_fix, self.nav)
+            diag += more[0]
+            cross += more[1]
         if self.noise_nav.shape[0]:
-            cov += _by_horizon(self.noise_nav @ model.noise_cov, n_h) @ self._noise_rows.mT
+            more = _row_dots(self.noise_nav @ model.noise_cov, self.noise_nav)
+            diag += more[0].sum(axis=0)
+            cross += more[1].sum(axis=0)
+        n_h = cross.shape[-1]
+        cov = np.empty((n_h, 2, 2))
+        cov[:, 0, 0], cov[:, 1, 1] = diag[:n_h], diag[n_h:]
+        cov[:, 0, 1] = cov[:, 1, 0] = cross
+        if self.noise_nav.shape[0]:
             cov += self.noise_added
         return cov
 
-    @functools.cached_property
-    def _nav_rows(self) -> NDArray[np.float64]:
-        """:attr:`nav` by horizon, (H, 2, 9)."""
-        return self.nav.reshape(self.inputs.shape[0], 2, -1)
+    def _scaled_inputs(self, sigma: NDArray[np.float64]
+                       ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """Return the columns of nonzero ``sigma`` and :attr:`inputs`' of them times sigma.
+
+        Cached per ``sigma`` (the model's, fixed once it is built).
+        """
+        key = sigma.tobytes()
+        found = self._by_sigma.get(key)
+        if found is None:
+            active = np.flatnonzero(sigma)
+            found = (active, np.ascontiguousarray(self.inputs[:, active] * sigma[active]))
+            self._by_sigma.clear()  # one model per plan: keep the last only
+            self._by_sigma[key] = found
+        return found
 
     @functools.cached_property
-    def _noise_rows(self) -> NDArray[np.float64]:
-        """:attr:`noise_nav` by horizon, the terms side by side: (H, 2, m * 12)."""
-        return _by_horizon(self.noise_nav, self.inputs.shape[0])
+    def _by_sigma(self) -> dict[bytes, tuple[NDArray[np.intp], NDArray[np.float64]]]:
+        """Return the cache of :meth:`_scaled_inputs` (empty at first)."""
+        return {}
+
+
+def _row_dots(left: NDArray[np.float64], right: NDArray[np.float64]
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the dot products of the rows that make ``left_h right_h^T`` per horizon.
+
+    ``left`` and ``right`` are (..., 2 * H, d) with the rows laid out by
+    component, as :attr:`ForecastPlan.nav`; ``left_h right_h^T`` must be
+    symmetric (``left = right M``, ``M`` symmetric). Returns the diagonal
+    (..., 2 * H): east-east of each horizon, then north-north; and the
+    east-north product (..., H).
+    """
+    n_h = left.shape[-2] // 2
+    diag = np.vecdot(left, right)
+    cross = np.vecdot(left[..., :n_h, :], right[..., n_h:, :])
+    return diag, cross
+
+
+def _by_component(rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return rows (..., H, 2, d) laid out east rows first: (..., 2 * H, d), contiguous."""
+    *lead, n_h, _, d = rows.shape
+    out = np.ascontiguousarray(np.swapaxes(rows, -2, -3)).reshape(*lead, 2 * n_h, d)
+    return out
 
 
 def _by_horizon(rows: NDArray[np.float64], n_h: int) -> NDArray[np.float64]:
