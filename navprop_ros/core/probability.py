@@ -13,8 +13,9 @@ probability ``p``. For ``x ~ N(0, diag(l1, l2))`` with ``l1 >= l2`` and
 which is smooth in ``u`` and integrated by Gauss-Legendre over the part of
 ``u`` where ``|x1| < 8.5 sqrt(l1)`` (the rest is below double precision). ``r``
 follows from a table of ``r / sqrt(l1)`` against the axis ratio (regula falsi
-between the 1-D and the circular radius) refined by secant steps. No circular
-approximation is made.
+between the 1-D and the circular radius) refined by Halley steps, whose
+derivatives are the closed-form density of ``|x|``. No circular approximation
+is made.
 """
 
 import functools
@@ -22,7 +23,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import erf, ndtri  # type: ignore[import-untyped]
+from scipy.special import erf, i0e, i1e, ndtri  # type: ignore[import-untyped]
 
 from navprop_ros.core.errors import ConfigError
 
@@ -148,7 +149,11 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
 
     The radius scales with the major-axis sigma and depends otherwise only on
     the axis ratio, so a cached table per probability gives a starting value
-    that a few secant steps on the exact containment probability refine.
+    (:func:`_table_start`) that Halley steps on the exact containment
+    probability refine (:func:`_halley_step`: the quadrature's value, the
+    closed-form density of the radius and its slope). A step below
+    :data:`_LAST_STEP` of the radius leaves an error of the order of its
+    cube: the radius is then exact to rounding.
 
     Parameters
     ----------
@@ -163,7 +168,7 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
         Radius, m (0 for a zero covariance).
     """
     p = check_probability(probability)
-    s1, s2 = (float(x) for x in _principal_sigmas(cov))
+    s1, s2 = _principal_sigmas_scalar(cov)
     if not math.isfinite(s1):
         raise ConfigError('covariance is not finite')
     if s1 == 0.0:
@@ -171,18 +176,70 @@ def horizontal_radius(cov: NDArray[np.float64], probability: float = 0.95) -> fl
     ratio = min(1.0, s2 / s1)
     if ratio < 1e-6:
         return s1 * float(ndtri(0.5 * (1.0 + p)))
-    # secant steps from the table value: they need no derivative, whose
-    # quadrature around a thin ellipse would be the weak part
-    r = s1 * float(np.interp(ratio, _RATIOS, _radius_table(p)))
-    f = _containment_scalar(s1, s2, r) - p
-    r_prev = r * (1.0 + 1e-6)
-    f_prev = _containment_scalar(s1, s2, r_prev) - p
+    r = s1 * _table_start(_radius_table(p), ratio)
     for _ in range(8):
-        if abs(f) < 1e-14 or f == f_prev:
+        step = _halley_step(s1, s2, r, p)
+        r -= step
+        if abs(step) <= _LAST_STEP * r:
             break
-        r, r_prev, f_prev = r - f * (r - r_prev) / (f - f_prev), r, f
-        f = _containment_scalar(s1, s2, r) - p
     return r
+
+
+#: a Halley step below this fraction of the radius is the last: the error left is of the order
+#: of its cube (times at most ~1e4, thin ellipses at low probability), below 1e-14
+_LAST_STEP = 1e-6
+
+
+def _principal_sigmas_scalar(cov: NDArray[np.float64]) -> tuple[float, float]:
+    """Return :func:`_principal_sigmas` of one covariance, on plain floats (the same values)."""
+    a, b, c = float(cov[0, 0]), 0.5 * (float(cov[0, 1]) + float(cov[1, 0])), float(cov[1, 1])
+    mean = 0.5 * (a + c)
+    d = a - c
+    half = math.sqrt(0.25 * (d * d) + b * b)
+    return math.sqrt(max(mean + half, 0.0)), math.sqrt(max(mean - half, 0.0))
+
+
+def _table_start(table: NDArray[np.float64], ratio: float) -> float:
+    """Return ``r / s1`` at ``ratio`` from :func:`_radius_table`, cubic in the four nearest rows.
+
+    Lagrange through rows ``i .. i + 3`` around ``ratio`` (kept inside the
+    table); within about 1e-7 of the exact value except for the thinnest
+    ellipses at low probability, where the Halley steps of
+    :func:`horizontal_radius` take one step more.
+    """
+    x = ratio * (_RATIOS.size - 1)
+    i = min(max(int(x) - 1, 0), _RATIOS.size - 4)
+    t = x - i
+    y0, y1, y2, y3 = (float(v) for v in table[i:i + 4])
+    return (-y0 * (t - 1.0) * (t - 2.0) * (t - 3.0) + 3.0 * y1 * t * (t - 2.0) * (t - 3.0)
+            - 3.0 * y2 * t * (t - 1.0) * (t - 3.0) + y3 * t * (t - 1.0) * (t - 2.0)) / 6.0
+
+
+def _halley_step(s1: float, s2: float, r: float, p: float) -> float:
+    """Return the Halley step on ``P(|x| <= r) - p`` for principal sigmas ``s1 >= s2 > 0`` (m).
+
+    The value is the exact quadrature (:func:`_containment_scalar`); the
+    derivative is the density of the radius ``|x|``, in closed form::
+
+        g(r) = r / (s1 s2) exp(-r^2 / (2 s1^2)) i0e(b r^2),
+        b = (1 / s2^2 - 1 / s1^2) / 4
+
+        g'(r) / g(r) = 1 / r - r / s1^2 + 2 b r (i1e(b r^2) / i0e(b r^2) - 1)
+
+    (``i0e``, ``i1e``: the exponentially scaled modified Bessel functions).
+    0 if the density is not positive and finite (the step cannot be taken).
+    """
+    f = _containment_scalar(s1, s2, r) - p
+    beta = 0.25 * (1.0 / (s2 * s2) - 1.0 / (s1 * s1))
+    x = beta * r * r
+    i0, i1 = float(i0e(x)), float(i1e(x))
+    density = r / (s1 * s2) * math.exp(-0.5 * (r / s1) ** 2) * i0
+    if not 0.0 < density < math.inf:
+        return 0.0
+    newton = f / density
+    slope = 1.0 / r - r / (s1 * s1) + 2.0 * beta * r * (i1 / i0 - 1.0)
+    halley = 1.0 - 0.5 * newton * slope
+    return newton / halley if halley > 0.5 else newton
 
 
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
@@ -191,7 +248,7 @@ _SQRT_2PI = math.sqrt(2.0 * math.pi)
 def _containment_scalar(s1: float, s2: float, r: float) -> float:
     """Return :func:`containment_probability` (96 nodes) for one ``s1 > 0``, ``r > 0``.
 
-    The same quadrature on plain floats: the secant loop calls it for every
+    The same quadrature on plain floats: the Halley steps call it for every
     radius, where the broadcasting version's overhead dominates.
     """
     x, w = _quadrature(96)

@@ -64,3 +64,31 @@ def test_table_radii_hold_their_probability(p):
     assert radii[-2] == pytest.approx(2.0 * math.sqrt(-2 * math.log(1 - p)), rel=1e-12)
     assert radii[-1] == pytest.approx(3.0 * norm.ppf(0.5 + 0.5 * p), rel=1e-12)
     np.testing.assert_allclose(containment_probability(covs[:-1], exact[:-1]), p, atol=2e-7)
+
+
+
+@pytest.mark.parametrize('p', [0.01, 0.3, 0.95, 0.999])
+@pytest.mark.parametrize('ratio', [2e-6, 3e-4, 0.01, 0.3, 0.9])
+def test_exact_radius_to_rounding(p, ratio):
+    """The exact radius is the root of the exact probability to 1e-12 relative (thin ones too).
+
+    The table's start is refined by Halley steps until the last is below 1e-6
+    of the radius: the error left must be at rounding, not the step's size,
+    so the probability (the broadcasting quadrature) brackets ``p`` between
+    ``r (1 - 1e-12)`` and ``r (1 + 1e-12)``.
+    """
+    s1, angle = 40.0, 0.7
+    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    cov = rot @ np.diag([s1 ** 2, (ratio * s1) ** 2]) @ rot.T
+    radius = horizontal_radius(cov, p)
+    below, at, above = containment_probability(
+        np.stack([cov] * 3), radius * np.array([1.0 - 1e-12, 1.0, 1.0 + 1e-12]))
+    assert below < p < above
+    assert at == pytest.approx(p, abs=1e-14)
+
+
+@pytest.mark.parametrize('p', [0.01, 0.3, 0.95, 0.999])
+def test_circular_radius_to_rounding(p):
+    """Equal variances: the Rayleigh closed form to 1e-12 relative."""
+    assert horizontal_radius(np.eye(2) * 2.5, p) == pytest.approx(
+        math.sqrt(2.5) * math.sqrt(-2 * math.log1p(-p)), rel=1e-12)
