@@ -25,6 +25,7 @@ from navprop_ros.diagnostics import BudgetStatus
 from navprop_ros.msgconv import stamp_seconds
 
 __all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr',
+           'encode_float64_value_cdr', 'encode_bool_cdr', 'encode_pose_covariance_cdr',
            'encode_diagnostics_cdr', 'CDR_LE']
 
 #: the CDR encapsulation header of little-endian plain CDR
@@ -182,6 +183,8 @@ def encode_float64_cdr(values: NDArray[np.float64]) -> NDArray[np.uint8]:
 _U32 = struct.Struct('<I')
 _TIME = struct.Struct('<iI')
 _PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
+#: a string's NUL and the padding to the next 4-byte boundary, by its length (NUL included) mod 4
+_ENDS = (b'\x00', b'\x00\x00\x00\x00', b'\x00\x00\x00', b'\x00\x00')
 
 
 def _string_bytes(text: str) -> bytes:
@@ -190,8 +193,15 @@ def _string_bytes(text: str) -> bytes:
     return _U32.pack(len(data) + 1) + data + b'\x00'
 
 
-#: the keys are a fixed set: each encoded once
-_string_cdr = functools.lru_cache(maxsize=1024)(_string_bytes)
+def _padded_string(text: str) -> bytes:
+    """Return a CDR string that starts 4-aligned, padded to the next 4-byte boundary."""
+    data = text.encode('utf-8')
+    size = len(data) + 1
+    return _U32.pack(size) + data + _ENDS[size % 4]
+
+
+#: the keys are a fixed set and most values repeat from tick to tick: each encoded once
+_string_cdr = functools.lru_cache(maxsize=4096)(_padded_string)
 
 
 def _put_string(buf: bytearray, text: str) -> None:
@@ -206,8 +216,10 @@ def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
 
     The bytes a CDR serialiser writes for ``DiagnosticArray(header=(stamp,
     frame_id), status=[DiagnosticStatus(level, name, message, hardware_id,
-    values=[KeyValue(key, value), ...])])``; keys (a fixed set) are encoded
-    once and cached.
+    values=[KeyValue(key, value), ...])])``. The key-values start 4-aligned,
+    so each string is its own padded piece (:func:`_padded_string`, cached:
+    the keys are a fixed set and most values repeat), joined at once; the
+    last one's padding is not part of the message.
 
     Parameters
     ----------
@@ -228,10 +240,49 @@ def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
         _put_string(buf, text)
     buf += _PADS[-len(buf) % 4]
     buf += _U32.pack(len(status.values))
-    pads, key_cdr, value_cdr = _PADS, _string_cdr, _string_bytes
-    for key, value in status.values:  # _put_string inlined: ~60 pairs at every tick
-        buf += pads[-len(buf) % 4]
-        buf += key_cdr(key)
-        buf += pads[-len(buf) % 4]
-        buf += value_cdr(value)
+    if not status.values:
+        return bytes(buf)
+    pieces = [bytes(buf)]
+    pieces += [_string_cdr(text) for pair in status.values for text in pair]
+    out = b''.join(pieces)
+    last = pieces[-1]
+    trailing = len(last) - 4 - _U32.unpack_from(last)[0]
+    return out[:len(out) - trailing]
+
+
+_POSE_COV = struct.Struct('<7d36d')
+_FLOAT64 = struct.Struct('<4sd')
+_BOOL = struct.Struct('<4s?')
+
+
+def encode_pose_covariance_cdr(sec: int, nanosec: int, frame_id: str,
+                               pose: Sequence[float], covariance: Sequence[float]) -> bytes:
+    """Return a serialised ``geometry_msgs/msg/PoseWithCovarianceStamped``.
+
+    Parameters
+    ----------
+    sec, nanosec : int
+        Header stamp.
+    frame_id : str
+        Header frame id.
+    pose : sequence of 7 float
+        Position ``x, y, z`` (m) and orientation quaternion ``x, y, z, w``.
+    covariance : sequence of 36 float
+        Row-major 6 x 6 pose covariance (m^2, rad^2).
+    """
+    buf = bytearray(CDR_LE)
+    buf += _TIME.pack(sec, nanosec)
+    _put_string(buf, frame_id)
+    buf += bytes((4 - len(buf)) % 8)  # the doubles are 8-aligned from the data start
+    buf += _POSE_COV.pack(*pose, *covariance)
     return bytes(buf)
+
+
+def encode_float64_value_cdr(value: float) -> bytes:
+    """Return one serialised ``std_msgs/msg/Float64``."""
+    return _FLOAT64.pack(CDR_LE, value)
+
+
+def encode_bool_cdr(value: bool) -> bytes:
+    """Return one serialised ``std_msgs/msg/Bool``."""
+    return _BOOL.pack(CDR_LE, value)

@@ -45,7 +45,8 @@ from std_srvs.srv import Trigger
 
 from navprop_ros import __version__
 from navprop_ros import params as params_mod
-from navprop_ros.cdr import decode_imu_cdr, encode_diagnostics_cdr
+from navprop_ros.cdr import decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr, \
+    encode_float64_value_cdr, encode_pose_covariance_cdr
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
 from navprop_ros.core.parameters import Declaration
@@ -701,18 +702,15 @@ class NavpropNode(Node):
                                      f'{self.values["speed.max_mps"]:g} m/s (conservative)',
             }.get(flag, flag))
         stamp = time_msg(snapshot.stamp_s, TimeMsg)
-        cov = PoseWithCovarianceStamped()
-        cov.header.stamp = stamp
-        cov.header.frame_id = self.values['frame_id']
-        # the ellipse around the vehicle: odometry, else the last fix, else the origin
-        position = cov.pose.pose.position
-        position.x, position.y, position.z = self.position.xyz()
-        cov.pose.pose.orientation.w = 1.0
-        cov.pose.covariance = np.array(pose_covariance36(snapshot))
-        self.pub_cov.publish(cov)
-        self.pub_radius.publish(Float64(data=snapshot.radius_m))
-        self.pub_bound.publish(Float64(data=snapshot.bound_m))
-        self.pub_ttu.publish(Float64(data=snapshot.time_to_update_s))
+        # serialised here (rclpy publishes the bytes as they are), the same bytes as the
+        # messages rclpy would convert field by field: the ellipse around the vehicle at
+        # odometry, else the last fix, else the origin
+        self.pub_cov.publish(encode_pose_covariance_cdr(
+            stamp.sec, stamp.nanosec, self.values['frame_id'],
+            (*self.position.xyz(), 0.0, 0.0, 0.0, 1.0), pose_covariance36(snapshot)))
+        self.pub_radius.publish(encode_float64_value_cdr(snapshot.radius_m))
+        self.pub_bound.publish(encode_float64_value_cdr(snapshot.bound_m))
+        self.pub_ttu.publish(encode_float64_value_cdr(snapshot.time_to_update_s))
         self._publish_alert(snapshot.update_needed or self._imu_stale())
         self._publish_diagnostics(stamp)
 
@@ -720,7 +718,7 @@ class NavpropNode(Node):
         if getattr(self, '_alert_value', None) is not value:
             self._alert_value = value
             self.get_logger().info(f'update_needed -> {str(value).lower()}')
-        self.pub_alert.publish(Bool(data=value))
+        self.pub_alert.publish(encode_bool_cdr(value))
 
     def _imu_stale(self) -> bool:
         return self._stale.get('imu') == 'ERROR'

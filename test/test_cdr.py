@@ -9,8 +9,8 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros.cdr import decode_imu_cdr, encode_diagnostics_cdr, encode_float64_cdr, \
-    encode_imu_cdr
+from navprop_ros.cdr import decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr, \
+    encode_float64_cdr, encode_float64_value_cdr, encode_imu_cdr, encode_pose_covariance_cdr
 from navprop_ros.core.results import Snapshot
 from navprop_ros.diagnostics import budget_status, BudgetStatus
 from navprop_ros.tools.bagio import TYPESTORE
@@ -124,3 +124,31 @@ def test_diagnostics_read_back_by_rclpy():
     assert (got.name, got.hardware_id) == (status.name, status.hardware_id)
     assert [(kv.key, kv.value) for kv in got.values] == list(status.values)
     assert len(status.values) > 20 and status.level == 1
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'map', 'odom', 'base_link', 'frame_1234'])
+def test_pose_covariance_is_the_serialisers_bytes(frame_id):
+    """The ~/covariance encoder writes rosbags' CDR for frame ids of every padding."""
+    pose = (1.5, -2.25, 3.0, 0.0, 0.0, 0.0, 1.0)
+    cov = np.arange(36, dtype=float) * 1.25 - 7.0
+    msg = T['geometry_msgs/msg/PoseWithCovarianceStamped'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=1_700_000_000, nanosec=123_456_789), frame_id=frame_id),
+        pose=T['geometry_msgs/msg/PoseWithCovariance'](
+            pose=T['geometry_msgs/msg/Pose'](
+                position=T['geometry_msgs/msg/Point'](x=pose[0], y=pose[1], z=pose[2]),
+                orientation=T['geometry_msgs/msg/Quaternion'](
+                    x=pose[3], y=pose[4], z=pose[5], w=pose[6])),
+            covariance=cov))
+    assert encode_pose_covariance_cdr(1_700_000_000, 123_456_789, frame_id, pose, cov.tolist()) \
+        == bytes(TYPESTORE.serialize_cdr(msg, 'geometry_msgs/msg/PoseWithCovarianceStamped'))
+
+
+@pytest.mark.parametrize('value', [0.0, -1.5, 5556.0, float('inf')])
+def test_float64_and_bool_are_the_serialisers_bytes(value):
+    """One Float64 (the radius, bound and time to update) and one Bool (the alert)."""
+    assert encode_float64_value_cdr(value) == bytes(
+        TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](data=value), 'std_msgs/msg/Float64'))
+    for flag in (False, True):
+        assert encode_bool_cdr(flag) == bytes(
+            TYPESTORE.serialize_cdr(T['std_msgs/msg/Bool'](data=flag), 'std_msgs/msg/Bool'))
