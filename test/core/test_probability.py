@@ -66,7 +66,6 @@ def test_table_radii_hold_their_probability(p):
     np.testing.assert_allclose(containment_probability(covs[:-1], exact[:-1]), p, atol=2e-7)
 
 
-
 @pytest.mark.parametrize('p', [0.01, 0.3, 0.95, 0.999])
 @pytest.mark.parametrize('ratio', [2e-6, 3e-4, 0.01, 0.3, 0.9])
 def test_exact_radius_to_rounding(p, ratio):
