@@ -869,18 +869,13 @@ class FullModel:
         # the white-noise terms drive the navigation state directly: their transition is
         # the navigation one, so their Q_d comes from the same series
         q_white = self._white_psd(q_j) if n_white and q_j is not None else None
-        phi, psi, q_w = taylor_discretise(f_nav * self._sa9, q_white, dt_s, q_symmetric=True)
-        phi = phi / self._sa9
-        gamma = (psi / self._sa9) @ b
-        if q_w is not None:
-            q_w = q_w / self._sq9
+        # the scaling (velocity in ws m, attitude in m over R) only chooses the base step
+        phi, psi, q_w = taylor_discretise(f_nav, q_white, dt_s, scale=self._sa9)
+        gamma = psi @ b
         phi_s = q_s = None
         if a_j is not None and q_j is not None and len(a_j) > n_white:
-            sa, sq = self._sa[n_white:], self._sq[n_white:]
-            phi_s, _, q_s = taylor_discretise(a_j[n_white:] * sa, q_j[n_white:] * sq, dt_s)
-            assert q_s is not None  # given a Q, the discretisation returns one
-            phi_s = phi_s / sa
-            q_s = q_s / sq
+            phi_s, _, q_s = taylor_discretise(a_j[n_white:], q_j[n_white:], dt_s,
+                                              scale=self._sa[n_white:])
         out = (phi, gamma, q_w, phi_s, q_s)
         for arr in out:
             if arr is not None:
@@ -904,7 +899,7 @@ class FullModel:
         return self.noise_system(kin, f_nav)
 
     def _white_psd(self, q_j: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return the white-noise terms' scaled, symmetric navigation PSD (w, 9, 9), cached.
+        """Return the white-noise terms' navigation PSD (w, 9, 9), contiguous, cached.
 
         ``q_j`` is a read-only array of the cache (:meth:`noise_system`), so the
         result is kept for the same object (identity, as long as it is held).
@@ -912,8 +907,7 @@ class FullModel:
         held = self._white_held
         if held is not None and held[0] is q_j:
             return held[1]
-        scaled = q_j[:self._n_white, :_N, :_N] * self._sq9
-        q: NDArray[np.float64] = 0.5 * (scaled + scaled.mT)
+        q: NDArray[np.float64] = np.ascontiguousarray(q_j[:self._n_white, :_N, :_N])
         q.setflags(write=False)
         self._white_held = (q_j, q)
         return q

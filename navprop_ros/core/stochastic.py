@@ -184,87 +184,139 @@ def _eye(n: int) -> NDArray[np.float64]:
     return eye
 
 
-def _divided(ah: NDArray[np.float64], terms: int) -> NDArray[np.float64]:
-    """Return ``Ah / j`` for ``j = terms + 1 .. 2``, stacked: (terms, ...) of ``ah``'s shape."""
-    div = np.arange(terms + 1, 1, -1, dtype=float).reshape((terms,) + (1,) * ah.ndim)
-    out: NDArray[np.float64] = ah[None] / div
-    return out
+_COEFFS: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
 
 
-def _horner_with_noise(ah: NDArray[np.float64], eye: NDArray[np.float64],
-                       q: NDArray[np.float64], terms: int
-                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return ``Psi / h`` and ``Q_d / h`` of :func:`taylor_discretise` by one stacked Horner.
+def _coefficients(terms: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the series' coefficients of the powers ``(Ah)^i``, ``i = 0 .. terms``, cached.
 
-    ``Psi / h = sum_i (Ah)^i / (i+1)!`` and ``Q_d / h = sum_i L^i(Q) / (i+1)!``
-    with ``L(X) = Ah X + X (Ah)^T``: the same recursion ``X <- C + op(X) / j``
-    (``C`` = I or Q), so both go through one product with ``Ah / j`` per term
-    (the divisions done at once beforehand), the transposed half added to the
-    noise part only, in place in one preallocated stack.
+    ``(c, c2)``: ``c`` (2, terms + 1) with ``1 / i!`` (``Phi``) and
+    ``1 / (i + 1)!`` (``Psi / h``); ``c2`` (terms + 1, terms + 1) with
+    ``1 / (2 i! j! (i + j + 1))`` for ``i + j <= terms``, else 0: half the
+    coefficient of ``(Ah)^i Q ((Ah)^j)^T`` in ``Q_d / h``.
     """
-    if ah.ndim == 2:  # one system for all the noise terms: psi once, then each Q
-        acc = np.empty((1 + q.size // eye.size,) + eye.shape)
-    else:  # one system per noise term
-        acc = np.empty((2,) + ah.shape)
-    acc[0] = eye
-    noise = acc[1:]
-    noise[...] = q.reshape(noise.shape)
-    start = noise.copy()
-    for ah_j in _divided(ah, terms):
-        prod = ah_j @ acc
-        np.add(eye, prod[0], out=acc[0])
-        np.add(prod[1:], prod[1:].mT, out=noise)
-        noise += start
-    return acc[0], noise.reshape(q.shape)
+    hit = _COEFFS.get(terms)
+    if hit is None:
+        fact = np.array([math.factorial(i) for i in range(terms + 2)], dtype=float)
+        c = np.stack([1.0 / fact[:-1], 1.0 / fact[1:]])
+        i, j = np.indices((terms + 1, terms + 1))
+        c2 = np.where(i + j <= terms, 0.5 / (fact[i] * fact[j] * (i + j + 1)), 0.0)
+        for arr in (c, c2):
+            arr.setflags(write=False)
+        hit = _COEFFS[terms] = (c, c2)
+    return hit
+
+
+def _powers(ah: NDArray[np.float64], terms: int) -> NDArray[np.float64]:
+    """Return ``(Ah)^i`` for ``i = 0 .. terms``, stacked: (terms + 1, ...) of ``ah``'s shape.
+
+    By doubling the known powers, ``P_(m+i) = P_i P_m`` for ``i = 1 .. m``:
+    ``ceil(log2(terms))`` batched products instead of ``terms - 1``.
+    """
+    pw = np.empty((terms + 1,) + ah.shape)
+    pw[0] = _eye(ah.shape[-1])
+    pw[1] = ah
+    m = 1
+    while m < terms:
+        top = min(2 * m, terms)
+        np.matmul(pw[1:top - m + 1], pw[m], out=pw[m + 1:top + 1])
+        m = top
+    return pw
+
+
+def _series(ah: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, terms: int
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+    """Return ``Phi``, ``Psi`` and ``Q_d`` of the base step ``h`` from the powers of ``Ah``.
+
+    ``Phi = sum_i P_i / i!``, ``Psi = h sum_i P_i / (i+1)!`` (one product of
+    the coefficients with the stacked powers ``P_i = (Ah)^i``) and
+    ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))``, summed as
+    ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``, ``R_i = sum_j c2_ij P_j``:
+    exactly symmetric, in a fixed number of batched calls. ``q`` (..., n, n)
+    holds one PSD per system of ``ah``, or several for a single ``ah`` (n, n).
+    """
+    pw = _powers(ah, terms)
+    c, c2 = _coefficients(terms)
+    flat = pw.reshape(terms + 1, -1)
+    phi_psi = (c @ flat).reshape((2,) + ah.shape)
+    phi, psi = phi_psi[0], phi_psi[1] * h
+    if q is None:
+        return phi, psi, None
+    r_i = ((c2 * h) @ flat).reshape(pw.shape)
+    lead = (1,) * (q.ndim - ah.ndim)
+    pw_b = pw.reshape((terms + 1,) + lead + ah.shape)
+    r_b = r_i.reshape(pw_b.shape)
+    half = (pw_b @ q @ r_b.mT).sum(axis=0)
+    q_d: NDArray[np.float64] = half + half.mT
+    return phi, psi, q_d
+
+
+def _norm(a: NDArray[np.float64], scale: NDArray[np.float64] | None) -> float:
+    """Return ``||D A D^-1||_inf`` (the largest row sum of magnitudes) over every system.
+
+    The row sums of these small matrices in Python (a few microseconds less
+    than three numpy reductions).
+    """
+    if not a.size:
+        return 0.0
+    mag = np.abs(a) if scale is None else np.abs(a) * scale
+    return float(max(map(sum, mag.reshape(-1, a.shape[-1]).tolist())))
 
 
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
-                      *, tol: float = 1e-17, max_norm: float = 0.5, q_symmetric: bool = False
+                      *, tol: float = 1e-17, max_norm: float = 0.5,
+                      scale: NDArray[np.float64] | None = None
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                  NDArray[np.float64] | None]:
     """Return ``(Phi, Psi, Q_d)`` by Taylor series with doubling; batched and exact.
 
-    For a (well scaled) system matrix the step is halved ``k`` times until
-    ``||A h||_inf <= max_norm``; then::
+    For a well scaled system matrix (or with the scaling given, ``scale``)
+    the step is halved ``k`` times until ``||A h||_inf <= max_norm``; then::
 
-        Psi(h) = sum_j A^j h^(j+1) / (j+1)!,   Phi(h) = I + A Psi(h)
+        Psi(h) = sum_j A^j h^(j+1) / (j+1)!,   Phi(h) = sum_j A^j h^j / j!
         Q_d(h) = sum_j M_j h^(j+1) / (j+1)!,   M_0 = Q, M_j = A M_(j-1) + M_(j-1) A^T
 
     are summed until the next term is below ``tol`` relative to the first
-    (truncation error below rounding), and the step is doubled back up with
-    ``Phi(2h) = Phi^2``, ``Psi(2h) = Psi + Phi Psi`` and
-    ``Q_d(2h) = Phi Q_d Phi^T + Q_d``. This is the same ``Phi`` and ``Q_d`` as
-    :func:`van_loan` (to rounding) at a fraction of the cost for the small
-    matrices of an error model, provided the states are scaled so that the
-    norm reflects the physical rates.
+    (truncation error below rounding), from the powers of ``A h``
+    (:func:`_series`: ``M_j = sum_i binom(j, i) A^i Q (A^(j-i))^T``), and the
+    step is doubled back up with ``Phi(2h) = Phi^2``,
+    ``Psi(2h) = Psi + Phi Psi`` and ``Q_d(2h) = Phi Q_d Phi^T + Q_d``. This is
+    the same ``Phi`` and ``Q_d`` as :func:`van_loan` (to rounding) at a
+    fraction of the cost for the small matrices of an error model, provided
+    the norm reflects the physical rates: of ``A`` itself, or of
+    ``D A D^-1`` for the diagonal state scaling ``D`` given as
+    ``scale = d_i / d_j``. The scaling only chooses ``k`` and the number of
+    terms: the series and the doubling are the same in any diagonal scaling
+    (each product's rounding error scales with its operands), so they run
+    on ``A`` and ``Q`` as given. ``Q_d`` is exactly symmetric (that of the
+    symmetric part of ``Q``).
 
     Parameters
     ----------
     a : ndarray, shape (..., n, n)
         System matrices, 1/s.
-    q : ndarray, shape (..., n, n) or None
-        White-noise PSDs (None: no ``Q_d``).
+    q : ndarray, shape (..., n, n) or (w, n, n) or None
+        White-noise PSDs: one per system, or ``w`` sharing the one system
+        ``a`` (n, n) (None: no ``Q_d``).
     dt_s : float
         Step, s.
     tol : float
         Relative truncation tolerance.
     max_norm : float
         Largest ``||A h||_inf`` of the base step.
-    q_symmetric : bool
-        The caller's ``Q`` is exactly symmetric: then without doubling the
-        series' ``Q_d`` is too (each term adds a matrix and its transpose), and
-        the final symmetrisation, which would return it unchanged, is skipped.
+    scale : ndarray, shape (..., n, n), optional
+        ``d_i / d_j`` of a diagonal state scaling ``D`` in which to take the
+        norm, ``||D A D^-1||_inf`` (default: none, the norm of ``A``).
 
     Returns
     -------
     phi, psi : ndarray, shape (..., n, n)
         Transition and its integral over the step.
-    q_d : ndarray, shape (..., n, n) or None
+    q_d : ndarray, shape of ``q``, or None
         Discrete noise covariance.
     """
     a = np.asarray(a, dtype=float)
-    n = a.shape[-1]
-    norm = float(np.abs(a).sum(axis=-1).max()) if a.size else 0.0
+    norm = _norm(a, scale)
     k = 0 if norm * dt_s <= max_norm else int(math.ceil(math.log2(norm * dt_s / max_norm)))
     h = dt_s / 2 ** k
     x = norm * h
@@ -273,25 +325,12 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
     while bound > tol and terms < 60:
         terms += 1
         bound *= x / terms
-    ah = a * h
-    eye = _eye(n)
-    if q is None:
-        # Horner: Psi / h = I + Ah/2 (I + Ah/3 (...))
-        acc = eye + ah / (terms + 1)
-        for j in range(terms, 1, -1):
-            acc = eye + (ah @ acc) / j
-        psi = acc * h
-        q_d = None
-    else:
-        psi, q_d = _horner_with_noise(ah, eye, np.asarray(q, dtype=float), terms)
-        psi = psi * h
-        q_d = q_d * h
-    phi = eye + a @ psi
+    phi, psi, q_d = _series(a * h, h, None if q is None else np.asarray(q, dtype=float), terms)
     for _ in range(k):
         if q_d is not None:
             q_d = phi @ q_d @ phi.mT + q_d
         psi = psi + phi @ psi
         phi = phi @ phi
-    if q_d is not None and (k or not q_symmetric):
+    if q_d is not None and k:
         q_d = 0.5 * (q_d + q_d.mT)
     return phi, psi, q_d

@@ -1,0 +1,70 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The Taylor discretisation against an independent Van Loan (scipy expm)."""
+
+import numpy as np
+import pytest
+
+from navprop_ros.core.stochastic import phi_and_integral, taylor_discretise, van_loan
+
+
+def _system(rng, n, rate):
+    """Return a stable (n, n) system of rates ~``rate`` (1/s) and a symmetric PSD."""
+    a = rate * (rng.standard_normal((n, n)) - 1.5 * np.eye(n))
+    g = rng.standard_normal((n, n))
+    return a, g @ g.T
+
+
+def _rel(x, y):
+    return np.abs(x - y).max() / np.abs(y).max()
+
+
+@pytest.mark.parametrize('dt', [0.01, 0.1, 3.0, 60.0])
+def test_taylor_equals_van_loan_to_rounding(dt):
+    """Phi, Psi and Q_d of the series equal the block exponentials (scipy expm) to rounding."""
+    rng = np.random.default_rng(3)
+    for n, rate in ((3, 0.02), (9, 0.1), (12, 0.5)):
+        a, q = _system(rng, n, rate)
+        phi, psi, q_d = taylor_discretise(a, q, dt)
+        bound = float(np.abs(np.linalg.eigvals(a)).max())
+        phi_vl, q_vl = van_loan(a, q, dt, rate_bound=bound)
+        _, psi_vl = phi_and_integral(a, dt, rate_bound=bound)
+        assert _rel(phi, phi_vl) < 1e-13
+        assert _rel(q_d, q_vl) < 1e-13
+        assert _rel(psi, psi_vl) < 1e-13
+        assert np.array_equal(q_d, q_d.T)
+
+
+def test_shared_system_and_batches_equal_single_calls():
+    """Several PSDs on one system, or a batch of systems, equal one call each."""
+    rng = np.random.default_rng(4)
+    a, q1 = _system(rng, 9, 0.05)
+    _, q2 = _system(rng, 9, 0.05)
+    b, q3 = _system(rng, 9, 0.2)
+    phi, psi, q_d = taylor_discretise(a, np.stack([q1, q2]), 0.5)
+    phi_b, psi_b, q_b = taylor_discretise(np.stack([a, b]), np.stack([q1, q3]), 0.5)
+    for i, (sys_a, psd) in enumerate(((a, q1), (a, q2))):
+        one = taylor_discretise(sys_a, psd, 0.5)
+        assert _rel(q_d[i], one[2]) < 1e-15
+        assert _rel(phi, one[0]) < 1e-15 and _rel(psi, one[1]) < 1e-15
+    for i, (sys_a, psd) in enumerate(((a, q1), (b, q3))):
+        one = taylor_discretise(sys_a, psd, 0.5)
+        assert _rel(phi_b[i], one[0]) < 1e-15
+        assert _rel(psi_b[i], one[1]) < 1e-15
+        assert _rel(q_b[i], one[2]) < 1e-15
+
+
+def test_scale_only_chooses_the_base_step():
+    """Badly scaled states with their scaling: the well-scaled system's result, to rounding."""
+    rng = np.random.default_rng(5)
+    a, q = _system(rng, 6, 0.01)
+    d = np.array([1.0, 1.0, 1e3, 1e3, 1e-2, 1e-2])
+    ratio = d[:, None] / d[None, :]
+    # x = D^-1 x' for the well-scaled a: A = D^-1 a D, Q = D^-1 q D^-1
+    phi, psi, q_d = taylor_discretise(a / ratio, q / np.outer(d, d), 30.0, scale=ratio)
+    bound = float(np.abs(np.linalg.eigvals(a)).max())
+    phi_vl, q_vl = van_loan(a, q, 30.0, rate_bound=bound)
+    _, psi_vl = phi_and_integral(a, 30.0, rate_bound=bound)
+    assert _rel(phi * ratio, phi_vl) < 1e-13
+    assert _rel(psi * ratio, psi_vl) < 1e-13
+    assert _rel(q_d * np.outer(d, d), q_vl) < 1e-13
