@@ -18,6 +18,7 @@ then squared ``k`` times with ``Phi(2h) = Phi(h)^2`` and
 Everything is batched: matrices may carry leading axes.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -184,69 +185,67 @@ def _eye(n: int) -> NDArray[np.float64]:
     return eye
 
 
-_COEFFS: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
-
-
-def _coefficients(terms: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+@functools.lru_cache(maxsize=64)
+def _coefficients(terms: int) -> NDArray[np.float64]:
     """Return the series' coefficients of the powers ``(Ah)^i``, ``i = 0 .. terms``, cached.
 
-    ``(c, c2)``: ``c`` (2, terms + 1) with ``1 / i!`` (``Phi``) and
-    ``1 / (i + 1)!`` (``Psi / h``); ``c2`` (terms + 1, terms + 1) with
+    Shape (terms + 3, terms + 1): row 0 ``1 / i!`` (``Phi``), row 1
+    ``1 / (i + 1)!`` (``Psi / h``) and rows ``2 + i``, column ``j``,
     ``1 / (2 i! j! (i + j + 1))`` for ``i + j <= terms``, else 0: half the
-    coefficient of ``(Ah)^i Q ((Ah)^j)^T`` in ``Q_d / h``.
+    coefficient of ``(Ah)^i Q ((Ah)^j)^T`` in ``Q_d / h``. Read-only.
     """
-    hit = _COEFFS.get(terms)
-    if hit is None:
-        fact = np.array([math.factorial(i) for i in range(terms + 2)], dtype=float)
-        c = np.stack([1.0 / fact[:-1], 1.0 / fact[1:]])
-        i, j = np.indices((terms + 1, terms + 1))
-        c2 = np.where(i + j <= terms, 0.5 / (fact[i] * fact[j] * (i + j + 1)), 0.0)
-        for arr in (c, c2):
-            arr.setflags(write=False)
-        hit = _COEFFS[terms] = (c, c2)
-    return hit
+    fact = np.array([math.factorial(i) for i in range(terms + 2)], dtype=float)
+    i, j = np.indices((terms + 1, terms + 1))
+    half = np.where(i + j <= terms, 0.5 / (fact[i] * fact[j] * (i + j + 1)), 0.0)
+    out = np.concatenate([1.0 / fact[None, :-1], 1.0 / fact[None, 1:], half])
+    out.setflags(write=False)
+    return out
 
 
-def _powers(ah: NDArray[np.float64], terms: int) -> NDArray[np.float64]:
-    """Return ``(Ah)^i`` for ``i = 0 .. terms``, stacked: (terms + 1, ...) of ``ah``'s shape.
+def _powers(a: NDArray[np.float64], h: float, terms: int) -> NDArray[np.float64]:
+    """Return ``(Ah)^i`` for ``i = 0 .. terms``, stacked: (terms + 1, ...) of ``a``'s shape.
 
     By doubling the known powers, ``P_(m+i) = P_i P_m`` for ``i = 1 .. m``:
-    ``ceil(log2(terms))`` batched products instead of ``terms - 1``.
+    ``ceil(log2(terms))`` products instead of ``terms - 1`` (for one system
+    each a single 2-D product of the stacked powers).
     """
-    pw = np.empty((terms + 1,) + ah.shape)
-    pw[0] = _eye(ah.shape[-1])
-    pw[1] = ah
+    pw = np.empty((terms + 1,) + a.shape)
+    pw[0] = _eye(a.shape[-1])
+    np.multiply(a, h, out=pw[1])
+    product = np.dot if a.ndim == 2 else np.matmul
     m = 1
     while m < terms:
         top = min(2 * m, terms)
-        np.matmul(pw[1:top - m + 1], pw[m], out=pw[m + 1:top + 1])
+        product(pw[1:top - m + 1], pw[m], out=pw[m + 1:top + 1])
         m = top
     return pw
 
 
-def _series(ah: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, terms: int
+def _series(a: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, terms: int
             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
     """Return ``Phi``, ``Psi`` and ``Q_d`` of the base step ``h`` from the powers of ``Ah``.
 
-    ``Phi = sum_i P_i / i!``, ``Psi = h sum_i P_i / (i+1)!`` (one product of
-    the coefficients with the stacked powers ``P_i = (Ah)^i``) and
-    ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))``, summed as
-    ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``, ``R_i = sum_j c2_ij P_j``:
-    exactly symmetric, in a fixed number of batched calls. ``q`` (..., n, n)
-    holds one PSD per system of ``ah``, or several for a single ``ah`` (n, n).
+    ``Phi = sum_i P_i / i!``, ``Psi = h sum_i P_i / (i+1)!`` and the
+    ``R_i = sum_j c_ij P_j`` of ``Q_d`` come from one product of the
+    coefficients (:func:`_coefficients`) with the stacked powers
+    ``P_i = (Ah)^i``; ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))``
+    is summed as ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``: exactly
+    symmetric, in a fixed number of batched calls. ``q`` (..., n, n) holds
+    one PSD per system of ``a``, or several for a single ``a`` (n, n).
     """
-    pw = _powers(ah, terms)
-    c, c2 = _coefficients(terms)
-    flat = pw.reshape(terms + 1, -1)
-    phi_psi = (c @ flat).reshape((2,) + ah.shape)
-    phi, psi = phi_psi[0], phi_psi[1] * h
+    pw = _powers(a, h, terms)
+    coeffs = _coefficients(terms)
+    if q is None:
+        coeffs = coeffs[:2]
+    combined = np.dot(coeffs, pw.reshape(terms + 1, -1)).reshape((-1,) + a.shape)
+    combined[1:] *= h
+    phi, psi = combined[0], combined[1]
     if q is None:
         return phi, psi, None
-    r_i = ((c2 * h) @ flat).reshape(pw.shape)
-    lead = (1,) * (q.ndim - ah.ndim)
-    pw_b = pw.reshape((terms + 1,) + lead + ah.shape)
-    r_b = r_i.reshape(pw_b.shape)
-    half = (pw_b @ q @ r_b.mT).sum(axis=0)
+    lead = (1,) * (q.ndim - a.ndim)
+    pw_b = pw.reshape((terms + 1,) + lead + a.shape)
+    r_b = combined[2:].reshape(pw_b.shape)
+    half = np.add.reduce(pw_b @ q @ r_b.mT, axis=0)
     q_d: NDArray[np.float64] = half + half.mT
     return phi, psi, q_d
 
@@ -325,7 +324,7 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
     while bound > tol and terms < 60:
         terms += 1
         bound *= x / terms
-    phi, psi, q_d = _series(a * h, h, None if q is None else np.asarray(q, dtype=float), terms)
+    phi, psi, q_d = _series(a, h, None if q is None else np.asarray(q, dtype=float), terms)
     for _ in range(k):
         if q_d is not None:
             q_d = phi @ q_d @ phi.mT + q_d
