@@ -207,16 +207,20 @@ def _powers(a: NDArray[np.float64], h: float, terms: int) -> NDArray[np.float64]
 
     By doubling the known powers, ``P_(m+i) = P_i P_m`` for ``i = 1 .. m``:
     ``ceil(log2(terms))`` products instead of ``terms - 1`` (for one system
-    each a single 2-D product of the stacked powers).
+    each a single 2-D product of the powers stacked as rows).
     """
+    n = a.shape[-1]
     pw = np.empty((terms + 1,) + a.shape)
-    pw[0] = _eye(a.shape[-1])
+    pw[0] = _eye(n)
     np.multiply(a, h, out=pw[1])
-    product = np.dot if a.ndim == 2 else np.matmul
+    rows = pw.reshape(-1, n) if a.ndim == 2 else None
     m = 1
     while m < terms:
         top = min(2 * m, terms)
-        product(pw[1:top - m + 1], pw[m], out=pw[m + 1:top + 1])
+        if rows is None:
+            np.matmul(pw[1:top - m + 1], pw[m], out=pw[m + 1:top + 1])
+        else:
+            np.dot(rows[n:(top - m + 1) * n], pw[m], out=rows[(m + 1) * n:(top + 1) * n])
         m = top
     return pw
 
@@ -229,9 +233,10 @@ def _series(a: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, ter
     ``R_i = sum_j c_ij P_j`` of ``Q_d`` come from one product of the
     coefficients (:func:`_coefficients`) with the stacked powers
     ``P_i = (Ah)^i``; ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))``
-    is summed as ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``: exactly
-    symmetric, in a fixed number of batched calls. ``q`` (..., n, n) holds
-    one PSD per system of ``a``, or several for a single ``a`` (n, n).
+    is summed as ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``, one product of
+    the ``P_i Q`` side by side with the ``R_i^T`` stacked: exactly symmetric,
+    in a fixed number of batched calls. ``q`` (..., n, n) holds one PSD per
+    system of ``a``, or several for a single ``a`` (n, n).
     """
     pw = _powers(a, h, terms)
     coeffs = _coefficients(terms)
@@ -242,10 +247,15 @@ def _series(a: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, ter
     phi, psi = combined[0], combined[1]
     if q is None:
         return phi, psi, None
-    lead = (1,) * (q.ndim - a.ndim)
-    pw_b = pw.reshape((terms + 1,) + lead + a.shape)
-    r_b = combined[2:].reshape(pw_b.shape)
-    half = np.add.reduce(pw_b @ q @ r_b.mT, axis=0)
+    n = a.shape[-1]
+    lead = q.shape[:-2]
+    pw_b = pw.reshape((terms + 1,) + (1,) * (q.ndim - a.ndim) + a.shape)
+    # S[a, c] = sum_(i, b) (P_i Q)[a, b] R_i[c, b]: (P_i Q) as columns, R_i^T as rows
+    mid = tuple(range(1, pw_b.ndim - 2))
+    side = (pw_b @ q).transpose(mid + (pw_b.ndim - 2, 0, pw_b.ndim - 1))
+    r_t = combined[2:].reshape(pw_b.shape).transpose(mid + (0, pw_b.ndim - 1, pw_b.ndim - 2))
+    width = (terms + 1) * n
+    half = side.reshape(lead + (n, width)) @ r_t.reshape(r_t.shape[:-3] + (width, n))
     q_d: NDArray[np.float64] = half + half.mT
     return phi, psi, q_d
 

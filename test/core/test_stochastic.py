@@ -36,7 +36,7 @@ def test_taylor_equals_van_loan_to_rounding(dt):
 
 
 def test_shared_system_and_batches_equal_single_calls():
-    """Several PSDs on one system, or a batch of systems, equal one call each."""
+    """Several PSDs on one system, or a batch of systems, equal one call each (to rounding)."""
     rng = np.random.default_rng(4)
     a, q1 = _system(rng, 9, 0.05)
     _, q2 = _system(rng, 9, 0.05)
@@ -45,13 +45,13 @@ def test_shared_system_and_batches_equal_single_calls():
     phi_b, psi_b, q_b = taylor_discretise(np.stack([a, b]), np.stack([q1, q3]), 0.5)
     for i, (sys_a, psd) in enumerate(((a, q1), (a, q2))):
         one = taylor_discretise(sys_a, psd, 0.5)
-        assert _rel(q_d[i], one[2]) < 1e-15
-        assert _rel(phi, one[0]) < 1e-15 and _rel(psi, one[1]) < 1e-15
+        assert _rel(q_d[i], one[2]) < 1e-14
+        assert _rel(phi, one[0]) < 1e-14 and _rel(psi, one[1]) < 1e-14
     for i, (sys_a, psd) in enumerate(((a, q1), (b, q3))):
         one = taylor_discretise(sys_a, psd, 0.5)
-        assert _rel(phi_b[i], one[0]) < 1e-15
-        assert _rel(psi_b[i], one[1]) < 1e-15
-        assert _rel(q_b[i], one[2]) < 1e-15
+        assert _rel(phi_b[i], one[0]) < 1e-14
+        assert _rel(psi_b[i], one[1]) < 1e-14
+        assert _rel(q_b[i], one[2]) < 1e-14
 
 
 def test_scale_only_chooses_the_base_step():
