@@ -189,6 +189,17 @@ class ImuBatchPath:
         self._batch_advance(times, accepted, late, positions, events,
                             (quaternion, omega, force), out, self._jumps(times, late))
 
+    def _hold_row(self, row: int, held: int, fields: tuple[Rows, Rows, Rows]) -> int:
+        """Hold batch row ``row``; return it.
+
+        ``held`` is the row stored last: holding it again changes nothing
+        while the hold has not been read since (it is still ``dirty``), so
+        that is skipped.
+        """
+        if row != held or not self.hold.dirty:
+            self.hold.store_row(row, *fields)
+        return row
+
     def _jumps(self, times: NDArray[np.float64], late: int) -> list[int]:
         """Return the positions of the samples that jump beyond ``max_dt_s``, and N."""
         size = times.size
@@ -218,19 +229,20 @@ class ImuBatchPath:
         calls = positions + [size + 1]
         kinds, values = events.kind.tolist(), events.value.tolist()
         j = c = k = 0
+        held = -1
+        point_at, reached = math.nan, size
         while True:
-            crossing = size
             point = self.grid.next_point() if self.model is not None else math.inf
-            if point <= newest:  # else no sample reaches the next grid point
-                crossing = max(k, int(np.searchsorted(times, point)))
+            if point != point_at:  # the first sample at or after the next grid point
+                point_at, reached = point, _first_at(times, point, newest)
             while jumps[j] < k:
                 j += 1
-            event = min(crossing, jumps[j], calls[c])
+            event = min(max(k, reached), jumps[j], calls[c])
             if event > size:
                 break
             # the state after samples [0, event): hold the last, clock at the last on time
             if event > 0:
-                self.hold.store_row(int(rows[event - 1]), *fields)
+                held = self._hold_row(int(rows[event - 1]), held, fields)
             if event > late:
                 self._now = max(self._now, float(times[event - 1]))
             if calls[c] == event:
@@ -241,6 +253,15 @@ class ImuBatchPath:
                 k = event + 1
             else:
                 break
+
+
+def _first_at(times: NDArray[np.float64], point: float, newest: float) -> int:
+    """Return the index of the first of the rising ``times`` at or after ``point``.
+
+    ``newest`` is ``times[-1]`` (inf when empty): a point beyond it is reached
+    by no sample (``times.size``) without a search.
+    """
+    return int(np.searchsorted(times, point)) if point <= newest else times.size
 
 
 def _count_refused(codes: NDArray[np.int8], stamps: NDArray[np.float64],
