@@ -14,6 +14,13 @@ Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
   any queue in front of the node;
 - drops: IMU messages sent minus IMU messages the node accepted.
 
+The node runs with its default parameters (the threshold too): at this
+cruise the radius reaches ``alert.threshold_m`` about 6600 s after alignment,
+inside the look-ahead and after the soak, so every tick computes the whole
+forecast up to its crossing (a threshold out of reach would let the forecast
+stop early, and one already reached would skip it: neither is the default's
+cost).
+
 Run: ``.venv/bin/python bench/soak.py [--minutes 30] [--speedup 1] [--model full]``.
 Targets: RSS growth within 10 MB, p99 under 5 ms and max under 20 ms, no drops. The last
 line is machine-readable: ``p99_ms=P max_ms=X rss_growth_mb=R drops=N model=M``.
@@ -78,7 +85,6 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0,
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.node', '--ros-args',
                              '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable',
-                             '-p', 'alert.threshold_m:=1e7',
                              *(['-p', f'model:={model}'] if model else []),
                              '--log-level', 'navprop:=error'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
