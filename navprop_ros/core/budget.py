@@ -639,9 +639,10 @@ class BudgetEngine(ImuBatchPath):
         ttu = time_to_threshold(model, self._forecast_kinematics(model, kin), self._horizons,
                                 alert, quantity)
         raised = self.latch.judge(quantity, ttu)
-        contributions = {name: math.sqrt(max(0.0, variance))
-                         for name, variance in zip(model.term_names,
-                                                   model.term_variances().tolist())}
+        variances = model.term_variances()
+        # sqrt(max(0, v)) of each at once (NaN and -0 to 0, as max would)
+        sigmas = np.sqrt(np.where(variances > 0.0, variances, 0.0)).tolist()
+        contributions = dict(zip(model.term_names, sigmas))
         flags = tuple(sorted(self._flags))
         self._flags = set()
         grid = self.grid
