@@ -102,6 +102,21 @@ def _imu_dtype(frame_len: int) -> np.dtype:
     return np.dtype(fields)
 
 
+@functools.lru_cache(maxsize=8)
+def _imu_head_dtype(size: int) -> np.dtype:
+    """Return a record of ``size`` bytes that reads only the encapsulation and frame length.
+
+    Both as little-endian uint32 (equal bytes, equal integers), at offsets 0
+    and 12 of the layout of :func:`_imu_dtype`.
+    """
+    return np.dtype({'names': ['encapsulation', 'frame_len'], 'formats': ['<u4', '<u4'],
+                     'offsets': [0, 12], 'itemsize': size})
+
+
+#: :data:`CDR_LE` read as a little-endian uint32
+_CDR_LE_U32 = int.from_bytes(CDR_LE, 'little')
+
+
 def decode_imu_cdr(raws: Sequence[bytes]) -> ImuBatch | None:
     """Decode serialised ``sensor_msgs/msg/Imu`` messages (CDR) into an :class:`ImuBatch`.
 
@@ -118,13 +133,17 @@ def decode_imu_cdr(raws: Sequence[bytes]) -> ImuBatch | None:
     frame_len = int.from_bytes(first[12:16], 'little')
     dtype = _imu_dtype(frame_len)
     size = dtype.itemsize
-    if any(len(raw) != size for raw in raws):
+    if set(map(len, raws)) != {size}:
         return None
-    rec = np.frombuffer(b''.join(raws), dtype=dtype)
-    if np.any(rec['frame_len'] != frame_len) or \
-            np.any(rec['encapsulation'] != rec['encapsulation'][0]):
+    blob = b''.join(raws)
+    head = np.frombuffer(blob, dtype=_imu_head_dtype(size))
+    if np.count_nonzero(head['frame_len'] != frame_len) or \
+            np.count_nonzero(head['encapsulation'] != _CDR_LE_U32):
         return None
-    stamps = rec['sec'].astype(np.float64) + 1e-9 * rec['nanosec'].astype(np.float64)
+    rec = np.frombuffer(blob, dtype=dtype)
+    # exact: int32 and uint32 to float64, then the same product and sum
+    stamps = np.add(rec['sec'], np.multiply(rec['nanosec'], 1e-9, dtype=np.float64),
+                    dtype=np.float64)
     return ImuBatch(stamps=stamps, quaternion=rec['q'], omega=rec['w'], force=rec['a'],
                     has_quaternion=rec['q_cov'][:, 0] != -1.0,
                     has_omega=rec['w_cov'][:, 0] != -1.0,

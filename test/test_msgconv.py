@@ -164,6 +164,12 @@ def test_decode_imu_cdr_declines_what_it_cannot_read():
                                     'imu_link_long'))
     assert decode_imu_cdr([a, b]) is None
     assert decode_imu_cdr([b'\x00\x00\x00\x00' + a[4:]]) is None
+    # a later message's encapsulation or frame length differs, at the same total length
+    assert decode_imu_cdr([a, a, b'\x00\x00\x00\x00' + a[4:]]) is None
+    c = serialize_message(_imu_full((1, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 9.8), (0, 0, 0),
+                                    'abc'))
+    assert len(c) == len(a) and decode_imu_cdr([a, c]) is None and decode_imu_cdr([c, a]) is None
+    assert decode_imu_cdr([a, a]) is not None and decode_imu_cdr([c, c]) is not None
     assert decode_imu_cdr([a[:20]]) is None
     assert decode_imu_cdr([]) is None
 

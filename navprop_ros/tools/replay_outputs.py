@@ -19,13 +19,13 @@
 
 import io
 import shutil
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from navprop_ros.cdr import CDR_LE, encode_diagnostics_cdr
+from navprop_ros.cdr import encode_bool_cdr, encode_diagnostics_cdr, encode_float64_value_cdr, \
+    encode_pose_covariance_cdr
 from navprop_ros.core.results import Snapshot
 from navprop_ros.diagnostics import budget_status
 from navprop_ros.msgconv import pose_covariance36, seconds_to_sec_nanosec
@@ -35,8 +35,7 @@ from navprop_ros.tools.errors import OutputPathError
 from navprop_ros.tools.replayer import BagInputs, ReplayResult
 
 __all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'summary_text', 'summary_line',
-           'alert_intervals', 'plot_budget', 'PlotSettings', 'float64_cdr',
-           'pose_covariance_cdr']
+           'alert_intervals', 'plot_budget', 'PlotSettings']
 
 #: the node's output topics and types
 OUTPUT_TOPICS = {
@@ -79,19 +78,22 @@ class OutputBag:
     def write(self, snap: Snapshot) -> None:
         """Write the six outputs of one snapshot, stamped and logged at its time.
 
-        The messages are written straight as CDR bytes, the bytes rosbags'
-        serialiser gives (test_replay_outputs checks each against it).
+        The messages are written straight as CDR bytes by the node's encoders
+        (:mod:`navprop_ros.cdr`), the bytes rosbags' serialiser gives
+        (test_replay_outputs checks each against it).
         """
         sec, nanosec = seconds_to_sec_nanosec(snap.stamp_s)
         ns = sec * 1_000_000_000 + nanosec
         x, y, z = self.position.xyz() if self.position is not None else (0.0, 0.0, 0.0)
         self._put('/navprop/covariance', ns,
-                  pose_covariance_cdr(sec, nanosec, self.frame_id, (x, y, z),
-                                      pose_covariance36(snap)))
-        self._put('/navprop/horizontal_error', ns, float64_cdr(snap.radius_m))
-        self._put('/navprop/error_bound', ns, float64_cdr(snap.bound_m))
-        self._put('/navprop/time_to_update', ns, float64_cdr(snap.time_to_update_s))
-        self._put('/navprop/update_needed', ns, _BOOL_CDR[bool(snap.update_needed)])
+                  encode_pose_covariance_cdr(sec, nanosec, self.frame_id,
+                                             (x, y, z, 0.0, 0.0, 0.0, 1.0),
+                                             pose_covariance36(snap)))
+        self._put('/navprop/horizontal_error', ns, encode_float64_value_cdr(snap.radius_m))
+        self._put('/navprop/error_bound', ns, encode_float64_value_cdr(snap.bound_m))
+        self._put('/navprop/time_to_update', ns,
+                  encode_float64_value_cdr(snap.time_to_update_s))
+        self._put('/navprop/update_needed', ns, encode_bool_cdr(bool(snap.update_needed)))
         self._put('/diagnostics', ns, encode_diagnostics_cdr(
             sec, nanosec, budget_status(snap, threshold_m=self.threshold_m,
                                         quantity=self.quantity)))
@@ -99,40 +101,6 @@ class OutputBag:
     def close(self) -> None:
         """Finish the bag (footer, index, metadata.yaml)."""
         self.writer.close()
-
-
-_FLOAT64 = struct.Struct('<d')
-_POSE = struct.Struct('<43d')
-_STAMP = struct.Struct('<iII')
-#: ``std_msgs/msg/Bool`` False and True, serialised
-_BOOL_CDR = (CDR_LE + b'\x00', CDR_LE + b'\x01')
-
-
-def float64_cdr(value: float) -> bytes:
-    """Return a serialised ``std_msgs/msg/Float64`` (little-endian CDR)."""
-    return CDR_LE + _FLOAT64.pack(float(value))
-
-
-def pose_covariance_cdr(sec: int, nanosec: int, frame_id: str, xyz: tuple[float, float, float],
-                        covariance36: list[float]) -> bytes:
-    """Return a serialised ``geometry_msgs/msg/PoseWithCovarianceStamped``.
-
-    Parameters
-    ----------
-    sec, nanosec : int
-        Header stamp.
-    frame_id : str
-        Header frame id.
-    xyz : tuple of 3 float
-        Position, m; the orientation is the identity.
-    covariance36 : list of 36 float
-        Row-major pose covariance (:func:`~navprop_ros.msgconv.pose_covariance36`).
-    """
-    frame = frame_id.encode('utf-8') + b'\x00'
-    head = _STAMP.pack(sec, nanosec, len(frame)) + frame
-    # the doubles start 8-aligned in the CDR body (after the 4-byte encapsulation)
-    pad = b'\x00' * (-len(head) % 8)
-    return CDR_LE + head + pad + _POSE.pack(*xyz, 0.0, 0.0, 0.0, 1.0, *covariance36)
 
 
 def _fmt(x: float) -> str:
