@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from navprop_ros.core.config import AlertConfig
 from navprop_ros.core.model import ErrorModel, Kinematics
-from navprop_ros.core.probability import horizontal_radii, radii_bound
+from navprop_ros.core.probability import horizontal_radii
 
 __all__ = ['crossing_time', 'forecast_horizons', 'horizon_covariances', 'stepped_covariances',
            'time_to_threshold']
@@ -80,14 +80,11 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     The radius at each forecast horizon comes from the interpolated table
     (relative error below 1e-5), and the crossing is interpolated linearly
     between the horizons that bracket it: 0 once exceeded, +inf beyond the
-    last horizon (found without the radii when their bound,
-    :func:`~navprop_ros.core.probability.radii_bound`, is below the threshold).
+    last horizon.
     """
     if quantity_m >= alert.threshold_m:
         return 0.0
     covs = horizon_covariances(model, kin, horizons)
-    if radii_bound(covs, alert.probability) < alert.threshold_m:
-        return math.inf
     return crossing_time(horizontal_radii(covs, alert.probability), horizons,
                          alert.threshold_m, quantity_m)
 

@@ -27,7 +27,7 @@ from scipy.special import erf, i0e, i1e, ndtri  # type: ignore[import-untyped]
 
 from navprop_ros.core.errors import ConfigError
 
-__all__ = ['containment_probability', 'horizontal_radius', 'horizontal_radii', 'radii_bound',
+__all__ = ['containment_probability', 'horizontal_radius', 'horizontal_radii',
            'check_probability']
 
 
@@ -285,26 +285,3 @@ def horizontal_radii(cov: NDArray[np.float64], probability: float = 0.95) -> NDA
     s1, s2 = _principal_sigmas(cov)
     ratio = np.divide(s2, s1, out=np.zeros_like(s1), where=s1 > 0)
     return s1 * np.interp(np.minimum(ratio, 1.0), _RATIOS, _radius_table(p))
-
-
-def radii_bound(cov: NDArray[np.float64], probability: float = 0.95) -> float:
-    """Return an upper bound (m) of every radius :func:`horizontal_radii` gives for a stack.
-
-    No radius exceeds the circular one of the major axis (the table's last
-    row, ``sqrt(-2 ln(1 - p))`` sigmas), and the major-axis variance is at
-    most ``max(c_EE, c_NN) + |c_EN|``; the margin of 1e-9 covers rounding.
-    A few reductions instead of the radii themselves: when the bound is below
-    a threshold, no radius reaches it. NaN for a non-finite stack.
-
-    Parameters
-    ----------
-    cov : ndarray, shape (..., 2, 2) or (..., 3, 3)
-        Position covariances, ENU, m^2.
-    probability : float
-        In (0, 1).
-    """
-    p = check_probability(probability)
-    east, north = cov[..., 0, 0], cov[..., 1, 1]
-    cross = 0.5 * np.abs(cov[..., 0, 1] + cov[..., 1, 0])
-    major = float(np.max(np.maximum(east, north) + cross, initial=0.0))
-    return math.sqrt(max(major, 0.0)) * float(_radius_table(p)[-1]) * (1.0 + 1e-9)

@@ -10,7 +10,7 @@ from scipy.stats import norm
 
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.probability import containment_probability, horizontal_radii, \
-    horizontal_radius, radii_bound
+    horizontal_radius
 
 pytestmark = pytest.mark.colcon
 
@@ -92,16 +92,3 @@ def test_circular_radius_to_rounding(p):
     assert horizontal_radius(np.eye(2) * 2.5, p) == pytest.approx(
         math.sqrt(2.5) * math.sqrt(-2 * math.log1p(-p)), rel=1e-12)
 
-
-@pytest.mark.parametrize('p', [0.3, 0.95, 0.999])
-def test_radii_bound_holds_every_radius(p):
-    """radii_bound is above every table radius of a stack, and tight for a circle."""
-    rng = np.random.default_rng(12)
-    a = rng.standard_normal((400, 2, 2)) * 10 ** rng.uniform(-2, 4, (400, 1, 1))
-    a[:100, 1] *= 1e-4  # thin ellipses
-    covs = a @ np.swapaxes(a, 1, 2)
-    for stack in np.split(covs, 40):
-        assert radii_bound(stack, p) >= horizontal_radii(stack, p).max()
-    circle = np.eye(2) * 16.0
-    assert radii_bound(circle[None], p) == pytest.approx(horizontal_radius(circle, p), rel=1e-8)
-    assert math.isnan(radii_bound(np.full((3, 2, 2), np.nan), p))
