@@ -91,4 +91,3 @@ def test_circular_radius_to_rounding(p):
     """Equal variances: the Rayleigh closed form to 1e-12 relative."""
     assert horizontal_radius(np.eye(2) * 2.5, p) == pytest.approx(
         math.sqrt(2.5) * math.sqrt(-2 * math.log1p(-p)), rel=1e-12)
-
