@@ -697,9 +697,9 @@ class FullModel:
         plus the specific-force coupling ``f x phi``, one product with the
         constant basis ``_F_BASIS``.
         """
-        f_l = np.asarray(kin.mat_lb, float) @ np.asarray(kin.f_ib_b, float)
+        f_l = np.dot(np.asarray(kin.mat_lb, float), np.asarray(kin.f_ib_b, float))
         moving = self._moving_matrix(kin.heading_rad, kin.speed_mps)
-        out: NDArray[np.float64] = moving + (self._f_basis @ f_l).reshape(_N, _N)
+        out: NDArray[np.float64] = moving + np.dot(self._f_basis, f_l).reshape(_N, _N)
         return out
 
     def _moving_matrix(self, heading: float, speed: float) -> NDArray[np.float64]:
@@ -746,24 +746,25 @@ class FullModel:
         """Return the (9, 24) response rate of the state to each unit random constant.
 
         The columns of the attitude and temperature (:meth:`_attitude_inputs`,
-        cached) with the scale-factor columns of the specific force and rate.
+        cached) plus the scale-factor columns, one product of the attitude's
+        basis with the body specific force and rate.
         """
-        f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
-        w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
-        b_fixed, ls_vel, ls_att = self._attitude_inputs(np.asarray(kin.mat_lb, float),
-                                                        kin.temperature_c)
-        b = b_fixed.copy()
-        b[_VEL, _ASF] = ls_vel * f_s[None, :]
-        b[_ATT, _GSF] = ls_att * w_s[None, :]
-        return b
+        b_fixed, sf_basis = self._attitude_inputs(np.asarray(kin.mat_lb, float),
+                                                  kin.temperature_c)
+        body = np.concatenate((np.asarray(kin.f_ib_b, float), np.asarray(kin.omega_ib_b, float)))
+        out: NDArray[np.float64] = b_fixed + np.dot(sf_basis, body).reshape(_N, _NC)
+        return out
 
     def _attitude_inputs(self, mat_lb: NDArray[np.float64], temp: float | None
                          ) -> tuple[NDArray[np.float64], ...]:
         """Return the inputs that depend on the attitude and temperature only, cached.
 
-        ``(B0, C_ls, -C_ls)``: ``B0`` (9, 24) with the bias and temperature
-        columns (the scale-factor and initial-velocity ones zero), and ``C_ls = mat_lb @ mat_bs``
-        with the rows of the velocity and of the attitude, masked.
+        ``(B0, S)``: ``B0`` (9, 24) with the bias and temperature columns (the
+        scale-factor and initial-velocity ones zero), and ``S`` (9 * 24, 6)
+        the scale-factor columns per body specific force and rate
+        ``(f_ib_b, omega_ib_b)``: ``C_ls diag(mat_bs^T f)`` in the velocity rows,
+        ``-C_ls diag(mat_bs^T omega)`` in the attitude rows
+        (``C_ls = mat_lb @ mat_bs``), masked.
         """
         key = ('inputs', mat_lb.tobytes(), temp)
         hit: tuple[NDArray[np.float64], ...] | None = self._cache.get(key)
@@ -776,8 +777,11 @@ class FullModel:
         b[_ATT, _GB] = -mat_ls
         b[_VEL, _AT] = mat_ls * d_t
         b[_ATT, _GT] = -mat_ls * d_t
-        out = (b * self._mask9[:, None], mat_ls * self._mask9[_VEL, None],
-               -mat_ls * self._mask9[_ATT, None])
+        # S[(i, c), k]: column c of the triad's axis j times mat_bs[k, j]
+        sf_basis = np.zeros((_N, _NC, 6))
+        sf_basis[_VEL, _ASF, :3] = (mat_ls * self._mask9[_VEL, None])[:, :, None] * self.mat_bs.T
+        sf_basis[_ATT, _GSF, 3:] = (-mat_ls * self._mask9[_ATT, None])[:, :, None] * self.mat_bs.T
+        out = (b * self._mask9[:, None], sf_basis.reshape(_N * _NC, 6))
         for arr in out:
             arr.setflags(write=False)
         self._remember(key, out)
@@ -871,7 +875,7 @@ class FullModel:
         q_white = self._white_psd(q_j) if n_white and q_j is not None else None
         # the scaling (velocity in ws m, attitude in m over R) only chooses the base step
         phi, psi, q_w = taylor_discretise(f_nav, q_white, dt_s, scale=self._sa9)
-        gamma = psi @ b
+        gamma = np.dot(psi, b)
         phi_s = q_s = None
         if a_j is not None and q_j is not None and len(a_j) > n_white:
             phi_s, _, q_s = taylor_discretise(a_j[n_white:], q_j[n_white:], dt_s,
@@ -937,19 +941,20 @@ class FullModel:
         if not dt_s > 0.0:
             return
         phi, gamma, q_w, phi_s, q_s = self._step(float(dt_s), kin)
-        self.sens = phi @ self.sens + gamma
+        self.sens = np.dot(phi, self.sens) + gamma
         if self.cov_fix.any():  # zero (no initial sigma, no fix yet) stays exactly zero
             self.cov_fix = phi @ self.cov_fix @ phi.T
         if not self.active_noise:
             return
         noise = self.noise_cov.copy()
         n_white = self._n_white
+        # P+ = H + H^T + Q_d with H = Phi P (Phi^T / 2): exactly symmetric, as Q_d is
         if q_w is not None:
-            p = phi @ noise[:n_white, :_N, :_N] @ phi.T + q_w
-            noise[:n_white, :_N, :_N] = 0.5 * (p + p.mT)
+            p = phi @ noise[:n_white, :_N, :_N] @ (0.5 * phi.T)
+            np.add(p + p.mT, q_w, out=noise[:n_white, :_N, :_N])
         if phi_s is not None:
-            p = phi_s @ noise[n_white:] @ phi_s.mT + q_s
-            noise[n_white:] = 0.5 * (p + p.mT)
+            p = phi_s @ noise[n_white:] @ (0.5 * phi_s.mT)
+            np.add(p + p.mT, q_s, out=noise[n_white:])
         self.noise_cov = noise
 
     # -- read-out ------------------------------------------------------------------
