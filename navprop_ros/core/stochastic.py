@@ -202,18 +202,19 @@ def _coefficients(terms: int) -> NDArray[np.float64]:
     return out
 
 
-def _powers(a: NDArray[np.float64], h: float, terms: int) -> NDArray[np.float64]:
-    """Return ``(Ah)^i`` for ``i = 0 .. terms``, stacked: (terms + 1, ...) of ``a``'s shape.
+def _powers(a_t: NDArray[np.float64], h: float, terms: int) -> NDArray[np.float64]:
+    """Return ``U_i = (A^T h)^i`` for ``i = 0 .. terms``: (terms + 1, ...) of ``a_t``'s shape.
 
-    By doubling the known powers, ``P_(m+i) = P_i P_m`` for ``i = 1 .. m``:
-    ``ceil(log2(terms))`` products instead of ``terms - 1`` (for one system
-    each a single 2-D product of the powers stacked as rows).
+    ``a_t`` is ``A^T`` (any view). By doubling the known powers,
+    ``U_(m+i) = U_i U_m`` for ``i = 1 .. m``: ``ceil(log2(terms))`` products
+    instead of ``terms - 1`` (for one system each a single 2-D product of
+    the powers stacked as rows).
     """
-    n = a.shape[-1]
-    pw = np.empty((terms + 1,) + a.shape)
+    n = a_t.shape[-1]
+    pw = np.empty((terms + 1,) + a_t.shape)
     pw[0] = _eye(n)
-    np.multiply(a, h, out=pw[1])
-    rows = pw.reshape(-1, n) if a.ndim == 2 else None
+    np.multiply(a_t, h, out=pw[1])
+    rows = pw.reshape(-1, n) if a_t.ndim == 2 else None
     m = 1
     while m < terms:
         top = min(2 * m, terms)
@@ -227,35 +228,34 @@ def _powers(a: NDArray[np.float64], h: float, terms: int) -> NDArray[np.float64]
 
 def _series(a: NDArray[np.float64], h: float, q: NDArray[np.float64] | None, terms: int
             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
-    """Return ``Phi``, ``Psi`` and ``Q_d`` of the base step ``h`` from the powers of ``Ah``.
+    """Return ``Phi``, ``Psi`` and ``Q_d`` of the base step ``h`` from the powers of ``A^T h``.
 
-    ``Phi = sum_i P_i / i!``, ``Psi = h sum_i P_i / (i+1)!`` and the
-    ``R_i = sum_j c_ij P_j`` of ``Q_d`` come from one product of the
-    coefficients (:func:`_coefficients`) with the stacked powers
-    ``P_i = (Ah)^i``; ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))``
-    is summed as ``S + S^T`` with ``S = sum_i (P_i Q) R_i^T``, one product of
-    the ``P_i Q`` side by side with the ``R_i^T`` stacked: exactly symmetric,
-    in a fixed number of batched calls. ``q`` (..., n, n) holds one PSD per
-    system of ``a``, or several for a single ``a`` (n, n).
+    With ``P_i = (Ah)^i`` and ``U_i = P_i^T``: ``Phi^T = sum_i U_i / i!``,
+    ``Psi^T = h sum_i U_i / (i+1)!`` and ``R_i^T = sum_j c_ij U_j`` come from
+    one product of the coefficients (:func:`_coefficients`) with the stacked
+    ``U_i``; ``Q_d = h sum_(i+j <= terms) P_i Q P_j^T / (i! j! (i+j+1))`` is
+    summed as ``S + S^T`` with ``S = sum_i P_i (Q R_i^T)``, one product of the
+    ``U_i`` side by side (transposed) with the ``Q R_i^T`` stacked: exactly
+    symmetric, no copies, in a fixed number of batched calls. ``q`` (..., n, n)
+    holds one PSD per system of ``a``, or several for a single ``a`` (n, n).
+    ``Phi`` and ``Psi`` are transposed views.
     """
-    pw = _powers(a, h, terms)
+    pw = _powers(a.mT, h, terms)
     coeffs = _coefficients(terms)
     if q is None:
         coeffs = coeffs[:2]
     combined = np.dot(coeffs, pw.reshape(terms + 1, -1)).reshape((-1,) + a.shape)
     combined[1:] *= h
-    phi, psi = combined[0], combined[1]
+    phi, psi = combined[0].mT, combined[1].mT
     if q is None:
         return phi, psi, None
     n = a.shape[-1]
-    lead = q.shape[:-2]
-    pw_b = pw.reshape((terms + 1,) + (1,) * (q.ndim - a.ndim) + a.shape)
-    # S[a, c] = sum_(i, b) (P_i Q)[a, b] R_i[c, b]: (P_i Q) as columns, R_i^T as rows
-    mid = tuple(range(1, pw_b.ndim - 2))
-    side = (pw_b @ q).transpose(mid + (pw_b.ndim - 2, 0, pw_b.ndim - 1))
-    r_t = combined[2:].reshape(pw_b.shape).transpose(mid + (0, pw_b.ndim - 1, pw_b.ndim - 2))
     width = (terms + 1) * n
-    half = side.reshape(lead + (n, width)) @ r_t.reshape(r_t.shape[:-3] + (width, n))
+    # the power index next to the matrix axes: (..., terms + 1, n, n)
+    order = tuple(range(1, a.ndim - 1)) + (0, a.ndim - 1, a.ndim)
+    q_r = q[..., None, :, :] @ combined[2:].transpose(order)
+    u_side = pw.transpose(order).reshape(a.shape[:-2] + (width, n)).mT
+    half = u_side @ q_r.reshape(q.shape[:-2] + (width, n))
     q_d: NDArray[np.float64] = half + half.mT
     return phi, psi, q_d
 
