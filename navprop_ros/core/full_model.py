@@ -942,7 +942,7 @@ class FullModel:
             return
         phi, gamma, q_w, phi_s, q_s = self._step(float(dt_s), kin)
         self.sens = np.dot(phi, self.sens) + gamma
-        if self.cov_fix.any():  # zero (no initial sigma, no fix yet) stays exactly zero
+        if np.count_nonzero(self.cov_fix):  # zero (no initial sigma, no fix yet) stays zero
             self.cov_fix = phi @ self.cov_fix @ phi.T
         if not self.active_noise:
             return
