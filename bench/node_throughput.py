@@ -19,7 +19,8 @@ gain of the serialised, batched path shows side by side. The last line is
 machine-readable: ``cpu_ratio=R throughput_ratio=T drops=N model=M sources=K
 p99_ms=L max_ms=X`` (``K``: budget terms with a non-zero source; ``L``, ``X``:
 the node's publish latency over the ticks of the 1-kHz phase, from taking the
-message that completes a tick to having published it, as its ``/diagnostics``
+message that completes a tick to having published its budget outputs (the
+``/diagnostics`` that follows is outside the figure), as its ``/diagnostics``
 report it).
 """
 

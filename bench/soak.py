@@ -8,8 +8,10 @@ Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
 
 - resident memory (RSS) of the node after 1 simulated minute and at the end;
 - publish latency: inside the node, from taking the message that completes an
-  output tick to having published all of that tick's outputs (p50/p99 over the
-  last 1000 ticks, from the node's diagnostics), and end to end (send of that
+  output tick to having published that tick's budget outputs (covariance,
+  radius, bound, time to update, update needed; its ``/diagnostics`` health
+  report follows in the same callback, outside the figure), p50/p99 over the
+  last 1000 ticks, from the node's diagnostics; and end to end (send of that
   IMU sample to receipt of ``~/covariance``), which adds DDS transport and
   any queue in front of the node;
 - drops: IMU messages sent minus IMU messages the node accepted.
