@@ -14,6 +14,8 @@ from navprop_ros.core.inputs import batch_all_valid, batch_plainly_valid, batch_
 from navprop_ros.core.interleave import HEADING, Interleaved, SPEED
 from navprop_ros.core.units import DEG
 
+from snapshot_support import assert_same_outputs
+
 LIMITS = ImuLimits(max_rate_rps=2.0, max_force_mps2=50.0)
 
 # each sample good, near a limit or at it, and now and then one value broken
@@ -142,12 +144,5 @@ def test_plain_batches_give_the_results_of_one_by_one_feeding():
                                         force=tuple(f[k].tolist())).snapshots
         snaps_batched += batched.on_imu_batch(stamps, quaternion=q, omega=w, force=f,
                                               interleaved=Interleaved.of(events)).snapshots
-    assert one.counters == batched.counters
-    assert len(snaps_one) == len(snaps_batched) == 24
-    for a, b in zip(snaps_one, snaps_batched):
-        assert (a.stamp_s, a.radius_m, a.bound_m, a.time_to_update_s, a.flags,
-                a.heading_rad, a.speed_mps) == \
-            (b.stamp_s, b.radius_m, b.bound_m, b.time_to_update_s, b.flags,
-             b.heading_rad, b.speed_mps)
-        np.testing.assert_array_equal(a.cov_pos, b.cov_pos)
-        assert a.terms == b.terms
+    assert len(snaps_one) == 24
+    assert_same_outputs(one, batched, snaps_one, snaps_batched)

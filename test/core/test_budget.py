@@ -15,6 +15,8 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.probability import horizontal_radius
 from navprop_ros.core.units import DEG, KNOT
 
+from snapshot_support import assert_same_outputs
+
 pytestmark = pytest.mark.colcon
 V80 = 80 * KNOT
 
@@ -247,7 +249,7 @@ def test_imu_batch_equals_per_sample_feeding(heading_from_imu, seq, cuts):
         for engine, snaps in ((one, snaps_one), (batched, snaps_batched)):
             snaps += _feed_stamped(engine, kind, stamp)
     flush()
-    _assert_same_outputs(one, batched, snaps_one, snaps_batched)
+    assert_same_outputs(one, batched, snaps_one, snaps_batched)
 
 
 def _side(kind, k):
@@ -272,19 +274,6 @@ def _feed_stamped(engine, kind, stamp):
     if kind == 'speed':
         return engine.on_speed(stamp, V80).snapshots
     return engine.on_fix(stamp, None).snapshots
-
-
-def _assert_same_outputs(one, batched, snaps_one, snaps_batched):
-    """Both engines counted alike and gave identical snapshots."""
-    assert one.counters == batched.counters
-    assert len(snaps_one) == len(snaps_batched)
-    for a, b in zip(snaps_one, snaps_batched):
-        assert (a.stamp_s, a.radius_m, a.bound_m, a.time_to_update_s, a.flags,
-                a.heading_rad, a.update_needed) == \
-            (b.stamp_s, b.radius_m, b.bound_m, b.time_to_update_s, b.flags,
-             b.heading_rad, b.update_needed)
-        np.testing.assert_array_equal(a.cov_pos, b.cov_pos)
-        assert a.terms == b.terms
 
 
 def test_fix_mode_filter_needs_the_full_model():
