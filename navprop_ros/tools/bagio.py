@@ -46,6 +46,7 @@ from navprop_ros.tools.errors import BagFormatError, BagNotFoundError, EmptyBagE
     NoImuError, RemapError, RenamedBagError, StoragePluginError, TopicMissingError, \
     TopicTypeError, UnknownMessageTypeError
 from navprop_ros.tools.formats import MCAP_MAGIC, ROS1_MAGIC, SQLITE_MAGIC, TYPESTORE
+from navprop_ros.tools.mcap_chunks import chunk_reader, RawMessage
 from navprop_ros.tools.salvage import McapScan, Ros1Scan, sqlite_is_cut, Sqlite3Scan
 
 __all__ = ['TYPESTORE', 'MCAP_MAGIC', 'ROS1_MAGIC', 'SQLITE_MAGIC', 'TopicInfo', 'StopInfo',
@@ -396,11 +397,55 @@ class Bag:
                 reason = f'{reason} ({self.open_error})'
             self.stopped = StopInfo(last, count, reason, topic, self._scan.offset)
 
+    def raw_batches(self, topics: Collection[str]) -> Iterator[list[RawMessage]]:
+        """Yield the messages of :meth:`raw_messages`, in order, a list at a time.
+
+        A healthy indexed MCAP bag is read a chunk per list
+        (:mod:`navprop_ros.tools.mcap_chunks`), several times faster than
+        message by message; any other bag in lists of :data:`_GROUP`. A read
+        error ends the iteration and sets :attr:`stopped`, as in
+        :meth:`raw_messages`.
+        """
+        bulk = chunk_reader(self._reader, topics) if self._scan is None else None
+        if bulk is None:
+            yield from _grouped(self.raw_messages(topics))
+            return
+        self.stopped = None
+        count, last, topic = 0, None, None
+        batches = bulk.batches()
+        while True:
+            try:
+                batch = next(batches)
+            except StopIteration:
+                return
+            except Exception as exc:  # noqa: BLE001 - any read error ends the bag here
+                self.stopped = StopInfo(last, count, f'read error: {exc}', topic)
+                return
+            count += len(batch)
+            topic, _, last, _ = batch[-1]
+            yield batch
+
     def messages(self, topics: Collection[str]) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)`` of the topics, deserialised."""
         deserialize = self.deserialize
         for topic, msgtype, t, raw in self.raw_messages(topics):
             yield topic, t, deserialize(raw, msgtype)
+
+
+#: messages a list of :meth:`Bag.raw_batches` holds when the bag is read message by message
+_GROUP = 1024
+
+
+def _grouped(messages: Iterator[RawMessage]) -> Iterator[list[RawMessage]]:
+    """Yield ``messages`` in lists of :data:`_GROUP` (the last one shorter)."""
+    group: list[RawMessage] = []
+    for item in messages:
+        group.append(item)
+        if len(group) == _GROUP:
+            yield group
+            group = []
+    if group:
+        yield group
 
 
 def check_roles(bag: Bag, topics: dict[str, str], remapped: Collection[str], *,

@@ -363,19 +363,18 @@ class Replayer:
         """Take every message of the bag, as :meth:`step` does; IMU runs are gathered inline."""
         imu_topic = self.imu_topic if self.fast_imu else None
         raws, log_ns = self._run.raws, self._run.log_ns
-        progress_at = 2000
-        for topic, msgtype, t_ns, raw in self.bag.raw_messages(self.inputs.read_topics):
-            if topic == imu_topic:
+        step = self.step
+        for batch in self.bag.raw_batches(self.inputs.read_topics):
+            for topic, msgtype, t_ns, raw in batch:
+                if topic != imu_topic:
+                    step(topic, msgtype, t_ns, raw)
+                    continue
                 raws.append(raw)
                 log_ns.append(t_ns)
-                if len(raws) < BATCH:
-                    continue  # nothing fed, nothing to show
-                self.flush()
-            else:
-                self.step(topic, msgtype, t_ns, raw)
-            if bar is not None and self.read >= progress_at:
+                if len(raws) >= BATCH:
+                    self.flush()
+            if bar is not None:
                 bar.update(self.read - bar.n)
-                progress_at = self.read + 2000
 
     # -- results -----------------------------------------------------------------------
     def epochs(self) -> list[Epoch]:
