@@ -60,6 +60,14 @@ class ImuBatch:
         """Return the number of messages."""
         return int(self.stamps.size)
 
+    def rows(self, start: int, stop: int) -> 'ImuBatch':
+        """Return messages ``[start, stop)`` (views of these arrays)."""
+        return ImuBatch(stamps=self.stamps[start:stop], quaternion=self.quaternion[start:stop],
+                        omega=self.omega[start:stop], force=self.force[start:stop],
+                        has_quaternion=self.has_quaternion[start:stop],
+                        has_omega=self.has_omega[start:stop],
+                        has_force=self.has_force[start:stop])
+
     @classmethod
     def from_messages(cls, msgs: Sequence[Any]) -> 'ImuBatch':
         """Gather ``sensor_msgs/msg/Imu`` messages (read by attribute) into arrays.

@@ -45,7 +45,7 @@ from std_srvs.srv import Trigger
 
 from navprop_ros import __version__
 from navprop_ros import params as params_mod
-from navprop_ros.cdr import decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr, \
+from navprop_ros.cdr import decode_imu_cdr, ImuBatch, encode_bool_cdr, encode_diagnostics_cdr, \
     encode_float64_value_cdr, encode_pose_covariance_cdr
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
@@ -626,20 +626,54 @@ class NavpropNode(Node):
             return
         now = self._now_s()
         self._check_clock(now)
-        started = time.perf_counter()
         try:
-            result = self.router.feed_imu_batch(batch, np.full(len(batch), now), interleaved)
-        except Exception as exc:  # noqa: B902 - an engine bug must not end the node
-            self._internal_error(f'{type(exc).__name__}: {exc} (handling imu)')
-            return
+            self._feed_parts(batch, interleaved, now, {role for role, _ in items})
         finally:
             # counted once handled: a reader of the counts sees the engine's state after them
             self.received.update(role for role, _ in items)
-        for role in {role for role, _ in items}:  # each feeds the engine input of its name
+
+    def _feed_parts(self, batch: ImuBatch, interleaved: Interleaved, now: float,
+                    roles: set[str]) -> None:
+        """Feed a decoded run, publishing each tick's outputs as soon as it is complete.
+
+        The run is fed in parts, each up to the sample that completes the next
+        tick (:meth:`_tick_stop`): the tick's outputs go out before the rest of
+        the run is fed, with the same numbers whatever the split. Each tick's
+        latency runs from the start of feeding the run.
+        """
+        started = time.perf_counter()
+        receive_s = np.full(len(batch), now)
+        start = 0
+        while start < len(batch):
+            stop = self._tick_stop(batch, start)
+            try:
+                result = self.router.feed_imu_batch(
+                    batch.rows(start, stop), receive_s[start:stop],
+                    interleaved.within(start, stop, last=stop == len(batch)))
+            except Exception as exc:  # noqa: B902 - an engine bug must not end the node
+                self._internal_error(f'{type(exc).__name__}: {exc} (handling imu)')
+                return
+            self._accepted(result, now, roles)
+            self._report(result, started)
+            start = stop
+
+    def _tick_stop(self, batch: ImuBatch, start: int) -> int:
+        """Return the end of the part of ``batch`` from ``start`` that completes the next tick.
+
+        One past the first sample stamped at or after the engine's next tick
+        (all of the batch if none is, or if the stamps are not the header's).
+        """
+        tick_s = self.engine.next_tick_s
+        if not self.router.use_header or not math.isfinite(tick_s):
+            return len(batch)
+        return min(len(batch), start + 1 + int(np.searchsorted(batch.stamps[start:], tick_s)))
+
+    def _accepted(self, result: FeedResult, now: float, roles: set[str]) -> None:
+        """Note the receive time of each input ``result`` accepted."""
+        for role in roles:  # each feeds the engine input of its name
             if result.counts.get(f'{role}.accepted', 0):
                 self.last_receive[role] = now
                 self.last_receive_wall[role] = time.monotonic()
-        self._report(result, started)
 
     def _handle_serialised(self, role: str, msg: Any) -> None:
         """Handle one input; a serialised IMU message is deserialised first."""

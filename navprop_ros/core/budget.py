@@ -146,6 +146,19 @@ class BudgetEngine(ImuBatchPath):
         return self._now
 
     @property
+    def next_tick_s(self) -> float:
+        """Return the time of the next publish tick: a sample stamped at or after it completes it.
+
+        +inf before alignment. The live node feeds a batch up to the sample
+        that completes the tick, publishes, then feeds the rest (the numbers
+        are the same whatever the split).
+        """
+        if self.model is None:
+            return math.inf
+        grid = self.grid
+        return grid.point((grid.index // grid.substeps + 1) * grid.substeps)
+
+    @property
     def counters(self) -> Counter[str]:
         """Return a copy of the counters (:attr:`Tally.counters`)."""
         return self.tally.counters
