@@ -395,6 +395,9 @@ class FullModel:
         self.signed = config.constants_si()
         self.sigma = np.abs(self.signed)
         self._noise_setup()
+        # F and B from one product unless a subclass changes how either is built
+        self._own_matrices = (type(self).system_matrix is FullModel.system_matrix
+                              and type(self).input_matrix is FullModel.input_matrix)
         # kinematics' matrices, step transitions and forecast plans, by key
         self._cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
         self._cache_size = 512
@@ -694,12 +697,14 @@ class FullModel:
         """Return the (9, 9) navigation error dynamics ``F`` for ``kin`` (SI, 1/s).
 
         The part of the heading and speed (:meth:`_moving_matrix`, cached)
-        plus the specific-force coupling ``f x phi``, one product with the
-        constant basis ``_F_BASIS``.
+        plus the specific-force coupling ``f x phi``, one product of the
+        per-attitude basis (:meth:`_attitude_inputs`) with the body specific
+        force.
         """
-        f_l = np.dot(np.asarray(kin.mat_lb, float), np.asarray(kin.f_ib_b, float))
+        f_b = np.asarray(kin.f_ib_b, float)
+        basis = self._attitude_inputs(np.asarray(kin.mat_lb, float), kin.temperature_c)[1]
         moving = self._moving_matrix(kin.heading_rad, kin.speed_mps)
-        out: NDArray[np.float64] = moving + np.dot(self._f_basis, f_l).reshape(_N, _N)
+        out: NDArray[np.float64] = moving + np.dot(basis[:_N * _N, :3], f_b).reshape(_N, _N)
         return out
 
     def _moving_matrix(self, heading: float, speed: float) -> NDArray[np.float64]:
@@ -749,20 +754,38 @@ class FullModel:
         cached) plus the scale-factor columns, one product of the attitude's
         basis with the body specific force and rate.
         """
-        b_fixed, sf_basis = self._attitude_inputs(np.asarray(kin.mat_lb, float),
-                                                  kin.temperature_c)
+        b_fixed, basis = self._attitude_inputs(np.asarray(kin.mat_lb, float),
+                                               kin.temperature_c)
         body = np.concatenate((np.asarray(kin.f_ib_b, float), np.asarray(kin.omega_ib_b, float)))
-        out: NDArray[np.float64] = b_fixed + np.dot(sf_basis, body).reshape(_N, _NC)
+        out: NDArray[np.float64] = b_fixed + np.dot(basis[_N * _N:], body).reshape(_N, _NC)
         return out
+
+    def _fused_matrices(self, kin: Kinematics, mat_lb: NDArray[np.float64],
+                        body: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return :meth:`system_matrix` and :meth:`input_matrix` from one product.
+
+        ``body`` (6,) is ``(f_ib_b, omega_ib_b)``; the per-attitude basis maps
+        it to the specific-force part of ``F`` and the scale-factor columns of
+        ``B`` at once (the same sums as the two methods).
+        """
+        b_fixed, basis = self._attitude_inputs(mat_lb, kin.temperature_c)
+        moving = self._moving_matrix(kin.heading_rad, kin.speed_mps)
+        v = np.dot(basis, body)
+        f_nav: NDArray[np.float64] = moving + v[:_N * _N].reshape(_N, _N)
+        b: NDArray[np.float64] = b_fixed + v[_N * _N:].reshape(_N, _NC)
+        return f_nav, b
 
     def _attitude_inputs(self, mat_lb: NDArray[np.float64], temp: float | None
                          ) -> tuple[NDArray[np.float64], ...]:
         """Return the inputs that depend on the attitude and temperature only, cached.
 
         ``(B0, S)``: ``B0`` (9, 24) with the bias and temperature columns (the
-        scale-factor and initial-velocity ones zero), and ``S`` (9 * 24, 6)
-        the scale-factor columns per body specific force and rate
-        ``(f_ib_b, omega_ib_b)``: ``C_ls diag(mat_bs^T f)`` in the velocity rows,
+        scale-factor and initial-velocity ones zero), and ``S`` (9 * 9 + 9 * 24, 6)
+        the responses to the body specific force and rate
+        ``(f_ib_b, omega_ib_b)``: first the ``f x phi`` part of ``F``
+        (``f = mat_lb f_ib_b``), then the scale-factor columns of ``B``:
+        ``C_ls diag(mat_bs^T f)`` in the velocity rows,
         ``-C_ls diag(mat_bs^T omega)`` in the attitude rows
         (``C_ls = mat_lb @ mat_bs``), masked.
         """
@@ -781,7 +804,10 @@ class FullModel:
         sf_basis = np.zeros((_N, _NC, 6))
         sf_basis[_VEL, _ASF, :3] = (mat_ls * self._mask9[_VEL, None])[:, :, None] * self.mat_bs.T
         sf_basis[_ATT, _GSF, 3:] = (-mat_ls * self._mask9[_ATT, None])[:, :, None] * self.mat_bs.T
-        out = (b * self._mask9[:, None], sf_basis.reshape(_N * _NC, 6))
+        basis = np.zeros((_N * _N + _N * _NC, 6))
+        basis[:_N * _N, :3] = self._f_basis @ mat_lb
+        basis[_N * _N:] = sf_basis.reshape(_N * _NC, 6)
+        out = (b * self._mask9[:, None], basis)
         for arr in out:
             arr.setflags(write=False)
         self._remember(key, out)
@@ -831,18 +857,25 @@ class FullModel:
 
         ``key`` identifies the kinematics (bit for bit); ``F`` is
         :meth:`system_matrix` (9, 9) and ``B`` :meth:`input_matrix` (9, 24),
-        read-only.
+        read-only (from one product, :meth:`_fused_matrices`, unless a
+        subclass changes either method).
         """
         temp = kin.temperature_c
-        key = (kin.heading_rad, kin.speed_mps, np.asarray(kin.mat_lb, float).tobytes(),
-               np.asarray(kin.omega_ib_b, float).tobytes(),
-               np.asarray(kin.f_ib_b, float).tobytes(), None if temp is None else float(temp))
+        mat_lb = np.asarray(kin.mat_lb, float)
+        omega_b = np.asarray(kin.omega_ib_b, float)
+        f_b = np.asarray(kin.f_ib_b, float)
+        key = (kin.heading_rad, kin.speed_mps, mat_lb.tobytes(), omega_b.tobytes(),
+               f_b.tobytes(), None if temp is None else float(temp))
         hit: tuple[tuple[Any, ...], NDArray[np.float64], NDArray[np.float64]] | None = \
             self._cache.get(key)
         if hit is None:
-            hit = (key, self.system_matrix(kin), self.input_matrix(kin))
-            for arr in hit[1:]:
-                arr.setflags(write=False)
+            if self._own_matrices:
+                f_nav, b = self._fused_matrices(kin, mat_lb, np.concatenate((f_b, omega_b)))
+            else:
+                f_nav, b = self.system_matrix(kin), self.input_matrix(kin)
+            f_nav.setflags(write=False)
+            b.setflags(write=False)
+            hit = (key, f_nav, b)
             self._remember(key, hit)
         return hit
 
@@ -855,12 +888,13 @@ class FullModel:
     def _step(self, dt_s: float, kin: Kinematics) -> tuple[Any, ...]:
         """Return the parts of one step, cached on the kinematics.
 
-        ``(Phi, Psi B, Q_white, Phi_shaped, Q_shaped)``: the navigation
-        transition (9, 9) and input response (9, 24); the white-noise terms'
-        (angle and velocity random walk, first in :attr:`active_noise`) added
-        covariance (w, 9, 9), which share ``Phi``, or None; the shaped terms'
-        transitions and added covariances (s, 12, 12), all discretised in one
-        stacked series, or None.
+        ``(Phi, Psi B, Q_white, Phi_shaped, Q_shaped, Phi^T / 2,
+        Phi_shaped^T / 2)``: the navigation transition (9, 9) and input
+        response (9, 24); the white-noise terms' (angle and velocity random
+        walk, first in :attr:`active_noise`) added covariance (w, 9, 9), which
+        share ``Phi``, or None; the shaped terms' transitions and added
+        covariances (s, 12, 12), all discretised in one stacked series, or
+        None; the halved transposes for :meth:`propagate` (contiguous).
         """
         kin_key, f_nav, b = self._matrices(kin)
         key = ('step', dt_s, kin_key)
@@ -880,7 +914,8 @@ class FullModel:
         if a_j is not None and q_j is not None and len(a_j) > n_white:
             phi_s, _, q_s = taylor_discretise(a_j[n_white:], q_j[n_white:], dt_s,
                                               scale=self._sa[n_white:])
-        out = (phi, gamma, q_w, phi_s, q_s)
+        half_s = None if phi_s is None else np.ascontiguousarray(0.5 * phi_s.mT)
+        out = (phi, gamma, q_w, phi_s, q_s, np.ascontiguousarray(0.5 * phi.T), half_s)
         for arr in out:
             if arr is not None:
                 arr.setflags(write=False)
@@ -918,7 +953,7 @@ class FullModel:
 
     def _transition(self, dt_s: float, kin: Kinematics) -> tuple[NDArray[np.float64], ...]:
         """Return ``(Phi, Psi B, Phi_j, Q_j)`` for one step, every noise term (m, 12, 12)."""
-        phi, gamma, q_w, phi_s, q_s = self._step(dt_s, kin)
+        phi, gamma, q_w, phi_s, q_s = self._step(dt_s, kin)[:5]
         m, n_white = len(self.active_noise), self._n_white
         phi_j = np.zeros((m, _NA, _NA))
         q_d = np.zeros((m, _NA, _NA))
@@ -940,21 +975,26 @@ class FullModel:
         """
         if not dt_s > 0.0:
             return
-        phi, gamma, q_w, phi_s, q_s = self._step(float(dt_s), kin)
-        self.sens = np.dot(phi, self.sens) + gamma
+        phi, gamma, q_w, phi_s, q_s, half_t, half_s = self._step(float(dt_s), kin)
+        sens = np.dot(phi, self.sens)
+        sens += gamma
+        self.sens = sens
         if np.count_nonzero(self.cov_fix):  # zero (no initial sigma, no fix yet) stays zero
             self.cov_fix = phi @ self.cov_fix @ phi.T
         if not self.active_noise:
             return
         noise = self.noise_cov.copy()
         n_white = self._n_white
-        # P+ = H + H^T + Q_d with H = Phi P (Phi^T / 2): exactly symmetric, as Q_d is
+        # P+ = H + H^T + Q_d with H = (Phi P) (Phi^T / 2): exactly symmetric, as Q_d is
         if q_w is not None:
-            p = phi @ noise[:n_white, :_N, :_N] @ (0.5 * phi.T)
-            np.add(p + p.mT, q_w, out=noise[:n_white, :_N, :_N])
+            nav = noise[:n_white, :_N, :_N]
+            p = np.dot(np.matmul(phi, nav).reshape(-1, _N), half_t).reshape(nav.shape)
+            p += p.mT
+            np.add(p, q_w, out=nav)
         if phi_s is not None:
-            p = phi_s @ noise[n_white:] @ (0.5 * phi_s.mT)
-            np.add(p + p.mT, q_s, out=noise[n_white:])
+            p = np.matmul(phi_s, noise[n_white:]) @ half_s
+            p += p.mT
+            np.add(p, q_s, out=noise[n_white:])
         self.noise_cov = noise
 
     # -- read-out ------------------------------------------------------------------

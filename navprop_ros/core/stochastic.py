@@ -272,6 +272,26 @@ def _norm(a: NDArray[np.float64], scale: NDArray[np.float64] | None) -> float:
     return float(max(map(sum, mag.reshape(-1, a.shape[-1]).tolist())))
 
 
+def _terms(x: float, tol: float, with_q: bool) -> int:
+    """Return the highest power of ``A h`` to sum: the first one left out is below ``tol``.
+
+    ``x`` bounds ``||A h||``. Relative to the first term, the power ``p``
+    of ``Phi`` is at most ``x^p / p!`` (of ``Psi / h`` less) and that of
+    ``Q_d / h``, the sum over ``i + j = p`` of ``x^p / (i! j! (p + 1))``, at
+    most ``(2 x)^p / (p + 1)!``; the series stops before the first power
+    whose bound (of ``Q_d`` if it is wanted, else of ``Phi``) is below
+    ``tol``. At least the first power, at most 60.
+    """
+    rate, shift = (2.0 * x, 2) if with_q else (x, 1)
+    terms, term = 0, 1.0
+    while terms < 60:
+        term *= rate / (terms + shift)
+        if term <= tol:
+            break
+        terms += 1
+    return max(terms, 1)
+
+
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
                       *, tol: float = 1e-17, max_norm: float = 0.5,
                       scale: NDArray[np.float64] | None = None
@@ -286,7 +306,7 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
         Q_d(h) = sum_j M_j h^(j+1) / (j+1)!,   M_0 = Q, M_j = A M_(j-1) + M_(j-1) A^T
 
     are summed until the next term is below ``tol`` relative to the first
-    (truncation error below rounding), from the powers of ``A h``
+    (truncation error below rounding, :func:`_terms`), from the powers of ``A h``
     (:func:`_series`: ``M_j = sum_i binom(j, i) A^i Q (A^(j-i))^T``), and the
     step is doubled back up with ``Phi(2h) = Phi^2``,
     ``Psi(2h) = Psi + Phi Psi`` and ``Q_d(2h) = Phi Q_d Phi^T + Q_d``. This is
@@ -328,12 +348,7 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
     norm = _norm(a, scale)
     k = 0 if norm * dt_s <= max_norm else int(math.ceil(math.log2(norm * dt_s / max_norm)))
     h = dt_s / 2 ** k
-    x = norm * h
-    terms = 1
-    bound = 1.0
-    while bound > tol and terms < 60:
-        terms += 1
-        bound *= x / terms
+    terms = _terms(norm * h, tol, q is not None)
     phi, psi, q_d = _series(a, h, None if q is None else np.asarray(q, dtype=float), terms)
     for _ in range(k):
         if q_d is not None:
