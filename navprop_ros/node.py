@@ -81,6 +81,9 @@ _LATE_DELIVERY_S = 1.0
 #: an input waits this long after it is taken, s: one published just before it on another
 #: topic may still be in transit (each topic has its own DDS reader), and is handled first
 _REORDER_S = 0.03
+#: the first tick since alignment this close ahead of the engine's clock: prepare its
+#: forecast (BudgetEngine.prepare_forecast) after the batch, s
+_PREPARE_S = 3 * _REORDER_S
 #: parameters that do not touch the error model: a change keeps the budget
 KEEP_BUDGET_PREFIXES = ('alert.', 'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s',
                         'frame_id', 'publish_rate_hz', 'propagation_substeps', 'max_dt_s',
@@ -656,6 +659,10 @@ class NavpropNode(Node):
             self._accepted(result, now, roles)
             self._report(result, started)
             start = stop
+        if self.last_snapshot is None and self.engine.next_tick_s - self.engine.now < _PREPARE_S:
+            # the first tick since alignment comes within the next batches: its forecast's
+            # once-per-kinematics work now, not inside its latency (the same numbers)
+            self.engine.prepare_forecast()
 
     def _tick_stop(self, batch: ImuBatch, start: int) -> int:
         """Return the end of the part of ``batch`` from ``start`` that completes the next tick.

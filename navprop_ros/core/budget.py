@@ -47,6 +47,7 @@ does not move it; a realign keeps the first fix, a clock reset forgets it.
 :class:`~navprop_ros.core.results.FeedResult` of the alignment say which.
 """
 
+import copy
 import math
 from collections import Counter
 from dataclasses import replace
@@ -59,7 +60,7 @@ from navprop_ros.core.alert import AlertLatch
 from navprop_ros.core.batch import ImuBatchPath
 from navprop_ros.core.bound import ElapsedBound
 from navprop_ros.core.config import AlertConfig, EngineConfig
-from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
+from navprop_ros.core.forecast import forecast_horizons, horizon_covariances, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.held_motion import held_kinematics
 from navprop_ros.core.imu_hold import ImuHold
@@ -640,6 +641,42 @@ class BudgetEngine(ImuBatchPath):
         where = self._linearisation or self._where()
         return held_kinematics(kin, lat_rad=math.radians(where.latitude_deg),
                                alt_m=where.altitude_m)
+
+    def prepare_forecast(self) -> None:
+        """Do the forecast's once-per-kinematics work now, before a tick needs it.
+
+        The full model builds its forecast plan
+        (:class:`~navprop_ros.core.full_forecast.ForecastPlan`, some
+        milliseconds) at the first tick that holds new kinematics: after
+        alignment, the first tick. The live node calls this just before that
+        tick, outside its latency. Nothing the budget reads changes: the
+        kinematics are those the next step would take (:meth:`_kinematics_now`,
+        on a copy of the hold, no flag raised), and the plan is a cache keyed
+        by them, so the numbers are the same with or without this call (a plan
+        for kinematics that change before the tick is merely not used).
+        """
+        model = self.model
+        if model is None or not model.forecast_holds_motion:
+            return
+        horizon_covariances(model, self._forecast_kinematics(model, self._kinematics_now()),
+                            self._horizons)
+
+    def _kinematics_now(self) -> Kinematics:
+        """Return what :meth:`_kinematics` would at the model time, changing no state."""
+        hold, heading = self.hold, self._heading
+        if hold.dirty:
+            hold = copy.copy(hold)  # refresh() assigns new arrays: the engine's hold stays
+            from_imu = hold.refresh()
+            heading = heading if from_imu is None else from_imu
+        speed = self._speed
+        if self._speed_t is None or \
+                self.grid.model_time - self._speed_t > self.config.speed_hold_s:
+            speed = self.config.speed_max_mps
+        assert heading is not None and speed is not None
+        return Kinematics(heading_rad=heading, speed_mps=float(speed),
+                          mat_lb=mat_lb_from_heading(heading) @ hold.tilt,
+                          omega_ib_b=hold.omega_b, f_ib_b=hold.force_b,
+                          temperature_c=self._temperature)
 
     def _read_out(self, kin: Kinematics) -> Snapshot:
         model = self.model
