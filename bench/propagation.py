@@ -64,6 +64,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -276,18 +277,31 @@ def _our_kinematics(imu):
             for w, f in zip(imu['gyro'], imu['accel'])]
 
 
-def _run_ours(sources, lat_deg, kins, checkpoints):
-    """Time the full model over kins; return ((wall, CPU) s, {step: (east, north) sigma, m})."""
+def _run_ours(sources, lat_deg, kins, checkpoints, label=None):
+    """Time the full model over kins; return ((wall, CPU) s, {step: (east, north) sigma, m}).
+
+    With ``label``, also print the run's user and system CPU, minor page
+    faults and resident set (what differs between runs, if anything).
+    """
     wanted = set(checkpoints)
     rows = {}
     dt = ROUTE['dt_s']
+    usage = resource.getrusage(resource.RUSAGE_SELF)
     start, cpu = time.perf_counter(), time.process_time()
     model = FullModel(FullModelConfig(**sources, latitude_deg=lat_deg), np.eye(3), kins[0])
     for k, kin in enumerate(kins, start=1):
         model.propagate(dt, kin)
         if k in wanted:
             rows[k] = np.sqrt(np.diag(model.position_covariance())[:2])
-    return np.array([time.perf_counter() - start, time.process_time() - cpu]), rows
+    out = np.array([time.perf_counter() - start, time.process_time() - cpu])
+    if label is not None:
+        end = resource.getrusage(resource.RUSAGE_SELF)
+        print(f'  {label}: {out[0]:.2f} s wall, {out[1]:.2f} s CPU '
+              f'({out[1] / len(kins) * 1e6:.0f} us/step; user {end.ru_utime - usage.ru_utime:.2f}'
+              f', system {end.ru_stime - usage.ru_stime:.2f}), '
+              f'{end.ru_minflt - usage.ru_minflt} minor faults, '
+              f'max RSS {end.ru_maxrss / 1024:.0f} MB')
+    return out, rows
 
 
 def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
@@ -311,13 +325,15 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
         imu = dict(np.load(args['imu_out']))
         lat_mid = 0.5 * (imu['lat_deg'][0] + imu['lat_deg'][-1])
         kins = _our_kinematics(imu)
-        t_before, ours = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints)
+        print('full model runs (same sources):')
+        t_first, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'before pyins, 1')
+        t_before, ours = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'before pyins, 2')
         pyins = _run_pyins(python, args, timeout_s)
-    t_after, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints)
+    t_after, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'after pyins')
     t_24, _ = _run_ours(SOURCES[24], lat_mid, kins, [])
     assert len(kins) == n_total and pyins['n_steps'] == n_span, (len(kins), pyins['n_steps'])
     assert pyins['innovations'] == 0, 'the dummy fix was applied'
-    t_ours = np.maximum(t_before, t_after)
+    t_ours = np.maximum(np.maximum(t_first, t_before), t_after)
     scale = n_total / n_span
     t_filter = np.array(pyins['t_filter']) * scale
     t_core = np.array(pyins['t_core']) * scale
@@ -331,8 +347,9 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
                        ('full model, same sources', t_ours),
                        ('full model, 24 sources', t_24)):
         print(f'{label:37} {sec[0]:8.2f} {sec[1]:8.2f} {sec[1] / n_total * 1e6:12.0f}')
-    print(f'full model wall/CPU: {t_before[0]:.2f}/{t_before[1]:.2f} s before pyins, '
-          f'{t_after[0]:.2f}/{t_after[1]:.2f} s after (the slower counts)')
+    print(f'full model wall/CPU: {t_first[0]:.2f}/{t_first[1]:.2f} and '
+          f'{t_before[0]:.2f}/{t_before[1]:.2f} s before pyins, '
+          f'{t_after[0]:.2f}/{t_after[1]:.2f} s after (the slowest counts)')
     ratio = t_filter / t_ours
     met = min(ratio) >= 10.0
     print(f'pyins run_feedforward_filter / full model: x{ratio[0]:.1f} wall, x{ratio[1]:.1f} CPU '

@@ -501,6 +501,7 @@ class FullModel:
         for j in self._accel_shaped:
             d[j, _N:] = 1.0 / ws ** 2
         self._sa9 = d_nav[:, None] / d_nav[None, :]
+        self._sa9_rows: list[list[float]] = self._sa9.tolist()
         self._sq9 = d_nav[:, None] * d_nav[None, :]
         self._sa = d[:, :, None] / d[:, None, :]
         self._sq = d[:, :, None] * d[:, None, :]
@@ -908,17 +909,58 @@ class FullModel:
         # the navigation one, so their Q_d comes from the same series
         q_white = self._white_psd(q_j) if n_white and q_j is not None else None
         # the scaling (velocity in ws m, attitude in m over R) only chooses the base step
-        phi, psi, q_w = taylor_discretise(f_nav, q_white, dt_s, scale=self._sa9)
+        phi, psi, q_w = taylor_discretise(f_nav, q_white, dt_s, scale=self._sa9,
+                                          norm=self._scaled_norm(kin, f_nav))
         gamma = np.dot(psi, b)
         phi_s = q_s = None
         if a_j is not None and q_j is not None and len(a_j) > n_white:
             phi_s, _, q_s = taylor_discretise(a_j[n_white:], q_j[n_white:], dt_s,
                                               scale=self._sa[n_white:])
-        half_s = None if phi_s is None else np.ascontiguousarray(0.5 * phi_s.mT)
-        out = (phi, gamma, q_w, phi_s, q_s, np.ascontiguousarray(0.5 * phi.T), half_s)
+        half_s = None if phi_s is None else np.multiply(phi_s.mT, 0.5, order='C')
+        out = (phi, gamma, q_w, phi_s, q_s, np.multiply(phi.T, 0.5, order='C'), half_s)
         for arr in out:
             if arr is not None:
                 arr.setflags(write=False)
+        self._remember(key, out)
+        return out
+
+    def _scaled_norm(self, kin: Kinematics, f_nav: NDArray[np.float64]) -> float | None:
+        """Return ``||D F D^-1||_inf`` of ``F = f_nav`` in the state scaling, or None.
+
+        The same number as :func:`~navprop_ros.core.stochastic.taylor_discretise`
+        computes, bit for bit, with less work: the part of the heading and
+        speed has nothing in the velocity rows' attitude columns, where all
+        of ``f x phi`` is, so its row sums (cached with it) plus those three
+        rows' attitude columns, added in the same order, are the row sums of
+        ``F``. None (compute it all) if a subclass builds ``F`` itself.
+        """
+        if not self._own_matrices:
+            return None
+        sums = self._moving_row_sums(kin.heading_rad, kin.speed_mps)
+        if sums is None:
+            return None
+        scale = self._sa9_rows
+        best = max(sums)
+        for r, row in enumerate(f_nav[_VEL, _ATT].tolist(), start=3):
+            acc = sums[r]
+            for c, value in enumerate(row, start=6):
+                acc += abs(value) * scale[r][c]
+            best = max(best, acc)
+        return best
+
+    def _moving_row_sums(self, heading: float, speed: float) -> list[float] | None:
+        """Return the row sums of ``|D M D^-1|`` of :meth:`_moving_matrix`, cached.
+
+        None if ``M`` has anything in the velocity rows' attitude columns.
+        """
+        key = ('moving_sums', heading, speed)
+        if key in self._cache:
+            hit: list[float] | None = self._cache[key]
+            return hit
+        moving = self._moving_matrix(heading, speed)
+        out = None
+        if not np.any(moving[_VEL, _ATT]):
+            out = [sum(row) for row in (np.abs(moving) * self._sa9).tolist()]
         self._remember(key, out)
         return out
 

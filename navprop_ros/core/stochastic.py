@@ -294,7 +294,7 @@ def _terms(x: float, tol: float, with_q: bool) -> int:
 
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
                       *, tol: float = 1e-17, max_norm: float = 0.5,
-                      scale: NDArray[np.float64] | None = None
+                      scale: NDArray[np.float64] | None = None, norm: float | None = None
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                  NDArray[np.float64] | None]:
     """Return ``(Phi, Psi, Q_d)`` by Taylor series with doubling; batched and exact.
@@ -336,6 +336,8 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
     scale : ndarray, shape (..., n, n), optional
         ``d_i / d_j`` of a diagonal state scaling ``D`` in which to take the
         norm, ``||D A D^-1||_inf`` (default: none, the norm of ``A``).
+    norm : float, optional
+        That norm if the caller knows it (the same number; default: computed).
 
     Returns
     -------
@@ -345,7 +347,8 @@ def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_
         Discrete noise covariance.
     """
     a = np.asarray(a, dtype=float)
-    norm = _norm(a, scale)
+    if norm is None:
+        norm = _norm(a, scale)
     k = 0 if norm * dt_s <= max_norm else int(math.ceil(math.log2(norm * dt_s / max_norm)))
     h = dt_s / 2 ** k
     terms = _terms(norm * h, tol, q is not None)
