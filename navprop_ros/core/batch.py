@@ -100,6 +100,7 @@ class ImuBatchPath:
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         else:
             self._imu_vectorised(stamps, quaternion, omega, force, events, out)
+        self.hold.settle()  # the hold keeps no reference to the caller's arrays
         return self.tally.add(out.build())
 
     def _plain(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,

@@ -120,6 +120,8 @@ class BudgetEngine(ImuBatchPath):
         self.hull = ElapsedBound()
         self.model = None
         self._heading: float | None = None
+        #: the last mat_lb built, with the heading and tilt it was built from
+        self._kept_mat_lb: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self._speed: float | None = None
         self._speed_t: float | None = None
         self._temperature: float | None = None
@@ -514,10 +516,25 @@ class BudgetEngine(ImuBatchPath):
             speed = self.config.speed_max_mps
             self._flags.add('speed_assumed_max')
         assert self._heading is not None and speed is not None
-        mat_lb = mat_lb_from_heading(self._heading) @ self.hold.tilt
+        mat_lb = self._mat_lb(self._heading, self.hold.tilt)
         return Kinematics(heading_rad=self._heading, speed_mps=float(speed), mat_lb=mat_lb,
                           omega_ib_b=self.hold.omega_b, f_ib_b=self.hold.force_b,
                           temperature_c=self._temperature)
+
+    def _mat_lb(self, heading_rad: float,
+                tilt: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return ``mat_lb`` of the heading and the hold's tilt, kept while neither changes.
+
+        The kept matrix is read-only: every :class:`Kinematics` built from
+        the same inputs shares it.
+        """
+        kept = self._kept_mat_lb
+        if kept is not None and kept[0] == heading_rad and kept[1] is tilt:
+            return kept[2]
+        mat_lb = mat_lb_from_heading(heading_rad) @ tilt
+        mat_lb.flags.writeable = False
+        self._kept_mat_lb = (heading_rad, tilt, mat_lb)
+        return mat_lb
 
     def _start(self, stamp: float, out: ResultBuilder) -> None:
         self.grid.start(stamp)

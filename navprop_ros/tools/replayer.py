@@ -18,6 +18,7 @@ the run.
 """
 
 import math
+import struct
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ from typing import Any, cast, Protocol, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.cdr import decode_imu_cdr, ImuBatch
+from navprop_ros.cdr import CDR_LE, decode_imu_cdr, ImuBatch
 from navprop_ros.core.config import ModelFactory
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
@@ -34,7 +35,8 @@ from navprop_ros.core.results import FeedResult, Snapshot
 from navprop_ros.diagnostics import latitude_text
 from navprop_ros.pipeline import build_pipeline, load_parameters, Pipeline
 from navprop_ros.routing import Router
-from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic
+from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, \
+    roles_by_topic, TYPESTORE
 from navprop_ros.tools.consistency import ConsistencyResult, Epoch, evaluate
 from navprop_ros.tools.errors import NoHeadingError, ParamsError
 from navprop_ros.tools.reference import fix_record, FixRecord, InsTrack
@@ -46,6 +48,9 @@ __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink'
 BATCH = 4096
 #: what a message that cannot be converted raises
 _CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
+_FLOAT64 = 'std_msgs/msg/Float64'
+_Float64 = TYPESTORE.types[_FLOAT64]
+_unpack_double = struct.Struct('<d').unpack_from
 
 
 def load_params(path: Path | None) -> dict[str, Any]:
@@ -315,6 +320,12 @@ class Replayer:
             except _CONVERSION_ERRORS as exc:
                 self._account(self.engine.reject(role, 'conversion_error', str(exc)), 1)
 
+    def _float64(self, raw: bytes) -> Any:
+        """Deserialise a ``Float64``: its double read directly from little-endian CDR."""
+        if len(raw) == 12 and raw[:4] == CDR_LE:
+            return _Float64(data=_unpack_double(raw, 4)[0])
+        return self.bag.deserialize(raw, _FLOAT64)
+
     def flush(self) -> None:
         """Feed the pending IMU run, with the headerless inputs among it."""
         run = self._run
@@ -337,8 +348,8 @@ class Replayer:
             if len(self._run) >= BATCH:
                 self.flush()
         elif len(self._run) and topic in self.headerless and \
-                msgtype == 'std_msgs/msg/Float64' and math.isfinite(self.engine.now):
-            self._interleave(topic, self.bag.deserialize(raw, msgtype))
+                msgtype == _FLOAT64 and math.isfinite(self.engine.now):
+            self._interleave(topic, self._float64(raw))
         else:
             self.flush()
             self._emit(self._handle(topic, t_ns, self.bag.deserialize(raw, msgtype)))

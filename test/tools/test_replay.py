@@ -8,6 +8,7 @@ import math
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -225,8 +226,12 @@ def test_covariance_pose_at_the_last_fix(sim_bag, replayed):
     assert checked > 100 and np.linalg.norm(got[:2]) > 1000.0  # it moved kilometres
 
 
-def _bad_imu_bag(path, frame_ids=('imu',)):
-    """Write IMU + heading with one NaN IMU sample and one repeated IMU stamp."""
+def _bad_imu_bag(path, frame_ids=('imu',), big_endian_headings=False):
+    """Write IMU + heading with one NaN IMU sample and one repeated IMU stamp.
+
+    ``big_endian_headings``: the headings in big-endian CDR (NaN at one of them),
+    which the replay's direct little-endian ``Float64`` read does not take.
+    """
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     c_imu = writer.add_connection('/imu', 'sensor_msgs/msg/Imu', typestore=TYPESTORE)
@@ -248,8 +253,12 @@ def _bad_imu_bag(path, frame_ids=('imu',)):
             linear_acceleration_covariance=np.zeros(9))
         log = int(round((100 + k * 0.1) * 1e9))
         writer.write(c_imu, log, TYPESTORE.serialize_cdr(imu, 'sensor_msgs/msg/Imu'))
-        writer.write(c_head, log + 1, TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](
-            data=45.0 + k), 'std_msgs/msg/Float64'))
+        if big_endian_headings:
+            heading = b'\x00\x00\x00\x00' + struct.pack('>d', math.nan if k == 40 else 45.0 + k)
+        else:
+            heading = TYPESTORE.serialize_cdr(T['std_msgs/msg/Float64'](data=45.0 + k),
+                                              'std_msgs/msg/Float64')
+        writer.write(c_head, log + 1, heading)
     writer.close()
 
 
@@ -269,17 +278,18 @@ def test_rejections_counted(tmp_path):
     assert 'rejected imu.time_repeat: 1' in text and 'rejected imu.non_finite: 1' in text
 
 
-@pytest.mark.parametrize('case', ['sim', 'bad', 'jackal', 'mixed'])
+@pytest.mark.parametrize('case', ['sim', 'bad', 'jackal', 'mixed', 'big_endian'])
 def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
     """The replay's array path for IMU runs gives the node's one-by-one numbers, byte for byte."""
     from navprop_ros.tools.replay import load_params, replay_bag
     params, remaps = load_params(None), {}
     if case == 'sim':
         bag = sim_bag
-    elif case in ('bad', 'mixed'):
+    elif case in ('bad', 'mixed', 'big_endian'):
         # 'mixed': frame ids of two lengths, so that runs fall back to one-by-one decoding
         bag = tmp_path / case
-        _bad_imu_bag(bag, ('imu',) if case == 'bad' else ('imu', 'imu', 'imu_link'))
+        _bad_imu_bag(bag, ('imu', 'imu', 'imu_link') if case == 'mixed' else ('imu',),
+                     big_endian_headings=case == 'big_endian')
     else:
         # a ROS 1 bag (no CDR), converted to rosbag2 so that the array path runs on it
         bag = tmp_path / 'jackal'
@@ -307,6 +317,9 @@ def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
     assert texts[0][0].count(b'\n') > 3
     if case in ('bad', 'mixed'):
         assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1}
+    if case == 'big_endian':
+        assert texts[0][3] == {'imu.non_finite': 1, 'imu.time_repeat': 1,
+                               'heading.non_finite': 1}
 
 
 def test_full_model_replays_like_the_node(tmp_path):
