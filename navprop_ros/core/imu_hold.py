@@ -56,8 +56,9 @@ class ImuHold:
         self.force_b: NDArray[np.float64] = np.array([0.0, 0.0, 9.80665])
         #: a batch row held but not yet turned into floats: (row, quaternion, omega, force)
         self._row: tuple[int, Rows, Rows, Rows] | None = None
-        #: the bits each body-frame value was last computed from, and the heading
-        self._seen: dict[str, bytes] = {}
+        #: the bits tilt (and the heading), omega_b and force_b were last computed from
+        #: (immutable values: a shallow copy of the hold refreshes without touching these)
+        self._seen_quaternion = self._seen_omega = self._seen_force = b''
         self._heading: float | None = None
 
     @property
@@ -121,10 +122,6 @@ class ImuHold:
                   None if omega is None else tuple(omega[row].tolist()),
                   None if force is None else tuple(force[row].tolist()))
 
-    def _unchanged(self, name: str, bits: bytes) -> bool:
-        """Return True if field ``name`` has the bits it had when last converted."""
-        return self._seen.get(name) == bits
-
     def refresh(self) -> float | None:
         """Convert the held raw sample to body-frame tilt, rate and force.
 
@@ -138,21 +135,23 @@ class ImuHold:
         self.dirty = False
         mat_bi = self.mat_bi
         quaternion = self._quaternion
-        if quaternion is None:
-            heading = None
-        else:
+        heading = None
+        if quaternion is not None:
             bits = _pack4(*quaternion)
-            if not self._unchanged('quaternion', bits):
+            if bits != self._seen_quaternion:
                 mat_lb = mat_from_quaternion(*quaternion) @ mat_bi.T
                 self._heading = heading_from_mat_lb(mat_lb) if self.heading_from_imu else None
                 self.tilt = level_tilt(mat_lb)
-                self._seen['quaternion'] = bits
+                self._seen_quaternion = bits
             heading = self._heading
-        for name, value in (('omega', self._omega), ('force', self._force)):
-            if value is None:
-                continue
-            bits = _pack3(*value)
-            if not self._unchanged(name, bits):
-                setattr(self, f'{name}_b', mat_bi @ np.array(value))
-                self._seen[name] = bits
+        if self._omega is not None:
+            bits = _pack3(*self._omega)
+            if bits != self._seen_omega:
+                self.omega_b = mat_bi @ np.array(self._omega)
+                self._seen_omega = bits
+        if self._force is not None:
+            bits = _pack3(*self._force)
+            if bits != self._seen_force:
+                self.force_b = mat_bi @ np.array(self._force)
+                self._seen_force = bits
         return heading

@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """The IMU hold: batch rows read lazily and conversions kept give what a fresh hold gives."""
 
+import copy
 import math
 
 import numpy as np
@@ -84,3 +85,18 @@ def test_conversion_kept_only_for_the_same_bits():
     assert hold.tilt.tobytes() == level_tilt(mat_lb).tobytes()
     assert heading == heading_from_mat_lb(mat_lb)
     assert hold.omega_b.tobytes() == (np.eye(3) @ np.array([-0.0, 0.0, 0.0])).tobytes()
+
+
+def test_a_shallow_copy_refreshes_without_changing_the_original():
+    """The engine refreshes a copy of its hold for a look-ahead: the original stays valid."""
+    hold = ImuHold(MOUNT, True)
+    first = (0.0, 0.0, math.sin(0.1), math.cos(0.1)), (1e-3, 0.0, 0.0), (0.0, 0.0, 9.8)
+    hold.store(*first)
+    hold.refresh()
+    second = (0.0, 0.0, math.sin(0.5), math.cos(0.5)), (0.0, 2e-3, 0.0), (0.1, 0.0, 9.8)
+    other = copy.copy(hold)
+    other.store(*second)
+    assert _state(other, other.refresh()) == _bits(*_fresh(*second))
+    assert hold.tilt.tobytes() == _fresh(*first)[0].tobytes()
+    hold.store(*second)  # what the copy took: the original converts it itself
+    assert _state(hold, hold.refresh()) == _bits(*_fresh(*second))
