@@ -46,7 +46,7 @@ from navprop_ros.tools.errors import BagFormatError, BagNotFoundError, EmptyBagE
     NoImuError, RemapError, RenamedBagError, StoragePluginError, TopicMissingError, \
     TopicTypeError, UnknownMessageTypeError
 from navprop_ros.tools.formats import MCAP_MAGIC, ROS1_MAGIC, SQLITE_MAGIC, TYPESTORE
-from navprop_ros.tools.mcap_chunks import chunk_reader, RawMessage
+from navprop_ros.tools.mcap_chunks import chunk_reader, Part, RawMessage
 from navprop_ros.tools.salvage import McapScan, Ros1Scan, sqlite_is_cut, Sqlite3Scan
 
 __all__ = ['TYPESTORE', 'MCAP_MAGIC', 'ROS1_MAGIC', 'SQLITE_MAGIC', 'TopicInfo', 'StopInfo',
@@ -400,30 +400,42 @@ class Bag:
     def raw_batches(self, topics: Collection[str]) -> Iterator[list[RawMessage]]:
         """Yield the messages of :meth:`raw_messages`, in order, a list at a time.
 
-        A healthy indexed MCAP bag is read a chunk per list
+        As :meth:`raw_parts` (a list per part).
+        """
+        for part in self.raw_parts(topics):
+            yield part.messages()
+
+    def raw_parts(self, topics: Collection[str], run_topic: str | None = None) -> Iterator[Part]:
+        """Yield the messages of :meth:`raw_messages`, in order, a :class:`Part` at a time.
+
+        The messages of ``run_topic`` are kept apart as each part's run. A
+        healthy indexed MCAP bag is read a chunk per part
         (:mod:`navprop_ros.tools.mcap_chunks`), several times faster than
-        message by message; any other bag in lists of :data:`_GROUP`. A read
-        error ends the iteration and sets :attr:`stopped`, as in
-        :meth:`raw_messages`.
+        message by message; any other bag in parts of :data:`_GROUP`
+        messages. A read error ends the iteration and sets :attr:`stopped`,
+        as in :meth:`raw_messages`.
         """
         bulk = chunk_reader(self._reader, topics) if self._scan is None else None
         if bulk is None:
-            yield from _grouped(self.raw_messages(topics))
+            info = self.topics.get(run_topic) if run_topic is not None else None
+            run = None if info is None else (info.topic, info.msgtype)
+            for group in _grouped(self.raw_messages(topics)):
+                yield Part.of(group, run)
             return
         self.stopped = None
         count, last, topic = 0, None, None
-        batches = bulk.batches()
+        parts = bulk.parts(run_topic)
         while True:
             try:
-                batch = next(batches)
+                part = next(parts)
             except StopIteration:
                 return
             except Exception as exc:  # noqa: BLE001 - any read error ends the bag here
                 self.stopped = StopInfo(last, count, f'read error: {exc}', topic)
                 return
-            count += len(batch)
-            topic, _, last, _ = batch[-1]
-            yield batch
+            count += len(part)
+            topic, _, last, _ = part.last()
+            yield part
 
     def messages(self, topics: Collection[str]) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)`` of the topics, deserialised."""
@@ -432,7 +444,7 @@ class Bag:
             yield topic, t, deserialize(raw, msgtype)
 
 
-#: messages a list of :meth:`Bag.raw_batches` holds when the bag is read message by message
+#: messages a part of :meth:`Bag.raw_parts` holds when the bag is read message by message
 _GROUP = 1024
 
 

@@ -21,7 +21,9 @@ yields what rosbags yields and raises what it raises.
 """
 
 import struct
-from collections.abc import Collection, Iterator
+from bisect import bisect_left
+from collections.abc import Collection, Iterator, Sequence
+from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, BinaryIO
 
@@ -30,7 +32,7 @@ from rosbags.rosbag2.reader import DirectoryReader
 from rosbags.rosbag2.storage_mcap import ChunkInfo, decompress, McapReader, msgsrc, \
     read_exact
 
-__all__ = ['ChunkReader', 'chunk_reader', 'RawMessage']
+__all__ = ['ChunkReader', 'chunk_reader', 'RawMessage', 'Part']
 
 #: ``(topic, msgtype, log_time_ns, raw)``, as :meth:`navprop_ros.tools.bagio.Bag.raw_messages`
 RawMessage = tuple[str, str, int, bytes]
@@ -41,6 +43,71 @@ _RECORD = struct.Struct('<BQ')
 #: bytes of a message record before its data (opcode, length, channel, sequence, two times)
 _MESSAGE_HEAD = 31
 _BY_TIME = itemgetter(2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Part:
+    """Messages in log-time order, one topic's kept apart as a run (its bytes and times).
+
+    Attributes
+    ----------
+    run : tuple of str or None
+        ``(topic, msgtype)`` of the run's messages (None: no run).
+    raws : list of bytes
+        The run's messages, in order.
+    times : list of int
+        Their log times, ns.
+    others : list of tuple
+        ``(k, message)``: every other message, after the run's first ``k``.
+    """
+
+    run: tuple[str, str] | None
+    raws: list[bytes]
+    times: list[int]
+    others: list[tuple[int, RawMessage]]
+
+    def __len__(self) -> int:
+        return len(self.raws) + len(self.others)
+
+    @classmethod
+    def of(cls, messages: Sequence[RawMessage], run: tuple[str, str] | None) -> 'Part':
+        """Return the part of ``messages`` (in order) with the messages of ``run`` apart."""
+        raws: list[bytes] = []
+        times: list[int] = []
+        others: list[tuple[int, RawMessage]] = []
+        for msg in messages:
+            if run is not None and msg[0] == run[0] and msg[1] == run[1]:
+                raws.append(msg[3])
+                times.append(msg[2])
+            else:
+                others.append((len(raws), msg))
+        return cls(run=run, raws=raws, times=times, others=others)
+
+    def messages(self) -> list[RawMessage]:
+        """Return every message in order."""
+        topic, msgtype = self.run or ('', '')
+        out: list[RawMessage] = []
+        start = 0
+        for k, msg in self.others + [(len(self.raws), None)]:  # type: ignore[list-item]
+            out += [(topic, msgtype, t, raw) for t, raw in
+                    zip(self.times[start:k], self.raws[start:k])]
+            if msg is not None:
+                out.append(msg)
+            start = k
+        return out
+
+    def last(self) -> RawMessage:
+        """Return the last message (the part is not empty)."""
+        if self.others and self.others[-1][0] == len(self.raws):
+            return self.others[-1][1]
+        assert self.run is not None
+        return self.run[0], self.run[1], self.times[-1], self.raws[-1]
+
+    def before(self, time_ns: int) -> 'Part':
+        """Return the messages logged before ``time_ns`` (a prefix: the part is in order)."""
+        k = bisect_left(self.times, time_ns)
+        return Part(run=self.run, raws=self.raws[:k], times=self.times[:k],
+                    others=[o for o in self.others if o[1][2] < time_ns])
 
 
 class _Irregular(Exception):
@@ -136,8 +203,8 @@ class ChunkReader:
         self.chunks = chunks
         self.channels = channels
 
-    def batches(self) -> Iterator[list[RawMessage]]:
-        """Yield the wanted messages of each chunk, in rosbags' order.
+    def parts(self, run_topic: str | None = None) -> Iterator[Part]:
+        """Yield the wanted messages of each chunk, in rosbags' order, ``run_topic``'s apart.
 
         rosbags opens a chunk once every message before its start time is out
         (before those at that time when the previous chunk ends at it), so a
@@ -145,58 +212,67 @@ class ChunkReader:
         chunk that cannot be read raises after the messages rosbags gives
         before it.
         """
-        pending: list[RawMessage] = []
+        run = next((named for named in self.channels.values() if named[0] == run_topic), None)
+        pending: Part | None = None
         for chunk in self.chunks:
             try:
-                batch = self._chunk(chunk)
+                part = self._chunk(chunk, run)
             except Exception:
-                start = chunk.message_start_time
-                head = [m for m in pending if m[2] < start]
+                head = None if pending is None else pending.before(chunk.message_start_time)
                 if head:
                     yield head
                 raise
             if pending:
                 yield pending
-            pending = batch
+            pending = part
         if pending:
             yield pending
 
-    def _chunk(self, chunk: ChunkInfo) -> list[RawMessage]:
+    def _chunk(self, chunk: ChunkInfo, run: tuple[str, str] | None) -> Part:
         """Return one chunk's wanted messages (rosbags reads a chunk that is not regular)."""
         bio = self.storage.bio
         assert bio is not None
         data = _chunk_data(bio, chunk)
         try:
-            return self._parse(data, chunk)
+            part, rising = self._parse(data, chunk, run)
         except (_Irregular, struct.error):
-            return self._through_rosbags(chunk)
+            return Part.of(self._through_rosbags(chunk), run)
+        if not rising:  # sorted by log time as rosbags sorts a chunk (stable)
+            part = Part.of(sorted(part.messages(), key=_BY_TIME), run)
+        return part
 
-    def _parse(self, data: bytes, chunk: ChunkInfo) -> list[RawMessage]:
-        """Return the wanted messages of a decompressed chunk, sorted by log time (stable)."""
+    def _parse(self, data: bytes, chunk: ChunkInfo,
+               run: tuple[str, str] | None) -> tuple[Part, bool]:
+        """Return the wanted messages of a decompressed chunk in file order, and if rising."""
         channels = self.channels
+        ids = {cid for cid, named in channels.items() if named == run}
         lo, hi = chunk.message_start_time, chunk.message_end_time
         unpack, skip = _MESSAGE.unpack_from, _RECORD.unpack_from
-        out: list[RawMessage] = []
+        raws: list[bytes] = []
+        times: list[int] = []
+        others: list[tuple[int, RawMessage]] = []
         pos, end, last, rising = 0, len(data), -1, True
         while pos < end:
-            if data[pos] == 0x05:
-                _, length, cid, _, t = unpack(data, pos)
-                if length < 22:
-                    raise _Irregular
-                stop = pos + 9 + length
-                if cid in channels and lo <= t <= hi:
+            if data[pos] != 0x05:
+                pos += 9 + skip(data, pos)[1]
+                continue
+            _, length, cid, _, t = unpack(data, pos)
+            if length < 22:
+                raise _Irregular
+            stop = pos + 9 + length
+            if lo <= t <= hi and cid in channels:
+                if cid in ids:
+                    raws.append(data[pos + _MESSAGE_HEAD:stop])
+                    times.append(t)
+                else:
                     topic, msgtype = channels[cid]
-                    out.append((topic, msgtype, t, data[pos + _MESSAGE_HEAD:stop]))
-                    rising = rising and t >= last
-                    last = t
-            else:
-                stop = pos + 9 + skip(data, pos)[1]
+                    others.append((len(raws), (topic, msgtype, t, data[pos + _MESSAGE_HEAD:stop])))
+                rising = rising and t >= last
+                last = t
             pos = stop
         if pos != end:
             raise _Irregular
-        if not rising:
-            out.sort(key=_BY_TIME)
-        return out
+        return Part(run=run, raws=raws, times=times, others=others), rising
 
     def _through_rosbags(self, chunk: ChunkInfo) -> list[RawMessage]:
         """Read one chunk with rosbags' chunk reader (its results and its errors)."""

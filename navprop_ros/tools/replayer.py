@@ -371,21 +371,30 @@ class Replayer:
         return True
 
     def _feed_all(self, bar: Any) -> None:
-        """Take every message of the bag, as :meth:`step` does; IMU runs are gathered inline."""
+        """Take every message of the bag, as :meth:`step` does; IMU runs are gathered by part."""
         imu_topic = self.imu_topic if self.fast_imu else None
-        raws, log_ns = self._run.raws, self._run.log_ns
         step = self.step
-        for batch in self.bag.raw_batches(self.inputs.read_topics):
-            for topic, msgtype, t_ns, raw in batch:
-                if topic != imu_topic:
-                    step(topic, msgtype, t_ns, raw)
-                    continue
-                raws.append(raw)
-                log_ns.append(t_ns)
-                if len(raws) >= BATCH:
-                    self.flush()
+        for part in self.bag.raw_parts(self.inputs.read_topics, imu_topic):
+            start = 0
+            for k, (topic, msgtype, t_ns, raw) in part.others:
+                if k > start:
+                    self._gather(part.raws, part.times, start, k)
+                    start = k
+                step(topic, msgtype, t_ns, raw)
+            self._gather(part.raws, part.times, start, len(part.raws))
             if bar is not None:
                 bar.update(self.read - bar.n)
+
+    def _gather(self, raws: list[bytes], times: list[int], start: int, stop: int) -> None:
+        """Add IMU messages ``[start, stop)`` to the run, fed every :data:`BATCH` messages."""
+        run = self._run
+        while start < stop:
+            take = min(stop, start + BATCH - len(run.raws))
+            run.raws += raws[start:take]
+            run.log_ns += times[start:take]
+            start = take
+            if len(run.raws) >= BATCH:
+                self.flush()
 
     # -- results -----------------------------------------------------------------------
     def epochs(self) -> list[Epoch]:

@@ -58,6 +58,12 @@ def _both(path: Path, topics=None):
         bulk = chunk_reader(bag._reader, topics) is not None
         many = [m for batch in bag.raw_batches(topics) for m in batch]
         stop_many = bag.stopped
+        for run in {'/imu', '/imu/data', '/imu/data_raw'} & set(bag.topics):
+            # the IMU kept apart as runs: the same messages, order and stop
+            parts = list(bag.raw_parts(topics, run))
+            assert [m for p in parts for m in p.messages()] == many
+            assert all(m[0] != run for p in parts for _, m in p.others)
+            assert bag.stopped == stop_many
     return (one, stop_one), (many, stop_many), bulk
 
 
