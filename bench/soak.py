@@ -11,7 +11,9 @@ Feeds ``--minutes`` of simulated time (default 30) through ``/clock`` into a
   output tick to having published that tick's budget outputs (covariance,
   radius, bound, time to update, update needed; its ``/diagnostics`` health
   report follows in the same callback, outside the figure), p50/p99 over the
-  last 1000 ticks, from the node's diagnostics; and end to end (send of that
+  last 1000 ticks, from the node's diagnostics, with the node thread's CPU
+  time over the same spans (``latency.cpu_*``: what of the latency was work,
+  what was waiting for a core); and end to end (send of that
   IMU sample to receipt of ``~/covariance``), which adds DDS transport and
   any queue in front of the node;
 - drops: IMU messages sent minus IMU messages the node accepted.
@@ -163,7 +165,10 @@ def run(minutes: float, *, imu_hz: float = 1000.0, speedup: float = 1.0,
               'latency_p99_ms': float(np.percentile(latencies, 99)), 'ticks': latencies.size,
               'node_p50_ms': latency.get('latency.p50_ms', math.nan),
               'node_p99_ms': latency.get('latency.p99_ms', math.nan),
-              'node_max_ms': latency.get('latency.max_ms', math.nan)}
+              'node_max_ms': latency.get('latency.max_ms', math.nan),
+              'cpu_p50_ms': latency.get('latency.cpu_p50_ms', math.nan),
+              'cpu_p99_ms': latency.get('latency.cpu_p99_ms', math.nan),
+              'cpu_max_ms': latency.get('latency.cpu_max_ms', math.nan)}
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=20)
     # stop and join the spin thread before the context goes: a thread still in
@@ -194,6 +199,9 @@ def main() -> int:
           f'(growth {r["rss_end_mb"] - r["rss_1min_mb"]:+.1f} MB, target within 10 MB)')
     print(f'publish latency in the node: p50 {r["node_p50_ms"]:.2f} ms, p99 '
           f'{r["node_p99_ms"]:.2f} ms, max {r["node_max_ms"]:.2f} ms (target p99 < 5 ms)')
+    print(f'  the node thread\'s CPU time in the same spans: p50 {r["cpu_p50_ms"]:.2f} ms, p99 '
+          f'{r["cpu_p99_ms"]:.2f} ms, max {r["cpu_max_ms"]:.2f} ms (latency well above it: '
+          'the node waited for a core)')
     print(f'end to end over {r["ticks"]} ticks: p50 '
           f'{r["latency_p50_ms"]:.2f} ms, p99 {r["latency_p99_ms"]:.2f} ms')
     print(f'p99_ms={r["node_p99_ms"]:.3f} max_ms={r["node_max_ms"]:.3f} '

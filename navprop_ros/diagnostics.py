@@ -166,14 +166,15 @@ def percentiles(values: NDArray[np.float64], qs: Sequence[float]) -> list[float]
     return out
 
 
-def _latency_values(latencies_ms: Sequence[float]) -> list[tuple[str, str]]:
+def _latency_values(latencies_ms: Sequence[float], name: str = '') -> list[tuple[str, str]]:
+    """Return ``latency.<name>p50_ms``, ``p99`` and ``max`` of ``latencies_ms`` (none if empty)."""
     if not len(latencies_ms):
         return []
     lat = np.fromiter(latencies_ms, dtype=np.float64, count=len(latencies_ms))
     top = float(lat.max())
     p50, p99 = percentiles(lat, (50, 99))  # one partition for both, at every tick
-    return [('latency.p50_ms', f'{p50:.3f}'), ('latency.p99_ms', f'{p99:.3f}'),
-            ('latency.max_ms', f'{top:.3f}')]
+    return [(f'latency.{name}p50_ms', f'{p50:.3f}'), (f'latency.{name}p99_ms', f'{p99:.3f}'),
+            (f'latency.{name}max_ms', f'{top:.3f}')]
 
 
 def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: str,
@@ -181,6 +182,7 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
                   counters: Mapping[str, int] | None = None,
                   rates: Mapping[str, float] | None = None,
                   latencies_ms: Sequence[float] = (),
+                  latencies_cpu_ms: Sequence[float] = (),
                   conditions: Sequence[tuple[int, str]] = (),
                   extra: Sequence[tuple[str, str]] = ()) -> BudgetStatus:
     """Return the budget's diagnostic status.
@@ -201,7 +203,11 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
     rates : mapping, optional
         Input rates, Hz: ``rate.*_hz`` keys.
     latencies_ms : sequence of float
-        Tick latencies, ms: ``latency.*`` keys when not empty.
+        Tick latencies, ms: ``latency.p50_ms``, ``p99`` and ``max`` when not empty.
+    latencies_cpu_ms : sequence of float
+        The node thread's CPU time over each of those spans, ms:
+        ``latency.cpu_p50_ms``, ``cpu_p99`` and ``cpu_max`` when not empty (a
+        tick whose latency is well above its CPU time waited: preempted).
     conditions : sequence of (int, str)
         Further ``(level, text)`` the node found (overload, internal errors).
     extra : sequence of (str, str)
@@ -230,4 +236,5 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
     if counters is not None:
         values += _count_values(counters)
     values += _latency_values(latencies_ms)
+    values += _latency_values(latencies_cpu_ms, 'cpu_')
     return BudgetStatus(level=level, message=message, values=tuple(values))

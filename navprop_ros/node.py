@@ -333,6 +333,8 @@ class NavpropNode(Node):
         # from taking the message that completes a tick to having published its budget
         # outputs (the /diagnostics after them not included)
         self.latencies_ms: deque[float] = deque(maxlen=1000)
+        # the node thread's CPU time over each of those spans: what of it was work
+        self.latencies_cpu_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
         self._subs: list = []
         self._pending: list = []
@@ -599,7 +601,7 @@ class NavpropNode(Node):
         now = self._now_s()
         self._check_clock(now)
         self.received[role] += 1
-        started = time.perf_counter()
+        started = (time.perf_counter(), time.thread_time())
         try:
             result = self.router.feed(role, msg, now)
         except Exception as exc:  # noqa: B902 - an engine bug must not end the node
@@ -644,7 +646,7 @@ class NavpropNode(Node):
         the run is fed, with the same numbers whatever the split. Each tick's
         latency runs from the start of feeding the run.
         """
-        started = time.perf_counter()
+        started = (time.perf_counter(), time.thread_time())
         receive_s = np.full(len(batch), now)
         start = 0
         while start < len(batch):
@@ -697,8 +699,12 @@ class NavpropNode(Node):
                 return
         self._handle(role, msg)
 
-    def _report(self, result: FeedResult, started: float) -> None:
-        """Log what the engine refused and publish the snapshots it completed."""
+    def _report(self, result: FeedResult, started: tuple[float, float]) -> None:
+        """Log what the engine refused and publish the snapshots it completed.
+
+        ``started``: the wall (``perf_counter``) and thread CPU (``thread_time``)
+        times at which the feeding began, s.
+        """
         if result.rejection is not None:
             self._log_rejection(result.rejection)
         if result.counts.get('aligned'):
@@ -710,7 +716,8 @@ class NavpropNode(Node):
             if i == last:
                 # the publish latency ends with the budget outputs of the batch's last tick;
                 # its /diagnostics (a health report, ~0.5 ms more) follows at once
-                self.latencies_ms.append(1e3 * (time.perf_counter() - started))
+                self.latencies_ms.append(1e3 * (time.perf_counter() - started[0]))
+                self.latencies_cpu_ms.append(1e3 * (time.thread_time() - started[1]))
             self._publish_diagnostics(stamp)
 
     def _internal_error(self, what: str) -> None:
@@ -791,6 +798,7 @@ class NavpropNode(Node):
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
             counters=counters, rates=self._rates(), latencies_ms=self.latencies_ms,
+            latencies_cpu_ms=self.latencies_cpu_ms,
             conditions=conditions, extra=extra)
         # serialised here (rclpy publishes the bytes as they are): the same message as a
         # DiagnosticArray of ~60 KeyValue objects, without converting each of them

@@ -93,3 +93,21 @@ def test_latency_percentiles_are_numpys():
             assert keys['latency.p50_ms'] == f'{expected[0]:.3f}'
             assert keys['latency.p99_ms'] == f'{expected[1]:.3f}'
             assert keys['latency.max_ms'] == f'{values.max():.3f}'
+
+
+def test_latency_cpu_keys_follow_the_latency_keys():
+    """The tick spans' CPU times get their own p50/p99/max keys, after the latencies'."""
+    wall = np.array([2.0, 2.5, 9.0, 2.2])
+    cpu = np.array([1.9, 2.4, 2.6, 2.1])  # the 9-ms tick waited: its CPU time is typical
+    status = budget_status(None, threshold_m=1.0, quantity='bound', latencies_ms=list(wall),
+                           latencies_cpu_ms=list(cpu))
+    keys = [k for k, _ in status.values]
+    values = dict(status.values)
+    assert keys[-6:] == ['latency.p50_ms', 'latency.p99_ms', 'latency.max_ms',
+                         'latency.cpu_p50_ms', 'latency.cpu_p99_ms', 'latency.cpu_max_ms']
+    p50, p99 = np.percentile(cpu, (50, 99))
+    assert values['latency.cpu_p50_ms'] == f'{p50:.3f}'
+    assert values['latency.cpu_p99_ms'] == f'{p99:.3f}'
+    assert values['latency.cpu_max_ms'] == '2.600' and values['latency.max_ms'] == '9.000'
+    assert 'latency.cpu_p50_ms' not in dict(budget_status(
+        None, threshold_m=1.0, quantity='bound', latencies_ms=list(wall)).values)

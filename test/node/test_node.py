@@ -117,6 +117,13 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     early = crossing - 600.0
     ttu = float(rec.values_at(early)['time_to_update_s'])
     assert early + ttu == pytest.approx(crossing, abs=10.0)
+    # each tick's latency comes with the node thread's CPU time over the same span, not more
+    # (the scheduler's CPU clock and perf_counter differ by ~1.5 % at most here, a VM)
+    node = h.node
+    assert len(node.latencies_cpu_ms) == len(node.latencies_ms) > 0
+    bad = [(cpu, wall) for cpu, wall in zip(node.latencies_cpu_ms, node.latencies_ms)
+           if not 0.0 < cpu <= 1.05 * wall + 0.01]
+    assert not bad, (len(bad), bad[:10])
 
 
 def test_alignment_logs_and_diagnoses_the_latitude_of_the_first_fix(make_harness):
