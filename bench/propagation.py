@@ -51,9 +51,28 @@ every step (system matrix, discretisation, the update of every part); the
 time (``time.process_time``) are printed: the machine is shared, and CPU time
 does not count waiting for a core. pyins runs with one BLAS thread (its small
 matrix products gain nothing from more, the extra threads only spin and add
-CPU time); ``make bench-pyins`` sets the same for ours. Ours runs before and
-after pyins and the slower run counts. ``--span`` measures pyins on a shorter
-span and extrapolates linearly to the duration (printed as such).
+CPU time); ``make bench-pyins`` sets the same for ours. Ours runs twice
+before pyins and once after, and the slowest run counts; each run prints its
+user and system CPU, minor page faults and maximum resident set.
+``--span`` measures pyins on a shorter span and extrapolates linearly to the
+duration (printed as such).
+
+Why the run after pyins was slower (264 against 199 us per step, main
+7953faf, 2026-12-17): not our process. Nothing of a run outlives it (the
+model and its transition cache are local to ``_run_ours``; only the
+checkpoint rows, a few numbers, are kept), and under valgrind callgrind
+with its cache simulation a second run in the same process, after a first
+has freed its model, executes the same instructions (+0.5 %) with the same
+L1 instruction and data misses (25.9M and 10.7M against 25.8M and 11.0M
+over 1500 steps) and fewer last-level misses (the first run touches fresh
+memory): no heap or cache effect. Timed back to back on the shared machine,
+identical runs differ by 20-40 % in CPU time in either order, with or
+without a CPU-bound process between them. Yet in three runs of this bench
+the run after pyins was the slowest (+9 to +33 %, most after the whole
+hour of pyins), with the same page faults and resident set: the machine
+after minutes of full load on a core (e.g. the host's clock; no frequency
+or hardware counters in this VM to confirm it), not our process. The two
+runs before pyins show how much is the order alone.
 
 The exit status is 1 unless the ratio is at least 10 (wall and CPU) and the
 horizontal position sigma of the two agrees within ``--tolerance`` at every
@@ -355,9 +374,10 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
     print(f'pyins run_feedforward_filter / full model: x{ratio[0]:.1f} wall, x{ratio[1]:.1f} CPU '
           f'(target >= 10: {"met" if met else "NOT met"}); with 24 sources '
           f'x{t_filter[1] / t_24[1]:.1f} CPU')
-    print(f'full model / pyins core alone: x{t_ours[1] / t_core[1]:.1f} CPU: pyins\' numerical '
-          f'core is faster; it propagates one 13-state covariance, the full model every '
-          f'source\'s part apart')
+    core_ratio = t_ours[1] / t_core[1]
+    print(f'full model / pyins core alone: x{core_ratio:.2f} CPU (target <= 1: '
+          f'{"met" if core_ratio <= 1.0 else "NOT met"}); pyins propagates one 13-state '
+          f'covariance, the full model every source\'s part apart')
 
     print(f'horizontal position sigma, m (full model at {lat_mid:.2f} deg N, pyins along the '
           f'route; pyins row k is after k steps):')
