@@ -33,7 +33,7 @@ Topic names follow ROS: a relative name resolves in the root namespace
 (``imu`` is ``/imu``) and ``--remap NAME:=TOPIC`` replaces the name.
 """
 
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Generator, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -369,9 +369,6 @@ class Bag:
         end of a scan (a truncated bag).
         """
         self.stopped = None
-        count = 0
-        last = None
-        topic = None
         if self._reader is not None:
             conns = [c for c in self._reader.connections if c.topic in topics]
             source = ((c.topic, c.msgtype, t, raw) for c, t, raw in
@@ -380,21 +377,12 @@ class Bag:
             scan = self._active_scan
             ids = {cid: conn for cid, conn in scan.connections.items() if conn[0] in topics}
             source = ((ids[cid][0], ids[cid][1], t, raw) for cid, t, raw in scan.messages(ids))
-        while True:
-            try:
-                item = next(source)
-            except StopIteration:
-                break
-            except Exception as exc:  # noqa: BLE001 - any read error ends the bag here
-                self.stopped = StopInfo(last, count, f'read error: {exc}', topic)
-                return
-            count += 1
-            topic, last = item[0], item[2]
-            yield item
-        if self._scan is not None:
+        end = yield from self._guarded(source, lambda item: (1, item))
+        if end is not None and self._scan is not None:
             reason = self._scan.error or self._scan.ending
             if self.open_error:
                 reason = f'{reason} ({self.open_error})'
+            count, last, topic = end
             self.stopped = StopInfo(last, count, reason, topic, self._scan.offset)
 
     def raw_batches(self, topics: Collection[str]) -> Iterator[list[RawMessage]]:
@@ -423,19 +411,28 @@ class Bag:
                 yield Part.of(group, run)
             return
         self.stopped = None
+        yield from self._guarded(bulk.parts(run_topic), lambda part: (len(part), part.last()))
+
+    def _guarded(self, source: Iterator[Any], last_of: Callable[[Any], tuple[int, RawMessage]]
+                 ) -> Generator[Any, None, tuple[int, int | None, str | None] | None]:
+        """Yield from ``source``; return ``(count, last log time, its topic)`` at its end.
+
+        ``last_of(item)`` gives the number of messages ``item`` holds and the
+        last of them. Any read error ends the bag there: :attr:`stopped` names
+        the last message read before it, and None is returned.
+        """
         count, last, topic = 0, None, None
-        parts = bulk.parts(run_topic)
         while True:
             try:
-                part = next(parts)
+                item = next(source)
             except StopIteration:
-                return
+                return count, last, topic
             except Exception as exc:  # noqa: BLE001 - any read error ends the bag here
                 self.stopped = StopInfo(last, count, f'read error: {exc}', topic)
-                return
-            count += len(part)
-            topic, _, last, _ = part.last()
-            yield part
+                return None
+            held, (topic, _, last, _) = last_of(item)
+            count += held
+            yield item
 
     def messages(self, topics: Collection[str]) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)`` of the topics, deserialised."""
