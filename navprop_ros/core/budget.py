@@ -510,16 +510,26 @@ class BudgetEngine(ImuBatchPath):
     def _kinematics(self) -> Kinematics:
         if self.hold.dirty:
             self._refresh_imu()
-        speed = self._speed
+        kin, speed_assumed = self._kinematics_of(self.hold, self._heading)
+        if speed_assumed:
+            self._flags.add('speed_assumed_max')
+        return kin
+
+    def _kinematics_of(self, hold: ImuHold,
+                       heading: float | None) -> tuple[Kinematics, bool]:
+        """Return the kinematics of ``hold`` (refreshed) and ``heading`` at the model time.
+
+        Also whether the speed is the assumed ``speed.max_mps`` (none within
+        ``speed.hold_s``).
+        """
+        speed, speed_assumed = self._speed, False
         if self._speed_t is None or \
                 self.grid.model_time - self._speed_t > self.config.speed_hold_s:
-            speed = self.config.speed_max_mps
-            self._flags.add('speed_assumed_max')
-        assert self._heading is not None and speed is not None
-        mat_lb = self._mat_lb(self._heading, self.hold.tilt)
-        return Kinematics(heading_rad=self._heading, speed_mps=float(speed), mat_lb=mat_lb,
-                          omega_ib_b=self.hold.omega_b, f_ib_b=self.hold.force_b,
-                          temperature_c=self._temperature)
+            speed, speed_assumed = self.config.speed_max_mps, True
+        assert heading is not None and speed is not None
+        return Kinematics(heading_rad=heading, speed_mps=float(speed),
+                          mat_lb=self._mat_lb(heading, hold.tilt), omega_ib_b=hold.omega_b,
+                          f_ib_b=hold.force_b, temperature_c=self._temperature), speed_assumed
 
     def _mat_lb(self, heading_rad: float,
                 tilt: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -679,21 +689,17 @@ class BudgetEngine(ImuBatchPath):
                             self._horizons)
 
     def _kinematics_now(self) -> Kinematics:
-        """Return what :meth:`_kinematics` would at the model time, changing no state."""
+        """Return what :meth:`_kinematics` would at the model time, raising no flag.
+
+        The hold is refreshed on a copy, so the engine's stays as it is (only
+        the ``mat_lb`` cache may take the copy's matrix: the same bits).
+        """
         hold, heading = self.hold, self._heading
         if hold.dirty:
             hold = copy.copy(hold)  # refresh() assigns new arrays: the engine's hold stays
             from_imu = hold.refresh()
             heading = heading if from_imu is None else from_imu
-        speed = self._speed
-        if self._speed_t is None or \
-                self.grid.model_time - self._speed_t > self.config.speed_hold_s:
-            speed = self.config.speed_max_mps
-        assert heading is not None and speed is not None
-        return Kinematics(heading_rad=heading, speed_mps=float(speed),
-                          mat_lb=mat_lb_from_heading(heading) @ hold.tilt,
-                          omega_ib_b=hold.omega_b, f_ib_b=hold.force_b,
-                          temperature_c=self._temperature)
+        return self._kinematics_of(hold, heading)[0]
 
     def _read_out(self, kin: Kinematics) -> Snapshot:
         model = self.model
