@@ -385,14 +385,6 @@ class Bag:
             count, last, topic = end
             self.stopped = StopInfo(last, count, reason, topic, self._scan.offset)
 
-    def raw_batches(self, topics: Collection[str]) -> Iterator[list[RawMessage]]:
-        """Yield the messages of :meth:`raw_messages`, in order, a list at a time.
-
-        As :meth:`raw_parts` (a list per part).
-        """
-        for part in self.raw_parts(topics):
-            yield part.messages()
-
     def raw_parts(self, topics: Collection[str], run_topic: str | None = None) -> Iterator[Part]:
         """Yield the messages of :meth:`raw_messages`, in order, a :class:`Part` at a time.
 

@@ -50,13 +50,13 @@ def _write(path: Path, order: np.ndarray, *, compressed: bool = False,
 
 
 def _both(path: Path, topics=None):
-    """Return (messages, stop) of raw_messages and of raw_batches, and whether bulk read."""
+    """Return (messages, stop) of raw_messages and of raw_parts, and whether bulk read."""
     with Bag(path) as bag:
         topics = set(bag.topics) if topics is None else topics
         one = list(bag.raw_messages(topics))
         stop_one = bag.stopped
         bulk = chunk_reader(bag._reader, topics) is not None
-        many = [m for batch in bag.raw_batches(topics) for m in batch]
+        many = [m for part in bag.raw_parts(topics) for m in part.messages()]
         stop_many = bag.stopped
         for run in {'/imu', '/imu/data', '/imu/data_raw'} & set(bag.topics):
             # the IMU kept apart as runs: the same messages, order and stop
