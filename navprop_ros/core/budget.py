@@ -60,7 +60,7 @@ from navprop_ros.core.alert import AlertLatch
 from navprop_ros.core.batch import ImuBatchPath
 from navprop_ros.core.bound import ElapsedBound
 from navprop_ros.core.config import AlertConfig, EngineConfig
-from navprop_ros.core.forecast import forecast_horizons, horizon_covariances, time_to_threshold
+from navprop_ros.core.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.grid import TimeGrid
 from navprop_ros.core.held_motion import held_kinematics
 from navprop_ros.core.imu_hold import ImuHold
@@ -680,13 +680,14 @@ class BudgetEngine(ImuBatchPath):
         kinematics are those the next step would take (:meth:`_kinematics_now`,
         on a copy of the hold, no flag raised), and the plan is a cache keyed
         by them, so the numbers are the same with or without this call (a plan
-        for kinematics that change before the tick is merely not used).
+        for kinematics that change before the tick is merely not used). Only
+        the plan is built (``forecast_plan``): the error state is not read.
         """
         model = self.model
-        if model is None or not model.forecast_holds_motion:
+        build = getattr(model, 'forecast_plan', None)
+        if model is None or not model.forecast_holds_motion or build is None:
             return
-        horizon_covariances(model, self._forecast_kinematics(model, self._kinematics_now()),
-                            self._horizons)
+        build(self._forecast_kinematics(model, self._kinematics_now()), self._horizons)
 
     def _kinematics_now(self) -> Kinematics:
         """Return what :meth:`_kinematics` would at the model time, raising no flag.

@@ -1122,6 +1122,15 @@ class FullModel:
         horizons_s : tuple of float
             Times ahead, s, rising.
         """
+        return self.forecast_plan(kin, horizons_s).covariances(self)
+
+    def forecast_plan(self, kin: Kinematics, horizons_s: tuple[float, ...]) -> ForecastPlan:
+        """Return the forecast plan of ``kin`` and ``horizons_s``, built once and cached.
+
+        It depends on the kinematics and the horizons only, not on the error
+        state: building it ahead (``BudgetEngine.prepare_forecast``) reads
+        nothing the budget holds.
+        """
         kin_key, _, _ = self._matrices(kin)
         key = ('forecast', kin_key, tuple(horizons_s))
         plan: ForecastPlan | None = self._cache.get(key)
@@ -1131,4 +1140,4 @@ class FullModel:
         else:
             # kept while in use: the propagation's per-sample entries must not evict it
             self._cache.move_to_end(key)
-        return plan.covariances(self)
+        return plan
