@@ -40,7 +40,8 @@ from navprop_ros.core.imu_noise import FLICKER_FLOOR
 from navprop_ros.core.parameters import declaration, si_factor
 from navprop_ros.core.units import DPH, MICRO_G
 from navprop_ros.tools.bagio import parse_remaps
-from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
+from navprop_ros.tools.cli import add_remap, error_status, EXIT_STATUSES, parse_tool_args, \
+    tool_parser
 from navprop_ros.tools.errors import ToolError
 from navprop_ros.tools.imu_read import ImuSeries, read_imu
 from navprop_ros.tools.replay import safe_output_dir
@@ -388,8 +389,7 @@ def main(argv: list[str] | None = None) -> int:
                    args.start, args.end)
         result = analyse(imu, fit=args.fit)
     except ToolError as exc:
-        print(f'navprop-allan: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-allan', exc)
     except KeyboardInterrupt:
         print('navprop-allan: interrupted', file=sys.stderr)
         return 130

@@ -9,16 +9,19 @@
   rules after one flag (``--remap imu:=/imu/data odom:=/odom``) as well as
   one per flag;
 - :func:`split_ros_args`: the tool's own arguments and the ROS arguments
-  after ``--ros-args``, so ``rclpy.init`` is given the ROS arguments only.
+  after ``--ros-args``, so ``rclpy.init`` is given the ROS arguments only;
+- :func:`error_status`: a bad input's message on stderr as
+  ``PROG: error: MESSAGE`` and the exit status to return.
 """
 
 import argparse
 import re
+import sys
 
 from navprop_ros import __version__
 
 __all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'parse_tool_args',
-           'split_ros_args', 'EXIT_STATUSES']
+           'split_ros_args', 'error_status', 'EXIT_STATUSES']
 
 #: the exit statuses every tool shares (a tool may add its own)
 EXIT_STATUSES = ('0 success', '2 bad input or usage (the message names the file, key or topic)')
@@ -129,3 +132,24 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
         return list(argv), []
     index = argv.index('--ros-args')
     return list(argv[:index]), list(argv[index:])
+
+
+def error_status(prog: str, exc: Exception) -> int:
+    """Print ``exc`` on stderr as tool ``prog``'s error; return the exit status.
+
+    Parameters
+    ----------
+    prog : str
+        The command's name, e.g. ``navprop-replay``.
+    exc : Exception
+        The bad input: a :class:`~navprop_ros.tools.errors.ToolError`, or
+        another error whose message names the file, key or topic.
+
+    Returns
+    -------
+    int
+        ``exc.exit_status`` (2 for every ``ToolError``), 2 for an error
+        without one.
+    """
+    print(f'{prog}: error: {exc}', file=sys.stderr)
+    return getattr(exc, 'exit_status', 2)

@@ -38,6 +38,7 @@ from scipy.optimize import minimize
 from navprop_ros.core.sources import group_of
 from navprop_ros.params import mounting_matrix
 from navprop_ros.tools.bagio import parse_remaps
+from navprop_ros.tools.cli import error_status
 from navprop_ros.tools.errors import OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.imu_read import ImuSeries
 from navprop_ros.tools.outages import load_run, mechanise, NoWindowError, OutageRun, \
@@ -295,8 +296,7 @@ def main_outages(args) -> int:
                             progress=sys.stderr.isatty())
         result = run_tune(imu, ref, params, outage_s=args.outages, every_s=args.every)
     except ToolError as exc:
-        print(f'navprop-tune: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-tune', exc)
     text = report(result, params, params['alert.probability'])
     print(text)
     if all(result.params.get(key) == params.get(key) for key, _ in GROUP_PARAMS.values()):

@@ -47,7 +47,8 @@ from navprop_ros.core.strapdown import earth_terms, strapdown_step
 from navprop_ros.core.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
 from navprop_ros.params import mounting_matrix
 from navprop_ros.tools.bagio import Bag, check_roles, parse_remaps, role_topics
-from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
+from navprop_ros.tools.cli import add_remap, error_status, EXIT_STATUSES, parse_tool_args, \
+    tool_parser
 from navprop_ros.tools.errors import NoReferenceError, ToolError
 from navprop_ros.tools.imu_read import ImuSeries, imu_from_bag, series_from_pieces
 from navprop_ros.tools.replay import safe_output_dir
@@ -542,8 +543,7 @@ def main(argv: list[str] | None = None) -> int:
                             progress=sys.stderr.isatty())
         run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)
     except ToolError as exc:
-        print(f'navprop-outages: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-outages', exc)
     except KeyboardInterrupt:
         print('navprop-outages: interrupted', file=sys.stderr)
         return 130

@@ -46,8 +46,8 @@ from typing import Any
 
 from navprop_ros.position import PositionTap, VehiclePosition
 from navprop_ros.tools.bagio import Bag, parse_remaps
-from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, split_ros_args, \
-    tool_parser
+from navprop_ros.tools.cli import add_remap, error_status, EXIT_STATUSES, parse_tool_args, \
+    split_ros_args, tool_parser
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.replay_outputs import BudgetSeries, OUTPUT_TOPICS, OutputBag, \
     plot_budget, PlotSettings, summary_line, summary_text
@@ -223,8 +223,7 @@ def main(argv: list[str] | None = None) -> int:
                                 ros_args=ros_args)
         dirs = output_dirs(args.out, args.bags)
     except ToolError as exc:
-        print(f'navprop-replay: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-replay', exc)
     progress = sys.stderr.isatty()
     name = str(args.params) if args.params else 'defaults'
     jobs = [(bag, params, remaps, d, name, progress and args.jobs == 1)
@@ -241,8 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     for result in results:
         if isinstance(result, ToolError):
-            print(f'navprop-replay: error: {result}', file=sys.stderr)
-            status = max(status, result.exit_status)
+            status = max(status, error_status('navprop-replay', result))
             continue
         print(result.line)
         if result.stopped:

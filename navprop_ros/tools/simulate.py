@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.units import DEG
-from navprop_ros.tools.cli import tool_parser
+from navprop_ros.tools.cli import error_status, tool_parser
 from navprop_ros.tools.errors import OutputPathError, ToolError
 from navprop_ros.tools.scenario import load_scenario, positive, Scenario
 from navprop_ros.tools.sensor_errors import aiding_inputs, draw_ins_errors, \
@@ -139,8 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             result = simulate_static(static_overrides(sc, args.imu_rate, args.duration_scale),
                                      args.out)
     except ToolError as exc:
-        print(f'navprop-simulate: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-simulate', exc)
     total = sum(result.messages.values())
     print(f'{args.out}: {total} messages ('
           + ', '.join(f'{k} {v}' for k, v in sorted(result.messages.items()))

@@ -22,7 +22,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.parameters import declaration
 from navprop_ros.core.report_closed_form import report_position_error
 from navprop_ros.core.units import FOOT, KNOT, MINUTE
-from navprop_ros.tools.cli import tool_parser
+from navprop_ros.tools.cli import error_status, tool_parser
 
 __all__ = ['main', 'main_exit', 'read_runs', 'TableInputError', 'run_figure', 'source_label',
            'report_values']
@@ -157,8 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         runs = read_runs(args.runs)
     except TableInputError as exc:
-        print(f'navprop-table: error: {exc}', file=sys.stderr)
-        return 2
+        return error_status('navprop-table', exc)
     mat_bs = simplex_triad()
     scale = FOOT if args.units == 'ft' else 1.0
     out = csv.writer(sys.stdout, lineterminator='\n')

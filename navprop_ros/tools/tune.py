@@ -47,7 +47,8 @@ from navprop_ros.core.sources import DATASHEET_KEYS, SOURCE_GROUPS, SourceCoeffi
 from navprop_ros.params import engine_config, read_params_file, validate
 from navprop_ros.tools.bagio import Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name, \
     role_topics, roles_by_topic
-from navprop_ros.tools.cli import add_remap, EXIT_STATUSES, parse_tool_args, tool_parser
+from navprop_ros.tools.cli import add_remap, error_status, EXIT_STATUSES, parse_tool_args, \
+    tool_parser
 from navprop_ros.tools.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
 from navprop_ros.tools.reference import fix_record, InsTrack
 from navprop_ros.tools.replayer import load_params, tool_pipeline
@@ -295,8 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         prior = engine_config(params).coefficients.as_vector()
         result = estimate(a, y, r, np.abs(prior))
     except ToolError as exc:
-        print(f'navprop-tune: error: {exc}', file=sys.stderr)
-        return exc.exit_status
+        return error_status('navprop-tune', exc)
     print(_report(result))
     if not result.observed.any():
         if args.out is not None:
