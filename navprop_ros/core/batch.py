@@ -38,7 +38,7 @@ class ImuBatchPath:
     limits: ImuLimits
     hold: ImuHold
     grid: TimeGrid
-    model: ErrorModel | None
+    _model: ErrorModel | None
     _now: float
     _rebase: bool
     _align_next: bool
@@ -88,7 +88,7 @@ class ImuBatchPath:
         stamps = np.asarray(stamps, dtype=np.float64)
         events = Interleaved.empty() if interleaved is None else interleaved
         out = ResultBuilder()
-        if (self.model is None and self.config.heading_from_imu) or self._rebase \
+        if (self._model is None and self.config.heading_from_imu) or self._rebase \
                 or self._align_next:
             # alignment or a rebase happens inside the batch: per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
@@ -233,7 +233,7 @@ class ImuBatchPath:
         held = -1
         point_at, reached = math.nan, size
         while True:
-            point = self.grid.next_point() if self.model is not None else math.inf
+            point = self.grid.next_point() if self._model is not None else math.inf
             if point != point_at:  # the first sample at or after the next grid point
                 point_at, reached = point, _first_at(times, point, newest)
             while jumps[j] < k:

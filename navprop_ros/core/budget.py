@@ -32,7 +32,20 @@ few large exact steps to the last publish tick inside it (one snapshot
 there), not one step per grid point. A covariance that turns non-finite is an
 internal error: counted (``internal.non_finite_covariance``), flagged
 ``internal_error`` on the next snapshot, and the budget restarts from
-alignment at that time.
+alignment at the start of the first grid step whose position covariance is
+not finite, with that step's kinematics.
+
+The grid steps are propagated without reading the model (a lazy model only
+records them); the state is checked at the engine's next read or change of
+the model (a tick's snapshot, a fix, a reset, a realign, a parameter change,
+:attr:`BudgetEngine.model`). A non-finite state there sends the budget back
+to the model before the unchecked steps, which are redone one by one, each
+checked, so the restart is where a check after every step puts it (a NaN or
+an infinity stays in every later product: a finite state at the check means
+every step was finite). The check points are the data's, never the way the
+input was split into calls; :attr:`BudgetEngine.started`,
+:attr:`BudgetEngine.next_tick_s` and :meth:`BudgetEngine.prepare_forecast`
+do not check. The internal-error counter moves at the check.
 
 Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
 (conservative) and flags ``speed_assumed_max`` rather than assuming zero.
@@ -76,11 +89,29 @@ from navprop_ros.core.rotations import mat_lb_from_heading
 
 __all__ = ['BudgetEngine']
 
+#: what a model step may raise (besides a non-finite result): an internal error
+_MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
+
+#: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
+_Step = tuple[float, Kinematics, float]
+
 
 def _declared_range_holds(name: str, value: float) -> bool:
     """Return True if ``value`` is within the declared range of parameter ``name``."""
     spec = declaration(name)
     return (spec.low is None or value >= spec.low) and (spec.high is None or value <= spec.high)
+
+
+def _finite_state(model: ErrorModel) -> bool:
+    """Return True if the model's position covariance is finite (NaN, inf or a raise: False)."""
+    try:
+        with np.errstate(over='ignore', invalid='ignore'):
+            cov = model.position_covariance()
+            # a finite sum has finite terms (one that overflows is looked at in full)
+            return math.isfinite(float(np.add.reduce(cov, None))) \
+                or bool(np.all(np.isfinite(cov)))
+    except _MODEL_ERRORS:
+        return False
 
 
 class BudgetEngine(ImuBatchPath):
@@ -95,8 +126,6 @@ class BudgetEngine(ImuBatchPath):
     ----------
     tally : Tally
         The counters, kept across :meth:`restart`.
-    model : ErrorModel or None
-        The error model since alignment (None before).
     """
 
     def __init__(self, config: EngineConfig) -> None:
@@ -118,7 +147,10 @@ class BudgetEngine(ImuBatchPath):
         self.grid = TimeGrid(config.step_s, int(config.substeps))
         self.latch = AlertLatch(config.alert)
         self.hull = ElapsedBound()
-        self.model = None
+        self._model: ErrorModel | None = None
+        #: the steps propagated since the last check, and the model before them
+        self._unchecked: list[_Step] = []
+        self._model_before: ErrorModel | None = None
         self._heading: float | None = None
         #: the last mat_lb built, with the heading and tilt it was built from
         self._kept_mat_lb: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -134,9 +166,19 @@ class BudgetEngine(ImuBatchPath):
 
     # -- state ---------------------------------------------------------------------
     @property
+    def model(self) -> ErrorModel | None:
+        """Return the error model since alignment (None before), its steps checked.
+
+        Reading it is a read of the model: the steps since the last check are
+        checked first (see the module).
+        """
+        self._check()
+        return self._model
+
+    @property
     def started(self) -> bool:
-        """Return True once the budget runs (heading known)."""
-        return self.model is not None
+        """Return True once the budget runs (heading known); the model is not read."""
+        return self._model is not None
 
     @property
     def linearisation(self) -> Linearisation | None:
@@ -156,7 +198,7 @@ class BudgetEngine(ImuBatchPath):
         that completes the tick, publishes, then feeds the rest (the numbers
         are the same whatever the split).
         """
-        if self.model is None:
+        if self._model is None:
             return math.inf
         grid = self.grid
         return grid.point((grid.index // grid.substeps + 1) * grid.substeps)
@@ -240,7 +282,7 @@ class BudgetEngine(ImuBatchPath):
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
             pass
-        elif self.model is None:
+        elif self._model is None:
             self._remember_fix_position(latitude_deg, altitude_m)
         else:
             # the same array unless an eigenvalue is below the floor (counted then only)
@@ -250,8 +292,9 @@ class BudgetEngine(ImuBatchPath):
                          f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
                          'on some axis: raised to it')
                 cov = floored
-            self._step_to(stamp)
-            self.model.reset_position(cov, mode=self.config.fix_mode)
+            self._step_to(stamp)  # checks the steps before
+            assert self._model is not None
+            self._model.reset_position(cov, mode=self.config.fix_mode)
             self.grid.update_time = stamp
             self.latch.updated()
             self.hull.restart()
@@ -290,9 +333,10 @@ class BudgetEngine(ImuBatchPath):
         ahead) moves the budget's time base back to it, keeping the budget.
         """
         out = ResultBuilder()
-        if self.model is not None:
-            self.model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
-                                      mode=self.config.fix_mode)
+        model = self.model
+        if model is not None:
+            model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
+                                 mode=self.config.fix_mode)
             self._updated_now()
             self.guard = StampGuard()
             self._rebase = True
@@ -307,7 +351,7 @@ class BudgetEngine(ImuBatchPath):
         restarts at the stamp of the next good input, whatever the clock did.
         """
         out = ResultBuilder()
-        if self.model is not None or self._heading is not None:
+        if self.model is not None or self._heading is not None:  # counts an internal error
             kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
                     self._first_fix)
             self._clear()
@@ -324,6 +368,7 @@ class BudgetEngine(ImuBatchPath):
 
     def restart(self) -> FeedResult:
         """Forget everything but the counters (a clock reset): the next heading aligns."""
+        self._check()  # the counters keep an internal error of the steps before
         self._clear()
         out = ResultBuilder()
         out.count('clock_reset')
@@ -336,6 +381,7 @@ class BudgetEngine(ImuBatchPath):
         raised alert stays raised until the next fix, reset or realign, as
         with the old settings.
         """
+        self._check()  # an internal error before restarts the latch with the old settings
         self.config = replace(self.config, alert=alert)
         self._horizons = forecast_horizons(alert.lookahead_s)
         horizontal_radius(np.eye(2), alert.probability)
@@ -363,12 +409,14 @@ class BudgetEngine(ImuBatchPath):
             restarts with the old position covariance as a position update,
             so the budget never drops below the old one.
         """
+        old._check()
         self.tally = old.tally
         self.guard, self.hold = old.guard, old.hold
         self._heading, self._speed, self._speed_t = old._heading, old._speed, old._speed_t
         self._temperature, self._now = old._temperature, old._now
         self._first_fix = old._first_fix
-        if old.model is None:
+        old_model = old._model
+        if old_model is None:
             return 'not aligned yet'
         self.grid.start(old.grid.model_time)
         self.grid.update_time = old.grid.update_time
@@ -376,22 +424,22 @@ class BudgetEngine(ImuBatchPath):
         self.hull = old.hull
         self.hull.at_probability(self.config.alert.probability)
         if same_model:
-            self.model, self._linearisation = old.model, old._linearisation
+            self._model, self._linearisation = old_model, old._linearisation
             return 'budget kept'
-        self.model = self._build_model(self._kinematics())
-        if self._take_coefficients(old.model):
+        new_model = self._model = self._build_model(self._kinematics())
+        if self._take_coefficients(old_model):
             return 're-propagated from the last alignment or fix with the new coefficients'
-        self.model.reset_position(old.model.position_covariance())
+        new_model.reset_position(old_model.position_covariance())
         return ('new error model from now on, starting from the old position covariance '
                 '(the larger budget is kept: the history is not re-propagated)')
 
     def _take_coefficients(self, old_model: ErrorModel) -> bool:
         """Give the old report model the new coefficients if only they changed."""
-        new = self.model
+        new = self._model
         if isinstance(new, ReportModel) and isinstance(old_model, ReportModel) \
                 and np.array_equal(new.mat_bs, old_model.mat_bs):
             old_model.set_coefficients(new.coefficients)
-            self.model = old_model
+            self._model = old_model
             return True
         return False
 
@@ -450,6 +498,7 @@ class BudgetEngine(ImuBatchPath):
 
     def _rebase_to(self, stamp: float) -> None:
         """After a reset: move the time base back to ``stamp`` if the clock ran ahead."""
+        self._check()  # the unchecked steps keep their model times (none after a reset)
         self._rebase = False
         shift = stamp - self.grid.model_time
         if shift >= 0:
@@ -471,7 +520,7 @@ class BudgetEngine(ImuBatchPath):
             heading_rad = heading_rad % (2.0 * math.pi)
         self._heading = float(heading_rad)
         at = self._now if stamp is None else stamp
-        if self.model is None and math.isfinite(at):
+        if self._model is None and math.isfinite(at):
             self._start(at, out)
 
     def _take_speed(self, stamp: float | None, speed_mps: float, out: ResultBuilder) -> None:
@@ -497,7 +546,7 @@ class BudgetEngine(ImuBatchPath):
         self._clock_to('imu', stamp, out)
         self.hold.store(quaternion, omega, force)
         if self.config.heading_from_imu and self.hold.quaternion is not None \
-                and self.model is None:
+                and self._model is None:
             self._refresh_imu()
             self._start(max(stamp, self._now), out)
 
@@ -549,20 +598,25 @@ class BudgetEngine(ImuBatchPath):
     def _start(self, stamp: float, out: ResultBuilder) -> None:
         self.grid.start(stamp)
         self._now = max(self._now, stamp)
-        self.model = self._build_model(self._kinematics())
+        self._model = self._build_model(self._kinematics())
         out.count('aligned')
         out.aligned_at = self._linearisation
 
     def _step_to(self, stamp: float) -> None:
-        """Propagate from the model time to ``stamp`` (not past the next grid point)."""
+        """Propagate from the model time to ``stamp`` (not past the next grid point).
+
+        The grid steps before are checked first; this partial step is not
+        (the next grid step's check sees it).
+        """
         dt = stamp - self.grid.model_time
-        if dt > 0 and self.model is not None:
-            self.model.propagate(dt, self._kinematics())
+        model = self.model
+        if dt > 0 and model is not None:
+            model.propagate(dt, self._kinematics())
             self.grid.model_time = stamp
 
     def _advance(self, stamp: float, out: ResultBuilder) -> None:
         """Move the clock to ``stamp``, propagating over every grid point passed."""
-        model = self.model
+        model = self._model
         if model is not None and stamp - self._now > self.config.max_dt_s \
                 and math.isfinite(self._now):
             out.count('time_jump')
@@ -617,25 +671,65 @@ class BudgetEngine(ImuBatchPath):
         return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
 
     def _propagate(self, step_s: float, kin: Kinematics) -> None:
-        """Propagate the model by ``step_s``; an internal error restarts it (see module)."""
-        assert self.model is not None
+        """Propagate the model by ``step_s`` without reading it; :meth:`_check` reads it.
+
+        A step that raises is checked at once (redone with the steps before it).
+        """
+        model = self._model
+        assert model is not None
+        if not self._unchecked:
+            self._model_before = model.copy()
+        self._unchecked.append((step_s, kin, self.grid.model_time))
         try:
             with np.errstate(over='ignore', invalid='ignore'):
-                self.model.propagate(step_s, kin)
-                cov = self.model.position_covariance()
-                # a finite sum has finite terms (one that overflows is looked at in full)
-                ok = math.isfinite(float(np.add.reduce(cov, None))) \
-                    or bool(np.all(np.isfinite(cov)))
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
-            ok = False
-        if not ok:
-            self._internal_error(kin)
+                model.propagate(step_s, kin)
+        except _MODEL_ERRORS:
+            self._redo()
 
-    def _internal_error(self, kin: Kinematics) -> None:
-        """Restart the budget from alignment at the model time after a non-finite state."""
-        grid = self.grid
-        self.model = self._build_model(kin)
-        grid.update_time = grid.model_time
+    def _check(self) -> None:
+        """Check the steps propagated since the last check: one read if all went well.
+
+        A non-finite position covariance (or a read that raises) sends the
+        budget back to the model before them (:meth:`_redo`).
+        """
+        if not self._unchecked:
+            return
+        assert self._model is not None
+        if _finite_state(self._model):
+            self._unchecked, self._model_before = [], None
+        else:
+            self._redo()
+
+    def _redo(self) -> None:
+        """Redo the unchecked steps one by one from the model before them, each checked."""
+        steps, before = self._unchecked, self._model_before
+        self._unchecked, self._model_before = [], None
+        assert before is not None
+        self._model = before
+        for step_s, kin, model_time in steps:
+            self._propagate_checked(step_s, kin, model_time)
+
+    def _propagate_checked(self, step_s: float, kin: Kinematics, model_time: float) -> None:
+        """Propagate by ``step_s`` from ``model_time`` (s) and check; an internal error restarts.
+
+        The restart is at ``model_time`` (the step's start) with ``kin``.
+        """
+        model = self._model
+        assert model is not None
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                model.propagate(step_s, kin)
+        except _MODEL_ERRORS:
+            ok = False
+        else:
+            ok = _finite_state(model)
+        if not ok:
+            self._internal_error(kin, model_time)
+
+    def _internal_error(self, kin: Kinematics, model_time: float) -> None:
+        """Restart the budget from alignment at ``model_time`` (s) after a non-finite state."""
+        self._model = self._build_model(kin)
+        self.grid.update_time = model_time
         self.latch.updated()
         self.hull.restart()
         self._flags.add('internal_error')
@@ -644,6 +738,7 @@ class BudgetEngine(ImuBatchPath):
     # -- read-out ------------------------------------------------------------------
     def _snapshot(self, kin: Kinematics) -> Snapshot:
         """Return the snapshot at the model time; a non-finite read-out is an internal error."""
+        self._check()
         try:
             with np.errstate(over='ignore', invalid='ignore'):
                 snapshot = self._read_out(kin)
@@ -652,7 +747,7 @@ class BudgetEngine(ImuBatchPath):
                 return snapshot
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             pass
-        self._internal_error(kin)
+        self._internal_error(kin, self.grid.model_time)
         return self._read_out(kin)
 
     def _forecast_kinematics(self, model: ErrorModel, kin: Kinematics) -> Kinematics:
@@ -683,7 +778,7 @@ class BudgetEngine(ImuBatchPath):
         for kinematics that change before the tick is merely not used). Only
         the plan is built (``forecast_plan``): the error state is not read.
         """
-        model = self.model
+        model = self._model  # not read: no check
         build = getattr(model, 'forecast_plan', None)
         if model is None or not model.forecast_holds_motion or build is None:
             return
@@ -703,7 +798,7 @@ class BudgetEngine(ImuBatchPath):
         return self._kinematics_of(hold, heading)[0]
 
     def _read_out(self, kin: Kinematics) -> Snapshot:
-        model = self.model
+        model = self._model
         assert model is not None
         alert = self.config.alert
         cov_pos, cov_att = model.covariances()
