@@ -15,7 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from navprop_ros.tools.cli import add_remap, parse_tool_args, tool_parser
+from navprop_ros.tools.cli import add_remap, error_status, parse_tool_args, tool_parser
+from navprop_ros.tools.errors import BagNotFoundError, ToolError
+from navprop_ros.tools.table import TableInputError
 
 ROOT = Path(__file__).resolve().parents[2]
 ENTRY = re.compile(r"'([\w-]+) = ([\w.]+):main_exit'")
@@ -109,3 +111,18 @@ def test_remap_without_a_bag_is_a_usage_error(capsys):
         parse_tool_args(_remap_parser(), ['--remap', 'imu:=/imu/data'])
     assert exc.value.code == 2
     assert 'required: BAG' in capsys.readouterr().err
+
+
+class _Status3Error(ToolError):
+    exit_status = 3
+
+
+@pytest.mark.parametrize('exc,status', [
+    (BagNotFoundError('/no/bag: no such bag'), 2),
+    (TableInputError('runs.csv:row 2: bad'), 2),  # no exit_status: 2
+    (_Status3Error('odd'), 3)])
+def test_error_status_prints_one_line_and_returns_the_status(exc, status, capsys):
+    """``PROG: error: MESSAGE`` on stderr only; the error's own exit status, else 2."""
+    assert error_status('navprop-x', exc) == status
+    out, err = capsys.readouterr()
+    assert out == '' and err == f'navprop-x: error: {exc}\n'
