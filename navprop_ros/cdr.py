@@ -7,9 +7,11 @@ message, :func:`_imu_dtype`); both give exactly the bytes and values of a
 CDR serialiser. :func:`decode_imu_cdr` reads serialised IMU messages
 straight into an :class:`ImuBatch` (the replay's fast path);
 :meth:`ImuBatch.from_messages` gathers deserialised ones the same way.
-:func:`encode_diagnostics_cdr` writes the node's ``/diagnostics`` message
-from a :class:`~navprop_ros.diagnostics.BudgetStatus` without building
-the ~60 ``KeyValue`` message objects rclpy would convert one by one.
+:func:`decode_float64_value_cdr` reads one ``Float64``'s value (the
+replay's headerless inputs). :func:`encode_diagnostics_cdr` writes the
+node's ``/diagnostics`` message from a
+:class:`~navprop_ros.diagnostics.BudgetStatus` without building the ~60
+``KeyValue`` message objects rclpy would convert one by one.
 Pure numpy: nothing here imports rclpy or rosbags.
 """
 
@@ -26,7 +28,7 @@ from navprop_ros.msgconv import stamp_seconds
 
 __all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr',
            'encode_float64_value_cdr', 'encode_bool_cdr', 'encode_pose_covariance_cdr',
-           'encode_diagnostics_cdr', 'CDR_LE']
+           'encode_diagnostics_cdr', 'decode_float64_value_cdr', 'CDR_LE']
 
 #: the CDR encapsulation header of little-endian plain CDR
 CDR_LE = b'\x00\x01\x00\x00'
@@ -308,6 +310,29 @@ def encode_pose_covariance_cdr(sec: int, nanosec: int, frame_id: str,
 def encode_float64_value_cdr(value: float) -> bytes:
     """Return one serialised ``std_msgs/msg/Float64``."""
     return _FLOAT64.pack(CDR_LE, value)
+
+
+def decode_float64_value_cdr(raw: bytes) -> float | None:
+    """Return the value of one serialised ``std_msgs/msg/Float64`` in little-endian CDR.
+
+    Gives exactly the value a CDR deserialiser gives (NaN and infinities
+    included), without building the message.
+
+    Parameters
+    ----------
+    raw : bytes
+        The serialised message.
+
+    Returns
+    -------
+    float or None
+        Its ``data`` (unit as published), when ``raw`` is 12 bytes starting
+        with :data:`CDR_LE`; None otherwise (big-endian CDR or another
+        layout: the caller deserialises it).
+    """
+    if len(raw) == 12 and raw[:4] == CDR_LE:
+        return _FLOAT64.unpack(raw)[1]
+    return None
 
 
 def encode_bool_cdr(value: bool) -> bytes:

@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """navprop_ros.cdr: the encoders against rosbags' serialiser, round-tripped through a bag."""
 
+import struct
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -9,8 +11,9 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros.cdr import decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr, \
-    encode_float64_cdr, encode_float64_value_cdr, encode_imu_cdr, encode_pose_covariance_cdr
+from navprop_ros.cdr import decode_float64_value_cdr, decode_imu_cdr, encode_bool_cdr, \
+    encode_diagnostics_cdr, encode_float64_cdr, encode_float64_value_cdr, encode_imu_cdr, \
+    encode_pose_covariance_cdr
 from navprop_ros.core.results import Snapshot
 from navprop_ros.diagnostics import budget_status, BudgetStatus
 from navprop_ros.tools.bagio import TYPESTORE
@@ -152,3 +155,24 @@ def test_float64_and_bool_are_the_serialisers_bytes(value):
     for flag in (False, True):
         assert encode_bool_cdr(flag) == bytes(
             TYPESTORE.serialize_cdr(T['std_msgs/msg/Bool'](data=flag), 'std_msgs/msg/Bool'))
+
+
+@pytest.mark.parametrize('value', [0.0, -0.0, -1.5, 5556.0, 5e-324, float('inf'),
+                                   float('-inf'), float('nan')])
+def test_float64_value_read_back_bit_for_bit(value):
+    """Ours and rosbags' little-endian Float64 decode to the same bits; big-endian is refused.
+
+    A big-endian (or truncated) message gives None, and rosbags'
+    deserialiser, which the replay then uses, reads the value.
+    """
+    name = 'std_msgs/msg/Float64'
+    bits = struct.pack('<d', value)
+    msg = T[name](data=value)
+    little = bytes(TYPESTORE.serialize_cdr(msg, name))
+    for raw in (encode_float64_value_cdr(value), little):
+        decoded = decode_float64_value_cdr(raw)
+        assert decoded is not None and struct.pack('<d', decoded) == bits
+    big = bytes(TYPESTORE.serialize_cdr(msg, name, little_endian=False))
+    assert big[:4] == bytes(4) and big != little
+    assert decode_float64_value_cdr(big) is None and decode_float64_value_cdr(little[:11]) is None
+    assert struct.pack('<d', TYPESTORE.deserialize_cdr(big, name).data) == bits

@@ -18,7 +18,6 @@ the run.
 """
 
 import math
-import struct
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any, cast, Protocol, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.cdr import CDR_LE, decode_imu_cdr, ImuBatch
+from navprop_ros.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
 from navprop_ros.core.config import ModelFactory
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.interleave import Interleaved
@@ -50,7 +49,6 @@ BATCH = 4096
 _CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
 _FLOAT64 = 'std_msgs/msg/Float64'
 _Float64 = TYPESTORE.types[_FLOAT64]
-_unpack_double = struct.Struct('<d').unpack_from
 
 
 def load_params(path: Path | None) -> dict[str, Any]:
@@ -322,9 +320,10 @@ class Replayer:
 
     def _float64(self, raw: bytes) -> Any:
         """Deserialise a ``Float64``: its double read directly from little-endian CDR."""
-        if len(raw) == 12 and raw[:4] == CDR_LE:
-            return _Float64(data=_unpack_double(raw, 4)[0])
-        return self.bag.deserialize(raw, _FLOAT64)
+        value = decode_float64_value_cdr(raw)
+        if value is None:
+            return self.bag.deserialize(raw, _FLOAT64)
+        return _Float64(data=value)
 
     def flush(self) -> None:
         """Feed the pending IMU run, with the headerless inputs among it."""
