@@ -132,7 +132,8 @@ from navprop_ros.core.full_forecast import ForecastPlan
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.parameters import default_of, to_si
 from navprop_ros.core.sources import SourceCoefficients, TERM_NAMES
-from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise
+from navprop_ros.core.step_chain import compose, discretise
+from navprop_ros.core.stochastic import gauss_markov_psd, taylor_discretise, taylor_terms
 
 __all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
            'NOISE_TERMS', 'FIX_MODES']
@@ -166,6 +167,13 @@ _MIS, _AB, _ASF, _GB, _GSF, _AT, _GT, _IV = (slice(0, 3), slice(3, 6), slice(6, 
 _NC = len(CONSTANT_COLUMNS)
 _COL_TERM = np.array([FULL_TERM_NAMES.index(t) for t, _ in CONSTANT_COLUMNS])
 _ZETA = 1.0 / math.sqrt(2.0)
+#: most steps held before they are applied (a chain of them holds ~7 kB per step)
+_MAX_PENDING = 256
+#: largest ||D F D^-1|| dt of a step composed with others (as taylor_discretise's max_norm)
+_MAX_NORM = 0.5
+#: f x phi in F: (flat index 9 i + j, axis k of f_l, sign) of F[i, j] = sign f_l[k]
+_FX = (((3, 7), 2, -1.0), ((3, 8), 1, 1.0), ((4, 6), 2, 1.0),
+       ((4, 8), 0, -1.0), ((5, 6), 1, -1.0), ((5, 7), 0, 1.0))
 
 
 def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -387,6 +395,8 @@ class FullModel:
 
     def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64],
                  kin: Kinematics) -> None:
+        #: steps taken but not yet applied to the state (:meth:`propagate`)
+        self._pending: list[tuple[float, Kinematics]] = []
         mat_bs = np.array(mat_bs, dtype=float)
         if mat_bs.shape != (3, 3) or not np.allclose(mat_bs.T @ mat_bs, np.eye(3), atol=1e-6):
             raise ConfigError('mat_bs: expected a (3, 3) rotation matrix')
@@ -459,10 +469,12 @@ class FullModel:
         self._mask99 = np.outer(mask, mask)
         # f x phi: F[i, j] = sum_k _f_basis[9 i + j, k] f_l[k], masked
         basis = np.zeros((_N, _N, 3))
-        for (i, j), k, sign in (((3, 7), 2, -1.0), ((3, 8), 1, 1.0), ((4, 6), 2, 1.0),
-                                ((4, 8), 0, -1.0), ((5, 6), 1, -1.0), ((5, 7), 0, 1.0)):
+        for (i, j), k, sign in _FX:
             basis[i, j, k] = sign * self._mask99[i, j]
         self._f_basis = basis.reshape(_N * _N, 3)
+        self._fx_index = np.array([_N * i + j for (i, j), _, _ in _FX])
+        self._fx_axis = np.array([k for _, k, _ in _FX])
+        self._fx_sign = np.array([sign * self._mask99[i, j] for (i, j), _, sign in _FX])
         mask12 = np.concatenate([mask, np.ones(_NS)])
         self._mask1212 = np.outer(mask12, mask12)
 
@@ -473,6 +485,7 @@ class FullModel:
         """
         if not (math.isfinite(lat_rad) and abs(lat_rad) < 0.5 * math.pi and math.isfinite(alt_m)):
             raise ConfigError(f'position: latitude {lat_rad!r} rad / altitude {alt_m!r} m invalid')
+        self._settle()  # the steps taken so far hold the old linearisation
         cfg = self.config
         self.lat = float(lat_rad)
         self.alt = float(alt_m)
@@ -559,6 +572,7 @@ class FullModel:
 
     def realign(self, kin: Kinematics) -> None:
         """Restart from alignment now: misalignment and initial velocity apply again."""
+        self._pending = []  # the whole state is replaced
         self.sens = np.zeros((_N, _NC))
         self.sens[_ATT, _MIS] = -np.asarray(kin.mat_lb, float)
         self.sens[_VEL, _IV] = np.eye(3)
@@ -688,10 +702,46 @@ class FullModel:
         """Return an independent copy (sharing the read-only transition cache)."""
         new = object.__new__(FullModel)
         new.__dict__.update(self.__dict__)
-        new.sens = self.sens.copy()
-        new.cov_fix = self.cov_fix.copy()
-        new.noise_cov = self.noise_cov.copy()
+        # the steps not yet applied go with the copy: copying reads nothing
+        new._pending = list(self._pending)
+        new._sens = self._sens.copy()
+        new._cov_fix = self._cov_fix.copy()
+        new._noise_cov = self._noise_cov.copy()
         return new
+
+    # -- the error state, with the steps taken applied first ------------------------
+    @property
+    def sens(self) -> NDArray[np.float64]:
+        """Sensitivity of ``[dr, dv, phi]`` to each unit random constant, (9, 24), SI."""
+        self._settle()
+        return self._sens
+
+    @sens.setter
+    def sens(self, value: NDArray[np.float64]) -> None:
+        self._settle()
+        self._sens = value
+
+    @property
+    def cov_fix(self) -> NDArray[np.float64]:
+        """Covariance of the initial position error and the fixes' part, (9, 9), SI."""
+        self._settle()
+        return self._cov_fix
+
+    @cov_fix.setter
+    def cov_fix(self, value: NDArray[np.float64]) -> None:
+        self._settle()
+        self._cov_fix = value
+
+    @property
+    def noise_cov(self) -> NDArray[np.float64]:
+        """Covariance of each active noise term over ``[dr, dv, phi, shaping]``, (m, 12, 12)."""
+        self._settle()
+        return self._noise_cov
+
+    @noise_cov.setter
+    def noise_cov(self, value: NDArray[np.float64]) -> None:
+        self._settle()
+        self._noise_cov = value
 
     # -- dynamics ------------------------------------------------------------------
     def system_matrix(self, kin: Kinematics) -> NDArray[np.float64]:
@@ -1011,21 +1061,56 @@ class FullModel:
     def propagate(self, dt_s: float, kin: Kinematics) -> None:
         """Propagate by ``dt_s`` (s, > 0) holding ``kin`` constant; exact.
 
+        The step is taken now and applied to the state when the state is
+        next read (or after :data:`_MAX_PENDING` steps): consecutive steps
+        are then composed in a few batched products (:meth:`_settle`). The
+        numbers are those of applying each step in turn, to rounding.
+        """
+        if not dt_s > 0.0:
+            return
+        pending = self._pending
+        pending.append((float(dt_s), kin))
+        if len(pending) >= _MAX_PENDING:
+            self._settle()
+
+    def _settle(self) -> None:
+        """Apply the steps taken since the state was last read.
+
+        One step, or a model whose subclass builds its own matrices, goes
+        step by step (:meth:`_propagate_one`, the cached transitions); more
+        are built and composed at once (:meth:`_settle_many`).
+        """
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        if len(pending) == 1 or not self._batched:
+            for dt_s, kin in pending:
+                self._propagate_one(dt_s, kin)
+            return
+        self._settle_many(pending)
+
+    @property
+    def _batched(self) -> bool:
+        """Return whether the steps may be built at once (no hook overridden)."""
+        return self._own_matrices and type(self).noise_system is FullModel.noise_system
+
+    def _propagate_one(self, dt_s: float, kin: Kinematics) -> None:
+        """Apply one step to the state, from the cached step transitions.
+
         A white-noise term's shaping rows and columns stay zero (its
         transition is ``diag(Phi, I)`` and its added covariance is on the
         navigation block), so only its navigation block is propagated.
         """
-        if not dt_s > 0.0:
-            return
-        phi, gamma, q_w, phi_s, q_s, half_t, half_s = self._step(float(dt_s), kin)
-        sens = np.dot(phi, self.sens)
+        phi, gamma, q_w, phi_s, q_s, half_t, half_s = self._step(dt_s, kin)
+        sens = np.dot(phi, self._sens)
         sens += gamma
-        self.sens = sens
-        if np.count_nonzero(self.cov_fix):  # zero (no initial sigma, no fix yet) stays zero
-            self.cov_fix = phi @ self.cov_fix @ phi.T
+        self._sens = sens
+        if np.count_nonzero(self._cov_fix):  # zero (no initial sigma, no fix yet) stays zero
+            self._cov_fix = phi @ self._cov_fix @ phi.T
         if not self.active_noise:
             return
-        noise = self.noise_cov.copy()
+        noise = self._noise_cov.copy()
         n_white = self._n_white
         # P+ = H + H^T + Q_d with H = (Phi P) (Phi^T / 2): exactly symmetric, as Q_d is
         if q_w is not None:
@@ -1037,7 +1122,180 @@ class FullModel:
             p = np.matmul(phi_s, noise[n_white:]) @ half_s
             p += p.mT
             np.add(p, q_s, out=noise[n_white:])
-        self.noise_cov = noise
+        self._noise_cov = noise
+
+    # -- many steps at once ----------------------------------------------------------
+    def _settle_many(self, pending: list[tuple[float, Kinematics]]) -> None:
+        """Apply the steps ``pending`` ``(dt_s, kin)``, built and composed at once.
+
+        The same system, input and noise matrices as :meth:`_step` builds one
+        by one (:meth:`_stacked_matrices`), the same series (one recursion
+        for all, :func:`~navprop_ros.core.step_chain.discretise`), composed
+        with the state (:func:`~navprop_ros.core.step_chain.compose`). A
+        step too long for the series without halving (a jump) goes alone.
+        """
+        dt_s = np.array([dt for dt, _ in pending])
+        kins = [kin for _, kin in pending]
+        f_nav, b, mat_ls = self._stacked_matrices(kins)
+        x = (np.abs(f_nav) * self._sa9).sum(axis=-1).max(axis=-1) * dt_s
+        a_shaped = self._stacked_shaped(f_nav, mat_ls)
+        if a_shaped is not None:
+            scale = self._sa[self._n_white:]
+            x = np.maximum(x, (np.abs(a_shaped) * scale).sum(axis=-1).max(axis=(-2, -1)) * dt_s)
+        if float(x.max()) > _MAX_NORM:
+            self._settle_apart(pending, x)
+            return
+        terms = taylor_terms(float(x.max()), with_q=bool(self.active_noise))
+        self._compose_nav(f_nav, b, mat_ls, dt_s, terms)
+        if a_shaped is not None:
+            self._compose_shaped(a_shaped, dt_s, terms)
+
+    def _settle_apart(self, pending: list[tuple[float, Kinematics]],
+                      x: NDArray[np.float64]) -> None:
+        """Apply ``pending``: each long step (``x > _MAX_NORM``) alone, the runs between at once."""
+        start = 0
+        for end in np.flatnonzero(x > _MAX_NORM).tolist() + [len(pending)]:
+            run = pending[start:end]
+            if len(run) > 1:
+                self._settle_many(run)
+            elif run:
+                self._propagate_one(*run[0])
+            if end < len(pending):
+                self._propagate_one(*pending[end])
+            start = end + 1
+
+    def _compose_nav(self, f_nav: NDArray[np.float64], b: NDArray[np.float64],
+                     mat_ls: NDArray[np.float64], dt_s: NDArray[np.float64],
+                     terms: int) -> None:
+        """Apply the steps to the sensitivity, the white-noise terms and ``cov_fix``."""
+        n_white = self._n_white
+        q_white = self._stacked_white(mat_ls) if n_white else None
+        phi, psi, q_d = discretise(f_nav, q_white, dt_s, terms)
+        with_fix = bool(np.count_nonzero(self._cov_fix))  # zero stays zero
+        n_cov = n_white + with_fix
+        covs = _N + _NC
+        rows = np.zeros((len(dt_s) + 1, _N, covs + _N * n_cov))
+        # the state first, as a step row with Phi = 0
+        rows[0, :, _N:covs] = self._sens
+        if n_white:
+            rows[0, :, covs:covs + _N * n_white] = \
+                self._noise_cov[:n_white, :_N, :_N].transpose(1, 0, 2).reshape(_N, -1)
+        if with_fix:
+            rows[0, :, covs + _N * n_white:] = self._cov_fix
+        rows[1:, :, :_N] = phi
+        np.matmul(psi, b, out=rows[1:, :, _N:covs])
+        if q_d is not None:
+            rows[1:, :, covs:covs + _N * n_white] = q_d
+        out = compose(rows, _N, n_cov)
+        self._sens = out[:, _N:covs].copy()
+        if with_fix:
+            self._cov_fix = out[:, covs + _N * n_white:].copy()
+        if n_white:
+            noise = self._noise_cov.copy()
+            noise[:n_white, :_N, :_N] = \
+                out[:, covs:covs + _N * n_white].reshape(_N, n_white, _N).transpose(1, 0, 2)
+            self._noise_cov = noise
+
+    def _compose_shaped(self, a_shaped: NDArray[np.float64], dt_s: NDArray[np.float64],
+                        terms: int) -> None:
+        """Apply the steps to the shaped noise terms (their own transitions)."""
+        n_white = self._n_white
+        q = np.broadcast_to(self._q_tpl[n_white:] * self._mask1212, a_shaped.shape)
+        phi, _, q_d = discretise(a_shaped, q, dt_s, terms)
+        rows = np.zeros((len(dt_s) + 1,) + a_shaped.shape[1:-1] + (2 * _NA,))
+        rows[0, ..., _NA:] = self._noise_cov[n_white:]
+        rows[1:, ..., :_NA] = phi
+        rows[1:, ..., _NA:] = q_d
+        noise = self._noise_cov.copy()
+        noise[n_white:] = compose(rows, _NA, 1)[..., _NA:]
+        self._noise_cov = noise
+
+    def _stacked_moving(self, kins: list[Kinematics]) -> NDArray[np.float64]:
+        """Return :meth:`_moving_matrix` of each step, (m, 9, 9), a new array."""
+        held: list[NDArray[np.float64]] = []
+        index: list[int] = []
+        last: tuple[float, float] | None = None
+        for kin in kins:
+            key = (kin.heading_rad, kin.speed_mps)
+            if key != last:
+                held.append(self._moving_matrix(*key))
+                last = key
+            index.append(len(held) - 1)
+        if len(held) == 1:
+            return np.repeat(held[0][None], len(kins), axis=0)
+        out: NDArray[np.float64] = np.array(held)[index]
+        return out
+
+    def _stacked_matrices(self, kins: list[Kinematics]
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                     NDArray[np.float64]]:
+        """Return ``F`` (m, 9, 9), ``B`` (m, 9, 24) and ``C_ls`` (m, 3, 3) of each step.
+
+        :meth:`system_matrix` and :meth:`input_matrix` of each, with the
+        specific-force and scale-factor parts formed directly: ``f x phi``
+        from ``f_l = mat_lb f_ib_b``, the scale-factor columns as
+        ``C_ls diag(mat_bs^T f_ib_b)`` and ``-C_ls diag(mat_bs^T omega_ib_b)``.
+        """
+        mat_lb = np.array([kin.mat_lb for kin in kins], dtype=float)
+        f_b = np.array([kin.f_ib_b for kin in kins], dtype=float)
+        w_b = np.array([kin.omega_ib_b for kin in kins], dtype=float)
+        f_nav = self._stacked_moving(kins)
+        f_l = np.matmul(mat_lb, f_b[:, :, None])[:, :, 0]
+        f_nav.reshape(len(kins), _N * _N)[:, self._fx_index] += f_l[:, self._fx_axis] \
+            * self._fx_sign
+        mat_ls = np.matmul(mat_lb, self.mat_bs)
+        ls_v = mat_ls * self._mask9[_VEL, None]
+        ls_a = mat_ls * self._mask9[_ATT, None]
+        b = np.zeros((len(kins), _N, _NC))
+        b[:, _VEL, _AB] = ls_v
+        b[:, _ATT, _GB] = -ls_a
+        b[:, _VEL, _ASF] = ls_v * (f_b @ self.mat_bs)[:, None, :]
+        b[:, _ATT, _GSF] = -ls_a * (w_b @ self.mat_bs)[:, None, :]
+        temps = [kin.temperature_c for kin in kins]
+        if any(t is not None for t in temps):
+            calib = self.config.calibration_temperature_c
+            d_t = np.array([0.0 if t is None else float(t) - calib for t in temps])[:, None, None]
+            b[:, _VEL, _AT] = ls_v * d_t
+            b[:, _ATT, _GT] = -ls_a * d_t
+        return f_nav, b, mat_ls
+
+    def _stacked_white(self, mat_ls: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the white-noise terms' navigation PSD of each step, side by side.
+
+        Shape (m, 9, 9 w): ``C_ls diag(psd) C_ls^T`` in the attitude (angle
+        random walk) or velocity (velocity random walk) block, masked, as
+        :meth:`noise_system` has them.
+        """
+        n_white = self._n_white
+        q = np.zeros((mat_ls.shape[0], _N, _N * n_white))
+        for j, name in enumerate(self.active_noise[:n_white]):
+            rows = _ATT if name == 'angle_random_walk' else _VEL
+            cols = slice(_N * j + rows.start, _N * j + rows.stop)
+            q[:, rows, cols] = (mat_ls * self._psd[name]) @ mat_ls.mT
+        q *= np.tile(self._mask99, n_white)
+        return q
+
+    def _stacked_shaped(self, f_nav: NDArray[np.float64], mat_ls: NDArray[np.float64]
+                        ) -> NDArray[np.float64] | None:
+        """Return the shaped noise terms' ``A`` of each step, (m, s, 12, 12), or None.
+
+        As :meth:`noise_system` has them: ``F`` with the shaping states'
+        coupling (``-C_ls`` into the attitude, ``C_ls`` into the velocity)
+        and decay.
+        """
+        n_white = self._n_white
+        n_shaped = len(self.active_noise) - n_white
+        if not n_shaped:
+            return None
+        a = np.empty((f_nav.shape[0], n_shaped, _NA, _NA))
+        a[:] = self._a_tpl[n_white:]
+        a[:, :, :_N, :_N] = f_nav[:, None]
+        for j in self._gyro_shaped:
+            a[:, j - n_white, _ATT, _N:] = -mat_ls
+        for j in self._accel_shaped:
+            a[:, j - n_white, _VEL, _N:] = mat_ls
+        a *= self._mask1212
+        return a
 
     # -- read-out ------------------------------------------------------------------
     def term_nav_covariances(self) -> NDArray[np.float64]:

@@ -27,7 +27,7 @@ from scipy.linalg import expm  # type: ignore[import-untyped]
 
 __all__ = [
     'doublings', 'van_loan', 'phi_and_integral', 'gauss_markov_psd',
-    'gauss_markov_discrete', 'taylor_discretise',
+    'gauss_markov_discrete', 'taylor_discretise', 'taylor_terms',
 ]
 
 
@@ -290,6 +290,16 @@ def _terms(x: float, tol: float, with_q: bool) -> int:
             break
         terms += 1
     return max(terms, 1)
+
+
+def taylor_terms(x: float, *, tol: float = 1e-17, with_q: bool = True) -> int:
+    """Return how many powers of ``A h`` :func:`taylor_discretise` sums for ``||A h|| <= x``.
+
+    The same rule (the first power left out is below ``tol`` relative to
+    the first term, of ``Q_d`` if ``with_q``, else of ``Phi``), for callers
+    that run the series themselves (:mod:`navprop_ros.core.step_chain`).
+    """
+    return _terms(x, tol, with_q)
 
 
 def taylor_discretise(a: NDArray[np.float64], q: NDArray[np.float64] | None, dt_s: float,
