@@ -47,7 +47,12 @@ result tables at the end. Also pyins' numerical core alone: its
 replayed on the ``F``, ``Q`` recorded from that run: a lower bound on any
 pyins propagation. Ours: building the model and ``FullModel.propagate`` for
 every step (system matrix, discretisation, the update of every part); the
-``Kinematics`` are built before, as pyins' trajectory is. Both wall and CPU
+``Kinematics`` are built before, as pyins' trajectory is. The full model
+applies the steps it was given when its state is next read, many at once
+(:mod:`navprop_ros.core.step_chain`): here at the 10-min checkpoints and
+every 256 steps (``_MAX_PENDING``); a further run reads the position
+covariance at every 1-s tick (10 steps), as the budget engine does, and is
+printed beside it (the target is on the first). Both wall and CPU
 time (``time.process_time``) are printed: the machine is shared, and CPU time
 does not count waiting for a core. pyins runs with one BLAS thread (its small
 matrix products gain nothing from more, the extra threads only spin and add
@@ -112,6 +117,8 @@ SOURCES = {
 COMMON_SOURCES = dict(misalignment_arcsec=30.0, accel_bias_ug=50.0, gyro_bias_dph=0.01,
                       angle_random_walk_deg_per_sqrt_h=0.005,
                       velocity_random_walk_mps_per_sqrt_h=0.02)
+#: steps between reads in the engine's pattern: a publish tick each second at 0.1-s steps
+TICK_STEPS = 10
 #: the pyins comparison's route: start latitude (deg), speed (m/s), heading (deg), step (s)
 ROUTE = dict(lat_deg=45.0, speed_mps=40.0, heading_deg=17.0, dt_s=0.1)
 
@@ -296,11 +303,14 @@ def _our_kinematics(imu):
             for w, f in zip(imu['gyro'], imu['accel'])]
 
 
-def _run_ours(sources, lat_deg, kins, checkpoints, label=None):
+def _run_ours(sources, lat_deg, kins, checkpoints, label=None, read_every=None):
     """Time the full model over kins; return ((wall, CPU) s, {step: (east, north) sigma, m}).
 
     With ``label``, also print the run's user and system CPU, minor page
-    faults and resident set (what differs between runs, if anything).
+    faults and resident set (what differs between runs, if anything). With
+    ``read_every``, the position covariance is also read every that many
+    steps (as the budget engine reads it at each publish tick), which
+    applies the steps taken so far.
     """
     wanted = set(checkpoints)
     rows = {}
@@ -312,6 +322,8 @@ def _run_ours(sources, lat_deg, kins, checkpoints, label=None):
         model.propagate(dt, kin)
         if k in wanted:
             rows[k] = np.sqrt(np.diag(model.position_covariance())[:2])
+        elif read_every and k % read_every == 0:
+            model.position_covariance()
     out = np.array([time.perf_counter() - start, time.process_time() - cpu])
     if label is not None:
         end = resource.getrusage(resource.RUSAGE_SELF)
@@ -349,6 +361,8 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
         t_before, ours = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'before pyins, 2')
         pyins = _run_pyins(python, args, timeout_s)
     t_after, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'after pyins')
+    t_tick, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints,
+                          'read at every 1-s tick', read_every=TICK_STEPS)
     t_24, _ = _run_ours(SOURCES[24], lat_mid, kins, [])
     assert len(kins) == n_total and pyins['n_steps'] == n_span, (len(kins), pyins['n_steps'])
     assert pyins['innovations'] == 0, 'the dummy fix was applied'
@@ -364,6 +378,7 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
     for label, sec in (('pyins run_feedforward_filter', t_filter),
                        ('pyins core: Van Loan expm + P update', t_core),
                        ('full model, same sources', t_ours),
+                       ('  same, read at every 1-s tick', t_tick),
                        ('full model, 24 sources', t_24)):
         print(f'{label:37} {sec[0]:8.2f} {sec[1]:8.2f} {sec[1] / n_total * 1e6:12.0f}')
     print(f'full model wall/CPU: {t_first[0]:.2f}/{t_first[1]:.2f} and '
@@ -378,6 +393,8 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
     print(f'full model / pyins core alone: x{core_ratio:.2f} CPU (target <= 1: '
           f'{"met" if core_ratio <= 1.0 else "NOT met"}); pyins propagates one 13-state '
           f'covariance, the full model every source\'s part apart')
+    print(f'  read at every 1-s tick (the budget engine\'s pattern): x{t_tick[1] / t_core[1]:.2f} '
+          f'CPU')
 
     print(f'horizontal position sigma, m (full model at {lat_mid:.2f} deg N, pyins along the '
           f'route; pyins row k is after k steps):')

@@ -30,7 +30,6 @@ side by side, ``[A^p | N_p^1 | ... ]`` with
 one batched product per power.
 """
 
-
 import numpy as np
 from numpy.typing import NDArray
 
