@@ -116,6 +116,15 @@ and input matrices and the transitions are cached on (dt, kinematics), and
 the forecast at held kinematics composes them once per kinematics into maps
 from the state now to each horizon (:mod:`navprop_ros.core.full_forecast`),
 so a forecast costs a few batched matrix products.
+
+:meth:`FullModel.propagate` takes a step without applying it: the steps
+taken are applied when the state is next read (or every 256 steps), all at
+once (:mod:`navprop_ros.core.step_chain`: one Taylor recursion over every
+step and noise term side by side, then a balanced tree of compositions with
+the state), so a budget read once a second pays for a few batched products
+per second, not for a few calls per step. The numbers equal those of one
+step at a time to rounding (tested); the same steps read at the same points
+give the same bits.
 """
 
 from collections import OrderedDict

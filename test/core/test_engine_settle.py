@@ -21,8 +21,6 @@ from navprop_ros.core.budget import BudgetEngine
 from navprop_ros.core.full_model import FullModel
 from navprop_ros.core.units import DEG, KNOT
 
-from snapshot_support import assert_same_outputs
-
 pytestmark = pytest.mark.colcon
 
 _RAISED = {'imu.max_rate_rps': 1e300, 'imu.max_force_mps2': 1e300}
@@ -115,12 +113,32 @@ def _run(engine, huge=(), fix_at=None, chunk=None, n=1000):
     return snaps
 
 
+#: the full model applies its steps when read: read after every step (the reference) or
+#: at the ticks, the same sums grouped differently (rounding, ~1e-15 relative)
+RTOL = 1e-11
+
+
 def _assert_same(reference, engine, snaps_reference, snaps):
-    """Counters, snapshots (with their flags and elapsed times) and the model agree."""
-    assert_same_outputs(reference, engine, snaps_reference, snaps)
-    assert [s.elapsed_s for s in snaps] == [s.elapsed_s for s in snaps_reference]
-    np.testing.assert_array_equal(engine.model.nav_covariance(),
-                                  reference.model.nav_covariance())
+    """Counters, snapshots (with their flags and elapsed times) and the model agree.
+
+    What the engine decides (counts, flags, stamps, when an update is
+    needed, restarts) exactly; the numbers to rounding.
+    """
+    assert reference.counters == engine.counters
+    assert len(snaps) == len(snaps_reference)
+    for a, b in zip(snaps_reference, snaps):
+        assert (a.stamp_s, a.elapsed_s, a.flags, a.heading_rad, a.speed_mps, a.update_needed) \
+            == (b.stamp_s, b.elapsed_s, b.flags, b.heading_rad, b.speed_mps, b.update_needed)
+        np.testing.assert_allclose([b.radius_m, b.bound_m, b.time_to_update_s],
+                                   [a.radius_m, a.bound_m, a.time_to_update_s], rtol=RTOL)
+        np.testing.assert_allclose(b.cov_pos, a.cov_pos, rtol=RTOL,
+                                   atol=RTOL * np.abs(a.cov_pos).max())
+        assert a.terms.keys() == b.terms.keys()
+        np.testing.assert_allclose(list(b.terms.values()), list(a.terms.values()), rtol=RTOL,
+                                   atol=RTOL * max(a.terms.values()))
+    want = reference.model.nav_covariance()
+    np.testing.assert_allclose(engine.model.nav_covariance(), want, rtol=RTOL,
+                               atol=RTOL * np.abs(want).max())
 
 
 @pytest.mark.parametrize('huge, fix_at, chunk, errors', [

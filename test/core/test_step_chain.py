@@ -16,7 +16,7 @@ from navprop_ros.core.calibration import simplex_triad
 from navprop_ros.core.full_model import FullModel, FullModelConfig
 from navprop_ros.core.model import Kinematics
 from navprop_ros.core.rotations import mat_lb_from_heading
-from navprop_ros.core.step_chain import block_transpose, compose, discretise
+from navprop_ros.core.step_chain import compose, discretise
 from navprop_ros.core.stochastic import phi_and_integral, taylor_terms, van_loan
 
 #: rounding over a few hundred steps of 9- and 12-state products (measured ~3e-14)
@@ -162,8 +162,8 @@ def test_lazy_model_equals_one_step_at_a_time(vertical, read_every):
     _drive(lazy, kins, dts, read_every)
     _assert_same_state(lazy, one)
     # the terms still add up to the total
-    np.testing.assert_allclose(lazy.term_variances().sum(), np.trace(lazy.position_covariance()[:2, :2]),
-                               rtol=1e-12)
+    total = np.trace(lazy.position_covariance()[:2, :2])
+    np.testing.assert_allclose(lazy.term_variances().sum(), total, rtol=1e-12)
 
 
 class _NoScaleFactor(FullModel):
