@@ -93,6 +93,7 @@ def test_compose_equals_the_sequential_update(m):
 
 
 def test_compose_refuses_an_empty_chain():
+    """No steps is an error, not a state."""
     with pytest.raises(ValueError, match='empty chain'):
         compose(np.zeros((0, 9, 18)), 9, 1)
 
@@ -201,6 +202,7 @@ def test_the_equality_fails_without_a_physical_term(mutant):
 
 
 def test_copy_keeps_the_steps_and_reads_nothing():
+    """A copy takes the steps not yet applied with it and applies none of them."""
     cfg = FullModelConfig(**ALL_SOURCES, latitude_deg=10.0)
     kins = _kinematics(20)
     model = FullModel(cfg, simplex_triad(), kins[0])
