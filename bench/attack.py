@@ -44,7 +44,7 @@ def _run(attack) -> str | None:
     try:
         attack(make)
         return None
-    except Exception as exc:  # noqa: B902 - any failure is a lost attack
+    except Exception as exc:  # any failure is a lost attack
         return f'{type(exc).__name__}: {exc}'.splitlines()[0][:200] or traceback.format_exc()
     finally:
         for harness in made:

@@ -604,7 +604,7 @@ class NavpropNode(Node):
         started = (time.perf_counter(), time.thread_time())
         try:
             result = self.router.feed(role, msg, now)
-        except Exception as exc:  # noqa: B902 - an engine bug must not end the node
+        except Exception as exc:  # an engine bug must not end the node
             self._internal_error(f'{type(exc).__name__}: {exc} (handling {role})')
             return
         if result.accepted:
@@ -655,7 +655,7 @@ class NavpropNode(Node):
                 result = self.router.feed_imu_batch(
                     batch.rows(start, stop), receive_s[start:stop],
                     interleaved.within(start, stop, last=stop == len(batch)))
-            except Exception as exc:  # noqa: B902 - an engine bug must not end the node
+            except Exception as exc:  # an engine bug must not end the node
                 self._internal_error(f'{type(exc).__name__}: {exc} (handling imu)')
                 return
             self._accepted(result, now, roles)
