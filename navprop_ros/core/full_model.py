@@ -1245,14 +1245,21 @@ class FullModel:
         from ``f_l = mat_lb f_ib_b``, the scale-factor columns as
         ``C_ls diag(mat_bs^T f_ib_b)`` and ``-C_ls diag(mat_bs^T omega_ib_b)``.
         """
-        mat_lb = np.array([kin.mat_lb for kin in kins], dtype=float)
         f_b = np.array([kin.f_ib_b for kin in kins], dtype=float)
         w_b = np.array([kin.omega_ib_b for kin in kins], dtype=float)
         f_nav = self._stacked_moving(kins)
-        f_l = np.matmul(mat_lb, f_b[:, :, None])[:, :, 0]
+        first = kins[0].mat_lb
+        if all(kin.mat_lb is first for kin in kins):
+            # one attitude held (the engine shares the matrix while heading and tilt stay)
+            mat_lb_1 = np.asarray(first, dtype=float)
+            f_l = f_b @ mat_lb_1.T
+            mat_ls = np.broadcast_to(mat_lb_1 @ self.mat_bs, (len(kins), 3, 3))
+        else:
+            mat_lb = np.array([kin.mat_lb for kin in kins], dtype=float)
+            f_l = np.matmul(mat_lb, f_b[:, :, None])[:, :, 0]
+            mat_ls = np.matmul(mat_lb, self.mat_bs)
         f_nav.reshape(len(kins), _N * _N)[:, self._fx_index] += f_l[:, self._fx_axis] \
             * self._fx_sign
-        mat_ls = np.matmul(mat_lb, self.mat_bs)
         ls_v = mat_ls * self._mask9[_VEL, None]
         ls_a = mat_ls * self._mask9[_ATT, None]
         b = np.zeros((len(kins), _N, _NC))
@@ -1277,10 +1284,12 @@ class FullModel:
         """
         n_white = self._n_white
         q = np.zeros((mat_ls.shape[0], _N, _N * n_white))
+        # one attitude held (a broadcast C_ls): one block for every step
+        each = mat_ls[:1] if mat_ls.strides[0] == 0 else mat_ls
         for j, name in enumerate(self.active_noise[:n_white]):
             rows = _ATT if name == 'angle_random_walk' else _VEL
             cols = slice(_N * j + rows.start, _N * j + rows.stop)
-            q[:, rows, cols] = (mat_ls * self._psd[name]) @ mat_ls.mT
+            q[:, rows, cols] = (each * self._psd[name]) @ each.mT
         q *= np.tile(self._mask99, n_white)
         return q
 

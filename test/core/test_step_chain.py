@@ -167,6 +167,22 @@ def test_lazy_model_equals_one_step_at_a_time(vertical, read_every):
     np.testing.assert_allclose(lazy.term_variances().sum(), total, rtol=1e-12)
 
 
+def test_lazy_model_with_the_attitude_held():
+    """Steps that share one attitude matrix (held heading and tilt) take the held path."""
+    cfg = FullModelConfig(**ALL_SOURCES, latitude_deg=-33.0)
+    mat = mat_lb_from_heading(1.1)
+    rng = np.random.default_rng(11)
+    kins = [Kinematics(heading_rad=1.1, speed_mps=12.0, mat_lb=mat,
+                       omega_ib_b=1e-3 * rng.standard_normal(3),
+                       f_ib_b=mat.T @ np.array([0.0, 0.0, 9.81]) + 0.02 * rng.standard_normal(3),
+                       temperature_c=30.0) for _ in range(200)]
+    one = FullModel(cfg, simplex_triad(), kins[0])
+    lazy = FullModel(cfg, simplex_triad(), kins[0])
+    _drive(one, kins, [0.1] * 200, 1)
+    _drive(lazy, kins, [0.1] * 200, 64)
+    _assert_same_state(lazy, one)
+
+
 class _NoScaleFactor(FullModel):
     """A mutant whose batched matrices lack the scale-factor columns (a physical term)."""
 
