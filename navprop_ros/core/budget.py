@@ -634,6 +634,10 @@ class BudgetEngine(ImuBatchPath):
             grid.model_time = target
             if tick:
                 out.snapshots.append(self._snapshot(kin))
+            elif grid.index % grid.substeps == grid.substeps - 1:
+                # the steps since the last tick are applied here, at once, so that the
+                # tick's own read-out (its latency in the node) applies one step only
+                self._check()
 
     def _jump(self, stamp: float, out: ResultBuilder) -> None:
         """Propagate across a gap to its last publish tick in a few large exact steps.

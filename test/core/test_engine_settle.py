@@ -182,10 +182,12 @@ def test_finite_run_with_fixes_is_the_reference_bit_for_bit():
 
 @pytest.mark.parametrize('chunk', [None, 100])
 def test_the_model_is_read_once_per_tick_not_per_step(chunk):
-    """10 s of 100-Hz input: 100 grid steps, 10 ticks, 10 reads of the position covariance.
+    """10 s of 100-Hz input: 100 grid steps, 10 ticks, 20 reads of the position covariance.
 
-    The reference (a read after every step) reads it 100 times; the
-    snapshot itself reads the covariances another way (``covariances``).
+    One read at the step before each tick (the nine steps since the last
+    tick at once), one at the tick (its own step). The reference (a read
+    after every step) reads it 100 times; the snapshot itself reads the
+    covariances another way (``covariances``).
     """
     reads = {}
     for kind in (_CheckEveryStep, BudgetEngine):
@@ -194,4 +196,4 @@ def test_the_model_is_read_once_per_tick_not_per_step(chunk):
         snaps = _run(engine, chunk=chunk)
         reads[kind] = _READS['position_covariance'], len(snaps)
     assert reads[_CheckEveryStep] == (100, 10)
-    assert reads[BudgetEngine] == (10, 10)
+    assert reads[BudgetEngine] == (20, 10)
