@@ -26,7 +26,7 @@ setup(
     maintainer_email='navprop@example.com',
     description='Online inertial-navigation error budgeting for ROS 2',
     license='Apache-2.0',
-    extras_require={'test': ['pytest', 'hypothesis']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mpmath']},
     entry_points={
         'console_scripts': [
             'navprop-table = navprop_ros.tools.table:main_exit',

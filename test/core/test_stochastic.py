@@ -1,9 +1,18 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""The Taylor discretisation against an independent Van Loan (scipy expm)."""
+"""The Taylor discretisation, and the Van Loan reference (scipy expm), against the exact one.
+
+The truth is :func:`exact_support.exact_discretisation` (50 digits, no
+squarings). The tolerance is float64 rounding: ``16 n eps max(1, |lam| dt)``,
+the usual ``n eps`` of an n-term product grown with the norm the series and
+the squarings work through. Measured here, both methods stay within 0.1 to 3
+``n eps`` per unit of that norm; scipy's Van Loan differs from the series by
+up to 1e-13 at ``|lam| dt = 19``, which is why neither is the other's truth.
+"""
 
 import numpy as np
 import pytest
+from exact_support import exact_discretisation
 
 from navprop_ros.core.stochastic import phi_and_integral, taylor_discretise, van_loan
 
@@ -19,9 +28,14 @@ def _rel(x, y):
     return np.abs(x - y).max() / np.abs(y).max()
 
 
+def _rounding(n, norm):
+    """Float64 rounding of an n-state discretisation over ``|lam| dt = norm``."""
+    return 16 * n * np.finfo(float).eps * max(1.0, norm)
+
+
 @pytest.mark.parametrize('dt', [0.01, 0.1, 3.0, 60.0])
-def test_taylor_equals_van_loan_to_rounding(dt):
-    """Phi, Psi and Q_d of the series equal the block exponentials (scipy expm) to rounding."""
+def test_taylor_and_van_loan_equal_the_exact_to_rounding(dt):
+    """Phi, Psi and Q_d of the series and of the block exponentials equal the exact ones."""
     rng = np.random.default_rng(3)
     for n, rate in ((3, 0.02), (9, 0.1), (12, 0.5)):
         a, q = _system(rng, n, rate)
@@ -29,9 +43,11 @@ def test_taylor_equals_van_loan_to_rounding(dt):
         bound = float(np.abs(np.linalg.eigvals(a)).max())
         phi_vl, q_vl = van_loan(a, q, dt, rate_bound=bound)
         _, psi_vl = phi_and_integral(a, dt, rate_bound=bound)
-        assert _rel(phi, phi_vl) < 1e-13
-        assert _rel(q_d, q_vl) < 1e-13
-        assert _rel(psi, psi_vl) < 1e-13
+        phi_x, psi_x, q_x = exact_discretisation(a, q, dt)
+        tol = _rounding(n, bound * dt)
+        for got, want in ((phi, phi_x), (psi, psi_x), (q_d, q_x),
+                          (phi_vl, phi_x), (psi_vl, psi_x), (q_vl, q_x)):
+            assert _rel(got, want) < tol
         assert np.array_equal(q_d, q_d.T)
 
 
@@ -63,8 +79,8 @@ def test_scale_only_chooses_the_base_step():
     # x = D^-1 x' for the well-scaled a: A = D^-1 a D, Q = D^-1 q D^-1
     phi, psi, q_d = taylor_discretise(a / ratio, q / np.outer(d, d), 30.0, scale=ratio)
     bound = float(np.abs(np.linalg.eigvals(a)).max())
-    phi_vl, q_vl = van_loan(a, q, 30.0, rate_bound=bound)
-    _, psi_vl = phi_and_integral(a, 30.0, rate_bound=bound)
-    assert _rel(phi * ratio, phi_vl) < 1e-13
-    assert _rel(psi * ratio, psi_vl) < 1e-13
-    assert _rel(q_d * np.outer(d, d), q_vl) < 1e-13
+    phi_x, psi_x, q_x = exact_discretisation(a, q, 30.0)
+    tol = _rounding(6, bound * 30.0)
+    assert _rel(phi * ratio, phi_x) < tol
+    assert _rel(psi * ratio, psi_x) < tol
+    assert _rel(q_d * np.outer(d, d), q_x) < tol
