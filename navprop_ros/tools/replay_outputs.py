@@ -250,9 +250,11 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     return '\n'.join(lines) + '\n'
 
 
-#: colours of the source groups (red marks alerts and the threshold, cyan the fixes)
+#: colours of the source groups, none red (alerts and the threshold), cyan (fixes) or black (the
+#: bound); at least one per group the full model has (16), so none shares another's colour
 _GROUP_COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:purple', 'tab:brown', 'tab:pink',
-                  'tab:olive', 'tab:gray', 'navy', 'gold', 'teal', 'salmon')
+                  'tab:olive', 'tab:gray', 'navy', 'gold', 'teal', 'salmon', 'slateblue', 'lime',
+                  'indigo', 'khaki', 'orchid', 'peru', 'lightsteelblue', 'darkseagreen')
 _FIX_COLOUR = 'tab:cyan'
 
 
@@ -304,7 +306,9 @@ def _stack(rows: list[tuple], radius: np.ndarray,
     A layer is the group's share of the variance times the radius; a group
     whose layer never reaches 0.2 % of ``top`` is left out (it could not be
     seen, so it gets no legend entry). The colours follow the sorted group
-    names, so a group keeps its colour whichever others are visible.
+    names, so a group keeps its colour whichever others are visible; with
+    more groups than colours they go by the visible ones' order instead, so
+    no two visible groups share one while the palette lasts.
     """
     groups = sorted({g for r in rows for g in r[4]})
     var = np.array([[r[4].get(g, 0.0) ** 2 for g in groups] for r in rows])
@@ -312,7 +316,8 @@ def _stack(rows: list[tuple], radius: np.ndarray,
     share = np.divide(var, total[:, None], out=np.zeros_like(var), where=total[:, None] > 0)
     layers = share * radius[:, None]
     keep = [k for k in range(len(groups)) if layers[:, k].max() >= 0.002 * top]
-    colours = [_GROUP_COLOURS[k % len(_GROUP_COLOURS)] for k in keep]
+    order = keep if len(groups) <= len(_GROUP_COLOURS) else range(len(keep))
+    colours = [_GROUP_COLOURS[k % len(_GROUP_COLOURS)] for k in order]
     return [groups[k] for k in keep], layers[:, keep], colours
 
 

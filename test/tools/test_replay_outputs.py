@@ -152,6 +152,50 @@ def test_budget_plot_tells_the_story(tmp_path):
     assert list(forecast['warning lead 10 min'].get_ydata()) == [10.0, 10.0]
 
 
+def _stack_colours(fig):
+    """Return the stack's colours by group name (RGB)."""
+    return {c.get_label()[len('radius: '):]: tuple(c.get_facecolor()[0][:3])
+            for c in fig.axes[0].collections if c.get_label().startswith('radius: ')}
+
+
+def _every_group_series(terms):
+    series = BudgetSeries()
+    for k in range(4):
+        series.write(Snapshot(stamp_s=1_700_000_030.0 + 60.0 * k, elapsed_s=60.0 * k,
+                              cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
+                              radius_m=100.0 * (k + 1), bound_m=100.0 * (k + 1),
+                              time_to_update_s=math.inf, update_needed=False,
+                              terms=dict(terms), heading_rad=0.0, speed_mps=41.0))
+    return series
+
+
+def test_budget_plot_gives_every_group_of_the_full_model_its_own_colour(tmp_path):
+    """All 16 groups of the full model visible: 16 colours, none the fix's, threshold's or bound's.
+
+    With 12 colours misalignment (13th by name) was drawn in accel_bias's blue.
+    """
+    from matplotlib.colors import to_rgb
+    from navprop_ros.core.full_model import FULL_TERM_NAMES
+    from navprop_ros.core.sources import group_of
+    from navprop_ros.tools.replay_outputs import plot_budget, PlotSettings
+    settings = PlotSettings(threshold_m=750.0, probability=0.95, lookahead_s=7200.0,
+                            warn_before_s=600.0, quantity='bound', start_s=1_700_000_000.0)
+    terms = {name: 1.0 for name in FULL_TERM_NAMES}
+    groups = {group_of(name) for name in FULL_TERM_NAMES}
+    assert len(groups) == 16
+    colours = _stack_colours(plot_budget(tmp_path / 'all.png', _every_group_series(terms), [],
+                                         'all', settings))
+    assert set(colours) == groups
+    assert len(set(colours.values())) == len(groups)
+    assert not {to_rgb(c) for c in ('red', 'tab:cyan', 'black')} & set(colours.values())
+    # a group keeps its colour when another is not visible
+    terms.update({name: 1e-12 for name in FULL_TERM_NAMES if group_of(name) == 'baro'})
+    fewer = _stack_colours(plot_budget(tmp_path / 'fewer.png', _every_group_series(terms), [],
+                                       'fewer', settings))
+    assert 'baro' not in fewer
+    assert all(fewer[g] == colours[g] for g in fewer)
+
+
 def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
     """Return the six output messages of a snapshot serialised by rosbags, by topic."""
     from navprop_ros.diagnostics import budget_status
