@@ -78,6 +78,8 @@ _BATCH_MAX = 200
 _BATCH_S = 0.05
 #: an input taken this long after its publication counts as late delivery, s
 _LATE_DELIVERY_S = 1.0
+#: the node clock's rate against the wall clock is measured over at least this long, s
+_CLOCK_RATE_SPAN_S = 0.5
 #: an input waits this long after it is taken, s: one published just before it on another
 #: topic may still be in transit (each topic has its own DDS reader), and is handled first
 _REORDER_S = 0.03
@@ -170,7 +172,7 @@ def check_real_time(values: dict[str, Any]) -> float:
 class _Health:
     """What the node saw of its own load: batches, late or lost inputs, outputs, errors."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock_s: float = math.nan) -> None:
         self.batches = 0
         self.cut = 0
         self.late = 0
@@ -181,6 +183,9 @@ class _Health:
         self._outputs = 0
         self._max_lag_s = 0.0
         self._mark_wall = time.monotonic()
+        # the node clock at the start: a sim clock's first /clock then reads as a fast clock
+        self._clock_mark = (clock_s, self._mark_wall)
+        self._clock_rate_est: float | None = None
 
     def _marks(self) -> tuple[int, int, int]:
         return (self.cut, self.late, self.lost)
@@ -209,9 +214,31 @@ class _Health:
             out['internal.errors'] = self.internal_errors
         return {k: v for k, v in out.items() if v}
 
-    def report(self, publish_rate_hz: float,
-               lag_s: float) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
-        """Return the diagnostic conditions and values of the period since the last call."""
+    def _clock_rate(self, clock_s: float, wall_s: float) -> float:
+        """Return the node clock's seconds per wall second, at least 1 (1 if unknown).
+
+        Measured over :data:`_CLOCK_RATE_SPAN_S` of wall time or more: a report
+        follows every output, and between two outputs of one batch a sim clock
+        may not have moved. Until the first span is over, from the start.
+        """
+        mark_clock, mark_wall = self._clock_mark
+        span = wall_s - mark_wall
+        rate = (clock_s - mark_clock) / span if span > 0.0 else math.nan
+        rate = rate if math.isfinite(rate) and rate > 1.0 else 1.0
+        if span >= _CLOCK_RATE_SPAN_S:
+            self._clock_mark = (clock_s, wall_s)
+            self._clock_rate_est = rate
+        return rate if self._clock_rate_est is None else self._clock_rate_est
+
+    def report(self, publish_rate_hz: float, lag_s: float,
+               clock_s: float = math.nan) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
+        """Return the diagnostic conditions and values of the period since the last call.
+
+        ``lag_s`` is the budget's lag behind the node clock (``clock_s``, s):
+        besides two output periods it may hold a second of wall-time delays
+        (reorder wait, batches), which a sim clock running N times real time
+        makes N seconds of its own.
+        """
         now = time.monotonic()
         period = max(now - self._mark_wall, 1e-3)
         cut, late, lost = (a - b for a, b in zip(self._marks(), self._period))
@@ -219,7 +246,8 @@ class _Health:
         extra = [('rate.outputs_hz', f'{rate:.2f}'), ('lag.input_s', f'{self._max_lag_s:.3f}'),
                  ('lag.budget_s', f'{lag_s:.3f}')]
         conditions: list[tuple[int, str]] = []
-        behind = lag_s > 2.0 / publish_rate_hz + _LATE_DELIVERY_S
+        allowed = 2.0 / publish_rate_hz + _LATE_DELIVERY_S * self._clock_rate(clock_s, now)
+        behind = lag_s > allowed
         if cut or late or lost or self._max_lag_s > _LATE_DELIVERY_S or behind:
             conditions.append((WARN,
                                f'overloaded: behind by {max(lag_s, self._max_lag_s):.1f} s, '
@@ -443,7 +471,7 @@ class NavpropNode(Node):
         self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
         self._log_marks: dict[str, float] = {}
-        self._health = _Health()
+        self._health = _Health(clock_s=self._now_s())
 
     # -- inputs -----------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -793,7 +821,7 @@ class NavpropNode(Node):
         counters = self.engine.counters
         counters.update(self._health.counters())
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
-                                                self._input_lag_s())
+                                                self._input_lag_s(), self._now_s())
         status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),

@@ -214,3 +214,30 @@ def test_stale_imu_gives_error_and_update_needed(make_harness):
     h.helper.create_subscription(Bool, '/navprop/update_needed', got.append, late)
     h.wait_for(lambda: got and got[-1].data, what='latched update_needed true')
     assert h.node.executor is not None  # still spinning
+
+
+def test_behind_allows_the_wall_delays_at_the_sim_clock_rate():
+    """At 60x a budget 3.5 s behind its sim clock is 58 ms of wall delay: not overloaded.
+
+    At real time the same lag is (two 1-Hz periods plus 1 s allowed), and so is
+    70 s at 60x (more than the 62 s that two periods and a wall second make).
+    The rate is measured over half a second or more, so a report that follows
+    another at once (two outputs of one batch, the sim clock not moved) keeps it.
+    ``make demo-live`` (60x) said overloaded every ~15 min with nothing late or lost.
+    """
+    import time
+    from navprop_ros.node import _Health
+    health = _Health(clock_s=100.0)
+
+    def overloaded(lag_s, clock_s):
+        conditions, _ = health.report(1.0, lag_s, clock_s)
+        return any('overloaded' in text for _, text in conditions)
+
+    assert overloaded(3.5, 100.0)  # the clock has not moved: real time assumed
+    time.sleep(0.6)
+    assert not overloaded(3.5, 136.0)  # 36 s of sim clock in 0.6 s: 60x
+    time.sleep(0.05)
+    assert not overloaded(3.5, 136.0)  # at once after it, the clock not moved
+    assert overloaded(70.0, 136.0)
+    time.sleep(0.6)
+    assert overloaded(3.5, 136.6)  # real time again
