@@ -172,7 +172,7 @@ def check_real_time(values: dict[str, Any]) -> float:
 class _Health:
     """What the node saw of its own load: batches, late or lost inputs, outputs, errors."""
 
-    def __init__(self, clock_s: float = math.nan) -> None:
+    def __init__(self, clock_s: float) -> None:
         self.batches = 0
         self.cut = 0
         self.late = 0
@@ -231,7 +231,7 @@ class _Health:
         return rate if self._clock_rate_est is None else self._clock_rate_est
 
     def report(self, publish_rate_hz: float, lag_s: float,
-               clock_s: float = math.nan) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
+               clock_s: float) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
         """Return the diagnostic conditions and values of the period since the last call.
 
         ``lag_s`` is the budget's lag behind the node clock (``clock_s``, s):

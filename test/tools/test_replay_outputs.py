@@ -72,16 +72,20 @@ def test_budget_series_csv(tmp_path):
     assert [r[1] for r in series.rows] == [100.0, 200.0]
 
 
-def _series(alerts, ttu_s, *, step_s=60.0, t0=1_700_000_000.0):
-    """Return a series of one snapshot per minute: the radius grows, gyro 3x misalignment_z."""
+def _series(alerts, ttu_s, *, step_s=60.0, t0=1_700_000_000.0, terms=None):
+    """Return a series of one snapshot per minute: the radius grows, gyro 3x misalignment_z.
+
+    ``terms``: the terms of every snapshot instead (m).
+    """
+    if terms is None:
+        terms = {'gyro_bias_x': 3.0, 'misalignment_z': 1.0, 'accel_scale_factor_x': 1e-9}
     series = BudgetSeries()
     for k, (alert, ttu) in enumerate(zip(alerts, ttu_s)):
         series.write(Snapshot(stamp_s=t0 + 30.0 + k * step_s, elapsed_s=k * step_s,
                               cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
                               radius_m=100.0 * (k + 1), bound_m=100.0 * (k + 1),
                               time_to_update_s=ttu, update_needed=alert,
-                              terms={'gyro_bias_x': 3.0, 'misalignment_z': 1.0,
-                                     'accel_scale_factor_x': 1e-9},
+                              terms=dict(terms),
                               heading_rad=0.0, speed_mps=41.0))
     return series
 
@@ -159,14 +163,7 @@ def _stack_colours(fig):
 
 
 def _every_group_series(terms):
-    series = BudgetSeries()
-    for k in range(4):
-        series.write(Snapshot(stamp_s=1_700_000_030.0 + 60.0 * k, elapsed_s=60.0 * k,
-                              cov_pos=np.eye(3), cov_att=np.eye(3) * 1e-8,
-                              radius_m=100.0 * (k + 1), bound_m=100.0 * (k + 1),
-                              time_to_update_s=math.inf, update_needed=False,
-                              terms=dict(terms), heading_rad=0.0, speed_mps=41.0))
-    return series
+    return _series([False] * 4, [math.inf] * 4, terms=terms)
 
 
 def test_budget_plot_gives_every_group_of_the_full_model_its_own_colour(tmp_path):
