@@ -38,7 +38,7 @@ def _child(mode: str) -> None:
         import contextlib
         import io
 
-        from navprop_ros.tools.allan import main
+        from navprop_ros.cli.allan import main
         with contextlib.redirect_stdout(io.StringIO()):
             status = main([str(BAG), '--out', '/tmp/navprop_bench/allan_out'])
         assert status == 0
@@ -57,7 +57,7 @@ def main() -> int:
         return 0
     if not BAG.exists():
         BAG.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run([sys.executable, '-m', 'navprop_ros.tools.simulate',
+        subprocess.run([sys.executable, '-m', 'navprop_ros.cli.simulate',
                         str(ROOT / 'config' / 'scenarios' / 'static_mems.yaml'), '--out',
                         str(BAG)], check=True)
     bare, bare_cpu = _measure('bare')

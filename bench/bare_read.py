@@ -21,7 +21,7 @@ def bare_read(bag: Path) -> int:
     """Read and deserialise every message of ``bag``; return how many there were."""
     from rosbags.highlevel import AnyReader
 
-    from navprop_ros.tools.bagio import TYPESTORE
+    from navprop_ros.bags.bagio import TYPESTORE
     count = 0
     with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
         for conn, _, raw in reader.messages():

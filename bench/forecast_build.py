@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from navprop_ros import params as params_mod
-from navprop_ros.core.forecast import forecast_horizons
-from navprop_ros.core.model import Kinematics
-from navprop_ros.core.rotations import mat_lb_from_heading
+from navprop_ros.pipeline import params as params_mod
+from navprop_ros.core.engine.forecast import forecast_horizons
+from navprop_ros.core.models.model import Kinematics
+from navprop_ros.core.frames.rotations import mat_lb_from_heading
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from node_throughput import active_sources, node_overrides  # noqa: E402

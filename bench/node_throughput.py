@@ -78,8 +78,8 @@ def active_sources(overrides: dict) -> int:
     temperature.
     """
     import numpy as np
-    from navprop_ros import params as params_mod
-    from navprop_ros.core.model import Kinematics
+    from navprop_ros.pipeline import params as params_mod
+    from navprop_ros.core.models.model import Kinematics
     values = params_mod.validate(overrides)
     kin = Kinematics(heading_rad=0.9, speed_mps=41.0, mat_lb=np.eye(3),
                      omega_ib_b=np.array([0.01, -0.01, 0.02]),
@@ -156,7 +156,7 @@ def main() -> int:
     parser.add_argument('--baseline-deserialize', action='store_true',
                         help='the old IMU path: deserialised by rclpy, one by one')
     args = parser.parse_args()
-    from navprop_ros.core.parameters import default_of
+    from navprop_ros.core.sensors.parameters import default_of
     model = args.model or default_of('model')
     overrides = node_overrides(model, args.all_sources or args.sources == 'all')
     sources = active_sources(overrides)

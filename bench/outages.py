@@ -39,7 +39,7 @@ def _child(mode: str, bag: str) -> None:
         import contextlib
         import io
 
-        from navprop_ros.tools.outages import main
+        from navprop_ros.cli.outages import main
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
             status = main([bag, '--params', str(ROOT / 'config' / 'rover_datasheet.yaml'),
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.child:
         _child(*args.child)
         return 0
-    from navprop_ros.tools.bagio import Bag
+    from navprop_ros.bags.bagio import Bag
     with Bag(args.bag) as bag:
         imu = bag.topics['/imu/data_raw']
         length_s = imu.count / 200.0

@@ -49,7 +49,7 @@ pyins propagation. Ours: building the model and ``FullModel.propagate`` for
 every step (system matrix, discretisation, the update of every part); the
 ``Kinematics`` are built before, as pyins' trajectory is. The full model
 applies the steps it was given when its state is next read, many at once
-(:mod:`navprop_ros.core.step_chain`): here at the 10-min checkpoints and
+(:mod:`navprop_ros.core.models.step_chain`): here at the 10-min checkpoints and
 every 256 steps (``_MAX_PENDING``); a further run reads the position
 covariance at every 1-s tick (10 steps), as the budget engine does, and is
 printed beside it (the target is on the first). Both wall and CPU
@@ -96,11 +96,11 @@ import time
 
 import numpy as np
 
-from navprop_ros.core.calibration import simplex_triad
-from navprop_ros.core.full_model import FullModel, FullModelConfig
-from navprop_ros.core.model import Kinematics
-from navprop_ros.core.rotations import mat_lb_from_heading
-from navprop_ros.core.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
+from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.models.full_model import FullModel, FullModelConfig
+from navprop_ros.core.models.model import Kinematics
+from navprop_ros.core.frames.rotations import mat_lb_from_heading
+from navprop_ros.core.sensors.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
 
 #: sources switched on for N = 6, 12, 24 (random constants count per axis)
 SOURCES = {

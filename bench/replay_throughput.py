@@ -8,7 +8,7 @@ minutes and once 2 hours long (1.44 M IMU messages), then for each bag, in a
 fresh subprocess so that the peak RSS is the run's own:
 
 - ``bare``: ``AnyReader`` + ``deserialize`` of every message of the bag;
-- ``replay``: :func:`navprop_ros.tools.replay.replay_bag` with its outputs.
+- ``replay``: :func:`navprop_ros.cli.replay.replay_bag` with its outputs.
 
 Prints IMU messages per second of each, their ratio (target >= 0.7), the
 2-h replay time (target < 60 s) and the peak RSS of the 10-min and 2-h
@@ -35,9 +35,9 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
 
-    from navprop_ros.cdr import encode_float64_cdr, encode_imu_cdr
-    from navprop_ros.tools.bagio import TYPESTORE
-    from navprop_ros.tools.sim_bag import IMU_COVARIANCES
+    from navprop_ros.messages.cdr import encode_float64_cdr, encode_imu_cdr
+    from navprop_ros.bags.bagio import TYPESTORE
+    from navprop_ros.sim.sim_bag import IMU_COVARIANCES
     if path.exists():
         return int((path / 'imu_count').read_text())
     tmp = path.with_name(path.name + '.tmp')
@@ -86,7 +86,7 @@ def _child(mode: str, bag: str, out: str) -> None:
     if mode == 'bare':
         count = bare_read(Path(bag))
     else:
-        from navprop_ros.tools.replay import load_params, replay_bag
+        from navprop_ros.cli.replay import load_params, replay_bag
         params = load_params(None)
         t0 = time.perf_counter()
         result = replay_bag(Path(bag), params, {}, Path(out), write_outputs=True)

@@ -189,7 +189,7 @@ def main() -> int:
                         help="error model (default: the parameters' default)")
     args = parser.parse_args()
     r = run(args.minutes, speedup=args.speedup, model=args.model)
-    from navprop_ros.core.parameters import default_of
+    from navprop_ros.core.sensors.parameters import default_of
     print(f'soak: model {args.model or default_of("model")}, load average '
           f'{" ".join(f"{x:.2f}" for x in os.getloadavg())}')
     print(f'soak: {args.minutes:g} simulated min at {args.speedup:g}x real time, '

@@ -1,5 +1,5 @@
 # navprop node parameters (ros__parameters): every parameter at its default
-# (navprop_ros/core/parameters.py; the README's table). Defaults: the report's
+# (navprop_ros/core/sensors/parameters.py; the README's table). Defaults: the report's
 # test values and its simplex triad (triad.matrix left out); datasheet units in
 # the names; sources are 1-sigma values per sensor axis.
 navprop:

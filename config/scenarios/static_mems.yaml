@@ -3,7 +3,7 @@
 # velocity random walk), flicker noise (bias instability, IEEE Std 952 B) and
 # a random walk of the bias (rate random walk and its accelerometer twin),
 # plus constant turn-on biases. navprop-allan recovers these values
-# (test/tools/test_allan.py).
+# (test/cli/test_allan.py).
 name: static_mems
 seed: 952
 start: {lat_deg: 45.5, lon_deg: -73.6, alt_m: 50.0, time_s: 1700300000.0}

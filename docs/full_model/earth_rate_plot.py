@@ -13,9 +13,9 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from navprop_ros.core.full_model import FullModel, FullModelConfig  # noqa: E402
-from navprop_ros.core.model import Kinematics  # noqa: E402
-from navprop_ros.core.rotations import mat_lb_from_heading  # noqa: E402
+from navprop_ros.core.models.full_model import FullModel, FullModelConfig  # noqa: E402
+from navprop_ros.core.models.model import Kinematics  # noqa: E402
+from navprop_ros.core.frames.rotations import mat_lb_from_heading  # noqa: E402
 
 
 def main():

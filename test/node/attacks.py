@@ -28,8 +28,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from feeder import Feeder
-from navprop_ros.core.units import KNOT
-from navprop_ros.msgconv import time_msg
+from navprop_ros.core.sensors.units import KNOT
+from navprop_ros.messages.msgconv import time_msg
 
 V80 = 80 * KNOT
 _QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

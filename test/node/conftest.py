@@ -11,7 +11,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from navprop_ros.node import NavpropNode
+from navprop_ros.node.navprop_node import NavpropNode
 
 
 class Harness:

@@ -12,8 +12,8 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
 from feeder import Feeder, QOS
-from navprop_ros.core.units import KNOT
-from navprop_ros.msgconv import time_msg
+from navprop_ros.core.sensors.units import KNOT
+from navprop_ros.messages.msgconv import time_msg
 
 V80 = 80 * KNOT
 

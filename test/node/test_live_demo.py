@@ -20,7 +20,7 @@ def test_live_demo_exits_0_three_times():
     """Three runs of one simulated minute at 600x: status 0, a budget row, no abort."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(100 + os.getpid() % 50))
     for run in range(3):
-        proc = subprocess.run([sys.executable, '-m', 'navprop_ros.tools.live_demo',
+        proc = subprocess.run([sys.executable, '-m', 'navprop_ros.cli.live_demo',
                                '--minutes', '1', '--speedup', '600'],
                               capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
         assert 'terminate called' not in proc.stderr, (run, proc.stderr)

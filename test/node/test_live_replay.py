@@ -31,9 +31,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 
-from navprop_ros.tools.live_demo import stop_node
-from navprop_ros.tools.replay import main as replay_main
-from navprop_ros.tools.simulate import load_scenario, simulate
+from navprop_ros.cli.live_demo import stop_node
+from navprop_ros.cli.replay import main as replay_main
+from navprop_ros.cli.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -52,7 +52,7 @@ def _command(name: str) -> list[str]:
     exe = BIN / name
     if exe.exists():
         return [str(exe)]
-    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.tools.replay'}
+    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.cli.replay'}
     return [sys.executable, '-m', module[name]]
 
 

@@ -15,13 +15,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from navprop_ros.core.calibration import calibration_rows, parse_run, simplex_triad
-from navprop_ros.core.earth import R0, SCHULER_FREQUENCY
-from navprop_ros.core.probability import horizontal_radius
-from navprop_ros.core.report_closed_form import report_sensitivity
-from navprop_ros.core.sources import REPORT_TEST_VALUES, TERM_NAMES
-from navprop_ros.core.rotations import mat_lb_from_heading
-from navprop_ros.core.units import ARCSEC, DEG, KNOT
+from navprop_ros.core.models.calibration import calibration_rows, parse_run, simplex_triad
+from navprop_ros.core.frames.earth import R0, SCHULER_FREQUENCY
+from navprop_ros.core.statistics.probability import horizontal_radius
+from navprop_ros.core.models.report_closed_form import report_sensitivity
+from navprop_ros.core.sensors.sources import REPORT_TEST_VALUES, TERM_NAMES
+from navprop_ros.core.frames.rotations import mat_lb_from_heading
+from navprop_ros.core.sensors.units import ARCSEC, DEG, KNOT
 
 from feeder import Feeder
 
@@ -226,7 +226,7 @@ def test_behind_allows_the_wall_delays_at_the_sim_clock_rate():
     ``make demo-live`` (60x) said overloaded every ~15 min with nothing late or lost.
     """
     import time
-    from navprop_ros.node import _Health
+    from navprop_ros.node.navprop_node import _Health
     health = _Health(clock_s=100.0)
 
     def overloaded(lag_s, clock_s):

@@ -6,7 +6,7 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters, SetParameters
 from rclpy.parameter import Parameter
 
-from navprop_ros.core.parameters import DECLARATIONS
+from navprop_ros.core.sensors.parameters import DECLARATIONS
 
 
 def _call(h, srv, name, request):

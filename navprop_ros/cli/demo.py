@@ -1,0 +1,61 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""``navprop-demo``: print the report's Table 2 (its 80-kt calibration runs) next to the model.
+
+Prints each run's X, Y and RSS error from the Table 1 model beside the
+report's values, in feet, and writes one error-versus-time plot per run
+under ``--out`` (``out/demo-table``; ``make demo-table``), each titled with
+its error source and marked with the report's value at the read-out time.
+"""
+
+import csv
+import io
+import sys
+from contextlib import redirect_stdout
+from importlib import resources
+from pathlib import Path
+
+from navprop_ros.cli import table
+from navprop_ros.cli.common import tool_parser
+
+__all__ = ['main']
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo; return the exit status."""
+    parser = tool_parser('navprop-demo', __doc__, examples=[
+        'navprop-demo', 'navprop-demo --out out/my-table'])
+    parser.add_argument('--out', type=Path, default=Path('out/demo-table'), help='output directory')
+    args = parser.parse_args(argv)
+    try:  # checked here so that the message names this tool, not navprop-table
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f'navprop-demo: error: {args.out}: cannot create the output directory: {exc}',
+              file=sys.stderr)
+        return 2
+    runs = resources.files('navprop_ros.data').joinpath('table2_calibration.csv')
+    with resources.as_file(runs) as path:
+        buffer = io.StringIO()
+        with redirect_stdout(buffer):
+            status = table.main(['--runs', str(path), '--plot', str(args.out)])
+        reference = {r['run']: r for r in csv.DictReader(path.open())}
+    if status:
+        return status
+    print('The report\'s 80-kt runs (Table 2): model versus report, ft')
+    print(f'{"run":>5} {"dx":>8} {"dy":>8} {"rss":>8}   {"report dx":>9} {"dy":>7} {"rss":>7}')
+    for row in csv.DictReader(io.StringIO(buffer.getvalue())):
+        ref = reference[row['run']]
+        print(f'{row["run"]:>5} {float(row["dx_ft"]):8.0f} {float(row["dy_ft"]):8.0f} '
+              f'{float(row["rss_ft"]):8.0f}   {ref["report_dx_ft"]:>9} {ref["report_dy_ft"]:>7} '
+              f'{ref["report_rss_ft"] or "-":>7}')
+    print(f'plots: {args.out.resolve()}')
+    return 0
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    main_exit()

@@ -1,0 +1,827 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The budget engine: inputs in, position-error budget and alerts out.
+
+One engine serves the live node and the bag replay, so both give the same
+numbers from the same inputs. Inputs are samples with a time stamp (s); the
+engine checks them (:mod:`navprop_ros.core.engine.inputs`), holds them
+(:mod:`navprop_ros.core.engine.imu_hold`), and propagates its error model on a fixed
+time grid (:mod:`navprop_ros.core.engine.grid`) that starts at alignment (the first
+heading): ``substeps`` exact steps per publish period, each holding the latest
+inputs (zero-order hold). At every publish tick it makes a
+:class:`~navprop_ros.core.engine.results.Snapshot` with the forecast
+(:mod:`navprop_ros.core.engine.forecast`) and the latched alert
+(:mod:`navprop_ros.core.engine.alert`).
+
+Every input method returns a :class:`~navprop_ros.core.engine.results.FeedResult`;
+the engine's :class:`~navprop_ros.core.engine.results.Tally` reads them into the
+counters (``<input>.<reason>`` for each rejection). Beyond the checks of
+:mod:`navprop_ros.core.engine.inputs`:
+
+- a negative speed or one above ``speed_max_mps``: ``speed_out_of_range``;
+- a heading outside [0, 2 pi) is wrapped (counted as ``heading_wrapped``);
+- a stamp behind the engine's clock (another topic ran ahead) is applied now
+  and counted as ``late``;
+- a stamp more than ``max_future_s`` ahead of the engine's clock is refused
+  (``future_stamp``) and never propagated across;
+- a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
+  (counted as ``fix.covariance_floored``).
+
+A gap beyond ``max_dt_s`` (``time_jump``) is propagated in bounded work: a
+few large exact steps to the last publish tick inside it (one snapshot
+there), not one step per grid point. A covariance that turns non-finite is an
+internal error: counted (``internal.non_finite_covariance``), flagged
+``internal_error`` on the next snapshot, and the budget restarts from
+alignment at the start of the first grid step whose position covariance is
+not finite, with that step's kinematics.
+
+The grid steps are propagated without reading the model (a lazy model only
+records them); the state is checked at the engine's next read or change of
+the model (a tick's snapshot, a fix, a reset, a realign, a parameter change,
+:attr:`BudgetEngine.model`). A non-finite state there sends the budget back
+to the model before the unchecked steps, which are redone one by one, each
+checked, so the restart is where a check after every step puts it (a NaN or
+an infinity stays in every later product: a finite state at the check means
+every step was finite). The check points are the data's, never the way the
+input was split into calls; :attr:`BudgetEngine.started`,
+:attr:`BudgetEngine.next_tick_s` and :meth:`BudgetEngine.prepare_forecast`
+do not check. The internal-error counter moves at the check.
+
+Without speed for ``speed_hold_s`` the engine assumes ``speed_max_mps``
+(conservative) and flags ``speed_assumed_max`` rather than assuming zero.
+
+A model that uses a position (the full model) is linearised at alignment at
+the latitude and altitude of the first valid fix accepted before alignment,
+else at ``position.latitude_deg`` and ``position.altitude_m`` (a fix latitude
+outside the parameter's range keeps the parameters'; a fix altitude outside
+``position.altitude_m``'s range keeps that parameter). A fix after alignment
+does not move it; a realign keeps the first fix, a clock reset forgets it.
+:attr:`BudgetEngine.linearisation`, every snapshot and the
+:class:`~navprop_ros.core.engine.results.FeedResult` of the alignment say which.
+"""
+
+import copy
+import math
+from collections import Counter
+from dataclasses import replace
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.engine.alert import AlertLatch
+from navprop_ros.core.engine.batch import ImuBatchPath
+from navprop_ros.core.engine.bound import ElapsedBound
+from navprop_ros.core.engine.config import AlertConfig, EngineConfig
+from navprop_ros.core.engine.forecast import forecast_horizons, time_to_threshold
+from navprop_ros.core.engine.grid import TimeGrid
+from navprop_ros.core.engine.held_motion import held_kinematics
+from navprop_ros.core.engine.imu_hold import ImuHold
+from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, ImuLimits,
+                                            imu_sample_problem, StampGuard)
+from navprop_ros.core.models.model import ErrorModel, Kinematics
+from navprop_ros.core.sensors.parameters import declaration
+from navprop_ros.core.statistics.probability import horizontal_radius
+from navprop_ros.core.models.report_model import ReportModel
+from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linearisation, Rejection,
+                                             ResultBuilder, Snapshot, Tally)
+from navprop_ros.core.frames.rotations import mat_lb_from_heading
+
+__all__ = ['BudgetEngine']
+
+#: what a model step may raise (besides a non-finite result): an internal error
+_MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
+
+#: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
+_Step = tuple[float, Kinematics, float]
+
+
+def _declared_range_holds(name: str, value: float) -> bool:
+    """Return True if ``value`` is within the declared range of parameter ``name``."""
+    spec = declaration(name)
+    return (spec.low is None or value >= spec.low) and (spec.high is None or value <= spec.high)
+
+
+def _finite_state(model: ErrorModel) -> bool:
+    """Return True if the model's position covariance is finite (NaN, inf or a raise: False)."""
+    try:
+        with np.errstate(over='ignore', invalid='ignore'):
+            cov = model.position_covariance()
+            # a finite sum has finite terms (one that overflows is looked at in full)
+            return math.isfinite(float(np.add.reduce(cov, None))) \
+                or bool(np.all(np.isfinite(cov)))
+    except _MODEL_ERRORS:
+        return False
+
+
+class BudgetEngine(ImuBatchPath):
+    """Check inputs, propagate the model on a grid and emit snapshots.
+
+    Parameters
+    ----------
+    config : EngineConfig
+        Settings, SI.
+
+    Attributes
+    ----------
+    tally : Tally
+        The counters, kept across :meth:`restart`.
+    """
+
+    def __init__(self, config: EngineConfig) -> None:
+        self.config = config
+        self.tally = Tally()
+        self._horizons = forecast_horizons(config.alert.lookahead_s)
+        # build the radius table now (tens of ms, once per process and probability),
+        # not inside the first published tick
+        horizontal_radius(np.eye(2), config.alert.probability)
+        self.limits = ImuLimits(max_rate_rps=config.imu_max_rate_rps,
+                                max_force_mps2=config.imu_max_force_mps2)
+        self._clear()
+
+    def _clear(self) -> None:
+        """Set the state of an engine that has seen no input."""
+        config = self.config
+        self.guard = StampGuard()
+        self.hold = ImuHold(config.mat_bi, config.heading_from_imu)
+        self.grid = TimeGrid(config.step_s, int(config.substeps))
+        self.latch = AlertLatch(config.alert)
+        self.hull = ElapsedBound()
+        self._model: ErrorModel | None = None
+        #: the steps propagated since the last check, and the model before them
+        self._unchecked: list[_Step] = []
+        self._model_before: ErrorModel | None = None
+        self._heading: float | None = None
+        #: the last mat_lb built, with the heading and tilt it was built from
+        self._kept_mat_lb: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._speed: float | None = None
+        self._speed_t: float | None = None
+        self._temperature: float | None = None
+        self._now = -math.inf
+        self._flags: set[str] = set()
+        self._rebase = False
+        self._align_next = False
+        self._first_fix: Linearisation | None = None
+        self._linearisation: Linearisation | None = None
+
+    # -- state ---------------------------------------------------------------------
+    @property
+    def model(self) -> ErrorModel | None:
+        """Return the error model since alignment (None before), its steps checked.
+
+        Reading it is a read of the model: the steps since the last check are
+        checked first (see the module).
+        """
+        self._check()
+        return self._model
+
+    @property
+    def started(self) -> bool:
+        """Return True once the budget runs (heading known); the model is not read."""
+        return self._model is not None
+
+    @property
+    def linearisation(self) -> Linearisation | None:
+        """Return where the model is linearised since alignment (None: no position used)."""
+        return self._linearisation
+
+    @property
+    def now(self) -> float:
+        """Return the engine's clock: the newest accepted stamp, s."""
+        return self._now
+
+    @property
+    def next_tick_s(self) -> float:
+        """Return the time of the next publish tick: a sample stamped at or after it completes it.
+
+        +inf before alignment. The live node feeds a batch up to the sample
+        that completes the tick, publishes, then feeds the rest (the numbers
+        are the same whatever the split).
+        """
+        if self._model is None:
+            return math.inf
+        grid = self.grid
+        return grid.point((grid.index // grid.substeps + 1) * grid.substeps)
+
+    @property
+    def counters(self) -> Counter[str]:
+        """Return a copy of the counters (:attr:`Tally.counters`)."""
+        return self.tally.counters
+
+    @property
+    def last_rejection(self) -> Rejection | None:
+        """Return the latest rejection or warning counted."""
+        return self.tally.last_rejection
+
+    # -- inputs --------------------------------------------------------------------
+    def reject(self, source: str, reason: str, detail: str, count: int = 1) -> FeedResult:
+        """Count ``count`` inputs refused before they reached the engine (by the router)."""
+        out = ResultBuilder()
+        out.refuse(source, reason, detail, count)
+        return self.tally.add(out.build())
+
+    def warn(self, source: str, reason: str, detail: str, count: int = 1) -> FeedResult:
+        """Count a warning about ``count`` inputs used anyway (nothing refused)."""
+        out = ResultBuilder()
+        out.warn(source, reason, detail, count)
+        return self.tally.add(out.build())
+
+    def on_heading(self, stamp: float | None, heading_rad: float) -> FeedResult:
+        """Accept a true heading (rad, clockwise from north); None stamps it now."""
+        out = ResultBuilder()
+        self._take_heading(stamp, heading_rad, out)
+        return self.tally.add(out.build())
+
+    def on_speed(self, stamp: float | None, speed_mps: float) -> FeedResult:
+        """Accept a ground speed (m/s); None stamps it now."""
+        out = ResultBuilder()
+        self._take_speed(stamp, speed_mps, out)
+        return self.tally.add(out.build())
+
+    def on_imu(self, stamp: float, *, quaternion: tuple[float, ...] | None = None,
+               omega: tuple[float, ...] | None = None,
+               force: tuple[float, ...] | None = None) -> FeedResult:
+        """Accept an IMU sample in the IMU frame (the hot path: scalars only).
+
+        Parameters
+        ----------
+        stamp : float
+            Time, s.
+        quaternion : tuple of 4 float, optional
+            Orientation ``(x, y, z, w)``, IMU frame to ENU; only roll and pitch
+            are kept unless ``heading_from_imu``. A norm off 1 by more than
+            :data:`~navprop_ros.core.engine.inputs.QUATERNION_TOLERANCE` is rejected
+            (``non_unit_quaternion``).
+        omega, force : tuple of 3 float, optional
+            Angular rate (rad/s) and specific force (m/s^2), IMU frame.
+        """
+        out = ResultBuilder()
+        self._take_imu(stamp, quaternion, omega, force, out)
+        return self.tally.add(out.build())
+
+    def on_temperature(self, stamp: float | None, temperature_c: float) -> FeedResult:
+        """Accept a sensor temperature (degC)."""
+        out = ResultBuilder()
+        if self._begin('temperature', stamp, [temperature_c], out):
+            self._temperature = float(temperature_c)
+        return self.tally.add(out.build())
+
+    def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
+               latitude_deg: float | None = None,
+               altitude_m: float | None = None) -> FeedResult:
+        """Accept a position fix with covariance (3, 3) ENU, or None for the default.
+
+        ``latitude_deg`` (deg) and ``altitude_m`` (m, ellipsoid) are the
+        fix's position: the first valid one before alignment is where the
+        model is linearised (see the module).
+        """
+        out = ResultBuilder()
+        config = self.config
+        cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
+        if cov is None:
+            out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
+            pass
+        elif self._model is None:
+            self._remember_fix_position(latitude_deg, altitude_m)
+        else:
+            # the same array unless an eigenvalue is below the floor (counted then only)
+            floored = floor_covariance(cov, config.fix_min_sigma_m)
+            if floored is not cov:
+                out.warn('fix', 'covariance_floored',
+                         f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
+                         'on some axis: raised to it')
+                cov = floored
+            self._step_to(stamp)  # checks the steps before
+            assert self._model is not None
+            self._model.reset_position(cov, mode=self.config.fix_mode)
+            self.grid.update_time = stamp
+            self.latch.updated()
+            self.hull.restart()
+        return self.tally.add(out.build())
+
+    def _remember_fix_position(self, latitude_deg: float | None,
+                               altitude_m: float | None) -> None:
+        """Keep the first valid fix's position before alignment (the linearisation point)."""
+        if self._first_fix is not None or latitude_deg is None \
+                or not math.isfinite(latitude_deg):
+            return
+        if not _declared_range_holds('position.latitude_deg', latitude_deg):
+            return
+        if altitude_m is None or not (math.isfinite(altitude_m) and _declared_range_holds(
+                'position.altitude_m', altitude_m)):
+            altitude_m = self.config.altitude_m
+        self._first_fix = Linearisation(latitude_deg=float(latitude_deg),
+                                        altitude_m=float(altitude_m), source=FIRST_FIX_SOURCE)
+
+    def _where(self) -> Linearisation:
+        """Return where the next model is linearised: the first fix, else the parameters."""
+        return self._first_fix or self.config.parameter_position
+
+    def _build_model(self, kin: Kinematics) -> ErrorModel:
+        """Build the model at alignment where :meth:`_where` says; keep where it is."""
+        where = self._where()
+        model = self.config.make_model(kin, where)
+        self._linearisation = where if model.uses_position else None
+        return model
+
+    def reset(self) -> FeedResult:
+        """Record a position update made now (default fix covariance).
+
+        The clock restarts from the next input: the order checks forget the
+        stamps seen, and an input behind the engine's clock (a clock that ran
+        ahead) moves the budget's time base back to it, keeping the budget.
+        """
+        out = ResultBuilder()
+        model = self.model
+        if model is not None:
+            model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
+                                 mode=self.config.fix_mode)
+            self._updated_now()
+            self.guard = StampGuard()
+            self._rebase = True
+            out.count('reset')
+        return self.tally.add(out.build())
+
+    def realign(self) -> FeedResult:
+        """Restart from alignment at the next input: misalignment terms apply again.
+
+        Everything but the last heading, speed, temperature and IMU sample is
+        forgotten (the clock and the order checks too), so the budget
+        restarts at the stamp of the next good input, whatever the clock did.
+        """
+        out = ResultBuilder()
+        if self.model is not None or self._heading is not None:  # counts an internal error
+            kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
+                    self._first_fix)
+            self._clear()
+            (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
+             self._first_fix) = kept
+            self._align_next = self._heading is not None
+            out.count('realign')
+        return self.tally.add(out.build())
+
+    @property
+    def restart_pending(self) -> bool:
+        """Return True when a realign waits for the next input to restart the budget."""
+        return self._align_next
+
+    def restart(self) -> FeedResult:
+        """Forget everything but the counters (a clock reset): the next heading aligns."""
+        self._check()  # the counters keep an internal error of the steps before
+        self._clear()
+        out = ResultBuilder()
+        out.count('clock_reset')
+        return self.tally.add(out.build())
+
+    def set_alert(self, alert: AlertConfig) -> None:
+        """Judge with new alert settings from the next tick on; the budget runs on.
+
+        The error model, the time grid and the latch's state are kept: a
+        raised alert stays raised until the next fix, reset or realign, as
+        with the old settings.
+        """
+        self._check()  # an internal error before restarts the latch with the old settings
+        self.config = replace(self.config, alert=alert)
+        self._horizons = forecast_horizons(alert.lookahead_s)
+        horizontal_radius(np.eye(2), alert.probability)
+        self.latch.config = alert
+        self.hull.at_probability(alert.probability)
+
+    def carry_over(self, old: 'BudgetEngine', *, same_model: bool) -> str:
+        """Take over the budget of ``old`` (the engine before a parameter change).
+
+        Parameters
+        ----------
+        old : BudgetEngine
+            The engine built from the previous parameters.
+        same_model : bool
+            The change did not touch the error model (alert, publishing,
+            timeouts, frame, input rules): the model itself is kept.
+
+        Returns
+        -------
+        str
+            What happened to the budget, for the log. With a changed model,
+            a report model whose triad is unchanged gets the new coefficients
+            (exact: its state is per unit coefficient, so this is the
+            re-propagation from the last alignment or fix); any other model
+            restarts with the old position covariance as a position update,
+            so the budget never drops below the old one.
+        """
+        old._check()
+        self.tally = old.tally
+        self.guard, self.hold = old.guard, old.hold
+        self._heading, self._speed, self._speed_t = old._heading, old._speed, old._speed_t
+        self._temperature, self._now = old._temperature, old._now
+        self._first_fix = old._first_fix
+        old_model = old._model
+        if old_model is None:
+            return 'not aligned yet'
+        self.grid.start(old.grid.model_time)
+        self.grid.update_time = old.grid.update_time
+        self.latch.raised = old.latch.raised
+        self.hull = old.hull
+        self.hull.at_probability(self.config.alert.probability)
+        if same_model:
+            self._model, self._linearisation = old_model, old._linearisation
+            return 'budget kept'
+        new_model = self._model = self._build_model(self._kinematics())
+        if self._take_coefficients(old_model):
+            return 're-propagated from the last alignment or fix with the new coefficients'
+        new_model.reset_position(old_model.position_covariance())
+        return ('new error model from now on, starting from the old position covariance '
+                '(the larger budget is kept: the history is not re-propagated)')
+
+    def _take_coefficients(self, old_model: ErrorModel) -> bool:
+        """Give the old report model the new coefficients if only they changed."""
+        new = self._model
+        if isinstance(new, ReportModel) and isinstance(old_model, ReportModel) \
+                and np.array_equal(new.mat_bs, old_model.mat_bs):
+            old_model.set_coefficients(new.coefficients)
+            self._model = old_model
+            return True
+        return False
+
+    # -- what the input methods do -------------------------------------------------
+    def _updated_now(self) -> None:
+        self.grid.update_time = self.grid.model_time
+        self.latch.updated()
+        self.hull.restart()
+
+    def _begin(self, source: str, stamp: float | None, values: Sequence[float],
+               out: ResultBuilder) -> bool:
+        """Check stamp and values, advance the clock; return True if accepted.
+
+        A ``stamp`` of None (an input without a header) is taken at the
+        engine's clock and skips the order check.
+        """
+        if not all(math.isfinite(v) for v in values):
+            out.refuse(source, 'non_finite', f'{source} value is NaN or Inf')
+            return False
+        if stamp is None:
+            out.accept(source)
+            return True
+        reason = self._stamp_problem(source, stamp)
+        if reason is not None:
+            out.refuse(source, *reason)
+            return False
+        out.accept(source)
+        self._clock_to(source, stamp, out)
+        return True
+
+    def _stamp_problem(self, source: str, stamp: float) -> tuple[str, str] | None:
+        """Check a stamp: too far ahead, then the order rule (which remembers it)."""
+        if math.isfinite(stamp) and math.isfinite(self._now) \
+                and stamp - self._now > self.config.max_future_s:
+            return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - self._now:.6g} s '
+                                    f'ahead of the clock {self._now!r} (max_future_s = '
+                                    f'{self.config.max_future_s:g} s)')
+        reason = self.guard.problem(source, stamp)
+        if reason is not None:
+            return reason, self.guard.describe(source, stamp)
+        return None
+
+    def _clock_to(self, source: str, stamp: float, out: ResultBuilder) -> None:
+        """Move the clock to an accepted stamp, or count it late."""
+        if self._rebase:
+            self._rebase_to(stamp)
+        if self._align_next and self._heading is not None:
+            self._align_next = False
+            if self._speed_t is not None:
+                self._speed_t = min(self._speed_t, stamp)
+            self._start(stamp, out)
+        if stamp < self._now:
+            out.count(f'{source}.late')
+        else:
+            self._advance(stamp, out)
+
+    def _rebase_to(self, stamp: float) -> None:
+        """After a reset: move the time base back to ``stamp`` if the clock ran ahead."""
+        self._check()  # the unchecked steps keep their model times (none after a reset)
+        self._rebase = False
+        shift = stamp - self.grid.model_time
+        if shift >= 0:
+            return
+        grid = self.grid
+        grid.t0 += shift
+        grid.model_time = stamp
+        grid.update_time = stamp
+        self._now = stamp
+        if self._speed_t is not None:
+            self._speed_t = min(self._speed_t, stamp)
+
+    def _take_heading(self, stamp: float | None, heading_rad: float,
+                      out: ResultBuilder) -> None:
+        if not self._begin('heading', stamp, [heading_rad], out):
+            return
+        if not 0.0 <= heading_rad < 2.0 * math.pi:
+            out.count('heading.heading_wrapped')
+            heading_rad = heading_rad % (2.0 * math.pi)
+        self._heading = float(heading_rad)
+        at = self._now if stamp is None else stamp
+        if self._model is None and math.isfinite(at):
+            self._start(at, out)
+
+    def _take_speed(self, stamp: float | None, speed_mps: float, out: ResultBuilder) -> None:
+        if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
+            out.refuse('speed', 'speed_out_of_range',
+                       f'speed {speed_mps:g} m/s outside [0, {self.config.speed_max_mps:g}]')
+        elif self._begin('speed', stamp, [speed_mps], out):
+            self._speed = float(speed_mps)
+            self._speed_t = self._now if stamp is None else max(stamp, self._now)
+
+    def _take_imu(self, stamp: float, quaternion: tuple[float, ...] | None,
+                  omega: tuple[float, ...] | None, force: tuple[float, ...] | None,
+                  out: ResultBuilder) -> None:
+        problem = imu_sample_problem(quaternion, omega, force, self.limits)
+        if problem is None and not math.isfinite(stamp):
+            problem = 'non_finite', 'IMU stamp is NaN or Inf'
+        if problem is None:
+            problem = self._stamp_problem('imu', stamp)
+        if problem is not None:
+            out.refuse('imu', *problem)
+            return
+        out.accept('imu')
+        self._clock_to('imu', stamp, out)
+        self.hold.store(quaternion, omega, force)
+        if self.config.heading_from_imu and self.hold.quaternion is not None \
+                and self._model is None:
+            self._refresh_imu()
+            self._start(max(stamp, self._now), out)
+
+    # -- propagation ---------------------------------------------------------------
+    def _refresh_imu(self) -> None:
+        heading = self.hold.refresh()
+        if heading is not None:
+            self._heading = heading
+
+    def _kinematics(self) -> Kinematics:
+        if self.hold.dirty:
+            self._refresh_imu()
+        kin, speed_assumed = self._kinematics_of(self.hold, self._heading)
+        if speed_assumed:
+            self._flags.add('speed_assumed_max')
+        return kin
+
+    def _kinematics_of(self, hold: ImuHold,
+                       heading: float | None) -> tuple[Kinematics, bool]:
+        """Return the kinematics of ``hold`` (refreshed) and ``heading`` at the model time.
+
+        Also whether the speed is the assumed ``speed.max_mps`` (none within
+        ``speed.hold_s``).
+        """
+        speed, speed_assumed = self._speed, False
+        if self._speed_t is None or \
+                self.grid.model_time - self._speed_t > self.config.speed_hold_s:
+            speed, speed_assumed = self.config.speed_max_mps, True
+        assert heading is not None and speed is not None
+        return Kinematics(heading_rad=heading, speed_mps=float(speed),
+                          mat_lb=self._mat_lb(heading, hold.tilt), omega_ib_b=hold.omega_b,
+                          f_ib_b=hold.force_b, temperature_c=self._temperature), speed_assumed
+
+    def _mat_lb(self, heading_rad: float,
+                tilt: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return ``mat_lb`` of the heading and the hold's tilt, kept while neither changes.
+
+        The kept matrix is read-only: every :class:`Kinematics` built from
+        the same inputs shares it.
+        """
+        kept = self._kept_mat_lb
+        if kept is not None and kept[0] == heading_rad and kept[1] is tilt:
+            return kept[2]
+        mat_lb = mat_lb_from_heading(heading_rad) @ tilt
+        mat_lb.flags.writeable = False
+        self._kept_mat_lb = (heading_rad, tilt, mat_lb)
+        return mat_lb
+
+    def _start(self, stamp: float, out: ResultBuilder) -> None:
+        self.grid.start(stamp)
+        self._now = max(self._now, stamp)
+        self._model = self._build_model(self._kinematics())
+        out.count('aligned')
+        out.aligned_at = self._linearisation
+
+    def _step_to(self, stamp: float) -> None:
+        """Propagate from the model time to ``stamp`` (not past the next grid point).
+
+        The grid steps before are checked first; this partial step is not
+        (the next grid step's check sees it).
+        """
+        dt = stamp - self.grid.model_time
+        model = self.model
+        if dt > 0 and model is not None:
+            model.propagate(dt, self._kinematics())
+            self.grid.model_time = stamp
+
+    def _advance(self, stamp: float, out: ResultBuilder) -> None:
+        """Move the clock to ``stamp``, propagating over every grid point passed."""
+        model = self._model
+        if model is not None and stamp - self._now > self.config.max_dt_s \
+                and math.isfinite(self._now):
+            out.count('time_jump')
+            self._flags.add('time_jump')
+        self._now = max(self._now, stamp)
+        if model is None:
+            return
+        grid = self.grid
+        if stamp - grid.model_time > self.config.max_dt_s:
+            self._jump(stamp, out)
+        while grid.next_point() <= stamp:
+            target, step, tick = grid.next_step()
+            kin = self._kinematics()
+            self._propagate(step, kin)
+            grid.model_time = target
+            if tick:
+                out.snapshots.append(self._snapshot(kin))
+            elif grid.index % grid.substeps == grid.substeps - 1:
+                # the steps since the last tick are applied here, at once, so that the
+                # tick's own read-out (its latency in the node) applies one step only
+                self._check()
+
+    def _jump(self, stamp: float, out: ResultBuilder) -> None:
+        """Propagate across a gap to its last publish tick in a few large exact steps.
+
+        The held inputs do not change inside a gap; only the speed hold may
+        expire, so there are at most two steps (held speed, then
+        ``speed_max_mps``), each exact for its constant kinematics, and one
+        snapshot at the tick.
+        """
+        grid = self.grid
+        index = int(math.floor((stamp - grid.t0) / grid.step_s))
+        while index > grid.index and grid.point(index) > stamp:  # rounding
+            index -= 1
+        tick = index - index % grid.substeps
+        if tick <= grid.index + grid.substeps:
+            return  # a short gap: the grid steps cost no more than a jump
+        kin = self._kinematics()
+        while grid.index < tick:
+            end = tick
+            expiry = self._speed_expiry_index()
+            if grid.index < expiry < end:
+                end = expiry
+            target = grid.point(end)
+            self._propagate(target - grid.model_time, kin)
+            grid.index, grid.model_time = end, target
+            kin = self._kinematics()
+        out.snapshots.append(self._snapshot(kin))
+
+    def _speed_expiry_index(self) -> int:
+        """Return the first grid index at which the held speed is no longer used."""
+        if self._speed_t is None:
+            return -1
+        grid = self.grid
+        expiry = self._speed_t + self.config.speed_hold_s
+        return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
+
+    def _propagate(self, step_s: float, kin: Kinematics) -> None:
+        """Propagate the model by ``step_s`` without reading it; :meth:`_check` reads it.
+
+        A step that raises is checked at once (redone with the steps before it).
+        """
+        model = self._model
+        assert model is not None
+        if not self._unchecked:
+            self._model_before = model.copy()
+        self._unchecked.append((step_s, kin, self.grid.model_time))
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                model.propagate(step_s, kin)
+        except _MODEL_ERRORS:
+            self._redo()
+
+    def _check(self) -> None:
+        """Check the steps propagated since the last check: one read if all went well.
+
+        A non-finite position covariance (or a read that raises) sends the
+        budget back to the model before them (:meth:`_redo`).
+        """
+        if not self._unchecked:
+            return
+        assert self._model is not None
+        if _finite_state(self._model):
+            self._unchecked, self._model_before = [], None
+        else:
+            self._redo()
+
+    def _redo(self) -> None:
+        """Redo the unchecked steps one by one from the model before them, each checked."""
+        steps, before = self._unchecked, self._model_before
+        self._unchecked, self._model_before = [], None
+        assert before is not None
+        self._model = before
+        for step_s, kin, model_time in steps:
+            self._propagate_checked(step_s, kin, model_time)
+
+    def _propagate_checked(self, step_s: float, kin: Kinematics, model_time: float) -> None:
+        """Propagate by ``step_s`` from ``model_time`` (s) and check; an internal error restarts.
+
+        The restart is at ``model_time`` (the step's start) with ``kin``.
+        """
+        model = self._model
+        assert model is not None
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                model.propagate(step_s, kin)
+        except _MODEL_ERRORS:
+            ok = False
+        else:
+            ok = _finite_state(model)
+        if not ok:
+            self._internal_error(kin, model_time)
+
+    def _internal_error(self, kin: Kinematics, model_time: float) -> None:
+        """Restart the budget from alignment at ``model_time`` (s) after a non-finite state."""
+        self._model = self._build_model(kin)
+        self.grid.update_time = model_time
+        self.latch.updated()
+        self.hull.restart()
+        self._flags.add('internal_error')
+        self.tally.add(FeedResult(counts={'internal.non_finite_covariance': 1}))
+
+    # -- read-out ------------------------------------------------------------------
+    def _snapshot(self, kin: Kinematics) -> Snapshot:
+        """Return the snapshot at the model time; a non-finite read-out is an internal error."""
+        self._check()
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                snapshot = self._read_out(kin)
+            if math.isfinite(snapshot.radius_m) and math.isfinite(snapshot.bound_m) \
+                    and not math.isnan(snapshot.time_to_update_s):
+                return snapshot
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            pass
+        self._internal_error(kin, self.grid.model_time)
+        return self._read_out(kin)
+
+    def _forecast_kinematics(self, model: ErrorModel, kin: Kinematics) -> Kinematics:
+        """Return the kinematics the forecast holds: the unaccelerated motion, rounded.
+
+        For a model whose dynamics read the specific force and rate, the tick's
+        raw IMU sample (vibration included) is not held for the look-ahead:
+        :func:`~navprop_ros.core.engine.held_motion.held_kinematics` at the
+        linearisation point; other models get ``kin``.
+        """
+        if not model.forecast_holds_motion:
+            return kin
+        where = self._linearisation or self._where()
+        return held_kinematics(kin, lat_rad=math.radians(where.latitude_deg),
+                               alt_m=where.altitude_m)
+
+    def prepare_forecast(self) -> None:
+        """Do the forecast's once-per-kinematics work now, before a tick needs it.
+
+        The full model builds its forecast plan
+        (:class:`~navprop_ros.core.models.full_forecast.ForecastPlan`, some
+        milliseconds) at the first tick that holds new kinematics: after
+        alignment, the first tick. The live node calls this just before that
+        tick, outside its latency. Nothing the budget reads changes: the
+        kinematics are those the next step would take (:meth:`_kinematics_now`,
+        on a copy of the hold, no flag raised), and the plan is a cache keyed
+        by them, so the numbers are the same with or without this call (a plan
+        for kinematics that change before the tick is merely not used). Only
+        the plan is built (``forecast_plan``): the error state is not read.
+        """
+        model = self._model  # not read: no check
+        build = getattr(model, 'forecast_plan', None)
+        if model is None or not model.forecast_holds_motion or build is None:
+            return
+        build(self._forecast_kinematics(model, self._kinematics_now()), self._horizons)
+
+    def _kinematics_now(self) -> Kinematics:
+        """Return what :meth:`_kinematics` would at the model time, raising no flag.
+
+        The hold is refreshed on a copy, so the engine's stays as it is (only
+        the ``mat_lb`` cache may take the copy's matrix: the same bits).
+        """
+        hold, heading = self.hold, self._heading
+        if hold.dirty:
+            hold = copy.copy(hold)  # refresh() assigns new arrays: the engine's hold stays
+            from_imu = hold.refresh()
+            heading = heading if from_imu is None else from_imu
+        return self._kinematics_of(hold, heading)[0]
+
+    def _read_out(self, kin: Kinematics) -> Snapshot:
+        model = self._model
+        assert model is not None
+        alert = self.config.alert
+        cov_pos, cov_att = model.covariances()
+        radius = horizontal_radius(cov_pos, alert.probability)
+        bound = self.hull.take(cov_pos[:2, :2], radius)
+        quantity = bound if alert.quantity == 'bound' else radius
+        ttu = time_to_threshold(model, self._forecast_kinematics(model, kin), self._horizons,
+                                alert, quantity)
+        raised = self.latch.judge(quantity, ttu)
+        variances = model.term_variances()
+        # sqrt(max(0, v)) of each at once (NaN and -0 to 0, as max would)
+        sigmas = np.sqrt(np.where(variances > 0.0, variances, 0.0)).tolist()
+        contributions = dict(zip(model.term_names, sigmas))
+        flags = tuple(sorted(self._flags))
+        self._flags = set()
+        grid = self.grid
+        return Snapshot(stamp_s=grid.model_time, elapsed_s=grid.model_time - grid.update_time,
+                        cov_pos=cov_pos, cov_att=cov_att, radius_m=radius,
+                        bound_m=bound, time_to_update_s=ttu, update_needed=raised,
+                        terms=contributions, heading_rad=kin.heading_rad,
+                        speed_mps=kin.speed_mps, flags=flags,
+                        linearisation=self._linearisation)

@@ -1,0 +1,115 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Consistency of a predicted budget against an INS output and reference fixes.
+
+At every reference epoch (an accepted fix while the budget runs) the INS
+output's horizontal error is its position minus the fix's, in metres east
+and north about the fix. The prediction for that error is the budget's
+horizontal covariance at the last publish tick before the fix was applied
+plus the fix's own covariance (the reference is noisy too). Two statistics:
+
+- containment: the fraction of epochs whose error lies within the predicted
+  radius at ``alert.probability`` (ideally that probability);
+- NEES ``d^T P^-1 d``: for a consistent prediction each is chi-square with 2
+  degrees of freedom, so the mean of ``N`` independent ones is ``chi2(2N)/N``
+  with expectation 2 and the 95 % interval ``chi2.ppf([0.025, 0.975], 2N) / N``.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from navprop_ros.core.frames.earth import radii_of_curvature
+from navprop_ros.core.statistics.probability import horizontal_radius
+
+__all__ = ['Epoch', 'ConsistencyResult', 'enu_offset', 'evaluate']
+
+
+@dataclass(frozen=True)
+class Epoch:
+    """One reference epoch.
+
+    Attributes
+    ----------
+    stamp_s : float
+        Fix time, s.
+    error_en : ndarray, shape (2,)
+        INS minus reference, east and north, m.
+    cov_pred : ndarray, shape (2, 2)
+        Budget covariance at the epoch plus the reference's, m^2.
+    """
+
+    stamp_s: float
+    error_en: np.ndarray
+    cov_pred: np.ndarray
+
+
+@dataclass(frozen=True)
+class ConsistencyResult:
+    """Containment and NEES over the epochs.
+
+    Attributes
+    ----------
+    epochs : int
+        Number of epochs used.
+    probability : float
+        The radius probability.
+    inside : int
+        Epochs within the predicted radius.
+    mean_nees : float
+        Mean NEES.
+    nees_interval : tuple of float
+        95 % interval of the mean NEES of a consistent prediction.
+    """
+
+    epochs: int
+    probability: float
+    inside: int
+    mean_nees: float
+    nees_interval: tuple[float, float]
+
+    @property
+    def containment(self) -> float:
+        """Fraction of epochs inside the radius."""
+        return self.inside / self.epochs if self.epochs else math.nan
+
+    def describe(self) -> str:
+        """Return the summary line."""
+        if not self.epochs:
+            return 'consistency: no reference epochs'
+        lo, hi = self.nees_interval
+        verdict = 'consistent' if lo <= self.mean_nees <= hi else \
+            ('optimistic' if self.mean_nees > hi else 'pessimistic')
+        return (f'consistency: {self.epochs} epochs; containment at '
+                f'{100 * self.probability:g}%: {100 * self.containment:.1f}% '
+                f'({self.inside}/{self.epochs}); mean NEES {self.mean_nees:.3f} '
+                f'(chi-square 2-dof expectation 2.000, 95% interval [{lo:.3f}, {hi:.3f}]: '
+                f'{verdict})')
+
+
+def enu_offset(lat_deg: float, lon_deg: float, ref_lat_deg: float,
+               ref_lon_deg: float) -> np.ndarray:
+    """Return east and north of a point from a reference point, m (local radii)."""
+    r_n, r_e = radii_of_curvature(math.radians(ref_lat_deg))
+    dlon = (lon_deg - ref_lon_deg + 180.0) % 360.0 - 180.0
+    return np.array([math.radians(dlon) * r_e * math.cos(math.radians(ref_lat_deg)),
+                     math.radians(lat_deg - ref_lat_deg) * r_n])
+
+
+def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
+    """Return containment and NEES statistics of the epochs."""
+    n = len(epochs)
+    if n == 0:
+        return ConsistencyResult(0, probability, 0, math.nan, (math.nan, math.nan))
+    inside = 0
+    nees = []
+    for epoch in epochs:
+        radius = horizontal_radius(epoch.cov_pred, probability)
+        if float(np.hypot(*epoch.error_en)) <= radius:
+            inside += 1
+        nees.append(float(epoch.error_en @ np.linalg.solve(epoch.cov_pred, epoch.error_en)))
+    # scipy.stats takes seconds to import: only the tools that evaluate epochs pay for it
+    from scipy.stats import chi2  # type: ignore[import-untyped]
+    lo, hi = chi2.ppf([0.025, 0.975], 2 * n) / n
+    return ConsistencyResult(n, probability, inside, float(np.mean(nees)), (float(lo), float(hi)))

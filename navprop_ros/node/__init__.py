@@ -1,0 +1,5 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The live node: a thin ROS shell around the pipeline."""
+
+__all__ = ['navprop_node']

@@ -1,0 +1,250 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The node's parameters: names, defaults, ranges, validation and loading.
+
+One schema serves the node (which declares each entry with a
+``ParameterDescriptor``) and the tools (which read the same
+``config/*.yaml`` files in the ``ros__parameters`` format). Datasheet units
+are in the names; :func:`engine_config` converts to SI. Nothing here imports
+rclpy.
+"""
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from navprop_ros.core.engine.config import AlertConfig, EngineConfig
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
+from navprop_ros.core.sensors.sources import SourceCoefficients
+from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
+from navprop_ros.core.sensors.units import DEG
+
+__all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
+           'read_params_file',
+           'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
+           'IGNORED', 'alert_config']
+
+NODE_NAME = 'navprop'
+#: the node's parameters (declared in :mod:`navprop_ros.core.sensors.parameters`)
+SCHEMA: tuple[Declaration, ...] = DECLARATIONS
+#: parameters every ROS node has; accepted and left to rclpy
+IGNORED = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def defaults() -> dict[str, Any]:
+    """Return every parameter's default, by name."""
+    return {spec.name: spec.default_value() for spec in SCHEMA}
+
+
+def validate(values: dict[str, Any]) -> dict[str, Any]:
+    """Check names, types, ranges and cross-parameter rules; fill in defaults.
+
+    The node (its overrides at start and every ``set_parameters``) and the
+    tools (a parameter file) judge their parameters with this function.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter values by dotted name; missing names take their default,
+        names in :data:`IGNORED` are left out.
+
+    Returns
+    -------
+    dict
+        The complete, coerced parameter set (integers given for floats are
+        floats).
+
+    Raises
+    ------
+    ConfigError
+        ``"<key>: <reason>"`` for the first offending key (in declaration
+        order; an unknown key first).
+    """
+    given = {k: v for k, v in values.items() if k not in IGNORED}
+    for name in sorted(given):
+        declaration(name)  # "<name>: unknown parameter"
+    merged = defaults()
+    merged.update(given)
+    out = {spec.name: spec.check(merged[spec.name]) for spec in SCHEMA}
+    check_rotation(np.array(out['triad.matrix']).reshape(3, 3), name='triad.matrix')
+    if out['fix.mode'] == 'filter' and out['model'] != 'full':
+        raise ConfigError("fix.mode: filter needs model: full; the report model only models a "
+                          "navigator that resets its position (fix.mode: reset)")
+    _check_frame_id(out['frame_id'])
+    if out['alert.warn_before_s'] > out['alert.lookahead_s']:
+        raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
+                          f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
+    return out
+
+
+#: the longest ``frame_id`` accepted, characters
+MAX_FRAME_ID_LENGTH = 256
+
+
+def _check_frame_id(frame_id: str) -> None:
+    """Refuse an empty, overlong or unprintable ``frame_id``."""
+    if not frame_id:
+        raise ConfigError('frame_id: empty; name the ENU frame of ~/covariance (e.g. map)')
+    if len(frame_id) > MAX_FRAME_ID_LENGTH:
+        raise ConfigError(f'frame_id: {len(frame_id)} characters, more than '
+                          f'{MAX_FRAME_ID_LENGTH}')
+    if not frame_id.isprintable() or any(c.isspace() for c in frame_id):
+        raise ConfigError(f'frame_id: {frame_id!r} holds whitespace or control characters')
+
+
+def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
+    """Return ``mat_bi``: IMU frame to body frame, from ``imu.mounting_rpy_deg``."""
+    roll, pitch, yaw = (float(v) * DEG for v in values['imu.mounting_rpy_deg'])
+    return mat_from_rpy(roll, pitch, yaw)
+
+
+#: FullModelConfig field -> parameter, beyond ``sources.<field>``
+_FULL_MODEL_FIELDS = {
+    'latitude_deg': 'position.latitude_deg', 'altitude_m': 'position.altitude_m',
+    'earth_rate': 'full.earth_rate', 'coriolis': 'full.coriolis',
+    'transport_rate': 'full.transport_rate', 'vertical_mode': 'vertical.mode',
+    'baro_sigma_m': 'vertical.baro_sigma_m', 'alignment_mode': 'alignment.mode',
+    'calibration_temperature_c': 'temperature.calibration_c',
+}
+
+
+def full_model_config(values: dict[str, Any]):
+    """Return the :class:`~navprop_ros.core.models.full_model.FullModelConfig` of the parameters.
+
+    Every ``sources.*`` parameter is the field of the same name; the others
+    are mapped by ``_FULL_MODEL_FIELDS``.
+    """
+    from navprop_ros.core.models.full_model import FullModelConfig
+    kwargs: dict[str, Any] = {field: values[name] for field, name in _FULL_MODEL_FIELDS.items()}
+    for spec in SCHEMA:
+        if spec.name.startswith('sources.'):
+            kwargs[spec.name.removeprefix('sources.')] = tuple(values[spec.name])
+    return FullModelConfig(**kwargs)
+
+
+def alert_config(values: dict[str, Any]) -> AlertConfig:
+    """Return the :class:`~navprop_ros.core.engine.config.AlertConfig` of validated parameters."""
+    return AlertConfig(**{name.removeprefix('alert.'): value for name, value in values.items()
+                          if name.startswith('alert.')})
+
+
+def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
+    """Build the engine's SI configuration from validated parameters.
+
+    ``model: full`` builds :class:`~navprop_ros.core.models.full_model.FullModel`,
+    linearised where the engine says (``position.*`` or the first fix),
+    unless a ``model_factory`` is given.
+    """
+    mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
+    if model_factory is None and values['model'] == 'full':
+        from navprop_ros.core.models.full_model import FullModel
+        config = full_model_config(values)
+
+        def model_factory(kin, where):
+            at = replace(config, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
+            return FullModel(at, mat_bs, kin)
+    coefficients = SourceCoefficients.from_datasheet(
+        misalignment_arcsec=values['sources.misalignment_arcsec'],
+        accel_bias_ug=values['sources.accel_bias_ug'],
+        accel_scale_factor_ppm=values['sources.accel_scale_factor_ppm'],
+        gyro_bias_dph=values['sources.gyro_bias_dph'],
+        initial_velocity_mps=values['sources.initial_velocity_mps'])
+    alert = alert_config(values)
+    return EngineConfig(coefficients=coefficients, mat_bs=mat_bs, alert=alert,
+                        model_factory=model_factory,
+                        publish_rate_hz=values['publish_rate_hz'],
+                        substeps=int(values['propagation_substeps']),
+                        fix_default_sigma_m=values['fix.default_sigma_m'],
+                        fix_mode=values['fix.mode'],
+                        max_dt_s=values['max_dt_s'], speed_hold_s=values['speed.hold_s'],
+                        speed_max_mps=values['speed.max_mps'], mat_bi=mounting_matrix(values),
+                        heading_from_imu=values['heading.source'] == 'imu',
+                        max_future_s=values['max_future_s'],
+                        imu_max_rate_rps=values['imu.max_rate_rps'],
+                        imu_max_force_mps2=values['imu.max_force_mps2'],
+                        fix_min_sigma_m=values['fix.min_sigma_m'],
+                        latitude_deg=values['position.latitude_deg'],
+                        altitude_m=values['position.altitude_m'])
+
+
+def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_yaml_mapping(path: Path, *, what: str, expected: str,
+                      error: type[Exception] = ConfigError) -> dict[str, Any]:
+    """Read a YAML file with the safe loader; it must hold a mapping.
+
+    Raises
+    ------
+    error
+        ``"<path>: cannot read <what>: ..."`` or ``"<path>: expected <expected>"``.
+    """
+    try:
+        tree = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise error(f'{path}: cannot read {what}: {exc}') from None
+    if not isinstance(tree, dict):
+        raise error(f'{path}: expected {expected}')
+    return tree
+
+
+def read_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Return the parameters a ``ros__parameters`` YAML file sets, by dotted name.
+
+    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
+    that order. Nothing is checked but the file's shape (see
+    :func:`load_params_file`).
+
+    Raises
+    ------
+    ConfigError
+        With the file name.
+    """
+    tree = read_yaml_mapping(path, what='parameters',
+                             expected='a mapping of node names to ros__parameters')
+    values: dict[str, Any] = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        section = tree.get(key)
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            values.update(_flatten(section['ros__parameters']))
+            found = True
+    if not found:
+        raise ConfigError(f"{path}: no '{node_name}: ros__parameters:' section")
+    return values
+
+
+def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
+
+    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
+    that order.
+
+    Raises
+    ------
+    ConfigError
+        With the file name and the offending key.
+    """
+    values = read_params_file(path, node_name=node_name)
+    try:
+        return validate(values)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+
+
+if __name__ == '__main__':
+    # the README's parameter table: python -m navprop_ros.pipeline.params
+    from navprop_ros.core.sensors.parameters import markdown_table
+    print(markdown_table())

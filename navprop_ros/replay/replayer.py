@@ -1,0 +1,429 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The offline replay of one bag: its messages through the node's pipeline, in log-time order.
+
+:class:`Replayer` feeds every message of a routed input topic to
+:class:`~navprop_ros.pipeline.routing.InputRouter` (the node's router and engine,
+built by :mod:`navprop_ros.pipeline.build` as the node builds them) with the bag's
+log time as the receive time,
+accounts for each message from the :class:`~navprop_ros.core.engine.results.FeedResult`
+it gets back, pairs reference fixes with the INS output
+(:mod:`navprop_ros.pipeline.reference`) and hands every snapshot to its sinks
+(the output writers of :mod:`navprop_ros.replay.outputs`).
+
+Consecutive CDR IMU messages are decoded and fed as arrays: the same numbers
+as one by one (test_replay checks), several times faster. Inputs without a
+header, taken at the engine's clock, go inside the run where they arrived
+(:class:`~navprop_ros.core.engine.interleave.Interleaved`); any other input ends
+the run.
+"""
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast, Protocol, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.messages.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
+from navprop_ros.core.engine.config import ModelFactory
+from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.engine.interleave import Interleaved
+from navprop_ros.core.engine.results import FeedResult, Snapshot
+from navprop_ros.messages.diagnostics import latitude_text
+from navprop_ros.pipeline.build import build_pipeline, load_parameters, Pipeline
+from navprop_ros.pipeline.routing import Router
+from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
+                                    TYPESTORE)
+from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, evaluate
+from navprop_ros.errors import NoHeadingError, ParamsError
+from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
+
+__all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
+           'load_params', 'tool_pipeline']
+
+#: IMU messages decoded and fed at once, at most
+BATCH = 4096
+#: what a message that cannot be converted raises
+_CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
+_FLOAT64 = 'std_msgs/msg/Float64'
+_Float64 = TYPESTORE.types[_FLOAT64]
+
+
+def load_params(path: Path | None) -> dict[str, Any]:
+    """Return validated parameters from a file (or the defaults); ParamsError if bad."""
+    try:
+        return load_parameters(path)
+    except ConfigError as exc:
+        raise ParamsError(f'parameters: {exc}') from None
+
+
+def tool_pipeline(params: dict[str, Any], *,
+                  model_factory: ModelFactory | None = None) -> Pipeline:
+    """Return :func:`~navprop_ros.pipeline.build.build_pipeline` of ``params``.
+
+    Raises ParamsError if they are bad.
+    """
+    try:
+        return build_pipeline(params, model_factory=model_factory)
+    except ConfigError as exc:
+        raise ParamsError(f'parameters: {exc}') from None
+
+
+class SnapshotSink(Protocol):
+    """Where the replay's snapshots go (a CSV series, an output bag)."""
+
+    def write(self, snap: Snapshot) -> None:
+        """Take one snapshot."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplayResult:
+    """What a replay of one bag did (picklable, for the process pool).
+
+    Attributes
+    ----------
+    bag : str
+        Bag path.
+    out_dir : str
+        Output directory.
+    read : int
+        Input messages read (routed topics).
+    processed : int
+        Messages the engine accepted.
+    rejected : Counter
+        Rejected messages by ``<input>.<reason>``.
+    snapshots : int
+        Snapshots (publish ticks) written.
+    counters : dict
+        The engine's counters.
+    consistency : ConsistencyResult or None
+        When the bag has a reference.
+    stopped : str or None
+        Where a truncated or corrupt bag stopped.
+    interrupted : bool
+        Ctrl-C stopped the replay.
+    line : str
+        The one-line summary.
+    reference_read : int
+        INS output messages read.
+    model : str
+        The ``model`` parameter.
+    latitude : str
+        Where the model was linearised at the last alignment
+        (:func:`~navprop_ros.messages.diagnostics.latitude_text`); empty if it never
+        aligned.
+    """
+
+    bag: str
+    out_dir: str
+    read: int = 0
+    processed: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+    snapshots: int = 0
+    counters: dict[str, int] = field(default_factory=dict)
+    consistency: ConsistencyResult | None = None
+    stopped: str | None = None
+    interrupted: bool = False
+    line: str = ''
+    reference_read: int = 0
+    model: str = ''
+    latitude: str = ''
+
+
+@dataclass(frozen=True, kw_only=True)
+class BagInputs:
+    """The bag's topics for the router's roles.
+
+    Attributes
+    ----------
+    topics : dict
+        Role to topic (after remapping), present in the bag or not.
+    by_topic : dict
+        Topic in the bag to the roles it feeds.
+    ins_topic : str
+        The INS output's topic.
+    with_reference : bool
+        The bag has reference fixes and the INS output.
+    """
+
+    topics: dict[str, str]
+    by_topic: dict[str, list[str]]
+    ins_topic: str
+    with_reference: bool
+
+    @property
+    def read_topics(self) -> set[str]:
+        """Return the topics read: the routed ones and the INS output with a reference."""
+        return set(self.by_topic) | ({self.ins_topic} if self.with_reference else set())
+
+
+def _check_heading(bag: Bag, topics: dict[str, str], source: str) -> None:
+    if source not in ('topic', 'odom'):
+        return
+    role = 'heading' if source == 'topic' else 'odom'
+    if topics[role] not in bag.topics:
+        raise NoHeadingError(
+            f'{bag.path}: no heading: heading.source is {source} but topic '
+            f'{topics[role]} is not in the bag; set heading.source: imu (IMU '
+            f'orientation) or --remap {role}:=TOPIC')
+
+
+def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
+               remaps: dict[str, str]) -> BagInputs:
+    """Check the bag against the router's roles; return its topics.
+
+    Raises
+    ------
+    ToolError
+        A remapped topic missing, a type mismatch, no IMU, no heading.
+    """
+    roles = router.roles()
+    topics = role_topics(roles, remaps)
+    check_roles(bag, topics, remapped=set(remaps) & set(roles))
+    _check_heading(bag, topics, params['heading.source'])
+    ins_topic = remaps.get('ins', EXTRA_NAMES['ins'])
+    with_reference = ins_topic in bag.topics and topics['fix'] in bag.topics
+    if with_reference:
+        check_roles(bag, {'ins': ins_topic}, remapped=(),
+                    expected={'ins': 'sensor_msgs/msg/NavSatFix'})
+    return BagInputs(topics=topics, by_topic=roles_by_topic(topics, bag.topics),
+                     ins_topic=ins_topic, with_reference=with_reference)
+
+
+class _ImuRun:
+    """IMU messages waiting to be fed as one batch, with the headerless inputs among them."""
+
+    def __init__(self) -> None:
+        self.raws: list[bytes] = []
+        self.log_ns: list[int] = []
+        self.interleaved: list[tuple[int, int, float]] = []
+
+    def __len__(self) -> int:
+        return len(self.raws)
+
+    def add(self, raw: bytes, t_ns: int) -> None:
+        self.raws.append(raw)
+        self.log_ns.append(t_ns)
+
+    def clear(self) -> None:
+        self.raws.clear()
+        self.log_ns.clear()
+        self.interleaved.clear()
+
+
+class Replayer:
+    """Feed one open bag through the node's pipeline.
+
+    Parameters
+    ----------
+    bag : Bag
+        The open bag.
+    pipeline : Pipeline
+        The engine, its router and the validated parameters they were built
+        from (:func:`tool_pipeline`).
+    remaps : dict
+        Name to topic (:func:`navprop_ros.bags.bagio.parse_remaps`).
+    sinks : sequence of SnapshotSink
+        Every snapshot is written to each, in order.
+    batch_imu : bool
+        Decode and feed runs of IMU messages as arrays (False: one by one,
+        as the node does; the results are identical).
+    router : Router, optional
+        Feed through this router instead of the pipeline's (the replay's
+        :class:`~navprop_ros.pipeline.position.PositionTap` wraps the pipeline's).
+
+    Raises
+    ------
+    ToolError
+        For a bad topic or type (before anything is fed).
+    """
+
+    def __init__(self, bag: Bag, pipeline: Pipeline, remaps: dict[str, str],
+                 sinks: Sequence[SnapshotSink], *, batch_imu: bool = True,
+                 router: Router | None = None) -> None:
+        self.bag = bag
+        self.engine = pipeline.engine
+        self.router: Router = pipeline.router if router is None else router
+        self.params = pipeline.params
+        self.inputs = bag_inputs(bag, self.router, self.params, remaps)
+        self.sinks = list(sinks)
+        self.read = self.processed = self.reference_read = 0
+        self.rejected: Counter[str] = Counter()
+        self.fix_times: list[float] = []
+        self.fixes: list[tuple[FixRecord, Snapshot | None]] = []
+        self.ins = InsTrack()
+        self.last_snap: Snapshot | None = None
+        by_topic = self.inputs.by_topic
+        self.imu_topic = self.inputs.topics['imu']
+        self.fast_imu = batch_imu and not bag.is_ros1 and by_topic.get(self.imu_topic) == ['imu']
+        self.headerless = {t for t, roles in by_topic.items()
+                           if self.router.use_header and roles and all(
+                               r in ('heading', 'speed') for r in roles)}
+        self._run = _ImuRun()
+
+    @property
+    def total(self) -> int:
+        """Return the number of messages on the routed topics."""
+        return sum(self.bag.topics[t].count for t in self.inputs.by_topic)
+
+    # -- feeding ---------------------------------------------------------------------
+    def _emit(self, snaps: Sequence[Snapshot]) -> None:
+        for snap in snaps:
+            for sink in self.sinks:
+                sink.write(snap)
+        if snaps:
+            self.last_snap = snaps[-1]
+
+    def _account(self, fed: FeedResult, inputs: int) -> None:
+        self.read += inputs
+        self.processed += fed.accepted
+        self.rejected.update(fed.rejected)
+
+    def _feed(self, role: str, msg, receive: float) -> FeedResult:
+        try:
+            return self.router.feed(role, msg, receive)
+        except _CONVERSION_ERRORS as exc:
+            return self.engine.reject(role, 'conversion_error', str(exc))
+
+    def _handle(self, topic: str, t_ns: int, msg) -> list[Snapshot]:
+        """Feed one message to each role its topic has; return the snapshots."""
+        if topic == self.inputs.ins_topic and topic not in self.inputs.by_topic:
+            self.ins.add(t_ns, msg)
+            self.reference_read += 1
+            return []
+        receive = t_ns * 1e-9
+        out: list[Snapshot] = []
+        for role in self.inputs.by_topic[topic]:
+            was_started = self.engine.started
+            fed = self._feed(role, msg, receive)
+            self._account(fed, 1)
+            if fed.accepted and role == 'fix':
+                self._on_fix(msg, receive, was_started,
+                             fed.snapshots[-1] if fed.snapshots else
+                             (out[-1] if out else self.last_snap))
+            out += fed.snapshots
+        return out
+
+    def _on_fix(self, msg, receive: float, was_started: bool, pre: Snapshot | None) -> None:
+        """Record an accepted fix, with the budget just before it when there is a reference."""
+        self.fix_times.append(receive)
+        if was_started and self.inputs.with_reference:
+            self.fixes.append((fix_record(msg, receive, self.engine.config.fix_default_sigma_m),
+                               pre))
+
+    def _interleave(self, topic: str, msg) -> None:
+        for role in self.inputs.by_topic[topic]:
+            try:
+                self._run.interleaved.append((len(self._run), *self.router.interleaved_value(
+                    role, msg)))
+            except _CONVERSION_ERRORS as exc:
+                self._account(self.engine.reject(role, 'conversion_error', str(exc)), 1)
+
+    def _float64(self, raw: bytes) -> Any:
+        """Deserialise a ``Float64``: its double read directly from little-endian CDR."""
+        value = decode_float64_value_cdr(raw)
+        if value is None:
+            return self.bag.deserialize(raw, _FLOAT64)
+        return _Float64(data=value)
+
+    def flush(self) -> None:
+        """Feed the pending IMU run, with the headerless inputs among it."""
+        run = self._run
+        if not len(run):
+            return
+        batch = decode_imu_cdr(run.raws)
+        if batch is None:  # not one CDR layout: deserialised one by one
+            batch = ImuBatch.from_messages(
+                [self.bag.deserialize(raw, 'sensor_msgs/msg/Imu') for raw in run.raws])
+        receive_s = cast(NDArray[np.float64], np.array(run.log_ns, dtype=np.int64) * 1e-9)
+        fed = self.router.feed_imu_batch(batch, receive_s, Interleaved.of(run.interleaved))
+        self._account(fed, len(batch) + len(run.interleaved))
+        self._emit(fed.snapshots)
+        run.clear()
+
+    def step(self, topic: str, msgtype: str, t_ns: int, raw: bytes) -> None:
+        """Take one raw message of the bag, in log-time order."""
+        if self.fast_imu and topic == self.imu_topic:
+            self._run.add(raw, t_ns)
+            if len(self._run) >= BATCH:
+                self.flush()
+        elif len(self._run) and topic in self.headerless and \
+                msgtype == _FLOAT64 and math.isfinite(self.engine.now):
+            self._interleave(topic, self._float64(raw))
+        else:
+            self.flush()
+            self._emit(self._handle(topic, t_ns, self.bag.deserialize(raw, msgtype)))
+
+    def run(self, *, progress: bool = False) -> bool:
+        """Feed the whole bag; return False when Ctrl-C stopped it (what was fed counts)."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=self.total, unit='msg', desc=Path(self.bag.path).name, leave=False)
+        try:
+            self._feed_all(bar)
+            self.flush()
+        except KeyboardInterrupt:
+            return False
+        finally:
+            if bar is not None:
+                bar.close()
+        return True
+
+    def _feed_all(self, bar: Any) -> None:
+        """Take every message of the bag, as :meth:`step` does; IMU runs are gathered by part."""
+        imu_topic = self.imu_topic if self.fast_imu else None
+        step = self.step
+        for part in self.bag.raw_parts(self.inputs.read_topics, imu_topic):
+            start = 0
+            for k, (topic, msgtype, t_ns, raw) in part.others:
+                if k > start:
+                    self._gather(part.raws, part.times, start, k)
+                    start = k
+                step(topic, msgtype, t_ns, raw)
+            self._gather(part.raws, part.times, start, len(part.raws))
+            if bar is not None:
+                bar.update(self.read - bar.n)
+
+    def _gather(self, raws: list[bytes], times: list[int], start: int, stop: int) -> None:
+        """Add IMU messages ``[start, stop)`` to the run, fed every :data:`BATCH` messages."""
+        run = self._run
+        while start < stop:
+            take = min(stop, start + BATCH - len(run.raws))
+            run.raws += raws[start:take]
+            run.log_ns += times[start:take]
+            start = take
+            if len(run.raws) >= BATCH:
+                self.flush()
+
+    # -- results -----------------------------------------------------------------------
+    def epochs(self) -> list[Epoch]:
+        """Pair each fix with the INS output at its time and the budget just before it."""
+        out = []
+        period = 1.0 / self.params['publish_rate_hz']
+        for fix, snap in self.fixes:
+            if snap is None or fix.stamp_s - snap.stamp_s > period + 1e-6:
+                continue
+            error = self.ins.error_at(fix)
+            if error is not None:
+                out.append(Epoch(fix.stamp_s, error, snap.cov_pos[:2, :2] + fix.cov_m2[:2, :2]))
+        return out
+
+    def result(self, bag_path: Path, out_dir: Path, snapshots: int, *,
+               interrupted: bool) -> ReplayResult:
+        """Return the accounting (``line`` is left to the caller)."""
+        stopped = self.bag.stopped
+        latitude = '' if self.last_snap is None else latitude_text(self.last_snap.linearisation)
+        consistency = evaluate(self.epochs(), self.params['alert.probability']) \
+            if self.inputs.with_reference else None
+        return ReplayResult(bag=str(bag_path), out_dir=str(out_dir), read=self.read,
+                            processed=self.processed, rejected=Counter(self.rejected),
+                            snapshots=snapshots,
+                            counters=dict(sorted(self.engine.counters.items())),
+                            consistency=consistency,
+                            stopped=None if stopped is None else stopped.describe(),
+                            interrupted=interrupted, reference_read=self.reference_read,
+                            model=self.params['model'], latitude=latitude)

@@ -1,0 +1,158 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""navprop-outages: the mechanisation against an exact trajectory, the real rover, refusals."""
+
+import contextlib
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navprop_ros.core.truth.strapdown import generate_trajectory, Leg
+from navprop_ros.bags.imu_read import ImuSeries
+from navprop_ros.cli.outages import (main as outages_main, mechanise, predict, Reference,
+                                     TransitionPool)
+from navprop_ros.replay.replayer import load_params
+from navprop_ros.cli.simulate import main as simulate_main
+
+ROOT = Path(__file__).resolve().parents[2]
+ROVER = ROOT / 'test' / 'data' / 'rover_slice'
+PARAMS = ROOT / 'config' / 'rover_datasheet.yaml'
+STATIC = ROOT / 'config' / 'scenarios' / 'static_mems.yaml'
+RATE = 100.0
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = outages_main([str(a) for a in argv])
+    return status, out.getvalue(), err.getvalue()
+
+
+def _exact(with_orientation: bool):
+    """Return an exact level trajectory (straight, a turn, an acceleration) and its IMU."""
+    traj = generate_trajectory([Leg(12.0), Leg(10.0, turn_rate_dps=4.0),
+                                Leg(8.0, accel_mps2=0.2)], dt_s=1.0 / RATE, lat_deg=45.5,
+                               heading_deg=30.0, speed_mps=5.0)
+    n = traj.dtheta_b.shape[0]
+    yaw = 0.5 * math.pi - traj.heading_rad[:n]
+    quat = np.stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
+    imu = ImuSeries(t=traj.time_s[:n], omega=traj.dtheta_b * RATE, force=traj.dv_b * RATE,
+                    quaternion=quat, has_quaternion=np.full(n, with_orientation), topic='/imu')
+    _, _, _, r_n, r_e = __import__('navprop_ros.core.truth.strapdown', fromlist=['earth_terms']) \
+        .earth_terms(np.asarray(traj.lat[0]), np.asarray(0.0), np.zeros(3))
+    pos = np.stack([(traj.lon - traj.lon[0]) * r_e * math.cos(traj.lat[0]),
+                    (traj.lat - traj.lat[0]) * r_n, traj.alt - traj.alt[0]], axis=1)
+    ref = Reference(t=traj.time_s, pos=pos, cov=np.zeros((traj.time_s.size, 2, 2)),
+                    vel=traj.vel, heading=traj.heading_rad % (2 * math.pi),
+                    lat0_rad=float(traj.lat[0]), lon0_rad=float(traj.lon[0]),
+                    alt0_m=float(traj.alt[0]), kind='odom', topic='/odom')
+    return imu, ref
+
+
+def test_mechanisation_reproduces_an_exact_trajectory():
+    """With the true orientation the navigator follows the exact trajectory to 1 mm."""
+    imu, ref = _exact(with_orientation=True)
+    errors = mechanise(imu, ref, np.array([1.0, 9.0, 15.0]), 10.0, np.eye(3))
+    assert np.max(np.abs(errors)) < 1e-3
+
+
+def test_levelling_alone_errs_only_by_what_it_reads_as_tilt():
+    """Levelled from the accelerometers the only error is Coriolis read as tilt (< 5 cm)."""
+    imu, ref = _exact(with_orientation=False)
+    errors = mechanise(imu, ref, np.array([1.0, 9.0, 15.0]), 10.0, np.eye(3))
+    assert np.max(np.hypot(errors[..., 0], errors[..., 1])) < 0.05
+
+
+def test_prediction_carries_the_parameter_files_initial_velocity_error():
+    """sources.initial_velocity_mps adds (dv sin(ws t) / ws)^2 per level axis to the budget.
+
+    The navigator starts each outage with the reference's velocity, whose
+    error is the parameter file's 1-sigma; the difference of two predictions
+    is that term alone (east 0.2, north 0.1 m/s; ``ws`` written out).
+    """
+    imu, ref = _exact(with_orientation=True)
+    params = load_params(PARAMS)
+    base = predict({**params, 'sources.initial_velocity_mps': [0.0, 0.0, 0.0]}, imu, ref,
+                   9.0, 10.0)
+    moved = predict({**params, 'sources.initial_velocity_mps': [0.2, 0.1, 0.0]}, imu, ref,
+                    9.0, 10.0)
+    t = np.arange(1.0, 11.0)
+    ws = math.sqrt(9.80665 / 6.371e6)
+    grow = (np.sin(ws * t) / ws) ** 2
+    diff = moved - base
+    np.testing.assert_allclose(diff[:, 0, 0], 0.04 * grow, rtol=1e-3)
+    np.testing.assert_allclose(diff[:, 1, 1], 0.01 * grow, rtol=1e-3)
+    # Coriolis turns the velocity error by 2 Omega sin(lat) t: a small correlation
+    assert np.all(np.abs(diff[:, 0, 1]) < 1e-3 * (diff[:, 0, 0] + diff[:, 1, 1]))
+
+
+def test_overlapping_outages_share_transitions_and_predict_the_same():
+    """A pool of shared transitions changes no number; later outages use the first's cache."""
+    imu, ref = _exact(with_orientation=True)
+    params = load_params(PARAMS)
+    alone = [predict(params, imu, ref, s, 10.0) for s in (1.0, 2.0, 3.0)]
+    pool = TransitionPool()
+    pooled = [predict(params, imu, ref, s, 10.0, pool=pool) for s in (1.0, 2.0, 3.0)]
+    for a, b in zip(alone, pooled):
+        np.testing.assert_array_equal(a, b)
+    assert pool.shared == 2  # the second and third outage used the first one's cache
+    other = TransitionPool()
+    predict({**params, 'sources.gyro_bias_dph': [1.0, 1.0, 1.0]}, imu, ref, 2.0, 10.0,
+            pool=other)
+    assert not other.donor.share_transitions(pool.donor)  # another system: not shared
+
+
+@pytest.fixture(scope='module')
+def rover_run(tmp_path_factory):
+    """navprop-outages on the real rover slice: 10-s outages every 10 s."""
+    out = tmp_path_factory.mktemp('outages') / 'out'
+    status, stdout, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/imu/data_raw',
+                                '--outage', 10, '--every', 10, '--out', out])
+    assert status == 0, err
+    return out, stdout
+
+
+def test_real_rover_outputs(rover_run):
+    """CSV rows per outage and second; radius holds the reference; summary and picture."""
+    out, stdout = rover_run
+    csv = np.genfromtxt(out / 'outages.csv', delimiter=',', names=True)
+    starts = np.unique(csv['start_s'])
+    assert starts.size >= 12 and np.allclose(np.diff(starts), 10.0, atol=0.01)
+    assert csv.size == starts.size * 10
+    assert np.all(csv['radius_m'] > csv['reference_radius_m'])
+    assert np.allclose(np.hypot(csv['error_east_m'], csv['error_north_m']), csv['error_m'],
+                       atol=2e-4)
+    # free-inertial MEMS on rough terrain: metres within 10 s, growing
+    ends = csv['error_m'][csv['outage_s'] == 10]
+    firsts = csv['error_m'][csv['outage_s'] == 1]
+    assert np.median(ends) > 10 * np.median(firsts)
+    assert 'containment at 0.95' in stdout and 'reference covariance is' in stdout
+    assert (out / 'summary.txt').read_text() == stdout
+    assert (out / 'outages.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_exit_2_without_imu(tmp_path):
+    """A missing IMU topic is named."""
+    status, _, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/none',
+                           '--out', tmp_path / 'o'])
+    assert status == 2 and 'no IMU' in err and '/none' in err
+
+
+def test_exit_2_without_outage_window(tmp_path):
+    """A 200-s outage does not fit a 150-s recording."""
+    status, _, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/imu/data_raw',
+                           '--outage', 200, '--out', tmp_path / 'o'])
+    assert status == 2 and 'no outage window fits' in err
+    assert not (tmp_path / 'o').exists()
+
+
+def test_exit_2_without_reference(tmp_path):
+    """An IMU-only bag (a static simulation) has no fix and no odom."""
+    bag = tmp_path / 'imu_only'
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert simulate_main([str(STATIC), '--out', str(bag), '--duration-scale', '0.005']) == 0
+    status, _, err = _run([bag, '--params', PARAMS, '--out', tmp_path / 'o'])
+    assert status == 2 and 'no reference' in err and '/fix' in err
