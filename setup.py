@@ -26,7 +26,7 @@ setup(
     maintainer_email='navprop@example.com',
     description='Online inertial-navigation error budgeting for ROS 2',
     license='Apache-2.0',
-    extras_require={'test': ['pytest', 'hypothesis', 'mpmath']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mpmath', 'mcap', 'mcap-ros2-support']},
     entry_points={
         'console_scripts': [
             'navprop-table = navprop_ros.cli.table:main_exit',
