@@ -407,8 +407,9 @@ class ImuErrors:
 
 def sample_imu_errors(config: 'FullModelConfig', n_runs: int,
                       rng: np.random.Generator) -> ImuErrors:
-    """Draw ``n_runs`` error sets from a
-    :class:`~navprop_ros.core.models.full_model.FullModelConfig`.
+    """Draw ``n_runs`` error sets from a full-model configuration.
+
+    ``config`` is a :class:`~navprop_ros.core.models.full_model.FullModelConfig`.
 
     Each random constant is Gaussian with the configured magnitude as sigma.
     The initial velocity error is drawn last and only when configured, so a
