@@ -1,10 +1,11 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""mypy over the package, as the lint tests run flake8 and pep257.
+"""mypy --strict over the whole package, as the lint tests run flake8 and pep257.
 
-The pure-numpy core is checked with ``--strict``; the rest (node, routing,
-tools) with mypy's defaults, imports without type information ignored
-(rclpy, rosbags and the message packages ship none).
+One run over everything: the core, the messages and pipeline, the bags,
+replay, simulation and evaluation libraries, the node and the programs. No
+configuration file and no cache, so the result depends on the sources and
+the pinned mypy alone.
 """
 
 from pathlib import Path
@@ -16,17 +17,10 @@ import pytest
 pytestmark = [pytest.mark.linter, pytest.mark.mypy]
 
 ROOT = Path(__file__).resolve().parents[1]
-_COMMON = ['--no-incremental', '--cache-dir', '/dev/null', '--config-file', '']
 
 
-def test_mypy_strict_core():
-    """navprop_ros/core/ type-checks under --strict with zero errors."""
-    stdout, stderr, status = api.run(['--strict', *_COMMON, str(ROOT / 'navprop_ros' / 'core')])
-    assert status == 0, f'mypy --strict navprop_ros/core:\n{stdout}{stderr}'
-
-
-def test_mypy_default_package():
-    """The whole of navprop_ros type-checks under mypy's defaults with zero errors."""
-    stdout, stderr, status = api.run(['--ignore-missing-imports', *_COMMON,
-                                      str(ROOT / 'navprop_ros')])
-    assert status == 0, f'mypy navprop_ros:\n{stdout}{stderr}'
+def test_mypy_strict_package():
+    """navprop_ros type-checks under --strict with zero errors."""
+    stdout, stderr, status = api.run(['--strict', '--no-incremental', '--cache-dir', '/dev/null',
+                                      '--config-file', '', str(ROOT / 'navprop_ros')])
+    assert status == 0, f'mypy --strict navprop_ros:\n{stdout}{stderr}'
