@@ -212,3 +212,50 @@ def test_checker_reports_same_rank_and_core_imports(tmp_path):
         import_graph.check_third_party(project))
     assert 'core.truth imports core.engine (same rank' in _report(
         import_graph.check_layers(project))
+
+
+# a file of the clean package replaced or added, the rule, and what its report says
+OTHER_FORMS = {
+    'monkeypatch.setattr(module, "_x")': (
+        {'test/node/test_other.py': '''
+             from navprop_ros.node import navprop_node
+
+
+             def test_it(monkeypatch):
+                 monkeypatch.setattr(navprop_node, '_Health', object)
+             '''},
+        'check_no_private_imports',
+        "test/node/test_other.py:5: node.test_other uses a private name: "
+        "setattr(navprop_node, '_Health')"),
+    'setattr("pkg.module._x")': (
+        {'test/node/test_other.py':
+            "def test_it(monkeypatch):\n"
+            "    monkeypatch.setattr('navprop_ros.node.navprop_node._Health', 1)\n"},
+        'check_no_private_imports',
+        "setattr('navprop_ros.node.navprop_node._Health')"),
+    'rclpy.impl': (
+        {'navprop_ros/node/navprop_node.py':
+            'from rclpy.impl.implementation_singleton import rclpy_implementation\n'},
+        'check_rclpy_private_api',
+        'navprop_ros/node/navprop_node.py:1: navprop_ros.node.navprop_node uses rclpy\'s '
+        'private API (from rclpy.impl.implementation_singleton import rclpy_implementation)'),
+    'self.__class__': (
+        {'navprop_ros/core/models/report.py':
+            'class A:\n    def f(self):\n        return self.__class__.f is A.f\n'},
+        'check_no_type_self_is',
+        'navprop_ros/core/models/report.py:3: navprop_ros.core.models.report: type(self).f is'),
+    'a folder outside the table': (
+        {'navprop_ros/extras/__init__.py': ''},
+        'check_layers',
+        'navprop_ros/extras/__init__.py:1: navprop_ros.extras is in no folder of the layer '
+        'table'),
+}
+
+
+@pytest.mark.parametrize('form', sorted(OTHER_FORMS))
+def test_checker_reports_other_forms(tmp_path, form):
+    """The string forms of a private name, rclpy.impl, ``self.__class__``, a new folder."""
+    added, rule, expected = OTHER_FORMS[form]
+    project = _write(tmp_path, {**CLEAN, **added})
+    found = _report(getattr(import_graph, rule)(project))
+    assert expected in found, found

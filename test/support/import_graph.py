@@ -59,6 +59,8 @@ RCLPY_ALLOWED = ('node', 'node.*', 'replay.live*', 'cli', 'cli.*')
 # the one module allowed to use rclpy's private API
 RCLPY_PRIVATE_MODULE = f'{PACKAGE}.node.rclpy_private'
 RCLPY_PRIVATE_ATTRS = ('take_message', '_parameter_overrides')
+# rclpy's internal modules without an underscore (the C extension is reachable through them)
+RCLPY_INTERNAL_MODULES = ('rclpy.impl',)
 
 
 @dataclass(frozen=True)
@@ -284,10 +286,8 @@ def folder_of(rel):
 def _layer_problem(src_rel, dst_rel):
     src_rank, src_key = folder_of(src_rel)
     dst_rank, dst_key = folder_of(dst_rel)
-    if src_rank is None:
-        return f'{src_rel or "(package)"} is in no folder of the layer table'
-    if dst_rank is None:
-        return f'imports {dst_rel}, which is in no folder of the layer table'
+    if src_rank is None or dst_rank is None:
+        return None  # reported once per module by check_layers
     if src_key == 'free':
         return None if dst_key == 'free' else f'a free module imports {dst_rel}'
     if dst_key in ('free', src_key) or dst_rank < src_rank:
@@ -303,6 +303,9 @@ def check_layers(project):
     """Report each import of a folder at the module's own rank or above it."""
     found = []
     for module in project.modules.values():
+        if folder_of(module.rel)[0] is None:
+            found.append(Violation(project.display(module), 1,
+                                   f'{module.name} is in no folder of the layer table'))
         seen = set()
         for edge in module.edges:
             if edge.target not in project.modules or edge.target == module.name:
@@ -390,8 +393,39 @@ def _dotted(node):
     return ''
 
 
+_ATTR_CALLS = ('getattr', 'setattr', 'delattr', 'hasattr')
+
+
+def _string_uses(project, module, bound):
+    """Yield ``getattr(mod, '_x')``, ``monkeypatch.setattr(mod, '_x', ..)`` and ``'pkg.mod._x'``."""
+    for node in ast.walk(module.tree):
+        if not isinstance(node, ast.Call) or not node.args:
+            continue
+        name = _dotted(node.func).rsplit('.', 1)[-1]
+        if name not in _ATTR_CALLS:
+            continue
+        first = node.args[0]
+        if isinstance(first, ast.Constant) and isinstance(first.value, str):
+            owner, _, attr = first.value.rpartition('.')
+            target = project.resolve(owner) if owner else ''
+            if target == owner and target and _private(attr) and target != module.name:
+                yield node.lineno, f'{name}({first.value!r}) (private name of {target})'
+            continue
+        head, _, rest = _dotted(first).partition('.')
+        if head not in bound or len(node.args) < 2:
+            continue
+        second = node.args[1]
+        target = '.'.join(filter(None, [bound[head], rest]))
+        if isinstance(second, ast.Constant) and isinstance(second.value, str) and \
+                _private(second.value) and target != module.name and \
+                (target in project.modules or target in project.local):
+            yield node.lineno, (f'{name}({_dotted(first)}, {second.value!r}) '
+                                f'(private name of {target})')
+
+
 def _private_uses(project, module):
     bound = _module_names(project, module)
+    yield from _string_uses(project, module, bound)
     for edge in module.edges:
         if edge.target and edge.target != module.name:
             for name in edge.names:
@@ -421,17 +455,21 @@ def check_no_private_imports(project):
 
 # ---------------------------------------------------------------- rclpy's private API
 
+def _rclpy_internal(dotted):
+    parts = dotted.split('.')
+    return parts[0] == 'rclpy' and (any(_private(p) for p in parts) or any(
+        _matches(dotted, internal) for internal in RCLPY_INTERNAL_MODULES))
+
+
 def _rclpy_private_uses(module):
     for node in ast.walk(module.tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
-                if alias.name.split('.')[0] == 'rclpy' and any(
-                        _private(p) for p in alias.name.split('.')):
+                if _rclpy_internal(alias.name):
                     yield node.lineno, f'import {alias.name}'
-        elif isinstance(node, ast.ImportFrom) and not node.level and node.module and \
-                node.module.split('.')[0] == 'rclpy':
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
             names = [a.name for a in node.names]
-            if any(_private(p) for p in node.module.split('.') + names):
+            if any(_rclpy_internal(f'{node.module}.{name}') for name in names):
                 yield node.lineno, f'from {node.module} import {", ".join(names)}'
         elif isinstance(node, ast.Attribute) and node.attr in RCLPY_PRIVATE_ATTRS:
             yield node.lineno, f'.{node.attr}'
@@ -457,10 +495,15 @@ def check_rclpy_private_api(project):
 # ---------------------------------------------------------------- subclass checks
 
 def _is_type_self_attr(node):
-    return (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Call)
-            and isinstance(node.value.func, ast.Name) and node.value.func.id == 'type'
-            and len(node.value.args) == 1 and isinstance(node.value.args[0], ast.Name)
-            and node.value.args[0].id == 'self')
+    """Tell whether ``node`` is ``type(self).attr`` or ``self.__class__.attr``."""
+    if not isinstance(node, ast.Attribute):
+        return False
+    owner = node.value
+    if isinstance(owner, ast.Call):
+        return (isinstance(owner.func, ast.Name) and owner.func.id == 'type'
+                and len(owner.args) == 1 and isinstance(owner.args[0], ast.Name)
+                and owner.args[0].id == 'self')
+    return _dotted(owner) == 'self.__class__'
 
 
 def check_no_type_self_is(project):
