@@ -194,6 +194,19 @@ def test_checker_reports_each_rule(tmp_path, rule):
     assert expected in found, found
 
 
+def test_checker_reports_every_rule_in_one_package(tmp_path):
+    """All the violations above in one package: each rule still reports its own."""
+    broken = dict(CLEAN)
+    for added, _ in BROKEN.values():
+        assert not set(added) & (set(broken) - set(CLEAN)), 'the cases must not overlap'
+        broken.update(added)
+    project = _write(tmp_path, broken)
+    for rule, (_, expected) in BROKEN.items():
+        found = _report(getattr(import_graph, rule)(project))
+        assert expected in found, (rule, found)
+    assert {rule for rule, _ in BROKEN.items()} == {c.__name__ for c in import_graph.CHECKS}
+
+
 def test_checker_reports_the_second_private_form(tmp_path):
     """``from module import _name`` is reported as well as ``module._name``."""
     project = _write(tmp_path, {**CLEAN, **BROKEN['check_no_private_imports'][0]})
