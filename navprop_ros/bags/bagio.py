@@ -8,7 +8,7 @@ types, and iterates the messages of chosen topics in log-time order,
 deserialised. Before rosbags sees a file its first bytes are checked, so that
 a zero-length file, a ROS 1 bag renamed ``.mcap``, or a storage plugin that
 does not match the content each give their own error
-(:mod:`navprop_ros.errors`).
+(:mod:`navprop_ros.bags.errors`).
 
 A bag cut short (a recording killed, a partial copy) is read without the
 index it lost, by a scan of what the file still holds
@@ -27,7 +27,7 @@ time and topic, the message count, the byte offset and the reason). A read
 error in the middle of any bag ends the iteration the same way, so a tool
 processes the prefix and still writes its outputs. A file cut before its
 header or schema, or with no connection record left, remains a
-:class:`~navprop_ros.errors.BagFormatError`.
+:class:`~navprop_ros.bags.errors.BagFormatError`.
 
 Topic names follow ROS: a relative name resolves in the root namespace
 (``imu`` is ``/imu``) and ``--remap NAME:=TOPIC`` replaces the name.
@@ -42,9 +42,10 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from navprop_ros.pipeline.routing import ROLES
-from navprop_ros.errors import (BagFormatError, BagNotFoundError, EmptyBagError, NoImuError,
-                                RemapError, RenamedBagError, StoragePluginError, TopicMissingError,
-                                TopicTypeError, UnknownMessageTypeError)
+from navprop_ros.bags.errors import (BagFormatError, BagNotFoundError, EmptyBagError,
+                                     NoImuError, RenamedBagError, StoragePluginError,
+                                     TopicMissingError, TopicTypeError, UnknownMessageTypeError)
+from navprop_ros.errors import RemapError
 from navprop_ros.bags.formats import MCAP_MAGIC, ROS1_MAGIC, SQLITE_MAGIC, TYPESTORE
 from navprop_ros.bags.mcap_chunks import chunk_reader, Part, RawMessage
 from navprop_ros.bags.salvage import McapScan, Ros1Scan, sqlite_is_cut, Sqlite3Scan

@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import decode_imu_cdr
 from navprop_ros.bags.bagio import Bag, check_roles, role_topics
-from navprop_ros.errors import NoImuError, ToolError
+from navprop_ros.bags.errors import NoImuError
+from navprop_ros.errors import ToolError
 from navprop_ros.bags.formats import MCAP_MAGIC
 from navprop_ros.bags.salvage.mcap import chunk_records
 

@@ -38,7 +38,8 @@ from navprop_ros.pipeline.routing import Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
 from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, evaluate
-from navprop_ros.errors import NoHeadingError, ParamsError
+from navprop_ros.bags.errors import NoHeadingError
+from navprop_ros.errors import ParamsError
 from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',

@@ -10,9 +10,10 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros import errors
+from navprop_ros.bags import errors
 from navprop_ros.bags.bagio import Bag, check_roles, parse_remaps, role_topics, TYPESTORE
 from navprop_ros.cli.simulate import load_scenario, simulate
+from navprop_ros.errors import RemapError
 
 ROOT = Path(__file__).resolve().parents[2]
 JACKAL = ROOT / 'bags' / 'jackal_imu_odom.bag'
@@ -151,9 +152,9 @@ def test_remaps():
                                                               'odom': '/odom'}
     assert role_topics(['imu', 'fix'], {'imu': '/imu/data'}) == {'imu': '/imu/data',
                                                                  'fix': '/fix'}
-    with pytest.raises(errors.RemapError, match='NAME:=TOPIC'):
+    with pytest.raises(RemapError, match='NAME:=TOPIC'):
         parse_remaps(['imu=/x'])
-    with pytest.raises(errors.RemapError, match="unknown name 'gyro'"):
+    with pytest.raises(RemapError, match="unknown name 'gyro'"):
         parse_remaps(['gyro:=/x'])
 
 

@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Reader as Reader1, Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from navprop_ros import errors
+from navprop_ros.bags import errors
 from navprop_ros.bags.bagio import Bag, TYPESTORE
 from navprop_ros.cli.replay import main
 from navprop_ros.cli.simulate import load_scenario, simulate

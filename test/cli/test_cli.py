@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from navprop_ros.cli.common import add_remap, error_status, parse_tool_args, tool_parser
-from navprop_ros.errors import BagNotFoundError, ToolError
+from navprop_ros.bags.errors import BagNotFoundError
+from navprop_ros.errors import ToolError
 from navprop_ros.cli.table import TableInputError
 
 ROOT = Path(__file__).resolve().parents[2]

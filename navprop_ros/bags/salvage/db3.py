@@ -8,7 +8,7 @@ from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
 
-from navprop_ros.errors import BagFormatError
+from navprop_ros.bags.errors import BagFormatError
 from navprop_ros.bags.formats import SQLITE_MAGIC, TYPESTORE
 
 __all__ = ['Sqlite3Scan', 'sqlite_is_cut']
