@@ -52,7 +52,7 @@ from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, pars
 from navprop_ros.errors import NoReferenceError, ToolError
 from navprop_ros.bags.imu_read import ImuSeries, imu_from_bag, series_from_pieces
 from navprop_ros.bags.output_dirs import safe_output_dir
-from navprop_ros.replay.replayer import load_params, tool_pipeline
+from navprop_ros.pipeline.build import load_params, tool_pipeline
 
 __all__ = ['main', 'main_exit', 'Reference', 'OutageRun', 'read_reference', 'run_outages',
            'outage_starts', 'summarise', 'NoWindowError', 'TransitionPool']

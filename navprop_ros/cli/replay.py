@@ -52,7 +52,8 @@ from navprop_ros.bags.output_dirs import output_dirs, safe_output_dir
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.replay.outputs import (BudgetSeries, OUTPUT_TOPICS, OutputBag, plot_budget,
                                         PlotSettings, summary_line, summary_text)
-from navprop_ros.replay.replayer import load_params, Replayer, ReplayResult, tool_pipeline
+from navprop_ros.pipeline.build import load_params, tool_pipeline
+from navprop_ros.replay.replayer import Replayer, ReplayResult
 
 __all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params',
            'OUTPUT_TOPICS', 'safe_output_dir', 'output_dirs']

@@ -37,21 +37,20 @@ from typing import Any
 import numpy as np
 import yaml
 
-from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration, si_factor
 from navprop_ros.core.models.report_model import ReportModel
 from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.sensors.sources import (DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients,
                                               TERM_NAMES)
-from navprop_ros.pipeline.params import engine_config, read_params_file, validate
+from navprop_ros.pipeline.params import engine_config, validate
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, parse_remaps, resolve_name,
                                     role_topics, roles_by_topic)
 from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
                                     tool_parser)
-from navprop_ros.errors import NoReferenceError, OutputPathError, ParamsError, ToolError
+from navprop_ros.errors import NoReferenceError, OutputPathError, ToolError
 from navprop_ros.pipeline.reference import fix_record, InsTrack
-from navprop_ros.replay.replayer import load_params, tool_pipeline
+from navprop_ros.pipeline.build import load_params, tool_pipeline
 
 __all__ = ['main', 'main_exit', 'collect', 'estimate', 'TuneResult', 'write_params']
 
@@ -70,24 +69,6 @@ class _RecordingModel(ReportModel):
         """Record the sensitivity, then reset as the report model does."""
         self.log.append(self.position_sensitivity()[:, :len(TERM_NAMES)].copy())
         super().reset_position(cov_pos_m2, mode=mode)
-
-
-def _report_params(path: Path | None) -> dict[str, Any]:
-    """Return the parameters of ``path`` with ``model: report`` (the model tuning fits).
-
-    A file that sets ``model: full`` is refused (ParamsError): its
-    coefficients would be fitted to another model than its own. Without
-    ``model`` in the file, tuning uses the report model (the default
-    ``model: full`` is not tuned).
-    """
-    params = load_params(path)
-    given = {} if path is None else read_params_file(path)
-    if given.get('model', 'report') != 'report':
-        raise ParamsError(f"{path}: model: tuning fits the report's model; set model: report")
-    try:
-        return validate(dict(params, model='report'))
-    except ConfigError as exc:
-        raise ParamsError(f'{path}: {exc}') from None
 
 
 def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
@@ -286,7 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         return main_outages(args)
     try:
         remaps = parse_remaps(args.remap)
-        params = _report_params(args.params)
+        # a file's coefficients are fitted to the report's model, never to another one
+        params = load_params(args.params, model='report',
+                             why="tuning fits the report's model")
         if args.out is not None and '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
         parts = [collect(bag, params, remaps, args.reference) for bag in args.bags]

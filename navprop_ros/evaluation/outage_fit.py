@@ -44,7 +44,7 @@ from navprop_ros.bags.imu_read import ImuSeries
 from navprop_ros.cli.outages import (load_run, mechanise, NoWindowError, OutageRun, outage_starts,
                                      predict, Reference, start_outage_engine, summarise,
                                      TransitionPool)
-from navprop_ros.cli.replay import load_params
+from navprop_ros.pipeline.build import load_params
 
 __all__ = ['split_starts', 'term_covariances', 'fit_scales', 'tuned_params', 'run_tune',
            'GROUP_PARAMS', 'OutageTune']

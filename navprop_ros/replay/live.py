@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.bags.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, TYPESTORE
-from navprop_ros.replay.replayer import tool_pipeline
+from navprop_ros.pipeline.build import tool_pipeline
 
 __all__ = ['publish_bags', 'to_ros2']
 

@@ -28,22 +28,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
-from navprop_ros.core.engine.config import ModelFactory
-from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.engine.interleave import Interleaved
 from navprop_ros.core.engine.results import FeedResult, Snapshot
 from navprop_ros.messages.diagnostics import latitude_text
-from navprop_ros.pipeline.build import build_pipeline, load_parameters, Pipeline
+from navprop_ros.pipeline.build import Pipeline
 from navprop_ros.pipeline.routing import Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
 from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, evaluate
 from navprop_ros.bags.errors import NoHeadingError
-from navprop_ros.errors import ParamsError
 from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
 
-__all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
-           'load_params', 'tool_pipeline']
+__all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH']
 
 #: IMU messages decoded and fed at once, at most
 BATCH = 4096
@@ -51,26 +47,6 @@ BATCH = 4096
 _CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
 _FLOAT64 = 'std_msgs/msg/Float64'
 _Float64 = TYPESTORE.types[_FLOAT64]
-
-
-def load_params(path: Path | None) -> dict[str, Any]:
-    """Return validated parameters from a file (or the defaults); ParamsError if bad."""
-    try:
-        return load_parameters(path)
-    except ConfigError as exc:
-        raise ParamsError(f'parameters: {exc}') from None
-
-
-def tool_pipeline(params: dict[str, Any], *,
-                  model_factory: ModelFactory | None = None) -> Pipeline:
-    """Return :func:`~navprop_ros.pipeline.build.build_pipeline` of ``params``.
-
-    Raises ParamsError if they are bad.
-    """
-    try:
-        return build_pipeline(params, model_factory=model_factory)
-    except ConfigError as exc:
-        raise ParamsError(f'parameters: {exc}') from None
 
 
 class SnapshotSink(Protocol):
@@ -224,7 +200,7 @@ class Replayer:
         The open bag.
     pipeline : Pipeline
         The engine, its router and the validated parameters they were built
-        from (:func:`tool_pipeline`).
+        from (:func:`~navprop_ros.pipeline.build.tool_pipeline`).
     remaps : dict
         Name to topic (:func:`navprop_ros.bags.bagio.parse_remaps`).
     sinks : sequence of SnapshotSink
