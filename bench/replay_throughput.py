@@ -8,7 +8,7 @@ minutes and once 2 hours long (1.44 M IMU messages), then for each bag, in a
 fresh subprocess so that the peak RSS is the run's own:
 
 - ``bare``: ``AnyReader`` + ``deserialize`` of every message of the bag;
-- ``replay``: :func:`navprop_ros.cli.replay.replay_bag` with its outputs.
+- ``replay``: :func:`navprop_ros.replay.run.replay_bag` with its outputs.
 
 Prints IMU messages per second of each, their ratio (target >= 0.7), the
 2-h replay time (target < 60 s) and the peak RSS of the 10-min and 2-h
@@ -86,7 +86,8 @@ def _child(mode: str, bag: str, out: str) -> None:
     if mode == 'bare':
         count = bare_read(Path(bag))
     else:
-        from navprop_ros.cli.replay import load_params, replay_bag
+        from navprop_ros.pipeline.build import load_params
+        from navprop_ros.replay.run import replay_bag
         params = load_params(None)
         t0 = time.perf_counter()
         result = replay_bag(Path(bag), params, {}, Path(out), write_outputs=True)

@@ -6,7 +6,7 @@ Offline (the default) each bag is read in log-time order and every message
 of a routed input topic goes through the node's own pipeline,
 :class:`~navprop_ros.pipeline.routing.InputRouter` into
 :class:`~navprop_ros.core.engine.budget.BudgetEngine`, with the same parameters
-file (:func:`navprop_ros.pipeline.params.load_params_file`) and the same remap syntax
+file (:func:`navprop_ros.pipeline.build.load_params`) and the same remap syntax
 (``--remap imu:=/imu/data``); the receive time is the bag's log time. Per bag
 it writes into ``--out`` (one subdirectory per bag when there are several):
 
@@ -38,105 +38,19 @@ Ctrl-C (the outputs of what was done are valid).
 import argparse
 import math
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
-from navprop_ros.pipeline.position import PositionTap, VehiclePosition
-from navprop_ros.bags.bagio import Bag, parse_remaps
+from navprop_ros.bags.bagio import parse_remaps
+from navprop_ros.bags.output_dirs import output_dirs
 from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
                                     split_ros_args, tool_parser)
-from navprop_ros.bags.output_dirs import output_dirs, safe_output_dir
-from navprop_ros.errors import OutputPathError, ToolError
-from navprop_ros.replay.outputs import (BudgetSeries, OUTPUT_TOPICS, OutputBag, plot_budget,
-                                        PlotSettings, summary_line, summary_text)
-from navprop_ros.pipeline.build import load_params, tool_pipeline
-from navprop_ros.replay.replayer import Replayer, ReplayResult
+from navprop_ros.errors import ToolError
+from navprop_ros.pipeline.build import load_params
+from navprop_ros.replay.run import replay_bags, ReplayJob
 
-__all__ = ['main', 'main_exit', 'replay_bag', 'ReplayResult', 'load_params',
-           'OUTPUT_TOPICS', 'safe_output_dir', 'output_dirs']
+__all__ = ['main', 'main_exit']
 
 
-# -- one bag -----------------------------------------------------------------------------
-def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition) -> OutputBag:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputPathError(f'--out {out_dir}: cannot create the directory: '
-                              f'{exc.strerror}') from None
-    return OutputBag(out_dir / 'outputs', params['frame_id'],
-                     threshold_m=params['alert.threshold_m'],
-                     quantity=params['alert.quantity'], position=position)
-
-
-def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
-               *, params_name: str = 'defaults', progress: bool = False,
-               write_outputs: bool = True, batch_imu: bool = True) -> ReplayResult:
-    """Replay one bag through the node's pipeline and write its outputs.
-
-    Parameters
-    ----------
-    bag_path : Path
-        The bag.
-    params : dict
-        Validated parameters.
-    remaps : dict
-        Name to topic (:func:`navprop_ros.bags.bagio.parse_remaps`).
-    out_dir : Path
-        Output directory (created).
-    params_name : str
-        Shown in the summary.
-    progress : bool
-        Show a tqdm progress bar.
-    write_outputs : bool
-        Write the bag, CSV, summary and plot (False for benchmarks).
-    batch_imu : bool
-        Decode and feed runs of IMU messages as arrays (False: one by one,
-        as the node does; the results are identical).
-
-    Returns
-    -------
-    ReplayResult
-        Accounting and figures.
-
-    Raises
-    ------
-    ToolError
-        For a bad bag, topic or type (before any output is written).
-    """
-    started = time.perf_counter()
-    pipeline = tool_pipeline(params)
-    position = VehiclePosition()  # the covariance pose follows odometry or fixes, as the node's
-    out_dir = Path(out_dir)
-    series = BudgetSeries()
-    with Bag(bag_path) as bag:
-        # the tap stands in for the router: accepted odometry and fixes move the position
-        replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu,
-                            router=PositionTap(pipeline.router, position))
-        outputs = _output_bag(out_dir, params, position) if write_outputs else None
-        if outputs is not None:
-            replayer.sinks.append(outputs)
-        try:
-            finished = replayer.run(progress=progress)
-        finally:
-            if outputs is not None:
-                outputs.close()
-        result = replayer.result(bag_path, out_dir, len(series.rows), interrupted=not finished)
-        start_s = bag.start_s
-    result = replace(result, line=summary_line(result, series, start_s))
-    if write_outputs:
-        (out_dir / 'budget.csv').write_text(series.csv())
-        (out_dir / 'summary.txt').write_text(
-            summary_text(result, bag_path, params_name, replayer.inputs, series,
-                         time.perf_counter() - started, start_s))
-        plot_budget(out_dir / 'budget.png', series, replayer.fix_times, Path(bag_path).name,
-                    PlotSettings.from_params(params, start_s))
-    return result
-
-
-# -- command line ------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
     parser = tool_parser('navprop-replay', __doc__, examples=[
         'navprop-replay bags/report_run --out out/demo',
@@ -155,13 +69,6 @@ def _parser() -> argparse.ArgumentParser:
                              'go to rclpy')
     parser.add_argument('--rate', type=float, default=1.0, help='--live: times real time')
     return parser
-
-
-def _job(args: tuple) -> ReplayResult | ToolError:
-    try:
-        return replay_bag(*args[:4], params_name=args[4], progress=args[5])
-    except ToolError as exc:
-        return exc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -187,15 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         return error_status('navprop-replay', exc)
     progress = sys.stderr.isatty()
     name = str(args.params) if args.params else 'defaults'
-    jobs = [(bag, params, remaps, d, name, progress and args.jobs == 1)
+    jobs = [ReplayJob(bag=bag, params=params, remaps=remaps, out_dir=d, params_name=name,
+                      progress=progress and args.jobs == 1)
             for bag, d in zip(args.bags, dirs)]
     status = 0
     try:
-        if args.jobs > 1 and len(jobs) > 1:
-            with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs))) as pool:
-                results = list(pool.map(_job, jobs))
-        else:
-            results = [_job(job) for job in jobs]
+        results = replay_bags(jobs, workers=args.jobs)
     except KeyboardInterrupt:
         print('navprop-replay: interrupted', file=sys.stderr)
         return 130

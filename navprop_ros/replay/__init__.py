@@ -1,5 +1,5 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""A bag through the engine: the replayer, its outputs, a bag fed to the live node."""
+"""A bag through the engine: the replayer, its outputs, runs of bags, the live node fed."""
 
-__all__ = ['live', 'outputs', 'replayer']
+__all__ = ['live', 'live_demo', 'outputs', 'replayer', 'run']

@@ -31,7 +31,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 
-from navprop_ros.cli.live_demo import stop_node
+from navprop_ros.replay.live_demo import stop_node
 from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.cli.simulate import load_scenario, simulate
 

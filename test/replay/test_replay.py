@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from navprop_ros.bags.bagio import TYPESTORE
-from navprop_ros.cli.replay import OUTPUT_TOPICS
+from navprop_ros.replay.outputs import OUTPUT_TOPICS
 from navprop_ros.cli.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -281,7 +281,8 @@ def test_rejections_counted(tmp_path):
 @pytest.mark.parametrize('case', ['sim', 'bad', 'jackal', 'mixed', 'big_endian'])
 def test_batched_imu_path_equals_message_by_message(case, sim_bag, tmp_path):
     """The replay's array path for IMU runs gives the node's one-by-one numbers, byte for byte."""
-    from navprop_ros.cli.replay import load_params, replay_bag
+    from navprop_ros.pipeline.build import load_params
+    from navprop_ros.replay.run import replay_bag
     params, remaps = load_params(None), {}
     if case == 'sim':
         bag = sim_bag
@@ -329,7 +330,8 @@ def test_full_model_replays_like_the_node(tmp_path):
     model's forecast costs ~0.1 s per tick, so the 12-min bag took 145 s here.
     """
     from navprop_ros.core.models.full_model import FULL_TERM_NAMES
-    from navprop_ros.cli.replay import load_params, replay_bag
+    from navprop_ros.pipeline.build import load_params
+    from navprop_ros.replay.run import replay_bag
     legs = [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 60.0},
             {'heading_deg': 120.0, 'speed_kt': 60.0, 'duration_s': 50.0}]
     bag = tmp_path / 'short4'

@@ -7,9 +7,9 @@ from pathlib import Path
 from rosbags.highlevel import AnyReader
 
 from navprop_ros.bags.bagio import Bag
-from navprop_ros.cli.replay import replay_bag
 from navprop_ros.pipeline.build import load_params, tool_pipeline
 from navprop_ros.replay.replayer import Replayer
+from navprop_ros.replay.run import replay_bag
 from navprop_ros.cli.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,0 +1,156 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The offline replay of bags with their outputs: what ``navprop-replay`` runs.
+
+:func:`replay_bag` feeds one bag through the node's pipeline
+(:class:`~navprop_ros.replay.replayer.Replayer`, the covariance pose moved by
+:class:`~navprop_ros.pipeline.position.PositionTap`) and writes its outputs
+(:mod:`navprop_ros.replay.outputs`): ``outputs/`` (an MCAP rosbag2 of the
+node's output topics), ``budget.csv``, ``summary.txt`` and ``budget.png``.
+:func:`replay_bags` runs several, in a process pool when asked, and returns
+each bag's result or its :class:`~navprop_ros.errors.ToolError`.
+"""
+
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from navprop_ros.bags.bagio import Bag
+from navprop_ros.errors import OutputPathError, ToolError
+from navprop_ros.pipeline.build import tool_pipeline
+from navprop_ros.pipeline.position import PositionTap, VehiclePosition
+from navprop_ros.replay.outputs import (BudgetSeries, OutputBag, plot_budget, PlotSettings,
+                                        summary_line, summary_text)
+from navprop_ros.replay.replayer import Replayer, ReplayResult
+
+__all__ = ['replay_bag', 'ReplayJob', 'replay_job', 'replay_bags']
+
+
+def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition) -> OutputBag:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f'--out {out_dir}: cannot create the directory: '
+                              f'{exc.strerror}') from None
+    return OutputBag(out_dir / 'outputs', params['frame_id'],
+                     threshold_m=params['alert.threshold_m'],
+                     quantity=params['alert.quantity'], position=position)
+
+
+def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
+               *, params_name: str = 'defaults', progress: bool = False,
+               write_outputs: bool = True, batch_imu: bool = True) -> ReplayResult:
+    """Replay one bag through the node's pipeline and write its outputs.
+
+    Parameters
+    ----------
+    bag_path : Path
+        The bag.
+    params : dict
+        Validated parameters.
+    remaps : dict
+        Name to topic (:func:`navprop_ros.bags.bagio.parse_remaps`).
+    out_dir : Path
+        Output directory (created).
+    params_name : str
+        Shown in the summary.
+    progress : bool
+        Show a tqdm progress bar.
+    write_outputs : bool
+        Write the bag, CSV, summary and plot (False for benchmarks).
+    batch_imu : bool
+        Decode and feed runs of IMU messages as arrays (False: one by one,
+        as the node does; the results are identical).
+
+    Returns
+    -------
+    ReplayResult
+        Accounting and figures.
+
+    Raises
+    ------
+    ToolError
+        For a bad bag, topic or type (before any output is written).
+    """
+    started = time.perf_counter()
+    pipeline = tool_pipeline(params)
+    position = VehiclePosition()  # the covariance pose follows odometry or fixes, as the node's
+    out_dir = Path(out_dir)
+    series = BudgetSeries()
+    with Bag(bag_path) as bag:
+        # the tap stands in for the router: accepted odometry and fixes move the position
+        replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu,
+                            router=PositionTap(pipeline.router, position))
+        outputs = _output_bag(out_dir, params, position) if write_outputs else None
+        if outputs is not None:
+            replayer.sinks.append(outputs)
+        try:
+            finished = replayer.run(progress=progress)
+        finally:
+            if outputs is not None:
+                outputs.close()
+        result = replayer.result(bag_path, out_dir, len(series.rows), interrupted=not finished)
+        start_s = bag.start_s
+    result = replace(result, line=summary_line(result, series, start_s))
+    if write_outputs:
+        (out_dir / 'budget.csv').write_text(series.csv())
+        (out_dir / 'summary.txt').write_text(
+            summary_text(result, bag_path, params_name, replayer.inputs, series,
+                         time.perf_counter() - started, start_s))
+        plot_budget(out_dir / 'budget.png', series, replayer.fix_times, Path(bag_path).name,
+                    PlotSettings.from_params(params, start_s))
+    return result
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplayJob:
+    """One bag to replay (picklable, for the process pool).
+
+    Attributes
+    ----------
+    bag : Path
+        The bag.
+    params : dict
+        Validated parameters.
+    remaps : dict
+        Name to topic.
+    out_dir : Path
+        Its output directory.
+    params_name : str
+        Shown in the summary.
+    progress : bool
+        Show a progress bar.
+    """
+
+    bag: Path
+    params: dict[str, Any]
+    remaps: dict[str, str]
+    out_dir: Path
+    params_name: str = 'defaults'
+    progress: bool = False
+
+
+def replay_job(job: ReplayJob) -> ReplayResult | ToolError:
+    """Replay one job's bag; return its result, or the bad input it found."""
+    try:
+        return replay_bag(job.bag, job.params, job.remaps, job.out_dir,
+                          params_name=job.params_name, progress=job.progress)
+    except ToolError as exc:
+        return exc
+
+
+def replay_bags(jobs: list[ReplayJob], *, workers: int = 1) -> list[ReplayResult | ToolError]:
+    """Replay every job, in order; ``workers`` processes when there are several jobs.
+
+    Returns
+    -------
+    list
+        Per job, its :class:`~navprop_ros.replay.replayer.ReplayResult` or
+        the :class:`~navprop_ros.errors.ToolError` that stopped it.
+    """
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            return list(pool.map(replay_job, jobs))
+    return [replay_job(job) for job in jobs]
