@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
+import yaml  # type: ignore[import-untyped]
 from rosbags.highlevel import AnyReader
 
 from navprop_ros.pipeline.routing import ROLES
@@ -335,7 +335,7 @@ class Bag:
     def __enter__(self) -> 'Bag':
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:

@@ -193,7 +193,7 @@ def imu_from_bag(bag: Bag, topic: str, *,
     msgtype = bag.topics[topic].msgtype
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped]
         bar = tqdm(total=bag.topics[topic].count, unit='msg', desc=bag.path.name, leave=False)
     for _, _, _, raw in bag.raw_messages({topic}):
         raws.append(raw)

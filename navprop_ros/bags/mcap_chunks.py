@@ -88,7 +88,7 @@ class Part:
         topic, msgtype = self.run or ('', '')
         out: list[RawMessage] = []
         start = 0
-        for k, msg in self.others + [(len(self.raws), None)]:  # type: ignore[list-item]
+        for k, msg in self.others + [(len(self.raws), None)]:
             out += [(topic, msgtype, t, raw) for t, raw in
                     zip(self.times[start:k], self.raws[start:k])]
             if msg is not None:

@@ -6,12 +6,18 @@ import mmap
 import struct
 from collections.abc import Collection, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 from navprop_ros.bags.errors import BagFormatError
 from navprop_ros.bags.formats import SQLITE_MAGIC, TYPESTORE
 
 __all__ = ['Sqlite3Scan', 'sqlite_is_cut']
+
+#: one value of an SQLite record
+_Value = int | float | str | bytes | None
+#: a messages row: ``rowid -> (timestamp, topic id, cell)``; no timestamp: an overflow page is
+#: missing
+_Row = tuple[int | None, int, int]
 
 _SQLITE_INT = {1: 1, 2: 2, 3: 3, 4: 4, 5: 6, 6: 8, 8: 0, 9: 0}
 _SQLITE_TEXT = {1: 'utf-8', 2: 'utf-16-le', 3: 'utf-16-be'}
@@ -19,7 +25,7 @@ _SQLITE_TEXT = {1: 'utf-8', 2: 'utf-16-le', 3: 'utf-16-be'}
 _DECODE_ERRORS = (IndexError, ValueError, struct.error, UnicodeDecodeError)
 
 
-def _varint(buf, pos: int) -> tuple[int, int]:
+def _varint(buf: bytes | mmap.mmap, pos: int) -> tuple[int, int]:
     """Return the SQLite varint at ``pos`` and the position after it."""
     value = 0
     for i in range(8):
@@ -137,9 +143,10 @@ class Sqlite3Scan:
 
     def _schema_roots(self) -> dict[str, int]:
         """Return the root pages of the tables named in the readable schema."""
-        roots = {}
+        roots: dict[str, int] = {}
         for _, values in self._table_rows(1):
-            if len(values) >= 4 and values[0] == 'table' and isinstance(values[3], int):
+            if len(values) >= 4 and values[0] == 'table' and isinstance(values[1], str) \
+                    and isinstance(values[3], int):
                 roots[values[1]] = values[3]
         if 'messages' not in roots or 'topics' not in roots:
             raise BagFormatError(f'{self.path}: cannot read the bag: the readable part of the '
@@ -147,11 +154,11 @@ class Sqlite3Scan:
                                  f'truncated or corrupt')
         return roots
 
-    def _message_rows(self) -> dict[int, tuple[int, int, int]]:
+    def _message_rows(self) -> dict[int, _Row]:
         """Return ``rowid -> (timestamp, topic_id, cell)`` from every intact leaf page."""
         buf = self._mm
         free = self._free_pages()
-        rows: dict[int, tuple[int, int, int]] = {}
+        rows: dict[int, _Row] = {}
         for page in range(2, self.complete + 1):
             base = (page - 1) * self.page_size
             if buf[base] != 0x0D or page in free:
@@ -160,9 +167,9 @@ class Sqlite3Scan:
                 rows.setdefault(rowid, row)
         return rows
 
-    def _page_messages(self, page: int, base: int) -> list:
+    def _page_messages(self, page: int, base: int) -> list[tuple[int, _Row]]:
         """Return the message rows of one leaf page ([] for another table's or a damaged one)."""
-        found = []
+        found: list[tuple[int, _Row]] = []
         for cell in self._cells(page):
             row = self._message(cell, base)
             if row is None:
@@ -171,9 +178,9 @@ class Sqlite3Scan:
         return found
 
     @staticmethod
-    def _leading_rows(rows: dict[int, tuple[int, int, int]]) -> tuple[list, int]:
+    def _leading_rows(rows: dict[int, _Row]) -> tuple[list[tuple[int, int, int, int]], int]:
         """Return the rows before the first missing one, in time order, and that rowid."""
-        kept = []
+        kept: list[tuple[int, int, int, int]] = []
         expect = min(rows, default=1)
         for rowid in sorted(rows):
             timestamp, topic_id, cell = rows[rowid]
@@ -251,15 +258,15 @@ class Sqlite3Scan:
         return (start + local <= len(self._mm)
                 and self._overflow_parts(size, local, overflow) is not None)
 
-    def _values(self, payload: bytes) -> list:
+    def _values(self, payload: bytes) -> list[_Value]:
         """Decode an SQLite record."""
         size, pos = _varint(payload, 0)
-        kinds = []
+        kinds: list[int] = []
         while pos < size:
             kind, pos = _varint(payload, pos)
             kinds.append(kind)
         pos = size
-        values: list = []
+        values: list[_Value] = []
         for kind in kinds:
             n = _serial_size(kind)
             if pos + n > len(payload) or kind in (10, 11):
@@ -279,10 +286,10 @@ class Sqlite3Scan:
             pos += n
         return values
 
-    def _table_rows(self, root: int) -> Iterator[tuple[int, list]]:
+    def _table_rows(self, root: int) -> Iterator[tuple[int, list[_Value]]]:
         """Yield ``(rowid, values)`` of a table, walking its b-tree over the pages present."""
         buf = self._mm
-        stack, seen = [root], set()
+        stack, seen = [root], set[int]()
         while stack:
             page = stack.pop()
             if page in seen or not self._present(page):
@@ -317,7 +324,15 @@ class Sqlite3Scan:
             trunk = following
         return free
 
-    def _message(self, cell: int, base: int, blob: bool = False):
+    @overload
+    def _message(self, cell: int, base: int,
+                 blob: Literal[False] = False) -> tuple[int, int | None, int] | None: ...
+
+    @overload
+    def _message(self, cell: int, base: int, blob: Literal[True]) -> bytes | None: ...
+
+    def _message(self, cell: int, base: int,
+                 blob: bool = False) -> tuple[int, int | None, int] | bytes | None:
         """Return ``(rowid, timestamp, topic id)`` of a messages row (the data if ``blob``).
 
         None if the cell does not have the messages table's shape; the
@@ -372,4 +387,6 @@ class Sqlite3Scan:
         for timestamp, _, topic_id, cell in self._rows:
             if topic_id in ids:
                 base = cell - (cell % self.page_size)
-                yield topic_id, timestamp, self._message(cell, base, blob=True)
+                data = self._message(cell, base, blob=True)
+                assert data is not None, 'a kept row has all its pages'
+                yield topic_id, timestamp, data

@@ -4,6 +4,7 @@
 
 import mmap
 import struct
+import sys
 from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,9 @@ from typing import Any
 from navprop_ros.bags.formats import MCAP_MAGIC, TYPESTORE
 
 __all__ = ['McapScan', 'chunk_records', 'UnknownCompressionError']
+
+#: one message: ``(channel_id, log_time, data)``
+_Item = tuple[int, int, bytes]
 
 
 class McapScan:
@@ -47,7 +51,7 @@ class McapScan:
         """Deserialise one CDR message."""
         return TYPESTORE.deserialize_cdr(raw, msgtype)
 
-    def _records(self, count_only: bool = False) -> Iterator[tuple[int, int, bytes]]:
+    def _records(self, count_only: bool = False) -> Iterator[_Item]:
         """Yield ``(channel_id, log_time, data)``; set :attr:`error` on a bad record."""
         with self.path.open('rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             view = memoryview(mm)
@@ -57,7 +61,8 @@ class McapScan:
             finally:
                 view.release()
 
-    def _parse(self, buf, pos: int, end: int, count_only: bool, top: bool):
+    def _parse(self, buf: memoryview, pos: int, end: int, count_only: bool,
+               top: bool) -> Iterator[_Item]:
         while pos < end:
             length = self._record_length(buf, pos, end, top)
             if length is None:
@@ -85,20 +90,20 @@ class McapScan:
                 return
             pos = body + length
 
-    def _record_length(self, buf, pos: int, end: int, top: bool) -> int | None:
+    def _record_length(self, buf: memoryview, pos: int, end: int, top: bool) -> int | None:
         """Return the body length of the record at ``pos``, or None (and say why) if cut."""
         if pos + 9 > end:
             self.error = f'record header cut at byte {pos}' if top else 'chunk cut'
         else:
             op, length = struct.unpack_from('<BQ', buf, pos)
             if pos + 9 + length <= end:
-                return length
+                return int(length)
             self.error = f'record (opcode 0x{op:02x}) cut at byte {pos} of {end}'
         if top:
             self.offset = pos
         return None
 
-    def _schema(self, buf, body: int) -> None:
+    def _schema(self, buf: memoryview, body: int) -> None:
         unpack = struct.unpack_from
         sid, = unpack('<H', buf, body)
         n, = unpack('<I', buf, body + 2)
@@ -110,13 +115,13 @@ class McapScan:
         k, = unpack('<I', buf, p)
         self.schemas[sid] = (name, enc, bytes(buf[p + 4:p + 4 + k]))
 
-    def _channel(self, buf, body: int) -> None:
+    def _channel(self, buf: memoryview, body: int) -> None:
         cid, sid = struct.unpack_from('<HH', buf, body)
         n, = struct.unpack_from('<I', buf, body + 4)
         topic = bytes(buf[body + 8:body + 8 + n]).decode()
         self.channels.setdefault(cid, (topic, sid))
 
-    def _chunk_data(self, buf, pos: int, body: int) -> bytes | None:
+    def _chunk_data(self, buf: memoryview, pos: int, body: int) -> bytes | None:
         """Return the decompressed records of the chunk at ``pos`` (None: cannot, and why)."""
         try:
             return chunk_records(buf, body)
@@ -125,7 +130,7 @@ class McapScan:
             self.offset = pos
             return None
 
-    def messages(self, channel_ids: Collection[int]) -> Iterator[tuple[int, int, bytes]]:
+    def messages(self, channel_ids: Collection[int]) -> Iterator[_Item]:
         """Yield the messages of the channels in file order (chunks sorted by time)."""
         self.error = None
         for cid, log_time, data in self._records():
@@ -137,7 +142,7 @@ class UnknownCompressionError(ValueError):
     """A chunk compressed with something other than zstd, lz4 or nothing."""
 
 
-def chunk_records(buf: Any, body: int) -> bytes:
+def chunk_records(buf: memoryview, body: int) -> bytes:
     """Return the decompressed records of the MCAP chunk whose body starts at byte ``body``.
 
     Raises
@@ -152,11 +157,13 @@ def chunk_records(buf: Any, body: int) -> bytes:
     size, = struct.unpack_from('<Q', buf, p)
     data = bytes(buf[p + 8:p + 8 + size])
     if compression == 'zstd':
-        from rosbags.rosbag2.storage_mcap import zstd
-        out: bytes = zstd.decompress(data)
-        return out
+        if sys.version_info >= (3, 14):  # the zstd rosbags' MCAP storage uses
+            from compression import zstd
+        else:
+            from backports import zstd
+        return zstd.decompress(data)
     if compression == 'lz4':
-        from lz4.frame import decompress
+        from lz4.frame import decompress  # type: ignore[import-untyped]
         return bytes(decompress(data))
     if compression:
         raise UnknownCompressionError(f'unknown chunk compression {compression!r}')

@@ -10,14 +10,18 @@ from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
 
+from rosbags.interfaces.typing import Typesdict
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 from navprop_ros.bags.formats import ROS1_MAGIC
 
 __all__ = ['Ros1Scan']
 
+#: one message of a chunk: ``(conn, log_time, raw)``
+_Item = tuple[int, int, bytes]
 
-def _ros1_fields(buf, start: int, end: int) -> dict[str, bytes]:
+
+def _ros1_fields(buf: memoryview, start: int, end: int) -> dict[str, bytes]:
     """Return the ``name=value`` fields of a ROS 1 record header (ValueError if damaged)."""
     out: dict[str, bytes] = {}
     pos = start
@@ -74,7 +78,7 @@ class Ros1Scan:
         self.offset: int | None = None
         for _ in self._chunks(count_only=True):
             pass
-        types: dict = {}
+        types: Typesdict = {}
         for _, msgtype, msgdef in self.conns.values():
             try:
                 types.update(get_types_from_msg(msgdef, msgtype))
@@ -110,7 +114,7 @@ class Ros1Scan:
         self.error = reason
         self.offset = offset
 
-    def _chunks(self, count_only: bool) -> Iterator[list[tuple[int, int, bytes]]]:
+    def _chunks(self, count_only: bool) -> Iterator[list[_Item]]:
         """Yield the messages ``(conn, log_time, raw)`` of each chunk; set :attr:`error`."""
         with self.path.open('rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             view = memoryview(mm)
@@ -119,7 +123,7 @@ class Ros1Scan:
             finally:
                 view.release()
 
-    def _top(self, buf, count_only: bool) -> Iterator[list[tuple[int, int, bytes]]]:
+    def _top(self, buf: memoryview, count_only: bool) -> Iterator[list[_Item]]:
         end = len(buf)
         pos = len(ROS1_MAGIC) + 1  # with the newline
         self.offset = end
@@ -144,11 +148,11 @@ class Ros1Scan:
                 return
             pos = start + length
 
-    def _complete_record(self, buf, pos: int, op: int, fields: dict[str, bytes], start: int,
-                         length: int, count_only: bool) -> tuple[list[tuple[int, int, bytes]],
-                                                                 bool]:
+    def _complete_record(self, buf: memoryview, pos: int, op: int, fields: dict[str, bytes],
+                         start: int, length: int,
+                         count_only: bool) -> tuple[list[_Item], bool]:
         """Return the messages of one whole record and whether the scan goes on."""
-        items: list[tuple[int, int, bytes]] = []
+        items: list[_Item] = []
         if op == 0x05:
             return self._whole_chunk(buf[start:start + length], pos, fields, count_only)
         if op in (0x02, 0x07):
@@ -164,22 +168,22 @@ class Ros1Scan:
             return [], False
         return items, True
 
-    def _whole_chunk(self, raw, pos: int, fields: dict[str, bytes],
-                     count_only: bool) -> tuple[list[tuple[int, int, bytes]], bool]:
+    def _whole_chunk(self, raw: memoryview, pos: int, fields: dict[str, bytes],
+                     count_only: bool) -> tuple[list[_Item], bool]:
         """Return the messages of a complete chunk and whether the scan goes on."""
         try:
             data = self._decompress(fields, bytes(raw), True)
         except Exception as exc:  # noqa: BLE001 - any decoder failure ends the scan
             self._fail(pos, f'chunk at byte {pos} cannot be decompressed: {exc}')
             return [], False
-        items: list[tuple[int, int, bytes]] = []
+        items: list[_Item] = []
         problem = self._inner(memoryview(data), items, count_only)
         if problem:
             self._fail(pos, f'chunk at byte {pos}: {problem}')
         return ([] if count_only else items), not problem
 
     @staticmethod
-    def _record(buf, pos: int, end: int) -> tuple[int, dict[str, bytes], int, int]:
+    def _record(buf: memoryview, pos: int, end: int) -> tuple[int, dict[str, bytes], int, int]:
         """Return ``(op, header fields, data start, data length)`` of the record at ``pos``."""
         if pos + 4 > end:
             raise ValueError(f'header length cut at byte {end}')
@@ -202,15 +206,17 @@ class Ros1Scan:
         if compression == 'bz2':
             return bz2.decompress(data) if whole else bz2.BZ2Decompressor().decompress(data)
         if compression == 'lz4':
-            from lz4.frame import decompress, LZ4FrameDecompressor
-            return decompress(data) if whole else LZ4FrameDecompressor().decompress(data)
+            from lz4.frame import (decompress,  # type: ignore[import-untyped]
+                                   LZ4FrameDecompressor)
+            out: bytes = decompress(data) if whole else LZ4FrameDecompressor().decompress(data)
+            return out
         raise ValueError(f'unknown chunk compression {compression!r}')
 
-    def _cut_chunk(self, buf, pos: int, fields: dict[str, bytes], start: int, length: int,
-                   count_only: bool) -> list[tuple[int, int, bytes]]:
+    def _cut_chunk(self, buf: memoryview, pos: int, fields: dict[str, bytes], start: int,
+                   length: int, count_only: bool) -> list[_Item]:
         """Return the messages of the complete records of a chunk the file cuts."""
         end = len(buf)
-        items: list[tuple[int, int, bytes]] = []
+        items: list[_Item] = []
         try:
             data = self._decompress(fields, bytes(buf[start:end]), False)
         except Exception:  # noqa: BLE001 - what is there does not decompress
@@ -222,7 +228,7 @@ class Ros1Scan:
                         f'{length} bytes): {read} messages read from its complete records')
         return items
 
-    def _inner(self, buf, items: list, count_only: bool) -> str | None:
+    def _inner(self, buf: memoryview, items: list[_Item], count_only: bool) -> str | None:
         """Handle the records of a chunk's data; return what is wrong, if anything."""
         pos, end = 0, len(buf)
         while pos < end:
@@ -240,7 +246,7 @@ class Ros1Scan:
             pos = start + length
         return None
 
-    def _handle(self, op: int, fields: dict[str, bytes], data, items: list,
+    def _handle(self, op: int, fields: dict[str, bytes], data: memoryview, items: list[_Item],
                 count_only: bool) -> None:
         """Take one connection (0x07) or message data (0x02) record."""
         cid, = struct.unpack('<I', fields['conn'])
