@@ -17,6 +17,8 @@
 import argparse
 import re
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 from navprop_ros import __version__
 
@@ -85,14 +87,17 @@ def tool_parser(prog: str, doc: str, *, examples: list[str],
 class _RemapAction(argparse.Action):
     """Collect ``NAME:=TOPIC`` rules; values after the rules are positional (the bags)."""
 
-    def __call__(self, parser, namespace, values, option_string=None) -> None:
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+        words: list[str] = ([] if values is None else [values] if isinstance(values, str)
+                            else list(values))  # nargs='+': a list of one or more
         count = 1  # the first value is a rule (a bad one is refused by parse_remaps)
-        while count < len(values) and '=' in values[count]:
+        while count < len(words) and '=' in words[count]:
             count += 1
         setattr(namespace, self.dest, list(getattr(namespace, self.dest) or []) +
-                list(values[:count]))
+                words[:count])
         after = list(getattr(namespace, '_after_remap', None) or [])
-        setattr(namespace, '_after_remap', after + list(values[count:]))
+        setattr(namespace, '_after_remap', after + words[count:])
 
 
 def add_remap(parser: argparse.ArgumentParser) -> None:

@@ -11,17 +11,22 @@ rclpy.
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
-import yaml
+import yaml  # type: ignore[import-untyped]
 
-from navprop_ros.core.engine.config import AlertConfig, EngineConfig
+from navprop_ros.core.engine.config import AlertConfig, EngineConfig, ModelFactory
+from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
 from navprop_ros.core.sensors.units import DEG
+
+if TYPE_CHECKING:  # the full model is imported when it is built
+    from navprop_ros.core.models.full_model import FullModelConfig
 
 __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
            'read_params_file',
@@ -112,7 +117,7 @@ _FULL_MODEL_FIELDS = {
 }
 
 
-def full_model_config(values: dict[str, Any]):
+def full_model_config(values: dict[str, Any]) -> 'FullModelConfig':
     """Return the :class:`~navprop_ros.core.models.full_model.FullModelConfig` of the parameters.
 
     Every ``sources.*`` parameter is the field of the same name; the others
@@ -132,7 +137,8 @@ def alert_config(values: dict[str, Any]) -> AlertConfig:
                           if name.startswith('alert.')})
 
 
-def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig:
+def engine_config(values: dict[str, Any], *,
+                  model_factory: ModelFactory | None = None) -> EngineConfig:
     """Build the engine's SI configuration from validated parameters.
 
     ``model: full`` builds :class:`~navprop_ros.core.models.full_model.FullModel`,
@@ -144,7 +150,7 @@ def engine_config(values: dict[str, Any], *, model_factory=None) -> EngineConfig
         from navprop_ros.core.models.full_model import FullModel
         config = full_model_config(values)
 
-        def model_factory(kin, where):
+        def model_factory(kin: Kinematics, where: Linearisation) -> ErrorModel:
             at = replace(config, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
             return FullModel(at, mat_bs, kin)
     coefficients = SourceCoefficients.from_datasheet(

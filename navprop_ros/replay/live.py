@@ -17,10 +17,15 @@ import importlib
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from navprop_ros.bags.bagio import Bag, check_roles, EXTRA_NAMES, role_topics, TYPESTORE
 from navprop_ros.pipeline.build import tool_pipeline
+
+if TYPE_CHECKING:  # rclpy is imported when publishing starts
+    from rclpy.node import Node
+    from rclpy.publisher import Publisher
+    from rclpy.qos import QoSProfile
 
 __all__ = ['publish_bags', 'to_ros2']
 
@@ -38,12 +43,13 @@ def to_ros2(obj: Any) -> Any:
     return cls(**{name: to_ros2(getattr(obj, name)) for name in names if name != '__msgtype__'})
 
 
-def _msg_class(msgtype: str):
+def _msg_class(msgtype: str) -> type:
     package, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
+    cls: type = getattr(importlib.import_module(f'{package}.msg'), name)
+    return cls
 
 
-def _wait_acked(publishers: list, timeout_s: float) -> None:
+def _wait_acked(publishers: list['Publisher'], timeout_s: float) -> None:
     """Wait until every reliable subscriber has acknowledged all that was published.
 
     A subscriber that lags (a loaded machine) would otherwise lose the tail
@@ -57,7 +63,7 @@ def _wait_acked(publishers: list, timeout_s: float) -> None:
     time.sleep(0.1)
 
 
-def _wait_for_subscribers(pubs: dict, wait_s: float) -> None:
+def _wait_for_subscribers(pubs: dict[str, 'Publisher'], wait_s: float) -> None:
     """Wait up to ``wait_s`` for a subscriber on any of ``pubs``, then 0.2 s for the rest."""
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline and not any(
@@ -66,10 +72,11 @@ def _wait_for_subscribers(pubs: dict, wait_s: float) -> None:
     time.sleep(0.2)
 
 
-def _publish_messages(bag: Bag, names: set[str], pubs: dict, clock_pub, rate: float) -> int:
+def _publish_messages(bag: Bag, names: set[str], pubs: dict[str, 'Publisher'],
+                      clock_pub: 'Publisher', rate: float) -> int:
     """Publish the bag's messages on ``names`` in log-time order with /clock; return the count."""
-    from rosgraph_msgs.msg import Clock
-    start_wall = None
+    from rosgraph_msgs.msg import Clock  # type: ignore[import-untyped]
+    start_wall: float | None = None
     start_log = 0
     last_clock = None
     count = 0
@@ -91,8 +98,8 @@ def _publish_messages(bag: Bag, names: set[str], pubs: dict, clock_pub, rate: fl
     return count
 
 
-def _publish_bag(node, path: Path, remaps: dict[str, str], params: dict[str, Any], clock_pub,
-                 qos, *, rate: float, wait_s: float) -> int:
+def _publish_bag(node: 'Node', path: Path, remaps: dict[str, str], params: dict[str, Any],
+                 clock_pub: 'Publisher', qos: 'QoSProfile', *, rate: float, wait_s: float) -> int:
     """Publish one bag; return 0, or 2 for a truncated one (the prefix is published)."""
     router = tool_pipeline(params).router
     status = 0
@@ -126,17 +133,17 @@ def publish_bags(bags: list[Path], remaps: dict[str, str], params: dict[str, Any
     tool's own (``--remap imu:=/imu/data``) are not ROS remap rules.
     """
     import rclpy
-    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
     from rosgraph_msgs.msg import Clock
 
     try:
         rclpy.init(args=['navprop-replay', *(ros_args or [])])
-    except (RCLError, UnknownROSArgsError) as exc:
+    except RuntimeError as exc:  # rclpy's RCLError and UnknownROSArgsError, both RuntimeError
         print(f'navprop-replay: error: --ros-args: {exc}', file=sys.stderr)
         return 2
     node = rclpy.create_node('navprop_replay')
-    qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
+    qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,  # type: ignore[no-untyped-call]
                      reliability=ReliabilityPolicy.RELIABLE)
     clock_pub = node.create_publisher(Clock, '/clock', qos)
     status = 0
@@ -147,6 +154,6 @@ def publish_bags(bags: list[Path], remaps: dict[str, str], params: dict[str, Any
     except KeyboardInterrupt:
         status = 130
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
     return status

@@ -19,10 +19,13 @@
 
 import io
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import (encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr)
@@ -34,8 +37,16 @@ from navprop_ros.bags.bagio import TYPESTORE
 from navprop_ros.errors import OutputPathError
 from navprop_ros.replay.replayer import BagInputs, ReplayResult
 
-__all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'summary_text', 'summary_line',
-           'alert_intervals', 'plot_budget', 'PlotSettings']
+if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'SeriesRow', 'summary_text',
+           'summary_line', 'alert_intervals', 'plot_budget', 'PlotSettings']
+
+#: one row of :class:`BudgetSeries`: ``(stamp_s, radius_m, bound_m, update_needed, groups,
+#: time_to_update_s)``
+SeriesRow = tuple[float, float, float, bool, dict[str, float], float]
 
 #: the node's output topics and types
 OUTPUT_TOPICS = {
@@ -54,7 +65,7 @@ class OutputBag:
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
                  quantity: str, position: VehiclePosition | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode
         if path.exists():
             if not (path / 'metadata.yaml').is_file():
                 raise OutputPathError(f'{path}: exists and is not an output bag; not replacing')
@@ -120,7 +131,7 @@ class BudgetSeries:
     def __init__(self) -> None:
         self.term_names: tuple[str, ...] | None = None
         self.buffer = io.StringIO()
-        self.rows: list[tuple] = []
+        self.rows: list[SeriesRow] = []
 
     def write(self, snap: Snapshot) -> None:
         """Add one snapshot's row."""
@@ -168,14 +179,14 @@ def summary_line(result: ReplayResult, series: BudgetSeries,
     return '; '.join(parts)
 
 
-def alert_intervals(rows: list[tuple]) -> list[tuple[float, float | None]]:
+def alert_intervals(rows: list[SeriesRow]) -> list[tuple[float, float | None]]:
     """Return the update-needed intervals as ``(start_s, end_s)``, stamps of the rows.
 
     An interval starts at the first row with ``update_needed`` and ends at
     the next row without it; ``end_s`` is None when it lasts to the last row.
     """
     out: list[tuple[float, float | None]] = []
-    start = None
+    start: float | None = None
     for row in rows:
         if row[3] and start is None:
             start = row[0]
@@ -187,7 +198,7 @@ def alert_intervals(rows: list[tuple]) -> list[tuple[float, float | None]]:
     return out
 
 
-def _alert_lines(rows: list[tuple], start_s: float) -> list[str]:
+def _alert_lines(rows: list[SeriesRow], start_s: float) -> list[str]:
     """Return the summary's alert lines: each interval in minutes since the bag's start."""
     intervals = alert_intervals(rows)
     if not intervals:
@@ -286,7 +297,7 @@ class PlotSettings:
     start_s: float | None = None
 
     @classmethod
-    def from_params(cls, params: dict, start_s: float | None) -> 'PlotSettings':
+    def from_params(cls, params: dict[str, Any], start_s: float | None) -> 'PlotSettings':
         """Return the settings of validated parameters."""
         return cls(threshold_m=params['alert.threshold_m'],
                    probability=params['alert.probability'],
@@ -295,12 +306,12 @@ class PlotSettings:
                    quantity=params['alert.quantity'], start_s=start_s)
 
 
-def _minutes(stamps, t0: float) -> np.ndarray:
+def _minutes(stamps: Sequence[float], t0: float) -> NDArray[np.float64]:
     return (np.asarray(stamps, dtype=float) - t0) / 60.0
 
 
-def _stack(rows: list[tuple], radius: np.ndarray,
-           top: float) -> tuple[list[str], np.ndarray, list[str]]:
+def _stack(rows: list[SeriesRow], radius: NDArray[np.float64],
+           top: float) -> tuple[list[str], NDArray[np.float64], list[str]]:
     """Return the visible groups, their layers (rows x groups, m) and colours.
 
     A layer is the group's share of the variance times the radius; a group
@@ -321,7 +332,8 @@ def _stack(rows: list[tuple], radius: np.ndarray,
     return [groups[k] for k in keep], layers[:, keep], colours
 
 
-def _draw_radius(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -> float:
+def _draw_radius(ax: 'Axes', rows: list[SeriesRow], t: NDArray[np.float64],
+                 settings: PlotSettings) -> float:
     """Draw the stack by group, the bound and the threshold on one axis; return its top."""
     radius = np.array([r[1] for r in rows])
     bound = np.array([r[2] for r in rows])
@@ -343,7 +355,7 @@ def _draw_radius(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -
     return top
 
 
-def _draw_alerts(axes, rows: list[tuple], t0: float) -> None:
+def _draw_alerts(axes: tuple['Axes', ...], rows: list[SeriesRow], t0: float) -> None:
     """Shade each update-needed interval behind everything on every panel."""
     end = rows[-1][0]
     for k, (begin, stop) in enumerate(alert_intervals(rows)):
@@ -353,7 +365,8 @@ def _draw_alerts(axes, rows: list[tuple], t0: float) -> None:
                        label='update needed' if k == 0 and ax is axes[0] else None)
 
 
-def _draw_forecast(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings) -> None:
+def _draw_forecast(ax: 'Axes', rows: list[SeriesRow], t: NDArray[np.float64],
+                   settings: PlotSettings) -> None:
     """Draw ~/time_to_update in minutes, capped at the lookahead, and the warning lead."""
     cap = settings.lookahead_s / 60.0
     ttu = np.minimum(np.array([r[5] for r in rows], dtype=float) / 60.0, cap)
@@ -364,7 +377,7 @@ def _draw_forecast(ax, rows: list[tuple], t: np.ndarray, settings: PlotSettings)
     ax.set_ylabel(f'time to update, min\n(capped at {cap:g})')
 
 
-def _draw_fixes(ax, minutes: np.ndarray, top: float) -> None:
+def _draw_fixes(ax: 'Axes', minutes: NDArray[np.float64], top: float) -> None:
     """Mark the fixes in their own colour: a dotted line each when few, else ticks."""
     if minutes.size == 0:
         return
@@ -377,7 +390,7 @@ def _draw_fixes(ax, minutes: np.ndarray, top: float) -> None:
 
 
 def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title: str,
-                settings: PlotSettings):
+                settings: PlotSettings) -> 'Figure':
     """Write ``budget.png`` and return its matplotlib Figure.
 
     The radius by source group with the bound and the threshold, and under

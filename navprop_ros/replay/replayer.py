@@ -259,13 +259,13 @@ class Replayer:
         self.processed += fed.accepted
         self.rejected.update(fed.rejected)
 
-    def _feed(self, role: str, msg, receive: float) -> FeedResult:
+    def _feed(self, role: str, msg: object, receive: float) -> FeedResult:
         try:
             return self.router.feed(role, msg, receive)
         except _CONVERSION_ERRORS as exc:
             return self.engine.reject(role, 'conversion_error', str(exc))
 
-    def _handle(self, topic: str, t_ns: int, msg) -> list[Snapshot]:
+    def _handle(self, topic: str, t_ns: int, msg: object) -> list[Snapshot]:
         """Feed one message to each role its topic has; return the snapshots."""
         if topic == self.inputs.ins_topic and topic not in self.inputs.by_topic:
             self.ins.add(t_ns, msg)
@@ -284,14 +284,14 @@ class Replayer:
             out += fed.snapshots
         return out
 
-    def _on_fix(self, msg, receive: float, was_started: bool, pre: Snapshot | None) -> None:
+    def _on_fix(self, msg: object, receive: float, was_started: bool, pre: Snapshot | None) -> None:
         """Record an accepted fix, with the budget just before it when there is a reference."""
         self.fix_times.append(receive)
         if was_started and self.inputs.with_reference:
             self.fixes.append((fix_record(msg, receive, self.engine.config.fix_default_sigma_m),
                                pre))
 
-    def _interleave(self, topic: str, msg) -> None:
+    def _interleave(self, topic: str, msg: object) -> None:
         for role in self.inputs.by_topic[topic]:
             try:
                 self._run.interleaved.append((len(self._run), *self.router.interleaved_value(
@@ -338,7 +338,7 @@ class Replayer:
         """Feed the whole bag; return False when Ctrl-C stopped it (what was fed counts)."""
         bar = None
         if progress:
-            from tqdm import tqdm
+            from tqdm import tqdm  # type: ignore[import-untyped]
             bar = tqdm(total=self.total, unit='msg', desc=Path(self.bag.path).name, leave=False)
         try:
             self._feed_all(bar)
