@@ -41,7 +41,7 @@ from typing import Any
 import yaml  # type: ignore[import-untyped]
 from rosbags.highlevel import AnyReader
 
-from navprop_ros.pipeline.routing import ROLES
+from navprop_ros.messages.roles import ROLES
 from navprop_ros.bags.errors import (BagFormatError, BagNotFoundError, EmptyBagError,
                                      NoImuError, RenamedBagError, StoragePluginError,
                                      TopicMissingError, TopicTypeError, UnknownMessageTypeError)

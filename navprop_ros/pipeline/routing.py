@@ -24,19 +24,9 @@ from navprop_ros.messages.msgconv import (fix_covariance_m2, fix_position_proble
                                           float_heading_rad, float_speed_mps, imu_fields,
                                           odom_heading_rad, odom_speed_mps, stamp_seconds,
                                           twist_speed_mps)
+from navprop_ros.messages.roles import ROLES
 
 __all__ = ['ROLES', 'Router', 'InputRouter']
-
-#: input roles and their ROS message types
-ROLES = {
-    'imu': 'sensor_msgs/msg/Imu',
-    'heading': 'std_msgs/msg/Float64',
-    'speed': 'std_msgs/msg/Float64',
-    'twist': 'geometry_msgs/msg/TwistStamped',
-    'odom': 'nav_msgs/msg/Odometry',
-    'temperature': 'sensor_msgs/msg/Temperature',
-    'fix': 'sensor_msgs/msg/NavSatFix',
-}
 
 
 class Router(Protocol):
