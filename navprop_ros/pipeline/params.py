@@ -23,12 +23,14 @@ from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
+from navprop_ros.pipeline.rcl_yaml import matches_node, node_parameters, read_rcl_yaml
 from navprop_ros.core.sensors.units import DEG
 
 if TYPE_CHECKING:  # the full model is imported when it is built
     from navprop_ros.core.models.full_model import FullModelConfig
 
 __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'load_params_file',
+           'node_fqn',
            'read_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
            'IGNORED', 'alert_config']
@@ -177,17 +179,6 @@ def engine_config(values: dict[str, Any], *,
                         altitude_m=values['position.altitude_m'])
 
 
-def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    flat: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
-
-
 def read_yaml_mapping(path: Path, *, what: str, expected: str,
                       error: type[Exception] = ConfigError) -> dict[str, Any]:
     """Read a YAML file with the safe loader; it must hold a mapping.
@@ -206,44 +197,47 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
     return tree
 
 
-def read_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Return the parameters a ``ros__parameters`` YAML file sets, by dotted name.
+def node_fqn(node_name: str = NODE_NAME, namespace: str = '/') -> str:
+    """Return a node's fully qualified name: ``/ns/name`` (``/name`` in the root namespace)."""
+    return namespace.rstrip('/') + '/' + node_name.lstrip('/')
 
-    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
-    that order. Nothing is checked but the file's shape (see
-    :func:`load_params_file`).
+
+def read_params_file(path: Path, *, node_name: str = NODE_NAME,
+                     namespace: str = '/') -> dict[str, Any]:
+    """Return the parameters a ``ros__parameters`` file sets for a node, by dotted name.
+
+    The file is read as rcl reads it (:mod:`navprop_ros.pipeline.rcl_yaml`:
+    ``1e4`` is a double, sections match ``/**``, ``/*``, plain and namespaced
+    names), the matching sections applied in file order. Nothing is checked
+    but the file itself (see :func:`load_params_file`).
 
     Raises
     ------
     ConfigError
-        With the file name.
+        With the file name (and line), or when no section names the node.
     """
-    tree = read_yaml_mapping(path, what='parameters',
-                             expected='a mapping of node names to ros__parameters')
-    values: dict[str, Any] = {}
-    found = False
-    for key in ('/**', node_name, '/' + node_name):
-        section = tree.get(key)
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            values.update(_flatten(section['ros__parameters']))
-            found = True
-    if not found:
-        raise ConfigError(f"{path}: no '{node_name}: ros__parameters:' section")
-    return values
+    sections = read_rcl_yaml(Path(path))
+    fqn = node_fqn(node_name, namespace)
+    if not any(matches_node(section.name, fqn) for section in sections):
+        named = ', '.join(repr(section.name) for section in sections) or 'none'
+        raise ConfigError(f"{path}: no '{node_name}: ros__parameters:' section for node {fqn} "
+                          f"(sections: {named}; '/**' applies to every node)")
+    return dict(node_parameters(sections, fqn))
 
 
-def load_params_file(path: Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ``ros__parameters`` YAML file (safe loader) and validate it.
+def load_params_file(path: Path, *, node_name: str = NODE_NAME,
+                     namespace: str = '/') -> dict[str, Any]:
+    """Read a ``ros__parameters`` file as rcl reads it and validate it.
 
-    Entries under ``/**``, ``<node_name>`` or ``/<node_name>`` apply, in
-    that order.
+    The sections that match the node apply in file order
+    (:func:`read_params_file`).
 
     Raises
     ------
     ConfigError
         With the file name and the offending key.
     """
-    values = read_params_file(path, node_name=node_name)
+    values = read_params_file(path, node_name=node_name, namespace=namespace)
     try:
         return validate(values)
     except ConfigError as exc:
