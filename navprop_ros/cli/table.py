@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from navprop_ros.core.models.calibration import RUN_COLUMNS, ReportRun, parse_run, simplex_triad
+from navprop_ros.core.models.calibration import RUN_COLUMNS, ReportRun, parse_run
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sensors.parameters import declaration
 from navprop_ros.core.models.report_closed_form import report_position_error

@@ -11,7 +11,7 @@ default (:mod:`navprop_ros.sim.strapdown_ins`) is a strapdown navigator.
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.models.report_model import ReportModel
 from navprop_ros.core.frames.rotations import mat_lb_from_heading

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.frames.earth import G0, OMEGA_IE, radii_of_curvature
 from navprop_ros.core.sensors.units import DEG
 from navprop_ros.sim.scenario import Scenario

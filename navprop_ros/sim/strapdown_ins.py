@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.models.full_model import FullModel, FullModelConfig
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.truth.monte_carlo import FixPlan, run_monte_carlo

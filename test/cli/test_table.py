@@ -95,7 +95,8 @@ def test_bad_input_names_file_row_column(tmp_path, case, expect):
 
 def test_plot_names_the_source_and_marks_the_report(tmp_path):
     """Each plot's title names its error source; the report's values sit at the read-out time."""
-    from navprop_ros.core.models.calibration import parse_run, simplex_triad
+    from navprop_ros.core.models.calibration import parse_run
+    from navprop_ros.core.sensors.triad import simplex_triad
     from navprop_ros.core.sensors.units import FOOT
     from navprop_ros.cli.table import report_values, run_figure
     rows = {r['run']: r for r in calibration_rows()}

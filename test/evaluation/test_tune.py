@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.pipeline.params import load_params_file
 from navprop_ros.cli.simulate import load_scenario, simulate

@@ -15,7 +15,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from navprop_ros.core.models.calibration import calibration_rows, parse_run, simplex_triad
+from navprop_ros.core.models.calibration import calibration_rows, parse_run
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.frames.earth import R0, SCHULER_FREQUENCY
 from navprop_ros.core.statistics.probability import horizontal_radius
 from navprop_ros.core.models.report_closed_form import report_sensitivity

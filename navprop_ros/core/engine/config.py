@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration, default_of

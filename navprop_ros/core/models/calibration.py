@@ -16,10 +16,13 @@ alone, which is enough to rebuild it:
    sign along the velocity is the sign of ``M_i3``.
 4. The three axes are made exactly orthonormal by polar decomposition
    (:func:`navprop_ros.core.frames.rotations.nearest_rotation`).
+
+The matrix derived from the bundled rows is the literal
+:data:`navprop_ros.core.sensors.triad.SIMPLEX_TRIAD` (a test checks that they
+agree), which everything else uses.
 """
 
 import csv
-import functools
 import io
 from dataclasses import dataclass
 from importlib import resources
@@ -37,7 +40,7 @@ from navprop_ros.core.sensors.units import DEG, FOOT, KNOT, MINUTE
 
 __all__ = [
     'RUN_COLUMNS', 'ReportRun', 'parse_run', 'calibration_rows',
-    'derive_triad', 'simplex_triad',
+    'derive_triad',
 ]
 
 #: the 18 input columns of Table 2, in order
@@ -216,17 +219,3 @@ def _azimuth_part(run: ReportRun, axis_l: NDArray[np.float64]) -> NDArray[np.flo
     vel_l = run.speed_mps * np.array([np.sin(run.heading_rad), np.cos(run.heading_rad)])
     out: NDArray[np.float64] = axis_l[2] * vel_l * q
     return out
-
-
-@functools.cache
-def simplex_triad() -> NDArray[np.float64]:
-    """Return the simplex triad's ``mat_bs`` derived from the bundled rows.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-        Column ``i`` is sensor axis ``i`` in the FLU body frame (read-only).
-    """
-    mat = derive_triad(calibration_rows())
-    mat.setflags(write=False)
-    return mat

@@ -133,14 +133,14 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from navprop_ros.core.frames.earth import G0, OMEGA_IE, R0, gravity_wgs84, radii_of_curvature
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.full_forecast import ForecastPlan
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.sensors.parameters import default_of, to_si
-from navprop_ros.core.sensors.sources import SourceCoefficients, TERM_NAMES
+from navprop_ros.core.sensors.sources import SourceCoefficients, TERM_NAMES, vec3
 from navprop_ros.core.models.step_chain import compose, discretise
 from navprop_ros.core.models.stochastic import gauss_markov_psd, taylor_discretise, taylor_terms
 
@@ -187,17 +187,6 @@ _FX = (((3, 7), 2, -1.0), ((3, 8), 1, 1.0), ((4, 6), 2, 1.0),
 
 def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _vec3(key: str, value: ArrayLike, *, nonneg: bool = False) -> tuple[float, float, float]:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.repeat(arr, 3)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f'{key}: expected one or three finite numbers, got {value!r}')
-    if nonneg and np.any(arr < 0):
-        raise ConfigError(f'{key}: values must be non-negative, got {arr.tolist()}')
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _zeros() -> tuple[float, float, float]:
@@ -313,10 +302,9 @@ class FullModelConfig:
 
     def _check_sources(self) -> None:
         """Turn each source into a 3-tuple; refuse negative 1-sigmas and correlation times."""
-        for key in self._SIGNED:
-            object.__setattr__(self, key, _vec3(key, getattr(self, key)))
-        for key in self._NONNEG + self._POSITIVE:
-            object.__setattr__(self, key, _vec3(key, getattr(self, key), nonneg=True))
+        for key in self._SIGNED + self._NONNEG + self._POSITIVE:
+            arr = vec3(key, getattr(self, key), one_for_all=True, nonneg=key not in self._SIGNED)
+            object.__setattr__(self, key, tuple(arr.tolist()))
         for key in self._POSITIVE:
             if min(getattr(self, key)) <= 0:
                 raise ConfigError(f'{key}: correlation times must be positive')

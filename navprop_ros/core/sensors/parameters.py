@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.sensors.triad import simplex_triad_rows
 from navprop_ros.core.sensors.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HOUR, MICRO_G,
                                             MPS_PER_SQRT_H, PPM)
 
@@ -155,12 +156,6 @@ class Declaration:
         return float(value) * self.si_factor
 
 
-def _simplex_rows() -> list[float]:
-    # calibration imports sources, which converts with this module: import when asked
-    from navprop_ros.core.models.calibration import simplex_triad
-    return [float(x) for x in simplex_triad().T.reshape(-1)]
-
-
 def _sigmas(name: str, default: float, unit: str, factor: float, high: float,
             what: str) -> Declaration:
     return Declaration(name=f'sources.{name}', kind='floats', length=3, default=[default] * 3,
@@ -233,7 +228,7 @@ _FULL = (
 )
 
 _GEOMETRY_AND_INPUTS = (
-    Declaration(name='triad.matrix', kind='floats', length=9, default_factory=_simplex_rows,
+    Declaration(name='triad.matrix', kind='floats', length=9, default_factory=simplex_triad_rows,
                 default_label='the simplex triad', low=-1.0, high=1.0,
                 description='sensor axes in the body frame (FLU), row-major: row i is axis i; '
                             'orthonormal within 1e-6'),

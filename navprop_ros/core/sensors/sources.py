@@ -20,7 +20,7 @@ from navprop_ros.core.sensors.parameters import si_factor
 
 __all__ = [
     'AXES', 'SOURCE_GROUPS', 'TERM_NAMES', 'SourceCoefficients',
-    'REPORT_TEST_VALUES', 'group_of', 'DATASHEET_KEYS',
+    'REPORT_TEST_VALUES', 'group_of', 'DATASHEET_KEYS', 'vec3',
 ]
 
 AXES = ('x', 'y', 'z')
@@ -44,12 +44,46 @@ def group_of(term: str) -> str:
     return base if base and axis in AXES else term
 
 
-def _vec3(name: str, value: ArrayLike) -> NDArray[np.float64]:
+def vec3(name: str, value: ArrayLike, *, one_for_all: bool = False,
+         nonneg: bool = False) -> NDArray[np.float64]:
+    """Return a three-axis value as a finite (3,) float array, or raise naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The key or field named in the error.
+    value : array_like
+        Three numbers (x, y, z), or one for all axes with ``one_for_all``.
+    one_for_all : bool
+        Accept one number and repeat it on the three axes (the full model's
+        configuration).
+    nonneg : bool
+        Refuse negative values.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        float64 (a view of ``value`` if it already is a float array).
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not three (or one) finite numbers, or is negative
+        with ``nonneg``.
+    """
     arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (3,):
-        raise ConfigError(f'{name}: expected 3 numbers (x, y, z), got {arr.size}')
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f'{name}: values must be finite, got {arr.tolist()}')
+    if one_for_all:
+        if arr.size == 1:
+            arr = np.repeat(arr, 3)
+        if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+            raise ConfigError(f'{name}: expected one or three finite numbers, got {value!r}')
+    else:
+        if arr.shape != (3,):
+            raise ConfigError(f'{name}: expected 3 numbers (x, y, z), got {arr.size}')
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f'{name}: values must be finite, got {arr.tolist()}')
+    if nonneg and np.any(arr < 0):
+        raise ConfigError(f'{name}: values must be non-negative, got {arr.tolist()}')
     return arr
 
 
@@ -81,7 +115,7 @@ class SourceCoefficients:
 
     def __post_init__(self) -> None:
         for group in SOURCE_GROUPS + ('initial_velocity',):
-            object.__setattr__(self, group, _vec3(group, getattr(self, group)))
+            object.__setattr__(self, group, vec3(group, getattr(self, group)))
 
     @classmethod
     def from_datasheet(cls, *, misalignment_arcsec: ArrayLike = (0, 0, 0),
@@ -96,9 +130,9 @@ class SourceCoefficients:
         """
         given = {'misalignment_arcsec': misalignment_arcsec, 'accel_bias_ug': accel_bias_ug,
                  'accel_scale_factor_ppm': accel_scale_factor_ppm, 'gyro_bias_dph': gyro_bias_dph}
-        groups = {group: _vec3(key, given[key]) * si_factor(f'sources.{key}')
+        groups = {group: vec3(key, given[key]) * si_factor(f'sources.{key}')
                   for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS)}
-        initial = _vec3('initial_velocity_mps', initial_velocity_mps) * si_factor(
+        initial = vec3('initial_velocity_mps', initial_velocity_mps) * si_factor(
             'sources.initial_velocity_mps')
         return cls(**groups, initial_velocity=initial)
 

@@ -5,7 +5,8 @@
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import calibration_rows, derive_triad, simplex_triad
+from navprop_ros.core.models.calibration import calibration_rows, derive_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.frames.rotations import (check_rotation, heading_from_mat_lb,
                                                mat_from_quaternion, mat_from_rpy,

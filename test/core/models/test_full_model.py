@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import calibration_rows, parse_run, simplex_triad
+from navprop_ros.core.models.calibration import calibration_rows, parse_run
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.frames.earth import G0, OMEGA_IE, R0
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.full_model import FULL_TERM_NAMES, FullModel, FullModelConfig

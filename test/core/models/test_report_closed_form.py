@@ -5,7 +5,8 @@
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import calibration_rows, parse_run, simplex_triad
+from navprop_ros.core.models.calibration import calibration_rows, parse_run
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.frames.earth import SCHULER_FREQUENCY, SCHULER_PERIOD
 from navprop_ros.core.models.report_closed_form import report_position_error
 from navprop_ros.core.sensors.sources import SourceCoefficients, TERM_NAMES

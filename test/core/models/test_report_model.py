@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.models.report_closed_form import report_sensitivity

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.models.full_model import FullModel, FullModelConfig
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.frames.rotations import mat_lb_from_heading

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 import pytest
 
-from navprop_ros.core.models.calibration import simplex_triad
+from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.models.full_model import FullModel, FullModelConfig
 from navprop_ros.core.truth.monte_carlo import BaroLoop, FixPlan, run_monte_carlo
 from navprop_ros.core.sensors.sources import REPORT_TEST_VALUES
