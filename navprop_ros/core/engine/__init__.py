@@ -4,5 +4,5 @@
 
 __all__ = [
     'alert', 'batch', 'bound', 'budget', 'config', 'forecast', 'grid', 'held_motion',
-    'imu_hold', 'inputs', 'interleave', 'results',
+    'handover', 'imu_hold', 'inputs', 'interleave', 'results',
 ]

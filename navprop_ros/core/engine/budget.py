@@ -75,6 +75,7 @@ from navprop_ros.core.engine.bound import ElapsedBound
 from navprop_ros.core.engine.config import AlertConfig, EngineConfig
 from navprop_ros.core.engine.forecast import forecast_horizons, time_to_threshold
 from navprop_ros.core.engine.grid import TimeGrid
+from navprop_ros.core.engine.handover import Handover
 from navprop_ros.core.engine.held_motion import held_kinematics
 from navprop_ros.core.engine.imu_hold import ImuHold
 from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, ImuLimits,
@@ -388,13 +389,30 @@ class BudgetEngine(ImuBatchPath):
         self.latch.config = alert
         self.hull.at_probability(alert.probability)
 
+    def handover(self) -> Handover:
+        """Return what :meth:`carry_over` of the engine that replaces this one takes.
+
+        A read of the model: the steps since the last check are checked first.
+        The objects are this engine's own (not copies): it is not used after.
+        """
+        self._check()
+        grid = self.grid
+        return Handover(tally=self.tally, guard=self.guard, hold=self.hold,
+                        heading_rad=self._heading, speed_mps=self._speed,
+                        speed_stamp_s=self._speed_t, temperature_c=self._temperature,
+                        now_s=self._now, first_fix=self._first_fix, model=self._model,
+                        linearisation=self._linearisation, model_time_s=grid.model_time,
+                        update_time_s=grid.update_time, alert_raised=self.latch.raised,
+                        hull=self.hull)
+
     def carry_over(self, old: 'BudgetEngine', *, same_model: bool) -> str:
         """Take over the budget of ``old`` (the engine before a parameter change).
 
         Parameters
         ----------
         old : BudgetEngine
-            The engine built from the previous parameters.
+            The engine built from the previous parameters (through its
+            :meth:`handover`; it is not used afterwards).
         same_model : bool
             The change did not touch the error model (alert, publishing,
             timeouts, frame, input rules): the model itself is kept.
@@ -409,22 +427,23 @@ class BudgetEngine(ImuBatchPath):
             restarts with the old position covariance as a position update,
             so the budget never drops below the old one.
         """
-        old._check()
-        self.tally = old.tally
-        self.guard, self.hold = old.guard, old.hold
-        self._heading, self._speed, self._speed_t = old._heading, old._speed, old._speed_t
-        self._temperature, self._now = old._temperature, old._now
-        self._first_fix = old._first_fix
-        old_model = old._model
+        state = old.handover()
+        self.tally = state.tally
+        self.guard, self.hold = state.guard, state.hold
+        self._heading, self._speed = state.heading_rad, state.speed_mps
+        self._speed_t = state.speed_stamp_s
+        self._temperature, self._now = state.temperature_c, state.now_s
+        self._first_fix = state.first_fix
+        old_model = state.model
         if old_model is None:
             return 'not aligned yet'
-        self.grid.start(old.grid.model_time)
-        self.grid.update_time = old.grid.update_time
-        self.latch.raised = old.latch.raised
-        self.hull = old.hull
+        self.grid.start(state.model_time_s)
+        self.grid.update_time = state.update_time_s
+        self.latch.raised = state.alert_raised
+        self.hull = state.hull
         self.hull.at_probability(self.config.alert.probability)
         if same_model:
-            self._model, self._linearisation = old_model, old._linearisation
+            self._model, self._linearisation = old_model, state.linearisation
             return 'budget kept'
         new_model = self._model = self._build_model(self._kinematics())
         if self._take_coefficients(old_model):
