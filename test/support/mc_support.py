@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from navprop_ros.core.models.full_model import FullModel
+from navprop_ros.core.models.full_model import FullModel, FullPhysics
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.statistics.probability import horizontal_radius
 from navprop_ros.core.truth.strapdown import rotvec_to_mat
@@ -130,8 +130,65 @@ def agreement(err, cov_model, *, seed=0, n_boot=300):
                      nees=nees, dof=err.shape[1], n_runs=n)
 
 
-class Mutant(FullModel):
+class MutantPhysics(FullPhysics):
+    """The full model's physics with one term changed; see :class:`Mutant`.
+
+    Not fused: every step's matrices come from these methods.
+    """
+
+    fused = False
+
+    def __init__(self, *, drop=(), no_gravity_gradient=False, frozen_mat_lb=None,
+                 no_gyrocompass=False, position_only_gain=False):
+        self._drop = tuple(drop)
+        self._no_gradient = no_gravity_gradient
+        self._frozen = frozen_mat_lb
+        self._no_gyrocompass = no_gyrocompass
+        self._position_only = position_only_gain
+
+    def system_matrix(self, model, kin):
+        """Return ``F`` with the dropped entries zeroed."""
+        a = model.system_matrix(kin)
+        for i, j in self._drop:
+            a[i, j] = 0.0
+        if self._no_gradient:
+            a[5, 2] -= 2.0 * model.gravity / model.r_e
+        return a
+
+    def _sensor_kin(self, kin):
+        if self._frozen is None:
+            return kin
+        return dataclasses.replace(kin, mat_lb=self._frozen)
+
+    def input_matrix(self, model, kin):
+        """Return the source inputs, with the mutation's sensor axes."""
+        return model.input_matrix(self._sensor_kin(kin))
+
+    def noise_system(self, model, kin, f_nav):
+        """Return the noise systems, with the mutation's sensor axes."""
+        return model.noise_system(self._sensor_kin(kin), f_nav)
+
+    def alignment_tilt(self, model, kin, accel_l, gyro_l):
+        """Return the alignment tilt, without gyrocompassing if so mutated."""
+        phi = model.alignment_tilt(kin, accel_l, gyro_l)
+        if self._no_gyrocompass:
+            phi[..., 2] = 0.0
+        return phi
+
+    def fix_gain(self, model, r):
+        """Return the gain, without its velocity and tilt rows if so mutated."""
+        gain = model.fix_gain(r)
+        if self._position_only:
+            gain[3:] = 0.0
+        return gain
+
+
+class Mutant:
     """The full model with one physical term removed (to show a test can fail).
+
+    A :class:`~navprop_ros.core.models.full_model.FullModel` built with a
+    :class:`MutantPhysics`, and what a navigator does around it; every other
+    attribute is the model's.
 
     ``drop``: entries ``(i, j)`` of the system matrix set to zero;
     ``no_gyrocompass``: self-alignment without the gyrocompassing azimuth;
@@ -146,67 +203,41 @@ class Mutant(FullModel):
     (its columns scaled by 1e-6, so that the covariance stays invertible).
     """
 
-    def __init__(self, *args, drop=(), no_gyrocompass=False, restart_at_fix=False,
-                 no_fix_noise=False, no_gravity_gradient=False, position_only_gain=False,
-                 frozen_sensor_axes=False, no_initial_velocity=False, **kwargs):
-        self._drop = tuple(drop)
+    def __init__(self, config, mat_bs, kin, *, drop=(), no_gyrocompass=False,
+                 restart_at_fix=False, no_fix_noise=False, no_gravity_gradient=False,
+                 position_only_gain=False, frozen_sensor_axes=False, no_initial_velocity=False):
+        self.physics = MutantPhysics(
+            drop=drop, no_gravity_gradient=no_gravity_gradient,
+            frozen_mat_lb=np.asarray(kin.mat_lb, float) if frozen_sensor_axes else None,
+            no_gyrocompass=no_gyrocompass, position_only_gain=position_only_gain)
         self._no_initial_velocity = no_initial_velocity
-        self._frozen = None
-        if frozen_sensor_axes:
-            self._frozen = np.asarray(args[2].mat_lb, float)
-        self._position_only = position_only_gain
-        self._no_gradient = no_gravity_gradient
-        self._no_gyrocompass = no_gyrocompass
         self._restart = restart_at_fix
         self._no_fix_noise = no_fix_noise
-        super().__init__(*args, **kwargs)
+        self.model = FullModel(config, mat_bs, kin, physics=self.physics)
+        self._aligned()
 
-    def system_matrix(self, kin):
-        """Return ``F`` with the dropped entries zeroed."""
-        a = super().system_matrix(kin)
-        for i, j in self._drop:
-            a[i, j] = 0.0
-        if self._no_gradient:
-            a[5, 2] -= 2.0 * self.gravity / self.r_e
-        return a
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+    def _aligned(self):
+        if self._no_initial_velocity:
+            self.model.sens[:, 21:24] *= 1e-6
 
     def realign(self, kin):
         """Align, without the initial velocity error's columns if so mutated."""
-        super().realign(kin)
-        if self._no_initial_velocity:
-            self.sens[:, 21:24] *= 1e-6
-
-    def _alignment_tilt(self, kin, accel_l, gyro_l):
-        phi = super()._alignment_tilt(kin, accel_l, gyro_l)
-        if self._no_gyrocompass:
-            phi[..., 2] = 0.0
-        return phi
-
-    def _sensor_kin(self, kin):
-        if self._frozen is None:
-            return kin
-        return dataclasses.replace(kin, mat_lb=self._frozen)
-
-    def input_matrix(self, kin):
-        """Return the source inputs, with the mutation's sensor axes."""
-        return super().input_matrix(self._sensor_kin(kin))
-
-    def noise_system(self, kin, f_nav):
-        """Return the noise systems, with the mutation's sensor axes."""
-        return super().noise_system(self._sensor_kin(kin), f_nav)
+        self.model.realign(kin)
+        self._aligned()
 
     def fix_gain(self, r):
-        """Return the gain, without its velocity and tilt rows if so mutated."""
-        gain = super().fix_gain(r)
-        if self._position_only:
-            gain[3:] = 0.0
-        return gain
+        """Return the gain the mutant's filter uses."""
+        return self.physics.fix_gain(self.model, r)
 
     def reset_position(self, cov_pos_m2, *, mode='reset'):
         """Apply the fix, then the mutation."""
+        model = self.model
         cov = np.asarray(cov_pos_m2, float)
-        super().reset_position(cov * (1e-12 if self._no_fix_noise else 1.0), mode=mode)
+        model.reset_position(cov * (1e-12 if self._no_fix_noise else 1.0), mode=mode)
         if self._restart:
-            self.sens[3:9] = 0.0
-            self.noise_cov[:, 3:9, :] = 0.0
-            self.noise_cov[:, :, 3:9] = 0.0
+            model.sens[3:9] = 0.0
+            model.noise_cov[:, 3:9, :] = 0.0
+            model.noise_cov[:, :, 3:9] = 0.0

@@ -128,6 +128,7 @@ give the same bits.
 """
 
 from collections import OrderedDict
+from copy import copy as shallow_copy
 from dataclasses import dataclass, field, fields
 import math
 from typing import Any
@@ -144,8 +145,8 @@ from navprop_ros.core.sensors.sources import SourceCoefficients, TERM_NAMES, vec
 from navprop_ros.core.models.step_chain import compose, discretise
 from navprop_ros.core.models.stochastic import gauss_markov_psd, taylor_discretise, taylor_terms
 
-__all__ = ['FullModelConfig', 'FullModel', 'FULL_TERM_NAMES', 'CONSTANT_COLUMNS',
-           'NOISE_TERMS', 'FIX_MODES']
+__all__ = ['FullModelConfig', 'FullModel', 'FullPhysics', 'PRODUCTION_PHYSICS',
+           'FULL_TERM_NAMES', 'CONSTANT_COLUMNS', 'NOISE_TERMS', 'FIX_MODES']
 
 #: what a navigator does with a position fix (:meth:`FullModel.reset_position`)
 FIX_MODES = ('reset', 'filter')
@@ -373,8 +374,68 @@ class FullModelConfig:
         return np.concatenate([self.si(key) for key in self._SIGNED])
 
 
+class FullPhysics:
+    """How a :class:`FullModel` forms its matrices, alignment and fix gain: the production's.
+
+    Every model is built with :data:`PRODUCTION_PHYSICS` unless given another
+    (``FullModel(..., physics=...)``): a variant with one physical term
+    changed, to show that a check can fail. Each method is given the model,
+    whose public methods form the production values, and returns what the
+    model uses.
+
+    With :attr:`fused` true (this class) the model forms ``F`` and ``B``
+    itself from one product, and many steps at once through
+    :meth:`batch_matrices` (the numbers of :meth:`system_matrix` and
+    :meth:`input_matrix`, to rounding). A physics with :attr:`fused` false
+    has every step's matrices formed by :meth:`system_matrix`,
+    :meth:`input_matrix` and :meth:`noise_system`, one step at a time.
+    """
+
+    #: whether the model forms F, B and the noise systems itself (fused, many steps at once)
+    fused: bool = True
+
+    def system_matrix(self, model: 'FullModel', kin: Kinematics) -> NDArray[np.float64]:
+        """Return ``F`` (9, 9) of one step (:meth:`FullModel.system_matrix`); not fused."""
+        return model.system_matrix(kin)
+
+    def input_matrix(self, model: 'FullModel', kin: Kinematics) -> NDArray[np.float64]:
+        """Return ``B`` (9, 24) of one step (:meth:`FullModel.input_matrix`); not fused."""
+        return model.input_matrix(kin)
+
+    def noise_system(self, model: 'FullModel', kin: Kinematics, f_nav: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return the noise terms' ``(A, Q)`` (:meth:`FullModel.noise_system`); not fused."""
+        return model.noise_system(kin, f_nav)
+
+    def batch_matrices(self, model: 'FullModel', kins: list[Kinematics]
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                  NDArray[np.float64]]:
+        """Return ``F``, ``B`` and ``C_ls`` of many steps (:meth:`FullModel.batch_matrices`).
+
+        Used with :attr:`fused` only.
+        """
+        return model.batch_matrices(kins)
+
+    def alignment_tilt(self, model: 'FullModel', kin: Kinematics,
+                       accel_l: NDArray[np.float64], gyro_l: NDArray[np.float64]
+                       ) -> NDArray[np.float64]:
+        """Return the self-alignment attitude error (:meth:`FullModel.alignment_tilt`)."""
+        return model.alignment_tilt(kin, accel_l, gyro_l)
+
+    def fix_gain(self, model: 'FullModel', r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the gain of a filter fix (:meth:`FullModel.fix_gain`)."""
+        return model.fix_gain(r)
+
+
+#: the physics every model is built with unless given another
+PRODUCTION_PHYSICS = FullPhysics()
+
+
 class FullModel:
     """Full INS error-state covariance model, split into budget terms.
+
+    The equations, the sources, the alignment and the fixes are described in
+    ``docs/physics.md`` (the full model's equations).
 
     Parameters
     ----------
@@ -384,6 +445,9 @@ class FullModel:
         Sensor triad to body (FLU).
     kin : Kinematics
         Vehicle state at alignment.
+    physics : FullPhysics, optional
+        How the matrices, the alignment and the fix gain are formed
+        (:data:`PRODUCTION_PHYSICS` by default).
     """
 
     term_names = FULL_TERM_NAMES
@@ -391,7 +455,7 @@ class FullModel:
     forecast_holds_motion = True
 
     def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64],
-                 kin: Kinematics) -> None:
+                 kin: Kinematics, *, physics: FullPhysics | None = None) -> None:
         #: steps taken but not yet applied to the state (:meth:`propagate`)
         self._pending: list[tuple[float, Kinematics]] = []
         mat_bs = np.array(mat_bs, dtype=float)
@@ -402,9 +466,9 @@ class FullModel:
         self.signed = config.constants_si()
         self.sigma = np.abs(self.signed)
         self._noise_setup()
-        # F and B from one product unless a subclass changes how either is built
-        self._own_matrices = (type(self).system_matrix is FullModel.system_matrix
-                              and type(self).input_matrix is FullModel.input_matrix)
+        self._physics = PRODUCTION_PHYSICS if physics is None else physics
+        # F and B from one product, many steps at once, unless the physics forms them
+        self._fused = bool(self._physics.fused)
         # kinematics' matrices, step transitions and forecast plans, by key
         self._cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
         self._cache_size = 512
@@ -554,9 +618,14 @@ class FullModel:
         self._f_static = a
 
     # -- lifecycle -----------------------------------------------------------------
-    def _alignment_tilt(self, kin: Kinematics, accel_l: NDArray[np.float64],
-                        gyro_l: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return the self-alignment attitude error of sensor errors (..., 3) level."""
+    def alignment_tilt(self, kin: Kinematics, accel_l: NDArray[np.float64],
+                       gyro_l: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Return the self-alignment attitude error of sensor errors (..., 3) level.
+
+        ``accel_l`` and ``gyro_l`` are accelerometer and gyro errors resolved
+        on the level axes (ENU, ..., 3); the result is the tilt (``phi``,
+        rad) that levelling and, with earth rate, gyrocompassing leave.
+        """
         f_l = kin.mat_lb @ np.asarray(kin.f_ib_b, float)
         f_up = f_l[2] if abs(f_l[2]) > 1.0 else self.gravity
         phi = np.zeros(accel_l.shape)
@@ -580,22 +649,23 @@ class FullModel:
         self.cov_fix = np.zeros((_N, _N))
         self.cov_fix[_POS, _POS] = np.diag(np.array(self.config.initial_position_sigma_m) ** 2)
         if self.config.alignment_mode == 'self':
+            tilt = self._physics.alignment_tilt
             mat_ls = kin.mat_lb @ self.mat_bs
             f_s = self.mat_bs.T @ np.asarray(kin.f_ib_b, float)
             w_s = self.mat_bs.T @ np.asarray(kin.omega_ib_b, float)
             zero = np.zeros((3, 3))
-            self.sens[_ATT, _AB] = self._alignment_tilt(kin, mat_ls.T, zero).T
-            self.sens[_ATT, _ASF] = self._alignment_tilt(kin, (mat_ls * f_s).T, zero).T
-            self.sens[_ATT, _GB] = self._alignment_tilt(kin, zero, mat_ls.T).T
-            self.sens[_ATT, _GSF] = self._alignment_tilt(kin, zero, (mat_ls * w_s).T).T
+            self.sens[_ATT, _AB] = tilt(self, kin, mat_ls.T, zero).T
+            self.sens[_ATT, _ASF] = tilt(self, kin, (mat_ls * f_s).T, zero).T
+            self.sens[_ATT, _GB] = tilt(self, kin, zero, mat_ls.T).T
+            self.sens[_ATT, _GSF] = tilt(self, kin, zero, (mat_ls * w_s).T).T
             for j, name in enumerate(self.active_noise):
                 if name not in self._p0_shaping:
                     continue
                 accel = name.startswith('accel')
                 trans = np.zeros((_NA, _NS))
                 trans[_N:] = np.eye(_NS)
-                trans[_ATT] = self._alignment_tilt(
-                    kin, mat_ls.T if accel else zero, zero if accel else mat_ls.T).T
+                trans[_ATT] = tilt(
+                    self, kin, mat_ls.T if accel else zero, zero if accel else mat_ls.T).T
                 self.noise_cov[j] = trans @ np.diag(self._p0_shaping[name]) @ trans.T
         self._apply_mask()
 
@@ -667,7 +737,7 @@ class FullModel:
 
     def _kalman_update(self, rows: list[int], r: NDArray[np.float64]) -> None:
         """Joseph-form update of every part with the gain of the whole covariance."""
-        gain = self.fix_gain(r)
+        gain = self._physics.fix_gain(self, r)
         a = np.eye(_N) - gain @ np.eye(_N)[rows]
         self.sens = a @ self.sens
         t = np.eye(_NA)
@@ -697,14 +767,18 @@ class FullModel:
 
     def copy(self) -> 'FullModel':
         """Return an independent copy (sharing the read-only transition cache)."""
-        new = object.__new__(FullModel)
-        new.__dict__.update(self.__dict__)
+        new = shallow_copy(self)
         # the steps not yet applied go with the copy: copying reads nothing
         new._pending = list(self._pending)
         new._sens = self._sens.copy()
         new._cov_fix = self._cov_fix.copy()
         new._noise_cov = self._noise_cov.copy()
         return new
+
+    @property
+    def pending_steps(self) -> int:
+        """Return how many steps are taken (:meth:`propagate`) but not applied yet."""
+        return len(self._pending)
 
     # -- the error state, with the steps taken applied first ------------------------
     @property
@@ -905,8 +979,8 @@ class FullModel:
 
         ``key`` identifies the kinematics (bit for bit); ``F`` is
         :meth:`system_matrix` (9, 9) and ``B`` :meth:`input_matrix` (9, 24),
-        read-only (from one product, :meth:`_fused_matrices`, unless a
-        subclass changes either method).
+        read-only (from one product, :meth:`_fused_matrices`, unless the
+        physics forms them: :attr:`FullPhysics.fused`).
         """
         temp = kin.temperature_c
         mat_lb = np.asarray(kin.mat_lb, float)
@@ -917,10 +991,11 @@ class FullModel:
         hit: tuple[tuple[Any, ...], NDArray[np.float64], NDArray[np.float64]] | None = \
             self._cache.get(key)
         if hit is None:
-            if self._own_matrices:
+            if self._fused:
                 f_nav, b = self._fused_matrices(kin, mat_lb, np.concatenate((f_b, omega_b)))
             else:
-                f_nav, b = self.system_matrix(kin), self.input_matrix(kin)
+                physics = self._physics
+                f_nav, b = physics.system_matrix(self, kin), physics.input_matrix(self, kin)
             f_nav.setflags(write=False)
             b.setflags(write=False)
             hit = (key, f_nav, b)
@@ -979,9 +1054,9 @@ class FullModel:
         speed has nothing in the velocity rows' attitude columns, where all
         of ``f x phi`` is, so its row sums (cached with it) plus those three
         rows' attitude columns, added in the same order, are the row sums of
-        ``F``. None (compute it all) if a subclass builds ``F`` itself.
+        ``F``. None (compute it all) if the physics forms ``F`` (not fused).
         """
-        if not self._own_matrices:
+        if not self._fused:
             return None
         sums = self._moving_row_sums(kin.heading_rad, kin.speed_mps)
         if sums is None:
@@ -1016,15 +1091,14 @@ class FullModel:
         """Return :meth:`noise_system`'s ``(A, Q)``; ``A`` None when no term needs it.
 
         With only white-noise terms active their ``A`` is never used (they
-        share ``Phi``), so unless a subclass changes :meth:`noise_system` only
-        its cached ``Q`` is looked up, the same array.
+        share ``Phi``), so unless the physics forms the noise systems (not
+        fused) only its cached ``Q`` is looked up, the same array.
         """
         if not self.active_noise:
             return None, None
-        if len(self.active_noise) == self._n_white \
-                and type(self).noise_system is FullModel.noise_system:
+        if len(self.active_noise) == self._n_white and self._fused:
             return None, self._noise_inputs(np.asarray(kin.mat_lb, float))[1]
-        return self.noise_system(kin, f_nav)
+        return self._physics.noise_system(self, kin, f_nav)
 
     def _white_psd(self, q_j: NDArray[np.float64]) -> NDArray[np.float64]:
         """Return the white-noise terms' navigation PSD (w, 9, 9), contiguous, cached.
@@ -1073,24 +1147,19 @@ class FullModel:
     def _settle(self) -> None:
         """Apply the steps taken since the state was last read.
 
-        One step, or a model whose subclass builds its own matrices, goes
-        step by step (:meth:`_propagate_one`, the cached transitions); more
+        One step, or a model whose physics forms the matrices (not fused),
+        goes step by step (:meth:`_propagate_one`, the cached transitions); more
         are built and composed at once (:meth:`_settle_many`).
         """
         pending = self._pending
         if not pending:
             return
         self._pending = []
-        if len(pending) == 1 or not self._batched:
+        if len(pending) == 1 or not self._fused:
             for dt_s, kin in pending:
                 self._propagate_one(dt_s, kin)
             return
         self._settle_many(pending)
-
-    @property
-    def _batched(self) -> bool:
-        """Return whether the steps may be built at once (no hook overridden)."""
-        return self._own_matrices and type(self).noise_system is FullModel.noise_system
 
     def _propagate_one(self, dt_s: float, kin: Kinematics) -> None:
         """Apply one step to the state, from the cached step transitions.
@@ -1126,14 +1195,14 @@ class FullModel:
         """Apply the steps ``pending`` ``(dt_s, kin)``, built and composed at once.
 
         The same system, input and noise matrices as :meth:`_step` builds one
-        by one (:meth:`_stacked_matrices`), the same series (one recursion
+        by one (:meth:`batch_matrices`, through the physics), the same series (one recursion
         for all, :func:`~navprop_ros.core.models.step_chain.discretise`), composed
         with the state (:func:`~navprop_ros.core.models.step_chain.compose`). A
         step too long for the series without halving (a jump) goes alone.
         """
         dt_s = np.array([dt for dt, _ in pending])
         kins = [kin for _, kin in pending]
-        f_nav, b, mat_ls = self._stacked_matrices(kins)
+        f_nav, b, mat_ls = self._physics.batch_matrices(self, kins)
         x = (np.abs(f_nav) * self._sa9).sum(axis=-1).max(axis=-1) * dt_s
         a_shaped = self._stacked_shaped(f_nav, mat_ls)
         if a_shaped is not None:
@@ -1223,15 +1292,17 @@ class FullModel:
         out: NDArray[np.float64] = np.array(held)[index]
         return out
 
-    def _stacked_matrices(self, kins: list[Kinematics]
-                          ) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                     NDArray[np.float64]]:
+    def batch_matrices(self, kins: list[Kinematics]
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                  NDArray[np.float64]]:
         """Return ``F`` (m, 9, 9), ``B`` (m, 9, 24) and ``C_ls`` (m, 3, 3) of each step.
 
         :meth:`system_matrix` and :meth:`input_matrix` of each, with the
         specific-force and scale-factor parts formed directly: ``f x phi``
         from ``f_l = mat_lb f_ib_b``, the scale-factor columns as
         ``C_ls diag(mat_bs^T f_ib_b)`` and ``-C_ls diag(mat_bs^T omega_ib_b)``.
+        ``F`` and ``B`` are new arrays; ``C_ls`` is a read-only broadcast of
+        one matrix when every step holds the same ``mat_lb`` object.
         """
         f_b = np.array([kin.f_ib_b for kin in kins], dtype=float)
         w_b = np.array([kin.omega_ib_b for kin in kins], dtype=float)

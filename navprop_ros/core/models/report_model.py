@@ -42,6 +42,7 @@ three integrators gives the transition of each polynomial order.
 """
 
 import functools
+from copy import copy as shallow_copy
 
 import numpy as np
 from numpy.typing import NDArray
@@ -227,11 +228,10 @@ class ReportModel:
         self.sigma = np.abs(self.signed)
 
     def copy(self) -> 'ReportModel':
-        """Return an independent copy."""
-        new = object.__new__(ReportModel)
-        new.__dict__.update(self.__dict__)
-        for name in ('sens', 'psi', 'chi', 'cov_fix'):
-            setattr(new, name, getattr(self, name).copy())
+        """Return an independent copy: its own state arrays, the rest shared (read-only)."""
+        new = shallow_copy(self)
+        new.sens, new.psi, new.chi = self.sens.copy(), self.psi.copy(), self.chi.copy()
+        new.cov_fix = self.cov_fix.copy()
         return new
 
     # -- propagation ---------------------------------------------------------------

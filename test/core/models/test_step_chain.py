@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from navprop_ros.core.sensors.triad import simplex_triad
-from navprop_ros.core.models.full_model import FullModel, FullModelConfig
+from navprop_ros.core.models.full_model import FullModel, FullModelConfig, FullPhysics
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 from navprop_ros.core.models.step_chain import compose, discretise
@@ -183,22 +183,22 @@ def test_lazy_model_with_the_attitude_held():
     _assert_same_state(lazy, one)
 
 
-class _NoScaleFactor(FullModel):
+class _NoScaleFactor(FullPhysics):
     """A mutant whose batched matrices lack the scale-factor columns (a physical term)."""
 
-    def _stacked_matrices(self, kins):
-        f_nav, b, mat_ls = super()._stacked_matrices(kins)
+    def batch_matrices(self, model, kins):
+        f_nav, b, mat_ls = model.batch_matrices(kins)
         b = b.copy()
         b[:, :, 6:9] = 0.0
         b[:, :, 12:15] = 0.0
         return f_nav, b, mat_ls
 
 
-class _NoForceCoupling(FullModel):
+class _NoForceCoupling(FullPhysics):
     """A mutant whose batched F lacks f x phi (the Schuler loop's coupling)."""
 
-    def _stacked_matrices(self, kins):
-        f_nav, b, mat_ls = super()._stacked_matrices(kins)
+    def batch_matrices(self, model, kins):
+        f_nav, b, mat_ls = model.batch_matrices(kins)
         f_nav = f_nav.copy()
         f_nav[:, 3:6, 6:9] = 0.0
         return f_nav, b, mat_ls
@@ -210,7 +210,7 @@ def test_the_equality_fails_without_a_physical_term(mutant):
     cfg = FullModelConfig(**ALL_SOURCES, latitude_deg=52.0)
     kins, dts = _kinematics(120), [0.1] * 120
     one = FullModel(cfg, simplex_triad(), kins[0])
-    bad = mutant(cfg, simplex_triad(), kins[0])
+    bad = FullModel(cfg, simplex_triad(), kins[0], physics=mutant())
     _drive(one, kins, dts, 1)
     _drive(bad, kins, dts, 40)
     with pytest.raises(AssertionError):
@@ -225,7 +225,7 @@ def test_copy_keeps_the_steps_and_reads_nothing():
     for kin in kins:
         model.propagate(0.1, kin)
     twin = model.copy()
-    assert len(model._pending) == len(twin._pending) == 20   # nothing was applied
+    assert model.pending_steps == twin.pending_steps == 20   # nothing was applied
     twin.propagate(0.1, kins[0])
     _assert_same_state(twin.copy(), twin)
     model.propagate(0.1, kins[0])
