@@ -3,128 +3,14 @@
 """The full INS error-state model (``model: full``): beyond the report.
 
 A linear error-state model of a free-inertial strapdown INS in the local-level
-frame ``l`` (ENU, REP-103), phi-angle (true-frame) form as in Titterton &
-Weston, *Strapdown Inertial Navigation Technology*, 2nd ed., sec. 12.3
-(rewritten for ENU; Groves, *Principles of GNSS, Inertial, and Multisensor
-Integrated Navigation Systems*, 2nd ed., sec. 14.2.4, gives the same model in
-NED). The navigation error state is
-
-``x = [dr_E, dr_N, dr_U, dv_E, dv_N, dv_U, phi_E, phi_N, phi_U]``
-
-with ``dr`` the position error in metres along the local axes
-(``dr_E = (R_E + h) cos(lat) dlon``, ``dr_N = (R_N + h) dlat``,
-``dr_U = dh``), ``dv`` the velocity error and ``phi`` the attitude error
-defined by ``C_hat_lb = (I - [phi x]) C_lb``. With ``W = omega_ie^l``,
-``rho = omega_el^l`` (transport rate) and ``f = C_lb f_ib^b`` the measured
-specific force::
-
-    dphi/dt = -(W + rho) x phi + dW + drho - C_ls d_omega_s
-    ddv/dt  = f x phi + C_ls d_f_s - (2 W + rho) x dv - (2 dW + drho) x v + dg
-    ddr/dt  = dv + (geometric transport terms)
-
-``drho = (-dv_N / R_N, dv_E / R_E, dv_E tan(lat) / R_E) + (position terms)``
-is what closes the Schuler loop (``ddv_E/dt = -g phi_N``,
-``dphi_N/dt = dv_E / R_E``). The specific force and angular rate actually
-measured (``Kinematics.f_ib_b``, ``omega_ib_b``, held over the step) enter
-through ``f x phi`` and the scale-factor inputs, so manoeuvres couple errors.
-
-Switches (:class:`FullModelConfig`): ``earth_rate`` (every ``W`` term),
-``coriolis`` (the two cross products of the velocity equation) and
-``transport_rate`` (``rho`` as a rate and the position-dependent parts of
-``drho``). The velocity-error parts of ``drho``, ``(-dv_N / R_N, dv_E / R_E,
-dv_E tan(lat) / R_E)``, always stay: the level ones close the Schuler loop,
-and the vertical one, with earth rate, closes the 24-h loop (without it the
-stationary 24-h mode would be ``Omega cos(lat)`` instead of ``Omega``).
-Stationary, ``rho`` and the position parts vanish, so ``transport_rate``
-changes nothing there. With all three off the model is the report's Schuler
-loop (its tests run at latitude 0, where ``tan(lat) = 0``).
-
-Vertical channel (``vertical_mode``):
-
-- ``'ignore'``: the vertical position and velocity errors are held at zero
-  (their rows and columns are removed), so the vertical variance reported is
-  0. This matches a navigator whose height and vertical velocity come from
-  elsewhere and equals the horizontal-only report.
-- ``'baro_aided'``: a second-order baro-inertial loop
-  ``ddh/dt = dv_U - k1 (dh - b)``, ``ddv_U/dt = ... - k2 (dh - b)`` with
-  ``k1 = 2 zeta w_n``, ``k2 = w_n^2 + 2 g / R`` (``zeta = 1/sqrt 2``,
-  ``w_n = 1 / baro_loop_time_constant_s``), which cancels the ``2 g / R``
-  free-inertial instability. The baro error ``b`` is a first-order
-  Gauss-Markov process (``baro_sigma_m``, ``baro_correlation_time_s``) with
-  its own budget term ``baro``.
-
-Sources (one budget term each):
-
-- random constants, one augmented state per source and axis, carried as a
-  sensitivity column ``s_k`` (``x = sum_k s_k c_k``): ``misalignment_x/y/z``
-  (initial attitude error about the body FLU axes at alignment, the report's
-  roll, pitch and azimuth misalignment: ``C_hat_lb = C_lb exp([psi x])``,
-  ``phi(0) = -C_lb psi``), ``accel_bias_*``, ``accel_scale_factor_*``,
-  ``gyro_bias_*``, ``gyro_scale_factor_*`` on the sensor-triad axes through
-  ``C_ls = mat_lb @ mat_bs``, ``initial_velocity`` (the velocity error at
-  alignment, east, north, up: ``dv(0) = c``, so its columns start with
-  ``s[dv] = I`` at every alignment and realign; a fix in ``reset`` mode
-  leaves it in the velocity error, ``filter`` updates it like the others),
-  and the temperature terms
-  ``accel_bias_temperature``, ``gyro_bias_temperature``: a random-constant
-  coefficient per axis times ``temperature_c - calibration_temperature_c``.
-  The report quotes temperature sensitivity per degF; per degC the number is
-  1.8 times larger (``1.0e-5 g/degF = 1.8e-5 g/degC = 18 ug/degC``).
-- noise processes, each with its own covariance over the navigation state and
-  its own shaping states, discretised exactly (Van Loan,
-  :mod:`navprop_ros.core.models.stochastic`): ``angle_random_walk``,
-  ``velocity_random_walk``, ``gyro_bias_instability`` and
-  ``accel_bias_instability`` (first-order Gauss-Markov, sigma and correlation
-  time), ``rate_random_walk`` and ``accel_bias_random_walk`` (random walk of
-  the bias), ``baro``.
-- ``position_update``: the initial position covariance and, after fixes, the
-  ``K R K^T`` part of each fix.
-
-Because the sources are independent the covariance is exactly the sum of the
-parts ``sigma_k^2 s_k s_k^T`` and ``P_j``; :meth:`FullModel.term_covariances`
-adds up to the horizontal block of :meth:`FullModel.position_covariance`.
-
-Alignment (``alignment_mode``): ``'optical'`` keeps the initial tilt
-independent of the sensors (the report's case). ``'self'`` levels on the
-accelerometers, so each accelerometer bias or scale-factor column starts with
-the tilt that cancels its horizontal specific force (``tilt = -bias / g``,
-the report's remark), and, with earth rate on, gyrocompassing gives each gyro
-column the azimuth error ``phi_U = -eps_E / (W cos lat)`` that cancels its
-east rate. The configured misalignment is then the residual alignment error.
-
-Position fix (:meth:`FullModel.reset_position`), two navigators:
-
-- ``'reset'`` (the conservative default): the navigator overwrites its
-  position with the fix. The position rows of every part are replaced by the
-  fix's error (``s_k[dr] = 0``, the position rows and columns of each ``P_j``
-  zeroed, ``position_update`` holds ``R``); velocity, tilt and every source
-  keep their covariance and correlations, so the error regrows from the
-  velocity and tilt the INS has at the fix, faster than after an alignment.
-- ``'filter'``: a loosely coupled GNSS/INS Kalman navigator. A measurement
-  update of the navigation error state, position measured with covariance
-  ``R``. The gain ``K = P H^T (H P H^T + R)^-1`` uses the whole covariance
-  (every part, with the cross-covariances of the sources); the sources
-  themselves are consider parameters (Schmidt-Kalman: the navigator does not
-  re-estimate biases), so the Joseph form ``(I - K H) P (I - K H)^T + K R
-  K^T`` is exact. Each part is mapped by the same ``A = I - K H``: ``s_k <- A
-  s_k``, ``P_j <- T P_j T^T`` with ``T = diag(A, I)``; ``K R K^T`` is added to
-  ``position_update``. The parts still add up to the total.
-
-Each step is exact for kinematics held constant over it (matrix exponential
-and Van Loan over the whole step, with doubling for long steps); the system
-and input matrices and the transitions are cached on (dt, kinematics), and
-the forecast at held kinematics composes them once per kinematics into maps
-from the state now to each horizon (:mod:`navprop_ros.core.models.full_forecast`),
-so a forecast costs a few batched matrix products.
-
-:meth:`FullModel.propagate` takes a step without applying it: the steps
-taken are applied when the state is next read (or every 256 steps), all at
-once (:mod:`navprop_ros.core.models.step_chain`: one Taylor recursion over every
-step and noise term side by side, then a balanced tree of compositions with
-the state), so a budget read once a second pays for a few batched products
-per second, not for a few calls per step. The numbers equal those of one
-step at a time to rounding (tested); the same steps read at the same points
-give the same bits.
+frame (ENU), phi-angle form, with WGS-84, earth rate, Coriolis and transport
+rate, its budget split into one term per source: :class:`FullModelConfig`
+(the sources and options), :class:`FullModel` (propagation, alignment, fixes,
+read-out) and :class:`FullPhysics` (how the matrices, the alignment tilt and
+the fix gain are formed; the tests' mutants give their own). The state, the
+equations, the vertical channel, the sources, the alignment, the two fix
+modes and how the steps are applied are described in ``docs/physics.md``,
+section "The full model's equations".
 """
 
 from collections import OrderedDict
