@@ -1,5 +1,5 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Sensor error sources: units, the parameter declarations, coefficients, noise, Allan fits."""
+"""Sensor error sources: units, parameters, coefficients, the triad, noise, Allan fits."""
 
-__all__ = ['allan_fit', 'imu_noise', 'parameters', 'sources', 'units']
+__all__ = ['allan_fit', 'imu_noise', 'parameters', 'sources', 'triad', 'units']
