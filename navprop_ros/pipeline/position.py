@@ -24,30 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import ImuBatch
-from navprop_ros.core.frames.earth import E2, R0
+from navprop_ros.core.frames.geodesy import ecef_m, mat_ne
 from navprop_ros.core.engine.interleave import Interleaved
 from navprop_ros.core.engine.results import FeedResult
 from navprop_ros.pipeline.routing import Router
 
+#: ``ecef_m`` and ``mat_ne`` live in :mod:`navprop_ros.core.frames.geodesy` (kept here by name)
 __all__ = ['VehiclePosition', 'PositionTap', 'ecef_m', 'mat_ne']
-
-
-def ecef_m(lat_deg: float, lon_deg: float, alt_m: float) -> NDArray[np.float64]:
-    """Return the WGS-84 earth-centred, earth-fixed position, shape (3,), m."""
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    r_transverse = R0 / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
-    return np.array([(r_transverse + alt_m) * math.cos(lat) * math.cos(lon),
-                     (r_transverse + alt_m) * math.cos(lat) * math.sin(lon),
-                     (r_transverse * (1.0 - E2) + alt_m) * math.sin(lat)])
-
-
-def mat_ne(lat_deg: float, lon_deg: float) -> NDArray[np.float64]:
-    """Return the rotation from ECEF to east, north, up at a point, shape (3, 3)."""
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    return np.array([
-        [-math.sin(lon), math.cos(lon), 0.0],
-        [-math.sin(lat) * math.cos(lon), -math.sin(lat) * math.sin(lon), math.cos(lat)],
-        [math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)]])
 
 
 class VehiclePosition:

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.messages.msgconv import stamp_seconds
-from navprop_ros.core.statistics.consistency import enu_offset
+from navprop_ros.core.frames.geodesy import enu_offset
 
 __all__ = ['FixRecord', 'fix_record', 'InsTrack', 'PAIR_TOLERANCE_NS']
 

@@ -19,11 +19,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from navprop_ros.core.frames.earth import radii_of_curvature
 from navprop_ros.core.statistics.probability import horizontal_radius
 
-__all__ = ['Epoch', 'ConsistencyResult', 'enu_offset', 'evaluate']
+__all__ = ['Epoch', 'ConsistencyResult', 'ErrorStatistics', 'error_statistics', 'evaluate']
 
 
 @dataclass(frozen=True)
@@ -41,8 +41,8 @@ class Epoch:
     """
 
     stamp_s: float
-    error_en: np.ndarray
-    cov_pred: np.ndarray
+    error_en: NDArray[np.float64]
+    cov_pred: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -88,13 +88,51 @@ class ConsistencyResult:
                 f'{verdict})')
 
 
-def enu_offset(lat_deg: float, lon_deg: float, ref_lat_deg: float,
-               ref_lon_deg: float) -> np.ndarray:
-    """Return east and north of a point from a reference point, m (local radii)."""
-    r_n, r_e = radii_of_curvature(math.radians(ref_lat_deg))
-    dlon = (lon_deg - ref_lon_deg + 180.0) % 360.0 - 180.0
-    return np.array([math.radians(dlon) * r_e * math.cos(math.radians(ref_lat_deg)),
-                     math.radians(lat_deg - ref_lat_deg) * r_n])
+@dataclass(frozen=True, kw_only=True)
+class ErrorStatistics:
+    """Containment and NEES of each error against its predicted covariance.
+
+    Attributes
+    ----------
+    error_m : ndarray, shape (...)
+        Horizontal error, m.
+    radius_m : ndarray, shape (...)
+        The predicted radius at the probability, m.
+    inside : ndarray of bool, shape (...)
+        The error lies within the radius.
+    nees : ndarray, shape (...)
+        ``d^T P^-1 d``.
+    """
+
+    error_m: NDArray[np.float64]
+    radius_m: NDArray[np.float64]
+    inside: NDArray[np.bool_]
+    nees: NDArray[np.float64]
+
+
+def error_statistics(error_en: NDArray[np.float64], cov: NDArray[np.float64],
+                     probability: float) -> ErrorStatistics:
+    """Return the containment and NEES of each error (the one implementation of both).
+
+    Parameters
+    ----------
+    error_en : ndarray, shape (..., 2)
+        Errors, east and north, m.
+    cov : ndarray, shape (..., 2, 2)
+        Their predicted covariances, m^2.
+    probability : float
+        The radius probability.
+    """
+    shape = cov.shape[:-2]
+    flat_e = error_en.reshape(-1, 2)
+    flat_c = cov.reshape(-1, 2, 2)
+    radius = np.array([horizontal_radius(c, probability) for c in flat_c], dtype=float)
+    nees = np.array([float(e @ np.linalg.solve(c, e)) for e, c in zip(flat_e, flat_c)],
+                    dtype=float)
+    error = np.hypot(error_en[..., 0], error_en[..., 1])
+    radius = radius.reshape(shape)
+    return ErrorStatistics(error_m=error, radius_m=radius, inside=error <= radius,
+                           nees=nees.reshape(shape))
 
 
 def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
@@ -102,14 +140,11 @@ def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
     n = len(epochs)
     if n == 0:
         return ConsistencyResult(0, probability, 0, math.nan, (math.nan, math.nan))
-    inside = 0
-    nees = []
-    for epoch in epochs:
-        radius = horizontal_radius(epoch.cov_pred, probability)
-        if float(np.hypot(*epoch.error_en)) <= radius:
-            inside += 1
-        nees.append(float(epoch.error_en @ np.linalg.solve(epoch.cov_pred, epoch.error_en)))
+    stats = error_statistics(np.stack([epoch.error_en for epoch in epochs]),
+                             np.stack([epoch.cov_pred for epoch in epochs]), probability)
+    inside = int(np.count_nonzero(stats.inside))
     # scipy.stats takes seconds to import: only the tools that evaluate epochs pay for it
     from scipy.stats import chi2  # type: ignore[import-untyped]
     lo, hi = chi2.ppf([0.025, 0.975], 2 * n) / n
-    return ConsistencyResult(n, probability, inside, float(np.mean(nees)), (float(lo), float(hi)))
+    return ConsistencyResult(n, probability, inside, float(np.mean(stats.nees)),
+                             (float(lo), float(hi)))
