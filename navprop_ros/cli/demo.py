@@ -9,16 +9,17 @@ its error source and marked with the report's value at the read-out time.
 """
 
 import csv
-import io
 import sys
-from contextlib import redirect_stdout
 from importlib import resources
 from pathlib import Path
 
-from navprop_ros.cli import table
-from navprop_ros.cli.common import tool_parser
+from navprop_ros.cli.common import error_status, tool_parser
+from navprop_ros.core.sensors.triad import simplex_triad
+from navprop_ros.core.sensors.units import FOOT
+from navprop_ros.evaluation.report_table import (plot_runs, read_runs, report_values,
+                                                 TableInputError, table_rows)
 
-__all__ = ['main']
+__all__ = ['main', 'main_exit']
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,18 +36,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     runs = resources.files('navprop_ros.data').joinpath('table2_calibration.csv')
     with resources.as_file(runs) as path:
-        buffer = io.StringIO()
-        with redirect_stdout(buffer):
-            status = table.main(['--runs', str(path), '--plot', str(args.out)])
+        try:
+            table = read_runs(path)
+        except TableInputError as exc:  # the bundled file's errors, named as before
+            return error_status('navprop-table', exc)
+        mat_bs = simplex_triad()
+        rows = table_rows(table, mat_bs, FOOT)
+        plot_runs(table, mat_bs, args.out, 'ft', FOOT, report_values(path))
         reference = {r['run']: r for r in csv.DictReader(path.open())}
-    if status:
-        return status
     print('The report\'s 80-kt runs (Table 2): model versus report, ft')
     print(f'{"run":>5} {"dx":>8} {"dy":>8} {"rss":>8}   {"report dx":>9} {"dy":>7} {"rss":>7}')
-    for row in csv.DictReader(io.StringIO(buffer.getvalue())):
-        ref = reference[row['run']]
-        print(f'{row["run"]:>5} {float(row["dx_ft"]):8.0f} {float(row["dy_ft"]):8.0f} '
-              f'{float(row["rss_ft"]):8.0f}   {ref["report_dx_ft"]:>9} {ref["report_dy_ft"]:>7} '
+    for run, dx_ft, dy_ft, rss_ft in rows:  # the table's cells (0.1 ft), rounded again
+        ref = reference[run]
+        print(f'{run:>5} {float(dx_ft):8.0f} {float(dy_ft):8.0f} '
+              f'{float(rss_ft):8.0f}   {ref["report_dx_ft"]:>9} {ref["report_dy_ft"]:>7} '
               f'{ref["report_rss_ft"] or "-":>7}')
     print(f'plots: {args.out.resolve()}')
     return 0

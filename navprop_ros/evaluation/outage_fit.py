@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """``navprop-tune BAG --outages S``: fit the budget to GNSS-outage drifts, cross-validated.
 
-The outages of :mod:`navprop_ros.cli.outages` (every ``--every`` s, each
+The outages of :mod:`navprop_ros.evaluation.outages` (every ``--every`` s, each
 ``S`` s long) are split into two halves by alternating time blocks of ``S``
 s: outages inside even blocks are fitted, those inside odd blocks are held
 out, and one that runs across two blocks is dropped, so no held-out outage
@@ -25,29 +25,24 @@ the figures reported: the fit never sees the outages it is judged on.
 """
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
+import yaml  # type: ignore[import-untyped]
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from navprop_ros.core.sensors.sources import group_of
 from navprop_ros.pipeline.params import mounting_matrix
-from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.cli.common import error_status
-from navprop_ros.errors import OutputPathError, ParamsError, ToolError
 from navprop_ros.bags.imu_read import ImuSeries
-from navprop_ros.cli.outages import (load_run, mechanise, NoWindowError, OutageRun, outage_starts,
-                                     predict, Reference, start_outage_engine, summarise,
-                                     TransitionPool)
-from navprop_ros.pipeline.build import load_params
+from navprop_ros.evaluation.outages import (mechanise, NoWindowError, OutageRun, outage_starts,
+                                            predict, Reference, start_outage_engine, summarise,
+                                            TransitionPool)
 
 __all__ = ['split_starts', 'term_covariances', 'fit_scales', 'tuned_params', 'run_tune',
-           'GROUP_PARAMS', 'OutageTune']
+           'report', 'write_tuned_params', 'nothing_tuned', 'fit_group', 'GROUP_PARAMS',
+           'OutageTune']
 
 #: fit group -> (parameter key, axes it scales: None for all)
 GROUP_PARAMS: dict[str, tuple[str, tuple[int, ...] | None]] = {
@@ -98,7 +93,7 @@ def term_covariances(params: dict[str, Any], imu: ImuSeries, ref: Reference, sta
                      ) -> tuple[tuple[str, ...], NDArray[np.float64]]:
     """Return the term names and each term's (2, 2) covariance per second, (S, K, 2, 2).
 
-    The engine is driven as :func:`navprop_ros.cli.outages.predict` drives
+    The engine is driven as :func:`navprop_ros.evaluation.outages.predict` drives
     it; the terms are read after the first sample at or after each second.
     """
     engine, i0 = start_outage_engine(params, imu, ref, start, pool=pool)
@@ -132,7 +127,8 @@ def _group_matrix(names: tuple[str, ...]) -> tuple[list[str], NDArray[np.float64
     return groups, member
 
 
-def _nll(log_theta, unit, fixed, errors) -> float:
+def _nll(log_theta: NDArray[np.float64], unit: NDArray[np.float64], fixed: NDArray[np.float64],
+         errors: NDArray[np.float64]) -> float:
     cov = np.einsum('g,rsgij->rsij', 10.0 ** log_theta, unit) + fixed
     det = cov[..., 0, 0] * cov[..., 1, 1] - cov[..., 0, 1] * cov[..., 1, 0]
     inv = np.linalg.inv(cov)
@@ -155,6 +151,8 @@ def fit_scales(names: tuple[str, ...], terms: NDArray[np.float64], cov_ref: NDAr
     errors : ndarray, shape (R, S, 2)
         Actual errors, m.
     """
+    # scipy.optimize takes a while to import: only a fit pays for it
+    from scipy.optimize import minimize  # type: ignore[import-untyped]
     groups, member = _group_matrix(names)
     unit = np.einsum('gk,rskij->rsgij', member, terms)
     fixed = np.einsum('k,rskij->rsij', 1.0 - member.sum(axis=0), terms) + cov_ref
@@ -180,7 +178,9 @@ def tuned_params(params: dict[str, Any], scales: dict[str, float]) -> dict[str, 
     return out
 
 
-def _write(path: Path, params: dict[str, Any], scales: dict[str, float], note: str) -> None:
+def write_tuned_params(path: Path, params: dict[str, Any], scales: dict[str, float],
+                       note: str) -> None:
+    """Write the tuned parameters (a ``navprop: ros__parameters:`` file), ``note`` on top."""
     tree: dict[str, Any] = {}
     for name, value in params.items():
         if name == 'use_sim_time':
@@ -210,13 +210,14 @@ class OutageTune:
         The fitted outages (prior prediction) and the held-out ones (tuned).
     """
 
-    scales: dict
-    params: dict
+    scales: dict[str, float]
+    params: dict[str, Any]
     fit_run: OutageRun
     test_run: OutageRun
 
 
-def _run_of(imu, ref, params, starts, errors, outage_s) -> OutageRun:
+def _run_of(imu: ImuSeries, ref: Reference, params: dict[str, Any], starts: NDArray[np.float64],
+            errors: NDArray[np.float64], outage_s: float) -> OutageRun:
     seconds = np.arange(1, int(round(outage_s)) + 1, dtype=float)
     pool = TransitionPool()
     cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s, pool=pool)
@@ -280,33 +281,6 @@ def report(result: OutageTune, prior: dict[str, Any], probability: float) -> str
     return '\n'.join(lines)
 
 
-def main_outages(args) -> int:
-    """Run ``navprop-tune --outages``; return the exit status."""
-    try:
-        if not (args.outages >= 1.0 and math.isfinite(args.outages) and args.every > 0):
-            raise ToolError(f'--outages {args.outages:g} (>= 1 s) and --every {args.every:g} '
-                            f'(> 0) are needed')
-        if args.out is not None and '..' in args.out.parts:
-            raise OutputPathError(f'--out {args.out}: a path with .. is refused')
-        remaps = parse_remaps(args.remap)
-        params = load_params(args.params)
-        if args.params is None:
-            raise ParamsError('--outages needs --params: the prior coefficients and the '
-                              'IMU set-up')
-        imu, ref = load_run(args.bags, remaps, params, reference=None,
-                            progress=sys.stderr.isatty())
-        result = run_tune(imu, ref, params, outage_s=args.outages, every_s=args.every)
-    except ToolError as exc:
-        return error_status('navprop-tune', exc)
-    text = report(result, params, params['alert.probability'])
-    print(text)
-    if all(result.params.get(key) == params.get(key) for key, _ in GROUP_PARAMS.values()):
-        print('nothing tuned: every fitted variance scale leaves the coefficients at the '
-              'prior' + (f'; {args.out} not written' if args.out is not None else ''))
-        return 1
-    if args.out is not None:
-        _write(args.out, result.params, result.scales,
-               f'navprop-tune --outages {args.outages:g}: fitted on '
-               f'{result.fit_run.starts.size} outages of {args.bags[0]}')
-        print(f'wrote {args.out}')
-    return 0
+def nothing_tuned(result: OutageTune, prior: dict[str, Any]) -> bool:
+    """Return whether the fit leaves every coefficient at the prior."""
+    return all(result.params.get(key) == prior.get(key) for key, _ in GROUP_PARAMS.values())

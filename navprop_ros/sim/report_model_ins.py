@@ -76,7 +76,7 @@ def draw_report_model_ins_errors(sc: Scenario, traj: Trajectory, times: MessageT
     """Return an INS error from the report's model (``ins_truth: report_model``).
 
     Circular: a budget with the report model checks only its own bookkeeping
-    against it. Kept for :mod:`navprop_ros.cli.tune`'s self-test, whose
+    against it. Kept for :mod:`navprop_ros.evaluation.tune`'s self-test, whose
     tuner fits the report model; no bundled bag uses it. The coefficients
     are drawn per segment (``per_segment``) and the INS restarts from each
     fix's error.

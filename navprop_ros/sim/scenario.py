@@ -18,7 +18,7 @@ self-test) and ``topics``. Every bad key or value raises
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, TYPE_CHECKING
+from typing import Any, Mapping
 
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sensors.sources import SourceCoefficients
@@ -26,14 +26,9 @@ from navprop_ros.core.sensors.units import KNOT
 from navprop_ros.pipeline.params import read_yaml_mapping
 from navprop_ros.errors import ScenarioError
 
-if TYPE_CHECKING:
-    from navprop_ros.sim.simulate_static import StaticScenario
-
-__all__ = ['load_scenario', 'merge_keys', 'scenario_from_tree', 'Scenario', 'Start', 'Rates',
-           'Leg', 'Route',
-           'ImuSpec', 'TemperatureSpec', 'FixSpec', 'Topics', 'DEFAULTS', 'REALISATIONS',
-           'FIX_MODES', 'INS_TRUTHS',
-           'positive']
+__all__ = ['read_scenario_tree', 'scenario_from_file_tree', 'scenario_from_tree', 'merge_keys',
+           'Scenario', 'Start', 'Rates', 'Leg', 'Route', 'ImuSpec', 'TemperatureSpec', 'FixSpec',
+           'Topics', 'DEFAULTS', 'REALISATIONS', 'FIX_MODES', 'INS_TRUTHS', 'positive']
 
 #: the scenario keys and their defaults
 DEFAULTS: dict[str, Any] = {
@@ -61,9 +56,9 @@ _FIX_DEFAULTS: dict[str, Any] = {'period_s': 60.0, 'times_s': None, 'sigma_m': 1
                                  'sigma_up_m': 2.0, 'outages': [], 'mode': 'reset'}
 #: what the simulated navigator does with a fix (see :mod:`navprop_ros.sim.strapdown_ins`)
 FIX_MODES = ('reset', 'filter')
-#: the ways to draw the error coefficients (see :mod:`navprop_ros.cli.simulate`)
+#: the ways to draw the error coefficients (see :mod:`navprop_ros.sim.simulate`)
 REALISATIONS = ('per_segment', 'constant', 'nominal')
-#: where the INS solution comes from (see :mod:`navprop_ros.cli.simulate`)
+#: where the INS solution comes from (see :mod:`navprop_ros.sim.simulate`)
 INS_TRUTHS = ('strapdown', 'report_model')
 
 
@@ -320,7 +315,8 @@ def _seed(value: Any) -> int:
 def _realisation(value: Any) -> str:
     if value not in REALISATIONS:
         raise ScenarioError(f'realisation: {value!r} is not per_segment, constant or nominal')
-    return value
+    realisation: str = value
+    return realisation
 
 
 def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
@@ -352,13 +348,9 @@ def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
         topics=Topics(**{k: _text(v, f'topics.{k}') for k, v in sc['topics'].items()}))
 
 
-def load_scenario(path: Path,
-                  overrides: Mapping[str, Any] | None = None) -> 'Scenario | StaticScenario':
-    """Read and check a scenario file; ScenarioError names the file and the key.
-
-    A file with a ``static:`` section is a static scenario
-    (:func:`navprop_ros.sim.simulate_static.load_static`, a frozen
-    :class:`~navprop_ros.sim.simulate_static.StaticScenario`).
+def read_scenario_tree(path: Path,
+                       overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Read a scenario file's mapping with ``overrides`` laid over it (not yet checked).
 
     Parameters
     ----------
@@ -369,11 +361,13 @@ def load_scenario(path: Path,
         key, other values, lists included, replaced), e.g.
         ``{'seed': 4, 'fixes': {'outages': []}}``.
     """
-    tree = _overlay(read_yaml_mapping(path, what='the scenario', expected='a mapping',
-                                      error=ScenarioError), overrides or {})
-    if 'static' in tree:
-        from navprop_ros.sim.simulate_static import load_static
-        return load_static(tree, path)
+    tree: dict[str, Any] = read_yaml_mapping(path, what='the scenario', expected='a mapping',
+                                             error=ScenarioError)
+    return _overlay(tree, overrides or {})
+
+
+def scenario_from_file_tree(tree: Mapping[str, Any], path: Path) -> Scenario:
+    """Return :func:`scenario_from_tree`; a ScenarioError names the file too."""
     try:
         return scenario_from_tree(tree)
     except ScenarioError as exc:

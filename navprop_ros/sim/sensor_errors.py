@@ -3,7 +3,7 @@
 """The simulator's sensor errors: INS drift, IMU measurements and the aiding inputs.
 
 Every draw comes from the one generator passed in, in the order
-:func:`navprop_ros.cli.simulate.simulate` calls these functions, so that a
+:func:`navprop_ros.sim.simulate.simulate` calls these functions, so that a
 seed gives one bag.
 """
 
@@ -120,7 +120,8 @@ def draw_ins_errors(sc: Scenario, times: MessageTimes, rng: np.random.Generator)
                      fix={int(ns): e for ns, e in zip(times.fix, noise)})
 
 
-def _true_imu(sc: Scenario, traj: Trajectory, imu_ns: NDArray[np.int64]):
+def _true_imu(sc: Scenario, traj: Trajectory, imu_ns: NDArray[np.int64]
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Return the error-free ``(quaternion, omega_body, force_body)`` at the IMU times."""
     t, alt = traj.t_s, traj.alt_m
     ti = imu_ns * 1e-9

@@ -5,7 +5,7 @@
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,7 +18,10 @@ from navprop_ros.sim.scenario import Scenario
 from navprop_ros.sim.sensor_errors import ImuSamples, InsErrors
 from navprop_ros.sim.trajectory import MessageTimes, Trajectory
 
-__all__ = ['SimMessages', 'write_bag', 'ROLE_TYPES', 'IMU_COVARIANCES']
+if TYPE_CHECKING:
+    from rosbags.typesys.store import MsgType
+
+__all__ = ['SimMessages', 'SimResult', 'write_bag', 'ROLE_TYPES', 'IMU_COVARIANCES']
 
 _T = TYPESTORE.types
 #: message type of each role, in the order of equal log times
@@ -61,12 +64,32 @@ class SimMessages:
     fix_up_m: NDArray[np.float64]
 
 
-def _time(stamp_ns: int):
+@dataclass(frozen=True, kw_only=True)
+class SimResult:
+    """What the simulation drew (for tests and tuning).
+
+    Attributes
+    ----------
+    segments : list of ndarray
+        Each navigator's random constants (12,), SI.
+    fix_times : list of float
+        Stamps of the published fixes, s.
+    messages : dict
+        Messages per role.
+    """
+
+    segments: list[NDArray[np.float64]]
+    fix_times: list[float]
+    messages: dict[str, int]
+
+
+def _time(stamp_ns: int) -> 'MsgType':
     return _T['builtin_interfaces/msg/Time'](sec=stamp_ns // 1_000_000_000,
                                              nanosec=stamp_ns % 1_000_000_000)
 
 
-def _navsatfix(stamp_ns: int, lat_deg: float, lon_deg: float, alt: float, cov, frame: str):
+def _navsatfix(stamp_ns: int, lat_deg: float, lon_deg: float, alt: float,
+               cov: NDArray[np.float64], frame: str) -> 'MsgType':
     return _T['sensor_msgs/msg/NavSatFix'](
         header=_T['std_msgs/msg/Header'](stamp=_time(stamp_ns), frame_id=frame),
         status=_T['sensor_msgs/msg/NavSatStatus'](status=0, service=1),
@@ -98,7 +121,8 @@ class _Serialiser:
     def data(self, role: str, k: int) -> bytes:
         """Return the CDR of message ``k`` of ``role``."""
         if role in self.rows:
-            return self.rows[role][k].tobytes()
+            row: bytes = self.rows[role][k].tobytes()
+            return row
         return bytes(self.calls[role](k))
 
     def _temperature(self, k: int) -> memoryview:
@@ -149,8 +173,7 @@ def _stream(times: MessageTimes) -> list[tuple[int, int, str, int]]:
 
 def write_bag(out: Path, sc: Scenario, traj: Trajectory, msgs: SimMessages) -> dict[str, int]:
     """Write the run's messages to a new MCAP rosbag2 ``out``; return the count per role."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
     serialiser = _Serialiser(sc, traj, msgs)
     roles = [r for r in ROLE_TYPES if sc.fixes is not None or r not in ('ins', 'fix')]
     writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)

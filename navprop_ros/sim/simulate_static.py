@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from navprop_ros.bags.bagio import TYPESTORE
 from navprop_ros.core.frames.earth import OMEGA_IE
 from navprop_ros.core.sensors.imu_noise import sensor_errors
 from navprop_ros.core.sensors.parameters import si_factor
@@ -35,7 +36,9 @@ from navprop_ros.core.truth.strapdown import earth_terms
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 from navprop_ros.core.sensors.units import DEG
 from navprop_ros.errors import OutputPathError, ScenarioError
+from navprop_ros.messages.cdr import encode_imu_cdr
 from navprop_ros.sim.scenario import merge_keys, positive, Start
+from navprop_ros.sim.sim_bag import IMU_COVARIANCES, SimResult
 
 __all__ = ['STATIC_DEFAULTS', 'load_static', 'simulate_static', 'static_overrides', 'imu_errors',
            'StaticScenario', 'StaticSpec', 'GyroErrors', 'AccelErrors']
@@ -217,7 +220,7 @@ def _quantise(values: np.ndarray, lsb: float) -> np.ndarray:
     return np.round(values / lsb) * lsb if lsb > 0 else values
 
 
-def simulate_static(sc: StaticScenario, out: Path):
+def simulate_static(sc: StaticScenario, out: Path) -> SimResult:
     """Write the static scenario's bag to ``out`` (a new rosbag2 directory).
 
     Returns
@@ -225,13 +228,7 @@ def simulate_static(sc: StaticScenario, out: Path):
     SimResult
         With no segments or fixes; ``messages`` counts the IMU messages.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
-
-    from navprop_ros.bags.bagio import TYPESTORE
-    from navprop_ros.messages.cdr import encode_imu_cdr
-    from navprop_ros.sim.sim_bag import IMU_COVARIANCES
-    from navprop_ros.cli.simulate import SimResult
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
     out = Path(out)
     if out.exists():
         raise OutputPathError(f'{out}: exists already; not overwriting')

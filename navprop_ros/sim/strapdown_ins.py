@@ -112,7 +112,9 @@ def scenario_errors(sc: Scenario, n_runs: int, rng: np.random.Generator) -> ImuE
         arw = vrw = np.zeros(3)
     else:
         def draw(values: NDArray[np.float64]) -> NDArray[np.float64]:
-            return rng.standard_normal((n_runs, 3)) * np.abs(np.asarray(values, float))
+            drawn: NDArray[np.float64] = rng.standard_normal((n_runs, 3)) * np.abs(
+                np.asarray(values, float))
+            return drawn
         arw, vrw = _white_noise(sc)
     zeros = np.zeros((n_runs, 3))
     return ImuErrors(misalignment=draw(coeff.misalignment), accel_bias=draw(coeff.accel_bias),

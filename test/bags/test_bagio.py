@@ -12,8 +12,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from navprop_ros.bags import errors
 from navprop_ros.bags.bagio import Bag, check_roles, parse_remaps, role_topics, TYPESTORE
-from navprop_ros.cli.simulate import load_scenario, simulate
 from navprop_ros.errors import RemapError
+from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 JACKAL = ROOT / 'bags' / 'jackal_imu_odom.bag'

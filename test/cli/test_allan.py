@@ -22,11 +22,13 @@ import pytest
 import yaml
 
 from navprop_ros.core.sensors.allan_fit import NoiseTerms
-from navprop_ros.cli.allan import AllanResult, kalibr_fields, main as allan_main, write_kalibr
+from navprop_ros.cli.allan import main as allan_main
+from navprop_ros.evaluation.allan import AllanResult, kalibr_fields, write_kalibr
 from navprop_ros.bags.bagio import Bag
 from navprop_ros.bags.imu_read import mcap_raws
 from navprop_ros.cli.replay import main as replay_main
-from navprop_ros.cli.simulate import load_scenario, main as simulate_main
+from navprop_ros.cli.simulate import main as simulate_main
+from navprop_ros.sim.simulate import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 STATIC = ROOT / 'config' / 'scenarios' / 'static_mems.yaml'

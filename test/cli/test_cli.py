@@ -18,7 +18,7 @@ import pytest
 from navprop_ros.cli.common import add_remap, error_status, parse_tool_args, tool_parser
 from navprop_ros.bags.errors import BagNotFoundError
 from navprop_ros.errors import ToolError
-from navprop_ros.cli.table import TableInputError
+from navprop_ros.evaluation.report_table import TableInputError
 
 ROOT = Path(__file__).resolve().parents[2]
 ENTRY = re.compile(r"'([\w-]+) = ([\w.]+):main_exit'")

@@ -98,7 +98,7 @@ def test_plot_names_the_source_and_marks_the_report(tmp_path):
     from navprop_ros.core.models.calibration import parse_run
     from navprop_ros.core.sensors.triad import simplex_triad
     from navprop_ros.core.sensors.units import FOOT
-    from navprop_ros.cli.table import report_values, run_figure
+    from navprop_ros.evaluation.report_table import report_values, run_figure
     rows = {r['run']: r for r in calibration_rows()}
     path = _write(tmp_path, list(rows.values()), columns=list(next(iter(rows.values()))))
     report = report_values(path)

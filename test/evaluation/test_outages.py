@@ -12,8 +12,8 @@ import pytest
 
 from navprop_ros.core.truth.strapdown import generate_trajectory, Leg
 from navprop_ros.bags.imu_read import ImuSeries
-from navprop_ros.cli.outages import (main as outages_main, mechanise, predict, Reference,
-                                     TransitionPool)
+from navprop_ros.cli.outages import main as outages_main
+from navprop_ros.evaluation.outages import mechanise, predict, Reference, TransitionPool
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.cli.simulate import main as simulate_main
 

@@ -12,8 +12,9 @@ import pytest
 from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.pipeline.params import load_params_file
-from navprop_ros.cli.simulate import load_scenario, simulate
-from navprop_ros.cli.tune import collect, estimate, main
+from navprop_ros.sim.simulate import load_scenario, simulate
+from navprop_ros.cli.tune import main
+from navprop_ros.evaluation.tune import collect, estimate
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / 'test' / 'data' / 'tune_scenario.yaml'
@@ -62,7 +63,6 @@ def test_recovers_dominant_coefficients(tune_bag, capsys):
         assert np.all(np.abs(est - np.abs(ref)) <= 0.1 * np.abs(ref)), (group, est, ref)
     # per-axis accelerometer biases are seen through their level projection only
     a_level = simplex_triad()[:2]
-    from navprop_ros.cli.tune import _RecordingModel  # noqa: F401 (same model as the node)
     params_prior = load_params_file(root / 'prior.yaml')
     a, y, r = collect(root / 'bag', params_prior, {}, 'fix')
     result = estimate(a, y, r, np.abs(SourceCoefficients.from_datasheet(

@@ -33,7 +33,7 @@ from rosbags.highlevel import AnyReader
 
 from navprop_ros.replay.live_demo import stop_node
 from navprop_ros.cli.replay import main as replay_main
-from navprop_ros.cli.simulate import load_scenario, simulate
+from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent

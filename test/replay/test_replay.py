@@ -20,7 +20,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from navprop_ros.bags.bagio import TYPESTORE
 from navprop_ros.replay.outputs import OUTPUT_TOPICS
-from navprop_ros.cli.simulate import load_scenario, simulate
+from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 JACKAL = ROOT / 'bags' / 'jackal_imu_odom.bag'

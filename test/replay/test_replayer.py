@@ -10,7 +10,7 @@ from navprop_ros.bags.bagio import Bag
 from navprop_ros.pipeline.build import load_params, tool_pipeline
 from navprop_ros.replay.replayer import Replayer
 from navprop_ros.replay.run import replay_bag
-from navprop_ros.cli.simulate import load_scenario, simulate
+from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'

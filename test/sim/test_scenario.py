@@ -10,7 +10,8 @@ import pytest
 
 from navprop_ros.core.sensors.units import DPH, KNOT
 from navprop_ros.errors import ScenarioError
-from navprop_ros.sim.scenario import DEFAULTS, load_scenario
+from navprop_ros.sim.scenario import DEFAULTS
+from navprop_ros.sim.simulate import load_scenario
 from navprop_ros.sim.trajectory import build_trajectory, message_times, profile
 
 LEG = '{heading_deg: 0, speed_kt: 80, duration_s: 10}'

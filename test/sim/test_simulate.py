@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 from navprop_ros.core.frames.earth import G0
 from navprop_ros.core.frames.rotations import heading_from_mat_lb, mat_from_quaternion
 from navprop_ros.cli.replay import main as replay_main
-from navprop_ros.cli.simulate import load_scenario, simulate
+from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'

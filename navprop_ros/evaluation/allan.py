@@ -1,0 +1,360 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""IMU noise terms from a static recording, by the Allan deviation (``navprop-allan``).
+
+The overlapping Allan deviation of each gyro and accelerometer axis
+(``allantools.oadev``, octave-spaced cluster times from the sample period to
+a third of the record) is fitted with the three IEEE Std 952 asymptotes
+(:mod:`navprop_ros.core.sensors.allan_fit`): the -1/2 slope line read at tau = 1 s
+(angle and velocity random walk), the flat floor over 0.664 (bias
+instability, at the tau of the smallest deviation, which becomes the
+Gauss-Markov correlation time) and the +1/2 slope line read at tau = 3 s
+(rate random walk and its accelerometer twin), each with a 95 % confidence
+interval from the independent clusters. The fit uses cluster times from
+``10 / rate`` (an IMU's anti-alias filter shapes the shortest ones).
+
+Outputs under ``--out`` (default ``out/allan``; nothing is written outside
+it): ``allan.yaml`` (a ``navprop: ros__parameters:`` fragment in the node's
+names and units, per IMU axis), ``allan.csv`` (tau, clusters, deviation per
+axis, SI), ``allan.png`` and ``imu_kalibr.yaml`` (Kalibr, OpenVINS and VINS
+noise fields, units in comments); the table goes to stdout.
+
+Refused with exit status 2: a recording that is not static (the 1-s mean of
+the gyro or accelerometer norm leaves the record's median by more than white
+noise and bias drift explain) and one too short for ``--fit`` (bias
+instability needs the curve well past its minimum: a record of at least 20
+times the tau of the minimum).
+"""
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navprop_ros.core.sensors.allan_fit import fit_noise_terms, independent_clusters, NoiseTerms
+from navprop_ros.core.sensors.imu_noise import FLICKER_FLOOR
+from navprop_ros.core.sensors.parameters import declaration, si_factor
+from navprop_ros.core.sensors.units import DPH, MICRO_G
+from navprop_ros.errors import ToolError
+from navprop_ros.bags.imu_read import ImuSeries
+
+__all__ = ['AllanResult', 'analyse', 'kalibr_fields', 'check_static', 'cut_interval',
+           'datasheet', 'correlation_times', 'write_params', 'write_kalibr', 'write_csv', 'table',
+           'plot', 'NotStaticError', 'TooShortError', 'GYRO_DRIFT_RPS', 'ACCEL_DRIFT_MPS2',
+           'ROWS', 'NODE_KEYS', 'AXES']
+
+#: 1-s mean norm excursions a static IMU may show from bias drift and temperature
+GYRO_DRIFT_RPS = 0.2 * math.pi / 180.0
+ACCEL_DRIFT_MPS2 = 0.05
+_WINDOW_S = 1.0
+_NOISE_SIGMAS = 6.0
+#: record length per tau of the minimum that a bias-instability fit needs
+_LENGTH_PER_MIN = 20.0
+#: record needed for the white-noise terms alone, s (100 clusters at tau = 1 s)
+_WHITE_ONLY_S = 100.0
+AXES = ('x', 'y', 'z')
+_SENSORS = ('gyro', 'accel')
+
+
+class NotStaticError(ToolError):
+    """The recording moves: the Allan fit would read motion as noise."""
+
+
+class TooShortError(ToolError):
+    """The recording is too short for the fit asked for."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AllanResult:
+    """The Allan analysis of one recording.
+
+    Attributes
+    ----------
+    tau : ndarray, shape (K,)
+        Cluster times, s.
+    clusters : ndarray of int, shape (K,)
+        Independent clusters at each tau.
+    adev : dict
+        ``'gyro'`` (rad/s) and ``'accel'`` (m/s^2), each shape (K, 3).
+    terms : dict
+        ``'gyro'`` and ``'accel'``: a :class:`NoiseTerms` per axis (SI).
+    rate_hz, duration_s : float
+        Sample rate and record length.
+    samples : int
+    topic : str
+    """
+
+    tau: NDArray[np.float64]
+    clusters: NDArray[np.int64]
+    adev: dict[str, NDArray[np.float64]]
+    terms: dict[str, list[NoiseTerms]]
+    rate_hz: float
+    duration_s: float
+    samples: int
+    topic: str
+
+
+def check_static(imu: ImuSeries) -> None:
+    """Raise NotStaticError naming where and by how much the norms move.
+
+    Each 1-s window's mean gyro and accelerometer norm is compared with the
+    record's median; white noise explains ``6 sigma / sqrt(n)`` (sigma: the
+    median within-window spread) and bias drift :data:`GYRO_DRIFT_RPS` or
+    :data:`ACCEL_DRIFT_MPS2`.
+    """
+    per = max(int(round(_WINDOW_S * imu.rate_hz)), 2)
+    count = imu.t.size // per
+    if count < 1:
+        return
+    for name, values, drift, unit in (('gyro', imu.omega, GYRO_DRIFT_RPS, 'rad/s'),
+                                      ('accelerometer', imu.force, ACCEL_DRIFT_MPS2, 'm/s^2')):
+        norm = np.linalg.norm(values[:count * per], axis=1).reshape(count, per)
+        means = norm.mean(axis=1)
+        spread = float(np.median(norm.std(axis=1)))
+        median = float(np.median(means))
+        allowed = _NOISE_SIGMAS * spread / math.sqrt(per) + drift
+        worst = int(np.argmax(np.abs(means - median)))
+        excess = float(abs(means[worst] - median))
+        if excess > allowed:
+            start = imu.t[worst * per] - imu.t[0]
+            raise NotStaticError(
+                f'{imu.topic}: not a static recording: the {name} norm moves by {excess:.4g} '
+                f'{unit} at {start:.1f}-{start + per / imu.rate_hz:.1f} s after the first '
+                f'sample (1-s mean {means[worst]:.6g} against the median {median:.6g}); noise '
+                f'explains {allowed:.3g} {unit} (white noise {allowed - drift:.2g}, bias drift '
+                f'{drift:.2g}); give a static interval with --start/--end')
+
+
+def _taus(rate_hz: float, duration_s: float) -> NDArray[np.float64]:
+    longest = duration_s / 3.0
+    count = int(math.floor(math.log2(longest * rate_hz))) + 1
+    taus: NDArray[np.float64] = np.power(2.0, np.arange(count, dtype=np.float64)) / rate_hz
+    return taus
+
+
+def _check_length(result_terms: dict[str, list[NoiseTerms]], duration_s: float, fit: str) -> None:
+    if duration_s < _WHITE_ONLY_S:
+        raise TooShortError(f'the recording is {duration_s:.0f} s long; the random walks need '
+                            f'at least {_WHITE_ONLY_S:.0f} s (100 clusters at tau = 1 s)')
+    if fit == 'noise':
+        return
+    worst = max((terms.tau_min_s for sensor in _SENSORS for terms in result_terms[sensor]))
+    need = _LENGTH_PER_MIN * worst
+    if duration_s < need:
+        raise TooShortError(
+            f'the recording is {duration_s:.0f} s long: too short for --fit {fit}: the Allan '
+            f'deviation reaches its minimum at tau = {worst:.3g} s, and bias instability needs '
+            f'the curve well past it: record at least {need:.0f} s ({need / 3600.0:.2f} h, '
+            f'{_LENGTH_PER_MIN:.0f} x that tau), more if the minimum lies further out')
+
+
+def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
+    """Compute and fit the Allan deviations of a static :class:`ImuSeries`.
+
+    Raises
+    ------
+    NotStaticError, TooShortError
+    """
+    import allantools  # type: ignore[import-untyped]
+    check_static(imu)
+    rate = imu.rate_hz
+    duration = imu.t.size / rate
+    tau = _taus(rate, duration)
+    clusters = independent_clusters(tau, duration)
+    adev: dict[str, NDArray[np.float64]] = {}
+    terms: dict[str, list[NoiseTerms]] = {}
+    use = tau >= 10.0 / rate
+    for sensor, values in zip(_SENSORS, (imu.omega, imu.force)):
+        devs = np.empty((tau.size, 3))
+        for axis in range(3):
+            taus_out, dev, _, _ = allantools.oadev(values[:, axis], rate=rate,
+                                                   data_type='freq', taus=tau)
+            if taus_out.size != tau.size:
+                raise ToolError(f'{imu.topic}: the Allan deviation is undefined at some tau '
+                                f'(record of {imu.t.size} samples)')
+            devs[:, axis] = dev
+        adev[sensor] = devs
+        terms[sensor] = [fit_noise_terms(tau[use], devs[use, axis], clusters[use])
+                         for axis in range(3)]
+    _check_length(terms, duration, fit)
+    return AllanResult(tau=tau, clusters=clusters, adev=adev, terms=terms, rate_hz=rate,
+                       duration_s=duration, samples=int(imu.t.size), topic=imu.topic)
+
+
+# -- units and outputs -----------------------------------------------------------------
+#: (key, sensor, attribute, factor: SI per datasheet unit, unit label); the factor and
+#: the unit are those of the ``sources.<key>`` declaration (navprop_ros.core.sensors.parameters)
+ROWS = tuple((key, sensor, attr, si_factor(f'sources.{key}'), declaration(f'sources.{key}').unit)
+             for key, sensor, attr in (
+                 ('angle_random_walk_deg_per_sqrt_h', 'gyro', 'white'),
+                 ('gyro_bias_instability_dph', 'gyro', 'instability'),
+                 ('rate_random_walk_dph_per_sqrt_h', 'gyro', 'random_walk'),
+                 ('velocity_random_walk_mps_per_sqrt_h', 'accel', 'white'),
+                 ('accel_bias_instability_ug', 'accel', 'instability'),
+                 ('accel_bias_random_walk_ug_per_sqrt_h', 'accel', 'random_walk')))
+#: the parameter keys the node knows (the accelerometer bias random walk has none)
+NODE_KEYS = ('angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
+             'rate_random_walk_dph_per_sqrt_h', 'velocity_random_walk_mps_per_sqrt_h',
+             'accel_bias_instability_ug')
+
+
+def datasheet(result: AllanResult) -> dict[str, list[tuple[float, float, float]]]:
+    """Return ``key -> [(value, ci_low, ci_high)] per axis`` in datasheet units."""
+    out = {}
+    for key, sensor, attr, factor, _ in ROWS:
+        out[key] = [(getattr(t, attr) / factor, getattr(t, attr + '_ci')[0] / factor,
+                     getattr(t, attr + '_ci')[1] / factor) for t in result.terms[sensor]]
+    return out
+
+
+def correlation_times(result: AllanResult) -> dict[str, list[float]]:
+    """Return the Gauss-Markov correlation times (tau of the minimum, in [1, 1e7] s)."""
+    return {f'{prefix}_bias_correlation_time_s':
+            [float(min(max(t.tau_min_s, 1.0), 1e7)) for t in result.terms[sensor]]
+            for prefix, sensor in (('gyro', 'gyro'), ('accel', 'accel'))}
+
+
+def _g(value: float) -> float:
+    return float(f'{value:.4g}')
+
+
+def write_params(path: Path, result: AllanResult, source: str) -> None:
+    """Write ``allan.yaml``: the node's parameters fitted from the recording."""
+    import yaml  # type: ignore[import-untyped]
+    values = datasheet(result)
+    sources = {key: [_g(v[0]) for v in values[key]] for key in NODE_KEYS}
+    sources.update({k: [_g(x) for x in v] for k, v in correlation_times(result).items()})
+    order = ('angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
+             'gyro_bias_correlation_time_s', 'rate_random_walk_dph_per_sqrt_h',
+             'velocity_random_walk_mps_per_sqrt_h', 'accel_bias_instability_ug',
+             'accel_bias_correlation_time_s')
+    tree = {'navprop': {'ros__parameters': {'sources': {k: sources[k] for k in order}}}}
+    head = (f'# navprop-allan: noise terms of {source} ({result.topic}, {result.samples} '
+            f'samples at {result.rate_hz:.6g} Hz, {result.duration_s:.0f} s static)\n'
+            '# IEEE Std 952 read-offs per IMU axis x, y, z (sensor axis i = IMU axis i: use\n'
+            '# triad.matrix identity for an ordinary IMU); they act with model: full.\n'
+            '# 95 % intervals: navprop-allan stdout; the accelerometer bias random walk\n'
+            '# (no node parameter) is in imu_kalibr.yaml.\n')
+    path.write_text(head + yaml.safe_dump(tree, sort_keys=False, default_flow_style=None))
+
+
+def kalibr_fields(result: AllanResult) -> dict[str, float]:
+    """Return the Kalibr / OpenVINS / VINS noise fields, SI, the largest axis of each.
+
+    ``gyroscope_noise_density`` (rad/s/sqrt(Hz)) is the ARW,
+    ``accelerometer_noise_density`` (m/s^2/sqrt(Hz)) the VRW,
+    ``gyroscope_random_walk`` (rad/s^2/sqrt(Hz)) the RRW and
+    ``accelerometer_random_walk`` (m/s^3/sqrt(Hz)) its accelerometer twin.
+    """
+    gyro, accel = result.terms['gyro'], result.terms['accel']
+    return {'gyroscope_noise_density': max(t.white for t in gyro),
+            'gyroscope_random_walk': max(t.random_walk for t in gyro),
+            'accelerometer_noise_density': max(t.white for t in accel),
+            'accelerometer_random_walk': max(t.random_walk for t in accel),
+            'update_rate': result.rate_hz}
+
+
+def write_kalibr(path: Path, result: AllanResult) -> None:
+    """Write ``imu_kalibr.yaml`` (Kalibr's IMU file; OpenVINS and VINS read the same keys)."""
+    f = kalibr_fields(result)
+    path.write_text(
+        '# IMU noise for Kalibr, OpenVINS and VINS, from navprop-allan (continuous-time\n'
+        '# densities, the largest of the three axes)\n'
+        f'rostopic: {result.topic}\n'
+        f"update_rate: {f['update_rate']:.6g}  # Hz\n"
+        f"accelerometer_noise_density: {f['accelerometer_noise_density']:.6e}"
+        '  # m/s^2/sqrt(Hz) (velocity random walk)\n'
+        f"accelerometer_random_walk: {f['accelerometer_random_walk']:.6e}"
+        '  # m/s^3/sqrt(Hz) (accelerometer bias random walk)\n'
+        f"gyroscope_noise_density: {f['gyroscope_noise_density']:.6e}"
+        '  # rad/s/sqrt(Hz) (angle random walk)\n'
+        f"gyroscope_random_walk: {f['gyroscope_random_walk']:.6e}"
+        '  # rad/s^2/sqrt(Hz) (rate random walk)\n')
+
+
+def write_csv(path: Path, result: AllanResult) -> None:
+    """Write ``allan.csv``: tau, independent clusters and each axis' deviation (SI)."""
+    cols = [f'{s}_{a}_{"rps" if s == "gyro" else "mps2"}' for s in _SENSORS for a in AXES]
+    lines = ['tau_s,clusters,' + ','.join(cols)]
+    for k, tau in enumerate(result.tau):
+        devs = [result.adev[s][k, a] for s in _SENSORS for a in range(3)]
+        lines.append(f'{tau:.6g},{result.clusters[k]},' + ','.join(f'{d:.6e}' for d in devs))
+    path.write_text('\n'.join(lines) + '\n')
+
+
+def table(result: AllanResult) -> str:
+    """Return the stdout table: each term per axis with its 95 % interval."""
+    values = datasheet(result)
+    tcorr = correlation_times(result)
+    lines = [f'{"term":<38} {"axis":<4} {"value":>10}  {"95 % interval":<23} unit']
+    for key, sensor, _, _, unit in ROWS:
+        for axis, (value, low, high) in enumerate(values[key]):
+            extra = ''
+            if 'instability' in key:
+                tau_min = tcorr[f'{sensor}_bias_correlation_time_s'][axis]
+                extra = f'  (minimum at tau = {tau_min:.4g} s)'
+            lines.append(f'{key:<38} {AXES[axis]:<4} {value:>10.4g}  '
+                         f'[{low:.4g}, {high:.4g}]'.ljust(62) + f' {unit}{extra}')
+    return '\n'.join(lines)
+
+
+def plot(path: Path, result: AllanResult, title: str) -> None:
+    """Write ``allan.png``: deviation per axis, fitted asymptotes, read-off points."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(11, 4.8), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    colors = ('tab:blue', 'tab:orange', 'tab:green')
+    tau = result.tau
+    for ax, sensor, factor, unit in ((axes[0], 'gyro', DPH, 'deg/h'),
+                                     (axes[1], 'accel', MICRO_G, 'ug')):
+        for axis, color in enumerate(colors):
+            terms = result.terms[sensor][axis]
+            ax.loglog(tau, result.adev[sensor][:, axis] / factor, color=color, lw=1.6,
+                      label=f'{AXES[axis]}')
+            ax.loglog(tau, terms.white / np.sqrt(tau) / factor, ':', color=color, lw=0.9)
+            ax.loglog(tau, np.full_like(tau, FLICKER_FLOOR * terms.instability / factor), '--',
+                      color=color, lw=0.9)
+            ax.loglog(tau, terms.random_walk * np.sqrt(tau / 3.0) / factor, '-.', color=color,
+                      lw=0.9)
+            ax.plot([1.0], [terms.white / factor], 'o', color=color, ms=6)
+            ax.plot([terms.tau_min_s], [FLICKER_FLOOR * terms.instability / factor], 's',
+                    color=color, ms=6)
+            ax.plot([3.0], [terms.random_walk / factor], '^', color=color, ms=6)
+        top = float(np.nanmax(result.adev[sensor])) / factor
+        low = float(np.nanmin(result.adev[sensor])) / factor
+        ax.set_ylim(low / 3.0, top * 3.0)
+        ax.set_xlabel('cluster time tau, s')
+        ax.set_ylabel(f'Allan deviation, {unit}')
+        ax.set_title(f'{"gyro" if sensor == "gyro" else "accelerometer"}: ARW/VRW (o, tau=1 s),'
+                     f' 0.664 B (s), RRW (^, tau=3 s)', fontsize=9)
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(fontsize=8, title='axis; asymptotes : -- -.', title_fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def cut_interval(imu: ImuSeries, start: float | None, end: float | None) -> ImuSeries:
+    """Return the samples from ``start`` to ``end`` s after the first (``--start/--end``)."""
+    rel = imu.t - imu.t[0]
+    keep = np.ones(rel.size, dtype=bool)
+    if start is not None:
+        keep &= rel >= start
+    if end is not None:
+        keep &= rel <= end
+    if keep.sum() < 2:
+        raise ToolError(f'--start/--end keep {int(keep.sum())} samples of {rel.size} '
+                        f'(the recording is {rel[-1]:.1f} s long)')
+    gaps = np.diff(imu.t[keep])
+    period = float(np.median(gaps))
+    if np.any(gaps > 10.0 * period):
+        k = int(np.argmax(gaps))
+        raise ToolError(f'{imu.topic}: a gap of {gaps[k]:.3f} s at {rel[keep][k]:.1f} s breaks '
+                        f'the sample sequence; cut around it with --start/--end')
+    return ImuSeries(t=imu.t[keep], omega=imu.omega[keep], force=imu.force[keep],
+                     quaternion=imu.quaternion[keep], has_quaternion=imu.has_quaternion[keep],
+                     topic=imu.topic)
