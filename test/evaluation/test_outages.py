@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from navprop_ros.core.frames.geodesy import local_east_north_m
 from navprop_ros.core.truth.strapdown import generate_trajectory, Leg
 from navprop_ros.bags.imu_read import ImuSeries
 from navprop_ros.cli.outages import main as outages_main
@@ -41,10 +42,8 @@ def _exact(with_orientation: bool):
     quat = np.stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
     imu = ImuSeries(t=traj.time_s[:n], omega=traj.dtheta_b * RATE, force=traj.dv_b * RATE,
                     quaternion=quat, has_quaternion=np.full(n, with_orientation), topic='/imu')
-    _, _, _, r_n, r_e = __import__('navprop_ros.core.truth.strapdown', fromlist=['earth_terms']) \
-        .earth_terms(np.asarray(traj.lat[0]), np.asarray(0.0), np.zeros(3))
-    pos = np.stack([(traj.lon - traj.lon[0]) * r_e * math.cos(traj.lat[0]),
-                    (traj.lat - traj.lat[0]) * r_n, traj.alt - traj.alt[0]], axis=1)
+    en = local_east_north_m(traj.lat - traj.lat[0], traj.lon - traj.lon[0], float(traj.lat[0]))
+    pos = np.column_stack([en, traj.alt - traj.alt[0]])
     ref = Reference(t=traj.time_s, pos=pos, cov=np.zeros((traj.time_s.size, 2, 2)),
                     vel=traj.vel, heading=traj.heading_rad % (2 * math.pi),
                     lat0_rad=float(traj.lat[0]), lon0_rad=float(traj.lon[0]),
