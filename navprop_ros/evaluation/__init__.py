@@ -1,5 +1,5 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Checks of the budget against real drift and fits of its coefficients."""
+"""The budget against real drift, fits of its coefficients, Allan noise terms, Table 2."""
 
-__all__ = ['outage_fit']
+__all__ = ['allan', 'outage_fit', 'outages', 'report_table', 'tune']

@@ -3,6 +3,6 @@
 """Simulated recordings: scenarios, trajectories, sensor errors, bags."""
 
 __all__ = [
-    'report_model_ins', 'scenario', 'sensor_errors', 'sim_bag', 'simulate_static',
+    'report_model_ins', 'scenario', 'sensor_errors', 'sim_bag', 'simulate', 'simulate_static',
     'strapdown_ins', 'trajectory',
 ]
