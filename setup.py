@@ -31,8 +31,8 @@ setup(
         'console_scripts': [
             'navprop-table = navprop_ros.cli.table:main_exit',
             'navprop-demo = navprop_ros.cli.demo:main_exit',
-            'navprop-node = navprop_ros.node.navprop_node:main_exit',
-            'navprop_node = navprop_ros.node.navprop_node:main_exit',
+            'navprop-node = navprop_ros.node.main:main_exit',
+            'navprop_node = navprop_ros.node.main:main_exit',
             'navprop-live-demo = navprop_ros.cli.live_demo:main_exit',
             'navprop-replay = navprop_ros.cli.replay:main_exit',
             'navprop-simulate = navprop_ros.cli.simulate:main_exit',

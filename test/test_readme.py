@@ -16,7 +16,7 @@ def test_colcon_executable_path_is_where_ament_installs_it():
     assert 'install/navprop_ros/lib/navprop_ros/navprop_node --ros-args' in README
     assert re.search(r'^install_scripts=\$base/lib/navprop_ros$',
                      (ROOT / 'setup.cfg').read_text(), re.M)
-    entry = "'navprop_node = navprop_ros.node.navprop_node:main_exit'"
+    entry = "'navprop_node = navprop_ros.node.main:main_exit'"
     assert entry in (ROOT / 'setup.py').read_text()
     assert 'ros2 run navprop_ros navprop_node' in README
 

@@ -331,7 +331,8 @@ def decode_float64_value_cdr(raw: bytes) -> float | None:
         layout: the caller deserialises it).
     """
     if len(raw) == 12 and raw[:4] == CDR_LE:
-        return _FLOAT64.unpack(raw)[1]
+        value: float = _FLOAT64.unpack(raw)[1]
+        return value
     return None
 
 

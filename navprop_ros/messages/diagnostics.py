@@ -22,8 +22,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.engine.budget import Snapshot
-from navprop_ros.core.engine.results import Linearisation
+from navprop_ros.core.engine.results import Linearisation, Snapshot
 
 __all__ = ['BudgetStatus', 'budget_status', 'OK', 'WARN', 'ERROR', 'STATUS_NAME', 'HARDWARE_ID',
            'format_duration', 'latitude_text', 'percentiles']

@@ -2,4 +2,4 @@
 # SPDX-License-Identifier: Apache-2.0
 """The live node: a thin ROS shell around the pipeline."""
 
-__all__ = ['navprop_node']
+__all__ = ['descriptors', 'health', 'intake', 'main', 'navprop_node', 'rclpy_private']

@@ -2,6 +2,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """``python -m navprop_ros.node``: run the node."""
 
-from navprop_ros.node.navprop_node import main_exit
+from navprop_ros.node.main import main_exit
 
 main_exit()

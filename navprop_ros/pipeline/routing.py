@@ -11,7 +11,7 @@ The node and the replay route through the same router.
 
 import math
 from dataclasses import replace
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,6 +74,11 @@ class InputRouter:
         if engine.config.heading_from_imu != (self.heading_source == 'imu'):
             raise ValueError('the engine must be built with heading_from_imu for '
                              'heading.source imu (navprop_ros.pipeline.params.engine_config does)')
+        #: each role's handler: the converted message fed to the engine at its stamp
+        self._handlers: dict[str, Callable[[Any, float | None], FeedResult]] = {
+            'imu': self._on_imu, 'heading': self._on_heading, 'speed': self._on_speed,
+            'twist': self._on_twist, 'odom': self._on_odom,
+            'temperature': self._on_temperature, 'fix': self._on_fix}
 
     def roles(self) -> tuple[str, ...]:
         """Return the input roles these parameters subscribe to."""
@@ -108,7 +113,7 @@ class InputRouter:
         The result accounts for the message as one input: ``accepted`` is 0
         or 1 and ``rejected`` holds its one reason otherwise.
         """
-        handler = getattr(self, f'_on_{role}', None)
+        handler = self._handlers.get(role)
         if handler is None:
             raise KeyError(f'unknown input role {role!r}')
         stamp = self._stamp(msg, receive_s)
@@ -117,8 +122,7 @@ class InputRouter:
                                       f'{role} header stamp {stamp!r} is '
                                       f'{stamp - receive_s:.6g} s ahead of its receive time '
                                       f'{receive_s!r} (max_dt_s = {self.max_ahead_s:g} s)')
-        result: FeedResult = handler(msg, stamp)
-        return result
+        return handler(msg, stamp)
 
     def _source(self, role: str) -> str:
         """Return the engine input a role feeds (its counters' prefix)."""
@@ -196,13 +200,14 @@ class InputRouter:
                 interleaved=events.within(start, stop, last=stop == len(batch))))
 
     # -- handlers ------------------------------------------------------------------
-    def _on_imu(self, msg: Any, stamp: float) -> FeedResult:
+    def _on_imu(self, msg: Any, stamp: float | None) -> FeedResult:
         q, omega, force = imu_fields(msg)
         if q is None and self.heading_source == 'imu':
             warning = self.engine.warn('heading', 'no_orientation',
                                        'heading.source is imu but the IMU has no orientation')
-            return combine([warning, self.engine.on_imu(stamp, omega=omega, force=force)])
-        return self.engine.on_imu(stamp, quaternion=q, omega=omega, force=force)
+            return combine([warning, self.engine.on_imu(_stamped(stamp), omega=omega,
+                                                        force=force)])
+        return self.engine.on_imu(_stamped(stamp), quaternion=q, omega=omega, force=force)
 
     def _on_heading(self, msg: Any, stamp: float | None) -> FeedResult:
         return self.engine.on_heading(stamp, float_heading_rad(msg))
@@ -210,10 +215,10 @@ class InputRouter:
     def _on_speed(self, msg: Any, stamp: float | None) -> FeedResult:
         return self.engine.on_speed(stamp, float_speed_mps(msg))
 
-    def _on_twist(self, msg: Any, stamp: float) -> FeedResult:
+    def _on_twist(self, msg: Any, stamp: float | None) -> FeedResult:
         return self.engine.on_speed(stamp, twist_speed_mps(msg))
 
-    def _on_odom(self, msg: Any, stamp: float) -> FeedResult:
+    def _on_odom(self, msg: Any, stamp: float | None) -> FeedResult:
         parts: list[FeedResult] = []
         if self.speed_source == 'odom':
             parts.append(self.engine.on_speed(stamp, odom_speed_mps(msg)))
@@ -226,17 +231,25 @@ class InputRouter:
                 parts.append(self.engine.on_heading(stamp, heading))
         return _one_message(parts)
 
-    def _on_temperature(self, msg: Any, stamp: float) -> FeedResult:
+    def _on_temperature(self, msg: Any, stamp: float | None) -> FeedResult:
         return self.engine.on_temperature(stamp, float(msg.temperature))
 
-    def _on_fix(self, msg: Any, stamp: float) -> FeedResult:
+    def _on_fix(self, msg: Any, stamp: float | None) -> FeedResult:
         if not fix_usable(msg):
             return self.engine.reject('fix', 'no_fix', 'NavSatFix status is NO_FIX')
         problem = fix_position_problem(msg)
         if problem is not None:
             return self.engine.reject('fix', 'bad_position', problem)
-        return self.engine.on_fix(stamp, fix_covariance_m2(msg), latitude_deg=float(msg.latitude),
+        return self.engine.on_fix(_stamped(stamp), fix_covariance_m2(msg),
+                                  latitude_deg=float(msg.latitude),
                                   altitude_m=float(msg.altitude))
+
+
+def _stamped(stamp: float | None) -> float:
+    """Return the stamp of an input with a header (only headerless ones go at the clock)."""
+    if stamp is None:
+        raise TypeError('an input with a header has no stamp')
+    return stamp
 
 
 def _all_fields(batch: ImuBatch) -> bool:

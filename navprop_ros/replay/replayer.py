@@ -28,10 +28,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
-from navprop_ros.core.engine.interleave import Interleaved
 from navprop_ros.core.engine.results import FeedResult, Snapshot
 from navprop_ros.messages.diagnostics import latitude_text
 from navprop_ros.pipeline.build import Pipeline
+from navprop_ros.pipeline.imu_run import ImuRun
 from navprop_ros.pipeline.routing import Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
@@ -170,27 +170,6 @@ def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
                      ins_topic=ins_topic, with_reference=with_reference)
 
 
-class _ImuRun:
-    """IMU messages waiting to be fed as one batch, with the headerless inputs among them."""
-
-    def __init__(self) -> None:
-        self.raws: list[bytes] = []
-        self.log_ns: list[int] = []
-        self.interleaved: list[tuple[int, int, float]] = []
-
-    def __len__(self) -> int:
-        return len(self.raws)
-
-    def add(self, raw: bytes, t_ns: int) -> None:
-        self.raws.append(raw)
-        self.log_ns.append(t_ns)
-
-    def clear(self) -> None:
-        self.raws.clear()
-        self.log_ns.clear()
-        self.interleaved.clear()
-
-
 class Replayer:
     """Feed one open bag through the node's pipeline.
 
@@ -239,7 +218,7 @@ class Replayer:
         self.headerless = {t for t, roles in by_topic.items()
                            if self.router.use_header and roles and all(
                                r in ('heading', 'speed') for r in roles)}
-        self._run = _ImuRun()
+        self._run = ImuRun()
 
     @property
     def total(self) -> int:
@@ -294,8 +273,7 @@ class Replayer:
     def _interleave(self, topic: str, msg: object) -> None:
         for role in self.inputs.by_topic[topic]:
             try:
-                self._run.interleaved.append((len(self._run), *self.router.interleaved_value(
-                    role, msg)))
+                self._run.interleave(self.router, role, msg)
             except _CONVERSION_ERRORS as exc:
                 self._account(self.engine.reject(role, 'conversion_error', str(exc)), 1)
 
@@ -308,18 +286,17 @@ class Replayer:
 
     def flush(self) -> None:
         """Feed the pending IMU run, with the headerless inputs among it."""
-        run = self._run
-        if not len(run):
+        if not len(self._run):
             return
+        run = self._run.take()
         batch = decode_imu_cdr(run.raws)
         if batch is None:  # not one CDR layout: deserialised one by one
             batch = ImuBatch.from_messages(
                 [self.bag.deserialize(raw, 'sensor_msgs/msg/Imu') for raw in run.raws])
         receive_s = cast(NDArray[np.float64], np.array(run.log_ns, dtype=np.int64) * 1e-9)
-        fed = self.router.feed_imu_batch(batch, receive_s, Interleaved.of(run.interleaved))
+        fed = self.router.feed_imu_batch(batch, receive_s, run.interleaved)
         self._account(fed, len(batch) + len(run.interleaved))
         self._emit(fed.snapshots)
-        run.clear()
 
     def step(self, topic: str, msgtype: str, t_ns: int, raw: bytes) -> None:
         """Take one raw message of the bag, in log-time order."""
@@ -369,11 +346,10 @@ class Replayer:
         """Add IMU messages ``[start, stop)`` to the run, fed every :data:`BATCH` messages."""
         run = self._run
         while start < stop:
-            take = min(stop, start + BATCH - len(run.raws))
-            run.raws += raws[start:take]
-            run.log_ns += times[start:take]
+            take = min(stop, start + BATCH - len(run))
+            run.extend(raws[start:take], times[start:take])
             start = take
-            if len(run.raws) >= BATCH:
+            if len(run) >= BATCH:
                 self.flush()
 
     # -- results -----------------------------------------------------------------------

@@ -29,7 +29,7 @@ SCRIPTS = sorted({(name, module) for name, module in ENTRY.findall(
 def _call(name, module, option, capsys):
     """Return ``(status, stdout)`` of ``name option`` run through the module's main."""
     main = importlib.import_module(module).main
-    argv = [name, option] if module == 'navprop_ros.node.navprop_node' else [option]
+    argv = [name, option] if module == 'navprop_ros.node.main' else [option]
     try:
         status = main(argv)
     except SystemExit as exc:

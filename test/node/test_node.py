@@ -227,8 +227,8 @@ def test_behind_allows_the_wall_delays_at_the_sim_clock_rate():
     ``make demo-live`` (60x) said overloaded every ~15 min with nothing late or lost.
     """
     import time
-    from navprop_ros.node.navprop_node import _Health
-    health = _Health(clock_s=100.0)
+    from navprop_ros.node.health import Health
+    health = Health(clock_s=100.0)
 
     def overloaded(lag_s, clock_s):
         conditions, _ = health.report(1.0, lag_s, clock_s)
