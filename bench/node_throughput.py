@@ -89,7 +89,15 @@ def active_sources(overrides: dict) -> int:
     return int(np.count_nonzero(np.trace(model.term_covariances(), axis1=1, axis2=2) > 0))
 
 
-def _start_subscriber(kind: str, env: dict, overrides: dict) -> subprocess.Popen:
+#: ``--baseline-deserialize``: the node built with the old IMU path injected
+_BASELINE_NODE = ('import functools, sys; from navprop_ros.node.main import main; '
+                  'from navprop_ros.node.navprop_node import NavpropNode; '
+                  'sys.exit(main(sys.argv, make_node=functools.partial(NavpropNode, '
+                  'imu_batches=False)))')
+
+
+def _start_subscriber(kind: str, env: dict, overrides: dict,
+                      baseline: bool = False) -> subprocess.Popen:
     if kind == 'null':
         cmd = [sys.executable, str(HERE / 'null_subscriber.py'), 'reliable']
     else:
@@ -99,15 +107,16 @@ def _start_subscriber(kind: str, env: dict, overrides: dict) -> subprocess.Popen
         for key, value in overrides.items():
             text = '[' + ', '.join(map(str, value)) + ']' if isinstance(value, list) else value
             params += ['-p', f'{key}:={text}']
-        cmd = [sys.executable, *profile, '-m', 'navprop_ros.node', '--ros-args', *params,
+        entry = ['-c', _BASELINE_NODE] if baseline else ['-m', 'navprop_ros.node']
+        cmd = [sys.executable, *profile, *entry, '--ros-args', *params,
                '--log-level', 'navprop:=error']
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             env=env)
 
 
 def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: dict,
-           overrides: dict) -> dict:
-    proc = _start_subscriber(kind, env, overrides)
+           overrides: dict, baseline: bool = False) -> dict:
+    proc = _start_subscriber(kind, env, overrides, baseline)
     imu_pub, heading_pub, speed_pub = pubs
     deadline = time.monotonic() + 20
     while imu_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -161,10 +170,6 @@ def main() -> int:
     overrides = node_overrides(model, args.all_sources or args.sources == 'all')
     sources = active_sources(overrides)
     env = dict(os.environ)
-    if args.baseline_deserialize:
-        env['NAVPROP_IMU_DESERIALIZE'] = '1'
-    else:
-        env.pop('NAVPROP_IMU_DESERIALIZE', None)
     env['ROS_DOMAIN_ID'] = str(200 + os.getpid() % 30)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     rclpy.init()
@@ -194,7 +199,8 @@ def main() -> int:
     for label, rate in (('1kHz', 1000.0), ('blast', None)):
         for kind in ('null', 'node'):
             counts.clear()
-            r = _phase(node, pubs, kind, args.seconds, rate, env, overrides)
+            r = _phase(node, pubs, kind, args.seconds, rate, env, overrides,
+                       args.baseline_deserialize)
             if kind == 'node':
                 r['received'] = counts.get('imu', 0)
                 r['p50_ms'] = counts.get('latency.p50_ms', math.nan)

@@ -17,9 +17,9 @@ from navprop_ros.node.navprop_node import NavpropNode
 class Harness:
     """The node under test and a helper node, spinning on one background executor."""
 
-    def __init__(self, context, overrides):
+    def __init__(self, context, overrides, **node_options):
         self.context = context
-        self.node = NavpropNode(context=context, parameter_overrides=overrides)
+        self.node = NavpropNode(context=context, parameter_overrides=overrides, **node_options)
         self.helper = rclpy.create_node('navprop_test_helper', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -56,12 +56,15 @@ def ros_context():
 
 @pytest.fixture
 def make_harness(ros_context):
-    """Return ``make(overrides: dict) -> Harness``; harnesses close at teardown."""
+    """Return ``make(overrides: dict, **node_options) -> Harness``; closed at teardown.
+
+    ``node_options`` go to :class:`NavpropNode` (``access``, ``imu_batches``).
+    """
     made = []
 
-    def make(values=None):
+    def make(values=None, **node_options):
         overrides = [Parameter(k, value=v) for k, v in (values or {}).items()]
-        harness = Harness(ros_context, overrides)
+        harness = Harness(ros_context, overrides, **node_options)
         made.append(harness)
         return harness
 
