@@ -264,11 +264,12 @@ def _drop_rows(batch: ImuBatch, receive_s: NDArray[np.float64], events: Interlea
                keep: NDArray[np.bool_]) -> tuple[ImuBatch, NDArray[np.float64], Interleaved]:
     """Return a batch without the rows not kept; the interleaved inputs keep their place."""
     kept_before = np.concatenate([[0], np.cumsum(keep)]).astype(np.int64)
-    fields = {name: getattr(batch, name)[keep] for name in
-              ('stamps', 'quaternion', 'omega', 'force', 'has_quaternion', 'has_omega',
-               'has_force')}
+    kept = ImuBatch(stamps=batch.stamps[keep], quaternion=batch.quaternion[keep],
+                    omega=batch.omega[keep], force=batch.force[keep],
+                    has_quaternion=batch.has_quaternion[keep], has_omega=batch.has_omega[keep],
+                    has_force=batch.has_force[keep])
     moved = Interleaved(index=kept_before[events.index], kind=events.kind, value=events.value)
-    return ImuBatch(**fields), receive_s[keep], moved
+    return kept, receive_s[keep], moved
 
 
 def _one_message(parts: list[FeedResult]) -> FeedResult:
