@@ -21,8 +21,10 @@ from collections.abc import Sequence
 from typing import Any
 
 from navprop_ros import __version__
+from navprop_ros.pipeline.params import NODE_NAME
 
-__all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'parse_tool_args',
+__all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'add_node_identity',
+           'parse_tool_args',
            'split_ros_args', 'error_status', 'EXIT_STATUSES']
 
 #: the exit statuses every tool shares (a tool may add its own)
@@ -106,6 +108,15 @@ def add_remap(parser: argparse.ArgumentParser) -> None:
                         metavar='NAME:=TOPIC',
                         help='topic remapping, one or more rules per flag, e.g. '
                              '--remap imu:=/imu/data odom:=/odom')
+
+
+def add_node_identity(parser: argparse.ArgumentParser) -> None:
+    """Add ``--node-name`` and ``--namespace``: which sections of a parameter file apply."""
+    parser.add_argument('--node-name', default=NODE_NAME, metavar='NAME',
+                        help=f'the node whose parameter-file sections apply, as the live '
+                             f'node is named with -r __node:=NAME (default {NODE_NAME})')
+    parser.add_argument('--namespace', default='/', metavar='NS',
+                        help='its namespace, as with -r __ns:=NS (default /)')
 
 
 def parse_tool_args(parser: argparse.ArgumentParser, argv: list[str] | None,

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import safe_output_dir
-from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
-                                    tool_parser)
+from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
+                                    parse_tool_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.evaluation.outages import (load_run, plot, run_outages, summarise, summary_text,
@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='the recording')
     parser.add_argument('--params', type=Path, required=True, help='ros__parameters YAML')
     add_remap(parser)
+    add_node_identity(parser)
     parser.add_argument('--reference', choices=('fix', 'odom'),
                         help='position reference (default: fix if present, else odom)')
     parser.add_argument('--outage', type=float, default=10.0, help='outage length, s')
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ToolError(f'--outage {args.outage:g} (>= 1 s) and --every {args.every:g} '
                             f'(> 0) are needed')
         remaps = parse_remaps(args.remap)
-        params = load_params(args.params)
+        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         out = safe_output_dir(args.out)
         imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
                             progress=sys.stderr.isatty())

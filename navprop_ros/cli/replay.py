@@ -42,8 +42,8 @@ from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import output_dirs
-from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
-                                    split_ros_args, tool_parser)
+from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
+                                    parse_tool_args, split_ros_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.replay.run import replay_bags, ReplayJob
@@ -62,6 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='bags to replay')
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (as the node)')
     add_remap(parser)
+    add_node_identity(parser)
     parser.add_argument('--out', type=Path, default=Path('out/replay'), help='output directory')
     parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
     parser.add_argument('--live', action='store_true',
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ToolError('--ros-args: ROS arguments are for --live only (the offline '
                             'replay starts no ROS node)')
         remaps = parse_remaps(args.remap)
-        params = load_params(args.params)
+        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         if args.jobs < 1:
             raise ToolError(f'--jobs {args.jobs}: must be at least 1')
         if args.live:

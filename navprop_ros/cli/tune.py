@@ -13,11 +13,10 @@ import sys
 from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
-                                    tool_parser)
+from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
+                                    parse_tool_args, tool_parser)
 from navprop_ros.errors import OutputPathError, ParamsError, ToolError
-from navprop_ros.evaluation.outage_fit import (nothing_tuned, report, run_tune,
-                                               write_tuned_params)
+from navprop_ros.evaluation.outage_fit import nothing_tuned, report, run_tune, write_tuned_params
 from navprop_ros.evaluation.outages import load_run
 from navprop_ros.evaluation.tune import report_text, tune_from_fixes, write_params
 from navprop_ros.pipeline.build import load_params
@@ -36,7 +35,7 @@ def main_outages(args: argparse.Namespace) -> int:
         if args.out is not None and '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
         remaps = parse_remaps(args.remap)
-        params = load_params(args.params)
+        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         if args.params is None:
             raise ParamsError('--outages needs --params: the prior coefficients and the '
                               'IMU set-up')
@@ -70,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
                         help='reference fixes: an input role (fix) or a topic')
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (prior and setup)')
     add_remap(parser)
+    add_node_identity(parser)
     parser.add_argument('--out', type=Path, help='write the tuned parameters YAML here')
     parser.add_argument('--outages', type=float, metavar='S',
                         help='fit to S-second GNSS outages instead (navprop-outages), '
@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         remaps = parse_remaps(args.remap)
         # a file's coefficients are fitted to the report's model, never to another one
-        params = load_params(args.params, model='report',
+        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace,
+                             model='report',
                              why="tuning fits the report's model")
         if args.out is not None and '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')

@@ -26,7 +26,7 @@ from navprop_ros.node.navprop_node import NavpropNode
 from navprop_ros.node.rclpy_private import RCLError, UnknownROSArgsError
 from navprop_ros.pipeline import params as params_mod
 
-__all__ = ['USAGE', 'check_arguments', 'main', 'main_exit']
+__all__ = ['USAGE', 'check_arguments', 'main', 'main_exit', 'node_identity']
 
 USAGE = """\
 usage: navprop-node [-h] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
@@ -62,22 +62,47 @@ def _params_files(ros_args: list[str]) -> list[str]:
     return [ros_args[i + 1] for i, arg in enumerate(ros_args[:-1]) if arg == '--params-file']
 
 
+def node_identity(ros_args: list[str]) -> tuple[str, str]:
+    """Return the node's ``(name, namespace)`` after ``-r __node:=`` and ``-r __ns:=`` rules.
+
+    A rule may be prefixed with the node's name (``-r navprop:__ns:=/robot1``);
+    the last rule of each kind wins, as in rcl.
+    """
+    name, namespace = params_mod.NODE_NAME, '/'
+    for flag, rule in zip(ros_args, ros_args[1:]):
+        if flag not in ('-r', '--remap') or ':=' not in rule:
+            continue
+        left, value = rule.split(':=', 1)
+        prefix, _, key = left.rpartition(':')
+        if prefix not in ('', params_mod.NODE_NAME, name):
+            continue
+        if key in ('__node', '__name'):
+            name = value
+        elif key == '__ns':
+            namespace = value if value.startswith('/') else '/' + value
+    return name, namespace
+
+
 def check_arguments(argv: list[str]) -> None:
     """Judge the command line before rclpy sees it.
 
     Each ``--params-file`` is read with :func:`navprop_ros.pipeline.params.load_params_file`,
     the replay's reader, so a file is refused by the node with the replay's
-    message (the file, the key, the reason). ``-p`` values are judged with the
-    file's values when the node declares its parameters.
+    message (the file, the key, the reason). Its sections are matched to the
+    node's name and namespace after the ``__node`` and ``__ns`` remaps. ``-p``
+    values are judged with the file's values when the node declares its
+    parameters.
 
     Raises
     ------
     ConfigError
         ``"parameters: <file>: <key>: <reason>"``.
     """
-    for path in _params_files(_ros_args(argv)):
+    ros_args = _ros_args(argv)
+    name, namespace = node_identity(ros_args)
+    for path in _params_files(ros_args):
         try:
-            params_mod.load_params_file(Path(path))
+            params_mod.load_params_file(Path(path), node_name=name, namespace=namespace)
         except ConfigError as exc:
             raise ConfigError(f'parameters: {exc}') from None
 

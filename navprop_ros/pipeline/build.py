@@ -22,7 +22,7 @@ from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.engine.config import ModelFactory
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.errors import ParamsError
-from navprop_ros.pipeline.params import (defaults, engine_config, load_params_file,
+from navprop_ros.pipeline.params import (defaults, engine_config, load_params_file, NODE_NAME,
                                          read_params_file, validate)
 from navprop_ros.pipeline.routing import InputRouter
 
@@ -79,8 +79,8 @@ def _params_error(prefix: str) -> Iterator[None]:
         raise ParamsError(f'{prefix}: {exc}') from None
 
 
-def load_params(path: Path | None = None, *, model: str | None = None,
-                why: str = '') -> dict[str, Any]:
+def load_params(path: Path | None = None, *, model: str | None = None, why: str = '',
+                node_name: str = NODE_NAME, namespace: str = '/') -> dict[str, Any]:
     """Return validated parameters from a ``ros__parameters`` file, or the defaults.
 
     Parameters
@@ -93,6 +93,9 @@ def load_params(path: Path | None = None, *, model: str | None = None,
         model only).
     why : str
         With ``model``: why another is refused, for the message.
+    node_name, namespace : str
+        The node whose sections of the file apply (as the live node's
+        ``-r __node:=`` and ``-r __ns:=`` name it).
 
     Returns
     -------
@@ -105,10 +108,12 @@ def load_params(path: Path | None = None, *, model: str | None = None,
         A bad file or value (the message names it).
     """
     with _params_error('parameters'):
-        params = validate(defaults()) if path is None else load_params_file(Path(path))
+        params = validate(defaults()) if path is None else \
+            load_params_file(Path(path), node_name=node_name, namespace=namespace)
     if model is None:
         return params
-    given = {} if path is None else read_params_file(Path(path))
+    given = {} if path is None else \
+        read_params_file(Path(path), node_name=node_name, namespace=namespace)
     if given.get('model', model) != model:
         raise ParamsError(f'{path}: model: {why}; set model: {model}')
     with _params_error(str(path)):

@@ -45,8 +45,20 @@ CASES = {
                 "true) or 'radius' (was false)"),
     'inconsistent': ({'alert': {'warn_before_s': 9000.0}},
                      'alert.warn_before_s: 9000 exceeds alert.lookahead_s = 7200'),
-    'other_node_only': ('navprp', "no 'navprop: ros__parameters:' section"),
+    'other_node_only': ('navprp', "no 'navprop: ros__parameters:' section for node /navprop "
+                                  "(sections: 'navprp'; '/**' applies to every node)"),
 }
+
+#: case -> (the node's section name, node remaps, the tools' options); the file is written as
+#: text with exponent floats, as a user writes noise densities (rcl reads them as doubles)
+NAMED = {
+    'exponents': ('navprop', [], []),
+    'namespaced': ('/robot1/navprop', ['-r', '__ns:=/robot1'], ['--namespace', '/robot1']),
+    'renamed': ('nav2', ['-r', '__node:=nav2'], ['--node-name', 'nav2']),
+    'wildcard_namespace': ('/*/navprop', ['-r', '__ns:=/robot2'], ['--namespace', '/robot2']),
+}
+EXPONENT_LINES = ('    alert:\n      threshold_m: 1e4\n'
+                  '    sources:\n      gyro_bias_dph: [1e-2, 1e-2, 1.0e-2]\n')
 
 
 def _env():
@@ -87,7 +99,7 @@ def _node_verdict(args: list[str]) -> tuple[int, str]:
         while time.monotonic() < deadline and proc.poll() is None:
             line = proc.stdout.readline()
             out.append(line)
-            if '] [navprop]: model ' in line:
+            if ']: model ' in line:  # the logger is the node's name: navprop, robot1.navprop
                 proc.send_signal(signal.SIGINT)
                 assert proc.wait(timeout=20) == 0
                 return 0, ''
@@ -123,6 +135,32 @@ def test_node_and_replay_give_the_same_verdict_and_message(tmp_path, case):
     expected = (0, '') if tail is None else (2, f'parameters: {path}: {tail}')
     assert node == expected
     assert replay == expected
+
+
+def _write_named(tmp_path: Path, section: str) -> Path:
+    """config/jackal.yaml under another section name, with exponent floats added."""
+    text = (ROOT / 'config' / 'jackal.yaml').read_text()
+    text = text.replace('navprop:\n  ros__parameters:\n',
+                        f'{section}:\n  ros__parameters:\n{EXPONENT_LINES}', 1)
+    path = tmp_path / 'named.yaml'
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize('case', sorted(NAMED))
+def test_node_and_replay_read_the_file_as_rcl_does(tmp_path, case):
+    """Exponent floats and namespaced or renamed sections: both start, as rcl reads the file."""
+    section, remaps, options = NAMED[case]
+    path = _write_named(tmp_path, section)
+    assert _node_verdict(['--params-file', str(path), *remaps]) == (0, '')
+    proc = subprocess.run([str(BIN / 'navprop-replay'), str(JACKAL), '--params', str(path),
+                           *JACKAL_REMAP, *options, '--out', str(tmp_path / 'out')],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    unnamed = subprocess.run([str(BIN / 'navprop-replay'), str(JACKAL), '--params', str(path),
+                              *JACKAL_REMAP, '--out', str(tmp_path / 'out2')],
+                             capture_output=True, text=True, timeout=300)
+    assert (unnamed.returncode == 0) == (not options), unnamed.stderr
 
 
 @pytest.mark.parametrize('arg,expected', [

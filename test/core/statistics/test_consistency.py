@@ -33,7 +33,7 @@ def test_error_statistics_per_element():
 
 
 def test_evaluate_counts_what_error_statistics_finds():
-    """evaluate's containment and mean NEES are error_statistics' over the epochs."""
+    """The containment and mean NEES of evaluate are those of error_statistics."""
     error, cov = _draws((400,))
     result = evaluate([Epoch(float(k), e, c) for k, (e, c) in enumerate(zip(error, cov))], 0.95)
     stats = error_statistics(error, cov, 0.95)
