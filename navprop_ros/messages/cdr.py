@@ -8,7 +8,9 @@ CDR serialiser. :func:`decode_imu_cdr` reads serialised IMU messages
 straight into an :class:`ImuBatch` (the replay's fast path);
 :meth:`ImuBatch.from_messages` gathers deserialised ones the same way.
 :func:`decode_float64_value_cdr` reads one ``Float64``'s value (the
-replay's headerless inputs). :func:`encode_diagnostics_cdr` writes the
+replay's headerless inputs). :func:`encode_vector3_stamped_cdr` and
+:func:`encode_marker_cdr` write ``~/budget`` and ``~/error_ellipse``.
+:func:`encode_diagnostics_cdr` writes the
 node's ``/diagnostics`` message from a
 :class:`~navprop_ros.messages.diagnostics.BudgetStatus` without building the ~60
 ``KeyValue`` message objects rclpy would convert one by one.
@@ -28,7 +30,8 @@ from navprop_ros.messages.msgconv import stamp_seconds
 
 __all__ = ['ImuBatch', 'decode_imu_cdr', 'encode_imu_cdr', 'encode_float64_cdr',
            'encode_float64_value_cdr', 'encode_bool_cdr', 'encode_pose_covariance_cdr',
-           'encode_diagnostics_cdr', 'decode_float64_value_cdr', 'CDR_LE']
+           'encode_diagnostics_cdr', 'decode_float64_value_cdr', 'encode_vector3_stamped_cdr',
+           'encode_marker_cdr', 'MARKER_CYLINDER', 'CDR_LE']
 
 #: the CDR encapsulation header of little-endian plain CDR
 CDR_LE = b'\x00\x01\x00\x00'
@@ -339,3 +342,86 @@ def decode_float64_value_cdr(raw: bytes) -> float | None:
 def encode_bool_cdr(value: bool) -> bytes:
     """Return one serialised ``std_msgs/msg/Bool``."""
     return _BOOL.pack(CDR_LE, value)
+
+
+_VECTOR3 = struct.Struct('<3d')
+
+
+def _header(sec: int, nanosec: int, frame_id: str) -> bytearray:
+    """Return the encapsulation and a ``std_msgs/msg/Header``, then padding to 8 bytes."""
+    buf = bytearray(CDR_LE)
+    buf += _TIME.pack(sec, nanosec)
+    _put_string(buf, frame_id)
+    buf += bytes((4 - len(buf)) % 8)  # doubles are 8-aligned from the data start
+    return buf
+
+
+def encode_vector3_stamped_cdr(sec: int, nanosec: int, frame_id: str,
+                               vector: Sequence[float]) -> bytes:
+    """Return a serialised ``geometry_msgs/msg/Vector3Stamped``.
+
+    Parameters
+    ----------
+    sec, nanosec : int
+        Header stamp.
+    frame_id : str
+        Header frame id.
+    vector : sequence of 3 float
+        ``x, y, z``.
+    """
+    buf = _header(sec, nanosec, frame_id)
+    buf += _VECTOR3.pack(*vector)
+    return bytes(buf)
+
+
+#: ``visualization_msgs/msg/Marker.CYLINDER``
+MARKER_CYLINDER = 3
+_MARKER_HEAD = struct.Struct('<3i')
+_MARKER_BODY = struct.Struct('<10d4f')
+#: after the colour (4-aligned): lifetime 0, frame_locked false, no points, no colours, no
+#: texture_resource, an empty texture (header stamp 0, frame_id, format, data), no
+#: uv_coordinates, text, mesh_resource, an empty mesh_file (filename, data) and
+#: mesh_use_embedded_materials false
+_EMPTY = _padded_string('')
+_MARKER_TAIL = (struct.pack('<iI?xxx', 0, 0, False) + _U32.pack(0) * 2 + _EMPTY
+                + _TIME.pack(0, 0) + _EMPTY * 2 + _U32.pack(0) + _U32.pack(0) + _EMPTY * 3
+                + _U32.pack(0) + b'\x00')
+
+
+def encode_marker_cdr(sec: int, nanosec: int, frame_id: str, *, ns: str, marker_id: int,
+                      marker_type: int, pose: Sequence[float], scale: Sequence[float],
+                      color: Sequence[float]) -> bytes:
+    """Return a serialised ``visualization_msgs/msg/Marker`` (Jazzy), action ADD.
+
+    Everything not given is empty: no lifetime (kept until replaced), not
+    frame-locked, no points, colours, texture, text or mesh.
+
+    Parameters
+    ----------
+    sec, nanosec : int
+        Header stamp.
+    frame_id : str
+        Header frame id.
+    ns : str
+        Marker namespace.
+    marker_id : int
+        Marker id (int32).
+    marker_type : int
+        Marker type, such as :data:`MARKER_CYLINDER`.
+    pose : sequence of 7 float
+        Position ``x, y, z`` (m) and orientation quaternion ``x, y, z, w``.
+    scale : sequence of 3 float
+        Scale ``x, y, z`` (m; a cylinder's diameters and height).
+    color : sequence of 4 float
+        ``r, g, b, a`` in [0, 1].
+    """
+    buf = bytearray(CDR_LE)
+    buf += _TIME.pack(sec, nanosec)
+    _put_string(buf, frame_id)
+    _put_string(buf, ns)
+    buf += _PADS[-len(buf) % 4]
+    buf += _MARKER_HEAD.pack(marker_id, marker_type, 0)
+    buf += bytes((4 - len(buf)) % 8)  # the pose's doubles are 8-aligned from the data start
+    buf += _MARKER_BODY.pack(*pose, *scale, *color)
+    buf += _MARKER_TAIL
+    return bytes(buf)

@@ -8,6 +8,24 @@ as the bag replay builds them, so live and replay give the same numbers from
 the same inputs. The node adds what only a live process has: parameters
 with descriptors, QoS, services, stale-input detection on the node's clock
 (``use_sim_time`` honoured), a ``/clock`` reset detector, and ``/diagnostics``.
+
+Outputs, all published at each tick (reliable QoS), in the node's private namespace:
+
+- ``~/covariance`` (``geometry_msgs/msg/PoseWithCovarianceStamped``): the
+  position-error covariance (ENU, m^2; attitude rad^2), posed at the vehicle;
+- ``~/budget`` (``geometry_msgs/msg/Vector3Stamped``): the three scalars
+  below together, stamped with the budget's stamp and ``frame_id`` (the
+  covariance's frame): ``x`` the horizontal radius (m), ``y`` the elapsed
+  bound (m), ``z`` the time to update (s, ``+inf`` beyond the lookahead);
+- ``~/horizontal_error``, ``~/error_bound``, ``~/time_to_update``
+  (``std_msgs/msg/Float64``): the same three, unstamped (kept for existing
+  subscribers);
+- ``~/error_ellipse`` (``visualization_msgs/msg/Marker``): the ellipse that
+  holds the horizontal error with ``alert.probability``, a flat CYLINDER
+  scaled to its diameters and turned to its major axis, posed, framed and
+  stamped as ``~/covariance`` (:mod:`navprop_ros.messages.ellipse`);
+- ``~/update_needed`` (``std_msgs/msg/Bool``, transient-local) and
+  ``/diagnostics``.
 """
 
 import math
@@ -19,7 +37,7 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg  # type: ignore[import-untyped]
 from diagnostic_msgs.msg import DiagnosticArray  # type: ignore[import-untyped]
 from geometry_msgs.msg import (  # type: ignore[import-untyped]
-    PoseWithCovarianceStamped, TwistStamped)
+    PoseWithCovarianceStamped, TwistStamped, Vector3Stamped)
 from nav_msgs.msg import Odometry  # type: ignore[import-untyped]
 from rcl_interfaces.msg import SetParametersResult  # type: ignore[import-untyped]
 from rclpy.clock import Clock
@@ -33,14 +51,16 @@ from rclpy.subscription import Subscription
 from sensor_msgs.msg import Imu, NavSatFix, Temperature  # type: ignore[import-untyped]
 from std_msgs.msg import Bool, Float64  # type: ignore[import-untyped]
 from std_srvs.srv import Trigger  # type: ignore[import-untyped]
+from visualization_msgs.msg import Marker  # type: ignore[import-untyped]
 
 from navprop_ros.core.engine.interleave import Interleaved
 from navprop_ros.core.engine.results import FeedResult, Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr,
-                                      ImuBatch)
+                                      encode_vector3_stamped_cdr, ImuBatch)
 from navprop_ros.messages.diagnostics import budget_status, latitude_text
+from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.messages.msgconv import pose_covariance36, time_msg
 from navprop_ros.node.descriptors import as_declared, DECLARED, descriptor, plain
 from navprop_ros.node.health import Health
@@ -197,6 +217,10 @@ class NavpropNode(Node):
                                                event_callbacks=quiet)
         self.pub_ttu = self.create_publisher(Float64, '~/time_to_update', _RELIABLE,
                                              event_callbacks=quiet)
+        self.pub_budget = self.create_publisher(Vector3Stamped, '~/budget', _RELIABLE,
+                                                event_callbacks=quiet)
+        self.pub_ellipse = self.create_publisher(Marker, '~/error_ellipse', _RELIABLE,
+                                                 event_callbacks=quiet)
         self.pub_alert = self.create_publisher(Bool, '~/update_needed', _LATCHED,
                                                event_callbacks=quiet)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', _RELIABLE,
@@ -587,12 +611,20 @@ class NavpropNode(Node):
         # serialised here (rclpy publishes the bytes as they are), the same bytes as the
         # messages rclpy would convert field by field: the ellipse around the vehicle at
         # odometry, else the last fix, else the origin
+        frame_id = self.values['frame_id']
+        xyz = self.position.xyz()
         self.pub_cov.publish(encode_pose_covariance_cdr(
-            stamp.sec, stamp.nanosec, self.values['frame_id'],
-            (*self.position.xyz(), 0.0, 0.0, 0.0, 1.0), pose_covariance36(snapshot)))
+            stamp.sec, stamp.nanosec, frame_id, (*xyz, 0.0, 0.0, 0.0, 1.0),
+            pose_covariance36(snapshot)))
+        self.pub_budget.publish(encode_vector3_stamped_cdr(
+            stamp.sec, stamp.nanosec, frame_id,
+            (snapshot.radius_m, snapshot.bound_m, snapshot.time_to_update_s)))
         self.pub_radius.publish(encode_float64_value_cdr(snapshot.radius_m))
         self.pub_bound.publish(encode_float64_value_cdr(snapshot.bound_m))
         self.pub_ttu.publish(encode_float64_value_cdr(snapshot.time_to_update_s))
+        self.pub_ellipse.publish(encode_ellipse_marker_cdr(
+            stamp.sec, stamp.nanosec, frame_id, xyz,
+            error_ellipse(snapshot.cov_pos, self.values['alert.probability'])))
         self._publish_alert(snapshot.update_needed or self._imu_stale())
         return stamp
 

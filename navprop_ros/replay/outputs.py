@@ -3,8 +3,8 @@
 """The replay's output writers: the output bag, the CSV series, the summary and the plot.
 
 - :class:`OutputBag`: an MCAP rosbag2 with the node's output topics, types and
-  stamps (``/navprop/covariance``, ``/navprop/horizontal_error``,
-  ``/navprop/error_bound``, ``/navprop/time_to_update``,
+  stamps (``/navprop/covariance``, ``/navprop/budget``, ``/navprop/horizontal_error``,
+  ``/navprop/error_bound``, ``/navprop/time_to_update``, ``/navprop/error_ellipse``,
   ``/navprop/update_needed``, ``/diagnostics`` built by
   :func:`navprop_ros.messages.diagnostics.budget_status`, as the node does);
 - :class:`BudgetSeries`: ``budget.csv``;
@@ -28,7 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.messages.cdr import (encode_bool_cdr, encode_diagnostics_cdr,
-                                      encode_float64_value_cdr, encode_pose_covariance_cdr)
+                                      encode_float64_value_cdr, encode_pose_covariance_cdr,
+                                      encode_vector3_stamped_cdr)
+from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.core.engine.results import Snapshot
 from navprop_ros.messages.diagnostics import budget_status
 from navprop_ros.messages.msgconv import pose_covariance36, seconds_to_sec_nanosec
@@ -51,19 +53,25 @@ SeriesRow = tuple[float, float, float, bool, dict[str, float], float]
 #: the node's output topics and types
 OUTPUT_TOPICS = {
     '/navprop/covariance': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    '/navprop/budget': 'geometry_msgs/msg/Vector3Stamped',
     '/navprop/horizontal_error': 'std_msgs/msg/Float64',
     '/navprop/error_bound': 'std_msgs/msg/Float64',
     '/navprop/time_to_update': 'std_msgs/msg/Float64',
+    '/navprop/error_ellipse': 'visualization_msgs/msg/Marker',
     '/navprop/update_needed': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
 
 class OutputBag:
-    """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`)."""
+    """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`).
+
+    ``probability`` is ``alert.probability``: that of the error ellipse.
+    """
 
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
-                 quantity: str, position: VehiclePosition | None = None) -> None:
+                 quantity: str, position: VehiclePosition | None = None,
+                 probability: float = 0.95) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
         if path.exists():
@@ -75,6 +83,7 @@ class OutputBag:
         self.position = position
         self.threshold_m = threshold_m
         self.quantity = quantity
+        self.probability = probability
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
@@ -87,7 +96,7 @@ class OutputBag:
         self.count += 1
 
     def write(self, snap: Snapshot) -> None:
-        """Write the six outputs of one snapshot, stamped and logged at its time.
+        """Write the eight outputs of one snapshot, stamped and logged at its time.
 
         The messages are written straight as CDR bytes by the node's encoders
         (:mod:`navprop_ros.messages.cdr`), the bytes rosbags' serialiser gives
@@ -100,10 +109,14 @@ class OutputBag:
                   encode_pose_covariance_cdr(sec, nanosec, self.frame_id,
                                              (x, y, z, 0.0, 0.0, 0.0, 1.0),
                                              pose_covariance36(snap)))
+        self._put('/navprop/budget', ns, encode_vector3_stamped_cdr(
+            sec, nanosec, self.frame_id, (snap.radius_m, snap.bound_m, snap.time_to_update_s)))
         self._put('/navprop/horizontal_error', ns, encode_float64_value_cdr(snap.radius_m))
         self._put('/navprop/error_bound', ns, encode_float64_value_cdr(snap.bound_m))
         self._put('/navprop/time_to_update', ns,
                   encode_float64_value_cdr(snap.time_to_update_s))
+        self._put('/navprop/error_ellipse', ns, encode_ellipse_marker_cdr(
+            sec, nanosec, self.frame_id, (x, y, z), error_ellipse(snap.cov_pos, self.probability)))
         self._put('/navprop/update_needed', ns, encode_bool_cdr(bool(snap.update_needed)))
         self._put('/diagnostics', ns, encode_diagnostics_cdr(
             sec, nanosec, budget_status(snap, threshold_m=self.threshold_m,

@@ -36,7 +36,8 @@ def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition
                               f'{exc.strerror}') from None
     return OutputBag(out_dir / 'outputs', params['frame_id'],
                      threshold_m=params['alert.threshold_m'],
-                     quantity=params['alert.quantity'], position=position)
+                     quantity=params['alert.quantity'], position=position,
+                     probability=params['alert.probability'])
 
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,

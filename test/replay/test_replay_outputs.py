@@ -193,8 +193,40 @@ def test_budget_plot_gives_every_group_of_the_full_model_its_own_colour(tmp_path
     assert all(fewer[g] == colours[g] for g in fewer)
 
 
+def _rosbags_marker(snap, frame_id, xyz, stamp):
+    """Return rosbags' ``~/error_ellipse`` Marker of a snapshot (alert.probability 0.95).
+
+    The layout is rosbags'; the numbers are the node's (test/messages/test_ellipse.py
+    holds them to numpy's eigh).
+    """
+    from navprop_ros.messages.ellipse import error_ellipse
+    t = TYPESTORE.types
+    ellipse = error_ellipse(snap.cov_pos, 0.95)
+    yaw = ellipse.angle_rad
+    empty = np.zeros(0, dtype=np.uint8)
+    header = t['std_msgs/msg/Header']
+    return t['visualization_msgs/msg/Marker'](
+        header=header(stamp=stamp, frame_id=frame_id), ns='navprop_error_ellipse', id=0,
+        type=3, action=0,
+        pose=t['geometry_msgs/msg/Pose'](
+            position=t['geometry_msgs/msg/Point'](x=xyz[0], y=xyz[1], z=xyz[2]),
+            orientation=t['geometry_msgs/msg/Quaternion'](
+                x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))),
+        scale=t['geometry_msgs/msg/Vector3'](x=2 * ellipse.semi_major_m,
+                                             y=2 * ellipse.semi_minor_m, z=0.05),
+        color=t['std_msgs/msg/ColorRGBA'](r=1.0, g=0.45, b=0.0, a=0.35),
+        lifetime=t['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
+        points=[], colors=[], texture_resource='',
+        texture=t['sensor_msgs/msg/CompressedImage'](
+            header=header(stamp=t['builtin_interfaces/msg/Time'](sec=0, nanosec=0),
+                          frame_id=''), format='', data=empty),
+        uv_coordinates=[], text='', mesh_resource='',
+        mesh_file=t['visualization_msgs/msg/MeshFile'](filename='', data=empty),
+        mesh_use_embedded_materials=False)
+
+
 def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
-    """Return the six output messages of a snapshot serialised by rosbags, by topic."""
+    """Return the eight output messages of a snapshot serialised by rosbags, by topic."""
     from navprop_ros.messages.diagnostics import budget_status
     from navprop_ros.messages.msgconv import pose_covariance36, time_msg
     t = TYPESTORE.types
@@ -209,6 +241,11 @@ def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
             header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id),
             pose=t['geometry_msgs/msg/PoseWithCovariance'](
                 pose=pose, covariance=np.array(pose_covariance36(snap)))),
+        '/navprop/budget': t['geometry_msgs/msg/Vector3Stamped'](
+            header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id),
+            vector=t['geometry_msgs/msg/Vector3'](x=snap.radius_m, y=snap.bound_m,
+                                                  z=snap.time_to_update_s)),
+        '/navprop/error_ellipse': _rosbags_marker(snap, frame_id, xyz, stamp),
         '/navprop/horizontal_error': t['std_msgs/msg/Float64'](data=snap.radius_m),
         '/navprop/error_bound': t['std_msgs/msg/Float64'](data=snap.bound_m),
         '/navprop/time_to_update': t['std_msgs/msg/Float64'](data=snap.time_to_update_s),
