@@ -20,9 +20,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 TOPICS = {
     '/navprop/covariance': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    '/navprop/budget': 'geometry_msgs/msg/Vector3Stamped',
     '/navprop/horizontal_error': 'std_msgs/msg/Float64',
     '/navprop/error_bound': 'std_msgs/msg/Float64',
     '/navprop/time_to_update': 'std_msgs/msg/Float64',
+    '/navprop/error_ellipse': 'visualization_msgs/msg/Marker',
     '/navprop/update_needed': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
