@@ -418,14 +418,25 @@ class NavpropNode(Node):
         self._drain()
 
     def _check_clock(self, now: float) -> None:
-        """Restart on a clock that went back (or jumped beyond max_future_s ahead)."""
+        """Restart on a clock that went back (or jumped beyond max_future_s ahead).
+
+        The first reading of a set clock is where it starts, not a jump: a
+        sim-time clock reads 0 until its first ``/clock`` message, and the
+        silence of the inputs is counted from that message on.
+        """
         last = self._last_clock
-        if now < last - _CLOCK_RESET_S:
+        if not math.isfinite(last):
+            if now <= 0.0:
+                return  # use_sim_time before the first /clock: the clock is not set yet
+            if self._start_s <= 0.0:
+                self._start_s = now
+                self._start_wall = time.monotonic()
+        elif now < last - _CLOCK_RESET_S:
             self._restart(f'clock went back from {last:.3f} s to {now:.3f} s '
                           '(bag loop or simulator restart)')
             self._last_clock = now
             return
-        elif math.isfinite(last) and now - last > self.values['max_future_s']:
+        elif now - last > self.values['max_future_s']:
             self._restart(f'clock jumped ahead from {last:.3f} s to {now:.3f} s, more than '
                           f'max_future_s = {self.values["max_future_s"]:g} s')
         self._last_clock = max(last, now)

@@ -188,6 +188,9 @@ def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
             mismatches.append((round(stamp * 1e-9, 3), float(np.max(relative))))
     assert matched >= 0.98 * max(len(offline), len(live)), \
         (matched, len(offline), len(live), log[-2000:])
+    # the first /clock sets the clock (no jump from 0): normal use logs no ERROR or WARN
+    noisy = [line for line in log.splitlines() if '[ERROR]' in line or '[WARN]' in line]
+    assert not noisy, noisy
     if mismatches:
         raise NumbersDiffer(f'{len(mismatches)} of {matched} stamps differ beyond rtol {RTOL}; '
                             f'first (stamp s, worst relative): {mismatches[:5]}')

@@ -505,9 +505,10 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         levels.append((status.level, expected))
     assert [a for a, _ in levels] == [b for _, b in levels]
     got = ''.join(str(a) for a, _ in levels)
-    # one ERROR stretch (the outage, from the crossing to the next fix), OK around it; the
-    # first tick is WARN for its flag (speed_assumed_max: no speed yet)
-    assert re.fullmatch(r'10+2+0+', got), got
+    # one ERROR stretch (the outage, from the crossing to the next fix), OK around it: the
+    # first tick is OK too (the speed that comes with the heading at alignment is no
+    # missing speed)
+    assert re.fullmatch(r'0+2+0+', got), got
     t0 = float(rows[0]['time_s'])
     error_times = [float(r['time_s']) - t0 for r, (a, _) in zip(rows, levels) if a == 2]
     assert 200.0 < error_times[0] < error_times[-1] < 330.0

@@ -617,7 +617,12 @@ class BudgetEngine(ImuBatchPath):
     def _start(self, stamp: float, out: ResultBuilder) -> None:
         self.grid.start(stamp)
         self._now = max(self._now, stamp)
-        self._model = self._build_model(self._kinematics())
+        if self.hold.dirty:
+            self._refresh_imu()
+        # built at the alignment instant: no time is propagated on an assumed speed, so the
+        # speed that comes with the heading at that instant is not flagged as missing
+        kin, _ = self._kinematics_of(self.hold, self._heading)
+        self._model = self._build_model(kin)
         out.count('aligned')
         out.aligned_at = self._linearisation
 
