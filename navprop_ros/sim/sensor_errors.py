@@ -168,8 +168,14 @@ def imu_samples(sc: Scenario, traj: Trajectory, imu_ns: NDArray[np.int64],
 
 
 def noisy_speed(speed_mps: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.float64]:
-    """Return the speed messages: 1-cm/s white noise, rounded to mm/s."""
-    return np.round((speed_mps + rng.standard_normal(speed_mps.size) * 0.01) * 1e3) / 1e3
+    """Return the speed messages: 1-cm/s white noise, rounded to mm/s, as a magnitude.
+
+    A speed sensor (an odometer, a log, the norm of a velocity) reports a
+    magnitude: the noisy value at rest is folded to its absolute value,
+    never negative, as a real sensor gives it (away from rest nothing changes).
+    """
+    noisy = speed_mps + rng.standard_normal(speed_mps.size) * 0.01
+    return np.abs(np.round(noisy * 1e3) / 1e3)
 
 
 def fix_altitude_noise(sc: Scenario, count: int, rng: np.random.Generator) -> NDArray[np.float64]:

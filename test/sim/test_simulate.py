@@ -42,6 +42,28 @@ def _messages(bag, topic):
                 reader.messages(connections=conns)]
 
 
+def test_speed_at_rest_is_a_magnitude_and_the_demo_rejects_nothing(tmp_path):
+    """A speed is a magnitude: the noisy speed at rest is never negative.
+
+    The bundled ``bags/report_run`` (``make demo``) is what its scenario makes
+    (bags/README.md), and its replay rejects no message (it rejected the eight
+    negative speeds at rest, down to -0.009 m/s, as ``speed_out_of_range``).
+    """
+    bundled = ROOT / 'bags' / 'report_run'
+    out = tmp_path / 'report_run'
+    proc = _run(ROOT / 'config' / 'scenarios' / 'report_run.yaml', '--out', out)
+    assert proc.returncode == 0, proc.stderr
+    made = [m.data for _, m in _messages(out, '/speed')]
+    speeds = [m.data for _, m in _messages(bundled, '/speed')]
+    assert made == speeds
+    assert min(speeds) >= 0.0
+    assert min(speeds[:20]) < 0.005  # at rest: noise, folded to its magnitude
+    assert replay_main([str(bundled), '--out', str(tmp_path / 'demo')]) == 0
+    summary = (tmp_path / 'demo' / 'summary.txt').read_text()
+    assert 'rejected 0\n' in summary, summary
+    assert 'speed_out_of_range' not in summary
+
+
 def test_message_counts_and_rates(short_bag):
     """Counts follow the rates over 330 s + a 30 s turn + 360 s; fixes skip the outage."""
     duration = 330 + 90 / 3 + 360
