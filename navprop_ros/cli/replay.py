@@ -15,7 +15,8 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
   ``/navprop/error_bound``, ``/navprop/time_to_update``,
   ``/navprop/update_needed``, ``/diagnostics``);
 - ``budget.csv``: time, radius, bound, forecast, alert and each term's 1-sigma
-  contribution, fixed formatting (byte-identical for the same bag and
+  contribution (``<term>_sigma_m``, beside the radius at ``alert.probability``),
+  fixed formatting (byte-identical for the same bag and
   parameters);
 - ``summary.txt``: message accounting (every message read is processed or
   rejected with its reason), engine counters, budget figures and, when the

@@ -10,11 +10,12 @@
 - :class:`BudgetSeries`: ``budget.csv``;
 - :func:`summary_text` and :func:`summary_line`: ``summary.txt`` and the line
   printed per bag;
-- :func:`plot_budget`: ``budget.png``, two panels over minutes since the
-  bag's start: the radius stacked by source group with the bound and
-  ``alert.threshold_m`` on the same axis, and ``~/time_to_update`` (capped
-  at the lookahead) with the warning lead; update-needed intervals shaded
-  behind both, fixes marked.
+- :func:`plot_budget`: ``budget.png``, over minutes since the bag's start:
+  the radius split into each source group's share (of the variance) with the
+  bound and ``alert.threshold_m`` on the same axis (an arrow at the edge when
+  the threshold is off scale), the fixes as ticks on a strip of their own,
+  and ``~/time_to_update`` (capped at the lookahead) with the warning lead;
+  update-needed intervals shaded behind them.
 """
 
 import io
@@ -136,8 +137,9 @@ class BudgetSeries:
 
     The CSV (:meth:`csv`): time, radius, bound (the elapsed bound: the
     largest radius since the last alignment, fix or reset), forecast, alert
-    and each term's 1-sigma contribution, fixed formatting (byte-identical for
-    the same snapshots). :attr:`rows` holds per snapshot ``(stamp_s, radius_m,
+    and each term's 1-sigma contribution (``<term>_sigma_m``: 1-sigma, beside a
+    ``radius_m`` at ``alert.probability``), fixed formatting (byte-identical
+    for the same snapshots). :attr:`rows` holds per snapshot ``(stamp_s, radius_m,
     bound_m, update_needed, groups, time_to_update_s)``.
     """
 
@@ -150,9 +152,10 @@ class BudgetSeries:
         """Add one snapshot's row."""
         if self.term_names is None:
             self.term_names = tuple(snap.terms)
+            # the terms are 1-sigma, the radius is at alert.probability: the names say so
+            sigmas = [f'{n}_sigma_m' for n in self.term_names]
             self.buffer.write(','.join(['time_s', 'radius_m', 'bound_m', 'time_to_update_s',
-                                        'update_needed'] + [f'{n}_m' for n in self.term_names])
-                              + '\n')
+                                        'update_needed'] + sigmas) + '\n')
         self.buffer.write(','.join([format(snap.stamp_s, '.6f'), _fmt(snap.radius_m),
                                     _fmt(snap.bound_m), _fmt(snap.time_to_update_s),
                                     '1' if snap.update_needed else '0']
@@ -347,7 +350,13 @@ def _stack(rows: list[SeriesRow], radius: NDArray[np.float64],
 
 def _draw_radius(ax: 'Axes', rows: list[SeriesRow], t: NDArray[np.float64],
                  settings: PlotSettings) -> float:
-    """Draw the stack by group, the bound and the threshold on one axis; return its top."""
+    """Draw the stack by group, the bound and the threshold on one axis; return its top.
+
+    Each band is its group's share of the variance times the radius, so the
+    bands add up to the radius (a group's own radius would not). A threshold
+    above the axis is drawn as an arrow at the top edge, and said so in the
+    legend.
+    """
     radius = np.array([r[1] for r in rows])
     bound = np.array([r[2] for r in rows])
     watched = bound if settings.quantity == 'bound' else radius
@@ -356,14 +365,23 @@ def _draw_radius(ax: 'Axes', rows: list[SeriesRow], t: NDArray[np.float64],
         top = max(top, settings.threshold_m)
     top *= 1.08
     groups, layers, colours = _stack(rows, radius, top)
+    percent = f'{100 * settings.probability:g} %'
     if groups:
-        ax.stackplot(t, layers.T, labels=[f'radius: {g}' for g in groups], colors=colours,
-                     alpha=0.85, zorder=2)
+        ax.stackplot(t, layers.T, labels=[f'{g}: share of the {percent} radius' for g in groups],
+                     colors=colours, alpha=0.85, zorder=2)
     # the elapsed bound is the largest radius since the last update: same axis
     ax.plot(t, bound, 'k--', lw=1.4, label='elapsed bound', zorder=3)
     if settings.threshold_m <= top:
         ax.axhline(settings.threshold_m, color='red', lw=1.2, zorder=3,
                    label=f'alert.threshold_m {settings.threshold_m:g} m')
+    else:
+        ax.annotate('', xy=(0.985, 1.0), xycoords='axes fraction', xytext=(0.985, 0.86),
+                    zorder=5, arrowprops={'arrowstyle': '->', 'color': 'red', 'lw': 1.5})
+        ax.text(0.975, 0.93, f'threshold {settings.threshold_m:g} m above', ha='right',
+                va='center', color='red', fontsize=8, zorder=5, transform=ax.transAxes,
+                bbox={'facecolor': 'white', 'edgecolor': 'none', 'alpha': 0.8, 'pad': 1.5})
+        ax.plot([], [], color='red', lw=1.2, marker='^', ms=5,
+                label=f'alert.threshold_m {settings.threshold_m:g} m:\noff scale above (arrow)')
     ax.set_ylim(0.0, top)
     return top
 
@@ -390,49 +408,61 @@ def _draw_forecast(ax: 'Axes', rows: list[SeriesRow], t: NDArray[np.float64],
     ax.set_ylabel(f'time to update, min\n(capped at {cap:g})')
 
 
-def _draw_fixes(ax: 'Axes', minutes: NDArray[np.float64], top: float) -> None:
-    """Mark the fixes in their own colour: a dotted line each when few, else ticks."""
+def _draw_fixes(ax: 'Axes', strip: 'Axes', minutes: NDArray[np.float64], top: float) -> None:
+    """Mark the fixes in their own colour: a thin tick each on their strip.
+
+    Few fixes (20 at most) are also drawn as dotted lines across the radius
+    panel; more would hide it.
+    """
+    strip.set_yticks([])
+    strip.set_ylim(0.0, 1.0)
+    strip.set_ylabel('fixes', rotation=0, ha='right', va='center')
     if minutes.size == 0:
+        strip.text(0.5, 0.5, 'no fix', ha='center', va='center', fontsize=8,
+                   transform=strip.transAxes)
         return
+    strip.vlines(minutes, 0.0, 1.0, colors=_FIX_COLOUR, lw=0.8, label=f'fix ({minutes.size})')
     if minutes.size <= 20:
         ax.vlines(minutes, 0.0, top, colors=_FIX_COLOUR, linestyles=':', lw=1.4, label='fix',
                   zorder=4)
-    else:
-        ax.plot(minutes, np.full(minutes.size, 0.015 * top), '|', color=_FIX_COLOUR, ms=10,
-                mew=1.5, label='fix', zorder=4)
 
 
 def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title: str,
                 settings: PlotSettings) -> 'Figure':
     """Write ``budget.png`` and return its matplotlib Figure.
 
-    The radius by source group with the bound and the threshold, and under
-    it the forecast time to update; alerts shaded, fixes marked, time in
-    minutes since the bag's start.
+    The radius split by source group with the bound and the threshold, the
+    fixes' strip under it, and under that the forecast time to update; alerts
+    shaded, time in minutes since the bag's start.
     """
     # the object API with the Agg canvas: no pyplot state, and a third less import time
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=(11, 6.4), dpi=100)
     FigureCanvasAgg(fig)
-    ax, low = fig.subplots(2, 1, sharex=True, gridspec_kw={'height_ratios': (3, 1.3)})
+    ax, strip, low = fig.subplots(3, 1, sharex=True,
+                                  gridspec_kw={'height_ratios': (3, 0.22, 1.3)})
     rows = series.rows
     percent = f'{100 * settings.probability:g} %'
     if rows:
         t0 = rows[0][0] if settings.start_s is None else settings.start_s
         t = _minutes([r[0] for r in rows], t0)
-        _draw_alerts((ax, low), rows, t0)
+        _draw_alerts((ax, strip, low), rows, t0)
         top = _draw_radius(ax, rows, t, settings)
-        _draw_fixes(ax, _minutes(fix_times, t0), top)
+        _draw_fixes(ax, strip, _minutes(fix_times, t0), top)
         _draw_forecast(low, rows, t, settings)
         ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
         low.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+        if fix_times:
+            strip.legend(loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize=8,
+                         frameon=False)
     else:
         ax.text(0.5, 0.5, 'no budget (the engine never aligned)', ha='center',
                 transform=ax.transAxes)
     low.set_xlabel("time since the bag's start, min")
     ax.set_ylabel(f'horizontal error, m\n({percent} probability)')
-    ax.set_title(f'{title}: radius by source group, bound and alert threshold')
+    ax.set_title(f'{title}: the {percent} radius split into the source groups\' shares, '
+                 'bound and alert threshold', fontsize=10)
     for axis in (ax, low):
         axis.grid(alpha=0.3)
     fig.tight_layout()

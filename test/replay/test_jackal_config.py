@@ -80,6 +80,6 @@ def test_jackal_yaml_replays_the_jackal_bag_with_heading_from_imu_and_speed_from
     # heading from the IMU: aligned at its first sample, first output one period later
     assert stamps[0] == imu[0, 0] + 1.0 and len(rows) == 61
     expected = 30.0 * ARCSEC_RAD * _displacement(imu, odom, imu[0, 0], stamps)
-    got = np.array([float(r['misalignment_z_m']) for r in rows])
+    got = np.array([float(r['misalignment_z_sigma_m']) for r in rows])
     assert np.max(np.abs(got - expected)) <= 0.01 * np.max(expected)
     assert np.max(expected) > 1e-3  # the robot moved: 7 m or more from where it aligned

@@ -347,7 +347,8 @@ def test_full_model_replays_like_the_node(tmp_path):
         csvs.append((out / 'budget.csv').read_text())
     assert csvs[0] == csvs[1]
     header = csvs[0].splitlines()[0].split(',')
-    assert header[5:] == [name + '_m' for name in FULL_TERM_NAMES]  # the full model's terms
+    # the full model's terms, 1-sigma (beside the 95 % radius_m)
+    assert header[5:] == [name + '_sigma_m' for name in FULL_TERM_NAMES]
 
 
 def _cases(tmp, sim_bag):
@@ -499,7 +500,7 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         assert float(values['radius_m']) == pytest.approx(float(row['radius_m']), abs=5.5e-4)
         assert float(values['budget_stamp_s']) == pytest.approx(float(row['time_s']), abs=1e-6)
         assert [k for k in values if k.startswith('term.')] == \
-            ['term.' + column for column in list(row)[5:]]
+            ['term.' + column.removesuffix('_sigma_m') + '_m' for column in list(row)[5:]]
         warn = row['update_needed'] == '1' or 'flags' in values
         expected = 2 if float(row['bound_m']) >= 100.0 else (1 if warn else 0)
         levels.append((status.level, expected))

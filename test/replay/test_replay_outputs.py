@@ -3,6 +3,7 @@
 """The replay's output writers: snapshots written to a real MCAP bag and CSV, read back."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -66,7 +67,8 @@ def test_budget_series_csv(tmp_path):
     (tmp_path / 'budget.csv').write_text(series.csv())
     lines = (tmp_path / 'budget.csv').read_text().splitlines()
     assert lines == [
-        'time_s,radius_m,bound_m,time_to_update_s,update_needed,gyro_bias_x_m,misalignment_z_m',
+        'time_s,radius_m,bound_m,time_to_update_s,update_needed,gyro_bias_x_sigma_m,'
+        'misalignment_z_sigma_m',
         '1700000000.500000,100,250,inf,0,0.333333333,2',
         '1700000001.500000,200,500,0,1,0.333333333,2']
     assert [r[1] for r in series.rows] == [100.0, 200.0]
@@ -124,7 +126,7 @@ def test_budget_plot_tells_the_story(tmp_path):
     fig = plot_budget(tmp_path / 'budget.png', _series(alerts, ttu), [t0 + 200.0], 'probe',
                       settings)
     assert (tmp_path / 'budget.png').stat().st_size > 10_000
-    top, low = fig.axes
+    top, strip, low = fig.axes
     assert '95 % probability' in top.get_ylabel()
     assert low.get_xlabel() == "time since the bag's start, min"
     minutes = (30.0 + 60.0 * np.arange(8)) / 60.0
@@ -133,18 +135,18 @@ def test_budget_plot_tells_the_story(tmp_path):
     np.testing.assert_allclose(lines['elapsed bound'].get_ydata(), 100.0 * np.arange(1, 9))
     assert list(lines['alert.threshold_m 750 m'].get_ydata()) == [750.0, 750.0]
     assert top.get_ylim()[1] >= 800.0  # radius, bound and threshold share one axis
-    assert len(fig.axes) == 2  # no twin axis
+    assert len(fig.axes) == 3  # no twin axis: the radius, the fixes' strip, the forecast
     # one legend entry per visible group (accel_scale_factor at 1e-9 m is not visible),
     # outside the data (anchored right of the axes)
     labels = top.get_legend_handles_labels()[1]
-    assert [x for x in labels if x.startswith('radius: ')] == [
-        'radius: gyro_bias', 'radius: misalignment']
+    assert [x for x in labels if x.endswith(' radius')] == [
+        'gyro_bias: share of the 95 % radius', 'misalignment: share of the 95 % radius']
     assert len(labels) == len(set(labels))
     assert top.get_legend().get_bbox_to_anchor().x0 > top.get_window_extent().x1
     # the fix in a colour of no group, the update-needed band behind the stack
     fix = next(c for c in top.collections if c.get_label() == 'fix')
     stack_colours = {tuple(c.get_facecolor()[0][:3]) for c in top.collections
-                     if c.get_label().startswith('radius: ')}
+                     if c.get_label().endswith(' radius')}
     assert tuple(to_rgba(fix.get_color()[0])[:3]) not in stack_colours
     band = next(p for p in top.patches if p.get_label() == 'update needed')
     assert band.get_zorder() < min(c.get_zorder() for c in top.collections)
@@ -156,10 +158,50 @@ def test_budget_plot_tells_the_story(tmp_path):
     assert list(forecast['warning lead 10 min'].get_ydata()) == [10.0, 10.0]
 
 
+def test_budget_plot_of_the_survey_bag_says_what_it_draws(tmp_path, monkeypatch):
+    """navprop-replay bags/survey: shares labelled, threshold off scale, fixes as ticks.
+
+    The bands were labelled "radius: gyro_bias" (each is the group's share of the
+    variance times the radius), the 5556-m threshold above the 120-m axis had no line
+    and no legend entry, and the 104 fixes were 10-pt markers that merged into a bar on
+    the radius axis; the term columns of budget.csv were ``<term>_m`` beside the 95 %
+    ``radius_m``, with nothing saying they are 1-sigma.
+    """
+    import navprop_ros.replay.run as run
+    from navprop_ros.cli.replay import main as replay_main
+    figures = []
+
+    def keep(*args, **kwargs):
+        figures.append(plot_budget(*args, **kwargs))
+        return figures[-1]
+
+    plot_budget = run.plot_budget
+    monkeypatch.setattr(run, 'plot_budget', keep)
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'survey'
+    assert replay_main([str(bag), '--out', str(tmp_path / 'o')]) == 0
+    header = (tmp_path / 'o' / 'budget.csv').read_text().splitlines()[0].split(',')
+    assert header[:5] == ['time_s', 'radius_m', 'bound_m', 'time_to_update_s', 'update_needed']
+    assert 'gyro_bias_x_sigma_m' in header
+    assert all(name.endswith('_sigma_m') for name in header[5:])
+    top, strip, low = figures[0].axes
+    labels = top.get_legend_handles_labels()[1]
+    assert 'misalignment: share of the 95 % radius' in labels
+    assert not [x for x in labels if x.startswith('radius: ')]
+    assert top.get_ylim()[1] < 5556.0
+    assert 'alert.threshold_m 5556 m:\noff scale above (arrow)' in labels
+    arrows = [a for a in top.texts if getattr(a, 'arrow_patch', None) is not None]
+    assert len(arrows) == 1 and arrows[0].xy[1] == 1.0  # at the top edge
+    ticks = next(c for c in strip.collections if c.get_label().startswith('fix'))
+    assert len(ticks.get_segments()) == 104 and max(ticks.get_linewidths()) < 1.0
+    assert not [c for c in top.collections if c.get_label() == 'fix']
+    assert not [line for line in top.get_lines() if line.get_label() == 'fix']
+
+
 def _stack_colours(fig):
     """Return the stack's colours by group name (RGB)."""
-    return {c.get_label()[len('radius: '):]: tuple(c.get_facecolor()[0][:3])
-            for c in fig.axes[0].collections if c.get_label().startswith('radius: ')}
+    return {c.get_label().removesuffix(': share of the 95 % radius'):
+            tuple(c.get_facecolor()[0][:3])
+            for c in fig.axes[0].collections if c.get_label().endswith(' radius')}
 
 
 def _every_group_series(terms):
