@@ -19,16 +19,25 @@ names and units, per IMU axis), ``allan.csv`` (tau, clusters, deviation per
 axis, SI), ``allan.png`` and ``imu_kalibr.yaml`` (Kalibr, OpenVINS and VINS
 noise fields, units in comments); the table goes to stdout.
 
+Bias instability needs the curve well past its minimum: a record of at
+least 20 times the tau of the minimum. With ``--fit all`` (the default) a
+sensor whose record is shorter keeps its other terms: its bias instability
+and correlation time are left out of ``allan.yaml``, which says why in a
+comment, as the table does (:attr:`AllanResult.unfitted`).
+
 Refused with exit status 2: a recording that is not static (the 1-s mean of
 the gyro or accelerometer norm leaves the record's median by more than white
-noise and bias drift explain) and one too short for ``--fit`` (bias
-instability needs the curve well past its minimum: a record of at least 20
-times the tau of the minimum).
+noise and bias drift explain), one too short for any term (the random walks
+need 100 s) and, with ``--fit instability``, one too short for the bias
+instability of either sensor.
 """
 
 import math
-from dataclasses import dataclass
+import textwrap
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,10 +49,14 @@ from navprop_ros.core.sensors.units import DPH, MICRO_G
 from navprop_ros.errors import ToolError
 from navprop_ros.bags.imu_read import ImuSeries
 
+if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
 __all__ = ['AllanResult', 'analyse', 'kalibr_fields', 'check_static', 'cut_interval',
            'datasheet', 'correlation_times', 'write_params', 'write_kalibr', 'write_csv', 'table',
            'plot', 'NotStaticError', 'TooShortError', 'GYRO_DRIFT_RPS', 'ACCEL_DRIFT_MPS2',
-           'ROWS', 'NODE_KEYS', 'AXES']
+           'ROWS', 'NODE_KEYS', 'IDENTITY_TRIAD', 'AXES']
 
 #: 1-s mean norm excursions a static IMU may show from bias drift and temperature
 GYRO_DRIFT_RPS = 0.2 * math.pi / 180.0
@@ -84,6 +97,10 @@ class AllanResult:
         Sample rate and record length.
     samples : int
     topic : str
+    unfitted : dict
+        ``allan.yaml`` key -> why the record cannot give it (a sensor's bias
+        instability and correlation time when the record is too short for
+        them); empty when every term is fitted.
     """
 
     tau: NDArray[np.float64]
@@ -94,6 +111,7 @@ class AllanResult:
     duration_s: float
     samples: int
     topic: str
+    unfitted: dict[str, str] = field(default_factory=dict)
 
 
 def check_static(imu: ImuSeries) -> None:
@@ -134,20 +152,37 @@ def _taus(rate_hz: float, duration_s: float) -> NDArray[np.float64]:
     return taus
 
 
-def _check_length(result_terms: dict[str, list[NoiseTerms]], duration_s: float, fit: str) -> None:
+def _too_short(terms: list[NoiseTerms], duration_s: float) -> str | None:
+    """Return why a sensor's bias instability cannot be fitted, or None if it can."""
+    worst = max(t.tau_min_s for t in terms)
+    need = _LENGTH_PER_MIN * worst
+    if duration_s >= need:
+        return None
+    return (f'the recording is {duration_s:.0f} s long: the Allan deviation reaches its '
+            f'minimum at tau = {worst:.3g} s, and bias instability needs the curve well past '
+            f'it: record at least {need:.0f} s ({need / 3600.0:.2f} h, '
+            f'{_LENGTH_PER_MIN:.0f} x that tau), more if the minimum lies further out')
+
+
+def _unfitted(result_terms: dict[str, list[NoiseTerms]], duration_s: float,
+              fit: str) -> dict[str, str]:
+    """Return the keys the record cannot give and why; raise if ``fit`` needs them."""
     if duration_s < _WHITE_ONLY_S:
         raise TooShortError(f'the recording is {duration_s:.0f} s long; the random walks need '
                             f'at least {_WHITE_ONLY_S:.0f} s (100 clusters at tau = 1 s)')
     if fit == 'noise':
-        return
-    worst = max((terms.tau_min_s for sensor in _SENSORS for terms in result_terms[sensor]))
-    need = _LENGTH_PER_MIN * worst
-    if duration_s < need:
-        raise TooShortError(
-            f'the recording is {duration_s:.0f} s long: too short for --fit {fit}: the Allan '
-            f'deviation reaches its minimum at tau = {worst:.3g} s, and bias instability needs '
-            f'the curve well past it: record at least {need:.0f} s ({need / 3600.0:.2f} h, '
-            f'{_LENGTH_PER_MIN:.0f} x that tau), more if the minimum lies further out')
+        return {}
+    out = {}
+    for sensor in _SENSORS:
+        why = _too_short(result_terms[sensor], duration_s)
+        if why is None:
+            continue
+        if fit == 'instability':
+            raise TooShortError(f'too short for --fit instability ({sensor}): {why}')
+        instability = 'gyro_bias_instability_dph' if sensor == 'gyro' else \
+            'accel_bias_instability_ug'
+        out[instability] = out[f'{sensor}_bias_correlation_time_s'] = why
+    return out
 
 
 def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
@@ -178,9 +213,10 @@ def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
         adev[sensor] = devs
         terms[sensor] = [fit_noise_terms(tau[use], devs[use, axis], clusters[use])
                          for axis in range(3)]
-    _check_length(terms, duration, fit)
+    unfitted = _unfitted(terms, duration, fit)
     return AllanResult(tau=tau, clusters=clusters, adev=adev, terms=terms, rate_hz=rate,
-                       duration_s=duration, samples=int(imu.t.size), topic=imu.topic)
+                       duration_s=duration, samples=int(imu.t.size), topic=imu.topic,
+                       unfitted=unfitted)
 
 
 # -- units and outputs -----------------------------------------------------------------
@@ -194,10 +230,10 @@ ROWS = tuple((key, sensor, attr, si_factor(f'sources.{key}'), declaration(f'sour
                  ('velocity_random_walk_mps_per_sqrt_h', 'accel', 'white'),
                  ('accel_bias_instability_ug', 'accel', 'instability'),
                  ('accel_bias_random_walk_ug_per_sqrt_h', 'accel', 'random_walk')))
-#: the parameter keys the node knows (the accelerometer bias random walk has none)
-NODE_KEYS = ('angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
-             'rate_random_walk_dph_per_sqrt_h', 'velocity_random_walk_mps_per_sqrt_h',
-             'accel_bias_instability_ug')
+#: the node's parameter keys of the fitted terms (every row has one)
+NODE_KEYS = tuple(row[0] for row in ROWS)
+#: the triad ``allan.yaml`` writes: an ordinary orthogonal IMU, sensor axis i = IMU axis i
+IDENTITY_TRIAD = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 def datasheet(result: AllanResult) -> dict[str, list[tuple[float, float, float]]]:
@@ -216,12 +252,25 @@ def correlation_times(result: AllanResult) -> dict[str, list[float]]:
             for prefix, sensor in (('gyro', 'gyro'), ('accel', 'accel'))}
 
 
+def _unfitted_notes(result: AllanResult) -> list[tuple[list[str], str]]:
+    """Return the unfitted keys grouped by their reason, in their order."""
+    notes: dict[str, list[str]] = {}
+    for key, why in result.unfitted.items():
+        notes.setdefault(why, []).append(key)
+    return [(keys, why) for why, keys in notes.items()]
+
+
 def _g(value: float) -> float:
     return float(f'{value:.4g}')
 
 
 def write_params(path: Path, result: AllanResult, source: str) -> None:
-    """Write ``allan.yaml``: the node's parameters fitted from the recording."""
+    """Write ``allan.yaml``: the node's parameters fitted from the recording.
+
+    Every fitted term, per IMU axis, and ``triad.matrix`` the identity (the
+    node's default is the report's tilted simplex triad); a term the record
+    cannot give is left out and named, with the reason, in a comment.
+    """
     import yaml  # type: ignore[import-untyped]
     values = datasheet(result)
     sources = {key: [_g(v[0]) for v in values[key]] for key in NODE_KEYS}
@@ -229,14 +278,21 @@ def write_params(path: Path, result: AllanResult, source: str) -> None:
     order = ('angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
              'gyro_bias_correlation_time_s', 'rate_random_walk_dph_per_sqrt_h',
              'velocity_random_walk_mps_per_sqrt_h', 'accel_bias_instability_ug',
-             'accel_bias_correlation_time_s')
-    tree = {'navprop': {'ros__parameters': {'sources': {k: sources[k] for k in order}}}}
+             'accel_bias_correlation_time_s', 'accel_bias_random_walk_ug_per_sqrt_h')
+    kept = {k: sources[k] for k in order if k not in result.unfitted}
+    tree = {'navprop': {'ros__parameters': {'sources': kept,
+                                            'triad': {'matrix': list(IDENTITY_TRIAD)}}}}
     head = (f'# navprop-allan: noise terms of {source} ({result.topic}, {result.samples} '
             f'samples at {result.rate_hz:.6g} Hz, {result.duration_s:.0f} s static)\n'
-            '# IEEE Std 952 read-offs per IMU axis x, y, z (sensor axis i = IMU axis i: use\n'
-            '# triad.matrix identity for an ordinary IMU); they act with model: full.\n'
-            '# 95 % intervals: navprop-allan stdout; the accelerometer bias random walk\n'
-            '# (no node parameter) is in imu_kalibr.yaml.\n')
+            '# IEEE Std 952 read-offs per IMU axis x, y, z; they act with model: full.\n'
+            '# triad.matrix is the identity: an ordinary orthogonal IMU, sensor axis i =\n'
+            '# IMU axis i (without it the node takes the report\'s tilted simplex triad);\n'
+            '# write your IMU\'s axes there if they are skewed.\n'
+            '# 95 % intervals: navprop-allan stdout.\n')
+    for keys, why in _unfitted_notes(result):
+        note = (f'not fitted: {" and ".join("sources." + k for k in keys)}: {why}; '
+                'give them from the datasheet')
+        head += ''.join(f'# {line}\n' for line in textwrap.wrap(note, 86))
     path.write_text(head + yaml.safe_dump(tree, sort_keys=False, default_flow_style=None))
 
 
@@ -290,6 +346,9 @@ def table(result: AllanResult) -> str:
     tcorr = correlation_times(result)
     lines = [f'{"term":<38} {"axis":<4} {"value":>10}  {"95 % interval":<23} unit']
     for key, sensor, _, _, unit in ROWS:
+        if key in result.unfitted:
+            lines.append(f'{key:<38} {"xyz":<4} {"-":>10}  not fitted (below)')
+            continue
         for axis, (value, low, high) in enumerate(values[key]):
             extra = ''
             if 'instability' in key:
@@ -297,45 +356,78 @@ def table(result: AllanResult) -> str:
                 extra = f'  (minimum at tau = {tau_min:.4g} s)'
             lines.append(f'{key:<38} {AXES[axis]:<4} {value:>10.4g}  '
                          f'[{low:.4g}, {high:.4g}]'.ljust(62) + f' {unit}{extra}')
+    for keys, why in _unfitted_notes(result):
+        lines.append(f'not fitted: {" and ".join(keys)}: {why} (left out of allan.yaml)')
     return '\n'.join(lines)
 
 
-def plot(path: Path, result: AllanResult, title: str) -> None:
-    """Write ``allan.png``: deviation per axis, fitted asymptotes, read-off points."""
+#: the asymptotes' words per sensor: (white noise, bias instability, bias random walk)
+_ASYMPTOTE_WORDS = {
+    'gyro': ('angle random walk', 'bias instability', 'rate random walk'),
+    'accel': ('velocity random walk', 'bias instability', 'bias random walk'),
+}
+
+
+def _legend_handles(sensor: str, colors: Sequence[str], unfitted: bool) -> list['Line2D']:
+    """Return the legend in words: the axes by colour, each asymptote and its read-off."""
+    from matplotlib.lines import Line2D
+    white, instability, walk = _ASYMPTOTE_WORDS[sensor]
+    handles = [Line2D([], [], color=c, lw=1.6, label=f'{AXES[k]} axis')
+               for k, c in enumerate(colors)]
+    handles.append(Line2D([], [], color='k', ls=':', lw=0.9, marker='o', ms=5,
+                          label=f'{white}: slope -1/2, read at tau = 1 s'))
+    handles.append(Line2D([], [], color='k', ls='--', lw=0.9, marker='s', ms=5,
+                          label=f'{instability}: floor 0.664 B, at the minimum'
+                                + (' (not fitted)' if unfitted else '')))
+    handles.append(Line2D([], [], color='k', ls='-.', lw=0.9, marker='^', ms=5,
+                          label=f'{walk}: slope +1/2, read at tau = 3 s'))
+    return handles
+
+
+def plot(path: Path, result: AllanResult, title: str) -> 'Figure':
+    """Write ``allan.png`` and return its Figure: deviation per axis, asymptotes, read-offs.
+
+    The legend names each asymptote and its read-off point in words; a bias
+    instability the record cannot give (:attr:`AllanResult.unfitted`) is
+    not drawn.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(11, 4.8), dpi=100)
+    fig = Figure(figsize=(12, 6.0), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)
     colors = ('tab:blue', 'tab:orange', 'tab:green')
     tau = result.tau
     for ax, sensor, factor, unit in ((axes[0], 'gyro', DPH, 'deg/h'),
                                      (axes[1], 'accel', MICRO_G, 'ug')):
+        unfitted = f'{sensor}_bias_correlation_time_s' in result.unfitted
         for axis, color in enumerate(colors):
             terms = result.terms[sensor][axis]
-            ax.loglog(tau, result.adev[sensor][:, axis] / factor, color=color, lw=1.6,
-                      label=f'{AXES[axis]}')
+            ax.loglog(tau, result.adev[sensor][:, axis] / factor, color=color, lw=1.6)
             ax.loglog(tau, terms.white / np.sqrt(tau) / factor, ':', color=color, lw=0.9)
-            ax.loglog(tau, np.full_like(tau, FLICKER_FLOOR * terms.instability / factor), '--',
-                      color=color, lw=0.9)
+            if not unfitted:
+                ax.loglog(tau, np.full_like(tau, FLICKER_FLOOR * terms.instability / factor),
+                          '--', color=color, lw=0.9)
+                ax.plot([terms.tau_min_s], [FLICKER_FLOOR * terms.instability / factor], 's',
+                        color=color, ms=6)
             ax.loglog(tau, terms.random_walk * np.sqrt(tau / 3.0) / factor, '-.', color=color,
                       lw=0.9)
             ax.plot([1.0], [terms.white / factor], 'o', color=color, ms=6)
-            ax.plot([terms.tau_min_s], [FLICKER_FLOOR * terms.instability / factor], 's',
-                    color=color, ms=6)
             ax.plot([3.0], [terms.random_walk / factor], '^', color=color, ms=6)
         top = float(np.nanmax(result.adev[sensor])) / factor
         low = float(np.nanmin(result.adev[sensor])) / factor
         ax.set_ylim(low / 3.0, top * 3.0)
         ax.set_xlabel('cluster time tau, s')
         ax.set_ylabel(f'Allan deviation, {unit}')
-        ax.set_title(f'{"gyro" if sensor == "gyro" else "accelerometer"}: ARW/VRW (o, tau=1 s),'
-                     f' 0.664 B (s), RRW (^, tau=3 s)', fontsize=9)
+        ax.set_title('gyro' if sensor == 'gyro' else 'accelerometer', fontsize=10)
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(fontsize=8, title='axis; asymptotes : -- -.', title_fontsize=7)
+        # under the axes, off the curves
+        ax.legend(handles=_legend_handles(sensor, colors, unfitted), fontsize=7, ncol=2,
+                  loc='upper center', bbox_to_anchor=(0.5, -0.14), frameon=False)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
+    return fig
 
 
 def cut_interval(imu: ImuSeries, start: float | None, end: float | None) -> ImuSeries:

@@ -119,10 +119,10 @@ def test_outputs_agree_with_the_table(allan_run):
         'angle_random_walk_deg_per_sqrt_h', 'gyro_bias_instability_dph',
         'gyro_bias_correlation_time_s', 'rate_random_walk_dph_per_sqrt_h',
         'velocity_random_walk_mps_per_sqrt_h', 'accel_bias_instability_ug',
-        'accel_bias_correlation_time_s'}
+        'accel_bias_correlation_time_s', 'accel_bias_random_walk_ug_per_sqrt_h'}
     for axis in range(3):
-        assert sources['angle_random_walk_deg_per_sqrt_h'][axis] == pytest.approx(
-            rows['angle_random_walk_deg_per_sqrt_h', axis][0], rel=1e-3)
+        for key in ('angle_random_walk_deg_per_sqrt_h', 'accel_bias_random_walk_ug_per_sqrt_h'):
+            assert sources[key][axis] == pytest.approx(rows[key, axis][0], rel=1e-3)
         # the minimum of the curve lies between the white noise and the random walk
         assert 2.0 < sources['gyro_bias_correlation_time_s'][axis] < 200.0
     csv = np.genfromtxt(out / 'allan.csv', delimiter=',', names=True)
@@ -135,6 +135,43 @@ def test_outputs_agree_with_the_table(allan_run):
     assert csv['gyro_x_rps'][0] == pytest.approx(arw / math.sqrt(0.01), rel=0.02)
     png = (out / 'allan.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000
+
+
+def test_allan_yaml_writes_every_term_and_the_identity_triad(allan_run):
+    """The accelerometer bias random walk is written; the triad is an ordinary IMU's.
+
+    allan.yaml said the bias random walk had no node parameter (it has:
+    sources.accel_bias_random_walk_ug_per_sqrt_h) and left triad.matrix unset, so
+    the node took the report's tilted simplex triad for an ordinary orthogonal IMU.
+    """
+    out, _ = allan_run
+    text = (out / 'allan.yaml').read_text()
+    tree = yaml.safe_load(text)['navprop']['ros__parameters']
+    assert tree['triad']['matrix'] == [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    assert 'triad.matrix is the identity: an ordinary orthogonal IMU' in text
+    assert 'no node parameter' not in text
+    assert len(tree['sources']['accel_bias_random_walk_ug_per_sqrt_h']) == 3
+
+
+def test_allan_png_legend_in_words(static_bag, tmp_path, monkeypatch):
+    """The markers are explained in a legend in words, not as matplotlib codes."""
+    import navprop_ros.cli.allan as cli
+    figures = []
+    plot = cli.plot
+    monkeypatch.setattr(cli, 'plot', lambda *a, **k: figures.append(plot(*a, **k)))
+    status, _, err = _run(allan_main, [static_bag, '--out', tmp_path / 'o'])
+    assert status == 0, err
+    gyro, accel = figures[0].axes
+    for ax, white, walk in ((gyro, 'angle random walk', 'rate random walk'),
+                            (accel, 'velocity random walk', 'bias random walk')):
+        assert '(o' not in ax.get_title() and '(^' not in ax.get_title()
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert labels == ['x axis', 'y axis', 'z axis',
+                          f'{white}: slope -1/2, read at tau = 1 s',
+                          'bias instability: floor 0.664 B, at the minimum',
+                          f'{walk}: slope +1/2, read at tau = 3 s']
+        markers = [h.get_marker() for h in ax.get_legend().legend_handles[3:]]
+        assert markers == ['o', 's', '^']
 
 
 def test_allan_yaml_is_accepted_by_replay(allan_run, tmp_path):
@@ -225,15 +262,55 @@ def test_kalibr_units_by_hand(tmp_path):
         assert f'# {unit}' in line
 
 
-def test_refuses_a_recording_too_short_for_bias_instability(tmp_path):
-    """Ten minutes cannot show the curve well past its minimum: exit 2, how long is needed."""
-    bag = tmp_path / 'ten_minutes'
-    assert _run(simulate_main, [STATIC, '--out', bag, '--duration-scale', 600 / 7200])[0] == 0
+def test_fits_what_a_two_hour_recording_supports(tmp_path, monkeypatch):
+    """A 2-h recording whose gyro curve has no minimum in reach: the rest is fitted, exit 0.
+
+    A gyro without rate random walk flattens out past tau = 1000 s: its bias
+    instability needs some 9 h. ``--fit all`` refused the whole recording ("needs
+    9.10 h for bias instability"); it now fits the random walks and the
+    accelerometer's instability, and says in the table and in allan.yaml which terms
+    it left out and why. ``--fit instability`` still refuses (exit 2).
+    """
+    import navprop_ros.cli.allan as cli
+    scenario = yaml.safe_load(STATIC.read_text())
+    scenario['static']['imu_hz'] = 20.0  # a 2-h record at 20 Hz: the same curve, faster
+    scenario['static']['gyro']['rate_random_walk_dph_per_sqrt_h'] = [0.0, 0.0, 0.0]
+    (tmp_path / 'flat_gyro.yaml').write_text(yaml.safe_dump(scenario))
+    bag = tmp_path / 'flat_gyro'
+    assert _run(simulate_main, [tmp_path / 'flat_gyro.yaml', '--out', bag])[0] == 0
+    figures = []
+    plot = cli.plot
+    monkeypatch.setattr(cli, 'plot', lambda *a, **k: figures.append(plot(*a, **k)))
+    status, stdout, err = _run(allan_main, [bag, '--out', tmp_path / 'o'])
+    assert status == 0, err
+    note = re.search(r'^not fitted: gyro_bias_instability_dph and gyro_bias_correlation_time_s: '
+                     r'the recording is 7200 s long: .* record at least (\d+) s', stdout,
+                     re.MULTILINE)
+    assert note and float(note.group(1)) > 7200, stdout
+    assert 'accel_bias_instability_ug' not in stdout.split('not fitted:', 1)[1]
+    text = (tmp_path / 'o' / 'allan.yaml').read_text()
+    assert '# not fitted: sources.gyro_bias_instability_dph and' in text
+    sources = yaml.safe_load(text)['navprop']['ros__parameters']['sources']
+    assert 'gyro_bias_instability_dph' not in sources
+    assert 'gyro_bias_correlation_time_s' not in sources
+    for key in ('angle_random_walk_deg_per_sqrt_h', 'accel_bias_instability_ug',
+                'accel_bias_correlation_time_s', 'velocity_random_walk_mps_per_sqrt_h'):
+        assert len(sources[key]) == 3, key
+    gyro_legend = [t.get_text() for t in figures[0].axes[0].get_legend().get_texts()]
+    assert 'bias instability: floor 0.664 B, at the minimum (not fitted)' in gyro_legend
+    status, _, err = _run(allan_main, [bag, '--fit', 'instability', '--out', tmp_path / 'i'])
+    assert status == 2
+    assert 'too short for --fit instability (gyro)' in err and 'record at least' in err
+    assert not (tmp_path / 'i').exists()
+
+
+def test_refuses_a_recording_too_short_for_any_term(tmp_path):
+    """A minute of data fits nothing (the random walks need 100 s): exit 2."""
+    bag = tmp_path / 'one_minute'
+    assert _run(simulate_main, [STATIC, '--out', bag, '--duration-scale', 60 / 7200])[0] == 0
     status, _, err = _run(allan_main, [bag, '--out', tmp_path / 'o'])
     assert status == 2
-    assert 'too short for --fit all' in err and 'record at least' in err
-    need = float(re.search(r'record at least (\d+) s', err).group(1))
-    assert need > 600
+    assert 'the random walks need at least 100 s' in err
     assert not (tmp_path / 'o').exists()
 
 
