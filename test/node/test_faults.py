@@ -3,6 +3,7 @@
 """Fault tests on real rclpy/DDS: bad values, clock resets, late publishers."""
 
 import math
+import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -93,6 +94,30 @@ def test_clock_reset_restarts_the_budget(make_harness):
     h.wait_for(lambda: h.node.last_snapshot is not None
                and h.node.last_snapshot.stamp_s <= 5.0, what='budget after restart')
     assert h.node.last_snapshot.elapsed_s <= 5.0
+
+
+def test_first_clock_message_is_where_the_clock_starts_not_a_jump(make_harness):
+    """A sim-time node reads 0 until /clock: the first message at 1.7e9 s restarts nothing.
+
+    It restarted the budget with "[ERROR] clock jumped ahead from 0.000 s to
+    1700000001.500 s" on every start; a later jump beyond max_future_s still restarts.
+    """
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
+    feed = Feeder(h, lambda t: (50.0, V80))
+    time.sleep(0.6)  # the node's 0.2-s health timer reads its clock before any /clock
+    assert h.node.get_clock().now().nanoseconds == 0
+    feed.t = 1700000001.5
+    feed.clock(feed.t)
+    feed.run_until(1700000060.0)
+    engine = h.node.engine
+    assert engine.counters['clock_reset'] == 0
+    assert engine.counters['aligned'] == 1
+    h.wait_for(lambda: h.node.last_snapshot is not None
+               and h.node.last_snapshot.elapsed_s >= 50.0, what='budget since the start')
+    feed.t = round(feed.t + 2 * 86400.0, 9)  # beyond max_future_s = 86400 s
+    feed.clock(feed.t)
+    feed.run_until(feed.t + 5.0)
+    assert engine.counters['clock_reset'] == 1
 
 
 def test_node_started_before_its_publishers_and_publishers_that_come_and_go(make_harness):
