@@ -34,7 +34,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--start', type=float, help='seconds after the first IMU sample')
     parser.add_argument('--end', type=float, help='seconds after the first IMU sample')
     parser.add_argument('--fit', choices=('all', 'instability', 'noise'), default='all',
-                        help='terms needed: all, instability (no RRW check), noise')
+                        help='terms needed: all (what the record supports; the rest named '
+                             'as not fitted), instability (refused when too short for it), '
+                             'noise')
     parser.add_argument('--out', type=Path, default=Path('out/allan'), help='output directory')
     return parser
 
