@@ -29,11 +29,11 @@ $(STAMP): requirements.txt requirements-nodeps.txt constraints.txt setup.py setu
 
 # The main job on the bundled default: replay the report's 80-kt run (bags/report_run).
 demo: setup
-	$(VENV)/bin/navprop-replay bags/report_run --out out/demo
+	$(VENV)/bin/navprop-replay bags/report_run --out out/demo --overwrite
 	@echo "budget plot: $(CURDIR)/out/demo/budget.png"
 
 demo-table: setup
-	$(VENV)/bin/navprop-demo
+	$(VENV)/bin/navprop-demo --overwrite
 
 demo-live: setup
 	$(VENV)/bin/navprop-live-demo

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.imu_read import read_imu
-from navprop_ros.bags.output_dirs import safe_output_dir
-from navprop_ros.cli.common import (add_remap, error_status, EXIT_STATUSES, parse_tool_args,
-                                    tool_parser)
+from navprop_ros.bags.output_dirs import claim_output_dir
+from navprop_ros.cli.common import (add_overwrite, add_remap, error_status, EXIT_STATUSES,
+                                    parse_tool_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.evaluation.allan import (analyse, cut_interval, plot, table, write_csv,
                                           write_kalibr, write_params)
@@ -38,6 +38,7 @@ def _parser() -> argparse.ArgumentParser:
                              'as not fitted), instability (refused when too short for it), '
                              'noise')
     parser.add_argument('--out', type=Path, default=Path('out/allan'), help='output directory')
+    add_overwrite(parser)
     return parser
 
 
@@ -46,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_tool_args(_parser(), argv)
     try:
         remaps = parse_remaps(args.remap)
-        out = safe_output_dir(args.out)
+        out = claim_output_dir(args.out, overwrite=args.overwrite,
+                               names=('allan.yaml', 'allan.csv', 'allan.png', 'imu_kalibr.yaml'))
         imu = cut_interval(read_imu(args.bags, remaps, progress=sys.stderr.isatty()),
                            args.start, args.end)
         result = analyse(imu, fit=args.fit)

@@ -10,6 +10,8 @@
   one per flag;
 - :func:`split_ros_args`: the tool's own arguments and the ROS arguments
   after ``--ros-args``, so ``rclpy.init`` is given the ROS arguments only;
+- :func:`add_overwrite`: ``--overwrite``, the one rule for outputs
+  (:mod:`navprop_ros.bags.output_dirs`);
 - :func:`error_status`: a bad input's message on stderr as
   ``PROG: error: MESSAGE`` and the exit status to return.
 """
@@ -21,11 +23,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from navprop_ros import __version__
+from navprop_ros.bags.output_dirs import OVERWRITE_HELP
 from navprop_ros.pipeline.params import NODE_NAME
 
 __all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'add_node_identity',
            'parse_tool_args',
-           'split_ros_args', 'error_status', 'EXIT_STATUSES']
+           'split_ros_args', 'error_status', 'EXIT_STATUSES', 'add_overwrite']
 
 #: the exit statuses every tool shares (a tool may add its own)
 EXIT_STATUSES = ('0 success', '2 bad input or usage (the message names the file, key or topic)')
@@ -108,6 +111,11 @@ def add_remap(parser: argparse.ArgumentParser) -> None:
                         metavar='NAME:=TOPIC',
                         help='topic remapping, one or more rules per flag, e.g. '
                              '--remap imu:=/imu/data odom:=/odom')
+
+
+def add_overwrite(parser: argparse.ArgumentParser) -> None:
+    """Add ``--overwrite``: replace an existing, non-empty output instead of refusing it."""
+    parser.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
 
 
 def add_node_identity(parser: argparse.ArgumentParser) -> None:

@@ -13,7 +13,9 @@ import sys
 from importlib import resources
 from pathlib import Path
 
-from navprop_ros.cli.common import error_status, tool_parser
+from navprop_ros.bags.output_dirs import claim_output_dir
+from navprop_ros.cli.common import add_overwrite, error_status, tool_parser
+from navprop_ros.errors import OutputPathError
 from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.sensors.units import FOOT
 from navprop_ros.evaluation.report_table import (plot_runs, read_runs, report_values,
@@ -25,11 +27,15 @@ __all__ = ['main', 'main_exit']
 def main(argv: list[str] | None = None) -> int:
     """Run the demo; return the exit status."""
     parser = tool_parser('navprop-demo', __doc__, examples=[
-        'navprop-demo', 'navprop-demo --out out/my-table'])
+        'navprop-demo', 'navprop-demo --out out/my-table --overwrite'])
     parser.add_argument('--out', type=Path, default=Path('out/demo-table'), help='output directory')
+    add_overwrite(parser)
     args = parser.parse_args(argv)
     try:  # checked here so that the message names this tool, not navprop-table
         args.out.mkdir(parents=True, exist_ok=True)
+        claim_output_dir(args.out, overwrite=args.overwrite)
+    except OutputPathError as exc:
+        return error_status('navprop-demo', exc)
     except OSError as exc:
         print(f'navprop-demo: error: {args.out}: cannot create the output directory: {exc}',
               file=sys.stderr)

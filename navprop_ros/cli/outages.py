@@ -12,9 +12,9 @@ import sys
 from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.bags.output_dirs import safe_output_dir
-from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
-                                    parse_tool_args, tool_parser)
+from navprop_ros.bags.output_dirs import claim_output_dir
+from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
+                                    EXIT_STATUSES, parse_tool_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.evaluation.outages import (load_run, plot, run_outages, summarise, summary_text,
@@ -37,6 +37,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--outage', type=float, default=10.0, help='outage length, s')
     parser.add_argument('--every', type=float, default=10.0, help='outage start spacing, s')
     parser.add_argument('--out', type=Path, default=Path('out/outages'), help='output directory')
+    add_overwrite(parser)
     return parser
 
 
@@ -49,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
                             f'(> 0) are needed')
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
-        out = safe_output_dir(args.out)
+        out = claim_output_dir(args.out, overwrite=args.overwrite,
+                               names=('outages.csv', 'summary.txt', 'outages.png'))
         imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
                             progress=sys.stderr.isatty())
         run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)

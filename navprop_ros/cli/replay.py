@@ -31,6 +31,9 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
 ``--live`` publishes the bag instead, on its topics (after remapping) with
 ``/clock``, for a running node (:mod:`navprop_ros.replay.live`).
 
+An existing, non-empty output directory is refused (exit status 2) unless
+``--overwrite`` is given.
+
 Exit status: 0 on success, 2 for a bad input (the message names it; a
 truncated bag still writes the outputs of the prefix it read), 130 after
 Ctrl-C (the outputs of what was done are valid).
@@ -43,11 +46,12 @@ from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import output_dirs
-from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
-                                    parse_tool_args, split_ros_args, tool_parser)
+from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
+                                    EXIT_STATUSES, parse_tool_args, split_ros_args,
+                                    tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
-from navprop_ros.replay.run import replay_bags, ReplayJob
+from navprop_ros.replay.run import OUTPUT_NAMES, replay_bags, ReplayJob
 
 __all__ = ['main', 'main_exit']
 
@@ -65,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     add_remap(parser)
     add_node_identity(parser)
     parser.add_argument('--out', type=Path, default=Path('out/replay'), help='output directory')
+    add_overwrite(parser)
     parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
     parser.add_argument('--live', action='store_true',
                         help='publish the bag for a live node; ROS arguments (--ros-args ...) '
@@ -91,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             from navprop_ros.replay.live import publish_bags
             return publish_bags(args.bags, remaps, params, rate=args.rate,
                                 ros_args=ros_args)
-        dirs = output_dirs(args.out, args.bags)
+        dirs = output_dirs(args.out, args.bags, overwrite=args.overwrite, names=OUTPUT_NAMES)
     except ToolError as exc:
         return error_status('navprop-replay', exc)
     progress = sys.stderr.isatty()

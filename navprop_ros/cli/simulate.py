@@ -9,7 +9,8 @@ The scenario, the bag's topics and where the INS error comes from:
 import sys
 from pathlib import Path
 
-from navprop_ros.cli.common import error_status, tool_parser
+from navprop_ros.bags.output_dirs import check_overwrite
+from navprop_ros.cli.common import add_overwrite, error_status, tool_parser
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.sim.simulate import load_scenario, simulate_scenario
 
@@ -26,12 +27,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', type=Path, required=True, help='rosbag2 directory to create')
     parser.add_argument('--imu-rate', type=float, help='override rates.imu_hz')
     parser.add_argument('--duration-scale', type=float, help='scale every leg duration')
+    add_overwrite(parser)
     args = parser.parse_args(argv)
     try:
         if '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
+        check_overwrite(args.out, overwrite=args.overwrite)
         result = simulate_scenario(load_scenario(args.scenario), args.out,
-                                   imu_rate=args.imu_rate, duration_scale=args.duration_scale)
+                                   imu_rate=args.imu_rate, duration_scale=args.duration_scale,
+                                   overwrite=args.overwrite)
     except ToolError as exc:
         return error_status('navprop-simulate', exc)
     total = sum(result.messages.values())

@@ -13,9 +13,10 @@ import sys
 from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.cli.common import (add_node_identity, add_remap, error_status, EXIT_STATUSES,
-                                    parse_tool_args, tool_parser)
-from navprop_ros.errors import OutputPathError, ParamsError, ToolError
+from navprop_ros.bags.output_dirs import claim_output_file
+from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
+                                    EXIT_STATUSES, parse_tool_args, tool_parser)
+from navprop_ros.errors import ParamsError, ToolError
 from navprop_ros.evaluation.outage_fit import nothing_tuned, report, run_tune, write_tuned_params
 from navprop_ros.evaluation.outages import load_run
 from navprop_ros.evaluation.tune import report_text, tune_from_fixes, write_params
@@ -32,8 +33,8 @@ def main_outages(args: argparse.Namespace) -> int:
         if not (args.outages >= 1.0 and math.isfinite(args.outages) and args.every > 0):
             raise ToolError(f'--outages {args.outages:g} (>= 1 s) and --every {args.every:g} '
                             f'(> 0) are needed')
-        if args.out is not None and '..' in args.out.parts:
-            raise OutputPathError(f'--out {args.out}: a path with .. is refused')
+        if args.out is not None:
+            claim_output_file(args.out, overwrite=args.overwrite)
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         if args.params is None:
@@ -71,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     add_remap(parser)
     add_node_identity(parser)
     parser.add_argument('--out', type=Path, help='write the tuned parameters YAML here')
+    add_overwrite(parser)
     parser.add_argument('--outages', type=float, metavar='S',
                         help='fit to S-second GNSS outages instead (navprop-outages), '
                              'cross-validated on half of them')
@@ -89,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace,
                              model='report',
                              why="tuning fits the report's model")
-        if args.out is not None and '..' in args.out.parts:
-            raise OutputPathError(f'--out {args.out}: a path with .. is refused')
+        if args.out is not None:
+            claim_output_file(args.out, overwrite=args.overwrite)
         result = tune_from_fixes(args.bags, params, remaps, args.reference)
     except ToolError as exc:
         return error_status('navprop-tune', exc)

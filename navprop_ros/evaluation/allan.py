@@ -115,9 +115,10 @@ class AllanResult:
 
 
 def check_static(imu: ImuSeries) -> None:
-    """Raise NotStaticError naming where and by how much the norms move.
+    """Raise NotStaticError naming where and by how much the norms or the axes move.
 
-    Each 1-s window's mean gyro and accelerometer norm is compared with the
+    Each 1-s window's mean gyro and accelerometer norm, and the mean of each
+    axis (a vehicle driving straight keeps the norms), is compared with the
     record's median; white noise explains ``6 sigma / sqrt(n)`` (sigma: the
     median within-window spread) and bias drift :data:`GYRO_DRIFT_RPS` or
     :data:`ACCEL_DRIFT_MPS2`.
@@ -126,23 +127,32 @@ def check_static(imu: ImuSeries) -> None:
     count = imu.t.size // per
     if count < 1:
         return
-    for name, values, drift, unit in (('gyro', imu.omega, GYRO_DRIFT_RPS, 'rad/s'),
-                                      ('accelerometer', imu.force, ACCEL_DRIFT_MPS2, 'm/s^2')):
-        norm = np.linalg.norm(values[:count * per], axis=1).reshape(count, per)
-        means = norm.mean(axis=1)
-        spread = float(np.median(norm.std(axis=1)))
-        median = float(np.median(means))
-        allowed = _NOISE_SIGMAS * spread / math.sqrt(per) + drift
-        worst = int(np.argmax(np.abs(means - median)))
-        excess = float(abs(means[worst] - median))
-        if excess > allowed:
-            start = imu.t[worst * per] - imu.t[0]
-            raise NotStaticError(
-                f'{imu.topic}: not a static recording: the {name} norm moves by {excess:.4g} '
-                f'{unit} at {start:.1f}-{start + per / imu.rate_hz:.1f} s after the first '
-                f'sample (1-s mean {means[worst]:.6g} against the median {median:.6g}); noise '
-                f'explains {allowed:.3g} {unit} (white noise {allowed - drift:.2g}, bias drift '
-                f'{drift:.2g}); give a static interval with --start/--end')
+    for sensor, values, drift, unit in (('gyro', imu.omega, GYRO_DRIFT_RPS, 'rad/s'),
+                                        ('accelerometer', imu.force, ACCEL_DRIFT_MPS2, 'm/s^2')):
+        # the norm and each axis: a vehicle that drives straight keeps the norms, not the axes
+        columns = np.column_stack([np.linalg.norm(values, axis=1), values])[:count * per]
+        for label, column in zip(('norm', *(f'{a} axis' for a in AXES)), columns.T):
+            _check_window_means(imu, f'{sensor} {label}', column.reshape(count, per), drift, unit)
+
+
+def _check_window_means(imu: ImuSeries, name: str, series: NDArray[np.float64], drift: float,
+                        unit: str) -> None:
+    """Raise NotStaticError when a 1-s mean of ``series`` (windows by row) leaves the median."""
+    per = series.shape[1]
+    means = series.mean(axis=1)
+    spread = float(np.median(series.std(axis=1)))
+    median = float(np.median(means))
+    allowed = _NOISE_SIGMAS * spread / math.sqrt(per) + drift
+    worst = int(np.argmax(np.abs(means - median)))
+    excess = float(abs(means[worst] - median))
+    if excess > allowed:
+        start = imu.t[worst * per] - imu.t[0]
+        raise NotStaticError(
+            f'{imu.topic}: not a static recording: the {name} moves by {excess:.4g} '
+            f'{unit} at {start:.1f}-{start + per / imu.rate_hz:.1f} s after the first '
+            f'sample (1-s mean {means[worst]:.6g} against the median {median:.6g}); noise '
+            f'explains {allowed:.3g} {unit} (white noise {allowed - drift:.2g}, bias drift '
+            f'{drift:.2g}); give a static interval with --start/--end')
 
 
 def _taus(rate_hz: float, duration_s: float) -> NDArray[np.float64]:

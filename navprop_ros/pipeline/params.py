@@ -23,7 +23,8 @@ from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
-from navprop_ros.pipeline.rcl_yaml import matches_node, node_parameters, read_rcl_yaml
+from navprop_ros.pipeline.rcl_yaml import (matches_node, MAX_BYTES, node_parameters,
+                                           read_rcl_yaml)
 from navprop_ros.core.sensors.units import DEG
 
 if TYPE_CHECKING:  # the full model is imported when it is built
@@ -179,9 +180,33 @@ def engine_config(values: dict[str, Any], *,
                         altitude_m=values['position.altitude_m'])
 
 
+class _NoAliasLoader(yaml.SafeLoader):  # type: ignore[misc]
+    """PyYAML's safe loader refusing aliases (``*name``), as rcl refuses them."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Compose the next node; an alias is a ``ComposerError`` at its mark."""
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, 'aliases (*name) are refused', mark)
+        return super().compose_node(parent, index)
+
+
+def _yaml_problem(exc: Exception) -> str:
+    """Return a YAML error as one line: ``line L, column C: problem``."""
+    mark = getattr(exc, 'problem_mark', None)
+    problem = getattr(exc, 'problem', None) or ' '.join(str(exc).split())
+    return problem if mark is None else f'line {mark.line + 1}, column {mark.column + 1}: ' \
+        f'{problem}'
+
+
 def read_yaml_mapping(path: Path, *, what: str, expected: str,
-                      error: type[Exception] = ConfigError) -> dict[str, Any]:
-    """Read a YAML file with the safe loader; it must hold a mapping.
+                      error: type[Exception] = ConfigError,
+                      max_bytes: int = MAX_BYTES) -> dict[str, Any]:
+    """Read a YAML file (UTF-8, at most ``max_bytes``, no aliases); it must hold a mapping.
+
+    The limits are those of parameter files
+    (:func:`~navprop_ros.pipeline.rcl_yaml.read_rcl_yaml`): a larger file,
+    one that is not UTF-8 or one with an alias is refused, never a traceback.
 
     Raises
     ------
@@ -189,9 +214,18 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
         ``"<path>: cannot read <what>: ..."`` or ``"<path>: expected <expected>"``.
     """
     try:
-        tree = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise error(f'{path}: cannot read {what}: {exc}') from None
+        with Path(path).open('rb') as stream:
+            raw = stream.read(max_bytes + 1)
+    except OSError as exc:
+        raise error(f'{path}: cannot read {what}: {exc.strerror or exc}') from None
+    if len(raw) > max_bytes:
+        raise error(f'{path}: cannot read {what}: larger than {max_bytes} bytes')
+    try:
+        tree = yaml.load(raw.decode('utf-8'), Loader=_NoAliasLoader)
+    except UnicodeDecodeError as exc:
+        raise error(f'{path}: cannot read {what}: not UTF-8 text (byte {exc.start})') from None
+    except yaml.YAMLError as exc:
+        raise error(f'{path}: cannot read {what}: {_yaml_problem(exc)}') from None
     if not isinstance(tree, dict):
         raise error(f'{path}: expected {expected}')
     return tree

@@ -25,7 +25,10 @@ from navprop_ros.replay.outputs import (BudgetSeries, OutputBag, plot_budget, Pl
                                         summary_line, summary_text)
 from navprop_ros.replay.replayer import Replayer, ReplayResult
 
-__all__ = ['replay_bag', 'ReplayJob', 'replay_job', 'replay_bags']
+__all__ = ['replay_bag', 'ReplayJob', 'replay_job', 'replay_bags', 'OUTPUT_NAMES']
+
+#: what a replay writes in its output directory
+OUTPUT_NAMES = ('outputs', 'budget.csv', 'summary.txt', 'budget.png')
 
 
 def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition) -> OutputBag:

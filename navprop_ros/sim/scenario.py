@@ -28,7 +28,14 @@ from navprop_ros.errors import ScenarioError
 
 __all__ = ['read_scenario_tree', 'scenario_from_file_tree', 'scenario_from_tree', 'merge_keys',
            'Scenario', 'Start', 'Rates', 'Leg', 'Route', 'ImuSpec', 'TemperatureSpec', 'FixSpec',
-           'Topics', 'DEFAULTS', 'REALISATIONS', 'FIX_MODES', 'INS_TRUTHS', 'positive']
+           'Topics', 'DEFAULTS', 'REALISATIONS', 'FIX_MODES', 'INS_TRUTHS', 'positive',
+           'message_rate', 'check_message_count', 'MAX_RATE_HZ', 'MAX_MESSAGES']
+
+#: the highest message rate a scenario may ask for, Hz (the fastest IMUs sample at a few kHz)
+MAX_RATE_HZ = 10_000.0
+#: the most messages one simulated bag may hold (each takes about 0.5 kB of memory while
+#: it is simulated: 1e7 is about 5 GB)
+MAX_MESSAGES = 10_000_000
 
 #: the scenario keys and their defaults
 DEFAULTS: dict[str, Any] = {
@@ -187,6 +194,31 @@ def positive(value: Any, name: str, *, zero: bool = False) -> float:
     return float(value)
 
 
+def message_rate(value: Any, name: str) -> float:
+    """Return a message rate, Hz; ScenarioError unless in (0, :data:`MAX_RATE_HZ`]."""
+    rate = positive(value, name)
+    if rate > MAX_RATE_HZ:
+        raise ScenarioError(f'{name}: {value!r} Hz is more than {MAX_RATE_HZ:g} Hz')
+    return rate
+
+
+def check_message_count(rates_hz: Mapping[str, float], duration_s: float) -> None:
+    """Refuse a bag of more than :data:`MAX_MESSAGES` messages (rates in Hz, over ``duration_s``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the count, the rates and the duration.
+    """
+    count = duration_s * sum(rates_hz.values())
+    if count > MAX_MESSAGES:
+        rates = ', '.join(f'{k} {v:g}' for k, v in rates_hz.items())
+        raise ScenarioError(f'{count:.3g} messages ({rates} over {duration_s:.0f} s) are '
+                            f'more than {MAX_MESSAGES:.0e} (about 0.5 kB of memory each while '
+                            f'simulated); lower the rates (--imu-rate) or the duration '
+                            f'(--duration-scale)')
+
+
 def _finite(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError(f'{name}: {value!r} must be a finite number')
@@ -333,7 +365,7 @@ def scenario_from_tree(tree: Mapping[str, Any]) -> Scenario:
         name=_text(sc['name'], 'name'),
         seed=_seed(sc['seed']),
         start=Start(**{k: _finite(v, f'start.{k}') for k, v in start.items()}),
-        rates=Rates(**{k: positive(v, f'rates.{k}') for k, v in sc['rates'].items()}),
+        rates=Rates(**{k: message_rate(v, f'rates.{k}') for k, v in sc['rates'].items()}),
         route=_route(sc['trajectory']),
         coefficients=_coefficients(sc['coefficients']),
         realisation=_realisation(sc['realisation']),

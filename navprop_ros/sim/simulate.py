@@ -40,7 +40,7 @@ node's 1-s publish ticks, so the last budget before a fix is the prediction
 for it.
 """
 
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -49,8 +49,9 @@ import numpy as np
 from navprop_ros.core.sensors.units import DEG
 from navprop_ros.errors import OutputPathError
 from navprop_ros.sim.report_model_ins import draw_report_model_ins_errors
-from navprop_ros.sim.scenario import (positive, read_scenario_tree, Scenario,
-                                      scenario_from_file_tree)
+from navprop_ros.bags.output_dirs import remove_bag_dir
+from navprop_ros.sim.scenario import (check_message_count, message_rate, positive,
+                                      read_scenario_tree, Scenario, scenario_from_file_tree)
 from navprop_ros.sim.sensor_errors import (aiding_inputs, draw_ins_errors, fix_altitude_noise,
                                            imu_samples, noisy_speed)
 from navprop_ros.sim.sim_bag import SimMessages, SimResult, write_bag
@@ -85,13 +86,25 @@ def load_scenario(path: Path, overrides: Mapping[str, Any] | None = None
     return scenario_from_file_tree(tree, path)
 
 
-def simulate(sc: Scenario, out: Path) -> SimResult:
-    """Write the scenario's bag to ``out`` (a new rosbag2 directory)."""
+def simulate(sc: Scenario, out: Path, *, overwrite: bool = False) -> SimResult:
+    """Write the scenario's bag to ``out``, a new rosbag2 directory.
+
+    With ``overwrite`` an earlier bag there is removed first
+    (:func:`~navprop_ros.bags.output_dirs.remove_bag_dir`), once the
+    scenario's size is checked.
+
+    Raises
+    ------
+    ScenarioError
+        More than :data:`~navprop_ros.sim.scenario.MAX_MESSAGES` messages.
+    OutputPathError
+        ``out`` exists (and is not an earlier bag to overwrite).
+    """
     out = Path(out)
-    if out.exists():
-        raise OutputPathError(f'{out}: exists already; not overwriting')
-    rng = np.random.default_rng(sc.seed)
     traj = build_trajectory(sc)
+    check_message_count(asdict(sc.rates), traj.duration_s)
+    _clear(out, overwrite)
+    rng = np.random.default_rng(sc.seed)
     times = message_times(sc, traj.duration_s)
     inputs = aiding_inputs(traj, times)
     # the draws, in this order: fix noise, IMU noise, speed noise, fix height (the
@@ -112,10 +125,18 @@ def simulate(sc: Scenario, out: Path) -> SimResult:
                      messages=counts)
 
 
+def _clear(out: Path, overwrite: bool) -> None:
+    """Make way for the bag ``out``: remove an earlier bag (``overwrite``) or an empty one."""
+    if overwrite or (out.is_dir() and not out.is_symlink() and not any(out.iterdir())):
+        remove_bag_dir(out)
+    if out.exists() or out.is_symlink():
+        raise OutputPathError(f'{out}: exists already; not overwriting (give --overwrite)')
+
+
 def with_options(sc: Scenario, imu_rate: float | None, duration_scale: float | None) -> Scenario:
     """Return the scenario with the command line's IMU rate and duration scale."""
     if imu_rate:
-        sc = replace(sc, rates=replace(sc.rates, imu_hz=positive(imu_rate, '--imu-rate')))
+        sc = replace(sc, rates=replace(sc.rates, imu_hz=message_rate(imu_rate, '--imu-rate')))
     if duration_scale:
         scale = positive(duration_scale, '--duration-scale')
         legs = tuple(replace(leg, duration_s=leg.duration_s * scale) for leg in sc.route.legs)
@@ -124,8 +145,18 @@ def with_options(sc: Scenario, imu_rate: float | None, duration_scale: float | N
 
 
 def simulate_scenario(sc: Scenario | StaticScenario, out: Path, *, imu_rate: float | None = None,
-                      duration_scale: float | None = None) -> SimResult:
-    """Write either kind of scenario's bag, with ``--imu-rate`` and ``--duration-scale``."""
+                      duration_scale: float | None = None, overwrite: bool = False) -> SimResult:
+    """Write either kind of scenario's bag, with the command line's options.
+
+    An earlier bag in ``out`` is removed (``overwrite``) only once the
+    scenario and its size are checked.
+    """
     if isinstance(sc, Scenario):
-        return simulate(with_options(sc, imu_rate, duration_scale), out)
-    return simulate_static(static_overrides(sc, imu_rate, duration_scale), out)
+        return simulate(with_options(sc, imu_rate, duration_scale), out, overwrite=overwrite)
+    if imu_rate:
+        message_rate(imu_rate, '--imu-rate')
+    static = static_overrides(sc, imu_rate, duration_scale)
+    message_rate(static.static.imu_hz, 'static.imu_hz')
+    check_message_count({'imu_hz': static.static.imu_hz}, static.static.duration_s)
+    _clear(Path(out), overwrite)
+    return simulate_static(static, out)

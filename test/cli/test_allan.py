@@ -328,3 +328,12 @@ def test_refuses_a_bag_without_imu(tmp_path):
     status, _, err = _run(allan_main, [ROVER, '--remap', 'imu:=/nothing',
                                        '--out', tmp_path / 'o'])
     assert status == 2 and '/nothing' in err
+
+
+def test_refuses_the_moving_report_run(tmp_path):
+    """bags/report_run drives straight at 80 kt: the norms hold, the x axis does not; exit 2."""
+    status, _, err = _run(allan_main, [ROOT / 'bags' / 'report_run', '--out', tmp_path / 'o'])
+    assert status == 2, err
+    assert 'Traceback' not in err and err.strip().count('\n') == 0
+    assert 'not a static recording: the accelerometer x axis moves by 0.5 m/s^2' in err
+    assert not (tmp_path / 'o').exists()

@@ -127,3 +127,55 @@ def test_error_status_prints_one_line_and_returns_the_status(exc, status, capsys
     assert error_status('navprop-x', exc) == status
     out, err = capsys.readouterr()
     assert out == '' and err == f'navprop-x: error: {exc}\n'
+
+
+_REPORT_RUN = ROOT / 'bags' / 'report_run'
+#: every tool that writes, with its arguments before --out (the output is refused before the
+#: bag or scenario is read, so each call is quick)
+_WRITERS = [
+    ('navprop-replay', 'navprop_ros.cli.replay', [_REPORT_RUN], 'dir'),
+    ('navprop-tune', 'navprop_ros.cli.tune', [_REPORT_RUN], 'file'),
+    ('navprop-tune', 'navprop_ros.cli.tune', [_REPORT_RUN, '--outages', '10', '--params',
+                                              ROOT / 'config' / 'rover_datasheet.yaml'], 'file'),
+    ('navprop-outages', 'navprop_ros.cli.outages',
+     [_REPORT_RUN, '--params', ROOT / 'config' / 'rover_datasheet.yaml'], 'dir'),
+    ('navprop-allan', 'navprop_ros.cli.allan', [_REPORT_RUN], 'dir'),
+    ('navprop-simulate', 'navprop_ros.cli.simulate',
+     [ROOT / 'config' / 'scenarios' / 'report_run.yaml'], 'dir'),
+    ('navprop-demo', 'navprop_ros.cli.demo', [], 'dir'),
+]
+
+
+@pytest.mark.parametrize('name,module,argv,kind', _WRITERS)
+def test_existing_output_refused_without_overwrite(name, module, argv, kind, tmp_path, capsys):
+    """One rule: an existing non-empty --out is refused with exit 2 and left as it was."""
+    out = tmp_path / 'earlier'
+    if kind == 'dir':
+        out.mkdir()
+        (out / 'result.txt').write_text('an earlier run')
+        kept = out / 'result.txt'
+    else:
+        out.write_text('an earlier run')
+        kept = out
+    main = importlib.import_module(module).main
+    status = main([str(a) for a in argv] + ['--out', str(out)])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert err.startswith(f'{name}: error: --out {out}: ') and err.count('\n') == 1, err
+    assert 'give --overwrite' in err
+    assert kept.read_text() == 'an earlier run'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['earlier']
+
+
+@pytest.mark.parametrize('name,module,argv,kind', _WRITERS)
+def test_every_writer_has_overwrite(name, module, argv, kind, capsys):
+    """``--overwrite`` is in every writing tool's help."""
+    status, out = _call(name, module, '--help', capsys)
+    assert status == 0 and '--overwrite' in out
+
+
+def test_makefile_demos_pass_overwrite():
+    """``make demo`` and ``make demo-table`` write into the same directory every time."""
+    text = (ROOT / 'Makefile').read_text()
+    assert 'navprop-replay bags/report_run --out out/demo --overwrite' in text
+    assert 'navprop-demo --overwrite' in text

@@ -513,3 +513,36 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
     t0 = float(rows[0]['time_s'])
     error_times = [float(r['time_s']) - t0 for r, (a, _) in zip(rows, levels) if a == 2]
     assert 200.0 < error_times[0] < error_times[-1] < 330.0
+
+
+REPORT_RUN = ROOT / 'bags' / 'report_run'
+
+
+def test_existing_output_refused_unless_overwrite(sim_bag, tmp_path):
+    """A second replay into the same --out: exit 2 and nothing touched; --overwrite replaces."""
+    out = tmp_path / 'twice'
+    assert _run(sim_bag, '--out', out).returncode == 0
+    before = (out / 'summary.txt').stat().st_mtime_ns
+    proc = _run(sim_bag, '--out', out)
+    assert proc.returncode == 2 and 'Traceback' not in proc.stderr
+    assert proc.stderr.strip().count('\n') == 0 and '--overwrite' in proc.stderr
+    assert (out / 'summary.txt').stat().st_mtime_ns == before
+    proc = _run(sim_bag, '--out', out, '--overwrite')
+    assert proc.returncode == 0, proc.stderr
+    assert (out / 'summary.txt').stat().st_mtime_ns != before
+    assert (out / 'outputs' / 'metadata.yaml').is_file()
+
+
+def test_symlinked_outputs_refused(sim_bag, tmp_path):
+    """outputs/ a symbolic link to an earlier output bag: exit 2 in one line, even --overwrite."""
+    earlier = tmp_path / 'earlier'
+    assert _run(sim_bag, '--out', earlier).returncode == 0
+    out = tmp_path / 'linked'
+    out.mkdir()
+    (out / 'outputs').symlink_to(earlier / 'outputs')
+    for extra in ([], ['--overwrite']):
+        proc = _run(sim_bag, '--out', out, *extra)
+        assert proc.returncode == 2, proc.stderr
+        assert 'Traceback' not in proc.stderr and proc.stderr.strip().count('\n') == 0
+        assert 'outputs: a symbolic link' in proc.stderr
+    assert (earlier / 'outputs' / 'metadata.yaml').is_file()  # what it points to is kept

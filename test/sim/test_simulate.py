@@ -120,8 +120,9 @@ def test_scenario_errors(tmp_path):
     proc = _run(bad, '--out', tmp_path / 'x')
     assert proc.returncode == 2 and 'wind: unknown scenario key' in proc.stderr
     (tmp_path / 'exists').mkdir()
+    (tmp_path / 'exists' / 'notes.txt').write_text('mine')
     proc = _run(SHORT, '--out', tmp_path / 'exists')
-    assert proc.returncode == 2 and 'exists already' in proc.stderr
+    assert proc.returncode == 2 and 'not empty; give --overwrite' in proc.stderr
 
 
 @pytest.mark.parametrize('mode', ['reset', 'filter'])
@@ -164,3 +165,62 @@ def test_containment_fair(tmp_path, mode):
     assert 90.0 <= float(m.group(2)) <= 99.0, text
     mean = float(re.search(r'mean NEES ([\d.]+)', text).group(1))
     assert abs(mean - 2.0) <= 3.0 * math.sqrt(4.0 / 149), text
+
+
+def _one_line_exit_2(proc, *needles):
+    assert proc.returncode == 2, proc.stderr
+    assert 'Traceback' not in proc.stderr and proc.stderr.strip().count('\n') == 0, proc.stderr
+    for needle in needles:
+        assert needle in proc.stderr, proc.stderr
+
+
+def test_scenario_files_read_with_the_parameter_files_limits(tmp_path):
+    """Not UTF-8, an alias, over 1 MiB: exit 2 in one line naming the file, no bag."""
+    utf16 = tmp_path / 'utf16.yaml'
+    utf16.write_bytes(SHORT.read_text().encode('utf-16'))
+    alias = tmp_path / 'alias.yaml'
+    alias.write_text('name: &n short\nseed: 1\ntopics: {imu: *n}\n')
+    big = tmp_path / 'big.yaml'
+    big.write_text(SHORT.read_text() + '#' * (1 << 20) + '\n')
+    latin1 = tmp_path / 'latin1.yaml'
+    latin1.write_bytes(SHORT.read_bytes() + '# caf\xe9\n'.encode('latin-1'))
+    for path, needle in ((utf16, 'not UTF-8 text (byte 0)'), (latin1, 'not UTF-8 text'),
+                         (alias, 'line 3, column 15: aliases (*name) are refused'),
+                         (big, 'larger than 1048576 bytes')):
+        _one_line_exit_2(_run(path, '--out', tmp_path / 'x'), str(path), needle)
+        assert not (tmp_path / 'x').exists()
+
+
+def test_rates_and_message_count_bounded(tmp_path):
+    """--imu-rate 1e9 (41 TiB) and a bag of 2.85e7 messages: exit 2 at once, nothing written."""
+    report = ROOT / 'config' / 'scenarios' / 'report_run.yaml'
+    _one_line_exit_2(_run(report, '--out', tmp_path / 'x', '--imu-rate', '1e9'),
+                     '--imu-rate: 1000000000.0 Hz is more than 10000 Hz')
+    _one_line_exit_2(_run(report, '--out', tmp_path / 'x', '--imu-rate', '5000'),
+                     '2.85e+07 messages', 'more than 1e+07')
+    static = ROOT / 'config' / 'scenarios' / 'static_mems.yaml'
+    _one_line_exit_2(_run(static, '--out', tmp_path / 'x', '--imu-rate', '2000'),
+                     '1.44e+07 messages (imu_hz 2000 over 7200 s)')
+    rates = tmp_path / 'rates.yaml'
+    rates.write_text(SHORT.read_text().replace('imu_hz: 10.0', 'imu_hz: 1.0e9'))
+    _one_line_exit_2(_run(rates, '--out', tmp_path / 'x'), 'rates.imu_hz')
+    assert not (tmp_path / 'x').exists()
+
+
+def test_overwrite_replaces_only_a_bag(tmp_path):
+    """--overwrite replaces an earlier bag; a directory that is not a bag is never removed."""
+    out = tmp_path / 'bag'
+    assert _run(SHORT, '--out', out).returncode == 0
+    _one_line_exit_2(_run(SHORT, '--out', out), 'not empty; give --overwrite')
+    first = sorted(p.name for p in out.iterdir())
+    proc = _run(SHORT, '--out', out, '--overwrite')
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == first
+    mine = tmp_path / 'mine'
+    mine.mkdir()
+    (mine / 'thesis.tex').write_text('keep me')
+    _one_line_exit_2(_run(SHORT, '--out', mine, '--overwrite'), 'not a rosbag2 directory')
+    assert (mine / 'thesis.tex').read_text() == 'keep me'
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    assert _run(SHORT, '--out', empty).returncode == 0  # an empty directory is no output yet
