@@ -12,14 +12,18 @@
   after ``--ros-args``, so ``rclpy.init`` is given the ROS arguments only;
 - :func:`add_overwrite`: ``--overwrite``, the one rule for outputs
   (:mod:`navprop_ros.bags.output_dirs`);
+- :class:`TerminateAsInterrupt`: SIGTERM ends a tool as Ctrl-C does, with
+  exit status 143 (128 + 15) instead of 130;
 - :func:`error_status`: a bad input's message on stderr as
   ``PROG: error: MESSAGE`` and the exit status to return.
 """
 
 import argparse
 import re
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType, TracebackType
 from typing import Any
 
 from navprop_ros import __version__
@@ -28,7 +32,8 @@ from navprop_ros.pipeline.params import NODE_NAME
 
 __all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'add_node_identity',
            'parse_tool_args',
-           'split_ros_args', 'error_status', 'EXIT_STATUSES', 'add_overwrite']
+           'split_ros_args', 'error_status', 'EXIT_STATUSES', 'add_overwrite',
+           'TerminateAsInterrupt']
 
 #: the exit statuses every tool shares (a tool may add its own)
 EXIT_STATUSES = ('0 success', '2 bad input or usage (the message names the file, key or topic)')
@@ -116,6 +121,38 @@ def add_remap(parser: argparse.ArgumentParser) -> None:
 def add_overwrite(parser: argparse.ArgumentParser) -> None:
     """Add ``--overwrite``: replace an existing, non-empty output instead of refusing it."""
     parser.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
+
+
+class TerminateAsInterrupt:
+    """Within ``with``, SIGTERM raises ``KeyboardInterrupt`` as Ctrl-C does.
+
+    So a tool stopped by a supervisor (``kill``, ``ros2 launch``, systemd,
+    ``docker stop``) ends as after Ctrl-C: what was done is written.
+    :attr:`status` is the exit status to return then: 130 after Ctrl-C,
+    143 (128 + SIGTERM's 15, the shell's convention for a process ended by
+    that signal) after SIGTERM, so a supervisor reads it as its own stop.
+    """
+
+    def __init__(self) -> None:
+        self.signum = signal.SIGINT
+        self._previous: Any = None
+
+    @property
+    def status(self) -> int:
+        """Return the exit status of an interrupted run: 128 + the signal's number."""
+        return 128 + int(self.signum)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signal.Signals(signum)
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> 'TerminateAsInterrupt':
+        self._previous = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        signal.signal(signal.SIGTERM, self._previous)
 
 
 def add_node_identity(parser: argparse.ArgumentParser) -> None:

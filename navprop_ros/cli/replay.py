@@ -32,11 +32,12 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
 ``/clock``, for a running node (:mod:`navprop_ros.replay.live`).
 
 An existing, non-empty output directory is refused (exit status 2) unless
-``--overwrite`` is given.
+``--overwrite`` is given. Without a terminal, a progress line goes to stderr
+every ``--progress-every`` seconds (on one, a progress bar).
 
 Exit status: 0 on success, 2 for a bad input (the message names it; a
 truncated bag still writes the outputs of the prefix it read), 130 after
-Ctrl-C (the outputs of what was done are valid).
+Ctrl-C and 143 after SIGTERM (the outputs of what was done are valid).
 """
 
 import argparse
@@ -48,7 +49,7 @@ from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import output_dirs
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
                                     EXIT_STATUSES, parse_tool_args, split_ros_args,
-                                    tool_parser)
+                                    TerminateAsInterrupt, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.replay.run import OUTPUT_NAMES, replay_bags, ReplayJob
@@ -62,14 +63,16 @@ def _parser() -> argparse.ArgumentParser:
         'navprop-replay bags/jackal_imu_odom.bag --params config/jackal.yaml \\',
         '    --remap imu:=/imu/data odom:=/jackal_velocity_controller/odom',
         'navprop-replay bags/report_run --live --rate 10 --ros-args -r __ns:=/sim',
-    ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C (the outputs of what was done are '
-                              'valid)',))
+    ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C, 143 stopped by SIGTERM (the outputs '
+                              'of what was done are valid)',))
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='bags to replay')
     parser.add_argument('--params', type=Path, help='ros__parameters YAML (as the node)')
     add_remap(parser)
     add_node_identity(parser)
     parser.add_argument('--out', type=Path, default=Path('out/replay'), help='output directory')
     add_overwrite(parser)
+    parser.add_argument('--progress-every', type=float, default=5.0, metavar='S',
+                        help='without a terminal: a progress line on stderr every S seconds')
     parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
     parser.add_argument('--live', action='store_true',
                         help='publish the bag for a live node; ROS arguments (--ros-args ...) '
@@ -96,20 +99,24 @@ def main(argv: list[str] | None = None) -> int:
             from navprop_ros.replay.live import publish_bags
             return publish_bags(args.bags, remaps, params, rate=args.rate,
                                 ros_args=ros_args)
+        if not (args.progress_every > 0 and math.isfinite(args.progress_every)):
+            raise ToolError(f'--progress-every {args.progress_every:g}: must be positive')
         dirs = output_dirs(args.out, args.bags, overwrite=args.overwrite, names=OUTPUT_NAMES)
     except ToolError as exc:
         return error_status('navprop-replay', exc)
     progress = sys.stderr.isatty()
     name = str(args.params) if args.params else 'defaults'
     jobs = [ReplayJob(bag=bag, params=params, remaps=remaps, out_dir=d, params_name=name,
-                      progress=progress and args.jobs == 1)
+                      progress=progress and args.jobs == 1,
+                      progress_lines_s=None if progress else args.progress_every)
             for bag, d in zip(args.bags, dirs)]
     status = 0
-    try:
-        results = replay_bags(jobs, workers=args.jobs)
-    except KeyboardInterrupt:
-        print('navprop-replay: interrupted', file=sys.stderr)
-        return 130
+    with TerminateAsInterrupt() as stop:
+        try:
+            results = replay_bags(jobs, workers=args.jobs)
+        except KeyboardInterrupt:
+            print('navprop-replay: interrupted', file=sys.stderr)
+            return stop.status
     for result in results:
         if isinstance(result, ToolError):
             status = max(status, error_status('navprop-replay', result))
@@ -120,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{result.stopped}; outputs cover the prefix', file=sys.stderr)
             status = max(status, 2)
         if result.interrupted:
-            status = max(status, 130)
+            status = max(status, stop.status)
     return status
 
 

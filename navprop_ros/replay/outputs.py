@@ -272,7 +272,8 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     if result.stopped:
         lines.append('TRUNCATED: ' + result.stopped)
     if result.interrupted:
-        lines.append('INTERRUPTED: the outputs cover the messages read before Ctrl-C')
+        lines.append('INTERRUPTED: the outputs cover the messages read before Ctrl-C or '
+                     'SIGTERM')
     lines.append(f'replay time: {elapsed:.2f} s')
     return '\n'.join(lines) + '\n'
 

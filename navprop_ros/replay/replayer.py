@@ -19,10 +19,12 @@ the run.
 """
 
 import math
+import sys
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast, Protocol, Sequence
+from typing import Any, cast, Protocol, Sequence, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +41,8 @@ from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, ev
 from navprop_ros.bags.errors import NoHeadingError
 from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
 
-__all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH']
+__all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
+           'ProgressLines']
 
 #: IMU messages decoded and fed at once, at most
 BATCH = 4096
@@ -168,6 +171,42 @@ def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
                     expected={'ins': 'sensor_msgs/msg/NavSatFix'})
     return BagInputs(topics=topics, by_topic=roles_by_topic(topics, bag.topics),
                      ins_topic=ins_topic, with_reference=with_reference)
+
+
+class ProgressLines:
+    """Progress as a line on a stream every ``every_s`` seconds (where no bar is drawn).
+
+    Parameters
+    ----------
+    name : str
+        What is read (the bag's name), first on each line.
+    total : int
+        Messages to read.
+    every_s : float
+        Seconds between lines (wall clock).
+    stream : TextIO, optional
+        Where the lines go (stderr, as tqdm's bar).
+    """
+
+    def __init__(self, name: str, total: int, *, every_s: float,
+                 stream: TextIO | None = None) -> None:
+        self.name, self.total, self.every_s = name, total, every_s
+        self.stream = sys.stderr if stream is None else stream
+        self.n = 0
+        self.started = self.last = time.monotonic()
+
+    def update(self, count: int) -> None:
+        """Count ``count`` more messages; print a line when ``every_s`` has passed."""
+        self.n += count
+        now = time.monotonic()
+        if now - self.last >= self.every_s:
+            self.last = now
+            share = 100.0 * self.n / self.total if self.total else 100.0
+            print(f'{self.name}: {self.n} of {self.total} messages ({share:.0f} %) after '
+                  f'{now - self.started:.0f} s', file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """End the progress (nothing to clear: the lines stay in the log)."""
 
 
 class Replayer:
@@ -311,12 +350,24 @@ class Replayer:
             self.flush()
             self._emit(self._handle(topic, t_ns, self.bag.deserialize(raw, msgtype)))
 
-    def run(self, *, progress: bool = False) -> bool:
-        """Feed the whole bag; return False when Ctrl-C stopped it (what was fed counts)."""
-        bar = None
+    def run(self, *, progress: bool = False, progress_lines_s: float | None = None) -> bool:
+        """Feed the whole bag; return False when Ctrl-C stopped it (what was fed counts).
+
+        Parameters
+        ----------
+        progress : bool
+            Draw a tqdm bar (on a terminal).
+        progress_lines_s : float, optional
+            Without the bar: print a progress line on stderr every this
+            many seconds (for a log, where a bar cannot be drawn).
+        """
+        bar: Any = None
+        name = Path(self.bag.path).name
         if progress:
             from tqdm import tqdm  # type: ignore[import-untyped]
-            bar = tqdm(total=self.total, unit='msg', desc=Path(self.bag.path).name, leave=False)
+            bar = tqdm(total=self.total, unit='msg', desc=name, leave=False)
+        elif progress_lines_s is not None:
+            bar = ProgressLines(name, self.total, every_s=progress_lines_s)
         try:
             self._feed_all(bar)
             self.flush()

@@ -45,7 +45,8 @@ def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
                *, params_name: str = 'defaults', progress: bool = False,
-               write_outputs: bool = True, batch_imu: bool = True) -> ReplayResult:
+               progress_lines_s: float | None = None, write_outputs: bool = True,
+               batch_imu: bool = True) -> ReplayResult:
     """Replay one bag through the node's pipeline and write its outputs.
 
     Parameters
@@ -62,6 +63,8 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         Shown in the summary.
     progress : bool
         Show a tqdm progress bar.
+    progress_lines_s : float, optional
+        Without the bar: a progress line on stderr every this many seconds.
     write_outputs : bool
         Write the bag, CSV, summary and plot (False for benchmarks).
     batch_imu : bool
@@ -91,7 +94,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         if outputs is not None:
             replayer.sinks.append(outputs)
         try:
-            finished = replayer.run(progress=progress)
+            finished = replayer.run(progress=progress, progress_lines_s=progress_lines_s)
         finally:
             if outputs is not None:
                 outputs.close()
@@ -126,6 +129,8 @@ class ReplayJob:
         Shown in the summary.
     progress : bool
         Show a progress bar.
+    progress_lines_s : float or None
+        Without the bar: a progress line every this many seconds.
     """
 
     bag: Path
@@ -134,13 +139,15 @@ class ReplayJob:
     out_dir: Path
     params_name: str = 'defaults'
     progress: bool = False
+    progress_lines_s: float | None = None
 
 
 def replay_job(job: ReplayJob) -> ReplayResult | ToolError:
     """Replay one job's bag; return its result, or the bad input it found."""
     try:
         return replay_bag(job.bag, job.params, job.remaps, job.out_dir,
-                          params_name=job.params_name, progress=job.progress)
+                          params_name=job.params_name, progress=job.progress,
+                          progress_lines_s=job.progress_lines_s)
     except ToolError as exc:
         return exc
 

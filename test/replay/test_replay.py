@@ -8,6 +8,7 @@ import math
 import os
 import re
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -546,3 +547,44 @@ def test_symlinked_outputs_refused(sim_bag, tmp_path):
         assert 'Traceback' not in proc.stderr and proc.stderr.strip().count('\n') == 0
         assert 'outputs: a symbolic link' in proc.stderr
     assert (earlier / 'outputs' / 'metadata.yaml').is_file()  # what it points to is kept
+
+
+def _start_replay(out, *args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, '-m', 'navprop_ros.cli.replay', str(REPORT_RUN),
+                             '--out', str(out), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+
+
+def test_sigterm_ends_like_ctrl_c(tmp_path):
+    """SIGTERM mid-replay: exit 143, outputs/ with metadata.yaml, a summary saying INTERRUPTED."""
+    out = tmp_path / 'term'
+    proc = _start_replay(out, '--progress-every', '0.5')
+    line = proc.stderr.readline()  # the first progress line: the replay is under way
+    assert 'messages' in line, line
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    assert 'Traceback' not in stderr
+    assert 'INTERRUPTED' in stdout
+    assert (out / 'outputs' / 'metadata.yaml').is_file()
+    summary = (out / 'summary.txt').read_text()
+    assert 'INTERRUPTED' in summary
+    read = _summary_counts(summary)
+    assert 0 < read[0] < 80945 and read[0] == read[1] + read[2]
+    with AnyReader([out / 'outputs']) as reader:  # a valid bag of what was done
+        assert reader.message_count > 0
+
+
+def test_progress_lines_without_a_terminal(tmp_path):
+    """Without a terminal on stderr (no tqdm bar): a line every --progress-every seconds."""
+    proc = _start_replay(tmp_path / 'o', '--progress-every', '2')
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    lines = [line for line in stderr.splitlines() if line.startswith('report_run: ')]
+    assert len(lines) >= 2, stderr
+    counts = [int(re.match(r'report_run: (\d+) of 80945 messages \(\d+ %\) after \d+ s$',
+                           line).group(1)) for line in lines]
+    assert counts == sorted(counts) and counts[-1] <= 80945
+    assert '\r' not in stderr  # lines for a log, not a redrawn bar
+    assert '80945 messages' in stdout
