@@ -26,10 +26,10 @@ and correlation time are left out of ``allan.yaml``, which says why in a
 comment, as the table does (:attr:`AllanResult.unfitted`).
 
 Refused with exit status 2: a recording that is not static (the 1-s mean of
-the gyro or accelerometer norm leaves the record's median by more than white
-noise and bias drift explain), one too short for any term (the random walks
-need 100 s) and, with ``--fit instability``, one too short for the bias
-instability of either sensor.
+the gyro or accelerometer norm, or of one axis, leaves the record's median by
+more than white noise and bias drift explain), one too short for any term (the
+random walks need 100 s) and, with ``--fit instability``, one too short for the
+bias instability of either sensor.
 """
 
 import math
