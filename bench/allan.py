@@ -40,7 +40,7 @@ def _child(mode: str) -> None:
 
         from navprop_ros.cli.allan import main
         with contextlib.redirect_stdout(io.StringIO()):
-            status = main([str(BAG), '--out', '/tmp/navprop_bench/allan_out'])
+            status = main([str(BAG), '--out', '/tmp/navprop_bench/allan_out', '--overwrite'])
         assert status == 0
     print(json.dumps({'seconds': time.perf_counter() - t0, 'cpu': time.process_time() - c0}))
 

@@ -44,7 +44,7 @@ def _child(mode: str, bag: str) -> None:
         with contextlib.redirect_stdout(buf):
             status = main([bag, '--params', str(ROOT / 'config' / 'rover_datasheet.yaml'),
                            '--remap', 'imu:=/imu/data_raw', '--outage', '10', '--every', '1',
-                           '--out', '/tmp/navprop_bench/outages_out'])
+                           '--out', '/tmp/navprop_bench/outages_out', '--overwrite'])
         assert status == 0
         count = int(buf.getvalue().split(':', 1)[1].split()[0])
     print(json.dumps({'seconds': time.perf_counter() - t0, 'cpu': time.process_time() - c0,
