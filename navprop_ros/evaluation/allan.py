@@ -201,6 +201,7 @@ def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
     Raises
     ------
     NotStaticError, TooShortError
+        ``NotStaticError`` also for an axis without noise (nothing to fit).
     """
     import allantools  # type: ignore[import-untyped]
     check_static(imu)
@@ -220,6 +221,7 @@ def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
                 raise ToolError(f'{imu.topic}: the Allan deviation is undefined at some tau '
                                 f'(record of {imu.t.size} samples)')
             devs[:, axis] = dev
+        _check_noise(imu.topic, sensor, devs[use])
         adev[sensor] = devs
         terms[sensor] = [fit_noise_terms(tau[use], devs[use, axis], clusters[use])
                          for axis in range(3)]
@@ -227,6 +229,16 @@ def analyse(imu: ImuSeries, *, fit: str = 'all') -> AllanResult:
     return AllanResult(tau=tau, clusters=clusters, adev=adev, terms=terms, rate_hz=rate,
                        duration_s=duration, samples=int(imu.t.size), topic=imu.topic,
                        unfitted=unfitted)
+
+
+def _check_noise(topic: str, sensor: str, devs: NDArray[np.float64]) -> None:
+    """Refuse an axis whose Allan deviation is 0 at every fitted tau: there is nothing to fit."""
+    for axis in range(3):
+        if not np.any(devs[:, axis] > 0.0):
+            raise NotStaticError(
+                f'{topic}: the {sensor} {AXES[axis]} axis has no noise (its Allan deviation '
+                f'is 0 at every tau): a simulated or constant signal, not a recording of a '
+                f'sensor at rest; nothing to fit')
 
 
 # -- units and outputs -----------------------------------------------------------------

@@ -337,3 +337,13 @@ def test_refuses_the_moving_report_run(tmp_path):
     assert 'Traceback' not in err and err.strip().count('\n') == 0
     assert 'not a static recording: the accelerometer x axis moves by 0.5 m/s^2' in err
     assert not (tmp_path / 'o').exists()
+
+
+def test_refuses_an_axis_without_noise(tmp_path):
+    """report_run's steady 80-kt part has noise-free axes: exit 2 naming one, no traceback."""
+    status, _, err = _run(allan_main, [ROOT / 'bags' / 'report_run', '--start', '100',
+                                       '--out', tmp_path / 'o'])
+    assert status == 2, err
+    assert 'Traceback' not in err and err.strip().count('\n') == 0
+    assert 'axis has no noise (its Allan deviation is 0 at every tau)' in err
+    assert not (tmp_path / 'o').exists()
