@@ -22,6 +22,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from navprop_ros.bags import errors
 from navprop_ros.bags.bagio import Bag, TYPESTORE
 from navprop_ros.cli.replay import main
+from navprop_ros.replay.outputs import OUTPUT_TOPICS
 from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -247,7 +248,7 @@ def _check_replay(cut: Path, args: list[str], full_out: Path, routed: set[str], 
     assert 1 < len(rows) < len(full_rows)
     assert rows == full_rows[:len(rows)]  # the prefix gives the same numbers
     with AnyReader([out / 'outputs']) as reader:
-        assert sum(c.msgcount for c in reader.connections) == 6 * (len(rows) - 1)
+        assert sum(c.msgcount for c in reader.connections) == len(OUTPUT_TOPICS) * (len(rows) - 1)
 
 
 @pytest.mark.parametrize('fraction', FRACTIONS)

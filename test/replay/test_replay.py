@@ -424,7 +424,7 @@ def test_truncated_bag_prefix(sim_bag, replayed, tmp_path, capsys):
     assert 1 < len(rows) < len(full)
     assert rows == full[:len(rows)]  # the prefix gives the same numbers
     with AnyReader([tmp_path / 'o' / 'outputs']) as reader:
-        assert sum(c.msgcount for c in reader.connections) == 6 * (len(rows) - 1)
+        assert sum(c.msgcount for c in reader.connections) == len(OUTPUT_TOPICS) * (len(rows) - 1)
 
 
 def test_live_publishes_with_clock(sim_bag, tmp_path):
