@@ -115,6 +115,12 @@ def _imu_dtype(frame_len: int) -> np.dtype:
     return np.dtype(fields)
 
 
+def _imu_size(frame_len: int) -> int:
+    """Return the bytes of a little-endian CDR ``Imu`` whose frame id takes ``frame_len``."""
+    body = 12 + frame_len
+    return 4 + body + (-body % 8) + 37 * 8
+
+
 @functools.lru_cache(maxsize=8)
 def _imu_head_dtype(size: int) -> np.dtype:
     """Return a record of ``size`` bytes that reads only the encapsulation and frame length.
@@ -144,6 +150,8 @@ def decode_imu_cdr(raws: Sequence[bytes]) -> ImuBatch | None:
     if len(first) < 16 or first[:4] != CDR_LE:
         return None
     frame_len = int.from_bytes(first[12:16], 'little')
+    if _imu_size(frame_len) != len(first):
+        return None  # a length field that does not fit the message (a crafted one too)
     dtype = _imu_dtype(frame_len)
     size = dtype.itemsize
     if set(map(len, raws)) != {size}:

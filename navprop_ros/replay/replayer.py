@@ -19,6 +19,7 @@ the run.
 """
 
 import math
+import struct
 import sys
 import time
 from collections import Counter
@@ -28,12 +29,14 @@ from typing import Any, cast, Protocol, Sequence, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
+from rosbags.highlevel import AnyReaderError
+from rosbags.serde import SerdeError
 
 from navprop_ros.messages.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
 from navprop_ros.core.engine.results import FeedResult, Snapshot
 from navprop_ros.messages.diagnostics import latitude_text
 from navprop_ros.pipeline.build import Pipeline
-from navprop_ros.pipeline.imu_run import ImuRun
+from navprop_ros.pipeline.imu_run import ImuRun, RunContents
 from navprop_ros.pipeline.routing import Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
@@ -48,6 +51,10 @@ __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink'
 BATCH = 4096
 #: what a message that cannot be converted raises
 _CONVERSION_ERRORS = (ValueError, ArithmeticError, AttributeError)
+#: what deserialising a message's bytes raises when they are not that message (rosbags'
+#: AnyReaderError and SerdeError, or what its readers raise on a cut or crafted buffer)
+_DESERIALISE_ERRORS = (AnyReaderError, SerdeError, ValueError, IndexError, TypeError,
+                       UnicodeDecodeError, struct.error)
 _FLOAT64 = 'std_msgs/msg/Float64'
 _Float64 = TYPESTORE.types[_FLOAT64]
 
@@ -316,11 +323,14 @@ class Replayer:
             except _CONVERSION_ERRORS as exc:
                 self._account(self.engine.reject(role, 'conversion_error', str(exc)), 1)
 
-    def _float64(self, raw: bytes) -> Any:
-        """Deserialise a ``Float64``: its double read directly from little-endian CDR."""
+    def _float64(self, raw: bytes, topic: str) -> Any:
+        """Deserialise a ``Float64``: its double read directly from little-endian CDR.
+
+        None when the bytes are no ``Float64`` (counted for the topic's roles).
+        """
         value = decode_float64_value_cdr(raw)
         if value is None:
-            return self.bag.deserialize(raw, _FLOAT64)
+            return self._deserialised(raw, _FLOAT64, self.inputs.by_topic.get(topic, ()))
         return _Float64(data=value)
 
     def flush(self) -> None:
@@ -330,12 +340,47 @@ class Replayer:
         run = self._run.take()
         batch = decode_imu_cdr(run.raws)
         if batch is None:  # not one CDR layout: deserialised one by one
-            batch = ImuBatch.from_messages(
-                [self.bag.deserialize(raw, 'sensor_msgs/msg/Imu') for raw in run.raws])
+            try:
+                batch = ImuBatch.from_messages(
+                    [self.bag.deserialize(raw, 'sensor_msgs/msg/Imu') for raw in run.raws])
+            except _DESERIALISE_ERRORS:
+                self._feed_in_order(run)
+                return
         receive_s = cast(NDArray[np.float64], np.array(run.log_ns, dtype=np.int64) * 1e-9)
         fed = self.router.feed_imu_batch(batch, receive_s, run.interleaved)
         self._account(fed, len(batch) + len(run.interleaved))
         self._emit(fed.snapshots)
+
+    def _feed_in_order(self, run: RunContents) -> None:
+        """Feed a run with a message that is not an Imu one input at a time, in order.
+
+        The bad message is counted as ``imu.conversion_error`` (as the node
+        counts it); a headerless input among them takes the log time of the
+        IMU message before it.
+        """
+        log_ns = iter(run.log_ns)
+        t_ns = run.log_ns[0] if run.log_ns else 0
+        for role, item in run.in_order():
+            if role == 'imu':
+                t_ns = next(log_ns)
+                msg = self._deserialised(item, 'sensor_msgs/msg/Imu', ('imu',))
+                if msg is None:
+                    continue
+            else:
+                msg = item
+            fed = self._feed(role, msg, t_ns * 1e-9)
+            self._account(fed, 1)
+            self._emit(fed.snapshots)
+
+    def _deserialised(self, raw: bytes, msgtype: str, roles: Sequence[str]) -> Any:
+        """Return the message, or None counted as each role's ``conversion_error``."""
+        try:
+            return self.bag.deserialize(raw, msgtype)
+        except _DESERIALISE_ERRORS as exc:
+            for role in roles:
+                self._account(self.engine.reject(
+                    role, 'conversion_error', f'not a CDR {msgtype}: {exc}'), 1)
+            return None
 
     def step(self, topic: str, msgtype: str, t_ns: int, raw: bytes) -> None:
         """Take one raw message of the bag, in log-time order."""
@@ -345,10 +390,14 @@ class Replayer:
                 self.flush()
         elif len(self._run) and topic in self.headerless and \
                 msgtype == _FLOAT64 and math.isfinite(self.engine.now):
-            self._interleave(topic, self._float64(raw))
+            msg = self._float64(raw, topic)
+            if msg is not None:
+                self._interleave(topic, msg)
         else:
             self.flush()
-            self._emit(self._handle(topic, t_ns, self.bag.deserialize(raw, msgtype)))
+            msg = self._deserialised(raw, msgtype, self.inputs.by_topic.get(topic, ()))
+            if msg is not None:
+                self._emit(self._handle(topic, t_ns, msg))
 
     def run(self, *, progress: bool = False, progress_lines_s: float | None = None) -> bool:
         """Feed the whole bag; return False when Ctrl-C stopped it (what was fed counts).

@@ -52,3 +52,33 @@ def test_mixed_layouts_and_bad_bytes_are_handled_one_by_one(make_harness):
     refused = {key: n for key, n in node.engine.counters.items()
                if key.startswith('imu.') and key not in ('imu.accepted', 'imu.conversion_error')}
     assert not refused, refused
+
+
+def test_a_crafted_frame_length_is_counted_and_the_node_goes_on(make_harness):
+    """An Imu whose frame-id length field says 2^31 + 5 bytes (any DDS peer can send it).
+
+    It used to raise TypeError in the batch decoder and end the node; now it is
+    declined by the decoder, refused by the deserialiser and counted as
+    ``imu.conversion_error``, and the samples after it are accepted.
+    """
+    h = make_harness({'input_qos': 'reliable'})
+    node = h.node
+    pub_imu = h.helper.create_publisher(Imu, 'imu', QOS)
+    pub_heading = h.helper.create_publisher(Float64, 'heading', QOS)
+    h.wait_for(lambda: pub_imu.get_subscription_count() > 0
+               and pub_heading.get_subscription_count() > 0, what='discovery')
+    pub_heading.publish(Float64(data=50.0))
+    h.wait_for(lambda: node.engine.counters['heading.accepted'] == 1, what='heading')
+    start = node.get_clock().now().nanoseconds * 1e-9
+    good = Imu()
+    good.header.stamp = time_msg(start, Time)
+    good.orientation.w = 1.0
+    good.linear_acceleration.z = 9.80665
+    crafted = bytearray(serialize_message(good))
+    crafted[12:16] = (2**31 + 5).to_bytes(4, 'little')
+    pub_imu.publish(bytes(crafted))
+    h.wait_for(lambda: node.engine.counters['imu.conversion_error'] == 1, what='the crafted one')
+    for k in range(1, 11):
+        good.header.stamp = time_msg(start + 0.01 * k, Time)
+        pub_imu.publish(good)
+    h.wait_for(lambda: node.engine.counters['imu.accepted'] == 10, what='10 good after it')
