@@ -13,6 +13,18 @@ from navprop_ros.messages.msgconv import time_msg
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def _node_with_heading(make_harness):
+    """Return the harness of a reliable-input node given one heading, an IMU publisher, now."""
+    h = make_harness({'input_qos': 'reliable'})
+    pub_imu = h.helper.create_publisher(Imu, 'imu', QOS)
+    pub_heading = h.helper.create_publisher(Float64, 'heading', QOS)
+    h.wait_for(lambda: pub_imu.get_subscription_count() > 0
+               and pub_heading.get_subscription_count() > 0, what='discovery')
+    pub_heading.publish(Float64(data=50.0))
+    h.wait_for(lambda: h.node.engine.counters['heading.accepted'] == 1, what='heading')
+    return h, pub_imu, h.node.get_clock().now().nanoseconds * 1e-9
+
+
 def test_mixed_layouts_and_bad_bytes_are_handled_one_by_one(make_harness):
     """Frame ids of two lengths and a message that is not CDR Imu, in one queue.
 
@@ -21,15 +33,8 @@ def test_mixed_layouts_and_bad_bytes_are_handled_one_by_one(make_harness):
     same accounting as the batch path), the bad one is counted as
     ``imu.conversion_error`` and the node keeps running and accepts more.
     """
-    h = make_harness({'input_qos': 'reliable'})
+    h, pub_imu, start = _node_with_heading(make_harness)
     node = h.node
-    pub_imu = h.helper.create_publisher(Imu, 'imu', QOS)
-    pub_heading = h.helper.create_publisher(Float64, 'heading', QOS)
-    h.wait_for(lambda: pub_imu.get_subscription_count() > 0
-               and pub_heading.get_subscription_count() > 0, what='discovery')
-    pub_heading.publish(Float64(data=50.0))
-    h.wait_for(lambda: node.engine.counters['heading.accepted'] == 1, what='heading')
-    start = node.get_clock().now().nanoseconds * 1e-9
 
     def imu(k):
         msg = Imu()
@@ -61,15 +66,8 @@ def test_a_crafted_frame_length_is_counted_and_the_node_goes_on(make_harness):
     declined by the decoder, refused by the deserialiser and counted as
     ``imu.conversion_error``, and the samples after it are accepted.
     """
-    h = make_harness({'input_qos': 'reliable'})
+    h, pub_imu, start = _node_with_heading(make_harness)
     node = h.node
-    pub_imu = h.helper.create_publisher(Imu, 'imu', QOS)
-    pub_heading = h.helper.create_publisher(Float64, 'heading', QOS)
-    h.wait_for(lambda: pub_imu.get_subscription_count() > 0
-               and pub_heading.get_subscription_count() > 0, what='discovery')
-    pub_heading.publish(Float64(data=50.0))
-    h.wait_for(lambda: node.engine.counters['heading.accepted'] == 1, what='heading')
-    start = node.get_clock().now().nanoseconds * 1e-9
     good = Imu()
     good.header.stamp = time_msg(start, Time)
     good.orientation.w = 1.0
