@@ -270,9 +270,7 @@ def encode_diagnostics_cdr(sec: int, nanosec: int, status: BudgetStatus, *,
     frame_id : str
         Header frame id.
     """
-    buf = bytearray(CDR_LE)
-    buf += _TIME.pack(sec, nanosec)
-    _put_string(buf, frame_id)
+    buf = _header(sec, nanosec, frame_id)
     buf += _PADS[-len(buf) % 4]
     buf += _U32.pack(1)
     buf.append(status.level)
@@ -295,6 +293,20 @@ _FLOAT64 = struct.Struct('<4sd')
 _BOOL = struct.Struct('<4s?')
 
 
+def _header(sec: int, nanosec: int, frame_id: str) -> bytearray:
+    """Return the encapsulation and a ``std_msgs/msg/Header`` (no padding after it)."""
+    buf = bytearray(CDR_LE)
+    buf += _TIME.pack(sec, nanosec)
+    _put_string(buf, frame_id)
+    return buf
+
+
+def _eight_aligned(buf: bytearray) -> bytearray:
+    """Pad ``buf`` so that doubles that follow are 8-aligned from the data start."""
+    buf += bytes((4 - len(buf)) % 8)
+    return buf
+
+
 def encode_pose_covariance_cdr(sec: int, nanosec: int, frame_id: str,
                                pose: Sequence[float], covariance: Sequence[float]) -> bytes:
     """Return a serialised ``geometry_msgs/msg/PoseWithCovarianceStamped``.
@@ -310,10 +322,7 @@ def encode_pose_covariance_cdr(sec: int, nanosec: int, frame_id: str,
     covariance : sequence of 36 float
         Row-major 6 x 6 pose covariance (m^2, rad^2).
     """
-    buf = bytearray(CDR_LE)
-    buf += _TIME.pack(sec, nanosec)
-    _put_string(buf, frame_id)
-    buf += bytes((4 - len(buf)) % 8)  # the doubles are 8-aligned from the data start
+    buf = _eight_aligned(_header(sec, nanosec, frame_id))
     buf += _POSE_COV.pack(*pose, *covariance)
     return bytes(buf)
 
@@ -355,15 +364,6 @@ def encode_bool_cdr(value: bool) -> bytes:
 _VECTOR3 = struct.Struct('<3d')
 
 
-def _header(sec: int, nanosec: int, frame_id: str) -> bytearray:
-    """Return the encapsulation and a ``std_msgs/msg/Header``, then padding to 8 bytes."""
-    buf = bytearray(CDR_LE)
-    buf += _TIME.pack(sec, nanosec)
-    _put_string(buf, frame_id)
-    buf += bytes((4 - len(buf)) % 8)  # doubles are 8-aligned from the data start
-    return buf
-
-
 def encode_vector3_stamped_cdr(sec: int, nanosec: int, frame_id: str,
                                vector: Sequence[float]) -> bytes:
     """Return a serialised ``geometry_msgs/msg/Vector3Stamped``.
@@ -377,7 +377,7 @@ def encode_vector3_stamped_cdr(sec: int, nanosec: int, frame_id: str,
     vector : sequence of 3 float
         ``x, y, z``.
     """
-    buf = _header(sec, nanosec, frame_id)
+    buf = _eight_aligned(_header(sec, nanosec, frame_id))
     buf += _VECTOR3.pack(*vector)
     return bytes(buf)
 
@@ -423,9 +423,7 @@ def encode_marker_cdr(sec: int, nanosec: int, frame_id: str, *, ns: str, marker_
     color : sequence of 4 float
         ``r, g, b, a`` in [0, 1].
     """
-    buf = bytearray(CDR_LE)
-    buf += _TIME.pack(sec, nanosec)
-    _put_string(buf, frame_id)
+    buf = _header(sec, nanosec, frame_id)
     _put_string(buf, ns)
     buf += _PADS[-len(buf) % 4]
     buf += _MARKER_HEAD.pack(marker_id, marker_type, 0)
