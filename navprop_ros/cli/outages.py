@@ -4,21 +4,28 @@
 
 The method, the outputs under ``--out`` (``outages.csv``, ``summary.txt``,
 ``outages.png``) and the refusals: :mod:`navprop_ros.evaluation.outages`.
+Several bags are several studies, one task each (one output directory per
+bag under ``--out``), serially, with ``--jobs N`` in a process pool or with
+``--cluster SPEC`` on Dask (:mod:`navprop_ros.replay.fleet`); the outputs
+are the serial run's.
 """
 
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.bags.output_dirs import claim_output_dir
+from navprop_ros.bags.output_dirs import output_dirs
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
                                     EXIT_STATUSES, parse_tool_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.evaluation.outages import (load_run, plot, run_outages, summarise, summary_text,
                                             write_csv)
+from navprop_ros.replay.fleet import CLUSTER_HELP, cluster_from_args, fleet_map, JobFailure
 
 __all__ = ['main', 'main_exit']
 
@@ -28,7 +35,8 @@ def _parser() -> argparse.ArgumentParser:
         'navprop-outages test/data/rover_slice --params config/rover_datasheet.yaml \\',
         '    --remap imu:=/imu/data_raw --outage 10 --out out/outages',
     ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C',))
-    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='the recording')
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG',
+                        help='the recording (several: a study of each)')
     parser.add_argument('--params', type=Path, required=True, help='ros__parameters YAML')
     add_remap(parser)
     add_node_identity(parser)
@@ -38,7 +46,40 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--every', type=float, default=10.0, help='outage start spacing, s')
     parser.add_argument('--out', type=Path, default=Path('out/outages'), help='output directory')
     add_overwrite(parser)
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='bags studied in parallel, in a process pool')
+    parser.add_argument('--cluster', metavar='SPEC', help=CLUSTER_HELP)
     return parser
+
+
+@dataclass(frozen=True)
+class OutageJob:
+    """One bag's study (picklable: a task of :func:`~navprop_ros.replay.fleet.fleet_map`)."""
+
+    args: argparse.Namespace
+    params: dict[str, Any]
+    remaps: dict[str, str]
+    bag: Path
+    out: Path
+    progress: bool = False
+
+
+def study_bag(job: OutageJob) -> str:
+    """Run one bag's outage study, write its outputs; return its summary."""
+    args, params, out = job.args, job.params, job.out
+    imu, ref = load_run([job.bag], job.remaps, params, reference=args.reference,
+                        progress=job.progress)
+    run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)
+    summary = summarise(run, params['alert.probability'])
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / 'outages.csv', run, summary)
+    text = summary_text(run, summary, source=str(job.bag),
+                        reference=f'{ref.topic} ({ref.kind})')
+    (out / 'summary.txt').write_text(text)
+    plot(out / 'outages.png', run, summary,
+         f'{job.bag.name}: {run.starts.size} GNSS outages of {args.outage:g} s, '
+         f'params {args.params.name}')
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,27 +91,32 @@ def main(argv: list[str] | None = None) -> int:
                             f'(> 0) are needed')
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
-        out = claim_output_dir(args.out, overwrite=args.overwrite,
-                               names=('outages.csv', 'summary.txt', 'outages.png'))
-        imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
-                            progress=sys.stderr.isatty())
-        run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)
+        outs = output_dirs(args.out, args.bags, overwrite=args.overwrite,
+                           names=('outages.csv', 'summary.txt', 'outages.png'))
+        cluster = cluster_from_args(args.cluster, args.jobs)
+        serial = cluster.kind == 'serial'
+        jobs = [OutageJob(args, params, remaps, bag, out, serial and sys.stderr.isatty())
+                for bag, out in zip(args.bags, outs)]
+        outcomes = fleet_map(study_bag, jobs, cluster, labels=[str(b) for b in args.bags],
+                             say=lambda line: print(f'navprop-outages: {line}',
+                                                    file=sys.stderr, flush=True))
     except ToolError as exc:
         return error_status('navprop-outages', exc)
     except KeyboardInterrupt:
         print('navprop-outages: interrupted', file=sys.stderr)
         return 130
-    summary = summarise(run, params['alert.probability'])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / 'outages.csv', run, summary)
-    text = summary_text(run, summary, source=str(args.bags[0]),
-                        reference=f'{ref.topic} ({ref.kind})')
-    (out / 'summary.txt').write_text(text)
-    plot(out / 'outages.png', run, summary,
-         f'{args.bags[0].name}: {run.starts.size} GNSS outages of {args.outage:g} s, '
-         f'params {args.params.name}')
-    print(text, end='')
-    return 0
+    status = 0
+    for bag, outcome in zip(args.bags, outcomes):
+        if isinstance(outcome, (ToolError, JobFailure)):
+            named = str(outcome).startswith(str(bag)) or len(args.bags) == 1
+            print(f'navprop-outages: error: {"" if named else f"{bag}: "}{outcome}',
+                  file=sys.stderr)
+            status = max(status, outcome.exit_status)
+            if isinstance(outcome, JobFailure):
+                print(outcome.details, end='', file=sys.stderr)
+        else:
+            print(outcome, end='')
+    return status
 
 
 def main_exit() -> None:

@@ -31,6 +31,12 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
 ``--live`` publishes the bag instead, on its topics (after remapping) with
 ``/clock``, for a running node (:mod:`navprop_ros.replay.live`).
 
+Several bags run one task each: ``--jobs N`` in a process pool, ``--cluster
+local:N`` or ``--cluster tcp://HOST:PORT`` on Dask
+(:mod:`navprop_ros.replay.fleet`), with the same outputs as the serial run; a
+line per finished bag goes to stderr, and a bag that fails is reported while
+the others finish.
+
 An existing, non-empty output directory is refused (exit status 2) unless
 ``--overwrite`` is given. Without a terminal, a progress line goes to stderr
 every ``--progress-every`` seconds (on one, a progress bar).
@@ -52,6 +58,8 @@ from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap,
                                     TerminateAsInterrupt, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
+from navprop_ros.replay.fleet import CLUSTER_HELP, cluster_from_args, JobFailure
+from navprop_ros.replay.replayer import ReplayResult
 from navprop_ros.replay.run import OUTPUT_NAMES, replay_bags, ReplayJob
 
 __all__ = ['main', 'main_exit']
@@ -73,12 +81,18 @@ def _parser() -> argparse.ArgumentParser:
     add_overwrite(parser)
     parser.add_argument('--progress-every', type=float, default=5.0, metavar='S',
                         help='without a terminal: a progress line on stderr every S seconds')
-    parser.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='bags replayed in parallel, in a process pool')
+    parser.add_argument('--cluster', metavar='SPEC', help=CLUSTER_HELP)
     parser.add_argument('--live', action='store_true',
                         help='publish the bag for a live node; ROS arguments (--ros-args ...) '
                              'go to rclpy')
     parser.add_argument('--rate', type=float, default=1.0, help='--live: times real time')
     return parser
+
+
+def _say(line: str) -> None:
+    print(f'navprop-replay: {line}', file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
                             'replay starts no ROS node)')
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
-        if args.jobs < 1:
-            raise ToolError(f'--jobs {args.jobs}: must be at least 1')
+        cluster = cluster_from_args(args.cluster, args.jobs)
         if args.live:
             if not args.rate > 0 or not math.isfinite(args.rate):
                 raise ToolError(f'--rate {args.rate}: must be positive')
@@ -107,19 +120,28 @@ def main(argv: list[str] | None = None) -> int:
     progress = sys.stderr.isatty()
     name = str(args.params) if args.params else 'defaults'
     jobs = [ReplayJob(bag=bag, params=params, remaps=remaps, out_dir=d, params_name=name,
-                      progress=progress and args.jobs == 1,
+                      progress=progress and cluster.kind == 'serial',
                       progress_lines_s=None if progress else args.progress_every)
             for bag, d in zip(args.bags, dirs)]
-    status = 0
     with TerminateAsInterrupt() as stop:
         try:
-            results = replay_bags(jobs, workers=args.jobs)
+            results = replay_bags(jobs, cluster, say=_say)
+        except ToolError as exc:  # no scheduler at --cluster's address
+            return error_status('navprop-replay', exc)
         except KeyboardInterrupt:
             print('navprop-replay: interrupted', file=sys.stderr)
             return stop.status
+    return _report(results, stop.status)
+
+
+def _report(results: list[ReplayResult | ToolError | JobFailure], interrupted: int) -> int:
+    """Print each bag's line or error; return the exit status (``interrupted`` after Ctrl-C)."""
+    status = 0
     for result in results:
-        if isinstance(result, ToolError):
+        if isinstance(result, (ToolError, JobFailure)):
             status = max(status, error_status('navprop-replay', result))
+            if isinstance(result, JobFailure):
+                print(result.details, end='', file=sys.stderr)
             continue
         print(result.line)
         if result.stopped:
@@ -127,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{result.stopped}; outputs cover the prefix', file=sys.stderr)
             status = max(status, 2)
         if result.interrupted:
-            status = max(status, stop.status)
+            status = max(status, interrupted)
     return status
 
 

@@ -21,6 +21,7 @@ from navprop_ros.evaluation.outage_fit import nothing_tuned, report, run_tune, w
 from navprop_ros.evaluation.outages import load_run
 from navprop_ros.evaluation.tune import report_text, tune_from_fixes, write_params
 from navprop_ros.pipeline.build import load_params
+from navprop_ros.replay.fleet import CLUSTER_HELP, cluster_from_args, JobFailure
 
 __all__ = ['main', 'main_exit']
 
@@ -77,6 +78,10 @@ def _parser() -> argparse.ArgumentParser:
                         help='fit to S-second GNSS outages instead (navprop-outages), '
                              'cross-validated on half of them')
     parser.add_argument('--every', type=float, default=10.0, help='--outages: start spacing, s')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help="the fit between fixes: bags' statistics in a process pool")
+    parser.add_argument('--cluster', metavar='SPEC',
+                        help=f"the fit between fixes: bags' statistics as tasks; {CLUSTER_HELP}")
     return parser
 
 
@@ -84,8 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     """Run the tuning; return the exit status."""
     args = parse_tool_args(_parser(), argv)
     if args.outages is not None:
+        if args.cluster is not None or args.jobs != 1:
+            return error_status('navprop-tune', ToolError(
+                '--outages fits one recording: --cluster and --jobs are for the fit between '
+                'fixes'))
         return main_outages(args)
     try:
+        cluster = cluster_from_args(args.cluster, args.jobs)
         remaps = parse_remaps(args.remap)
         # a file's coefficients are fitted to the report's model, never to another one
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace,
@@ -93,8 +103,10 @@ def main(argv: list[str] | None = None) -> int:
                              why="tuning fits the report's model")
         if args.out is not None:
             claim_output_file(args.out, overwrite=args.overwrite)
-        result = tune_from_fixes(args.bags, params, remaps, args.reference)
-    except ToolError as exc:
+        result = tune_from_fixes(args.bags, params, remaps, args.reference, cluster=cluster,
+                                 say=lambda line: print(f'navprop-tune: {line}',
+                                                        file=sys.stderr, flush=True))
+    except (ToolError, JobFailure) as exc:
         return error_status('navprop-tune', exc)
     print(report_text(result))
     if not result.observed.any():

@@ -28,8 +28,14 @@ per-axis accelerometer biases are seen only through their level projection
 (two numbers for three axes); the report's level misalignment acts only
 before the first fix. The publish rate is lowered inside the tool (the
 propagation step stays the node's) because only the sensitivities are used.
+
+Over many bags each bag's statistics (``A``, ``y``, ``r``) are one task
+(:func:`navprop_ros.replay.fleet.fleet_map`: serially, in a process pool or
+on Dask) and the fit combines them in the bags' order, so it is the serial
+fit whatever ran them; a failed bag fails the fit (after the others finish).
 """
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,10 +53,11 @@ from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.params import engine_config, validate
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, resolve_name,
                                     role_topics, roles_by_topic)
-from navprop_ros.errors import NoReferenceError
+from navprop_ros.errors import NoReferenceError, ToolError
 from navprop_ros.pipeline.reference import fix_record, InsTrack
+from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
 
-__all__ = ['collect', 'estimate', 'tune_from_fixes', 'TuneResult', 'write_params',
+__all__ = ['collect', 'collect_job', 'estimate', 'tune_from_fixes', 'TuneResult', 'write_params',
            'report_text']
 
 _BOUND = 20.0
@@ -192,10 +199,35 @@ def estimate(a: np.ndarray, y: np.ndarray, r: np.ndarray, prior: np.ndarray) -> 
                       float(np.sqrt(np.mean(resid_applied ** 2))))
 
 
+def collect_job(job: tuple[Path, dict[str, Any], dict[str, str], str]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return :func:`collect` of ``(bag, params, remaps, reference)``: one bag's task."""
+    return collect(*job)
+
+
 def tune_from_fixes(bags: list[Path], params: dict[str, Any], remaps: dict[str, str],
-                    reference: str) -> TuneResult:
-    """Return the estimate from every bag's fixes (:func:`collect`, then :func:`estimate`)."""
-    parts = [collect(bag, params, remaps, reference) for bag in bags]
+                    reference: str, *, cluster: Cluster | None = None,
+                    say: Callable[[str], None] | None = None) -> TuneResult:
+    """Return the estimate from every bag's fixes (:func:`collect`, then :func:`estimate`).
+
+    Raises
+    ------
+    ToolError
+        A bag was bad input (every failed bag is named; nothing is fitted).
+    JobFailure
+        A bag's task failed otherwise.
+    """
+    outcomes = fleet_map(collect_job, [(bag, params, remaps, reference) for bag in bags],
+                         cluster or Cluster(), labels=[str(bag) for bag in bags], say=say)
+    failed = [o for o in outcomes if isinstance(o, (ToolError, JobFailure))]
+    if any(isinstance(o, JobFailure) for o in failed):
+        raise next(o for o in failed if isinstance(o, JobFailure))
+    if len(failed) == 1 and len(bags) == 1:
+        raise failed[0]
+    if failed:
+        raise ToolError(f'{len(failed)} of {len(bags)} bags failed, nothing fitted: ' +
+                        '; '.join(map(str, failed)))
+    parts = [o for o in outcomes if not isinstance(o, (ToolError, JobFailure))]
     a = np.concatenate([p[0] for p in parts])
     y = np.concatenate([p[1] for p in parts])
     r = np.concatenate([p[2] for p in parts])

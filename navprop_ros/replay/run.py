@@ -7,12 +7,13 @@
 :class:`~navprop_ros.pipeline.position.PositionTap`) and writes its outputs
 (:mod:`navprop_ros.replay.outputs`): ``outputs/`` (an MCAP rosbag2 of the
 node's output topics), ``budget.csv``, ``summary.txt`` and ``budget.png``.
-:func:`replay_bags` runs several, in a process pool when asked, and returns
-each bag's result or its :class:`~navprop_ros.errors.ToolError`.
+:func:`replay_bags` runs several, one task each, where
+:mod:`navprop_ros.replay.fleet` is told (serially, in a process pool or on a
+Dask cluster), and returns each bag's result or the error that stopped it.
 """
 
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from navprop_ros.bags.bagio import Bag
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
+from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
 from navprop_ros.replay.outputs import (BudgetSeries, OutputBag, plot_budget, PlotSettings,
                                         summary_line, summary_text)
 from navprop_ros.replay.replayer import Replayer, ReplayResult
@@ -152,16 +154,26 @@ def replay_job(job: ReplayJob) -> ReplayResult | ToolError:
         return exc
 
 
-def replay_bags(jobs: list[ReplayJob], *, workers: int = 1) -> list[ReplayResult | ToolError]:
-    """Replay every job, in order; ``workers`` processes when there are several jobs.
+def replay_bags(jobs: list[ReplayJob], cluster: Cluster | None = None, *,
+                say: Callable[[str], None] | None = None
+                ) -> list[ReplayResult | ToolError | JobFailure]:
+    """Replay every job, in order, one task per bag where ``cluster`` says (serially by default).
+
+    Parameters
+    ----------
+    jobs : list of ReplayJob
+        The bags, each with its output directory.
+    cluster : Cluster, optional
+        Where to run (:func:`navprop_ros.replay.fleet.fleet_map`).
+    say : callable, optional
+        Takes the progress lines of a parallel run.
 
     Returns
     -------
     list
-        Per job, its :class:`~navprop_ros.replay.replayer.ReplayResult` or
-        the :class:`~navprop_ros.errors.ToolError` that stopped it.
+        Per job, its :class:`~navprop_ros.replay.replayer.ReplayResult`, the
+        :class:`~navprop_ros.errors.ToolError` that stopped it, or a
+        :class:`~navprop_ros.replay.fleet.JobFailure`.
     """
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-            return list(pool.map(replay_job, jobs))
-    return [replay_job(job) for job in jobs]
+    return fleet_map(replay_job, jobs, cluster or Cluster(), labels=[str(j.bag) for j in jobs],
+                     say=say)
