@@ -30,8 +30,9 @@ from bare_read import bare_read, child_json
 TARGETS = {'ratio': 0.7, 'long_s': 60.0, 'rss_mb': 50.0}
 
 
-def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float = 10.0) -> int:
-    """Write the benchmark bag; return its IMU message count."""
+def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float = 10.0,
+             seed: int = 1) -> int:
+    """Write the benchmark bag (its noise drawn from ``seed``); return its IMU message count."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
 
@@ -44,7 +45,7 @@ def generate(path: Path, seconds: float, imu_hz: float = 200.0, side_hz: float =
     if tmp.exists():
         import shutil
         shutil.rmtree(tmp)
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(seed)
     writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     writer.open()
