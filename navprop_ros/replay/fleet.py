@@ -33,6 +33,7 @@ dependency; without it the address is not shown).
 """
 
 import importlib.util
+import logging
 import re
 import time
 import traceback
@@ -45,7 +46,7 @@ from typing import Any, TypeVar
 from navprop_ros.errors import ToolError
 
 __all__ = ['Cluster', 'JobFailure', 'parse_cluster', 'cluster_from_args', 'fleet_map',
-           'CLUSTER_HELP', 'failure_status']
+           'CLUSTER_HELP', 'failure_status', 'run_job', 'has_bokeh']
 
 J = TypeVar('J')
 R = TypeVar('R')
@@ -262,6 +263,7 @@ def _pool_outcome(future: 'Future[Any]', label: str,
 @contextmanager
 def _dask_client(cluster: Cluster) -> Iterator[Any]:
     """Yield a Dask client: of a LocalCluster started here, or of a running scheduler."""
+    import dask
     from distributed import Client, LocalCluster
     if cluster.kind == 'address':
         try:
@@ -272,23 +274,34 @@ def _dask_client(cluster: Cluster) -> Iterator[Any]:
         with client:
             yield client
         return
-    # a port of its own (never a warning that 8787 is taken); the dashboard's pages need bokeh
-    local = LocalCluster(n_workers=cluster.workers,  # type: ignore[no-untyped-call]
-                         threads_per_worker=1, processes=True, dashboard_address='127.0.0.1:0')
+    # a port of its own (never a warning that 8787 is taken; the dashboard's pages need bokeh);
+    # no statistical profiler in the workers: sampling the replay's stack cost 25 % of its CPU
+    with dask.config.set({'distributed.worker.profile.enabled': False}):
+        local = LocalCluster(n_workers=cluster.workers,  # type: ignore[no-untyped-call]
+                             threads_per_worker=1, processes=True,
+                             dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR)
     with local, Client(local) as client:  # type: ignore[no-untyped-call]
         yield client
 
 
-def _dashboard(client: Any, cluster: Cluster) -> str:
-    """Return ``'; dashboard URL'`` when the scheduler runs one, else nothing.
+def has_bokeh() -> bool:
+    """Return whether bokeh, which the Dask dashboard's pages need, is importable here."""
+    return importlib.util.find_spec('bokeh') is not None
 
-    A local cluster's dashboard needs bokeh here; a running scheduler's is
-    shown when it serves one (its pages say if it lacks bokeh).
+
+def _dashboard(client: Any, cluster: Cluster) -> str:
+    """Return ``'; dashboard URL'`` when the scheduler serves a dashboard, else nothing.
+
+    The scheduler's HTTP server answers without bokeh too, with no
+    dashboard: the address is shown only where bokeh is installed (here for
+    a local cluster, on the scheduler's machine for a running one).
     """
-    if cluster.kind == 'local' and importlib.util.find_spec('bokeh') is None:
-        return ''
+    try:
+        served = has_bokeh() if cluster.kind == 'local' else client.run_on_scheduler(has_bokeh)
+    except Exception:  # a scheduler that runs no client's function: say nothing of it
+        served = False
     services = client.scheduler_info().get('services', {})
-    return f'; dashboard {client.dashboard_link}' if 'dashboard' in services else ''
+    return f'; dashboard {client.dashboard_link}' if served and 'dashboard' in services else ''
 
 
 def _dask_map(client: Any, fn: Callable[[J], R], jobs: Sequence[J], labels: Sequence[str],

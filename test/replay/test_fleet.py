@@ -19,7 +19,7 @@ from navprop_ros.cli.outages import main as outages_main
 from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.cli.tune import main as tune_main
 from navprop_ros.errors import ToolError
-from navprop_ros.replay.fleet import Cluster, cluster_from_args, fleet_map, JobFailure
+from navprop_ros.replay.fleet import Cluster, cluster_from_args, fleet_map, has_bokeh, JobFailure
 from navprop_ros.sim.simulate import load_scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,8 +60,8 @@ def _without_timing(text):
     return [line for line in text.splitlines() if not line.startswith('replay time:')]
 
 
-def test_replay_on_the_cluster_is_the_serial_run_and_reports_a_bad_bag(cluster, bags,
-                                                                      tmp_path):
+def test_replay_on_the_cluster_is_the_serial_run_and_a_bad_bag_reported(cluster, bags,
+                                                                        tmp_path):
     """Every bag a task on a worker; the good ones' outputs are the serial run's bytes."""
     address, client = cluster
     argv = [bags / 'a', bags / 'bad', bags / 'b']
@@ -72,6 +72,7 @@ def test_replay_on_the_cluster_is_the_serial_run_and_reports_a_bad_bag(cluster, 
     ran = [task for task in stream.data if task['key'].startswith('navprop-')]
     assert len(ran) == 3 and all(task['worker'].startswith('tcp://') for task in ran)
     assert f'3 bags on the Dask scheduler at {address}' in err
+    assert ('; dashboard http' in err) == has_bokeh()  # its pages need bokeh: no address without
     assert f'{bags / "bad"}: failed after' in err and '3 of 3 bags finished, 2 ok, 1 failed' in err
     assert f'navprop-replay: error: {bags / "bad"}: ' in err
     serial_status, serial_out, _ = _run(replay_main, [*argv, '--out', tmp_path / 'serial'])
