@@ -37,7 +37,7 @@ def _run(main, argv):
 
 @pytest.fixture(scope='module')
 def cluster():
-    """A small local cluster: 2 worker processes of one thread."""
+    """Start a small local cluster: 2 worker processes of one thread."""
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address='127.0.0.1:0') as local, Client(local) as client:
         yield local.scheduler_address, client
@@ -45,7 +45,7 @@ def cluster():
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """Two short simulated bags (fixes and an INS output) and a directory that is no bag."""
+    """Simulate two short bags (fixes, an INS output); make a directory that is no bag."""
     root = tmp_path_factory.mktemp('fleet')
     legs = {'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0,
                                      'duration_s': 150.0}]}}
