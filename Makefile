@@ -56,7 +56,7 @@ colcon: setup
 
 # null_subscriber.py is node_throughput's baseline process, not a benchmark; the soak runs
 # 30 simulated minutes in real time (SOAK_MINUTES=3 for a shorter one)
-BENCHES = node_throughput propagation replay_throughput soak allan outages
+BENCHES = node_throughput propagation replay_throughput soak allan outages fleet
 SOAK_MINUTES ?= 30
 bench: setup
 	for b in $(BENCHES); do $(PY) bench/$$b.py $$( [ $$b = soak ] && echo --minutes $(SOAK_MINUTES) ) \

@@ -91,7 +91,8 @@ def test_replay_on_the_cluster_is_the_serial_run_and_a_bad_bag_reported(cluster,
 def test_outages_on_the_cluster_are_the_serial_study(cluster, bags, tmp_path):
     """The rover's outage study on a worker: outages.csv and summary.txt as serial."""
     address, _ = cluster
-    argv = [ROVER, bags / 'bad', '--params', ROVER_PARAMS, '--remap', 'imu:=/imu/data_raw']
+    argv = [ROVER, bags / 'bad', '--params', ROVER_PARAMS, '--remap', 'imu:=/imu/data_raw',
+            '--every', 30]
     status, stdout, err = _run(outages_main, [*argv, '--out', tmp_path / 'dask',
                                               '--cluster', address])
     assert status == 2 and f'navprop-outages: error: {bags / "bad"}' in err
