@@ -7,7 +7,7 @@ converts these messages) and the bag readers (:mod:`navprop_ros.bags.bagio`,
 which check a bag's topics against it); neither imports the other.
 """
 
-__all__ = ['ROLES']
+__all__ = ['ROLES', 'NAVIGATOR_TYPES']
 
 #: input roles and their ROS message types
 ROLES = {
@@ -18,4 +18,12 @@ ROLES = {
     'odom': 'nav_msgs/msg/Odometry',
     'temperature': 'sensor_msgs/msg/Temperature',
     'fix': 'sensor_msgs/msg/NavSatFix',
+}
+
+#: the navigator role (the navigation stack's own position, for the consistency monitor):
+#: ``navigator.type`` to the ROS message type it takes (``auto``: whichever the topic has)
+NAVIGATOR_TYPES = {
+    'navsatfix': 'sensor_msgs/msg/NavSatFix',
+    'odometry': 'nav_msgs/msg/Odometry',
+    'pose': 'geometry_msgs/msg/PoseWithCovarianceStamped',
 }

@@ -33,6 +33,7 @@ from navprop_ros.messages.cdr import (encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_vector3_stamped_cdr)
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.core.engine.results import Snapshot
+from navprop_ros.core.statistics.consistency_window import VERDICTS, WindowVerdict
 from navprop_ros.messages.diagnostics import budget_status
 from navprop_ros.messages.msgconv import pose_covariance36, seconds_to_sec_nanosec
 from navprop_ros.pipeline.position import VehiclePosition
@@ -45,7 +46,7 @@ if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
     from matplotlib.figure import Figure
 
 __all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'SeriesRow', 'summary_text',
-           'summary_line', 'alert_intervals', 'plot_budget', 'PlotSettings']
+           'window_line', 'summary_line', 'alert_intervals', 'plot_budget', 'PlotSettings']
 
 #: one row of :class:`BudgetSeries`: ``(stamp_s, radius_m, bound_m, update_needed, groups,
 #: time_to_update_s)``
@@ -188,6 +189,8 @@ def summary_line(result: ReplayResult, series: BudgetSeries,
     if result.consistency is not None and result.consistency.epochs:
         parts.append(f'containment {100 * result.consistency.containment:.1f}% '
                      f'mean NEES {result.consistency.mean_nees:.2f}')
+    if result.window is not None:
+        parts.append(f'window {result.window.verdict}')
     if result.stopped:
         parts.append('TRUNCATED: ' + result.stopped)
     if result.interrupted:
@@ -269,6 +272,8 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
         lines.extend(_alert_lines(rows, t0))
     if result.consistency is not None:
         lines.append(result.consistency.describe())
+    if result.window is not None:
+        lines.append(window_line(result.window, result.verdicts))
     if result.stopped:
         lines.append('TRUNCATED: ' + result.stopped)
     if result.interrupted:
@@ -469,3 +474,17 @@ def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title:
     fig.tight_layout()
     fig.savefig(path)
     return fig
+
+
+def window_line(window: WindowVerdict, verdicts: dict[str, int]) -> str:
+    """Return the summary's line of the consistency window at the end (the node's verdict).
+
+    ``consistency window: <verdict> (...)``: the verdict, mean NEES,
+    containment, fixes and scale the node's ``/diagnostics`` would show after
+    the bag, its crew message, and how often each verdict was given.
+    """
+    counts = ', '.join(f'{name} {verdicts.get(name, 0)}' for name in VERDICTS)
+    return (f'consistency window: {window.verdict} (mean NEES {window.mean_nees:.3f}, '
+            f'containment {window.containment:.3f}, {window.epochs} of {window.window} fixes, '
+            f'scale {window.scale:.3f}): {window.describe()}; verdicts after each fix: '
+            f'{counts}')

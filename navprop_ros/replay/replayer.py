@@ -8,8 +8,8 @@ built by :mod:`navprop_ros.pipeline.build` as the node builds them) with the bag
 log time as the receive time,
 accounts for each message from the :class:`~navprop_ros.core.engine.results.FeedResult`
 it gets back, pairs reference fixes with the INS output
-(:mod:`navprop_ros.pipeline.reference`) and hands every snapshot to its sinks
-(the output writers of :mod:`navprop_ros.replay.outputs`).
+(the node's consistency monitor, :mod:`navprop_ros.pipeline.monitor`) and hands
+every snapshot to its sinks (the output writers of :mod:`navprop_ros.replay.outputs`).
 
 Consecutive CDR IMU messages are decoded and fed as arrays: the same numbers
 as one by one (test_replay checks), several times faster. Inputs without a
@@ -41,8 +41,11 @@ from navprop_ros.pipeline.routing import Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
 from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, evaluate
+from navprop_ros.core.statistics.consistency_window import WindowVerdict
 from navprop_ros.bags.errors import NoHeadingError
-from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
+from navprop_ros.messages.navigator import navigator_kind
+from navprop_ros.messages.roles import NAVIGATOR_TYPES
+from navprop_ros.pipeline.monitor import ConsistencyMonitor
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
            'ProgressLines']
@@ -88,6 +91,11 @@ class ReplayResult:
         The engine's counters.
     consistency : ConsistencyResult or None
         When the bag has a reference.
+    window : WindowVerdict or None
+        When the bag has a reference: the consistency window's verdict at the
+        end (what the node's ``/diagnostics`` would say).
+    verdicts : dict
+        With a reference: how often each verdict was given, one per innovation.
     stopped : str or None
         Where a truncated or corrupt bag stopped.
     interrupted : bool
@@ -112,6 +120,8 @@ class ReplayResult:
     snapshots: int = 0
     counters: dict[str, int] = field(default_factory=dict)
     consistency: ConsistencyResult | None = None
+    window: WindowVerdict | None = None
+    verdicts: dict[str, int] = field(default_factory=dict)
     stopped: str | None = None
     interrupted: bool = False
     line: str = ''
@@ -131,15 +141,18 @@ class BagInputs:
     by_topic : dict
         Topic in the bag to the roles it feeds.
     ins_topic : str
-        The INS output's topic.
+        The INS output's topic (the navigator: ``--remap navigator:=`` or ``ins:=``).
     with_reference : bool
         The bag has reference fixes and the INS output.
+    ins_kind : str or None
+        The INS output's ``navigator.type`` (with a reference).
     """
 
     topics: dict[str, str]
     by_topic: dict[str, list[str]]
     ins_topic: str
     with_reference: bool
+    ins_kind: str | None = None
 
     @property
     def read_topics(self) -> set[str]:
@@ -171,13 +184,17 @@ def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
     topics = role_topics(roles, remaps)
     check_roles(bag, topics, remapped=set(remaps) & set(roles))
     _check_heading(bag, topics, params['heading.source'])
-    ins_topic = remaps.get('ins', EXTRA_NAMES['ins'])
+    ins_topic = remaps.get('navigator', remaps.get('ins', EXTRA_NAMES['ins']))
     with_reference = ins_topic in bag.topics and topics['fix'] in bag.topics
+    kind = None
     if with_reference:
-        check_roles(bag, {'ins': ins_topic}, remapped=(),
-                    expected={'ins': 'sensor_msgs/msg/NavSatFix'})
+        chosen = params.get('navigator.type', 'auto')
+        accepted = '|'.join(NAVIGATOR_TYPES.values()) if chosen == 'auto' \
+            else NAVIGATOR_TYPES[chosen]
+        check_roles(bag, {'ins': ins_topic}, remapped=(), expected={'ins': accepted})
+        kind = navigator_kind(bag.topics[ins_topic].msgtype)
     return BagInputs(topics=topics, by_topic=roles_by_topic(topics, bag.topics),
-                     ins_topic=ins_topic, with_reference=with_reference)
+                     ins_topic=ins_topic, with_reference=with_reference, ins_kind=kind)
 
 
 class ProgressLines:
@@ -255,8 +272,9 @@ class Replayer:
         self.read = self.processed = self.reference_read = 0
         self.rejected: Counter[str] = Counter()
         self.fix_times: list[float] = []
-        self.fixes: list[tuple[FixRecord, Snapshot | None]] = []
-        self.ins = InsTrack()
+        #: the node's consistency monitor, fed the bag's INS output as the navigator
+        self.monitor = ConsistencyMonitor(self.params, self.inputs.ins_kind,
+                                          use_header=self.router.use_header, keep_all=True)
         self.last_snap: Snapshot | None = None
         by_topic = self.inputs.by_topic
         self.imu_topic = self.inputs.topics['imu']
@@ -293,7 +311,7 @@ class Replayer:
     def _handle(self, topic: str, t_ns: int, msg: object) -> list[Snapshot]:
         """Feed one message to each role its topic has; return the snapshots."""
         if topic == self.inputs.ins_topic and topic not in self.inputs.by_topic:
-            self.ins.add(t_ns, msg)
+            self.monitor.take_navigator(msg, t_ns * 1e-9)
             self.reference_read += 1
             return []
         receive = t_ns * 1e-9
@@ -303,18 +321,15 @@ class Replayer:
             fed = self._feed(role, msg, receive)
             self._account(fed, 1)
             if fed.accepted and role == 'fix':
-                self._on_fix(msg, receive, was_started,
-                             fed.snapshots[-1] if fed.snapshots else
-                             (out[-1] if out else self.last_snap))
+                self._on_fix(msg, receive, was_started)
             out += fed.snapshots
         return out
 
-    def _on_fix(self, msg: object, receive: float, was_started: bool, pre: Snapshot | None) -> None:
-        """Record an accepted fix, with the budget just before it when there is a reference."""
+    def _on_fix(self, msg: object, receive: float, was_started: bool) -> None:
+        """Record an accepted fix; with a reference, give it to the monitor with its prior."""
         self.fix_times.append(receive)
         if was_started and self.inputs.with_reference:
-            self.fixes.append((fix_record(msg, receive, self.engine.config.fix_default_sigma_m),
-                               pre))
+            self.monitor.take_fix(msg, receive, self.engine.fix_prior)
 
     def _interleave(self, topic: str, msg: object) -> None:
         for role in self.inputs.by_topic[topic]:
@@ -454,29 +469,29 @@ class Replayer:
 
     # -- results -----------------------------------------------------------------------
     def epochs(self) -> list[Epoch]:
-        """Pair each fix with the INS output at its time and the budget just before it."""
-        out = []
-        period = 1.0 / self.params['publish_rate_hz']
-        for fix, snap in self.fixes:
-            if snap is None or fix.stamp_s - snap.stamp_s > period + 1e-6:
-                continue
-            error = self.ins.error_at(fix)
-            if error is not None:
-                out.append(Epoch(fix.stamp_s, error, snap.cov_pos[:2, :2] + fix.cov_m2[:2, :2]))
-        return out
+        """Return each fix's innovation against the INS output (the monitor's).
+
+        The INS output at the fix's stamp (interpolated as the node's monitor
+        does) minus the fix, with the budget's covariance at that stamp before
+        the fix plus the fix's.
+        """
+        return self.monitor.epochs()
 
     def result(self, bag_path: Path, out_dir: Path, snapshots: int, *,
                interrupted: bool) -> ReplayResult:
         """Return the accounting (``line`` is left to the caller)."""
         stopped = self.bag.stopped
         latitude = '' if self.last_snap is None else latitude_text(self.last_snap.linearisation)
+        reference = self.inputs.with_reference
         consistency = evaluate(self.epochs(), self.params['alert.probability']) \
-            if self.inputs.with_reference else None
+            if reference else None
         return ReplayResult(bag=str(bag_path), out_dir=str(out_dir), read=self.read,
                             processed=self.processed, rejected=Counter(self.rejected),
                             snapshots=snapshots,
                             counters=dict(sorted(self.engine.counters.items())),
                             consistency=consistency,
+                            window=self.monitor.verdict() if reference else None,
+                            verdicts=dict(self.monitor.verdicts) if reference else {},
                             stopped=None if stopped is None else stopped.describe(),
                             interrupted=interrupted, reference_read=self.reference_read,
                             model=self.params['model'], latitude=latitude)

@@ -138,6 +138,10 @@ class BudgetEngine(ImuBatchPath):
         horizontal_radius(np.eye(2), config.alert.probability)
         self.limits = ImuLimits(max_rate_rps=config.imu_max_rate_rps,
                                 max_force_mps2=config.imu_max_force_mps2)
+        #: the last accepted fix's stamp and the position covariance (ENU, m^2) at that
+        #: stamp before the fix was applied (the consistency monitor's prediction); None
+        #: when that fix found no budget (before alignment)
+        self.fix_prior: tuple[float, NDArray[np.float64]] | None = None
         self._clear()
 
     def _clear(self) -> None:
@@ -278,6 +282,7 @@ class BudgetEngine(ImuBatchPath):
         """
         out = ResultBuilder()
         config = self.config
+        self.fix_prior = None
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
         if cov is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
@@ -295,6 +300,7 @@ class BudgetEngine(ImuBatchPath):
                 cov = floored
             self._step_to(stamp)  # checks the steps before
             assert self._model is not None
+            self.fix_prior = (stamp, self._model.position_covariance().copy())
             self._model.reset_position(cov, mode=self.config.fix_mode)
             self.grid.update_time = stamp
             self.latch.updated()

@@ -310,13 +310,31 @@ _NODE = (
                 description='frame_id of ~/covariance (ENU)'),
 )
 
+#: the consistency monitor (set at start only: its window holds the evidence)
+_MONITOR = (
+    Declaration(name='navigator.type', kind='str', default='auto',
+                choices=('auto', 'navsatfix', 'odometry', 'pose'),
+                description="message type of the navigator input: 'auto' (the topic's, "
+                            "from the ROS graph), 'navsatfix', 'odometry' or 'pose'"),
+    Declaration(name='navigator.tolerance_s', kind='float', default=0.5, unit='s',
+                low=0.001, high=60.0,
+                description='navigator messages this close before and after a fix give its '
+                            'position there; else the fix is not compared'),
+    Declaration(name='consistency.window', kind='int', default=20, low=2, high=1000,
+                description='fixes in the consistency window (mean NEES against chi-square, '
+                            '2N dof)'),
+    Declaration(name='consistency.inflate', kind='bool', default=False,
+                description='multiply the published radius, bound and covariance by '
+                            'max(1, consistency.scale)'),
+)
+
 #: every parameter, in the order of the README table and the node's declarations
 DECLARATIONS: tuple[Declaration, ...] = (
     (Declaration(name='model', kind='str', default='full', choices=('report', 'full'),
                  description="error model: 'full' (the error-state model: WGS-84, earth "
                              "rate, Coriolis, transport rate) or 'report' (the report's "
                              "Table 1 as printed)"),)
-    + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE)
+    + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE + _MONITOR)
 
 _BY_NAME = {d.name: d for d in DECLARATIONS}
 
