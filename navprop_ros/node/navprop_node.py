@@ -62,6 +62,7 @@ from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_di
 from navprop_ros.messages.diagnostics import budget_status, latitude_text
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.messages.msgconv import pose_covariance36, time_msg
+from navprop_ros.node.consistency import MONITOR_PARAMETERS, NavigatorLink, ROLE as NAVIGATOR
 from navprop_ros.node.descriptors import as_declared, DECLARED, descriptor, plain
 from navprop_ros.node.health import Health
 from navprop_ros.node.intake import InputGroup, Intake, REORDER_S
@@ -249,6 +250,11 @@ class NavpropNode(Node):
             REORDER_S, self._on_kick, autostart=False,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._build()
+        #: the consistency monitor and its navigator input (node/consistency.py)
+        self.navigator = NavigatorLink(
+            self, self.values, use_header=self.router.use_header,
+            subscribe=self._subscribe_navigator, log=self.log,
+            changed=lambda: self.navigator.judge_alert(self.engine, self.values))
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -282,6 +288,14 @@ class NavpropNode(Node):
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         candidate = self._current_values()
         candidate.update({p.name: plain(p.value) for p in parameters})
+        fixed = sorted(p.name for p in parameters if p.name in MONITOR_PARAMETERS
+                       and plain(p.value) != self.values[p.name])
+        if fixed:
+            reason = (f'{", ".join(fixed)}: set at start only (the consistency window holds '
+                      'the evidence of the budget; turning consistency.inflate off would '
+                      'shrink an inflated budget)')
+            self.log.warn(f'parameter change rejected: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
         try:
             check_real_time(params_mod.validate(candidate))
         except ConfigError as exc:
@@ -297,6 +311,7 @@ class NavpropNode(Node):
         if names <= _NODE_ONLY | _ALERT_ONLY:
             if names & _ALERT_ONLY:
                 self.engine.set_alert(params_mod.alert_config(self.values))
+                self.navigator.judge_alert(self.engine, self.values)
             self.log.info(f'parameters changed ({", ".join(sorted(names))}): budget kept')
             return
         old_engine, old_snapshot = self.engine, self.last_snapshot
@@ -347,6 +362,22 @@ class NavpropNode(Node):
         self._stale: dict[str, str] = {}
         self._log_marks: dict[str, float] = {}
         self._health = Health(clock_s=self._now_s())
+        if hasattr(self, 'navigator'):  # a rebuilt engine judges at the current inflation
+            self.navigator.judge_alert(self.engine, self.values)
+            if self.navigator.subscription is not None:
+                self._intake.subs.append((NAVIGATOR, self.navigator.subscription))
+
+    def _subscribe_navigator(self, msg_type: type) -> Subscription:
+        """Subscribe the navigator input, taken with the other inputs (node/consistency.py)."""
+        qos = _SENSOR_INPUT if self.values['input_qos'] == 'sensor_data' else _RELIABLE_INPUT
+        events = SubscriptionEventCallbacks(use_default_callbacks=False,
+                                            message_lost=self._lost_callback(NAVIGATOR))
+        sub = self.create_subscription(msg_type, NAVIGATOR,
+                                       self._callback(NAVIGATOR),  # type: ignore[arg-type]
+                                       qos, event_callbacks=events,
+                                       callback_group=self._inputs_group)
+        self._intake.subs.append((NAVIGATOR, sub))
+        return sub
 
     # -- inputs -----------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -471,6 +502,8 @@ class NavpropNode(Node):
             self.last_receive[role] = now
             self.last_receive_wall[role] = time.monotonic()
             self.position.take(role, msg)
+            if role == 'fix':
+                self.navigator.on_fix(msg, now, self.engine)
         self._report(result, started)
 
     def feed_run(self, run: ImuRun) -> None:
@@ -549,6 +582,10 @@ class NavpropNode(Node):
 
     def handle_one(self, role: str, msg: Any) -> None:
         """Handle one input; a serialised IMU message is deserialised first."""
+        if role == NAVIGATOR:  # the consistency monitor's input, not the engine's
+            self.received[role] += 1
+            self.navigator.take(msg, self._now_s())
+            return
         if role == 'imu' and self._imu_raw:
             try:
                 msg = deserialize_message(msg, Imu)
@@ -605,6 +642,7 @@ class NavpropNode(Node):
     # -- outputs ----------------------------------------------------------------------
     def _publish(self, snapshot: Snapshot) -> TimeMsg:
         """Publish the budget outputs of ``snapshot``; return its stamp (for /diagnostics)."""
+        snapshot = self.navigator.publishable(snapshot)  # consistency.inflate
         self.last_snapshot = snapshot
         self._health.published(snapshot.stamp_s)
         if 'internal_error' in snapshot.flags:
@@ -665,6 +703,9 @@ class NavpropNode(Node):
         counters.update(self._health.counters())
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
                                                 self._input_lag_s(), self._now_s())
+        monitor_conditions, monitor_values = self.navigator.diagnostics()
+        conditions += monitor_conditions
+        extra += monitor_values
         status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
@@ -693,6 +734,7 @@ class NavpropNode(Node):
                     'speed': self.values['speed_timeout_s'],
                     'twist': self.values['speed_timeout_s'],
                     'odom': self.values['speed_timeout_s']}
+        self.navigator.poll()
         stale: dict[str, str] = {}
         for role in self.router.roles():
             if role not in timeouts:

@@ -30,12 +30,14 @@ full, else 1): never smaller than the budget itself.
 import bisect
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from navprop_ros.core.engine.config import AlertConfig
+from navprop_ros.core.engine.results import Snapshot
 from navprop_ros.core.frames.geodesy import ecef_m, enu_offset, mat_ne
 from navprop_ros.core.statistics.consistency import Epoch
 from navprop_ros.core.statistics.consistency_window import (ConsistencyWindow, Innovation,
@@ -44,11 +46,16 @@ from navprop_ros.messages.diagnostics import ERROR, WARN
 from navprop_ros.messages.navigator import GEODETIC, navigator_sample, NavigatorSample
 from navprop_ros.pipeline.reference import fix_record, FixRecord
 
-__all__ = ['ConsistencyMonitor', 'NavigatorTrack', 'HISTORY_S', 'MAX_PENDING', 'EXACT_S',
-           'MONITOR_PARAMETERS']
+__all__ = ['ConsistencyMonitor', 'NavigatorTrack', 'HISTORY_S', 'MAX_SAMPLES', 'MAX_PENDING',
+           'EXACT_S',
+           'MONITOR_PARAMETERS', 'inflated', 'inflated_alert']
 
-#: navigator messages are kept this long behind the newest one (beyond the tolerance), s
-HISTORY_S = 60.0
+#: navigator messages are kept this long behind the newest one (beyond the tolerance), s:
+#: a fix may be handled well after the navigator messages of its time (the node's inputs
+#: wait for the reorder timer; a sim clock at 60x makes a second of delay a minute)
+HISTORY_S = 600.0
+#: navigator messages kept at most (100 Hz for 200 s)
+MAX_SAMPLES = 20_000
 #: fixes waiting for a navigator message after their stamp, at most (the oldest is refused)
 MAX_PENDING = 16
 #: a navigator message this close to a fix's stamp is its position alone, s
@@ -81,12 +88,20 @@ class NavigatorTrack:
         """Return the newest stamp kept (-inf when empty), s."""
         return self._stamps[-1] if self._stamps else -math.inf
 
+    def clear(self) -> None:
+        """Forget every sample."""
+        self._stamps.clear()
+        self._samples.clear()
+
     def add(self, sample: NavigatorSample) -> None:
         """Keep a sample in stamp order; drop those older than :data:`HISTORY_S` behind."""
+        if sample.stamp_s < self.newest_s - HISTORY_S:
+            self.clear()  # the clock went back (a bag loop): the old track is of no use
         k = bisect.bisect_right(self._stamps, sample.stamp_s)
         self._stamps.insert(k, sample.stamp_s)
         self._samples.insert(k, sample)
-        old = bisect.bisect_left(self._stamps, self._stamps[-1] - HISTORY_S - self.tolerance_s)
+        horizon = self._stamps[-1] - HISTORY_S - self.tolerance_s
+        old = max(bisect.bisect_left(self._stamps, horizon), len(self._stamps) - MAX_SAMPLES)
         if old >= 64 or (old and 2 * old >= len(self._stamps)):
             del self._stamps[:old]
             del self._samples[:old]
@@ -299,3 +314,29 @@ class ConsistencyMonitor:
                 ('consistency.epochs', str(verdict.epochs)),
                 ('consistency.scale', f'{verdict.scale:.3f}'),
                 ('consistency.inflation', f'{self.inflation():.3f}')]
+
+
+def inflated(snapshot: Snapshot, factor: float) -> Snapshot:
+    """Return the snapshot with its radius, bound, terms and position covariance scaled.
+
+    The radius, the bound and each term's 1-sigma by ``factor``, the position
+    covariance by its square (``factor`` >= 1: never smaller); the forecast
+    and the alert come from the engine judged at :func:`inflated_alert`.
+    """
+    if factor <= 1.0:
+        return snapshot
+    return replace(snapshot, cov_pos=snapshot.cov_pos * factor * factor,
+                   radius_m=snapshot.radius_m * factor, bound_m=snapshot.bound_m * factor,
+                   terms={k: v * factor for k, v in snapshot.terms.items()})
+
+
+def inflated_alert(alert: AlertConfig, factor: float) -> AlertConfig:
+    """Return the alert settings under which the engine's radius reaches the threshold.
+
+    A radius ``factor`` times the engine's reaches ``threshold_m`` when the
+    engine's reaches ``threshold_m / factor``: so the forecast and
+    ``update_needed`` hold the inflated budget.
+    """
+    if factor <= 1.0:
+        return alert
+    return replace(alert, threshold_m=alert.threshold_m / factor)
