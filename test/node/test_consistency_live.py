@@ -84,7 +84,7 @@ def parameter_file(path: Path, scenario, factor: float) -> Path:
 
 @pytest.fixture(scope='module')
 def held_out_bag(tmp_path_factory):
-    """The held-out run as a bag."""
+    """Return the held-out run as a bag."""
     path = tmp_path_factory.mktemp('consistency') / 'held_out'
     simulate(held_out_scenario(), path)
     return path
