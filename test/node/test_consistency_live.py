@@ -14,7 +14,6 @@ predicted size. The offline replay of the same bag prints the same final
 window (one implementation).
 """
 
-import math
 import os
 import re
 import subprocess
@@ -30,13 +29,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.replay.live_demo import stop_node
-from navprop_ros.sim.simulate import load_scenario, simulate
+from navprop_ros.sim.simulate import simulate
+
+from consistency_support import held_out_scenario, parameter_file
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
 RATE = 60.0  # 30 min of bag in 30 s
-SEED = 2027
 
 
 def _command(name: str) -> list[str]:
@@ -45,41 +44,6 @@ def _command(name: str) -> list[str]:
         return [str(exe)]
     module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.cli.replay'}
     return [sys.executable, '-m', module[name]]
-
-
-def held_out_scenario(seed: int = SEED, imu_hz: float = 5.0):
-    """Return the 30-minute run: two legs and a turn, fixes every 30 s, no outage."""
-    return load_scenario(SHORT, {
-        'seed': seed, 'rates': {'imu_hz': imu_hz},
-        'fixes': {'period_s': 30.0, 'outages': []},
-        'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 900.0},
-                                {'heading_deg': 120.0, 'speed_kt': 60.0,
-                                 'duration_s': 870.0}]}})
-
-
-def parameter_file(path: Path, scenario, factor: float) -> Path:
-    """Write the parameters that describe the scenario's IMU, every 1-sigma times ``factor``.
-
-    The scenario's random constants are the node's defaults; its white noise
-    (per sample at the IMU rate) is the angle and velocity random walks.
-    """
-    arw = scenario.imu.gyro_noise_rps / math.sqrt(scenario.rates.imu_hz) * 180 / math.pi * 60
-    vrw = scenario.imu.accel_noise_mps2 / math.sqrt(scenario.rates.imu_hz) * 60
-
-    def three(value):
-        return f'[{value * factor!r}, {value * factor!r}, {value * factor!r}]'
-
-    path.write_text(
-        'navprop:\n  ros__parameters:\n    model: full\n'
-        f'    position: {{latitude_deg: {scenario.start.lat_deg}}}\n'
-        '    sources:\n'
-        f'      angle_random_walk_deg_per_sqrt_h: {three(arw)}\n'
-        f'      velocity_random_walk_mps_per_sqrt_h: {three(vrw)}\n'
-        f'      misalignment_arcsec: {three(30.0)}\n'
-        f'      accel_bias_ug: {three(50.0)}\n'
-        f'      accel_scale_factor_ppm: {three(60.0)}\n'
-        f'      gyro_bias_dph: {three(0.01)}\n')
-    return path
 
 
 @pytest.fixture(scope='module')
