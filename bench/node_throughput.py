@@ -22,6 +22,14 @@ the node's publish latency over the ticks of the 1-kHz phase, from taking the
 message that completes a tick to having published its budget outputs (the
 ``/diagnostics`` that follows is outside the figure), as its ``/diagnostics``
 report it).
+
+``--navigator`` measures the consistency monitor instead: 1-kHz phases into
+the node, without and with the navigator, alternated twice, all with a fix
+every second of message time, the ones with it also with a ``navigator``
+(``sensor_msgs/msg/NavSatFix``, 10 Hz of message time, its type taken from
+the graph). The last line is then
+``navigator_cpu_ratio=R fixes=F innovations=I model=M`` (``R``: CPU with the
+navigator over CPU without; target below 1.05).
 """
 
 import argparse
@@ -35,7 +43,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix
 from std_msgs.msg import Float64
 
 HERE = Path(__file__).resolve().parent
@@ -114,8 +122,19 @@ def _start_subscriber(kind: str, env: dict, overrides: dict,
                             env=env)
 
 
+def _navsatfix(stamp_ns: int, lat_deg: float) -> NavSatFix:
+    msg = NavSatFix()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    msg.status.status = 0
+    msg.latitude, msg.longitude = lat_deg, 7.0
+    msg.position_covariance = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+    return msg
+
+
 def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: dict,
-           overrides: dict, baseline: bool = False) -> dict:
+           overrides: dict, baseline: bool = False, fix_pub=None, nav_pub=None) -> dict:
+    """Run one phase; ``fix_pub``: a fix every 1000 IMU messages, ``nav_pub``: INS at 10 Hz."""
     proc = _start_subscriber(kind, env, overrides, baseline)
     imu_pub, heading_pub, speed_pub = pubs
     deadline = time.monotonic() + 20
@@ -136,6 +155,10 @@ def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: di
         if sent % 20 == 0:
             heading_pub.publish(Float64(data=50.0))
             speed_pub.publish(Float64(data=41.0))
+        if nav_pub is not None and sent % 100 == 0:
+            nav_pub.publish(_navsatfix(stamp_ns, 45.0 + 1e-6 * (sent // 100)))
+        if fix_pub is not None and sent % 1000 == 500:
+            fix_pub.publish(_navsatfix(stamp_ns, 45.0))
         sent += 1
         if rate_hz:
             next_t += 1.0 / rate_hz
@@ -153,6 +176,35 @@ def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: di
     return {'sent': sent, 'elapsed': elapsed, 'cpu': cpu, 'received': received, 'proc': proc}
 
 
+def _navigator_runs(node, pubs, args, env: dict, overrides: dict, counts: dict,
+                    model: str) -> None:
+    """Run the ``--navigator`` phases (without, with a navigator) and print their ratio."""
+    fix_pub = node.create_publisher(NavSatFix, 'fix', QOS)
+    nav_pub = node.create_publisher(NavSatFix, 'navigator', QOS)
+    results: dict[str, dict] = {}
+    # alternated twice (without, with, without, with): a load that drifts falls on both
+    for label in ('without', 'with') * 2:
+        counts.clear()
+        r = _phase(node, pubs, 'node', args.seconds, 1000.0, env, overrides,
+                   fix_pub=fix_pub, nav_pub=nav_pub if label == 'with' else None)
+        r.update(received=counts.get('imu', 0), fixes=counts.get('fix', 0),
+                 innovations=counts.get('innovations', 0))
+        if label in results:
+            r = {key: value + results[label][key] for key, value in r.items()
+                 if key != 'proc'}
+        results[label] = r
+        print(f'1kHz node {label} navigator: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, '
+              f'processed {r["received"]:7d}, fixes {r["fixes"]}, innovations '
+              f'{r["innovations"]}, CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core',
+              flush=True)
+    without, with_ = results['without'], results['with']
+    ratio = (with_['cpu'] / with_['elapsed']) / (without['cpu'] / without['elapsed'])
+    print(f'node: model {model}; load average {" ".join(f"{x:.2f}" for x in os.getloadavg())}')
+    print(f'CPU ratio with/without navigator at 1 kHz: {ratio:.3f} (target < 1.05)')
+    print(f'navigator_cpu_ratio={ratio:.3f} fixes={with_["fixes"]} '
+          f'innovations={with_["innovations"]} model={model}', flush=True)
+
+
 def main() -> int:
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -164,6 +216,9 @@ def main() -> int:
     parser.add_argument('--all-sources', action='store_true', help='the same as --sources all')
     parser.add_argument('--baseline-deserialize', action='store_true',
                         help='the old IMU path: deserialised by rclpy, one by one')
+    parser.add_argument('--navigator', action='store_true',
+                        help='the consistency monitor: 1 kHz with fixes, without and with '
+                             'a navigator input')
     args = parser.parse_args()
     from navprop_ros.core.sensors.parameters import default_of
     model = args.model or default_of('model')
@@ -184,6 +239,10 @@ def main() -> int:
             for kv in status.values:
                 if kv.key == 'count.imu.accepted':
                     counts['imu'] = int(kv.value)
+                elif kv.key == 'count.fix.accepted':
+                    counts['fix'] = int(kv.value)
+                elif kv.key == 'count.consistency.accepted':
+                    counts['innovations'] = int(kv.value)
                 elif kv.key in ('latency.p50_ms', 'latency.p99_ms', 'latency.max_ms'):
                     counts[kv.key] = float(kv.value)
 
@@ -195,6 +254,13 @@ def main() -> int:
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
 
+    if args.navigator:
+        _navigator_runs(node, pubs, args, env, overrides, counts, model)
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 0
     results = {}
     for label, rate in (('1kHz', 1000.0), ('blast', None)):
         for kind in ('null', 'node'):

@@ -27,7 +27,8 @@ from navprop_ros.node.rclpy_private import RclpyAccess, Taken
 from navprop_ros.pipeline.imu_run import ImuRun
 from navprop_ros.pipeline.routing import Router
 
-__all__ = ['BATCH_MAX', 'BATCH_S', 'REORDER_S', 'HEADERLESS', 'InputGroup', 'Feeder', 'Intake']
+__all__ = ['BATCH_MAX', 'BATCH_S', 'REORDER_S', 'HEADERLESS', 'BESIDE', 'InputGroup', 'Feeder',
+           'Intake']
 
 #: one callback takes at most this many queued inputs of each subscription ...
 BATCH_MAX = 200
@@ -38,6 +39,9 @@ BATCH_S = 0.05
 REORDER_S = 0.03
 #: the headerless inputs, taken at the IMU clock: they can ride in a batch of IMU messages
 HEADERLESS = ('heading', 'speed')
+#: inputs that do not feed the engine (the consistency monitor's navigator): handled where
+#: they come without ending the IMU run around them (the monitor orders them by stamp)
+BESIDE = ('navigator',)
 
 
 class InputGroup(CallbackGroup):
@@ -143,6 +147,8 @@ class Intake:
             item_role, item = heapq.heappop(pending)[3:]
             if item_role == 'imu' and batch_imu:
                 run.add(item)
+            elif item_role in BESIDE:
+                feeder.handle_one(item_role, item)
             elif len(run) and item_role in HEADERLESS and math.isfinite(engine.now):
                 run.interleave(router, item_role, item)
             else:

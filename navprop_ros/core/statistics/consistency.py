@@ -17,13 +17,15 @@ plus the fix's own covariance (the reference is noisy too). Two statistics:
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from navprop_ros.core.statistics.probability import horizontal_radius
 
-__all__ = ['Epoch', 'ConsistencyResult', 'ErrorStatistics', 'error_statistics', 'evaluate']
+__all__ = ['Epoch', 'ConsistencyResult', 'ErrorStatistics', 'error_statistics', 'evaluate',
+           'nees_interval', 'chi2_even_cdf']
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,50 @@ def error_statistics(error_en: NDArray[np.float64], cov: NDArray[np.float64],
                            nees=nees.reshape(shape))
 
 
+def chi2_even_cdf(x: float, dof: int) -> float:
+    """Return the chi-square distribution function at ``x`` for an even ``dof``.
+
+    For ``dof = 2N`` it is the Erlang distribution,
+    ``1 - exp(-x/2) sum_{k<N} (x/2)^k / k!``, summed in logarithms (any
+    ``N`` up to millions, no overflow).
+    """
+    if dof <= 0 or dof % 2:
+        raise ValueError(f'dof must be even and positive, got {dof}')
+    if x <= 0.0:
+        return 0.0
+    half = x / 2.0
+    log_half = math.log(half)
+    logs = [k * log_half - half - math.lgamma(k + 1.0) for k in range(dof // 2)]
+    top = max(logs)
+    upper = math.exp(top) * math.fsum(math.exp(v - top) for v in logs)
+    return max(0.0, 1.0 - upper)
+
+
+def _chi2_even_ppf(q: float, dof: int) -> float:
+    """Return the ``q`` quantile of chi-square with an even ``dof`` (bisection, 1e-13)."""
+    lo, hi = 0.0, float(dof) + 20.0 * math.sqrt(2.0 * dof) + 50.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if chi2_even_cdf(mid, dof) < q:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+@lru_cache(maxsize=64)
+def nees_interval(n: int) -> tuple[float, float]:
+    """Return the 95 % interval of the mean NEES of ``n`` consistent 2-D errors.
+
+    ``chi2.ppf([0.025, 0.975], 2n) / n``, from the closed form of an even
+    number of degrees of freedom: no scipy import (seconds of CPU) in the live
+    node's first full window.
+    """
+    return _chi2_even_ppf(0.025, 2 * n) / n, _chi2_even_ppf(0.975, 2 * n) / n
+
+
 def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
     """Return containment and NEES statistics of the epochs."""
     n = len(epochs)
@@ -143,8 +189,5 @@ def evaluate(epochs: list[Epoch], probability: float) -> ConsistencyResult:
     stats = error_statistics(np.stack([epoch.error_en for epoch in epochs]),
                              np.stack([epoch.cov_pred for epoch in epochs]), probability)
     inside = int(np.count_nonzero(stats.inside))
-    # scipy.stats takes seconds to import: only the tools that evaluate epochs pay for it
-    from scipy.stats import chi2  # type: ignore[import-untyped]
-    lo, hi = chi2.ppf([0.025, 0.975], 2 * n) / n
     return ConsistencyResult(n, probability, inside, float(np.mean(stats.nees)),
-                             (float(lo), float(hi)))
+                             nees_interval(n))

@@ -13,7 +13,9 @@ outage test).
 
 The *window* is the last ``N`` (``consistency.window``) innovations. Its mean
 NEES, for a budget that describes the errors, is ``chi2(2N) / N`` (2 degrees
-of freedom per fix), so the verdict is:
+of freedom per fix; its interval, ``scipy.stats.chi2.ppf`` to 1e-12, from the
+closed form of :func:`~navprop_ros.core.statistics.consistency.nees_interval`),
+so the verdict is:
 
 - ``unknown``: fewer than ``N`` innovations so far (or no navigator);
 - ``optimistic``: the mean NEES above ``chi2.ppf(0.975, 2N) / N`` (the errors
@@ -35,12 +37,11 @@ predicted size.
 import math
 from collections import deque
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
-from navprop_ros.core.statistics.consistency import error_statistics
+from navprop_ros.core.statistics.consistency import error_statistics, nees_interval
 
 __all__ = ['Innovation', 'WindowVerdict', 'ConsistencyWindow', 'nees_interval', 'radius_scale',
            'VERDICTS', 'SCALE_MAX']
@@ -127,15 +128,6 @@ class WindowVerdict:
         return (f'budget consistent: mean NEES {self.mean_nees:.2f} within '
                 f'[{self.interval[0]:.2f}, {self.interval[1]:.2f}] over the last '
                 f'{self.epochs} fixes')
-
-
-@lru_cache(maxsize=64)
-def nees_interval(n: int) -> tuple[float, float]:
-    """Return the 95 % interval of the mean NEES of ``n`` consistent 2-D innovations."""
-    # scipy.stats takes seconds to import: paid at the first full window only
-    from scipy.stats import chi2  # type: ignore[import-untyped]
-    lo, hi = chi2.ppf([0.025, 0.975], 2 * n) / n
-    return float(lo), float(hi)
 
 
 def _mean_nees(errors: NDArray[np.float64], p: NDArray[np.float64], r: NDArray[np.float64],

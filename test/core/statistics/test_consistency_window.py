@@ -45,6 +45,8 @@ def test_interval_is_the_closed_form_chi_square_95_percent(n):
     assert chi2_cdf_even(n * lo, 2 * n) == pytest.approx(0.025, abs=1e-9)
     assert chi2_cdf_even(n * hi, 2 * n) == pytest.approx(0.975, abs=1e-9)
     assert lo < 2.0 < hi
+    from scipy.stats import chi2
+    assert (lo, hi) == pytest.approx(tuple(chi2.ppf([0.025, 0.975], 2 * n) / n), rel=1e-10)
 
 
 @pytest.mark.parametrize('nees, verdict', [
