@@ -68,3 +68,9 @@ navprop:
     time_source: header
     input_qos: sensor_data
     frame_id: map
+    navigator:
+      type: auto           # auto: the type of the navigator topic from the ROS graph
+      tolerance_s: 0.5
+    consistency:
+      window: 20
+      inflate: false       # true: publish the budget times max(1, consistency.scale)
