@@ -1,6 +1,6 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""False alarms of the consistency window: 20 seeds with the right parameters.
+"""False alarms of the consistency window (20 seeds), pessimistic and unknown verdicts.
 
 Each seed is a 30-minute simulated run (fixes every 30 s, each segment from
 an independent strapdown navigator) replayed with the parameters that
@@ -59,3 +59,32 @@ def test_at_most_five_percent_of_windows_optimistic_with_the_right_parameters(tm
     assert sum(m > hi for m in disjoint) <= 0.05 * len(disjoint), disjoint
     # and the windows are no pessimistic verdicts in disguise: most are consistent
     assert verdicts['consistent'] >= 0.85 * judged, verdicts
+
+
+def _final_window(tmp_path, name: str, factor: float, extra: str = ''):
+    scenario = held_out_scenario(imu_hz=1.0, aiding_hz=1.0)
+    bag = tmp_path / 'held_out'
+    if not bag.exists():
+        simulate(scenario, bag)
+    params = load_params(parameter_file(tmp_path / f'{name}.yaml', scenario, factor,
+                                        '    publish_rate_hz: 0.1\n' + extra))
+    with Bag(bag) as opened:
+        replayer = Replayer(opened, tool_pipeline(params), {}, [])
+        assert replayer.run()
+        return replayer.result(bag, tmp_path / 'o', 0, interrupted=False)
+
+
+def test_pessimistic_with_four_times_every_sigma_and_unknown_with_too_few_fixes(tmp_path):
+    """The held-out run: every 1-sigma 4x is pessimistic; a 100-fix window stays unknown."""
+    result = _final_window(tmp_path, 'four', 4.0)
+    window = result.window
+    assert window is not None and window.verdict == 'pessimistic', window
+    assert window.mean_nees < nees_interval(20)[0]
+    assert 0.15 < window.scale < 0.4, window  # the errors a quarter of the budget's size
+    assert window.containment == 1.0
+    assert 'budget pessimistic: the errors are 0.' in window.describe()
+    assert result.verdicts.get('optimistic', 0) == 0
+    result = _final_window(tmp_path, 'long', 1.0, '    consistency: {window: 100}\n')
+    assert result.window.verdict == 'unknown' and result.window.epochs == 59
+    assert result.verdicts == {'unknown': 59}
+    assert 'consistency unknown: 59 of 100 fixes' in result.window.describe()
