@@ -15,10 +15,10 @@ from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.imu_read import read_imu
 from navprop_ros.bags.output_dirs import claim_output_dir
 from navprop_ros.cli.common import (add_overwrite, add_remap, error_status, EXIT_STATUSES,
-                                    parse_tool_args, tool_parser)
-from navprop_ros.errors import ToolError
-from navprop_ros.evaluation.allan import (analyse, cut_interval, plot, table, write_csv,
-                                          write_kalibr, write_params)
+                                    input_paths, parse_tool_args, tool_parser)
+from navprop_ros.errors import OutputPathError, ToolError
+from navprop_ros.evaluation.allan import (AllanResult, analyse, cut_interval, plot, table,
+                                          write_csv, write_kalibr, write_params)
 
 __all__ = ['main', 'main_exit']
 
@@ -42,28 +42,37 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the Allan analysis; return the exit status."""
-    args = parse_tool_args(_parser(), argv)
+def _write(out: Path, result: AllanResult, source: str) -> None:
+    """Write the four outputs into ``out`` (created)."""
     try:
-        remaps = parse_remaps(args.remap)
-        out = claim_output_dir(args.out, overwrite=args.overwrite,
-                               names=('allan.yaml', 'allan.csv', 'allan.png', 'imu_kalibr.yaml'))
-        imu = cut_interval(read_imu(args.bags, remaps, progress=sys.stderr.isatty()),
-                           args.start, args.end)
-        result = analyse(imu, fit=args.fit)
-    except ToolError as exc:
-        return error_status('navprop-allan', exc)
-    except KeyboardInterrupt:
-        print('navprop-allan: interrupted', file=sys.stderr)
-        return 130
-    out.mkdir(parents=True, exist_ok=True)
-    source = ', '.join(str(b) for b in args.bags)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f'--out {out}: cannot create the directory: {exc.strerror}') \
+            from None
     write_params(out / 'allan.yaml', result, source)
     write_csv(out / 'allan.csv', result)
     write_kalibr(out / 'imu_kalibr.yaml', result)
     plot(out / 'allan.png', result, f'{source}: {result.topic}, {result.duration_s:.0f} s at '
                                     f'{result.rate_hz:.4g} Hz')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the Allan analysis; return the exit status."""
+    args = parse_tool_args(_parser(), argv)
+    try:
+        remaps = parse_remaps(args.remap)
+        out = claim_output_dir(args.out, overwrite=args.overwrite, inputs=input_paths(args),
+                               names=('allan.yaml', 'allan.csv', 'allan.png', 'imu_kalibr.yaml'))
+        imu = cut_interval(read_imu(args.bags, remaps, progress=sys.stderr.isatty()),
+                           args.start, args.end)
+        result = analyse(imu, fit=args.fit)
+        source = ', '.join(str(b) for b in args.bags)
+        _write(out, result, source)
+    except ToolError as exc:
+        return error_status('navprop-allan', exc)
+    except KeyboardInterrupt:
+        print('navprop-allan: interrupted', file=sys.stderr)
+        return 130
     print(table(result))
     print(f'{source}: {result.samples} samples at {result.rate_hz:.6g} Hz over '
           f'{result.duration_s:.0f} s; outputs in {out}')

@@ -12,6 +12,9 @@
   after ``--ros-args``, so ``rclpy.init`` is given the ROS arguments only;
 - :func:`add_overwrite`: ``--overwrite``, the one rule for outputs
   (:mod:`navprop_ros.bags.output_dirs`);
+- :func:`input_paths`: every path a tool's arguments name but its outputs,
+  so no output is, holds or lies inside an input
+  (:func:`~navprop_ros.bags.output_dirs.check_inputs`);
 - :class:`TerminateAsInterrupt`: SIGTERM ends a tool as Ctrl-C does, with
   exit status 143 (128 + 15) instead of 130;
 - :func:`error_status`: a bad input's message on stderr as
@@ -23,6 +26,7 @@ import re
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any
 
@@ -32,7 +36,7 @@ from navprop_ros.pipeline.params import NODE_NAME
 
 __all__ = ['package_version', 'plain_text', 'tool_parser', 'add_remap', 'add_node_identity',
            'parse_tool_args',
-           'split_ros_args', 'error_status', 'EXIT_STATUSES', 'add_overwrite',
+           'split_ros_args', 'error_status', 'EXIT_STATUSES', 'add_overwrite', 'input_paths',
            'TerminateAsInterrupt']
 
 #: the exit statuses every tool shares (a tool may add its own)
@@ -121,6 +125,28 @@ def add_remap(parser: argparse.ArgumentParser) -> None:
 def add_overwrite(parser: argparse.ArgumentParser) -> None:
     """Add ``--overwrite``: replace an existing, non-empty output instead of refusing it."""
     parser.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
+
+
+def input_paths(args: argparse.Namespace, outputs: Sequence[str] = ('out',)) -> list[Path]:
+    """Return every path ``args`` holds (bags, ``--params``, a scenario), but ``outputs``.
+
+    Every ``Path`` option or positional counts, so an input a tool adds
+    later is covered without naming it here.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments (paths declared with ``type=Path``).
+    outputs : sequence of str
+        The destinations that name outputs (``--out``, ``--plot``).
+    """
+    found: list[Path] = []
+    for dest, value in vars(args).items():
+        if dest in outputs:
+            continue
+        values = value if isinstance(value, (list, tuple)) else [value]
+        found.extend(v for v in values if isinstance(v, Path))
+    return found
 
 
 class TerminateAsInterrupt:

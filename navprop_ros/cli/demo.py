@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:  # checked here so that the message names this tool, not navprop-table
         args.out.mkdir(parents=True, exist_ok=True)
-        claim_output_dir(args.out, overwrite=args.overwrite)
+        claim_output_dir(args.out, overwrite=args.overwrite, inputs=())
     except OutputPathError as exc:
         return error_status('navprop-demo', exc)
     except OSError as exc:
@@ -48,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
             return error_status('navprop-table', exc)
         mat_bs = simplex_triad()
         rows = table_rows(table, mat_bs, FOOT)
-        plot_runs(table, mat_bs, args.out, 'ft', FOOT, report_values(path))
+        try:
+            plot_runs(table, mat_bs, args.out, 'ft', FOOT, report_values(path))
+        except OutputPathError as exc:
+            return error_status('navprop-demo', exc)
         reference = {r['run']: r for r in csv.DictReader(path.open())}
     print('The report\'s 80-kt runs (Table 2): model versus report, ft')
     print(f'{"run":>5} {"dx":>8} {"dy":>8} {"rss":>8}   {"report dx":>9} {"dy":>7} {"rss":>7}')

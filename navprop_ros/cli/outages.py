@@ -12,10 +12,10 @@ import sys
 from pathlib import Path
 
 from navprop_ros.bags.bagio import parse_remaps
-from navprop_ros.bags.output_dirs import claim_output_dir
+from navprop_ros.bags.output_dirs import claim_output_dir, write_output
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
-                                    EXIT_STATUSES, parse_tool_args, tool_parser)
-from navprop_ros.errors import ToolError
+                                    EXIT_STATUSES, input_paths, parse_tool_args, tool_parser)
+from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.evaluation.outages import (load_run, plot, run_outages, summarise, summary_text,
                                             write_csv)
@@ -41,6 +41,14 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _mkdir(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f'--out {out}: cannot create the directory: {exc.strerror}') \
+            from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the outage test; return the exit status."""
     args = parse_tool_args(_parser(), argv)
@@ -50,25 +58,25 @@ def main(argv: list[str] | None = None) -> int:
                             f'(> 0) are needed')
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
-        out = claim_output_dir(args.out, overwrite=args.overwrite,
+        out = claim_output_dir(args.out, overwrite=args.overwrite, inputs=input_paths(args),
                                names=('outages.csv', 'summary.txt', 'outages.png'))
         imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
                             progress=sys.stderr.isatty())
         run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)
+        summary = summarise(run, params['alert.probability'])
+        text = summary_text(run, summary, source=str(args.bags[0]),
+                            reference=f'{ref.topic} ({ref.kind})')
+        _mkdir(out)
+        write_csv(out / 'outages.csv', run, summary)
+        write_output(out / 'summary.txt', text)
+        plot(out / 'outages.png', run, summary,
+             f'{args.bags[0].name}: {run.starts.size} GNSS outages of {args.outage:g} s, '
+             f'params {args.params.name}')
     except ToolError as exc:
         return error_status('navprop-outages', exc)
     except KeyboardInterrupt:
         print('navprop-outages: interrupted', file=sys.stderr)
         return 130
-    summary = summarise(run, params['alert.probability'])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / 'outages.csv', run, summary)
-    text = summary_text(run, summary, source=str(args.bags[0]),
-                        reference=f'{ref.topic} ({ref.kind})')
-    (out / 'summary.txt').write_text(text)
-    plot(out / 'outages.png', run, summary,
-         f'{args.bags[0].name}: {run.starts.size} GNSS outages of {args.outage:g} s, '
-         f'params {args.params.name}')
     print(text, end='')
     return 0
 

@@ -32,8 +32,10 @@ it writes into ``--out`` (one subdirectory per bag when there are several):
 ``/clock``, for a running node (:mod:`navprop_ros.replay.live`).
 
 An existing, non-empty output directory is refused (exit status 2) unless
-``--overwrite`` is given. Without a terminal, a progress line goes to stderr
-every ``--progress-every`` seconds (on one, a progress bar).
+``--overwrite`` is given; an output directory that is, holds or lies in an
+input (the bag, ``--params``) is refused even then. Without a terminal, a
+progress line goes to stderr every ``--progress-every`` seconds (on one, a
+progress bar).
 
 Exit status: 0 on success, 2 for a bad input (the message names it; a
 truncated bag still writes the outputs of the prefix it read), 130 after
@@ -48,8 +50,8 @@ from pathlib import Path
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import output_dirs
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
-                                    EXIT_STATUSES, parse_tool_args, split_ros_args,
-                                    TerminateAsInterrupt, tool_parser)
+                                    EXIT_STATUSES, input_paths, parse_tool_args,
+                                    split_ros_args, TerminateAsInterrupt, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.replay.run import OUTPUT_NAMES, replay_bags, ReplayJob
@@ -101,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
                                 ros_args=ros_args)
         if not (args.progress_every > 0 and math.isfinite(args.progress_every)):
             raise ToolError(f'--progress-every {args.progress_every:g}: must be positive')
-        dirs = output_dirs(args.out, args.bags, overwrite=args.overwrite, names=OUTPUT_NAMES)
+        dirs = output_dirs(args.out, args.bags, overwrite=args.overwrite,
+                           inputs=input_paths(args), names=OUTPUT_NAMES)
     except ToolError as exc:
         return error_status('navprop-replay', exc)
     progress = sys.stderr.isatty()

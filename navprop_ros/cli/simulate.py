@@ -9,8 +9,8 @@ The scenario, the bag's topics and where the INS error comes from:
 import sys
 from pathlib import Path
 
-from navprop_ros.bags.output_dirs import check_overwrite
-from navprop_ros.cli.common import add_overwrite, error_status, tool_parser
+from navprop_ros.bags.output_dirs import check_inputs, check_overwrite
+from navprop_ros.cli.common import add_overwrite, error_status, input_paths, tool_parser
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.sim.simulate import load_scenario, simulate_scenario
 
@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if '..' in args.out.parts:
             raise OutputPathError(f'--out {args.out}: a path with .. is refused')
+        check_inputs([args.out], input_paths(args))
         check_overwrite(args.out, overwrite=args.overwrite)
         result = simulate_scenario(load_scenario(args.scenario), args.out,
                                    imu_rate=args.imu_rate, duration_scale=args.duration_scale,

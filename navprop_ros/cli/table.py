@@ -15,9 +15,11 @@ import os
 import sys
 from pathlib import Path
 
-from navprop_ros.cli.common import error_status, tool_parser
+from navprop_ros.bags.output_dirs import check_inputs
+from navprop_ros.cli.common import error_status, input_paths, tool_parser
 from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.sensors.units import FOOT
+from navprop_ros.errors import OutputPathError
 from navprop_ros.evaluation.report_table import (plot_runs, read_runs, report_values,
                                                  TableInputError, table_rows)
 
@@ -37,8 +39,10 @@ def main(argv: list[str] | None = None) -> int:
                         help='write one PNG per run of error versus time, 0-120 min')
     args = parser.parse_args(argv)
     try:
+        if args.plot is not None:
+            check_inputs([args.plot], input_paths(args, outputs=('plot',)), option='--plot')
         runs = read_runs(args.runs)
-    except TableInputError as exc:
+    except (TableInputError, OutputPathError) as exc:
         return error_status('navprop-table', exc)
     mat_bs = simplex_triad()
     scale = FOOT if args.units == 'ft' else 1.0
@@ -51,7 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             print(f'navprop-table: error: {args.plot}: cannot create: {exc}', file=sys.stderr)
             return 2
-        plot_runs(runs, mat_bs, args.plot, args.units, scale, report_values(args.runs))
+        try:
+            plot_runs(runs, mat_bs, args.plot, args.units, scale, report_values(args.runs))
+        except OutputPathError as exc:
+            return error_status('navprop-table', exc)
     return 0
 
 

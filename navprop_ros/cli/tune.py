@@ -15,7 +15,7 @@ from pathlib import Path
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import claim_output_file
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
-                                    EXIT_STATUSES, parse_tool_args, tool_parser)
+                                    EXIT_STATUSES, input_paths, parse_tool_args, tool_parser)
 from navprop_ros.errors import ParamsError, ToolError
 from navprop_ros.evaluation.outage_fit import nothing_tuned, report, run_tune, write_tuned_params
 from navprop_ros.evaluation.outages import load_run
@@ -34,7 +34,7 @@ def main_outages(args: argparse.Namespace) -> int:
             raise ToolError(f'--outages {args.outages:g} (>= 1 s) and --every {args.every:g} '
                             f'(> 0) are needed')
         if args.out is not None:
-            claim_output_file(args.out, overwrite=args.overwrite)
+            claim_output_file(args.out, overwrite=args.overwrite, inputs=input_paths(args))
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         if args.params is None:
@@ -52,9 +52,12 @@ def main_outages(args: argparse.Namespace) -> int:
               'prior' + (f'; {args.out} not written' if args.out is not None else ''))
         return 1
     if args.out is not None:
-        write_tuned_params(args.out, result.params, result.scales,
-                           f'navprop-tune --outages {args.outages:g}: fitted on '
-                           f'{result.fit_run.starts.size} outages of {args.bags[0]}')
+        try:
+            write_tuned_params(args.out, result.params, result.scales,
+                               f'navprop-tune --outages {args.outages:g}: fitted on '
+                               f'{result.fit_run.starts.size} outages of {args.bags[0]}')
+        except ToolError as exc:
+            return error_status('navprop-tune', exc)
         print(f'wrote {args.out}')
     return 0
 
@@ -86,13 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.outages is not None:
         return main_outages(args)
     try:
+        if args.out is not None:
+            claim_output_file(args.out, overwrite=args.overwrite, inputs=input_paths(args))
         remaps = parse_remaps(args.remap)
         # a file's coefficients are fitted to the report's model, never to another one
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace,
                              model='report',
                              why="tuning fits the report's model")
-        if args.out is not None:
-            claim_output_file(args.out, overwrite=args.overwrite)
         result = tune_from_fixes(args.bags, params, remaps, args.reference)
     except ToolError as exc:
         return error_status('navprop-tune', exc)
@@ -103,7 +106,10 @@ def main(argv: list[str] | None = None) -> int:
                   f'prior)', file=sys.stderr)
         return 1
     if args.out is not None:
-        write_params(args.out, params, result.tuned())
+        try:
+            write_params(args.out, params, result.tuned())
+        except ToolError as exc:
+            return error_status('navprop-tune', exc)
         print(f'wrote {args.out}')
     return 0
 

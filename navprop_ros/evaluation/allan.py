@@ -48,6 +48,7 @@ from navprop_ros.core.sensors.parameters import declaration, si_factor
 from navprop_ros.core.sensors.units import DPH, MICRO_G
 from navprop_ros.errors import ToolError
 from navprop_ros.bags.imu_read import ImuSeries
+from navprop_ros.bags.output_dirs import save_figure, write_output
 
 if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
     from matplotlib.figure import Figure
@@ -315,7 +316,7 @@ def write_params(path: Path, result: AllanResult, source: str) -> None:
         note = (f'not fitted: {" and ".join("sources." + k for k in keys)}: {why}; '
                 'give them from the datasheet')
         head += ''.join(f'# {line}\n' for line in textwrap.wrap(note, 86))
-    path.write_text(head + yaml.safe_dump(tree, sort_keys=False, default_flow_style=None))
+    write_output(path, head + yaml.safe_dump(tree, sort_keys=False, default_flow_style=None))
 
 
 def kalibr_fields(result: AllanResult) -> dict[str, float]:
@@ -337,7 +338,8 @@ def kalibr_fields(result: AllanResult) -> dict[str, float]:
 def write_kalibr(path: Path, result: AllanResult) -> None:
     """Write ``imu_kalibr.yaml`` (Kalibr's IMU file; OpenVINS and VINS read the same keys)."""
     f = kalibr_fields(result)
-    path.write_text(
+    write_output(
+        path,
         '# IMU noise for Kalibr, OpenVINS and VINS, from navprop-allan (continuous-time\n'
         '# densities, the largest of the three axes)\n'
         f'rostopic: {result.topic}\n'
@@ -359,7 +361,7 @@ def write_csv(path: Path, result: AllanResult) -> None:
     for k, tau in enumerate(result.tau):
         devs = [result.adev[s][k, a] for s in _SENSORS for a in range(3)]
         lines.append(f'{tau:.6g},{result.clusters[k]},' + ','.join(f'{d:.6e}' for d in devs))
-    path.write_text('\n'.join(lines) + '\n')
+    write_output(path, '\n'.join(lines) + '\n')
 
 
 def table(result: AllanResult) -> str:
@@ -448,7 +450,7 @@ def plot(path: Path, result: AllanResult, title: str) -> 'Figure':
                   loc='upper center', bbox_to_anchor=(0.5, -0.14), frameon=False)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     return fig
 
 

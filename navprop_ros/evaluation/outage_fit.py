@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.sensors.sources import group_of
 from navprop_ros.pipeline.params import mounting_matrix
 from navprop_ros.bags.imu_read import ImuSeries
+from navprop_ros.bags.output_dirs import write_output
 from navprop_ros.evaluation.outages import (mechanise, NoWindowError, OutageRun, outage_starts,
                                             predict, Reference, start_outage_engine, summarise,
                                             TransitionPool)
@@ -192,8 +193,8 @@ def write_tuned_params(path: Path, params: dict[str, Any], scales: dict[str, flo
         node[leaf] = value
     head = ''.join(f'# {line}\n' for line in note.splitlines())
     head += ''.join(f'# {g}: variance x {s:.4g}\n' for g, s in sorted(scales.items()))
-    path.write_text(head + yaml.safe_dump({'navprop': {'ros__parameters': tree}},
-                                          sort_keys=False, default_flow_style=None))
+    write_output(path, head + yaml.safe_dump({'navprop': {'ros__parameters': tree}},
+                                             sort_keys=False, default_flow_style=None))
 
 
 @dataclass(frozen=True, kw_only=True)

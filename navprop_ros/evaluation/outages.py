@@ -50,6 +50,7 @@ from navprop_ros.pipeline.params import mounting_matrix
 from navprop_ros.bags.bagio import Bag, check_roles, role_topics
 from navprop_ros.errors import NoReferenceError, ToolError
 from navprop_ros.bags.imu_read import ImuSeries, imu_from_bag, series_from_pieces
+from navprop_ros.bags.output_dirs import save_figure, write_output
 
 __all__ = ['Reference', 'OutageRun', 'Summary', 'read_reference', 'run_outages', 'outage_starts',
            'mechanise', 'predict', 'start_outage_engine', 'summarise', 'write_csv',
@@ -433,7 +434,7 @@ def write_csv(path: Path, run: OutageRun, summary: Summary) -> None:
             lines.append(f'{start:.3f},{sec:.0f},{e[0]:.4f},{e[1]:.4f},{summary.error[r, s]:.4f},'
                          f'{summary.radius[r, s]:.4f},{summary.ref_radius[r, s]:.4f},'
                          f'{summary.nees[r, s]:.4f}')
-    path.write_text('\n'.join(lines) + '\n')
+    write_output(path, '\n'.join(lines) + '\n')
 
 
 def summary_text(run: OutageRun, summary: Summary, *, source: str, reference: str) -> str:
@@ -485,7 +486,7 @@ def plot(path: Path, run: OutageRun, summary: Summary, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(loc='upper left', fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
 
 
 def load_run(bags: list[Path], remaps: dict[str, str], params: dict[str, Any], *,

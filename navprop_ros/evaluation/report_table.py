@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from navprop_ros.bags.output_dirs import save_figure
 from navprop_ros.core.models.calibration import RUN_COLUMNS, ReportRun, parse_run
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sensors.parameters import declaration
@@ -156,7 +157,7 @@ def plot_run(run: ReportRun, mat_bs: NDArray[np.float64], directory: Path, unit:
     """Write ``run_<name>.png`` of one run into ``directory``; return its path."""
     safe = ''.join(ch if ch.isalnum() or ch in '-_' else '_' for ch in run.run) or 'run'
     out = directory / f'run_{safe}.png'
-    run_figure(run, mat_bs, unit, scale, report).savefig(out, dpi=100)
+    save_figure(run_figure(run, mat_bs, unit, scale, report), out, dpi=100)
     return out
 
 

@@ -47,6 +47,7 @@ from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.params import engine_config, validate
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, resolve_name,
                                     role_topics, roles_by_topic)
+from navprop_ros.bags.output_dirs import write_output
 from navprop_ros.errors import NoReferenceError
 from navprop_ros.pipeline.reference import fix_record, InsTrack
 
@@ -227,7 +228,7 @@ def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -
     values = validate(values)
     text = '# written by navprop-tune\n' + yaml.safe_dump(
         {'navprop': {'ros__parameters': _nest(values)}}, sort_keys=False)
-    Path(path).write_text(text)
+    write_output(Path(path), text)
 
 
 def _headline(result: TuneResult) -> str:

@@ -19,7 +19,6 @@
 """
 
 import io
-import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +36,7 @@ from navprop_ros.messages.diagnostics import budget_status
 from navprop_ros.messages.msgconv import pose_covariance36, seconds_to_sec_nanosec
 from navprop_ros.pipeline.position import VehiclePosition
 from navprop_ros.bags.bagio import TYPESTORE
-from navprop_ros.errors import OutputPathError
+from navprop_ros.bags.output_dirs import remove_bag_dir, save_figure
 from navprop_ros.replay.replayer import BagInputs, ReplayResult
 
 if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
@@ -75,10 +74,7 @@ class OutputBag:
                  probability: float = 0.95) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
-        if path.exists():
-            if not (path / 'metadata.yaml').is_file():
-                raise OutputPathError(f'{path}: exists and is not an output bag; not replacing')
-            shutil.rmtree(path)
+        remove_bag_dir(path)  # an earlier output bag; never a link, never anything else
         self.frame_id = frame_id
         #: where the covariance pose is put (the origin without one), as the node does
         self.position = position
@@ -467,5 +463,5 @@ def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title:
     for axis in (ax, low):
         axis.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     return fig

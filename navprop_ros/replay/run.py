@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.bags.bagio import Bag
+from navprop_ros.bags.output_dirs import write_output
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
@@ -102,10 +103,10 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         start_s = bag.start_s
     result = replace(result, line=summary_line(result, series, start_s))
     if write_outputs:
-        (out_dir / 'budget.csv').write_text(series.csv())
-        (out_dir / 'summary.txt').write_text(
-            summary_text(result, bag_path, params_name, replayer.inputs, series,
-                         time.perf_counter() - started, start_s))
+        write_output(out_dir / 'budget.csv', series.csv())
+        write_output(out_dir / 'summary.txt',
+                     summary_text(result, bag_path, params_name, replayer.inputs, series,
+                                  time.perf_counter() - started, start_s))
         plot_budget(out_dir / 'budget.png', series, replayer.fix_times, Path(bag_path).name,
                     PlotSettings.from_params(params, start_s))
     return result
