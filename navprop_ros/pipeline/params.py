@@ -23,8 +23,9 @@ from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
-from navprop_ros.pipeline.rcl_yaml import (matches_node, MAX_BYTES, node_parameters,
-                                           read_rcl_yaml)
+from navprop_ros.pipeline.rcl_yaml import (bounded_events, matches_node, MAX_BYTES,
+                                           node_parameters, read_rcl_yaml, read_yaml_text,
+                                           YAML_LOADER)
 from navprop_ros.core.sensors.units import DEG
 
 if TYPE_CHECKING:  # the full model is imported when it is built
@@ -180,15 +181,28 @@ def engine_config(values: dict[str, Any], *,
                         altitude_m=values['position.altitude_m'])
 
 
-class _NoAliasLoader(yaml.SafeLoader):  # type: ignore[misc]
-    """PyYAML's safe loader refusing aliases (``*name``), as rcl refuses them."""
+#: the longest integer scalar read (int64 needs 20 characters; a longer one only costs time)
+_MAX_INT_CHARS = 64
 
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        """Compose the next node; an alias is a ``ComposerError`` at its mark."""
-        if self.check_event(yaml.AliasEvent):
-            mark = self.peek_event().start_mark
-            raise yaml.composer.ComposerError(None, None, 'aliases (*name) are refused', mark)
-        return super().compose_node(parent, index)
+
+class _BoundedLoader(YAML_LOADER):  # type: ignore[misc]
+    """PyYAML's safe loader (on libyaml's parser) refusing an integer of over 64 characters.
+
+    ``int()`` of a long one, or of a sexagesimal ``1:2:...``, costs time
+    quadratic in its length. The other limits are checked on the events
+    before it runs (:func:`~navprop_ros.pipeline.rcl_yaml.bounded_events`).
+    """
+
+    def construct_bounded_int(self, node: Any) -> Any:
+        """Construct an integer of at most :data:`_MAX_INT_CHARS` characters."""
+        if len(node.value) > _MAX_INT_CHARS:
+            raise yaml.constructor.ConstructorError(
+                None, None, f'an integer of {len(node.value)} characters is refused (at most '
+                f'{_MAX_INT_CHARS})', node.start_mark)
+        return self.construct_yaml_int(node)
+
+
+_BoundedLoader.add_constructor('tag:yaml.org,2002:int', _BoundedLoader.construct_bounded_int)
 
 
 def _yaml_problem(exc: Exception) -> str:
@@ -204,9 +218,13 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
                       max_bytes: int = MAX_BYTES) -> dict[str, Any]:
     """Read a YAML file (UTF-8, at most ``max_bytes``, no aliases); it must hold a mapping.
 
-    The limits are those of parameter files
-    (:func:`~navprop_ros.pipeline.rcl_yaml.read_rcl_yaml`): a larger file,
-    one that is not UTF-8 or one with an alias is refused, never a traceback.
+    The limits are those of parameter files, by the same functions
+    (:func:`~navprop_ros.pipeline.rcl_yaml.read_yaml_text` and
+    :func:`~navprop_ros.pipeline.rcl_yaml.bounded_events`): a larger file,
+    one that is not UTF-8, one with an alias, nesting deeper than
+    :data:`~navprop_ros.pipeline.rcl_yaml.MAX_DEPTH`, more than
+    :data:`~navprop_ros.pipeline.rcl_yaml.MAX_NODES` nodes or an integer of
+    more than 64 characters is refused, never a traceback.
 
     Raises
     ------
@@ -214,18 +232,17 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
         ``"<path>: cannot read <what>: ..."`` or ``"<path>: expected <expected>"``.
     """
     try:
-        with Path(path).open('rb') as stream:
-            raw = stream.read(max_bytes + 1)
-    except OSError as exc:
-        raise error(f'{path}: cannot read {what}: {exc.strerror or exc}') from None
-    if len(raw) > max_bytes:
-        raise error(f'{path}: cannot read {what}: larger than {max_bytes} bytes')
+        text = read_yaml_text(path, what=what, max_bytes=max_bytes)
+    except ConfigError as exc:
+        raise error(str(exc)) from None
     try:
-        tree = yaml.load(raw.decode('utf-8'), Loader=_NoAliasLoader)
-    except UnicodeDecodeError as exc:
-        raise error(f'{path}: cannot read {what}: not UTF-8 text (byte {exc.start})') from None
+        for _ in bounded_events(text):  # the limits, before anything is built
+            pass
+        tree = yaml.load(text, Loader=_BoundedLoader)
     except yaml.YAMLError as exc:
         raise error(f'{path}: cannot read {what}: {_yaml_problem(exc)}') from None
+    except (ValueError, OverflowError) as exc:  # a constructor's: a date such as 2024-13-45
+        raise error(f'{path}: cannot read {what}: {exc}') from None
     if not isinstance(tree, dict):
         raise error(f'{path}: expected {expected}')
     return tree

@@ -16,12 +16,20 @@ the same file here, so both judge it alike. The rules are rcl's (Jazzy
 - the keys above ``ros__parameters`` name the node (joined by ``/``); the
   keys below it nest parameter names (joined by ``.``); sections of one
   node name merge in file order;
-- aliases are refused (rcl: "Will not support aliasing").
+- aliases are refused (rcl: "Will not support aliasing at line N"); an
+  anchor alone (``&name``) is accepted and ignored, as rcl does.
+
+The events come from libyaml, rcl's own parser (PyYAML's binding, when
+built with it; PyYAML's Python parser otherwise), through
+:func:`bounded_events`, which holds every YAML file read (parameters and
+scenarios) to the limits: no alias (so no "billion laughs"), at most
+:data:`MAX_DEPTH` levels of nesting and :data:`MAX_NODES` nodes.
 
 Stricter than rcl, on purpose: a parameter given twice in one file, a
 sequence nested in a sequence, an empty sequence, more than one YAML
-document, and files over :data:`MAX_BYTES` are refused rather than silently
-resolved. A section name matches a fully qualified node name as rclcpp and
+document, files over :data:`MAX_BYTES`, nesting deeper than :data:`MAX_DEPTH` and
+more than :data:`MAX_NODES` nodes are refused rather than silently resolved
+or slowly read. A section name matches a fully qualified node name as rclcpp and
 launch_ros match it: ``/*`` is one name component, ``/**`` any number.
 """
 
@@ -37,8 +45,9 @@ import yaml  # type: ignore[import-untyped]
 
 from navprop_ros.core.errors import ConfigError
 
-__all__ = ['MAX_BYTES', 'PARAMS_KEY', 'Scalar', 'Section', 'Value', 'matches_node',
-           'node_parameters', 'parse_rcl_yaml', 'read_rcl_yaml', 'rcl_scalar']
+__all__ = ['MAX_BYTES', 'MAX_DEPTH', 'MAX_NODES', 'PARAMS_KEY', 'Scalar', 'Section', 'Value',
+           'YamlLimitError', 'bounded_events', 'matches_node', 'node_parameters',
+           'parse_rcl_yaml', 'read_rcl_yaml', 'read_yaml_text', 'rcl_scalar', 'YAML_LOADER']
 
 #: the key between a node's name and its parameters
 PARAMS_KEY = 'ros__parameters'
@@ -46,6 +55,10 @@ PARAMS_KEY = 'ros__parameters'
 MAX_BYTES = 1 << 20
 #: the deepest nesting of mappings accepted
 MAX_DEPTH = 32
+#: the most nodes (scalars, sequences, mappings) in a file; the shipped files have < 250
+MAX_NODES = 10_000
+#: the PyYAML loader whose parser is libyaml's (rcl's), or PyYAML's own without it
+YAML_LOADER = yaml.CSafeLoader if getattr(yaml, '__with_libyaml__', False) else yaml.SafeLoader
 
 Scalar = Union[bool, int, float, str]
 Value = Union[Scalar, list[bool], list[int], list[float], list[str]]
@@ -62,7 +75,45 @@ _HEX_FLOAT = re.compile(r'([+-]?)(0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA
                         r'(?:[pP][+-]?\d+)?)')
 _INF_NAN = re.compile(r'[+-]?(inf|infinity|nan(\([0-9A-Za-z_]*\))?)', re.IGNORECASE)
 _INT64 = (-(1 << 63), (1 << 63) - 1)
+#: more significant digits than this (octal has the most: 22) overflow int64 in any base
+_INT64_DIGITS = 22
 _DBL_MIN = 2.2250738585072014e-308
+
+
+class YamlLimitError(yaml.MarkedYAMLError):  # type: ignore[misc]
+    """A YAML file beyond :func:`bounded_events`' limits (``problem`` says which)."""
+
+
+def bounded_events(text: str) -> Iterator[yaml.Event]:
+    """Yield the YAML events of ``text``, refusing what no parameter file needs.
+
+    An alias, a node nested deeper than :data:`MAX_DEPTH` or the
+    :data:`MAX_NODES` + 1st node is a :class:`YamlLimitError` at its mark,
+    raised before anything is built from the events: an alias bomb is
+    refused at its first alias, a deep nesting never reaches a recursion.
+
+    Raises
+    ------
+    yaml.YAMLError
+        Not YAML, or a :class:`YamlLimitError`.
+    """
+    depth = nodes = 0
+    for event in yaml.parse(text, Loader=YAML_LOADER):
+        if isinstance(event, yaml.AliasEvent):
+            raise YamlLimitError(problem='aliases are not supported (as in rcl)',
+                                 problem_mark=event.start_mark)
+        if isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+        elif isinstance(event, yaml.NodeEvent):
+            nodes += 1
+            if depth > MAX_DEPTH:
+                raise YamlLimitError(problem=f'nested deeper than {MAX_DEPTH} levels',
+                                     problem_mark=event.start_mark)
+            if nodes > MAX_NODES:
+                raise YamlLimitError(problem=f'more than {MAX_NODES} YAML nodes (a parameter '
+                                     f'file has a few hundred)', problem_mark=event.start_mark)
+            depth += isinstance(event, yaml.CollectionStartEvent)
+        yield event
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,6 +138,8 @@ def _strtol(text: str) -> int | None:
     if match is None:
         return None
     sign, digits = match.groups()
+    if len(digits.lstrip('0xX')) > _INT64_DIGITS:
+        return None  # ERANGE, and never a huge int() (Python refuses 4300 digits)
     if digits[:2] in ('0x', '0X'):
         value = int(digits[2:], 16)
     elif digits.startswith('0') and len(digits) > 1:
@@ -170,7 +223,7 @@ class _Events:
     """PyYAML's events of one file, turned into :class:`_Node` trees."""
 
     def __init__(self, text: str, where: str) -> None:
-        self._events: Iterator[yaml.Event] = yaml.parse(text, Loader=yaml.SafeLoader)
+        self._events: Iterator[yaml.Event] = bounded_events(text)
         self._where = where
 
     def error(self, line: int, message: str) -> ConfigError:
@@ -184,7 +237,9 @@ class _Events:
         except yaml.YAMLError as exc:
             mark = getattr(exc, 'problem_mark', None)
             line = mark.line + 1 if mark is not None else 0
-            raise self.error(line, f'not YAML: {getattr(exc, "problem", exc)}') from None
+            problem = getattr(exc, 'problem', None) or exc
+            raise self.error(line, str(problem) if isinstance(exc, YamlLimitError) else
+                             f'not YAML: {problem}') from None
 
     def documents(self) -> list[_Node]:
         """Return the root node of each document."""
@@ -197,12 +252,8 @@ class _Events:
         return roots
 
     def node(self, event: yaml.Event, *, depth: int) -> _Node:
-        """Return the node that starts with ``event``."""
+        """Return the node that starts with ``event`` (no alias: :func:`bounded_events`)."""
         line = event.start_mark.line + 1
-        if isinstance(event, yaml.AliasEvent):
-            raise self.error(line, 'aliases are not supported (as in rcl)')
-        if depth > MAX_DEPTH:
-            raise self.error(line, f'nested deeper than {MAX_DEPTH} levels')
         if isinstance(event, yaml.ScalarEvent):
             return _Node(line=line, scalar=self.scalar(event))
         if isinstance(event, yaml.SequenceStartEvent):
@@ -230,13 +281,15 @@ class _Events:
     def mapping(self, line: int, depth: int) -> _Node:
         """Read a mapping's pairs up to its end; keys are plain text, each once."""
         pairs: list[tuple[str, _Node]] = []
+        keys: set[str] = set()
         event = self.next()
         while not isinstance(event, yaml.MappingEndEvent):
             key_line = event.start_mark.line + 1
             if not isinstance(event, yaml.ScalarEvent) or event.value == '':
                 raise self.error(key_line, 'a key must be a non-empty name')
-            if any(key == event.value for key, _ in pairs):
+            if event.value in keys:
                 raise self.error(key_line, f'duplicate key {event.value!r}')
+            keys.add(event.value)
             pairs.append((event.value, self.node(self.next(), depth=depth + 1)))
             event = self.next()
         return _Node(line=line, pairs=tuple(pairs))
@@ -327,8 +380,33 @@ def parse_rcl_yaml(text: str, *, where: str = '<string>') -> list[Section]:
     return [Section(name=name, parameters=values) for name, values in merged.items()]
 
 
+def read_yaml_text(path: Path, *, what: str = 'parameters', max_bytes: int = MAX_BYTES) -> str:
+    """Return a YAML file's text: UTF-8, at most ``max_bytes``, never read further.
+
+    Every YAML file the package reads (parameters, scenarios) is read so.
+
+    Raises
+    ------
+    ConfigError
+        ``"<path>: cannot read <what>: ..."``, ``"<path>: larger than N
+        bytes; not a <what> file"`` or ``"<path>: not UTF-8 text (byte N)"``.
+    """
+    try:
+        with Path(path).open('rb') as stream:
+            raw = stream.read(max_bytes + 1)
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read {what}: {exc.strerror or exc}') from None
+    if len(raw) > max_bytes:
+        kind = 'parameter' if what == 'parameters' else what.removeprefix('the ')
+        raise ConfigError(f'{path}: larger than {max_bytes} bytes; not a {kind} file')
+    try:
+        return raw.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'{path}: not UTF-8 text (byte {exc.start})') from None
+
+
 def read_rcl_yaml(path: Path, *, max_bytes: int = MAX_BYTES) -> list[Section]:
-    """Read a parameter file (UTF-8, at most ``max_bytes``) as rcl reads it.
+    """Read a parameter file (:func:`read_yaml_text`) as rcl reads it.
 
     Raises
     ------
@@ -336,18 +414,7 @@ def read_rcl_yaml(path: Path, *, max_bytes: int = MAX_BYTES) -> list[Section]:
         The file is missing, too large, not UTF-8, or refused by
         :func:`parse_rcl_yaml`; the message starts with the path.
     """
-    path = Path(path)
-    try:
-        with path.open('rb') as stream:
-            raw = stream.read(max_bytes + 1)
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read parameters: {exc.strerror or exc}') from None
-    if len(raw) > max_bytes:
-        raise ConfigError(f'{path}: larger than {max_bytes} bytes; not a parameter file')
-    try:
-        text = raw.decode('utf-8')
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f'{path}: not UTF-8 text (byte {exc.start})') from None
+    text = read_yaml_text(path, max_bytes=max_bytes)
     return parse_rcl_yaml(text, where=str(path))
 
 

@@ -256,3 +256,16 @@ def test_scalar_rules_in_isolation():
     assert rcl_scalar('1e400', quoted=False) == '1e400'
     assert matches_node('/**', '/any/depth/navprop')
     assert not matches_node('/*/navprop', '/navprop')
+
+
+@pytest.mark.parametrize('values', [
+    {'a': '&x 1.5', 'b': '&y [1, 2]', 'c': '&z plain'},  # anchors without aliases: ignored
+    {'long': '9' * 5000, 'zeros': '0' * 40 + '17', 'hex': '0x' + '0' * 30 + 'ff',
+     'wide': '1' * 30, 'negative': '-' + '9' * 400},   # digits beyond int64, never int()
+])
+def test_anchors_and_long_numbers_read_as_rcl_reads_them(tmp_path, values):
+    """An anchor alone is accepted and ignored as in rcl; long integers typed as rcl types them."""
+    text = _file(values)
+    truth = _rclpy_values(text, tmp_path)
+    ours = node_parameters(parse_rcl_yaml(text), '/navprop')
+    assert {k: _ours(v) for k, v in ours.items()} == truth

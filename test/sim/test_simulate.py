@@ -185,7 +185,7 @@ def test_scenario_files_read_with_the_parameter_files_limits(tmp_path):
     latin1 = tmp_path / 'latin1.yaml'
     latin1.write_bytes(SHORT.read_bytes() + '# caf\xe9\n'.encode('latin-1'))
     for path, needle in ((utf16, 'not UTF-8 text (byte 0)'), (latin1, 'not UTF-8 text'),
-                         (alias, 'line 3, column 15: aliases (*name) are refused'),
+                         (alias, 'line 3, column 15: aliases are not supported'),
                          (big, 'larger than 1048576 bytes')):
         _one_line_exit_2(_run(path, '--out', tmp_path / 'x'), str(path), needle)
         assert not (tmp_path / 'x').exists()

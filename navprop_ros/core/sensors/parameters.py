@@ -32,6 +32,16 @@ __all__ = ['Declaration', 'DECLARATIONS', 'declaration', 'default_of', 'si_facto
 
 #: the parameter types, as ROS knows them
 KINDS = ('bool', 'int', 'float', 'str', 'floats')
+#: the longest value a message repeats whole (a refused value may be a megabyte)
+_SHOWN_CHARS = 80
+
+
+def _shown(value: Any) -> str:
+    """Return ``repr(value)``, cut to :data:`_SHOWN_CHARS` with its length said."""
+    text = repr(value)
+    if len(text) <= _SHOWN_CHARS:
+        return text
+    return f'{text[:_SHOWN_CHARS - 20]}... ({len(text)} characters)'
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,7 +116,7 @@ class Declaration:
         """
         if self.kind == 'bool':
             if not isinstance(value, bool):
-                raise ConfigError(f'{self.name}: expected true or false, got {value!r}')
+                raise ConfigError(f'{self.name}: expected true or false, got {_shown(value)}')
             return value
         if self.kind == 'str':
             return self._check_str(value)
@@ -115,21 +125,22 @@ class Declaration:
         number = self._number(value)
         if self.kind == 'int':
             if number != int(number):
-                raise ConfigError(f'{self.name}: expected an integer, got {value!r}')
+                raise ConfigError(f'{self.name}: expected an integer, got {_shown(value)}')
             return int(number)
         return number
 
     def _check_str(self, value: Any) -> str:
         if not isinstance(value, str):
-            raise ConfigError(f'{self.name}: expected a string, got {value!r}')
+            raise ConfigError(f'{self.name}: expected a string, got {_shown(value)}')
         if self.choices and value not in self.choices:
-            raise ConfigError(f'{self.name}: {value!r} is not one of {", ".join(self.choices)}')
+            raise ConfigError(f'{self.name}: {_shown(value)} is not one of '
+                              f'{", ".join(self.choices)}')
         return value
 
     def _check_list(self, value: Any) -> list[float]:
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
             raise ConfigError(f'{self.name}: expected a list of {self.length} numbers, '
-                              f'got {value!r}')
+                              f'got {_shown(value)}')
         if self.length is not None and len(value) != self.length:
             raise ConfigError(f'{self.name}: expected {self.length} numbers, got {len(value)}')
         return [self._number(v, index=i) for i, v in enumerate(value)]
@@ -137,7 +148,7 @@ class Declaration:
     def _number(self, value: Any, index: int | None = None) -> float:
         where = self.name if index is None else f'{self.name}[{index}]'
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f'{where}: expected a number, got {value!r}')
+            raise ConfigError(f'{where}: expected a number, got {_shown(value)}')
         number = float(value)
         if not math.isfinite(number):
             raise ConfigError(f'{where}: {number} is not finite')
