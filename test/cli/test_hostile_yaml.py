@@ -26,7 +26,7 @@ HEAD = 'navprop:\n  ros__parameters:\n'
 
 
 def _bomb(indent: str = '') -> str:
-    """A 'billion laughs': ten levels of nine aliases each (9**9 copies when expanded)."""
+    """Return a "billion laughs": ten levels of nine aliases each (9**9 copies expanded)."""
     lines = [f'{indent}l0: &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     lines += [f'{indent}l{k}: &l{k} [' + ', '.join([f'*l{k - 1}'] * 9) + ']'
               for k in range(1, 10)]
