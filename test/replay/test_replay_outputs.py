@@ -53,7 +53,8 @@ def test_output_bag_refuses_a_foreign_directory(tmp_path):
     """An existing directory that is not an output bag is not replaced."""
     (tmp_path / 'outputs').mkdir()
     (tmp_path / 'outputs' / 'keep.txt').write_text('mine')
-    with pytest.raises(OutputPathError, match='exists and is not an output bag'):
+    with pytest.raises(OutputPathError,
+                       match=r'not a rosbag2 directory \(holds keep.txt\); not removing it'):
         OutputBag(tmp_path / 'outputs', 'map', threshold_m=1.0, quantity='radius')
     assert (tmp_path / 'outputs' / 'keep.txt').read_text() == 'mine'
 
