@@ -177,7 +177,8 @@ def engine_config(values: dict[str, Any], *,
                         imu_max_force_mps2=values['imu.max_force_mps2'],
                         fix_min_sigma_m=values['fix.min_sigma_m'],
                         latitude_deg=values['position.latitude_deg'],
-                        altitude_m=values['position.altitude_m'])
+                        altitude_m=values['position.altitude_m'],
+                        temperature_range_c=values['temperature.plausible_c'])
 
 
 class _NoAliasLoader(yaml.SafeLoader):  # type: ignore[misc]

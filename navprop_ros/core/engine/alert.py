@@ -20,10 +20,19 @@ class AlertLatch:
         self.config = config
         self.raised = False
         self.clear_pending = False
+        #: why the alert is held raised whatever the budget (None: not held)
+        self.fault: str | None = None
 
     def updated(self) -> None:
-        """Record a position update: the next tick may clear the alert."""
+        """Record a position update: the next tick may clear the alert (and a held one)."""
         self.clear_pending = True
+        self.fault = None
+
+    def hold(self, cause: str) -> None:
+        """Raise the alert and keep it raised until the next update, saying ``cause``."""
+        self.raised = True
+        self.clear_pending = False
+        self.fault = cause
 
     def judge(self, quantity_m: float, time_to_update_s: float) -> bool:
         """Return the latched alert after a tick.

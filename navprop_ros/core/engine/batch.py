@@ -11,6 +11,7 @@ holding the sample before it, exactly as the per-sample path does.
 """
 
 import math
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +44,8 @@ class ImuBatchPath:
     _now: float
     _rebase: bool
     _align_next: bool
+    _ahead: list[tuple[float, int, Callable[[ResultBuilder], None]]]
+    _off_base: tuple[float, int] | None
 
     # -- provided by the engine ------------------------------------------------------
     def _take_heading(self, stamp: float | None, heading_rad: float,
@@ -89,20 +92,52 @@ class ImuBatchPath:
         stamps = np.asarray(stamps, dtype=np.float64)
         events = Interleaved.empty() if interleaved is None else interleaved
         out = ResultBuilder()
+        n, start = stamps.size, 0
+        while True:
+            # the inputs waiting for the IMU time are taken by the first sample that reaches
+            # them, per sample; the samples before it go as one part
+            stop = self._reaches_waiting(stamps, start)
+            self._imu_part(stamps[start:stop], *_rows((quaternion, omega, force), start, stop),
+                           events.within(start, stop, last=stop == n), out)
+            if stop == n:
+                break
+            self._imu_one_by_one(stamps[stop:stop + 1],
+                                 *_rows((quaternion, omega, force), stop, stop + 1),
+                                 events.within(stop, stop + 1, last=stop + 1 == n), out)
+            start = stop + 1
+            if start == n:
+                break
+        self.hold.settle()  # the hold keeps no reference to the caller's arrays
+        return self.tally.add(out.build())
+
+    def _reaches_waiting(self, stamps: NDArray[np.float64], start: int) -> int:
+        """Return the first sample from ``start`` stamped at or after the earliest waiting input.
+
+        ``stamps.size`` if none waits or no sample reaches it.
+        """
+        if not self._ahead or start >= stamps.size:
+            return int(stamps.size)
+        with np.errstate(invalid='ignore'):
+            reached = np.flatnonzero(stamps[start:] >= self._ahead[0][0])
+        return start + int(reached[0]) if reached.size else int(stamps.size)
+
+    def _imu_part(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,
+                  force: Rows, events: Interleaved, out: ResultBuilder) -> None:
+        """Feed consecutive samples no waiting input is reached by (see :meth:`on_imu_batch`)."""
         if (self._model is None and self.config.heading_from_imu) or self._rebase \
-                or self._align_next:
-            # alignment or a rebase happens inside the batch: per sample
+                or self._align_next or self._off_base is not None \
+                or not math.isfinite(self.guard.time_base):
+            # alignment, a rebase or the first time base happens inside the batch, or a
+            # run of samples off the time base goes on: per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         elif self._plain(stamps, quaternion, omega, force):
             self._imu_plain(stamps, (quaternion, omega, force), events, out)
-        elif self._has_future(stamps):
-            # a stamp may be refused as too far ahead (which the vectorised checks do
-            # not judge): per sample
+        elif self._has_future(stamps) or self._behind_base(stamps):
+            # a stamp may be refused as too far ahead, or start a new time base (which the
+            # vectorised checks do not judge): per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         else:
             self._imu_vectorised(stamps, quaternion, omega, force, events, out)
-        self.hold.settle()  # the hold keeps no reference to the caller's arrays
-        return self.tally.add(out.build())
 
     def _plain(self, stamps: NDArray[np.float64], quaternion: Rows, omega: Rows,
                force: Rows) -> bool:
@@ -142,6 +177,13 @@ class ImuBatchPath:
         with np.errstate(invalid='ignore'):
             return bool(stamps[0] - self._now > limit
                         or (stamps.size > 1 and np.any(np.diff(stamps) > limit)))
+
+    def _behind_base(self, stamps: NDArray[np.float64]) -> bool:
+        """Return True if a sample lies more than ``max_dt_s`` behind the IMU time base."""
+        if stamps.size == 0:
+            return False
+        with np.errstate(invalid='ignore'):
+            return bool(np.any(stamps < self.guard.time_base - self.config.max_dt_s))
 
     def _take_interleaved(self, events: Interleaved, j: int, out: ResultBuilder) -> None:
         """Apply interleaved input ``j`` at the engine's clock."""
@@ -255,6 +297,13 @@ class ImuBatchPath:
                 k = event + 1
             else:
                 break
+
+
+def _rows(fields: tuple[Rows, Rows, Rows], start: int,
+          stop: int) -> tuple[Rows, Rows, Rows]:
+    """Return rows ``[start, stop)`` of the quaternion, rate and force arrays (None stays)."""
+    q, w, f = (None if a is None else a[start:stop] for a in fields)
+    return q, w, f
 
 
 def _first_at(times: NDArray[np.float64], point: float, newest: float) -> int:

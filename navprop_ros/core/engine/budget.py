@@ -24,6 +24,24 @@ counters (``<input>.<reason>`` for each rejection). Beyond the checks of
   and counted as ``late``;
 - a stamp more than ``max_future_s`` ahead of the engine's clock is refused
   (``future_stamp``) and never propagated across;
+- a temperature outside ``temperature_range_c`` is refused (``out_of_range``).
+
+The time base is the IMU's (issue 24): once an IMU sample is accepted
+(:attr:`BudgetEngine.time_base`), an auxiliary input (heading, speed,
+temperature, fix) never moves the clock past it. One stamped more than
+``max_future_s`` ahead of or behind the IMU time is refused
+(``future_stamp``, ``stale_stamp``); one stamped ahead of the clock within
+that waits, at most :data:`AHEAD_QUEUE` of them, until an IMU sample reaches
+its stamp, and is taken there as if it had come in order (counted
+``queue.waited``). Before any IMU sample, auxiliary stamps set the clock (the
+evaluation tools align from a reference); the first IMU sample more than
+``max_dt_s`` from it moves the clock to the IMU's time, keeping the budget
+(``time_base.moved``). A reset keeps the IMU time base. IMU samples that
+leave the time base (more than ``max_dt_s`` behind it or ``max_future_s``
+ahead), :data:`NEW_BASE_SAMPLES` in a row, are a new time base (a new bag):
+the budget is kept and moved to it, and ``update_needed`` is held with
+:attr:`BudgetEngine.fault` until a fix, reset or realign
+(``time_base.discontinuity``). A single sample off the base is refused.
 - a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
   (counted as ``fix.covariance_floored``).
 
@@ -31,16 +49,18 @@ A gap beyond ``max_dt_s`` (``time_jump``) is propagated in bounded work: a
 few large exact steps to the last publish tick inside it (one snapshot
 there), not one step per grid point. A covariance that turns non-finite is an
 internal error: counted (``internal.non_finite_covariance``), flagged
-``internal_error`` on the next snapshot, and the budget restarts from
-alignment at the start of the first grid step whose position covariance is
-not finite, with that step's kinematics.
+``internal_error`` on the next snapshot; the first grid step whose position
+covariance is not finite is undone (the last good budget is kept: it stops
+growing, it never drops) and ``update_needed`` is held raised, with
+:attr:`BudgetEngine.fault`, until a fix, reset or realign. A read-out that is
+not finite publishes the last good snapshot, update needed.
 
 The grid steps are propagated without reading the model (a lazy model only
 records them); the state is checked at the engine's next read or change of
 the model (a tick's snapshot, a fix, a reset, a realign, a parameter change,
 :attr:`BudgetEngine.model`). A non-finite state there sends the budget back
 to the model before the unchecked steps, which are redone one by one, each
-checked, so the restart is where a check after every step puts it (a NaN or
+checked, so the undone step is where a check after every step puts it (a NaN or
 an infinity stays in every later product: a finite state at the check means
 every step was finite). The check points are the data's, never the way the
 input was split into calls; :attr:`BudgetEngine.started`,
@@ -60,11 +80,12 @@ does not move it; a realign keeps the first fix, a clock reset forgets it.
 :class:`~navprop_ros.core.engine.results.FeedResult` of the alignment say which.
 """
 
+import bisect
 import copy
 import math
 from collections import Counter
 from dataclasses import replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,13 +109,22 @@ from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linea
                                              ResultBuilder, Snapshot, Tally)
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 
-__all__ = ['BudgetEngine']
+__all__ = ['BudgetEngine', 'AHEAD_QUEUE', 'NEW_BASE_SAMPLES']
 
 #: what a model step may raise (besides a non-finite result): an internal error
 _MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 
 #: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
 _Step = tuple[float, Kinematics, float]
+
+#: an auxiliary input stamped ahead of the IMU time base, waiting: (stamp, arrival, take it)
+_Waiting = tuple[float, int, Callable[[ResultBuilder], None]]
+
+#: at most this many auxiliary inputs wait for the IMU time to reach their stamps
+AHEAD_QUEUE = 64
+
+#: this many consecutive IMU samples off the time base, rising, make a new time base
+NEW_BASE_SAMPLES = 10
 
 
 def _declared_range_holds(name: str, value: float) -> bool:
@@ -164,6 +194,15 @@ class BudgetEngine(ImuBatchPath):
         self._align_next = False
         self._first_fix: Linearisation | None = None
         self._linearisation: Linearisation | None = None
+        #: auxiliary inputs stamped ahead of the IMU time base, by stamp (bounded)
+        self._ahead: list[_Waiting] = []
+        self._arrivals = 0
+        #: a waiting input is being taken: its stamp was checked when it came
+        self._replaying = False
+        #: IMU samples off the time base so far: (the last one's stamp, how many)
+        self._off_base: tuple[float, int] | None = None
+        #: the last snapshot read out from a finite model
+        self._last_good: Snapshot | None = None
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -190,6 +229,21 @@ class BudgetEngine(ImuBatchPath):
     def now(self) -> float:
         """Return the engine's clock: the newest accepted stamp, s."""
         return self._now
+
+    @property
+    def time_base(self) -> float:
+        """Return the newest accepted IMU stamp, s (-inf before the first): the time base."""
+        return self.guard.time_base
+
+    @property
+    def fault(self) -> str | None:
+        """Return why the alert is held raised until a fix, reset or realign (None: it is not)."""
+        return self.latch.fault
+
+    @property
+    def waiting(self) -> int:
+        """Return how many auxiliary inputs wait for the IMU time to reach their stamps."""
+        return len(self._ahead)
 
     @property
     def next_tick_s(self) -> float:
@@ -227,6 +281,15 @@ class BudgetEngine(ImuBatchPath):
         out.warn(source, reason, detail, count)
         return self.tally.add(out.build())
 
+    def hold_alert(self, cause: str) -> FeedResult:
+        """Hold ``update_needed`` raised until a fix, reset or realign; the budget is kept.
+
+        For an error outside the engine's own checks (the node's catch of an
+        exception): nothing is restarted, nothing lowered.
+        """
+        self.latch.hold(cause)
+        return self.tally.add(FeedResult(counts={'alert_held': 1}))
+
     def on_heading(self, stamp: float | None, heading_rad: float) -> FeedResult:
         """Accept a true heading (rad, clockwise from north); None stamps it now."""
         out = ResultBuilder()
@@ -261,11 +324,21 @@ class BudgetEngine(ImuBatchPath):
         return self.tally.add(out.build())
 
     def on_temperature(self, stamp: float | None, temperature_c: float) -> FeedResult:
-        """Accept a sensor temperature (degC)."""
+        """Accept a sensor temperature (degC) within ``temperature_range_c``."""
         out = ResultBuilder()
-        if self._begin('temperature', stamp, [temperature_c], out):
-            self._temperature = float(temperature_c)
+        self._take_temperature(stamp, temperature_c, out)
         return self.tally.add(out.build())
+
+    def _take_temperature(self, stamp: float | None, temperature_c: float,
+                          out: ResultBuilder) -> None:
+        low, high = self.config.temperature_range_c
+        if math.isfinite(temperature_c) and not low <= temperature_c <= high:
+            out.refuse('temperature', 'out_of_range',
+                       f'temperature {temperature_c:g} degC outside the plausible [{low:g}, '
+                       f'{high:g}] degC (temperature.plausible_c)')
+        elif self._begin('temperature', stamp, [temperature_c], out,
+                         lambda later: self._take_temperature(stamp, temperature_c, later)):
+            self._temperature = float(temperature_c)
 
     def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
                latitude_deg: float | None = None,
@@ -277,11 +350,18 @@ class BudgetEngine(ImuBatchPath):
         model is linearised (see the module).
         """
         out = ResultBuilder()
+        self._take_fix(stamp, cov_pos_m2, latitude_deg, altitude_m, out)
+        return self.tally.add(out.build())
+
+    def _take_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None,
+                  latitude_deg: float | None, altitude_m: float | None,
+                  out: ResultBuilder) -> None:
         config = self.config
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
         if cov is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
-        elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out, lambda later: self._take_fix(
+                stamp, cov_pos_m2, latitude_deg, altitude_m, later)):
             pass
         elif self._model is None:
             self._remember_fix_position(latitude_deg, altitude_m)
@@ -299,7 +379,6 @@ class BudgetEngine(ImuBatchPath):
             self.grid.update_time = stamp
             self.latch.updated()
             self.hull.restart()
-        return self.tally.add(out.build())
 
     def _remember_fix_position(self, latitude_deg: float | None,
                                altitude_m: float | None) -> None:
@@ -339,7 +418,7 @@ class BudgetEngine(ImuBatchPath):
             model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
                                  mode=self.config.fix_mode)
             self._updated_now()
-            self.guard = StampGuard()
+            self.guard = self.guard.forget()
             self._rebase = True
             out.count('reset')
         return self.tally.add(out.build())
@@ -354,10 +433,11 @@ class BudgetEngine(ImuBatchPath):
         out = ResultBuilder()
         if self.model is not None or self._heading is not None:  # counts an internal error
             kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-                    self._first_fix)
+                    self._first_fix, self.guard)
             self._clear()
             (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-             self._first_fix) = kept
+             self._first_fix, guard) = kept
+            self.guard = guard.forget()  # the IMU time base stays
             self._align_next = self._heading is not None
             out.count('realign')
         return self.tally.add(out.build())
@@ -469,12 +549,21 @@ class BudgetEngine(ImuBatchPath):
         self.hull.restart()
 
     def _begin(self, source: str, stamp: float | None, values: Sequence[float],
-               out: ResultBuilder) -> bool:
-        """Check stamp and values, advance the clock; return True if accepted.
+               out: ResultBuilder, later: Callable[[ResultBuilder], None]) -> bool:
+        """Check stamp and values of an auxiliary input; return True to take it now.
 
         A ``stamp`` of None (an input without a header) is taken at the
-        engine's clock and skips the order check.
+        engine's clock and skips the order check. Once there is an IMU time
+        base, an auxiliary input never moves the clock past it: one stamped
+        ahead of the clock waits (:meth:`_wait`), and ``later(out)`` takes it
+        when an IMU sample reaches its stamp (this call then returns True
+        without checking again).
         """
+        if self._replaying:  # a waiting input whose time has come, checked when it came
+            self._replaying = False
+            assert stamp is not None
+            self._clock_to(source, stamp, out)
+            return True
         if not all(math.isfinite(v) for v in values):
             out.refuse(source, 'non_finite', f'{source} value is NaN or Inf')
             return False
@@ -485,25 +574,76 @@ class BudgetEngine(ImuBatchPath):
         if reason is not None:
             out.refuse(source, *reason)
             return False
+        if math.isfinite(self.guard.time_base) and stamp > max(self._now, self.guard.time_base):
+            return self._wait(source, stamp, out, later)
         out.accept(source)
         self._clock_to(source, stamp, out)
         return True
 
+    def _wait(self, source: str, stamp: float, out: ResultBuilder,
+              later: Callable[[ResultBuilder], None]) -> bool:
+        """Keep an input stamped ahead of the IMU time base until the IMU reaches it.
+
+        At most :data:`AHEAD_QUEUE` wait, the earliest: a later one is
+        refused (``queue_full``), an earlier one takes the place of the
+        latest (counted ``queue.evicted``). Returns False (not taken now).
+        """
+        ahead = self._ahead
+        if len(ahead) >= AHEAD_QUEUE:
+            if stamp >= ahead[-1][0]:
+                out.refuse(source, 'queue_full',
+                           f'{source} stamp {stamp!r} ahead of the IMU time '
+                           f'{self.guard.time_base!r}: {AHEAD_QUEUE} inputs wait already')
+                return False
+            ahead.pop()
+            out.count('queue.evicted')
+        out.accept(source)
+        out.count('queue.waited')
+        self._arrivals += 1
+        bisect.insort(ahead, (stamp, self._arrivals, later), key=lambda w: (w[0], w[1]))
+        return False
+
+    def _take_waiting(self, stamp: float, out: ResultBuilder) -> None:
+        """Take the waiting inputs stamped at or before ``stamp`` (an IMU sample's), in order."""
+        ahead = self._ahead
+        while ahead and ahead[0][0] <= stamp:
+            later = ahead.pop(0)[2]
+            self._replaying = True
+            later(out)
+            self._replaying = False
+
     def _stamp_problem(self, source: str, stamp: float) -> tuple[str, str] | None:
-        """Check a stamp: too far ahead, then the order rule (which remembers it)."""
-        if math.isfinite(stamp) and math.isfinite(self._now) \
-                and stamp - self._now > self.config.max_future_s:
+        """Check a stamp: too far from the clock or the IMU, then the order rule.
+
+        The order rule remembers an accepted stamp.
+        """
+        limit = self.config.max_future_s
+        if math.isfinite(stamp) and math.isfinite(self._now) and stamp - self._now > limit:
             return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - self._now:.6g} s '
                                     f'ahead of the clock {self._now!r} (max_future_s = '
-                                    f'{self.config.max_future_s:g} s)')
+                                    f'{limit:g} s)')
+        base = self.guard.time_base
+        if source != 'imu' and math.isfinite(base) and math.isfinite(stamp):
+            if stamp - base > limit:
+                return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - base:.6g} s '
+                                        f'ahead of the IMU time {base!r} (max_future_s = '
+                                        f'{limit:g} s)')
+            if base - stamp > limit:
+                return 'stale_stamp', (f'{source} stamp {stamp!r} is {base - stamp:.6g} s '
+                                       f'behind the IMU time {base!r} (max_future_s = '
+                                       f'{limit:g} s)')
         reason = self.guard.problem(source, stamp)
         if reason is not None:
             return reason, self.guard.describe(source, stamp)
         return None
 
     def _clock_to(self, source: str, stamp: float, out: ResultBuilder) -> None:
-        """Move the clock to an accepted stamp, or count it late."""
-        if self._rebase:
+        """Move the clock to an accepted stamp, or count it late.
+
+        After a reset, the first IMU sample (or any input before one) moves
+        the time base back if the clock ran ahead.
+        """
+        if self._rebase and (source == 'imu' or not math.isfinite(self.guard.time_base)):
             self._rebase_to(stamp)
         if self._align_next and self._heading is not None:
             self._align_next = False
@@ -532,7 +672,8 @@ class BudgetEngine(ImuBatchPath):
 
     def _take_heading(self, stamp: float | None, heading_rad: float,
                       out: ResultBuilder) -> None:
-        if not self._begin('heading', stamp, [heading_rad], out):
+        if not self._begin('heading', stamp, [heading_rad], out,
+                           lambda later: self._take_heading(stamp, heading_rad, later)):
             return
         if not 0.0 <= heading_rad < 2.0 * math.pi:
             out.count('heading.heading_wrapped')
@@ -546,7 +687,8 @@ class BudgetEngine(ImuBatchPath):
         if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
             out.refuse('speed', 'speed_out_of_range',
                        f'speed {speed_mps:g} m/s outside [0, {self.config.speed_max_mps:g}]')
-        elif self._begin('speed', stamp, [speed_mps], out):
+        elif self._begin('speed', stamp, [speed_mps], out,
+                         lambda later: self._take_speed(stamp, speed_mps, later)):
             self._speed = float(speed_mps)
             self._speed_t = self._now if stamp is None else max(stamp, self._now)
 
@@ -557,17 +699,88 @@ class BudgetEngine(ImuBatchPath):
         if problem is None and not math.isfinite(stamp):
             problem = 'non_finite', 'IMU stamp is NaN or Inf'
         if problem is None:
+            self._first_imu_base(stamp, out)
             problem = self._stamp_problem('imu', stamp)
+            if problem is None:
+                self._off_base = None
+            elif self._new_time_base(stamp, out):
+                problem = None
         if problem is not None:
             out.refuse('imu', *problem)
             return
         out.accept('imu')
+        self._take_waiting(stamp, out)
         self._clock_to('imu', stamp, out)
         self.hold.store(quaternion, omega, force)
         if self.config.heading_from_imu and self.hold.quaternion is not None \
                 and self._model is None:
             self._refresh_imu()
             self._start(max(stamp, self._now), out)
+
+    def _first_imu_base(self, stamp: float, out: ResultBuilder) -> None:
+        """Make the first IMU sample the time base of a clock other inputs set before.
+
+        Without an IMU before (the evaluation tools align from a reference),
+        auxiliary stamps set the clock; the first IMU sample more than
+        ``max_dt_s`` from it moves the clock (and the budget, kept) to the
+        IMU's time (counted ``time_base.moved``), so that an auxiliary stamp
+        of 0 or of days ago never holds the IMU off.
+        """
+        if math.isfinite(self.guard.time_base) or not math.isfinite(self._now) \
+                or abs(stamp - self._now) <= self.config.max_dt_s:
+            return
+        self._shift_time_base(stamp)
+        self.guard = self.guard.forget()
+        out.count('time_base.moved')
+
+    def _new_time_base(self, stamp: float, out: ResultBuilder) -> bool:
+        """Judge an IMU sample the stamp checks refused: a new time base (a new bag)?
+
+        A sample more than ``max_dt_s`` behind the IMU time base or more
+        than ``max_future_s`` ahead of the clock starts a run; after
+        :data:`NEW_BASE_SAMPLES` such samples, each within ``max_dt_s`` after
+        the one before, the last is the new time base: the budget is kept,
+        the clock moves to it, the other inputs' order checks restart, the
+        waiting inputs are dropped, and ``update_needed`` is held with ERROR
+        until a fix, reset or realign (counted ``time_base.discontinuity``).
+        Returns True if ``stamp`` became the time base (the sample is taken).
+        """
+        config, base = self.config, self.guard.time_base
+        off = base - stamp > config.max_dt_s or stamp - self._now > config.max_future_s
+        if not (off and math.isfinite(base) and math.isfinite(self._now)):
+            self._off_base = None
+            return False
+        run = self._off_base
+        count = 1
+        if run is not None and 0.0 < stamp - run[0] <= config.max_dt_s:
+            count = run[1] + 1
+        if count < NEW_BASE_SAMPLES:
+            self._off_base = (stamp, count)
+            return False
+        self._off_base = None
+        self._shift_time_base(stamp)
+        self.guard = StampGuard()
+        self.guard.accept('imu', stamp)
+        if self._ahead:
+            out.count('queue.dropped', len(self._ahead))
+            self._ahead = []
+        out.count('time_base.discontinuity')
+        self.latch.hold(f'IMU stamps jumped from {base!r} s to {stamp!r} s (a new bag or a '
+                        'restarted driver): the budget is kept on the new time base; '
+                        'update needed until a fix or ~/realign')
+        return True
+
+    def _shift_time_base(self, stamp: float) -> None:
+        """Move the clock, the grid and the held speed's stamp so that the clock is ``stamp``."""
+        self._check()  # the unchecked steps keep their model times (none after this)
+        shift = stamp - self._now
+        grid = self.grid
+        grid.t0 += shift
+        grid.model_time += shift
+        grid.update_time += shift
+        self._now = stamp
+        if self._speed_t is not None:
+            self._speed_t += shift
 
     # -- propagation ---------------------------------------------------------------
     def _refresh_imu(self) -> None:
@@ -744,6 +957,7 @@ class BudgetEngine(ImuBatchPath):
         """
         model = self._model
         assert model is not None
+        good = model.copy()
         try:
             with np.errstate(over='ignore', invalid='ignore'):
                 model.propagate(step_s, kin)
@@ -752,14 +966,20 @@ class BudgetEngine(ImuBatchPath):
         else:
             ok = _finite_state(model)
         if not ok:
+            self._model = good
             self._internal_error(kin, model_time)
 
     def _internal_error(self, kin: Kinematics, model_time: float) -> None:
-        """Restart the budget from alignment at ``model_time`` (s) after a non-finite state."""
-        self._model = self._build_model(kin)
-        self.grid.update_time = model_time
-        self.latch.updated()
-        self.hull.restart()
+        """Count a non-finite state at ``model_time`` (s); the last good budget is kept.
+
+        The caller has put back the model before the failing step (the
+        step is not applied: the budget does not shrink, it stops growing),
+        so ``update_needed`` is held raised, with ERROR, until a fix, reset
+        or realign; nothing restarts from alignment.
+        """
+        self.latch.hold(f'internal error at {model_time!r} s: the error-model covariance '
+                        'became non-finite; the last good budget is kept; update needed '
+                        'until a fix or ~/realign')
         self._flags.add('internal_error')
         self.tally.add(FeedResult(counts={'internal.non_finite_covariance': 1}))
 
@@ -772,11 +992,22 @@ class BudgetEngine(ImuBatchPath):
                 snapshot = self._read_out(kin)
             if math.isfinite(snapshot.radius_m) and math.isfinite(snapshot.bound_m) \
                     and not math.isnan(snapshot.time_to_update_s):
+                self._last_good = snapshot
                 return snapshot
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             pass
-        self._internal_error(kin, self.grid.model_time)
-        return self._read_out(kin)
+        grid, good = self.grid, self._last_good
+        self._internal_error(kin, grid.model_time)
+        if good is None:  # nothing published since alignment: restart it here
+            self._model = self._build_model(kin)
+            self._updated_now()
+            return self._read_out(kin)
+        # the last good budget, at this time, update needed
+        flags = tuple(sorted(self._flags | set(good.flags)))
+        self._flags = set()
+        return replace(good, stamp_s=grid.model_time,
+                       elapsed_s=grid.model_time - grid.update_time, update_needed=True,
+                       flags=flags)
 
     def _forecast_kinematics(self, model: ErrorModel, kin: Kinematics) -> Kinematics:
         """Return the kinematics the forecast holds: the unaccelerated motion, rounded.

@@ -10,7 +10,7 @@ parameters.
 """
 
 from dataclasses import dataclass, field, fields
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,12 @@ __all__ = ['AlertConfig', 'EngineConfig', 'ModelFactory']
 #: ``factory(kin, where) -> ErrorModel``: builds the error model at alignment, linearised
 #: at ``where`` (a model that uses no position ignores it)
 ModelFactory = Callable[[Kinematics, Linearisation], ErrorModel]
+
+
+def _pair(values: Sequence[float]) -> tuple[float, float]:
+    """Return a two-number list as a tuple."""
+    low, high = values
+    return float(low), float(high)
 
 
 def _check_fields(config: object, fields: dict[str, str]) -> None:
@@ -84,7 +90,8 @@ _ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation
                   'max_future_s': 'max_future_s', 'imu_max_rate_rps': 'imu.max_rate_rps',
                   'imu_max_force_mps2': 'imu.max_force_mps2',
                   'fix_min_sigma_m': 'fix.min_sigma_m', 'latitude_deg': 'position.latitude_deg',
-                  'altitude_m': 'position.altitude_m'}
+                  'altitude_m': 'position.altitude_m',
+                  'temperature_range_c': 'temperature.plausible_c'}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,6 +149,9 @@ class EngineConfig:
     latitude_deg, altitude_m : float
         ``position.latitude_deg`` and ``position.altitude_m``: where the
         model is linearised unless a fix arrives before alignment, deg, m.
+    temperature_range_c : tuple of 2 float
+        ``temperature.plausible_c``: a temperature outside ``[low, high]``
+        is refused (``temperature.out_of_range``), degC.
     """
 
     coefficients: SourceCoefficients = REPORT_TEST_VALUES
@@ -163,9 +173,16 @@ class EngineConfig:
     fix_min_sigma_m: float = default_of('fix.min_sigma_m')
     latitude_deg: float = default_of('position.latitude_deg')
     altitude_m: float = default_of('position.altitude_m')
+    temperature_range_c: tuple[float, float] = field(
+        default_factory=lambda: _pair(default_of('temperature.plausible_c')))
 
     def __post_init__(self) -> None:
         _check_fields(self, _ENGINE_FIELDS)
+        low, high = _pair(self.temperature_range_c)
+        if not low < high:
+            raise ConfigError(f'temperature.plausible_c: [{low:g}, {high:g}] is empty; '
+                              'give [lowest, highest]')
+        object.__setattr__(self, 'temperature_range_c', (low, high))
         if self.fix_mode == 'filter' and self.model_factory is None:
             raise ConfigError('fix.mode: filter needs model: full; the report model only models '
                               'a navigator that resets its position (fix.mode: reset)')

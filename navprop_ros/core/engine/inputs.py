@@ -12,7 +12,8 @@ Each check names the rule an input broke (the ``<reason>`` of its counter):
 - an angular rate or specific force beyond the plausibility limits
   (:class:`ImuLimits`): ``out_of_range``;
 - a stamp further ahead of the engine's clock than ``max_future_s``:
-  ``future_stamp`` (checked by the engine);
+  ``future_stamp``, an auxiliary one that far behind the IMU time base
+  ``stale_stamp`` (checked by the engine);
 - a fix covariance that is not a finite, sane PSD matrix: ``bad_covariance``.
 """
 
@@ -64,10 +65,24 @@ NO_LIMITS = ImuLimits()
 
 
 class StampGuard:
-    """The newest accepted stamp of each input, and the order rule."""
+    """The newest accepted stamp of each input, and the order rule.
+
+    Attributes
+    ----------
+    time_base : float
+        The newest accepted IMU stamp, s (-inf before the first): the
+        engine's time base, kept by :meth:`forget`.
+    """
 
     def __init__(self) -> None:
         self._last: dict[str, float] = {}
+        self.time_base = -math.inf
+
+    def forget(self) -> 'StampGuard':
+        """Return a guard that has seen no stamp but keeps :attr:`time_base`."""
+        guard = StampGuard()
+        guard.time_base = self.time_base
+        return guard
 
     def last(self, source: str, default: float = -math.inf) -> float:
         """Return the newest accepted stamp of ``source``, s (``default`` if none)."""
@@ -80,12 +95,14 @@ class StampGuard:
         last = self._last.get(source)
         if last is not None and stamp <= last:
             return 'time_repeat' if stamp == last else 'time_backwards'
-        self._last[source] = stamp
+        self.accept(source, stamp)
         return None
 
     def accept(self, source: str, stamp: float) -> None:
         """Remember ``stamp`` as the newest accepted of ``source`` (checked already)."""
         self._last[source] = stamp
+        if source == 'imu':
+            self.time_base = stamp
 
     def describe(self, source: str, stamp: float) -> str:
         """Return the detail of a stamp rejection."""

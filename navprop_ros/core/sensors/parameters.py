@@ -282,6 +282,10 @@ _ALERT = (
                 low=1.0, high=1e300,
                 description='largest plausible IMU specific force component; beyond it a '
                             'sample is refused (imu.out_of_range)'),
+    Declaration(name='temperature.plausible_c', kind='floats', length=2,
+                default=[-100.0, 200.0], unit='degC', low=-1e4, high=1e4,
+                description='[lowest, highest] plausible sensor temperature; beyond it a '
+                            'Temperature is refused (temperature.out_of_range)'),
 )
 
 _NODE = (
@@ -295,8 +299,9 @@ _NODE = (
     Declaration(name='max_dt_s', kind='float', default=1.0, unit='s', low=0.001, high=86400.0,
                 description='input gap that is flagged as a time jump'),
     Declaration(name='max_future_s', kind='float', default=86400.0, unit='s', low=0.001,
-                high=1e7, description='a stamp this far ahead of the budget clock is '
-                                      'refused (future_stamp); a clock jump beyond it restarts'),
+                high=1e7, description='a stamp this far ahead of the budget clock is refused '
+                                      '(future_stamp), an auxiliary one this far behind the '
+                                      'IMU time too (stale_stamp)'),
     Declaration(name='publish_rate_hz', kind='float', default=1.0, unit='Hz', low=0.01,
                 high=100.0, description='budget outputs per second of input time'),
     Declaration(name='propagation_substeps', kind='int', default=10, low=1, high=1000,

@@ -3,7 +3,8 @@
 """The engine checks its model when it reads it, not after every grid step.
 
 The truth is the engine as it was: a subclass that reads the position
-covariance after each grid step and restarts at the first non-finite one.
+covariance after each grid step and, at a non-finite one, puts back the
+model before that step (the last good budget, kept; issue 24).
 The state is driven non-finite by real inputs: IMU samples of 1e299 (the
 limits raised out of the way), the full model's specific-force coupling
 overflowing.
@@ -33,6 +34,7 @@ class _CheckEveryStep(BudgetEngine):
 
     def _propagate(self, step_s, kin):
         model = self._model
+        good = model.copy()
         try:
             with np.errstate(over='ignore', invalid='ignore'):
                 model.propagate(step_s, kin)
@@ -40,14 +42,16 @@ class _CheckEveryStep(BudgetEngine):
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             ok = False
         if not ok:
+            self._model = good
             self._internal_error(kin, self.grid.model_time)
 
 
 class _RestartAtCheck(BudgetEngine):
-    """A wrong fallback: restart where the check is (the tick), not at the failing step."""
+    """A wrong fallback: go back to the last check (dropping good steps), not the failing step."""
 
     def _redo(self):
         kin = self._unchecked[-1][1]
+        self._model = self._model_before
         self._unchecked, self._model_before = [], None
         self._internal_error(kin, self.grid.model_time)
 
@@ -147,17 +151,28 @@ def _assert_same(reference, engine, snaps_reference, snaps):
     (range(335, 345), 355, None, 1),    # a fix after the failing step, before the tick
     (range(335, 375), None, 37, 4),     # IMU batches of 37 (and cut at the speeds)
 ])
-def test_restart_at_the_failing_step_as_a_check_after_every_step(huge, fix_at, chunk,
-                                                                 errors):
-    """A non-finite step between ticks restarts there, as when every step was read."""
+def test_keep_the_budget_before_the_failing_step_as_a_check_after_every_step(
+        huge, fix_at, chunk, errors):
+    """A non-finite step between ticks is undone there, as when every step was read.
+
+    Nothing restarts from alignment (issue 24): the elapsed time runs on
+    from the alignment at 0, the radius never drops below the last tick's
+    before the error, and update_needed is held from the error to the end.
+    """
     reference, engine = _engine(_CheckEveryStep), _engine(BudgetEngine)
     snaps_reference = _run(reference, huge, fix_at)
     snaps = _run(engine, huge, fix_at, chunk)
     assert reference.counters['internal.non_finite_covariance'] == errors
-    flagged = [s for s in snaps_reference if 'internal_error' in s.flags]
-    # the restart was between two ticks (1 s apart): not a whole number of seconds ago
-    assert flagged and all(math.isfinite(s.radius_m) for s in snaps_reference)
-    assert 0.05 < flagged[0].elapsed_s % 1.0 < 0.95
+    first = next(i for i, s in enumerate(snaps_reference) if 'internal_error' in s.flags)
+    assert all(math.isfinite(s.radius_m) for s in snaps_reference)
+    if fix_at is None:
+        assert all(s.update_needed for s in snaps_reference[first:])
+        assert [s.elapsed_s for s in snaps_reference] == [s.stamp_s for s in snaps_reference]
+        radii = [s.radius_m for s in snaps_reference]
+        assert min(radii[first:]) >= radii[first - 1]
+        assert engine.fault is not None and 'non-finite' in engine.fault
+    else:  # the fix after the error, before the tick, ends the hold
+        assert engine.fault is None
     _assert_same(reference, engine, snaps_reference, snaps)
 
 
