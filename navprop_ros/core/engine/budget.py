@@ -24,7 +24,9 @@ counters (``<input>.<reason>`` for each rejection). Beyond the checks of
   and counted as ``late``;
 - a stamp more than ``max_future_s`` ahead of the engine's clock is refused
   (``future_stamp``) and never propagated across;
-- a temperature outside ``temperature_range_c`` is refused (``out_of_range``).
+- a temperature outside ``temperature_range_c`` is refused (``out_of_range``);
+- a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
+  (counted as ``fix.covariance_floored``).
 
 The time base is the IMU's (issue 24): once an IMU sample is accepted
 (:attr:`BudgetEngine.time_base`), an auxiliary input (heading, speed,
@@ -42,8 +44,6 @@ ahead), :data:`NEW_BASE_SAMPLES` in a row, are a new time base (a new bag):
 the budget is kept and moved to it, and ``update_needed`` is held with
 :attr:`BudgetEngine.fault` until a fix, reset or realign
 (``time_base.discontinuity``). A single sample off the base is refused.
-- a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
-  (counted as ``fix.covariance_floored``).
 
 A gap beyond ``max_dt_s`` (``time_jump``) is propagated in bounded work: a
 few large exact steps to the last publish tick inside it (one snapshot
