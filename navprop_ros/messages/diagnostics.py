@@ -134,7 +134,8 @@ def _count_values(counters: Mapping[str, int]) -> list[tuple[str, str]]:
     for key, count in sorted(counters.items()):
         values.append((f'count.{key}', str(count)))
         if not key.endswith(('.accepted', '.late', '.covariance_floored')) and '.' in key \
-                and not key.startswith(('internal.', 'overload.')):
+                and not key.startswith(('internal.', 'overload.', 'time_base.', 'clock.')) \
+                and key != 'queue.waited':
             rejected += count
     values.append(('rejected_total', str(rejected)))
     return values

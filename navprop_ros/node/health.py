@@ -109,7 +109,7 @@ class Health:
         if now - when < 10.0:
             conditions.append((ERROR,
                                f'internal error ({self.internal_errors} so far): {what}; '
-                               'budget restarted from alignment'))
+                               'the budget is kept, update needed until a fix or ~/realign'))
         self._period = self._marks()
         self._outputs = 0
         self._max_lag_s = 0.0

@@ -59,7 +59,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr,
                                       encode_vector3_stamped_cdr, ImuBatch)
-from navprop_ros.messages.diagnostics import budget_status, latitude_text
+from navprop_ros.messages.diagnostics import budget_status, ERROR, latitude_text
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.messages.msgconv import pose_covariance36, time_msg
 from navprop_ros.node.descriptors import as_declared, DECLARED, descriptor, plain
@@ -280,6 +280,12 @@ class NavpropNode(Node):
                 for spec in params_mod.SCHEMA}
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for p in parameters:
+            if p.name == 'use_sim_time' and p.value != self.get_parameter(p.name).value:
+                reason = ('use_sim_time is set at start only: switching the clock at run time '
+                          'would mix two time bases; restart the node with it')
+                self.log.warn(f'parameter change rejected: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
         candidate = self._current_values()
         candidate.update({p.name: plain(p.value) for p in parameters})
         try:
@@ -341,6 +347,7 @@ class NavpropNode(Node):
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
         self._last_clock = -math.inf
+        self._clock_steps = 0
         self._start_s = self._now_s()
         self._start_wall = time.monotonic()
         self._diag_wall = self._start_wall
@@ -418,7 +425,16 @@ class NavpropNode(Node):
         self._drain()
 
     def _check_clock(self, now: float) -> None:
-        """Restart on a clock that went back (or jumped beyond max_future_s ahead).
+        """Follow a step of the node's clock; the budget never restarts on one (issue 24).
+
+        The budget runs on the input stamps (the IMU's time base, see
+        :class:`~navprop_ros.core.engine.budget.BudgetEngine`): a ``/clock``
+        from a second source, a restarted player or an NTP step changes only
+        what the node clock is used for, the silence of the inputs. After a
+        step back of more than a second, the inputs' last receive times are
+        brought back to the clock (logged), so that a silence is still seen
+        after ``*_timeout_s``. A real discontinuity of the IMU stamps (a new
+        bag) is the engine's: a new time base, ERROR until a fix.
 
         The first reading of a set clock is where it starts, not a jump: a
         sim-time clock reads 0 until its first ``/clock`` message, and the
@@ -432,31 +448,22 @@ class NavpropNode(Node):
                 self._start_s = now
                 self._start_wall = time.monotonic()
         elif now < last - _CLOCK_RESET_S:
-            self._restart(f'clock went back from {last:.3f} s to {now:.3f} s '
-                          '(bag loop or simulator restart)')
+            self._warn_throttled('clock.back', f'node clock went back from {last:.3f} s to '
+                                               f'{now:.3f} s: the budget is kept (it follows '
+                                               'the input stamps)')
+            self.last_receive = {role: min(t, now) for role, t in self.last_receive.items()}
+            self._start_s = min(self._start_s, now)
+            self._clock_steps += 1
             self._last_clock = now
             return
-        elif now - last > self.values['max_future_s']:
-            self._restart(f'clock jumped ahead from {last:.3f} s to {now:.3f} s, more than '
-                          f'max_future_s = {self.values["max_future_s"]:g} s')
         self._last_clock = max(last, now)
-
-    def _restart(self, why: str) -> None:
-        """Restart the budget (a clock reset), logged as ERROR with what is dropped."""
-        snap = self.last_snapshot
-        dropped = ('no budget yet' if snap is None else
-                   f'dropped a budget of radius {snap.radius_m:.1f} m, bound {snap.bound_m:.1f} '
-                   f'm, {snap.elapsed_s:.1f} s since the last alignment or fix')
-        self.log.error(f'{why}: budget restarted from the next heading; {dropped}')
-        self.engine.restart()
-        self.last_snapshot = None
 
     def _handle(self, role: str, msg: Any) -> None:
         """Feed one input message to the engine and publish what it completes.
 
-        An exception inside the engine is an internal error: logged, counted
-        and recovered by restarting the budget from alignment; the node keeps
-        running.
+        An exception inside the engine is an internal error: logged, counted,
+        and ``update_needed`` held until a fix or ``~/realign`` (the budget is
+        kept, never restarted); the node keeps running.
         """
         now = self._now_s()
         self._check_clock(now)
@@ -570,6 +577,8 @@ class NavpropNode(Node):
         """
         if result.rejection is not None:
             self._log_rejection(result.rejection)
+        if result.counts.get('time_base.discontinuity'):
+            self.log.error(str(self.engine.fault))
         if result.counts.get('aligned'):
             self.log.info(f'budget aligned (model: {self.values["model"]}); latitude: '
                           f'{latitude_text(result.aligned_at)}')
@@ -584,12 +593,13 @@ class NavpropNode(Node):
             self._publish_diagnostics(stamp)
 
     def _internal_error(self, what: str) -> None:
-        """Log, count and recover from an error inside the engine: restart from alignment."""
+        """Log and count an error inside the engine; hold update_needed, keep the budget."""
         self._health.internal_error(what)
-        self.log.error(f'internal error: {what}; budget restarts from alignment '
-                       f'({self._health.internal_errors} so far)')
-        self.engine.realign()
-        self.last_snapshot = None
+        self.log.error(f'internal error: {what}; the budget is kept, update needed until a '
+                       f'fix or ~/realign ({self._health.internal_errors} so far)')
+        self.engine.hold_alert(f'internal error: {what}; update needed until a fix or '
+                               '~/realign')
+        self._publish_alert(True)
 
     def _log_rejection(self, rejection: Rejection) -> None:
         key = rejection.key
@@ -610,7 +620,8 @@ class NavpropNode(Node):
         if 'internal_error' in snapshot.flags:
             self._health.internal_error('error-model covariance not finite')
             self.log.error('internal error: the error-model covariance became '
-                           'non-finite; budget restarted from alignment')
+                           'non-finite; the last good budget is kept, update needed until a '
+                           'fix or ~/realign')
         for flag in snapshot.flags:
             self._warn_throttled(flag, {
                 'time_jump': f'input gap over max_dt_s = {self.values["max_dt_s"]:g} s: '
@@ -663,8 +674,13 @@ class NavpropNode(Node):
         stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         counters = self.engine.counters
         counters.update(self._health.counters())
+        if self._clock_steps:
+            counters['clock.steps_back'] = self._clock_steps
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
                                                 self._input_lag_s(), self._now_s())
+        fault = self.engine.fault
+        if fault is not None:
+            conditions.append((ERROR, fault))
         status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),

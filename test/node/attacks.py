@@ -23,7 +23,8 @@ from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu, NavSatFix
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, NavSatFix, Temperature
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -135,7 +136,11 @@ def future_stamp_wall_clock(make):
 
 
 def gap_bounded_and_clock_jump(make):
-    """/clock and stamps jump together: +3000 s is propagated in a few steps; +1e6 s restarts."""
+    """/clock and stamps jump together: +3000 s is propagated; +1e6 s is a new time base.
+
+    The new time base (issue 24) keeps the budget and holds update_needed
+    with ERROR until a fix; it does not restart the budget.
+    """
     h, watch, feed = _sim(make)
     feed.run_until(60.0)
     h.wait_for(lambda: 60.0 in [round(s, 3) for s in watch.cov_stamps], what='tick at 60 s')
@@ -152,14 +157,17 @@ def gap_bounded_and_clock_jump(make):
     assert h.node.engine.counters['time_jump'] >= 1
     snap = h.node.last_snapshot
     assert snap.elapsed_s == pytest_approx(3062.0, 1.0)
-    # a jump beyond max_future_s (86400 s by default): a clock reset, said as ERROR
+    # a jump beyond max_future_s (86400 s by default): after NEW_BASE_SAMPLES samples a new
+    # time base, said as ERROR; the budget goes on from where it was
     feed.t = 3062.0 + 1e6
-    feed.run_until(3062.0 + 1e6 + 3.0)
+    feed.run_until(3062.0 + 1e6 + 8.0)
     h.wait_for(lambda: h.node.last_snapshot is not None
                and h.node.last_snapshot.stamp_s > 1e6, what='budget at the new time')
-    h.wait_for(lambda: any('clock jumped ahead' in e for e in watch.errors),
-               what='ERROR log of the restart')
-    assert h.node.last_snapshot.elapsed_s < 5.0
+    h.wait_for(lambda: any('IMU stamps jumped' in e for e in watch.errors),
+               what='ERROR log of the new time base')
+    assert h.node.last_snapshot.elapsed_s > 3062.0
+    assert h.node.last_snapshot.bound_m >= snap.bound_m
+    assert h.node.last_snapshot.update_needed
 
 
 def pytest_approx(expected, tol):
@@ -267,9 +275,9 @@ def invalid_fixes(make):
     feed.run_until(302.0)
     assert node.last_snapshot.radius_m >= radius
     assert node.engine.counters['fix.accepted'] == 0
-    fix(45.0, [0.0] * 9)
-    h.wait_for(lambda: node.engine.counters['fix.covariance_floored'] == 1, what='floored')
+    fix(45.0, [0.0] * 9)  # stamped at the next IMU sample: it waits for it (issue 24)
     feed.run_until(304.0)
+    h.wait_for(lambda: node.engine.counters['fix.covariance_floored'] == 1, what='floored')
     h.wait_for(lambda: node.last_snapshot.stamp_s >= 304.0 - 1e-6, what='after the fix')
     # the fix's own term: 0.1 m per axis, sqrt(0.1^2 + 0.1^2) horizontally
     fix_term = node.last_snapshot.terms['position_update']
@@ -300,12 +308,16 @@ def parameter_change_keeps_budget(make):
     bigger = node.last_snapshot
     assert bigger.elapsed_s == pytest_approx(before.elapsed_s + 4.0, 1e-6)
     assert bigger.terms['gyro_bias_z'] > 5.0 * after.terms['gyro_bias_z']
-    # a /clock reset restarts (documented) and logs ERROR naming what it dropped
+    # a bag loop (/clock and stamps back to 0) is a new time base: the budget is kept,
+    # ERROR and update_needed until a fix (issue 24)
     feed.t = 0.0
     feed.clock(0.0)
-    feed.run_until(3.0)
-    h.wait_for(lambda: any('clock went back' in e and 'dropped a budget' in e
-                           for e in watch.errors), what='ERROR of the clock reset')
+    feed.run_until(8.0)
+    h.wait_for(lambda: any('IMU stamps jumped' in e for e in watch.errors),
+               what='ERROR of the new time base')
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 7.5 - 1e-6, what='budget on the new base')
+    assert node.last_snapshot.bound_m >= bigger.bound_m
+    assert node.last_snapshot.update_needed
 
 
 # -- 6: overload seen -------------------------------------------------------------------
@@ -338,6 +350,148 @@ def messages_and_frame_id(make):
         result = _set(h, frame_id=bad)[0]
         assert not result.successful and 'frame_id' in result.reason
     assert h.node.values['frame_id'] == 'map'
+
+
+# -- issue 24: clock steps, implausible temperature, stamps far from or ahead of the IMU ------
+def _temperature(h, stamp_s, value):
+    """Publish one Temperature stamped ``stamp_s`` (s) and wait for the node to take it."""
+    pub = getattr(h, 'pub_temperature', None)
+    if pub is None:
+        pub = h.pub_temperature = h.helper.create_publisher(Temperature, 'temperature', _QOS)
+        h.wait_for(lambda: pub.get_subscription_count() > 0, what='temperature discovery')
+    before = h.node.received['temperature']
+    msg = Temperature()
+    msg.header.stamp = time_msg(stamp_s, Time)
+    msg.temperature = float(value)
+    pub.publish(msg)
+    h.wait_for(lambda: h.node.received['temperature'] > before, what='temperature taken')
+
+
+def _alerted(make, **values):
+    """Sim time, alert at 50 m: the budget passes it within 300 s of free inertial."""
+    h, watch, feed = _sim(make, **{'alert.threshold_m': 50.0, **values})
+    feed.run_until(300.0)
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 300.0 - 1e-6,
+               what='budget at 300 s')
+    assert node.last_snapshot.update_needed and node.last_snapshot.radius_m > 50.0
+    return h, watch, feed
+
+
+def clock_step_back_keeps_budget(make):
+    """One /clock 5 s in the past (a second clock source): budget and alert are kept."""
+    h, watch, feed = _alerted(make)
+    node = h.node
+    before = node.last_snapshot
+    feed.pub_clock.publish(Clock(clock=time_msg(feed.t - 5.0, Time)))
+    # seen by the node (its 0.2-s health timer reads the clock) before /clock goes on
+    h.wait_for(lambda: node._last_clock < feed.t - 4.0, what='node clock stepped back')
+    feed.run_until(310.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 310.0 - 1e-6, what='budget at 310 s')
+    after = node.last_snapshot
+    assert after.radius_m >= before.radius_m, (before.radius_m, after.radius_m)
+    assert after.elapsed_s == pytest_approx(before.elapsed_s + 10.0, 1e-6)
+    assert after.update_needed and node._alert_value is True
+    assert node.engine.counters['clock_reset'] == 0
+    h.wait_for(lambda: watch.diag and watch.diag[-1][3].get('count.clock.steps_back') == '1',
+               what='the step counted in diagnostics')
+
+
+def use_sim_time_refused_at_run_time(make):
+    """use_sim_time true -> false at run time is refused with a reason; the budget runs on."""
+    h, watch, feed = _alerted(make)
+    node = h.node
+    before = node.last_snapshot
+    result = _set(h, use_sim_time=False)[0]
+    assert not result.successful and 'use_sim_time' in result.reason, result
+    assert node.get_parameter('use_sim_time').value is True
+    assert node.get_clock().now().nanoseconds * 1e-9 == pytest_approx(feed.t - 0.5, 1.0)
+    feed.run_until(305.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 305.0 - 1e-6, what='budget at 305 s')
+    assert node.last_snapshot.radius_m >= before.radius_m
+    assert node.last_snapshot.update_needed
+
+
+def new_bag_is_error_until_a_fix(make):
+    """IMU stamps and /clock back 290 s (a new bag): budget kept, ERROR until a fix."""
+    h, watch, feed = _alerted(make)
+    node = h.node
+    before = node.last_snapshot
+    feed.t = 10.0
+    feed.clock(10.0)
+    feed.run_until(20.0)
+    # the grid moved with the budget: its ticks are where they were since alignment
+    h.wait_for(lambda: node.last_snapshot.stamp_s == pytest_approx(19.5, 1e-6),
+               what='budget on the new time base')
+    assert node.engine.counters['time_base.discontinuity'] == 1
+    assert node.last_snapshot.radius_m >= before.radius_m
+    h.wait_for(lambda: watch.diag and watch.diag[-1][1] == 2 and 'new bag' in watch.diag[-1][2],
+               what='ERROR naming the new time base')
+    assert node._alert_value is True
+    feed.fix(sigma_m=1.0)
+    feed.run_until(25.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 24.5 - 1e-6, what='after the fix')
+    # the alert itself may stay: 50 m is reached within alert.warn_before_s of the fix
+    assert node.engine.fault is None
+    assert node.last_snapshot.elapsed_s < 6.0
+    h.wait_for(lambda: watch.diag[-1][1] < 2, what='ERROR cleared by the fix')
+
+
+def implausible_temperature_refused(make):
+    """1e6 and 1e200 degC with temperature terms set: refused, counted; the budget unchanged."""
+    coefficients = {'sources.accel_bias_temp_coeff_ug_per_degc': [50.0, 50.0, 50.0],
+                    'sources.gyro_bias_temp_coeff_dph_per_degc': [1.0, 1.0, 1.0]}
+    h, watch, feed = _sim(make, model='full', **coefficients)
+    feed.run_until(120.0)
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 120.0 - 1e-6, what='budget at 120 s')
+    before = node.last_snapshot.radius_m
+    _temperature(h, feed.t - 0.5, 1e6)
+    _temperature(h, feed.t - 0.4, 1e200)
+    feed.run_until(124.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 124.0 - 1e-6, what='budget at 124 s')
+    counters = node.engine.counters
+    assert counters['temperature.out_of_range'] == 2 and counters['temperature.accepted'] == 0
+    assert counters['internal.non_finite_covariance'] == 0
+    assert before <= node.last_snapshot.radius_m < 1.2 * before, (before, node.last_snapshot)
+
+
+def stamp_zero_never_silences(make):
+    """A Temperature stamped 0 before the first IMU, and one after ~/reset: outputs go on."""
+    h = make({'use_sim_time': True, 'input_qos': 'reliable', 'max_future_s': 100.0})
+    watch = Watch(h)
+    feed = Feeder(h, lambda t: (50.0, V80))
+    feed.t = 1000.0
+    feed.clock(1000.0)
+    _temperature(h, 0.0, 20.0)
+    feed.run_until(1030.0)
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 1030.0 - 1e-6,
+               what='budget after a stamp-0 temperature before the IMU')
+    assert node.engine.counters['imu.future_stamp'] == 0
+    assert _trigger(h, 'reset').success
+    _temperature(h, 0.0, 21.0)
+    assert node.engine.counters['temperature.stale_stamp'] == 1, node.engine.counters
+    feed.run_until(1040.0)
+    h.wait_for(lambda: node.last_snapshot.stamp_s >= 1040.0 - 1e-6, what='budget after reset')
+    assert node.engine.counters['imu.future_stamp'] == 0
+    h.wait_for(lambda: watch.cov_stamps[-1] >= 1040.0 - 1e-6, what='outputs at 1040 s')
+
+
+def stamp_ahead_waits_outputs_keep_rate(make):
+    """A Temperature 600 s ahead of /clock: it waits; outputs keep their 1-Hz rate."""
+    h, watch, feed = _sim(make)
+    feed.run_until(30.0)
+    node = h.node
+    _temperature(h, feed.t + 600.0, 25.0)
+    assert node.engine.waiting == 1
+    feed.run_until(60.0)
+    h.wait_for(lambda: watch.cov_stamps and watch.cov_stamps[-1] >= 60.0 - 1e-6,
+               what='outputs at 60 s')
+    ticks = sorted({round(s, 6) for s in watch.cov_stamps if 30.0 < s <= 60.0})
+    assert ticks == [float(t) for t in range(31, 61)], ticks
+    assert node.engine.counters['time_jump'] == 0
+    assert node.last_snapshot.elapsed_s == pytest_approx(60.0, 1e-6)
 
 
 # -- process attacks: flood and signals ---------------------------------------------------
@@ -492,4 +646,10 @@ ATTACKS = {
     'overload_refused_and_reported': overload_refused_and_reported,
     'messages_and_frame_id': messages_and_frame_id,
     'sighup_is_a_clean_shutdown': sighup_is_a_clean_shutdown,
+    'clock_step_back_keeps_budget': clock_step_back_keeps_budget,
+    'use_sim_time_refused_at_run_time': use_sim_time_refused_at_run_time,
+    'new_bag_is_error_until_a_fix': new_bag_is_error_until_a_fix,
+    'implausible_temperature_refused': implausible_temperature_refused,
+    'stamp_zero_never_silences': stamp_zero_never_silences,
+    'stamp_ahead_waits_outputs_keep_rate': stamp_ahead_waits_outputs_keep_rate,
 }
