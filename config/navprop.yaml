@@ -25,6 +25,7 @@ navprop:
       gyro_bias_temp_coeff_dph_per_degc: [0.0, 0.0, 0.0]
     temperature:
       calibration_c: 20.0
+      plausible_c: [-100.0, 200.0]
     alignment:
       mode: optical
     vertical:

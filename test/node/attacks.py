@@ -457,7 +457,7 @@ def implausible_temperature_refused(make):
 
 
 def stamp_zero_never_silences(make):
-    """A Temperature stamped 0 before the first IMU, and one after ~/reset: outputs go on."""
+    """Temperature stamped 0 before the first IMU, and one after ~/reset: outputs go on."""
     h = make({'use_sim_time': True, 'input_qos': 'reliable', 'max_future_s': 100.0})
     watch = Watch(h)
     feed = Feeder(h, lambda t: (50.0, V80))
@@ -479,12 +479,11 @@ def stamp_zero_never_silences(make):
 
 
 def stamp_ahead_waits_outputs_keep_rate(make):
-    """A Temperature 600 s ahead of /clock: it waits; outputs keep their 1-Hz rate."""
+    """Temperature 600 s ahead of /clock: it waits; outputs keep their 1-Hz rate."""
     h, watch, feed = _sim(make)
     feed.run_until(30.0)
     node = h.node
     _temperature(h, feed.t + 600.0, 25.0)
-    assert node.engine.waiting == 1
     feed.run_until(60.0)
     h.wait_for(lambda: watch.cov_stamps and watch.cov_stamps[-1] >= 60.0 - 1e-6,
                what='outputs at 60 s')
@@ -492,6 +491,7 @@ def stamp_ahead_waits_outputs_keep_rate(make):
     assert ticks == [float(t) for t in range(31, 61)], ticks
     assert node.engine.counters['time_jump'] == 0
     assert node.last_snapshot.elapsed_s == pytest_approx(60.0, 1e-6)
+    assert node.engine.counters['queue.waited'] == 1 and node.engine.waiting == 1
 
 
 # -- process attacks: flood and signals ---------------------------------------------------

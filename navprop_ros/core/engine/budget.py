@@ -734,7 +734,7 @@ class BudgetEngine(ImuBatchPath):
         out.count('time_base.moved')
 
     def _new_time_base(self, stamp: float, out: ResultBuilder) -> bool:
-        """Judge an IMU sample the stamp checks refused: a new time base (a new bag)?
+        """Judge whether an IMU sample the stamp checks refused starts a new time base.
 
         A sample more than ``max_dt_s`` behind the IMU time base or more
         than ``max_future_s`` ahead of the clock starts a run; after
