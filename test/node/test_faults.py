@@ -80,27 +80,42 @@ def test_bad_values_are_rejected_counted_and_the_node_keeps_publishing(make_harn
     assert math.isfinite(float(values['radius_m']))
 
 
-def test_clock_reset_restarts_the_budget(make_harness):
-    """/clock going back (a bag loop) restarts the budget and says so."""
+def test_bag_loop_is_a_new_time_base_not_a_restart(make_harness):
+    """/clock and the IMU stamps going back (a bag loop): the budget is kept, ERROR held.
+
+    It restarted the budget from alignment (issue 24): the radius fell to
+    that of a fresh alignment and update_needed cleared.
+    """
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
+    store = {}
+    h.helper.create_subscription(DiagnosticArray, '/diagnostics', _diag_values(store),
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     feed = Feeder(h, lambda t: (50.0, V80))
     feed.clock(0.0)
     feed.run_until(300.0)
-    assert h.node.engine.started
+    node = h.node
+    h.wait_for(lambda: node.last_snapshot and node.last_snapshot.stamp_s >= 300.0 - 1e-6,
+               what='budget at 300 s')
+    before = node.last_snapshot
     feed.t = 0.0
     feed.clock(0.0)
-    feed.run_until(5.0)
-    assert h.node.engine.counters['clock_reset'] == 1
-    h.wait_for(lambda: h.node.last_snapshot is not None
-               and h.node.last_snapshot.stamp_s <= 5.0, what='budget after restart')
-    assert h.node.last_snapshot.elapsed_s <= 5.0
+    feed.run_until(8.0)
+    assert node.engine.counters['clock_reset'] == 0
+    assert node.engine.counters['time_base.discontinuity'] == 1
+    h.wait_for(lambda: node.last_snapshot.stamp_s <= 8.0, what='budget on the new time base')
+    assert node.last_snapshot.elapsed_s > before.elapsed_s
+    assert node.last_snapshot.bound_m >= before.bound_m
+    assert node.last_snapshot.update_needed
+    h.wait_for(lambda: store.get('level') == b'\x02' and 'new bag' in store['message'],
+               what='ERROR naming the new time base')
 
 
 def test_first_clock_message_is_where_the_clock_starts_not_a_jump(make_harness):
     """A sim-time node reads 0 until /clock: the first message at 1.7e9 s restarts nothing.
 
     It restarted the budget with "[ERROR] clock jumped ahead from 0.000 s to
-    1700000001.500 s" on every start; a later jump beyond max_future_s still restarts.
+    1700000001.500 s" on every start; a later jump of the stamps beyond max_future_s
+    is a new time base (issue 24), never a restart.
     """
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable'})
     feed = Feeder(h, lambda t: (50.0, V80))
@@ -117,7 +132,8 @@ def test_first_clock_message_is_where_the_clock_starts_not_a_jump(make_harness):
     feed.t = round(feed.t + 2 * 86400.0, 9)  # beyond max_future_s = 86400 s
     feed.clock(feed.t)
     feed.run_until(feed.t + 5.0)
-    assert engine.counters['clock_reset'] == 1
+    assert engine.counters['clock_reset'] == 0
+    assert engine.counters['time_base.discontinuity'] == 1
 
 
 def test_node_started_before_its_publishers_and_publishers_that_come_and_go(make_harness):
