@@ -18,14 +18,14 @@ from pathlib import Path
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, Vector3Stamped
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, NavSatFix, Temperature
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from feeder import Feeder
@@ -633,6 +633,143 @@ def reliable_flood(make):
         rclpy.try_shutdown(context=context)
 
 
+class _Peer:
+    """A DDS peer of a node process: sim-time inputs in, budget, alert and diagnostics out."""
+
+    def __init__(self, env):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy
+        import threading
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        node = self.node = rclpy.create_node('clock_peer', context=self.context)
+        self.pubs = {name: node.create_publisher(kind, name, _QOS) for name, kind in (
+            ('/clock', Clock), ('imu', Imu), ('heading', Float64), ('speed', Float64),
+            ('temperature', Temperature))}
+        self.budget, self.alert, self.diag = [], [], []
+        node.create_subscription(Vector3Stamped, '/navprop/budget', lambda m: self.budget.append(
+            (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.vector.x, m.vector.y)), _QOS)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(Bool, '/navprop/update_needed',
+                                 lambda m: self.alert.append(m.data), latched)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: self.diag.extend(
+            (s.level[0], s.message, {kv.key: kv.value for kv in s.values})
+            for s in a.status if s.hardware_id == 'navprop'), _QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.t = 0.0
+
+    def wait(self, predicate, what, timeout=30.0):
+        """Poll ``predicate`` until true; fail naming ``what``."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.01)
+        raise AssertionError(f'timed out waiting for {what}')
+
+    def run_until(self, t_end):
+        """Publish /clock, IMU, heading and speed at 2 Hz up to ``t_end`` (s), paced."""
+        first = self.t
+        while self.t <= t_end + 1e-9:
+            stamp = time_msg(self.t, Time)
+            self.pubs['/clock'].publish(Clock(clock=stamp))
+            self.pubs['imu'].publish(_imu(stamp))
+            self.pubs['heading'].publish(Float64(data=50.0))
+            self.pubs['speed'].publish(Float64(data=V80))
+            if round(self.t * 2) % 20 == 0:
+                target = math.floor(self.t) - 1.0
+                self.wait(lambda: target < first + 2.0 or (self.budget and
+                                                           self.budget[-1][0] >= target),
+                          f'budget at {target} s')
+            self.t = round(self.t + 0.5, 9)
+        target = math.floor(t_end)
+        self.wait(lambda: self.budget and self.budget[-1][0] >= target, f'budget at {target} s')
+
+    def temperature(self, stamp_s, value):
+        """Publish one Temperature stamped ``stamp_s`` (s)."""
+        msg = Temperature()
+        msg.header.stamp = time_msg(stamp_s, Time)
+        msg.temperature = float(value)
+        self.pubs['temperature'].publish(msg)
+
+    def count(self, key):
+        """Return the newest diagnostics' count of ``key`` (0 if absent)."""
+        return int(self.diag[-1][2].get(f'count.{key}', '0')) if self.diag else 0
+
+    def close(self):
+        """Stop spinning and shut the context down."""
+        import rclpy
+        self.executor.shutdown()
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def clock_attacks_on_a_node_process(make=None):
+    """Issue 24 on the node as a process: clock step, use_sim_time, stamps, temperature.
+
+    A /clock 5 s back keeps the budget and the alert; use_sim_time false is
+    refused; a temperature 600 s ahead waits while the budget keeps its
+    1-Hz rate; 1e6 degC and a stamp-0 temperature are refused and counted.
+    """
+    env = _env(140)
+    proc = _node_process(env, '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable',
+                         '-p', 'model:=report', '-p', 'alert.threshold_m:=50.0',
+                         '-p', 'max_future_s:=1000.0')
+    peer = _Peer(env)
+    try:
+        _wait_line(proc, 'model report')
+        peer.wait(lambda: all(p.get_subscription_count() for p in peer.pubs.values()),
+                  'discovery')
+        t0 = peer.t = 2000.0  # a stamp of 0 is then 2000 s > max_future_s behind
+        peer.pubs['/clock'].publish(Clock(clock=time_msg(t0, Time)))
+        peer.run_until(t0 + 300.0)
+        radius, bound = peer.budget[-1][1:]
+        peer.wait(lambda: peer.alert and peer.alert[-1], 'update_needed true at 300 s')
+        # 5: one /clock 5 s in the past (a second clock source)
+        peer.pubs['/clock'].publish(Clock(clock=time_msg(peer.t - 5.0, Time)))
+        # seen by the node: counted as a step (or, before issue 24, as a clock reset)
+        peer.wait(lambda: peer.count('clock.steps_back') + peer.count('clock_reset') >= 1,
+                  'the step seen by the node')
+        assert peer.count('clock_reset') == 0
+        peer.run_until(t0 + 310.0)
+        assert peer.budget[-1][1] >= radius and peer.budget[-1][2] >= bound, peer.budget[-1]
+        assert all(peer.alert[-12:]), peer.alert[-12:]
+        # 5: use_sim_time is refused at run time
+        setter = peer.node.create_client(SetParameters, '/navprop/set_parameters')
+        assert setter.wait_for_service(timeout_sec=10.0)
+        request = SetParameters.Request(
+            parameters=[Parameter('use_sim_time', value=False).to_parameter_msg()])
+        result = setter.call(request, timeout_sec=10.0).results[0]
+        assert not result.successful and 'use_sim_time' in result.reason, result
+        # 8: a temperature 600 s ahead waits; the outputs keep their rate
+        peer.temperature(peer.t + 600.0, 25.0)
+        # 6 and 7: implausible and stamp 0, refused and counted
+        peer.temperature(peer.t - 0.5, 1e6)
+        peer.temperature(0.0, 20.0)
+        peer.run_until(t0 + 330.0)
+        stamps = [round(b[0] - t0, 6) for b in peer.budget if t0 + 310.0 < b[0] <= t0 + 330.0]
+        assert stamps == [float(t) for t in range(311, 331)], stamps
+        peer.wait(lambda: peer.count('temperature.out_of_range') == 1
+                  and peer.count('temperature.stale_stamp') == 1
+                  and peer.count('queue.waited') == 1,
+                  f'the temperatures counted: {peer.diag and peer.diag[-1][2]}')
+        assert peer.budget[-1][1] >= radius and all(peer.alert[-12:])
+    finally:
+        peer.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
 #: the attacks by name
 ATTACKS = {
     'future_stamp_wall_clock': future_stamp_wall_clock,
@@ -652,4 +789,5 @@ ATTACKS = {
     'implausible_temperature_refused': implausible_temperature_refused,
     'stamp_zero_never_silences': stamp_zero_never_silences,
     'stamp_ahead_waits_outputs_keep_rate': stamp_ahead_waits_outputs_keep_rate,
+    'clock_attacks_on_a_node_process': clock_attacks_on_a_node_process,
 }
