@@ -95,10 +95,14 @@ class ImuBatchPath:
         n, start = stamps.size, 0
         while True:
             # the inputs waiting for the IMU time are taken by the first sample that reaches
-            # them, per sample; the samples before it go as one part
-            stop = self._reaches_waiting(stamps, start)
-            self._imu_part(stamps[start:stop], *_rows((quaternion, omega, force), start, stop),
-                           events.within(start, stop, last=stop == n), out)
+            # them, and the first IMU sample sets the time base: per sample; the samples
+            # before it go as one part
+            stop = start if not math.isfinite(self.guard.time_base) \
+                else self._reaches_waiting(stamps, start)
+            if stop > start or stop == n:
+                self._imu_part(stamps[start:stop],
+                               *_rows((quaternion, omega, force), start, stop),
+                               events.within(start, stop, last=stop == n), out)
             if stop == n:
                 break
             self._imu_one_by_one(stamps[stop:stop + 1],
@@ -125,10 +129,9 @@ class ImuBatchPath:
                   force: Rows, events: Interleaved, out: ResultBuilder) -> None:
         """Feed consecutive samples no waiting input is reached by (see :meth:`on_imu_batch`)."""
         if (self._model is None and self.config.heading_from_imu) or self._rebase \
-                or self._align_next or self._off_base is not None \
-                or not math.isfinite(self.guard.time_base):
-            # alignment, a rebase or the first time base happens inside the batch, or a
-            # run of samples off the time base goes on: per sample
+                or self._align_next or self._off_base is not None:
+            # alignment or a rebase happens inside the batch, or a run of samples off the
+            # time base goes on: per sample
             self._imu_one_by_one(stamps, quaternion, omega, force, events, out)
         elif self._plain(stamps, quaternion, omega, force):
             self._imu_plain(stamps, (quaternion, omega, force), events, out)
