@@ -48,6 +48,7 @@ from navprop_ros.pipeline.params import engine_config, validate
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, resolve_name,
                                     role_topics, roles_by_topic)
 from navprop_ros.errors import NoReferenceError
+from navprop_ros.messages.msgconv import stamp_seconds
 from navprop_ros.pipeline.reference import fix_record, InsTrack
 
 __all__ = ['collect', 'estimate', 'tune_from_fixes', 'TuneResult', 'write_params',
@@ -68,6 +69,33 @@ class _RecordingModel(ReportModel):
         """Record the sensitivity, then reset as the report model does."""
         self.log.append(self.position_sensitivity()[:, :len(TERM_NAMES)].copy())
         super().reset_position(cov_pos_m2, mode=mode)
+
+
+class _FixPairs:
+    """Pair each reference fix with the sensitivities logged when the engine applies it.
+
+    A fix stamped ahead of the IMU time waits in the engine and is applied
+    by a later IMU sample (issue 24), in stamp order; one applied before
+    alignment logs nothing (the last of the fixes applied by one feed are
+    those that logged).
+    """
+
+    def __init__(self, log: list[np.ndarray]) -> None:
+        self.log = log
+        self.pending: list[tuple[float, Any]] = []
+        #: (fix record, sensitivities) of each fix applied after alignment
+        self.pairs: list[tuple[Any, np.ndarray]] = []
+
+    def fed(self, before: int, now_s: float, fix: tuple[float, Any] | None) -> None:
+        """Note one feed: the log's length before it, the engine's clock after, a fix fed."""
+        if fix is not None:
+            self.pending.append(fix)
+        applied = [p for p in self.pending if p[0] <= now_s]
+        self.pending = [p for p in self.pending if p[0] > now_s]
+        new = self.log[before:]
+        logged = applied[max(0, len(applied) - len(new)):]
+        self.pairs += [(record, sens) for (_, record), sens in zip(logged, new[-len(logged):])
+                       ] if logged else []
 
 
 def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
@@ -104,22 +132,24 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
                     expected={'ins': 'sensor_msgs/msg/NavSatFix'})
         by_topic = roles_by_topic(topics, bag.topics)
         ins = InsTrack()
-        fixes = []
+        pairs = _FixPairs(log)
         for topic, t_ns, msg in bag.messages(set(by_topic) | {ins_topic}):
             if topic == ins_topic and topic not in by_topic:
                 ins.add(t_ns, msg)
                 continue
             for role in by_topic[topic]:
                 before = len(log)
-                router.feed(role, msg, t_ns * 1e-9)
-                if role == 'fix' and len(log) > before:
-                    fixes.append((fix_record(msg, t_ns * 1e-9, run['fix.default_sigma_m']),
-                                  log[-1]))
+                accepted = router.feed(role, msg, t_ns * 1e-9).accepted
+                fix = None
+                if role == 'fix' and accepted:
+                    stamp = stamp_seconds(msg) if router.use_header else t_ns * 1e-9
+                    fix = stamp, fix_record(msg, t_ns * 1e-9, run['fix.default_sigma_m'])
+                pairs.fed(before, pipeline.engine.now, fix)
     rows_a, rows_y, rows_r = [], [], []
     previous = np.zeros(2)
-    for fix, sens in fixes:
-        var = np.diag(fix.cov_m2)[:2]
-        error = ins.error_at(fix)
+    for fix_at, sens in pairs.pairs:
+        var = np.diag(fix_at.cov_m2)[:2]
+        error = ins.error_at(fix_at)
         if error is not None:
             rows_a.append(sens)
             rows_y.append(error)

@@ -426,18 +426,20 @@ class BudgetEngine(ImuBatchPath):
     def realign(self) -> FeedResult:
         """Restart from alignment at the next input: misalignment terms apply again.
 
-        Everything but the last heading, speed, temperature and IMU sample is
-        forgotten (the clock and the order checks too), so the budget
-        restarts at the stamp of the next good input, whatever the clock did.
+        Everything but the last heading, speed, temperature and IMU sample,
+        the IMU time base and the inputs waiting for it is forgotten (the
+        clock and the order checks too), so the budget restarts at the stamp
+        of the next good input, whatever the clock did.
         """
         out = ResultBuilder()
         if self.model is not None or self._heading is not None:  # counts an internal error
             kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-                    self._first_fix, self.guard)
+                    self._first_fix, self.guard, self._ahead, self._arrivals)
             self._clear()
             (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-             self._first_fix, guard) = kept
-            self.guard = guard.forget()  # the IMU time base stays
+             self._first_fix, guard, self._ahead, self._arrivals) = kept
+            # the IMU time base stays, and the inputs that wait for it
+            self.guard = guard.forget()
             self._align_next = self._heading is not None
             out.count('realign')
         return self.tally.add(out.build())
