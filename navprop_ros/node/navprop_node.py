@@ -7,7 +7,8 @@ A thin rclpy shell around :class:`navprop_ros.core.engine.budget.BudgetEngine` a
 as the bag replay builds them, so live and replay give the same numbers from
 the same inputs. The node adds what only a live process has: parameters
 with descriptors, QoS, services, stale-input detection on the node's clock
-(``use_sim_time`` honoured), a ``/clock`` reset detector, and ``/diagnostics``.
+(``use_sim_time`` honoured, set at start only; a step of that clock never
+touches the budget, which follows the IMU stamps), and ``/diagnostics``.
 
 Outputs, all published at each tick (reliable QoS), in the node's private namespace:
 
