@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from navprop_ros.core.engine.budget import AHEAD_QUEUE, BudgetEngine, NEW_BASE_SAMPLES
 from navprop_ros.core.engine.config import AlertConfig, EngineConfig
@@ -262,3 +263,51 @@ def test_internal_error_keeps_the_last_good_budget_until_a_fix():
     after = _feed(e, 320.1, 330.0)
     assert e.fault is None
     assert after[-1].elapsed_s == pytest.approx(10.0)
+
+
+# -- all of it at once ------------------------------------------------------------------
+_ATTACK = st.tuples(
+    st.integers(min_value=0, max_value=299),  # after which IMU sample
+    st.sampled_from(['temperature', 'heading', 'speed', 'fix', 'imu']),
+    st.sampled_from([0.0, -EPOCH, -3 * 86400.0, -2e5, 2e5, 1e6, 600.0, 0.05, -0.05]),
+    st.sampled_from([20.0, 1e6, 1e200, -300.0, math.nan]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(attacks=st.lists(_ATTACK, max_size=12), batch=st.sampled_from([None, 9]))
+def test_hostile_stamps_never_move_the_budget_or_its_rate(attacks, batch):
+    """Random hostile inputs among a good 30-s run: the budget is the twin's, tick by tick.
+
+    The report model does not read the temperature, so every temperature
+    (any stamp, any value) leaves the budget alone; a heading, speed or fix
+    far from the IMU time (stamp 0, days off, beyond max_future_s) and single
+    IMU samples off the time base are refused. An input ahead within
+    max_future_s waits (and a temperature is then taken, changing nothing);
+    nothing moves the clock past the IMU, and the outputs keep their rate.
+    """
+    extra = {}
+    for k, source, offset, value in attacks:
+        def attack(engine, k=k, source=source, offset=offset, value=value):
+            stamp = EPOCH + 0.1 * k + offset if offset not in (0.0, -EPOCH) else \
+                EPOCH + offset if offset == -EPOCH else 0.0
+            if source == 'temperature':
+                return engine.on_temperature(stamp, value)
+            if abs(offset) < 1e3:  # within reach of the IMU: a legitimate input, not tested
+                return engine.on_temperature(stamp, value)
+            if source == 'imu':  # stamp 0, days behind, or beyond max_future_s ahead
+                return engine.on_imu(stamp if offset < 0 or stamp == 0.0 else stamp + 1e6,
+                                     quaternion=_Q, omega=(0.0,) * 3, force=_FORCE)
+            if source == 'fix':
+                return engine.on_fix(stamp, np.eye(3))
+            return getattr(engine, f'on_{source}')(stamp, 1.0)
+        previous = extra.get(k)
+        extra[k] = attack if previous is None else (
+            lambda engine, a=attack, b=previous: (b(engine), a(engine))[1])
+    twin, e = _engine(), _engine()
+    snaps_twin = _feed(twin, EPOCH, EPOCH + 30.0)
+    snaps = _feed(e, EPOCH, EPOCH + 30.0, batch=batch, extra=extra)
+    assert [s.stamp_s for s in snaps] == [s.stamp_s for s in snaps_twin]
+    assert [s.radius_m for s in snaps] == [s.radius_m for s in snaps_twin]
+    assert [s.update_needed for s in snaps] == [s.update_needed for s in snaps_twin]
+    assert e.now <= EPOCH + 30.0 and e.time_base == EPOCH + 30.0
+    assert e.fault is None
