@@ -310,6 +310,8 @@ class NavpropNode(Node):
         self._build()
         same_model = all(name.startswith(KEEP_BUDGET_PREFIXES) for name in names)
         how = self.engine.carry_over(old_engine, same_model=same_model)
+        if old_engine.fault is not None and self.engine.fault is None:
+            self.engine.hold_alert(old_engine.fault)  # held until a fix, whatever the change
         if same_model:
             self.last_snapshot = old_snapshot
             self.log.info(f'parameters changed ({", ".join(sorted(names))}): {how}')

@@ -428,6 +428,9 @@ def new_bag_is_error_until_a_fix(make):
     h.wait_for(lambda: watch.diag and watch.diag[-1][1] == 2 and 'new bag' in watch.diag[-1][2],
                what='ERROR naming the new time base')
     assert node._alert_value is True
+    # a parameter change does not end it: only a fix does
+    assert all(r.successful for r in _set(h, **{'sources.gyro_bias_dph': [0.02, 0.02, 0.02]}))
+    assert 'new bag' in node.engine.fault
     feed.fix(sigma_m=1.0)
     feed.run_until(25.0)
     h.wait_for(lambda: node.last_snapshot.stamp_s >= 24.5 - 1e-6, what='after the fix')
