@@ -7,9 +7,10 @@ The method, the outputs under ``--out`` (``outages.csv``, ``summary.txt``,
 """
 
 import argparse
-import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from navprop_ros.bags.bagio import parse_remaps
 from navprop_ros.bags.output_dirs import claim_output_dir
@@ -17,8 +18,9 @@ from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap,
                                     EXIT_STATUSES, parse_tool_args, tool_parser)
 from navprop_ros.errors import ToolError
 from navprop_ros.pipeline.build import load_params
-from navprop_ros.evaluation.outages import (load_run, plot, run_outages, summarise, summary_text,
-                                            write_csv)
+from navprop_ros.evaluation.outages import (check_spacing, fixed_time_text, fixed_times,
+                                            load_run, plot, run_study, START_MODES, summarise,
+                                            summary_text, write_csv)
 
 __all__ = ['main', 'main_exit']
 
@@ -26,7 +28,7 @@ __all__ = ['main', 'main_exit']
 def _parser() -> argparse.ArgumentParser:
     parser = tool_parser('navprop-outages', __doc__, examples=[
         'navprop-outages test/data/rover_slice --params config/rover_datasheet.yaml \\',
-        '    --remap imu:=/imu/data_raw --outage 10 --out out/outages',
+        '    --remap imu:=/imu/data_raw --outage 10 30 --out out/outages',
     ], exits=EXIT_STATUSES + ('130 interrupted by Ctrl-C',))
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='the recording')
     parser.add_argument('--params', type=Path, required=True, help='ros__parameters YAML')
@@ -34,8 +36,15 @@ def _parser() -> argparse.ArgumentParser:
     add_node_identity(parser)
     parser.add_argument('--reference', choices=('fix', 'odom'),
                         help='position reference (default: fix if present, else odom)')
-    parser.add_argument('--outage', type=float, default=10.0, help='outage length, s')
-    parser.add_argument('--every', type=float, default=10.0, help='outage start spacing, s')
+    parser.add_argument('--outage', type=float, nargs='+', default=[10.0],
+                        help='outage lengths, s (several at once: --outage 10 30 60)')
+    parser.add_argument('--every', type=float,
+                        help='outage start spacing, s (default: outage + --reconverge)')
+    parser.add_argument('--start', choices=START_MODES, default='filter',
+                        help="outage start: the INS/GNSS filter's state and covariance "
+                             '(filter), or the reference, levelled (reference)')
+    parser.add_argument('--reconverge', type=float, default=20.0,
+                        help='time for the filter between outages (and before the first), s')
     parser.add_argument('--out', type=Path, default=Path('out/outages'), help='output directory')
     add_overwrite(parser)
     return parser
@@ -45,30 +54,34 @@ def main(argv: list[str] | None = None) -> int:
     """Run the outage test; return the exit status."""
     args = parse_tool_args(_parser(), argv)
     try:
-        if not (args.outage >= 1.0 and args.every > 0 and math.isfinite(args.outage)):
-            raise ToolError(f'--outage {args.outage:g} (>= 1 s) and --every {args.every:g} '
-                            f'(> 0) are needed')
+        every = check_spacing(args.outage, args.every, args.reconverge, args.start)
         remaps = parse_remaps(args.remap)
         params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         out = claim_output_dir(args.out, overwrite=args.overwrite,
                                names=('outages.csv', 'summary.txt', 'outages.png'))
         imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
                             progress=sys.stderr.isatty())
-        run = run_outages(imu, ref, params, outage_s=args.outage, every_s=args.every)
+        runs = run_study(imu, ref, params, lengths=args.outage, every_s=every,
+                         start=args.start, settle_s=args.reconverge)
     except ToolError as exc:
         return error_status('navprop-outages', exc)
     except KeyboardInterrupt:
         print('navprop-outages: interrupted', file=sys.stderr)
         return 130
-    summary = summarise(run, params['alert.probability'])
+    p = params['alert.probability']
+    summaries = [summarise(run, p) for run in runs]
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / 'outages.csv', run, summary)
-    text = summary_text(run, summary, source=str(args.bags[0]),
-                        reference=f'{ref.topic} ({ref.kind})')
+    write_csv(out / 'outages.csv', runs, summaries)
+    reference = f'{ref.topic} ({ref.kind}), start {args.start}'
+    text = ''.join(summary_text(run, summary, source=str(args.bags[0]), reference=reference)
+                   for run, summary in zip(runs, summaries))
+    text += fixed_time_text([row for run, summary in zip(runs, summaries)
+                             for row in fixed_times(run, summary)], p)
     (out / 'summary.txt').write_text(text)
-    plot(out / 'outages.png', run, summary,
-         f'{args.bags[0].name}: {run.starts.size} GNSS outages of {args.outage:g} s, '
-         f'params {args.params.name}')
+    longest = int(np.argmax(args.outage))
+    plot(out / 'outages.png', runs[longest], summaries[longest],
+         f'{args.bags[0].name}: {runs[longest].starts.size} GNSS outages of '
+         f'{args.outage[longest]:g} s from the {args.start}, params {args.params.name}')
     print(text, end='')
     return 0
 

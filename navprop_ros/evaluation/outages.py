@@ -44,19 +44,28 @@ from navprop_ros.core.frames.geodesy import local_east_north_m, local_lat_lon_ra
 from navprop_ros.core.frames.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
 from navprop_ros.core.statistics.consistency import error_statistics
 from navprop_ros.core.statistics.probability import horizontal_radius
-from navprop_ros.core.truth.strapdown import strapdown_step
+from navprop_ros.core.truth.strapdown import rotvec_to_mat, strapdown_step
 from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.params import mounting_matrix
 from navprop_ros.bags.bagio import Bag, check_roles, role_topics
 from navprop_ros.errors import NoReferenceError, ToolError
 from navprop_ros.bags.imu_read import ImuSeries, imu_from_bag, series_from_pieces
+from navprop_ros.evaluation.ins_filter import (FilterTuning, Measurements, NavState,
+                                               run_filter)
 
 __all__ = ['Reference', 'OutageRun', 'Summary', 'read_reference', 'run_outages', 'outage_starts',
            'mechanise', 'predict', 'start_outage_engine', 'summarise', 'write_csv',
-           'summary_text', 'plot', 'load_run', 'NoWindowError', 'TransitionPool', 'LEVEL_S']
+           'summary_text', 'plot', 'load_run', 'NoWindowError', 'TransitionPool', 'LEVEL_S',
+           'levelled_attitude', 'reference_state', 'coast', 'filter_states', 'run_study',
+           'START_MODES', 'FIXED_TIMES_S', 'clopper_pearson', 'nees_interval', 'FixedTime',
+           'fixed_times', 'fixed_time_text', 'check_spacing']
 
 #: the IMU and the reference must cover this long before an outage (levelling), s
 LEVEL_S = 1.0
+#: how an outage starts: from the INS/GNSS filter, or from the reference (levelled)
+START_MODES = ('filter', 'reference')
+#: the outage times the summary reports containment at (those the outage reaches), s
+FIXED_TIMES_S = (10.0, 30.0, 60.0)
 
 
 class NoWindowError(ToolError):
@@ -212,32 +221,40 @@ def outage_starts(imu_t: NDArray[np.float64], ref: Reference, outage_s: float,
     return starts[keep]
 
 
-def _initial_attitude(imu: ImuSeries, i0: int, ref: Reference,
+def levelled_attitude(imu: ImuSeries, i0: int, ref: Reference,
                       mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return ``mat_lb`` at sample ``i0``: the IMU orientation, or levelled.
+    """Return ``mat_lb`` at sample ``i0``: the IMU orientation, or levelled and carried.
 
     Levelling takes the mean specific force over the previous second minus the
     reference's mean acceleration over it (its velocity change, turned into
     the body's heading frame at mid-second), so that turns and speed changes
-    are not read as tilt; heading from the reference.
+    are not read as tilt. That mean is the attitude at the window's centre,
+    not at its end: the attitude is levelled there, with the reference heading
+    there, and carried forward to ``i0`` with the gyros (the body rotation of
+    the samples in between; earth rate over half a second is left out, 4 urad).
     """
     t0 = float(imu.t[i0])
-    heading = ref.heading_at(t0)
     if imu.has_quaternion[i0]:
         mat_lb: NDArray[np.float64] = mat_from_quaternion(*imu.quaternion[i0]) @ mat_bi.T
         return mat_lb
     n = max(int(round(LEVEL_S * imu.rate_hz)), 1)
     first = max(i0 - n, 0)
+    mid = (first + i0) // 2
+    t_mid = float(imu.t[mid])
     span = float(imu.t[i0] - imu.t[first]) or 1.0
     accel_l = (ref.velocity(t0) - ref.velocity(float(imu.t[first]))) / span
-    yaw = 0.5 * math.pi - ref.heading_at(0.5 * (t0 + float(imu.t[first])))
+    yaw = 0.5 * math.pi - ref.heading_at(t_mid)
     c, s = math.cos(yaw), math.sin(yaw)
     accel_h = np.array([c * accel_l[0] + s * accel_l[1], -s * accel_l[0] + c * accel_l[1],
                         accel_l[2]])
     f = mat_bi @ imu.force[first:i0].mean(axis=0) - accel_h
     roll = math.atan2(f[1], f[2])
     pitch = math.atan2(-f[0], math.hypot(f[1], f[2]))
-    return mat_from_rpy(roll, pitch, 0.5 * math.pi - heading)
+    mat_lb = mat_from_rpy(roll, pitch, yaw)
+    dt = np.diff(imu.t[mid:i0 + 1])
+    for rv in (imu.omega[mid:i0] @ mat_bi.T) * dt[:, None]:
+        mat_lb = mat_lb @ rotvec_to_mat(rv)
+    return mat_lb
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -256,6 +273,8 @@ class OutageRun:
         The budget's horizontal covariance, m^2.
     cov_ref : ndarray, shape (R, S, 2, 2)
         The reference's covariance at the same times, m^2.
+    start_mode : str
+        How the outages started: ``'filter'`` or ``'reference'``.
     """
 
     starts: NDArray[np.float64]
@@ -263,36 +282,94 @@ class OutageRun:
     error_en: NDArray[np.float64]
     cov_pred: NDArray[np.float64]
     cov_ref: NDArray[np.float64]
+    start_mode: str = 'reference'
 
 
-def mechanise(imu: ImuSeries, ref: Reference, starts: NDArray[np.float64], outage_s: float,
-              mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return the free-inertial horizontal error of each outage at each second, (R, S, 2)."""
-    rate = imu.rate_hz
-    dt = 1.0 / rate
+def reference_state(imu: ImuSeries, ref: Reference, starts: NDArray[np.float64],
+                    mat_bi: NDArray[np.float64]) -> NavState:
+    """Return the navigator's state at each outage start as the reference gives it.
+
+    Position from the reference, velocity from it (:meth:`Reference.velocity`),
+    attitude from :func:`levelled_attitude`, no bias estimate: the
+    ``--start reference`` harness.
+    """
     i0 = np.searchsorted(imu.t, starts)
-    per = int(round(rate))
-    seconds = int(round(outage_s))
-    r_count = starts.size
     t0 = imu.t[i0]
     pos0 = ref.at(t0)
     lat, lon = local_lat_lon_rad(pos0[:, 0], pos0[:, 1], ref.lat0_rad, ref.lon0_rad, ref.alt0_m)
-    alt = ref.alt0_m + pos0[:, 2]
     vel = np.stack([ref.velocity(float(t)) for t in t0])
-    mat = np.stack([_initial_attitude(imu, int(i), ref, mat_bi) for i in i0])
+    mat = np.stack([levelled_attitude(imu, int(i), ref, mat_bi) for i in i0])
+    zero = np.zeros((i0.size, 3))
+    return NavState(index=i0.astype(np.int64), lat=np.asarray(lat, float),
+                    lon=np.asarray(lon, float), alt=ref.alt0_m + pos0[:, 2], vel=vel,
+                    mat_lb=mat, accel_bias=zero, gyro_bias=zero)
+
+
+def coast(imu: ImuSeries, ref: Reference, state: NavState, outage_s: float,
+          mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the free-inertial horizontal error from ``state`` at each second, (R, S, 2).
+
+    Every navigator is mechanised from its state (bias estimates subtracted
+    from the IMU) with :func:`strapdown_step`, one sample at a time, all at once.
+    """
+    rate = imu.rate_hz
+    dt = 1.0 / rate
+    i0 = state.index
+    per = int(round(rate))
+    seconds = int(round(outage_s))
+    lat, lon, alt, vel, mat = state.lat, state.lon, state.alt, state.vel, state.mat_lb
     omega_b = imu.omega @ mat_bi.T
     force_b = imu.force @ mat_bi.T
-    errors = np.zeros((r_count, seconds, 2))
+    errors = np.zeros((i0.size, seconds, 2))
     for k in range(seconds * per):
         idx = i0 + k
-        lat, lon, alt, vel, mat = strapdown_step(lat, lon, alt, vel, mat, omega_b[idx] * dt,
-                                                 force_b[idx] * dt, dt)
+        lat, lon, alt, vel, mat = strapdown_step(
+            lat, lon, alt, vel, mat, (omega_b[idx] - state.gyro_bias) * dt,
+            (force_b[idx] - state.accel_bias) * dt, dt)
         if (k + 1) % per == 0:
             j = (k + 1) // per - 1
             en = local_east_north_m(lat - ref.lat0_rad, lon - ref.lon0_rad, ref.lat0_rad,
                                     ref.alt0_m)
             errors[:, j] = en - ref.at(imu.t[idx + 1])[:, :2]
     return errors
+
+
+def mechanise(imu: ImuSeries, ref: Reference, starts: NDArray[np.float64], outage_s: float,
+              mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the free-inertial horizontal error of each outage at each second, (R, S, 2).
+
+    Started from the reference (:func:`reference_state`), coasted by :func:`coast`.
+    """
+    return coast(imu, ref, reference_state(imu, ref, starts, mat_bi), outage_s, mat_bi)
+
+
+def filter_states(imu: ImuSeries, ref: Reference, params: dict[str, Any],
+                  starts: list[NDArray[np.float64]], lengths: list[float]) -> list[NavState]:
+    """Return the INS/GNSS filter's state at each outage start, one pass per outage length.
+
+    Each pass withholds the measurements inside its own outages (after the
+    start, up to its end), so the filter reconverges after each as a
+    navigator does (:mod:`navprop_ros.evaluation.ins_filter`).
+    """
+    mat_bi = mounting_matrix(params)
+    keep = ref.t <= imu.t[-1]
+    index = np.searchsorted(imu.t, ref.t[keep]).astype(np.int64)
+    var = np.maximum(ref.cov[keep, 0, 0], ref.cov[keep, 1, 1])
+    meas = Measurements(index=index, pos=ref.pos[keep], pos_var=var,
+                        vel=None if ref.vel is None else ref.vel[keep],
+                        lat0=ref.lat0_rad, lon0=ref.lon0_rad, alt0=ref.alt0_m)
+    t_first = max(imu.t[0], ref.t[0]) + LEVEL_S
+    start = reference_state(imu, ref, np.array([t_first]), mat_bi)
+    takes = [np.searchsorted(imu.t, s).astype(np.int64) for s in starts]
+    t_meas = ref.t[keep]
+    withheld = []
+    for s, length in zip(starts, lengths):
+        hold = np.zeros(t_meas.size, dtype=bool)
+        for t0 in imu.t[np.searchsorted(imu.t, s)]:
+            hold |= (t_meas > t0) & (t_meas <= t0 + length)
+        withheld.append(hold)
+    return run_filter(imu, meas, start, FilterTuning.from_params(params), mat_bi, takes,
+                      withheld)
 
 
 class TransitionPool:
@@ -321,7 +398,8 @@ class TransitionPool:
 
 
 def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
-                        start: float, *, pool: TransitionPool | None = None
+                        start: float, *, pool: TransitionPool | None = None,
+                        navigator: NDArray[np.float64] | None = None
                         ) -> tuple[BudgetEngine, int]:
     """Return an engine aligned at the outage start from the reference, and the IMU index.
 
@@ -341,15 +419,27 @@ def start_outage_engine(params: dict[str, Any], imu: ImuSeries, ref: Reference,
     cov0[:2, :2] = ref.cov_at(np.array(t0))
     cov0[2, 2] = max(cov0[0, 0], cov0[1, 1])
     engine.on_fix(t0, cov0)
+    if navigator is not None:
+        model = engine.model
+        if not isinstance(model, FullModel):
+            raise ToolError('--start filter needs model: full (the report model cannot start '
+                            "from a navigator's covariance); use --start reference")
+        to_sensor = np.eye(15)
+        to_sensor[9:12, 9:12] = to_sensor[12:15, 12:15] = model.mat_bs.T
+        model.start_from_navigator(to_sensor @ navigator @ to_sensor.T)
     if pool is not None:
         pool.join(engine.model)
     return engine, i0
 
 
 def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float,
-            outage_s: float, *, pool: TransitionPool | None = None) -> NDArray[np.float64]:
-    """Return the budget's horizontal covariance at each second of one outage, (S, 2, 2)."""
-    engine, i0 = start_outage_engine(params, imu, ref, start, pool=pool)
+            outage_s: float, *, pool: TransitionPool | None = None,
+            navigator: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Return the budget's horizontal covariance at each second of one outage, (S, 2, 2).
+
+    ``navigator``: the filter's covariance to start from (:func:`start_outage_engine`).
+    """
+    engine, i0 = start_outage_engine(params, imu, ref, start, pool=pool, navigator=navigator)
     seconds = int(round(outage_s))
     per = int(round(imu.rate_hz))
     out = np.zeros((seconds, 2, 2))
@@ -374,24 +464,89 @@ def predict(params: dict[str, Any], imu: ImuSeries, ref: Reference, start: float
 
 
 def run_outages(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, outage_s: float,
-                every_s: float) -> OutageRun:
-    """Run every outage: the navigator's error and the budget's covariance."""
+                every_s: float, start: str = 'reference') -> OutageRun:
+    """Run every outage of one length: the navigator's error and the budget's covariance."""
+    return run_study(imu, ref, params, lengths=[outage_s], every_s=[every_s], start=start)[0]
+
+
+def _starts(imu: ImuSeries, ref: Reference, outage_s: float, every_s: float,
+            settle_s: float) -> NDArray[np.float64]:
     starts = outage_starts(imu.t, ref, outage_s, every_s)
+    first = max(imu.t[0], ref.t[0]) + LEVEL_S + settle_s
+    starts = starts[starts >= first - 1e-9]
     if starts.size == 0:
+        settle = f', {settle_s:g} s for the filter to converge' if settle_s else ''
         raise NoWindowError(
             f'no outage window fits: {outage_s:g} s outages need the reference ({ref.topic}: '
             f'{ref.t[0]:.1f}-{ref.t[-1]:.1f} s) and the IMU ({imu.t[0]:.1f}-{imu.t[-1]:.1f} '
-            f's) over {LEVEL_S:g} s before and the whole outage, without reference gaps')
+            f's) over {LEVEL_S:g} s before{settle} and the whole outage, without reference '
+            f'gaps')
+    return starts
+
+
+def check_spacing(lengths: list[float], every_s: float | None, reconverge_s: float,
+                  start: str) -> list[float]:
+    """Return the start spacing of each outage length; refuse overlapping outages.
+
+    The default spacing is the length plus ``reconverge_s``. Outages never
+    overlap (each is one unit of the statistics), and from the filter each
+    is followed by ``reconverge_s`` of measurements before the next.
+
+    Raises
+    ------
+    ToolError
+        A length under 1 s or not finite, a spacing that overlaps, or a
+        negative ``reconverge_s``.
+    """
+    if not (math.isfinite(reconverge_s) and reconverge_s >= 0.0):
+        raise ToolError(f'--reconverge {reconverge_s:g}: expected a finite value >= 0 s')
+    out = []
+    for length in lengths:
+        if not (math.isfinite(length) and length >= 1.0):
+            raise ToolError(f'--outage {length:g}: expected a finite length >= 1 s')
+        least = length + (reconverge_s if start == 'filter' else 0.0)
+        every = least if every_s is None else every_s
+        if not (math.isfinite(every) and every >= least - 1e-9):
+            why = f' plus --reconverge {reconverge_s:g} s' if start == 'filter' else ''
+            raise ToolError(f'--every {every:g}: {length:g}-s outages would overlap (or leave '
+                            f'the filter no time to reconverge): at least the outage{why}, '
+                            f'{least:g} s')
+        out.append(every)
+    return out
+
+
+def run_study(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, lengths: list[float],
+              every_s: list[float], start: str = 'filter',
+              settle_s: float = 0.0) -> list[OutageRun]:
+    """Run the outages of every length from one start mode; one :class:`OutageRun` each.
+
+    ``start``: ``'filter'`` (the INS/GNSS filter's state and covariance at
+    each start, :func:`filter_states`; its first outage ``settle_s`` after
+    the filter starts) or ``'reference'`` (:func:`reference_state`, the
+    budget from an alignment).
+    """
+    if start not in START_MODES:
+        raise ToolError(f'--start {start!r}: expected one of {", ".join(START_MODES)}')
+    settle = settle_s if start == 'filter' else 0.0
+    starts_all = [_starts(imu, ref, length, every, settle)
+                  for length, every in zip(lengths, every_s)]
     mat_bi = mounting_matrix(params)
-    errors = mechanise(imu, ref, starts, outage_s, mat_bi)
-    pool = TransitionPool()
-    cov_pred = np.stack([predict(params, imu, ref, float(s), outage_s, pool=pool)
-                         for s in starts])
-    seconds = np.arange(1, int(round(outage_s)) + 1, dtype=float)
-    i0 = np.searchsorted(imu.t, starts)
-    cov_ref = np.stack([ref.cov_at(imu.t[i] + seconds) for i in i0])
-    return OutageRun(starts=starts - imu.t[0], seconds=seconds, error_en=errors,
-                     cov_pred=cov_pred, cov_ref=cov_ref)
+    if start == 'filter':
+        states = filter_states(imu, ref, params, starts_all, lengths)
+    else:
+        states = [reference_state(imu, ref, s, mat_bi) for s in starts_all]
+    runs = []
+    for length, starts, state in zip(lengths, starts_all, states):
+        errors = coast(imu, ref, state, length, mat_bi)
+        pool = TransitionPool()
+        cov_pred = np.stack([predict(params, imu, ref, float(s), length, pool=pool,
+                                     navigator=None if state.cov is None else state.cov[r])
+                             for r, s in enumerate(starts)])
+        seconds = np.arange(1, int(round(length)) + 1, dtype=float)
+        cov_ref = np.stack([ref.cov_at(imu.t[i] + seconds) for i in state.index])
+        runs.append(OutageRun(starts=starts - imu.t[0], seconds=seconds, error_en=errors,
+                              cov_pred=cov_pred, cov_ref=cov_ref, start_mode=start))
+    return runs
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -423,16 +578,21 @@ def summarise(run: OutageRun, probability: float) -> Summary:
                    nees=stats.nees, inside=stats.inside, probability=probability)
 
 
-def write_csv(path: Path, run: OutageRun, summary: Summary) -> None:
-    """Write ``outages.csv``, one row per outage and second."""
-    lines = ['start_s,outage_s,error_east_m,error_north_m,error_m,radius_m,reference_radius_m,'
-             'nees']
-    for r, start in enumerate(run.starts):
-        for s, sec in enumerate(run.seconds):
-            e = run.error_en[r, s]
-            lines.append(f'{start:.3f},{sec:.0f},{e[0]:.4f},{e[1]:.4f},{summary.error[r, s]:.4f},'
-                         f'{summary.radius[r, s]:.4f},{summary.ref_radius[r, s]:.4f},'
-                         f'{summary.nees[r, s]:.4f}')
+def write_csv(path: Path, run: OutageRun | list[OutageRun],
+              summary: Summary | list[Summary]) -> None:
+    """Write ``outages.csv``, one row per outage length, outage and second."""
+    runs = run if isinstance(run, list) else [run]
+    summaries = summary if isinstance(summary, list) else [summary]
+    lines = ['length_s,start_s,outage_s,error_east_m,error_north_m,error_m,radius_m,'
+             'reference_radius_m,nees']
+    for one, summ in zip(runs, summaries):
+        length = f'{one.seconds[-1]:.0f}'
+        for r, start in enumerate(one.starts):
+            for s, sec in enumerate(one.seconds):
+                e = one.error_en[r, s]
+                lines.append(f'{length},{start:.3f},{sec:.0f},{e[0]:.4f},{e[1]:.4f},'
+                             f'{summ.error[r, s]:.4f},{summ.radius[r, s]:.4f},'
+                             f'{summ.ref_radius[r, s]:.4f},{summ.nees[r, s]:.4f}')
     path.write_text('\n'.join(lines) + '\n')
 
 
@@ -455,6 +615,93 @@ def summary_text(run: OutageRun, summary: Summary, *, source: str, reference: st
     first = float(np.mean(summary.ref_radius[:, 0] / summary.radius[:, 0]))
     lines.append(f'the reference covariance is {end:.1%} of the radius at the end of the '
                  f'outage ({first:.1%} after 1 s)')
+    return '\n'.join(lines) + '\n'
+
+
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Return the Clopper-Pearson interval of a proportion ``k`` of ``n`` (exact, two-sided)."""
+    from scipy.stats import beta  # type: ignore[import-untyped]
+    alpha = 1.0 - level
+    low = 0.0 if k == 0 else float(beta.ppf(0.5 * alpha, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1.0 - 0.5 * alpha, k + 1, n - k))
+    return low, high
+
+
+def nees_interval(n: int, dof: int = 2, level: float = 0.95) -> tuple[float, float]:
+    """Return where the mean of ``n`` consistent NEES values (``dof`` each) falls with ``level``.
+
+    ``n`` times the mean is chi-square with ``n dof`` degrees of freedom.
+    """
+    from scipy.stats import chi2  # type: ignore[import-untyped]
+    alpha = 1.0 - level
+    return (float(chi2.ppf(0.5 * alpha, n * dof)) / n,
+            float(chi2.ppf(1.0 - 0.5 * alpha, n * dof)) / n)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FixedTime:
+    """One row of the study: the outages of one length at one outage time, each one unit.
+
+    Attributes
+    ----------
+    start_mode : str
+    length_s, at_s : float
+        Outage length and the outage time of the row, s.
+    outages, contained : int
+        Outages, and how many had the error inside the radius at ``at_s``.
+    interval : tuple of float
+        Clopper-Pearson 95 % interval of the containment.
+    mean_nees : float
+    nees_interval : tuple of float
+        Where a consistent mean NEES falls (95 %, chi-square).
+    drift_rms_m, mean_radius_m : float
+    """
+
+    start_mode: str
+    length_s: float
+    at_s: float
+    outages: int
+    contained: int
+    interval: tuple[float, float]
+    mean_nees: float
+    nees_interval: tuple[float, float]
+    drift_rms_m: float
+    mean_radius_m: float
+
+
+def fixed_times(run: OutageRun, summary: Summary) -> list[FixedTime]:
+    """Return the rows at :data:`FIXED_TIMES_S` the outages reach (else at their end)."""
+    length = float(run.seconds[-1])
+    times = [t for t in FIXED_TIMES_S if t <= length + 1e-9] or [length]
+    rows = []
+    n = int(run.starts.size)
+    for t in times:
+        s = int(round(t)) - 1
+        k = int(summary.inside[:, s].sum())
+        rows.append(FixedTime(
+            start_mode=run.start_mode, length_s=length, at_s=t, outages=n, contained=k,
+            interval=clopper_pearson(k, n), mean_nees=float(summary.nees[:, s].mean()),
+            nees_interval=nees_interval(n),
+            drift_rms_m=float(np.sqrt(np.mean(summary.error[:, s] ** 2))),
+            mean_radius_m=float(summary.radius[:, s].mean())))
+    return rows
+
+
+def fixed_time_text(rows: list[FixedTime], probability: float) -> str:
+    """Return the table of :func:`fixed_times` rows (containment at ``probability``)."""
+    lines = [f'containment at {probability:g} at fixed outage times, each outage one unit '
+             f'(Clopper-Pearson 95 % interval); mean NEES (2 expected) with where a '
+             f'consistent one falls (chi-square 95 %)',
+             f'{"start":<9} {"length_s":>8} {"at_s":>5} {"outages":>7} {"contained":>9} '
+             f'{"interval":>15} {"mean_nees":>9} {"consistent_nees":>15} {"drift_rms_m":>11} '
+             f'{"mean_radius_m":>13}']
+    for r in rows:
+        lines.append(f'{r.start_mode:<9} {r.length_s:>8.0f} {r.at_s:>5.0f} {r.outages:>7d} '
+                     f'{r.contained / r.outages:>9.3f} '
+                     f'{f"[{r.interval[0]:.3f}, {r.interval[1]:.3f}]":>15} '
+                     f'{r.mean_nees:>9.2f} '
+                     f'{f"[{r.nees_interval[0]:.2f}, {r.nees_interval[1]:.2f}]":>15} '
+                     f'{r.drift_rms_m:>11.2f} {r.mean_radius_m:>13.2f}')
     return '\n'.join(lines) + '\n'
 
 

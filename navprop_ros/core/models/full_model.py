@@ -555,6 +555,60 @@ class FullModel:
                 self.noise_cov[j] = trans @ np.diag(self._p0_shaping[name]) @ trans.T
         self._apply_mask()
 
+    def start_from_navigator(self, cov: NDArray[np.float64]) -> None:
+        """Restart from a navigator's filter covariance instead of an alignment.
+
+        ``cov`` (15, 15), SI, is the covariance of ``[dr, dv, phi, accel
+        bias, gyro bias]``: position, velocity and attitude errors (ENU, m,
+        m/s, rad, the model's phi-angle convention) and the residual biases
+        of the bias estimates the navigator subtracts, on the sensor axes
+        (m/s^2, rad/s). Misalignment and initial velocity no longer apply
+        (the filter's covariance replaces them); the bias terms take the
+        filter's residual bias and its correlation with the navigation error;
+        the scale factors, the temperature terms and the noise terms keep the
+        datasheet's values from here on.
+
+        The bias terms are independent constants per sensor axis, so the
+        filter's bias block ``B`` is replaced by the diagonal ``D`` with
+        ``D_ii = sum_j |B_ij|``: ``D - B`` is diagonally dominant, hence
+        positive semi-definite, and the covariance started here is the
+        filter's plus a positive semi-definite part. The budget is never
+        smaller than the filter's covariance implies.
+
+        Raises
+        ------
+        ConfigError
+            If ``cov`` is not a finite, symmetric (15, 15) matrix, or is not
+            positive semi-definite within rounding.
+        """
+        p = np.asarray(cov, dtype=float)
+        if p.shape != (15, 15) or not np.all(np.isfinite(p)) \
+                or not np.allclose(p, p.T, rtol=1e-9, atol=1e-15):
+            raise ConfigError('navigator covariance: expected a finite, symmetric (15, 15) matrix')
+        p = 0.5 * (p + p.T)
+        scale = np.sqrt(np.maximum(np.diag(p), 1e-300))
+        if np.linalg.eigvalsh(p / np.outer(scale, scale)).min() < -1e-9:
+            raise ConfigError('navigator covariance: not positive semi-definite')
+        p_bb = p[9:, 9:]
+        d = np.maximum(np.abs(p_bb).sum(axis=1), 1e-300)
+        p_nb = p[:9, 9:]
+        cols = np.r_[np.arange(_NC)[_AB], np.arange(_NC)[_GB]]
+        self._pending = []  # the whole state is replaced
+        sens = np.zeros((_N, _NC))
+        sens[:, cols] = p_nb / d[None, :]
+        self.sens = sens
+        self.sigma = self.sigma.copy()
+        self.signed = self.signed.copy()
+        self.sigma[cols] = np.sqrt(d)
+        self.signed[cols] = np.sqrt(d)
+        rest = p[:9, :9] - (p_nb / d[None, :]) @ p_nb.T
+        self.cov_fix = 0.5 * (rest + rest.T)
+        self.noise_cov = np.zeros((len(self.active_noise), _NA, _NA))
+        for j, name in enumerate(self.active_noise):
+            if name in self._p0_shaping:
+                self.noise_cov[j, _N:, _N:] = np.diag(self._p0_shaping[name])
+        self._apply_mask()
+
     def _apply_mask(self) -> None:
         self.sens *= self._mask9[:, None]
         self.cov_fix *= self._mask99
