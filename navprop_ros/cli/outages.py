@@ -62,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         imu, ref = load_run(args.bags, remaps, params, reference=args.reference,
                             progress=sys.stderr.isatty())
         runs = run_study(imu, ref, params, lengths=args.outage, every_s=every,
-                         start=args.start, settle_s=args.reconverge)
+                         start=args.start,
+                         settle_s=args.reconverge if args.start == 'filter' else 0.0)
     except ToolError as exc:
         return error_status('navprop-outages', exc)
     except KeyboardInterrupt:

@@ -17,14 +17,28 @@ from navprop_ros.bags.output_dirs import claim_output_file
 from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap, error_status,
                                     EXIT_STATUSES, parse_tool_args, tool_parser)
 from navprop_ros.errors import ParamsError, ToolError
-from navprop_ros.evaluation.outage_fit import nothing_tuned, report, run_tune, write_tuned_params
+from navprop_ros.evaluation.outage_fit import (check_outage_fit, implausible_outage_fit,
+                                              nothing_tuned, report, run_tune,
+                                              write_tuned_params)
 from navprop_ros.evaluation.outages import load_run
-from navprop_ros.evaluation.tune import report_text, tune_from_fixes, write_params
+from navprop_ros.evaluation.tune import (check_fix_fit, implausible_fix_fit, report_text,
+                                         tune_from_fixes, write_params)
 from navprop_ros.pipeline.build import load_params
 
 __all__ = ['main', 'main_exit']
 
 _NOTHING_TUNED_EXIT = '1 nothing tuned: no coefficient is observed (no file is written)'
+
+
+def _refused(problems: list[str], args: argparse.Namespace) -> bool:
+    """Print why a fit is clamped or implausible; return whether it is refused (no --force)."""
+    if not problems:
+        return False
+    what = 'written anyway (--force)' if args.force else \
+        ('not written' if args.out is not None else 'refused') + ' (--force writes it)'
+    print('navprop-tune: the fit is clamped or implausible against the prior, ' + what + ':\n'
+          + '\n'.join(f'  {p}' for p in problems), file=sys.stderr)
+    return not args.force
 
 
 def main_outages(args: argparse.Namespace) -> int:
@@ -43,10 +57,17 @@ def main_outages(args: argparse.Namespace) -> int:
         imu, ref = load_run(args.bags, remaps, params, reference=None,
                             progress=sys.stderr.isatty())
         result = run_tune(imu, ref, params, outage_s=args.outages, every_s=args.every)
+        checks = [(str(bag), *load_run([bag], remaps, params, reference=None))
+                  for bag in args.check or ()]
+        check = check_outage_fit(checks, result.params, outage_s=args.outages,
+                                 every_s=args.every) if checks else ''
     except ToolError as exc:
         return error_status('navprop-tune', exc)
     text = report(result, params, params['alert.probability'])
     print(text)
+    print(check, end='')
+    if _refused(implausible_outage_fit(result), args):
+        return 2
     if nothing_tuned(result, params):
         print('nothing tuned: every fitted variance scale leaves the coefficients at the '
               'prior' + (f'; {args.out} not written' if args.out is not None else ''))
@@ -64,7 +85,8 @@ def _parser() -> argparse.ArgumentParser:
         'navprop-tune BAG --reference fix --out tuned.yaml',
         'navprop-tune test/data/rover_slice --params config/rover_datasheet.yaml \\',
         '    --remap imu:=/imu/data_raw --outages 10 --out tuned.yaml',
-    ], exits=(EXIT_STATUSES[0], _NOTHING_TUNED_EXIT, EXIT_STATUSES[1]))
+    ], exits=(EXIT_STATUSES[0], _NOTHING_TUNED_EXIT, EXIT_STATUSES[1]
+              + '; a fit at its clamps or implausible against the prior (unless --force)'))
     parser.add_argument('bags', nargs='*', type=Path, metavar='BAG', help='recordings')
     parser.add_argument('--reference', default='fix',
                         help='reference fixes: an input role (fix) or a topic')
@@ -77,6 +99,11 @@ def _parser() -> argparse.ArgumentParser:
                         help='fit to S-second GNSS outages instead (navprop-outages), '
                              'cross-validated on half of them')
     parser.add_argument('--every', type=float, default=10.0, help='--outages: start spacing, s')
+    parser.add_argument('--check', type=Path, nargs='+', metavar='BAG',
+                        help='held-out recordings the fit does not see: its check is printed')
+    parser.add_argument('--force', action='store_true',
+                        help='write a fit that hits its clamps or is implausible against the '
+                             'prior (> 10x in sigma, misalignment > 1 deg) instead of exit 2')
     return parser
 
 
@@ -87,16 +114,19 @@ def main(argv: list[str] | None = None) -> int:
         return main_outages(args)
     try:
         remaps = parse_remaps(args.remap)
-        # a file's coefficients are fitted to the report's model, never to another one
-        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace,
-                             model='report',
-                             why="tuning fits the report's model")
+        params = load_params(args.params, node_name=args.node_name, namespace=args.namespace)
         if args.out is not None:
             claim_output_file(args.out, overwrite=args.overwrite)
         result = tune_from_fixes(args.bags, params, remaps, args.reference)
+        check = check_fix_fit(args.check, params, remaps, args.reference, result) \
+            if args.check else ''
     except ToolError as exc:
         return error_status('navprop-tune', exc)
     print(report_text(result))
+    if check:
+        print(check)
+    if _refused(implausible_fix_fit(result), args):
+        return 2
     if not result.observed.any():
         if args.out is not None:
             print(f'navprop-tune: nothing tuned; {args.out} not written (it would equal the '

@@ -9,7 +9,8 @@ bias-corrected increments, and a 15-state error-state extended Kalman filter
 (position, velocity and phi-angle attitude errors in ENU, the residual
 accelerometer and gyro biases on the body axes, random walks) takes the
 reference's positions (the bag's fixes, 5 Hz on the rover) and, where the
-reference has it, the odometry's ENU velocity as measurements; each
+bag has ``odom``, its body-frame velocity (the twist, resolved by the
+filter's own attitude, so that it sees the heading) as measurements; each
 correction is fed back into the navigator (a feedback filter) and the error
 state reset. Several passes (one per outage length, each withholding its own
 outage windows' measurements) run at once, vectorised on a leading axis.
@@ -43,12 +44,14 @@ from navprop_ros.core.truth.strapdown import (earth_terms, mat_to_rotvec, rotvec
 from navprop_ros.bags.imu_read import ImuSeries
 
 __all__ = ['NavState', 'FilterTuning', 'Measurements', 'run_filter', 'preintegrate', 'STEP_S',
-           'N_STATES']
+           'N_STATES', 'VRW_FLOOR', 'ARW_FLOOR']
 
 #: longest step between covariance propagations, s
 STEP_S = 0.05
 #: error states: dr, dv, phi (ENU), accel bias, gyro bias (body)
 N_STATES = 15
+#: the filter's least velocity random walk, m/s/sqrt(s), and angle random walk, rad/sqrt(s)
+VRW_FLOOR, ARW_FLOOR = 0.01, 1e-3
 _POS, _VEL, _ATT, _BA, _BG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
                               slice(12, 15))
 
@@ -123,15 +126,17 @@ class FilterTuning:
     def from_params(cls, params: dict[str, Any]) -> 'FilterTuning':
         """Return the tuning from the parameter file's datasheet values.
 
-        Random walks and initial biases are the file's (the largest axis);
-        the bias random walks are the filter's own (1e-4 m/s^2 and 1e-5
-        rad/s per sqrt(s)), the measurement floors ``fix.min_sigma_m`` and
-        0.05 m/s.
+        Initial biases are the file's (the largest axis). The process noise
+        is the filter's own, at least the file's random walks: velocity
+        random walk 0.01 m/s/sqrt(s) and angle random walk 1e-3 rad/sqrt(s)
+        (a vehicle on rough terrain: vibration, not the datasheet's bench
+        noise), bias random walks 1e-4 m/s^2 and 1e-5 rad/s per sqrt(s); the
+        measurement floors ``fix.min_sigma_m`` and 0.05 m/s.
         """
         def largest(key: str) -> float:
             return float(np.max(to_si(key, params[key])))
-        return cls(vrw=max(largest('sources.velocity_random_walk_mps_per_sqrt_h'), 1e-4),
-                   arw=max(largest('sources.angle_random_walk_deg_per_sqrt_h'), 1e-5),
+        return cls(vrw=max(largest('sources.velocity_random_walk_mps_per_sqrt_h'), VRW_FLOOR),
+                   arw=max(largest('sources.angle_random_walk_deg_per_sqrt_h'), ARW_FLOOR),
                    accel_bias_rw=1e-4, gyro_bias_rw=1e-5,
                    accel_bias0=max(largest('sources.accel_bias_ug'), 1e-3),
                    gyro_bias0=max(largest('sources.gyro_bias_dph'), 1e-4),
@@ -221,9 +226,14 @@ class _Bank:
     def update(self, live: NDArray[np.bool_], h: NDArray[np.float64],
                innovation: NDArray[np.float64], r: NDArray[np.float64],
                r_n: NDArray[np.float64], r_e: NDArray[np.float64]) -> None:
-        """Apply one measurement to the navigators marked ``live`` and feed it back."""
+        """Apply one measurement to the navigators marked ``live`` and feed it back.
+
+        ``h`` (K, m, 15) per navigator, ``innovation`` (K, m) predicted minus
+        measured, ``r`` (m, m).
+        """
         p = self.cov[live]
-        s = h @ p @ h.T + r
+        h = h[live]
+        s = h @ p @ h.transpose(0, 2, 1) + r
         gain = np.linalg.solve(s, h @ p).transpose(0, 2, 1)
         x = np.einsum('kij,kj->ki', gain, innovation[live])
         a = np.eye(N_STATES) - gain @ h
@@ -269,7 +279,7 @@ class Measurements:
     pos_var : ndarray, shape (M,)
         Variance per axis, m^2.
     vel : ndarray or None, shape (M, 3)
-        ENU velocity, m/s.
+        Body-frame velocity (odometry's twist), m/s.
     lat0, lon0, alt0 : float
         The tangent plane's origin (rad, rad, m).
     """
@@ -364,13 +374,18 @@ def _measure(bank: _Bank, meas: Measurements, m: int, live: NDArray[np.bool_],
     pos = np.column_stack([en, bank.alt - meas.alt0])
     innovation = pos - meas.pos[m]
     var = max(float(meas.pos_var[m]), tuning.min_position_sigma ** 2)
-    rows = [0, 1, 2]
+    h = np.zeros((bank.lat.size, 3, N_STATES))
+    h[:, :, _POS] = np.eye(3)
     r_diag = [var] * 3
     if meas.vel is not None:
-        innovation = np.column_stack([innovation, bank.vel - meas.vel[m]])
-        rows += [3, 4, 5]
+        # v - C v_odom = dv - (C v_odom) x phi: the odometry's body velocity sees the attitude
+        u = np.einsum('kab,b->ka', bank.mat, meas.vel[m])
+        innovation = np.column_stack([innovation, bank.vel - u])
+        hv = np.zeros((bank.lat.size, 3, N_STATES))
+        hv[:, :, _VEL] = np.eye(3)
+        hv[:, :, _ATT] = -_skew(u)
+        h = np.concatenate([h, hv], axis=1)
         r_diag += [tuning.velocity_sigma ** 2] * 3
-    h = np.eye(N_STATES)[rows]
     bank.update(live, h, innovation, np.diag(r_diag), r_n, r_e)
 
 

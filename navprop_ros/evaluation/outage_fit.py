@@ -36,13 +36,15 @@ from numpy.typing import NDArray
 from navprop_ros.core.sensors.sources import group_of
 from navprop_ros.pipeline.params import mounting_matrix
 from navprop_ros.bags.imu_read import ImuSeries
-from navprop_ros.evaluation.outages import (mechanise, NoWindowError, OutageRun, outage_starts,
-                                            predict, Reference, start_outage_engine, summarise,
-                                            TransitionPool)
+from navprop_ros.evaluation.outages import (fixed_time_text, fixed_times, mechanise,
+                                            NoWindowError, OutageRun, outage_starts, predict,
+                                            Reference, run_outages, start_outage_engine,
+                                            summarise, TransitionPool)
+from navprop_ros.evaluation.tune import MAX_MISALIGNMENT_ARCSEC, PLAUSIBLE_FACTOR
 
 __all__ = ['split_starts', 'term_covariances', 'fit_scales', 'tuned_params', 'run_tune',
            'report', 'write_tuned_params', 'nothing_tuned', 'fit_group', 'GROUP_PARAMS',
-           'OutageTune']
+           'OutageTune', 'implausible_outage_fit', 'check_outage_fit']
 
 #: fit group -> (parameter key, axes it scales: None for all)
 GROUP_PARAMS: dict[str, tuple[str, tuple[int, ...] | None]] = {
@@ -284,3 +286,43 @@ def report(result: OutageTune, prior: dict[str, Any], probability: float) -> str
 def nothing_tuned(result: OutageTune, prior: dict[str, Any]) -> bool:
     """Return whether the fit leaves every coefficient at the prior."""
     return all(result.params.get(key) == prior.get(key) for key, _ in GROUP_PARAMS.values())
+
+
+def implausible_outage_fit(result: OutageTune) -> list[str]:
+    """Return why the fit is not to be written: at a clamp or implausible against the prior.
+
+    A variance scale at its bound (``1e-4`` or ``1e4``), a 1-sigma scaled
+    by more than ten either way (the datasheet is the prior), or a tuned
+    misalignment beyond one degree; empty when the fit is plausible.
+    """
+    problems = []
+    for group, scale in sorted(result.scales.items()):
+        sigma = math.sqrt(scale)
+        if abs(math.log10(scale)) >= _LOG_BOUND - 1e-3:
+            problems.append(f'{group}: variance x {scale:.4g}, at its clamp '
+                            f'(1e-{_LOG_BOUND:g} .. 1e{_LOG_BOUND:g})')
+        elif not 1.0 / PLAUSIBLE_FACTOR <= sigma <= PLAUSIBLE_FACTOR:
+            problems.append(f'{group}: 1-sigma x {sigma:.3g} against the prior (beyond '
+                            f'{PLAUSIBLE_FACTOR:g}x either way)')
+    mis = result.params.get('sources.misalignment_arcsec', [0.0])
+    if max(mis) > MAX_MISALIGNMENT_ARCSEC:
+        problems.append(f'sources.misalignment_arcsec: {max(mis):.4g} arcsec is beyond '
+                        f'{MAX_MISALIGNMENT_ARCSEC:g} arcsec (1 deg)')
+    return problems
+
+
+def check_outage_fit(runs: list[tuple[str, ImuSeries, Reference]], params: dict[str, Any], *,
+                     outage_s: float, every_s: float) -> str:
+    """Return the held-out check of the tuned ``params`` on recordings the fit did not see.
+
+    Each recording's outages (started from the reference, as the fit's)
+    against the tuned budget: containment at fixed outage times with their
+    intervals (:func:`~navprop_ros.evaluation.outages.fixed_times`).
+    """
+    p = params['alert.probability']
+    parts = []
+    for name, imu, ref in runs:
+        run = run_outages(imu, ref, params, outage_s=outage_s, every_s=every_s)
+        parts.append(f'check on {name} (not fitted), tuned parameters:\n'
+                     + fixed_time_text(fixed_times(run, summarise(run, p)), p))
+    return ''.join(parts)

@@ -91,6 +91,8 @@ class Reference:
     lat0_rad, lon0_rad, alt0_m : float
         The origin (the first fix, or ``position.latitude_deg`` for odom).
     kind, topic : str
+    vel_body : ndarray or None, shape (M, 3)
+        ``odom``'s twist as it is, in its body frame, m/s.
     """
 
     t: NDArray[np.float64]
@@ -103,6 +105,7 @@ class Reference:
     alt0_m: float
     kind: str
     topic: str
+    vel_body: NDArray[np.float64] | None = None
 
     def at(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """Return the position at times ``t`` (linear interpolation), shape (..., 3)."""
@@ -144,7 +147,7 @@ def _fix_reference(msgs: Sequence[Any], topic: str) -> Reference:
 
 
 def _odom_reference(msgs: Sequence[Any], topic: str, lat0_deg: float) -> Reference:
-    t, pos, cov, vel, heading = [], [], [], [], []
+    t, pos, cov, vel, heading, body = [], [], [], [], [], []
     for m in msgs:
         q = m.pose.pose.orientation
         mat_lb = mat_from_quaternion(q.x, q.y, q.z, q.w)
@@ -152,11 +155,13 @@ def _odom_reference(msgs: Sequence[Any], topic: str, lat0_deg: float) -> Referen
         t.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
         pos.append((p.x, p.y, p.z))
         cov.append(((c[0], c[1]), (c[6], c[7])))
-        vel.append(mat_lb @ np.array([tw.x, tw.y, tw.z]))
+        body.append((tw.x, tw.y, tw.z))
+        vel.append(mat_lb @ np.array(body[-1]))
         heading.append(heading_from_mat_lb(mat_lb))
     return Reference(t=np.array(t), pos=np.array(pos, dtype=float), cov=np.array(cov, float),
                      vel=np.array(vel), heading=np.array(heading), lat0_rad=math.radians(lat0_deg),
-                     lon0_rad=0.0, alt0_m=0.0, kind='odom', topic=topic)
+                     lon0_rad=0.0, alt0_m=0.0, kind='odom', topic=topic,
+                     vel_body=np.array(body, dtype=float).reshape(-1, 3))
 
 
 def read_reference(bag: Bag, topics: dict[str, str], kind: str | None,
@@ -197,9 +202,12 @@ def read_reference(bag: Bag, topics: dict[str, str], kind: str | None,
 def _with_odom(ref: Reference, odom: Reference) -> Reference:
     """Take velocity and heading from odom, resampled at the reference stamps."""
     assert odom.vel is not None and odom.heading is not None  # an odom reference has both
+    assert odom.vel_body is not None
     vel = np.stack([np.interp(ref.t, odom.t, odom.vel[:, k]) for k in range(3)], axis=-1)
+    body = np.stack([np.interp(ref.t, odom.t, odom.vel_body[:, k]) for k in range(3)], axis=-1)
     k = np.clip(np.searchsorted(odom.t, ref.t), 0, odom.t.size - 1)
-    return Reference(**{**ref.__dict__, 'vel': vel, 'heading': odom.heading[k]})
+    return Reference(**{**ref.__dict__, 'vel': vel, 'heading': odom.heading[k],
+                        'vel_body': body})
 
 
 def outage_starts(imu_t: NDArray[np.float64], ref: Reference, outage_s: float,
@@ -356,7 +364,7 @@ def filter_states(imu: ImuSeries, ref: Reference, params: dict[str, Any],
     index = np.searchsorted(imu.t, ref.t[keep]).astype(np.int64)
     var = np.maximum(ref.cov[keep, 0, 0], ref.cov[keep, 1, 1])
     meas = Measurements(index=index, pos=ref.pos[keep], pos_var=var,
-                        vel=None if ref.vel is None else ref.vel[keep],
+                        vel=None if ref.vel_body is None else ref.vel_body[keep],
                         lat0=ref.lat0_rad, lon0=ref.lon0_rad, alt0=ref.alt0_m)
     t_first = max(imu.t[0], ref.t[0]) + LEVEL_S
     start = reference_state(imu, ref, np.array([t_first]), mat_bi)
@@ -521,14 +529,14 @@ def run_study(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, lengths
     """Run the outages of every length from one start mode; one :class:`OutageRun` each.
 
     ``start``: ``'filter'`` (the INS/GNSS filter's state and covariance at
-    each start, :func:`filter_states`; its first outage ``settle_s`` after
-    the filter starts) or ``'reference'`` (:func:`reference_state`, the
-    budget from an alignment).
+    each start, :func:`filter_states`) or ``'reference'``
+    (:func:`reference_state`, the budget from an alignment). The first
+    outage starts ``settle_s`` after the filter would start (the same
+    starts for both modes with the same ``settle_s``).
     """
     if start not in START_MODES:
         raise ToolError(f'--start {start!r}: expected one of {", ".join(START_MODES)}')
-    settle = settle_s if start == 'filter' else 0.0
-    starts_all = [_starts(imu, ref, length, every, settle)
+    starts_all = [_starts(imu, ref, length, every, settle_s)
                   for length, every in zip(lengths, every_s)]
     mat_bi = mounting_matrix(params)
     if start == 'filter':

@@ -3,7 +3,9 @@
 """Estimate the source coefficients from the drift between fixes (``navprop-tune``).
 
 Each bag is run through the node's pipeline (as :mod:`navprop_ros.cli.replay`
-does, same parameters and remaps) with the report's model. At every accepted
+does, same parameters and remaps) with the file's model (``report``, or
+``full`` with its sensitivity to the same 12 coefficients; ``fix.mode`` is
+taken as ``reset``, the navigator the drift model describes). At every accepted
 reference fix ``k`` the model's per-source position sensitivity
 ``S_k = d(east, north)/d(coefficient)`` (2 x 12, accumulated since the
 previous fix along the bag's own headings and speeds) is recorded just
@@ -30,6 +32,8 @@ before the first fix. The publish rate is lowered inside the tool (the
 propagation step stays the node's) because only the sensitivities are used.
 """
 
+from dataclasses import replace
+import math
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml  # type: ignore[import-untyped]
 
+from navprop_ros.core.models.full_model import FullModel, FullModelConfig
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration, si_factor
 from navprop_ros.core.models.report_model import ReportModel
@@ -44,16 +49,35 @@ from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.sensors.sources import (DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients,
                                               TERM_NAMES)
 from navprop_ros.pipeline.build import tool_pipeline
-from navprop_ros.pipeline.params import engine_config, validate
+from navprop_ros.pipeline.params import engine_config, full_model_config, validate
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, resolve_name,
                                     role_topics, roles_by_topic)
 from navprop_ros.errors import NoReferenceError
 from navprop_ros.pipeline.reference import fix_record, InsTrack
 
 __all__ = ['collect', 'estimate', 'tune_from_fixes', 'TuneResult', 'write_params',
-           'report_text']
+           'report_text', 'implausible_fix_fit', 'check_fix_fit', 'PLAUSIBLE_FACTOR',
+           'MAX_MISALIGNMENT_ARCSEC']
 
 _BOUND = 20.0
+#: a fitted coefficient beyond this factor of its prior 1-sigma is implausible
+PLAUSIBLE_FACTOR = 10.0
+#: a fitted misalignment beyond this is implausible, arcsec (1 deg)
+MAX_MISALIGNMENT_ARCSEC = 3600.0
+
+
+class _RecordingFullModel(FullModel):
+    """The full model, recording its position sensitivity to the 12 report terms at each fix."""
+
+    def __init__(self, config: FullModelConfig, mat_bs: NDArray[np.float64], kin: Kinematics,
+                 *, log: list[NDArray[np.float64]]) -> None:
+        super().__init__(config, mat_bs, kin)
+        self.log = log
+
+    def reset_position(self, cov_pos_m2: NDArray[np.float64], *, mode: str = 'reset') -> None:
+        """Record the sensitivity, then reset as the full model does."""
+        self.log.append(self.sens[:2, :len(TERM_NAMES)].copy())
+        super().reset_position(cov_pos_m2, mode=mode)
 
 
 class _RecordingModel(ReportModel):
@@ -79,13 +103,19 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
     NoReferenceError
         The bag lacks the reference fixes or the INS output.
     """
-    run = dict(params, publish_rate_hz=0.01,
+    # the drift model holds for a navigator that resets its position at each fix
+    run = dict(params, publish_rate_hz=0.01, **{'fix.mode': 'reset'},
                propagation_substeps=max(1, min(1000, round(
                    params['propagation_substeps'] * params['publish_rate_hz'] / 0.01))))
     log: list[np.ndarray] = []
 
+    full = full_model_config(run) if run['model'] == 'full' else None
+
     def recording_model(kin: Kinematics, where: Linearisation) -> ErrorModel:
         config = pipeline.engine.config
+        if full is not None:
+            at = replace(full, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
+            return _RecordingFullModel(at, config.mat_bs, kin, log=log)
         return _RecordingModel(config.coefficients, config.mat_bs, kin, log=log)
     pipeline = tool_pipeline(run, model_factory=recording_model)
     router = pipeline.router
@@ -254,4 +284,50 @@ def report_text(result: TuneResult) -> str:
         lines.append(f'{name:24s} {est} '
                      f'{result.sigma[k] * factor:10.3g} {result.prior[k] * factor:10.3g}  '
                      f'{unit:7s} {"estimate" if result.observed[k] else "prior (unobserved)"}')
+    return '\n'.join(lines)
+
+
+def implausible_fix_fit(result: TuneResult) -> list[str]:
+    """Return why the fit is not to be written: clamped or implausible against the prior.
+
+    An observed coefficient at its bound (``20`` prior sigmas), beyond
+    :data:`PLAUSIBLE_FACTOR` times its prior, or a misalignment beyond
+    :data:`MAX_MISALIGNMENT_ARCSEC`; empty when the fit is plausible.
+    """
+    problems = []
+    mis = 1.0 / si_factor('sources.misalignment_arcsec')
+    for k, name in enumerate(TERM_NAMES):
+        if not result.observed[k]:
+            continue
+        unit = declaration(f'sources.{DATASHEET_KEYS[k // 3]}').unit
+        factor = 1.0 / si_factor(f'sources.{DATASHEET_KEYS[k // 3]}')
+        est, prior = abs(float(result.estimate[k])), float(result.prior[k])
+        ratio = est / prior if prior > 0 else math.inf
+        figures = f'{est * factor:.4g} {unit} against a prior 1-sigma of {prior * factor:.4g}'
+        if ratio >= _BOUND * (1.0 - 1e-6):
+            problems.append(f'{name}: {figures}: at its clamp ({_BOUND:g}x the prior)')
+        elif ratio > PLAUSIBLE_FACTOR:
+            problems.append(f'{name}: {figures}: {ratio:.3g}x the prior (more than '
+                            f'{PLAUSIBLE_FACTOR:g}x)')
+        if name.startswith('misalignment') and est * mis > MAX_MISALIGNMENT_ARCSEC:
+            problems.append(f'{name}: {est * mis:.4g} arcsec is beyond '
+                            f'{MAX_MISALIGNMENT_ARCSEC:g} arcsec (1 deg)')
+    return problems
+
+
+def check_fix_fit(bags: list[Path], params: dict[str, Any], remaps: dict[str, str],
+                  reference: str, result: TuneResult) -> str:
+    """Return the held-out check: each bag's drift RMS without and with the fitted coefficients.
+
+    The bags were not fitted; the sensitivities do not depend on the
+    coefficients, so the prior's run gives them.
+    """
+    applied = np.where(result.observed, result.estimate, 0.0)
+    lines = []
+    for bag in bags:
+        a, y, _ = collect(bag, params, remaps, reference)
+        resid = y.reshape(-1) - a.reshape(-1, len(TERM_NAMES)) @ applied
+        lines.append(f'check on {bag} (not fitted): {len(a)} fixes; drift RMS '
+                     f'{float(np.sqrt(np.mean(y ** 2))):.3f} m without, '
+                     f'{float(np.sqrt(np.mean(resid ** 2))):.3f} m with the fitted coefficients')
     return '\n'.join(lines)

@@ -53,15 +53,27 @@ def test_split_alternates_blocks_and_drops_straddlers():
     assert np.array_equal(split_starts(np.arange(0.0, 60.0, 10.0), 10.0), [1, 0, 1, 0, 1, 0])
 
 
-def test_cross_validated_fit_on_the_real_rover(tmp_path):
-    """On the real slice: fitted on 7 outages, judged on the other 7; the file loads."""
+def test_cross_validated_fit_on_the_real_rover_is_refused_at_its_clamp(tmp_path):
+    """On the real slice the fit hits a clamp: exit 2 with the figures, no file; --force writes.
+
+    Fitted on 7 outages, judged on the other 7. The azimuth misalignment's
+    variance goes to its 1e-4 bound: the tuner refuses to write it.
+    """
     out = tmp_path / 'tuned.yaml'
+    argv = [str(ROVER), '--params', str(PARAMS), '--remap', 'imu:=/imu/data_raw',
+            '--outages', '10', '--every', '10', '--out', str(out)]
     buf, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
-        status = tune_main([str(ROVER), '--params', str(PARAMS), '--remap',
-                            'imu:=/imu/data_raw', '--outages', '10', '--every', '10',
-                            '--out', str(out)])
+        status = tune_main(argv)
+    assert status == 2, err.getvalue()
+    assert 'misalignment_azimuth: variance x 0.0001, at its clamp' in err.getvalue()
+    assert 'not written (--force writes it)' in err.getvalue()
+    assert not out.exists()
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        status = tune_main(argv + ['--force'])
     assert status == 0, err.getvalue()
+    assert 'written anyway (--force)' in err.getvalue()
     text = buf.getvalue()
     assert 'fitted half: 7 outages' in text and 'held-out half: 7 outages of 10 s' in text
     tuned = load_params_file(out)

@@ -14,7 +14,10 @@ from navprop_ros.core.frames.geodesy import local_east_north_m
 from navprop_ros.core.truth.strapdown import generate_trajectory, Leg
 from navprop_ros.bags.imu_read import ImuSeries
 from navprop_ros.cli.outages import main as outages_main
-from navprop_ros.evaluation.outages import mechanise, predict, Reference, TransitionPool
+from navprop_ros.core.frames.rotations import mat_from_rpy
+from navprop_ros.evaluation.outages import (clopper_pearson, levelled_attitude, load_run,
+                                            mechanise, nees_interval, predict, Reference,
+                                            run_study, summarise, TransitionPool)
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.cli.simulate import main as simulate_main
 
@@ -106,10 +109,11 @@ def test_overlapping_outages_share_transitions_and_predict_the_same():
 
 @pytest.fixture(scope='module')
 def rover_run(tmp_path_factory):
-    """navprop-outages on the real rover slice: 10-s outages every 10 s."""
+    """navprop-outages on the real rover slice: 10-s outages every 10 s from the reference."""
     out = tmp_path_factory.mktemp('outages') / 'out'
     status, stdout, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/imu/data_raw',
-                                '--outage', 10, '--every', 10, '--out', out])
+                                '--outage', 10, '--every', 10, '--start', 'reference',
+                                '--out', out])
     assert status == 0, err
     return out, stdout
 
@@ -131,6 +135,96 @@ def test_real_rover_outputs(rover_run):
     assert 'containment at 0.95' in stdout and 'reference covariance is' in stdout
     assert (out / 'summary.txt').read_text() == stdout
     assert (out / 'outages.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_levelling_is_at_the_window_centre_and_carried_to_the_start():
+    """A body rolling at 3 deg/s at rest: the levelled attitude is the one at the outage start.
+
+    The mean specific force over the second before the start is the attitude
+    at the window's centre; levelled there and carried forward with the gyros,
+    the tilt at the start is right to 0.02 deg although the roll changes by
+    3 deg over the window (labelled at the start, it errs by 1.5 deg).
+    """
+    rate, heading = 200.0, math.radians(30.0)
+    t = np.arange(0.0, 6.0, 1.0 / rate)
+    roll = math.radians(-8.0) + math.radians(3.0) * t
+    yaw = 0.5 * math.pi - heading
+    mats = [mat_from_rpy(float(r), 0.0, yaw) for r in roll]
+    # the rate over each sample's interval (the rectangle rule the levelling integrates)
+    omega = np.zeros((t.size, 3))
+    omega[:-1, 0] = np.diff(roll) * rate
+    force = np.stack([m.T @ np.array([0.0, 0.0, 9.81]) for m in mats])
+    imu = ImuSeries(t=t, omega=omega, force=force, quaternion=np.zeros((t.size, 4)),
+                    has_quaternion=np.zeros(t.size, bool), topic='/imu')
+    ref = Reference(t=t, pos=np.zeros((t.size, 3)), cov=np.zeros((t.size, 2, 2)),
+                    vel=np.zeros((t.size, 3)), heading=np.full(t.size, heading),
+                    lat0_rad=0.8, lon0_rad=0.0, alt0_m=0.0, kind='odom', topic='/odom')
+    for t0 in (2.0, 3.0, 4.5):
+        i0 = int(np.searchsorted(t, t0))
+        got = levelled_attitude(imu, i0, ref, np.eye(3))
+        err = got @ mats[i0].T
+        tilt = math.degrees(math.hypot(err[2, 1], err[2, 0]))
+        window = math.degrees(np.ptp(roll[i0 - 200:i0]))
+        assert window > 2.9 and tilt < 0.02, (t0, tilt, window)
+
+
+def test_filter_start_drifts_less_than_the_reference_start():
+    """On the real rover slice the same outages drift less from the INS/GNSS filter.
+
+    Both modes coast the same 10-s outages (every 30 s, the first 20 s after
+    the filter starts) with the same strapdown; only the start differs.
+    """
+    params = load_params(PARAMS)
+    imu, ref = load_run([ROVER], {'imu': '/imu/data_raw'}, params, reference=None)
+    rms = {}
+    for mode in ('filter', 'reference'):
+        run, = run_study(imu, ref, params, lengths=[10.0], every_s=[30.0], start=mode,
+                         settle_s=20.0)
+        summary = summarise(run, 0.95)
+        rms[mode] = float(np.sqrt(np.mean(summary.error[:, 9] ** 2)))
+        starts = run.starts
+    assert starts.size >= 4
+    assert rms['filter'] < 0.75 * rms['reference'], rms
+
+
+def test_intervals_are_clopper_pearson_and_chi_square():
+    """Exact binomial and chi-square bounds, against known values."""
+    assert clopper_pearson(10, 10)[1] == 1.0 and clopper_pearson(0, 10)[0] == 0.0
+    low, high = clopper_pearson(5, 10)
+    assert low == pytest.approx(0.18709, abs=1e-5) and high == pytest.approx(0.81291, abs=1e-5)
+    low, high = nees_interval(10)   # chi-square with 20 dof, divided by 10
+    assert low == pytest.approx(0.95908, abs=1e-5) and high == pytest.approx(3.41696, abs=1e-5)
+
+
+def test_summary_has_intervals_at_fixed_times(tmp_path):
+    """The default (filter) start, two lengths at once: a row per length and fixed time."""
+    out = tmp_path / 'o'
+    status, stdout, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/imu/data_raw',
+                                '--outage', 10, 30, '--out', out])
+    assert status == 0, err
+    assert (out / 'summary.txt').read_text() == stdout
+    csv = np.genfromtxt(out / 'outages.csv', delimiter=',', names=True)
+    rows = [line.split() for line in stdout.splitlines() if line.startswith('filter ')]
+    assert [(r[1], r[2]) for r in rows] == [('10', '10'), ('30', '10'), ('30', '30')]
+    for r in rows:
+        length, at = float(r[1]), float(r[2])
+        sel = (csv['length_s'] == length) & (csv['outage_s'] == at)
+        n = int(sel.sum())
+        k = int(np.sum(csv['error_m'][sel] <= csv['radius_m'][sel]))
+        low, high = clopper_pearson(k, n)
+        assert int(r[3]) == n and f'[{low:.3f},' == r[5] and f'{high:.3f}]' == r[6]
+        starts = np.unique(csv['start_s'][csv['length_s'] == length])
+        assert np.all(np.diff(starts) >= length + 20.0 - 0.01)   # never overlapping
+        nees_low, nees_high = nees_interval(n)
+        assert f'[{nees_low:.2f},' == r[8] and f'{nees_high:.2f}]' == r[9]
+
+
+def test_exit_2_on_overlapping_outages(tmp_path):
+    """From the filter, outages need --reconverge between them: --every shorter is refused."""
+    status, _, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/imu/data_raw',
+                           '--outage', 10, '--every', 15, '--out', tmp_path / 'o'])
+    assert status == 2 and 'would overlap' in err and '30 s' in err
+    assert not (tmp_path / 'o').exists()
 
 
 def test_exit_2_without_imu(tmp_path):

@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / 'test' / 'data' / 'tune_scenario.yaml'
 PRIOR = """navprop:
   ros__parameters:
+    model: report
     sources:
       misalignment_arcsec: [100.0, 100.0, 100.0]
       accel_bias_ug: [200.0, 200.0, 200.0]
@@ -119,11 +120,43 @@ def test_nothing_tuned_says_so_and_writes_nothing(tmp_path, capsys):
     assert not (tmp_path / 'tuned.yaml').exists()
 
 
-def test_a_file_with_model_full_is_refused_without_it_the_report_model_is_fitted(tmp_path,
-                                                                                 capsys):
-    """Tuning fits the report model: a file setting model: full is refused (exit 2, named)."""
-    params = tmp_path / 'full.yaml'
-    params.write_text(PRIOR + '    model: full\n')
-    assert main([str(tmp_path / 'no_bag'), '--params', str(params)]) == 2
+def test_model_full_is_fitted_refused_when_clamped_and_checked(tune_bag, capsys):
+    """A file with model: full is tuned with the full model's sensitivities, not refused.
+
+    The simulated bag's INS is one independent navigator per segment between
+    fixes, which the report model describes and the full model (one navigator
+    carrying its velocity and tilt errors across fixes) does not: its fit runs
+    into the clamps, so it is refused with the figures (exit 2, no file);
+    ``--force`` writes it, with model: full. ``--check`` prints each bag's drift
+    with exactly the applied estimates (the fitted bag here: the headline's figure).
+    """
+    root, _ = tune_bag
+    full = root / 'full.yaml'
+    full.write_text(PRIOR.replace('model: report', 'model: full'))
+    argv = [str(root / 'bag'), '--params', str(full), '--check', str(root / 'bag'),
+            '--out', str(root / 'tuned_full.yaml')]
+    assert main(argv) == 2
+    out = capsys.readouterr()
+    assert 'at its clamp (20x the prior)' in out.err and 'not written' in out.err
+    assert not (root / 'tuned_full.yaml').exists()
+    assert main(argv + ['--force']) == 0
+    out = capsys.readouterr()
+    head = out.out.splitlines()[0]
+    with_tuned = head.split('m without, ')[1].split(' m with')[0]
+    assert f'check on {root / "bag"} (not fitted): 16 fixes' in out.out
+    assert f'{with_tuned} m with the fitted coefficients' in out.out
+    assert load_params_file(root / 'tuned_full.yaml')['model'] == 'full'
+
+
+def test_implausible_fix_fit_is_refused(tune_bag, capsys):
+    """A prior ten times too small makes the fitted gyro biases implausible: exit 2, no file."""
+    root, _ = tune_bag
+    small = root / 'small.yaml'
+    small.write_text(PRIOR.replace('gyro_bias_dph: [0.1, 0.1, 0.1]',
+                                   'gyro_bias_dph: [0.005, 0.005, 0.005]'))
+    status = main([str(root / 'bag'), '--params', str(small), '--out', str(root / 'no.yaml')])
     err = capsys.readouterr().err
-    assert f"{params}: model: tuning fits the report's model; set model: report" in err
+    assert status == 2
+    assert 'gyro_bias_x:' in err and 'x the prior (more than 10x)' in err
+    assert not (root / 'no.yaml').exists()
+
