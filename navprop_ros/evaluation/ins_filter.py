@@ -43,11 +43,12 @@ from navprop_ros.core.truth.strapdown import (earth_terms, mat_to_rotvec, rotvec
                                                strapdown_step)
 from navprop_ros.bags.imu_read import ImuSeries
 
-__all__ = ['NavState', 'FilterTuning', 'Measurements', 'run_filter', 'preintegrate', 'STEP_S',
+__all__ = ['NavState', 'FilterTuning', 'Measurements', 'run_filter', 'preintegrate',
+           'preintegrate_many', 'STEP_S',
            'N_STATES', 'VRW_FLOOR', 'ARW_FLOOR']
 
 #: longest step between covariance propagations, s
-STEP_S = 0.05
+STEP_S = 0.2
 #: error states: dr, dv, phi (ENU), accel bias, gyro bias (body)
 N_STATES = 15
 #: the filter's least velocity random walk, m/s/sqrt(s), and angle random walk, rad/sqrt(s)
@@ -168,11 +169,17 @@ def preintegrate(imu: ImuSeries, bounds: NDArray[np.int64], mat_bi: NDArray[np.f
     duration : ndarray, shape (J,)
         s.
     """
-    dt = np.maximum(np.diff(imu.t), 0.0)
-    dt = np.append(dt, 0.0)
+    dtheta, dv, duration = preintegrate_many(imu, np.asarray(bounds)[None, :], mat_bi)
+    return dtheta[0], dv[0], duration[0]
+
+
+def preintegrate_many(imu: ImuSeries, bounds: NDArray[np.int64], mat_bi: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Return :func:`preintegrate` of every row of ``bounds`` (R, J + 1): (R, J, 3), (R, J)."""
+    dt = np.append(np.maximum(np.diff(imu.t), 0.0), 0.0)
     omega = imu.omega @ mat_bi.T * dt[:, None]
     force = imu.force @ mat_bi.T * dt[:, None]
-    starts, ends = bounds[:-1], bounds[1:]
+    starts, ends = bounds[:, :-1].ravel(), bounds[:, 1:].ravel()
     lengths = ends - starts
     rot = np.tile(np.eye(3), (starts.size, 1, 1))
     dv = np.zeros((starts.size, 3))
@@ -188,8 +195,10 @@ def preintegrate(imu: ImuSeries, bounds: NDArray[np.int64], mat_bi: NDArray[np.f
     # strapdown_step turns dv by half of dtheta: hand it the mid-step frame's increment
     back = rotvec_to_mat(-0.5 * dtheta)
     dv_mid = np.einsum('jab,jb->ja', back, dv)
-    duration = np.array([float(dt[a:b].sum()) for a, b in zip(starts, ends)])
-    return dtheta, dv_mid, duration
+    csum = np.concatenate([[0.0], np.cumsum(dt)])
+    duration = csum[ends] - csum[starts]
+    shape = bounds[:, :-1].shape
+    return dtheta.reshape(shape + (3,)), dv_mid.reshape(shape + (3,)), duration.reshape(shape)
 
 
 def _transition(mat_lb: NDArray[np.float64], f_l: NDArray[np.float64],

@@ -51,17 +51,19 @@ from navprop_ros.bags.bagio import Bag, check_roles, role_topics
 from navprop_ros.errors import NoReferenceError, ToolError
 from navprop_ros.bags.imu_read import ImuSeries, imu_from_bag, series_from_pieces
 from navprop_ros.evaluation.ins_filter import (FilterTuning, Measurements, NavState,
-                                               run_filter)
+                                               preintegrate_many, run_filter)
 
 __all__ = ['Reference', 'OutageRun', 'Summary', 'read_reference', 'run_outages', 'outage_starts',
            'mechanise', 'predict', 'start_outage_engine', 'summarise', 'write_csv',
            'summary_text', 'plot', 'load_run', 'NoWindowError', 'TransitionPool', 'LEVEL_S',
            'levelled_attitude', 'reference_state', 'coast', 'filter_states', 'run_study',
            'START_MODES', 'FIXED_TIMES_S', 'clopper_pearson', 'nees_interval', 'FixedTime',
-           'fixed_times', 'fixed_time_text', 'check_spacing']
+           'fixed_times', 'fixed_time_text', 'check_spacing', 'COAST_STEP_S']
 
 #: the IMU and the reference must cover this long before an outage (levelling), s
 LEVEL_S = 1.0
+#: the coast's longest step (the samples in it composed), s
+COAST_STEP_S = 0.05
 #: how an outage starts: from the INS/GNSS filter, or from the reference (levelled)
 START_MODES = ('filter', 'reference')
 #: the outage times the summary reports containment at (those the outage reaches), s
@@ -318,27 +320,34 @@ def coast(imu: ImuSeries, ref: Reference, state: NavState, outage_s: float,
     """Return the free-inertial horizontal error from ``state`` at each second, (R, S, 2).
 
     Every navigator is mechanised from its state (bias estimates subtracted
-    from the IMU) with :func:`strapdown_step`, one sample at a time, all at once.
+    from the IMU) with :func:`strapdown_step`, all at once, in steps of
+    :data:`COAST_STEP_S` or less that divide the second: each step's increments are the samples' composed
+    (:func:`~navprop_ros.evaluation.ins_filter.preintegrate`, coning and
+    sculling within the step kept), as the filter mechanises. The earth
+    terms of a step (gravity, Coriolis, the position) take the steps' median
+    duration across the navigators (they differ only at a dropped or
+    duplicate stamp).
     """
-    rate = imu.rate_hz
-    dt = 1.0 / rate
-    i0 = state.index
-    per = int(round(rate))
+    per = int(round(imu.rate_hz))
     seconds = int(round(outage_s))
+    sub = max(d for d in range(1, per + 1)
+              if per % d == 0 and d <= max(COAST_STEP_S * imu.rate_hz, 1.0))
+    steps = seconds * per // sub
+    offsets = np.arange(steps + 1) * sub
+    bounds = np.minimum(state.index[:, None] + offsets[None, :], imu.t.size - 1)
+    dtheta, dv, duration = preintegrate_many(imu, bounds, mat_bi)
     lat, lon, alt, vel, mat = state.lat, state.lon, state.alt, state.vel, state.mat_lb
-    omega_b = imu.omega @ mat_bi.T
-    force_b = imu.force @ mat_bi.T
-    errors = np.zeros((i0.size, seconds, 2))
-    for k in range(seconds * per):
-        idx = i0 + k
+    errors = np.zeros((state.index.size, seconds, 2))
+    for k in range(steps):
+        dt = duration[:, k]
         lat, lon, alt, vel, mat = strapdown_step(
-            lat, lon, alt, vel, mat, (omega_b[idx] - state.gyro_bias) * dt,
-            (force_b[idx] - state.accel_bias) * dt, dt)
-        if (k + 1) % per == 0:
-            j = (k + 1) // per - 1
+            lat, lon, alt, vel, mat, dtheta[:, k] - state.gyro_bias * dt[:, None],
+            dv[:, k] - state.accel_bias * dt[:, None], float(np.median(dt)))
+        if ((k + 1) * sub) % per == 0:
+            j = (k + 1) * sub // per - 1
             en = local_east_north_m(lat - ref.lat0_rad, lon - ref.lon0_rad, ref.lat0_rad,
                                     ref.alt0_m)
-            errors[:, j] = en - ref.at(imu.t[idx + 1])[:, :2]
+            errors[:, j] = en - ref.at(imu.t[bounds[:, k + 1]])[:, :2]
     return errors
 
 
