@@ -1,6 +1,6 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""navprop-outages with 10-s outages every 1 s against a bare rosbags read of the same bag.
+"""The navprop-outages study (10-, 30- and 60-s outages from the filter) against a bare read.
 
 Default bag: the committed real-rover slice ``test/data/rover_slice``
 (150 s); ``--bag`` takes another (the whole 362-s recording is the issue's
@@ -9,7 +9,8 @@ subprocess:
 
 - ``bare``: ``AnyReader`` + ``deserialize`` of every message of the bag;
 - ``outages``: ``navprop-outages BAG --params config/rover_datasheet.yaml
-  --remap imu:=/imu/data_raw --outage 10 --every 1`` with every output.
+  --remap imu:=/imu/data_raw --outage 10 30 60`` with every output: the
+  INS/GNSS filter's pass, every outage length's coast and budget.
 
 Ends with one machine-readable line ``outages_s=... outages_cpu_s=...
 bare_read_s=... bare_read_cpu_s=... ratio=... cpu_ratio=... load=... outages=...
@@ -43,7 +44,7 @@ def _child(mode: str, bag: str) -> None:
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
             status = main([bag, '--params', str(ROOT / 'config' / 'rover_datasheet.yaml'),
-                           '--remap', 'imu:=/imu/data_raw', '--outage', '10', '--every', '1',
+                           '--remap', 'imu:=/imu/data_raw', '--outage', '10', '30', '60',
                            '--out', '/tmp/navprop_bench/outages_out', '--overwrite'])
         assert status == 0
         count = int(buf.getvalue().split(':', 1)[1].split()[0])

@@ -4,7 +4,9 @@
 # reference heading good to 0.5 deg; 2 mg accelerometer and 500 deg/h gyro
 # turn-on biases; the outage's initial velocity (odom's twist, or the reference
 # differenced over 1 s) good to 0.1 m/s per axis. navprop-tune --outages fits
-# these to half the outages.
+# these to half the outages. Heading and speed come from /odom (the rover's
+# reference heading and ground velocity); the IMU is on /imu/data_raw, so every
+# tool takes --remap imu:=/imu/data_raw.
 navprop:
   ros__parameters:
     model: full
@@ -21,5 +23,8 @@ navprop:
     position:
       latitude_deg: 45.52
       altitude_m: 25.0
+    heading:
+      source: odom
     speed:
+      source: odom
       max_mps: 5.0

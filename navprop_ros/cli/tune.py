@@ -18,8 +18,8 @@ from navprop_ros.cli.common import (add_node_identity, add_overwrite, add_remap,
                                     EXIT_STATUSES, parse_tool_args, tool_parser)
 from navprop_ros.errors import ParamsError, ToolError
 from navprop_ros.evaluation.outage_fit import (check_outage_fit, implausible_outage_fit,
-                                              nothing_tuned, report, run_tune,
-                                              write_tuned_params)
+                                               nothing_tuned, report, run_tune,
+                                               write_tuned_params)
 from navprop_ros.evaluation.outages import load_run
 from navprop_ros.evaluation.tune import (check_fix_fit, implausible_fix_fit, report_text,
                                          tune_from_fixes, write_params)

@@ -1,6 +1,6 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""A loosely coupled INS/GNSS Kalman filter through a recording (``navprop-outages --start filter``).
+"""A loosely coupled INS/GNSS Kalman filter through a recording (``--start filter``).
 
 One pass through the recording, as a navigator runs: the recorded IMU is
 mechanised with the project's WGS-84 strapdown step
@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from navprop_ros.core.frames.geodesy import local_east_north_m
 from navprop_ros.core.sensors.parameters import to_si
 from navprop_ros.core.truth.strapdown import (earth_terms, mat_to_rotvec, rotvec_to_mat,
-                                               strapdown_step)
+                                              strapdown_step)
 from navprop_ros.bags.imu_read import ImuSeries
 
 __all__ = ['NavState', 'FilterTuning', 'Measurements', 'run_filter', 'preintegrate',

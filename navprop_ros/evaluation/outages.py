@@ -321,7 +321,8 @@ def coast(imu: ImuSeries, ref: Reference, state: NavState, outage_s: float,
 
     Every navigator is mechanised from its state (bias estimates subtracted
     from the IMU) with :func:`strapdown_step`, all at once, in steps of
-    :data:`COAST_STEP_S` or less that divide the second: each step's increments are the samples' composed
+    :data:`COAST_STEP_S` or less that divide the second: each step's
+    increments are the samples' composed
     (:func:`~navprop_ros.evaluation.ins_filter.preintegrate`, coning and
     sculling within the step kept), as the filter mechanises. The earth
     terms of a step (gravity, Coriolis, the position) take the steps' median
@@ -490,7 +491,7 @@ def _starts(imu: ImuSeries, ref: Reference, outage_s: float, every_s: float,
             settle_s: float) -> NDArray[np.float64]:
     starts = outage_starts(imu.t, ref, outage_s, every_s)
     first = max(imu.t[0], ref.t[0]) + LEVEL_S + settle_s
-    starts = starts[starts >= first - 1e-9]
+    starts = np.asarray(starts[starts >= first - 1e-9], dtype=np.float64)
     if starts.size == 0:
         settle = f', {settle_s:g} s for the filter to converge' if settle_s else ''
         raise NoWindowError(
@@ -649,7 +650,7 @@ def nees_interval(n: int, dof: int = 2, level: float = 0.95) -> tuple[float, flo
 
     ``n`` times the mean is chi-square with ``n dof`` degrees of freedom.
     """
-    from scipy.stats import chi2  # type: ignore[import-untyped]
+    from scipy.stats import chi2
     alpha = 1.0 - level
     return (float(chi2.ppf(0.5 * alpha, n * dof)) / n,
             float(chi2.ppf(1.0 - 0.5 * alpha, n * dof)) / n)

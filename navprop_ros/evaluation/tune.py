@@ -35,7 +35,7 @@ propagation step stays the node's) because only the sensitivities are used.
 from dataclasses import replace
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +45,7 @@ from navprop_ros.core.models.full_model import FullModel, FullModelConfig
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration, si_factor
 from navprop_ros.core.models.report_model import ReportModel
+from navprop_ros.core.engine.config import EngineConfig
 from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.sensors.sources import (DATASHEET_KEYS, SOURCE_GROUPS, SourceCoefficients,
                                               TERM_NAMES)
@@ -94,6 +95,21 @@ class _RecordingModel(ReportModel):
         super().reset_position(cov_pos_m2, mode=mode)
 
 
+def _recording_factory(run: dict[str, Any], log: list[NDArray[np.float64]],
+                       config: Callable[[], EngineConfig]
+                       ) -> Callable[[Kinematics, Linearisation], ErrorModel]:
+    """Return the model factory that records the sensitivities of ``run``'s model into ``log``."""
+    full = full_model_config(run) if run['model'] == 'full' else None
+
+    def recording_model(kin: Kinematics, where: Linearisation) -> ErrorModel:
+        engine = config()
+        if full is not None:
+            at = replace(full, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
+            return _RecordingFullModel(at, engine.mat_bs, kin, log=log)
+        return _RecordingModel(engine.coefficients, engine.mat_bs, kin, log=log)
+    return recording_model
+
+
 def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
             reference: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return ``(A, y, r)``: per-fix sensitivities (K, 2, 12), drifts (K, 2), noise var (K, 2).
@@ -109,14 +125,7 @@ def collect(bag_path: Path, params: dict[str, Any], remaps: dict[str, str],
                    params['propagation_substeps'] * params['publish_rate_hz'] / 0.01))))
     log: list[np.ndarray] = []
 
-    full = full_model_config(run) if run['model'] == 'full' else None
-
-    def recording_model(kin: Kinematics, where: Linearisation) -> ErrorModel:
-        config = pipeline.engine.config
-        if full is not None:
-            at = replace(full, latitude_deg=where.latitude_deg, altitude_m=where.altitude_m)
-            return _RecordingFullModel(at, config.mat_bs, kin, log=log)
-        return _RecordingModel(config.coefficients, config.mat_bs, kin, log=log)
+    recording_model = _recording_factory(run, log, lambda: pipeline.engine.config)
     pipeline = tool_pipeline(run, model_factory=recording_model)
     router = pipeline.router
     remaps = dict(remaps)

@@ -3,6 +3,7 @@
 """navprop-tune --outages: the variance fit recovers known scales; the split is honest."""
 
 import contextlib
+import re
 import io
 from pathlib import Path
 
@@ -56,8 +57,9 @@ def test_split_alternates_blocks_and_drops_straddlers():
 def test_cross_validated_fit_on_the_real_rover_is_refused_at_its_clamp(tmp_path):
     """On the real slice the fit hits a clamp: exit 2 with the figures, no file; --force writes.
 
-    Fitted on 7 outages, judged on the other 7. The azimuth misalignment's
-    variance goes to its 1e-4 bound: the tuner refuses to write it.
+    Fitted on 7 outages, judged on the other 7. A misalignment's variance
+    goes to its 1e-4 bound (the levelled start leaves the fit no misalignment
+    to see): the tuner refuses to write it.
     """
     out = tmp_path / 'tuned.yaml'
     argv = [str(ROVER), '--params', str(PARAMS), '--remap', 'imu:=/imu/data_raw',
@@ -66,7 +68,8 @@ def test_cross_validated_fit_on_the_real_rover_is_refused_at_its_clamp(tmp_path)
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
         status = tune_main(argv)
     assert status == 2, err.getvalue()
-    assert 'misalignment_azimuth: variance x 0.0001, at its clamp' in err.getvalue()
+    assert re.search(r'misalignment_(level|azimuth): variance x 0\.0001, at its clamp',
+                     err.getvalue()), err.getvalue()
     assert 'not written (--force writes it)' in err.getvalue()
     assert not out.exists()
     buf, err = io.StringIO(), io.StringIO()

@@ -159,4 +159,3 @@ def test_implausible_fix_fit_is_refused(tune_bag, capsys):
     assert status == 2
     assert 'gyro_bias_x:' in err and 'x the prior (more than 10x)' in err
     assert not (root / 'no.yaml').exists()
-
