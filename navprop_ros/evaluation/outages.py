@@ -546,6 +546,9 @@ def run_study(imu: ImuSeries, ref: Reference, params: dict[str, Any], *, lengths
     """
     if start not in START_MODES:
         raise ToolError(f'--start {start!r}: expected one of {", ".join(START_MODES)}')
+    if start == 'filter' and params['model'] != 'full':
+        raise ToolError(f"--start filter needs model: full (the {params['model']} model cannot "
+                        "start from a navigator's covariance); use --start reference")
     starts_all = [_starts(imu, ref, length, every, settle_s)
                   for length, every in zip(lengths, every_s)]
     mat_bi = mounting_matrix(params)

@@ -227,6 +227,15 @@ def test_exit_2_on_overlapping_outages(tmp_path):
     assert not (tmp_path / 'o').exists()
 
 
+def test_exit_2_for_the_filter_start_with_the_report_model(tmp_path):
+    """The report model cannot start from a covariance: refused, named, nothing written."""
+    params = tmp_path / 'report.yaml'
+    params.write_text(PARAMS.read_text().replace('model: full', 'model: report'))
+    status, _, err = _run([ROVER, '--params', params, '--remap', 'imu:=/imu/data_raw',
+                           '--out', tmp_path / 'o'])
+    assert status == 2 and '--start filter needs model: full' in err
+
+
 def test_exit_2_without_imu(tmp_path):
     """A missing IMU topic is named."""
     status, _, err = _run([ROVER, '--params', PARAMS, '--remap', 'imu:=/none',
