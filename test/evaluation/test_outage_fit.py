@@ -12,6 +12,7 @@ import yaml
 
 from navprop_ros.pipeline.params import load_params_file
 from navprop_ros.evaluation.outage_fit import fit_scales, split_starts
+from navprop_ros.cli.outages import main as outages_main
 from navprop_ros.cli.tune import main as tune_main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -105,3 +106,28 @@ def test_nothing_tuned_writes_nothing_and_exits_1(tmp_path):
     assert f'nothing tuned: every fitted variance scale leaves the coefficients at the prior; ' \
            f'{out} not written' in buf.getvalue()
     assert not out.exists()
+
+
+def test_check_runs_the_tuned_file_on_the_check_bag(tmp_path):
+    """--check prints the tuned file's outages on the check bag, as navprop-outages does.
+
+    The check bag is the fitted slice itself here (the only real recording in
+    the tests): what is held to is that the check runs the tuned file, with
+    the reference start and spacing of the fit, and reports the same table.
+    """
+    out = tmp_path / 'tuned.yaml'
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        status = tune_main([str(ROVER), '--params', str(PARAMS), '--remap', 'imu:=/imu/data_raw',
+                            '--outages', '10', '--every', '10', '--check', str(ROVER),
+                            '--force', '--out', str(out)])
+    assert status == 0, err.getvalue()
+    check = buf.getvalue().split(f'check on {ROVER} (not fitted), tuned parameters:\n')[1]
+    rows = [line for line in check.splitlines() if line.startswith('reference ')]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        assert outages_main([str(ROVER), '--params', str(out), '--remap', 'imu:=/imu/data_raw',
+                             '--outage', '10', '--every', '10', '--start', 'reference',
+                             '--out', str(tmp_path / 'o')]) == 0
+    assert rows and rows == [line for line in buf.getvalue().splitlines()
+                             if line.startswith('reference ')]
