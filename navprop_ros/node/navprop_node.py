@@ -59,7 +59,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr,
                                       encode_vector3_stamped_cdr, ImuBatch)
-from navprop_ros.messages.diagnostics import budget_status, latitude_text
+from navprop_ros.messages.diagnostics import budget_status, ERROR, latitude_text
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.messages.msgconv import pose_covariance36, time_msg
 from navprop_ros.node.descriptors import as_declared, DECLARED, descriptor, plain
@@ -70,6 +70,7 @@ from navprop_ros.pipeline import params as params_mod
 from navprop_ros.pipeline.build import build_pipeline
 from navprop_ros.pipeline.imu_run import ImuRun
 from navprop_ros.pipeline.position import VehiclePosition
+from navprop_ros.pipeline.routing import no_budget_cause
 
 __all__ = ['NavpropNode', 'check_real_time', 'KEEP_BUDGET_PREFIXES', 'STEP_COST_S',
            'TICK_COST_S', 'MAX_LOAD']
@@ -252,6 +253,8 @@ class NavpropNode(Node):
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # no budget yet: update_needed true (latched) until the first snapshot says otherwise
+        self._publish_alert(self._alert_now())
         self.log.info(
             f"model {self.values['model']}, heading from {self.values['heading.source']}, "
             f"speed from {self.values['speed.source']}, alert at "
@@ -345,6 +348,8 @@ class NavpropNode(Node):
         self._start_wall = time.monotonic()
         self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
+        #: why there is no budget, once judged (no_budget_cause)
+        self._no_budget: str | None = None
         self._log_marks: dict[str, float] = {}
         self._health = Health(clock_s=self._now_s())
 
@@ -648,6 +653,31 @@ class NavpropNode(Node):
     def _imu_stale(self) -> bool:
         return self._stale.get('imu') == 'ERROR'
 
+    def _alert_now(self) -> bool:
+        """Return the ``update_needed`` the node stands by now: true without a budget."""
+        snap = self.last_snapshot
+        return bool(snap is None or snap.update_needed or self._imu_stale())
+
+    def _check_no_budget(self, now: float) -> bool:
+        """Judge, ``heading_timeout_s`` after the start, why there is no budget.
+
+        :func:`~navprop_ros.pipeline.routing.no_budget_cause` (the replay's
+        judgement too) names the cause; it becomes a diagnostic ERROR, logged
+        once. Returns True when the cause changed.
+        """
+        cause = None
+        timeout = self.values['heading_timeout_s']
+        waited = time.monotonic() - self._start_wall
+        if self.last_snapshot is None and now - self._start_s > timeout \
+                and waited > min(timeout, 0.1):
+            cause = no_budget_cause(self.values['heading.source'], self.engine)
+        if cause == self._no_budget:
+            return False
+        self._no_budget = cause
+        if cause is not None:
+            self.log.error(f'no budget after heading_timeout_s = {timeout:g} s: {cause}')
+        return True
+
     def _rates(self) -> dict[str, float]:
         now = time.monotonic()
         then, counts = self._rate_marks
@@ -665,6 +695,8 @@ class NavpropNode(Node):
         counters.update(self._health.counters())
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
                                                 self._input_lag_s(), self._now_s())
+        if self._no_budget is not None:
+            conditions.append((ERROR, f'no budget: {self._no_budget}'))
         status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
@@ -709,10 +741,10 @@ class NavpropNode(Node):
                     self.log.warn(f'{role} silent for more than '
                                   f'{timeouts[role]:g} s: {level}')
             self._stale = stale
-            self._publish_alert(bool(self.last_snapshot and self.last_snapshot.update_needed)
-                                or self._imu_stale())
+        if self._alert_now() != self._alert_value:
+            self._publish_alert(self._alert_now())
         wall = time.monotonic()
-        if stale or wall - self._diag_wall >= 1.0:
+        if self._check_no_budget(now) or stale or wall - self._diag_wall >= 1.0:
             self._diag_wall = wall
             self._publish_diagnostics()
 

@@ -26,7 +26,26 @@ from navprop_ros.messages.msgconv import (fix_covariance_m2, fix_position_proble
                                           twist_speed_mps)
 from navprop_ros.messages.roles import ROLES
 
-__all__ = ['ROLES', 'Router', 'InputRouter']
+__all__ = ['ROLES', 'Router', 'InputRouter', 'NO_ORIENTATION_CAUSE', 'no_budget_cause']
+
+#: why ``heading.source: imu`` gives no budget from an IMU without orientation (REP-145)
+NO_ORIENTATION_CAUSE = ('the IMU has no orientation (orientation_covariance[0] = -1): '
+                        'heading.source imu cannot work; set heading.source: odom or topic')
+
+
+def no_budget_cause(heading_source: str, engine: BudgetEngine) -> str | None:
+    """Return why the inputs fed so far cannot give a budget; None if one may still come.
+
+    The one judgement of the node (after ``heading_timeout_s`` without a
+    budget: diagnostics ERROR, ``update_needed`` true) and of the replay (a
+    bag that ends without a budget: exit status 2): with ``heading.source:
+    imu`` an engine that never aligned while the IMU came without
+    orientation (``heading.no_orientation`` counted) never will.
+    """
+    if heading_source == 'imu' and not engine.started \
+            and engine.counters['heading.no_orientation']:
+        return NO_ORIENTATION_CAUSE
+    return None
 
 
 class Router(Protocol):

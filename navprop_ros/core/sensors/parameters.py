@@ -289,7 +289,9 @@ _NODE = (
                 high=3600.0, description='IMU silent this long: diagnostic ERROR and '
                                          'update_needed'),
     Declaration(name='heading_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
-                high=3600.0, description='heading silent this long: diagnostic WARN'),
+                high=3600.0, description='heading silent this long: diagnostic WARN; no budget '
+                                         'this long after the start for a known cause (an IMU '
+                                         'without orientation): ERROR'),
     Declaration(name='speed_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
                 high=3600.0, description='speed silent this long: diagnostic WARN'),
     Declaration(name='max_dt_s', kind='float', default=1.0, unit='s', low=0.001, high=86400.0,
