@@ -10,7 +10,7 @@ from navprop_ros.errors import ToolError
 
 __all__ = [
     'BagNotFoundError', 'EmptyBagError', 'BagFormatError', 'StoragePluginError',
-    'RenamedBagError', 'TopicMissingError', 'NoImuError', 'NoHeadingError',
+    'RenamedBagError', 'TopicMissingError', 'NoImuError', 'NoHeadingError', 'NoBudgetError',
     'UnknownMessageTypeError', 'TopicTypeError',
 ]
 
@@ -45,6 +45,10 @@ class NoImuError(TopicMissingError):
 
 class NoHeadingError(TopicMissingError):
     """The parameters take heading from a topic the bag does not have."""
+
+
+class NoBudgetError(ToolError):
+    """The bag's inputs gave no budget, for a known cause (an IMU without orientation)."""
 
 
 class UnknownMessageTypeError(ToolError):

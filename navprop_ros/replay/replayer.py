@@ -35,13 +35,14 @@ from rosbags.serde import SerdeError
 from navprop_ros.messages.cdr import decode_float64_value_cdr, decode_imu_cdr, ImuBatch
 from navprop_ros.core.engine.results import FeedResult, Snapshot
 from navprop_ros.messages.diagnostics import latitude_text
+from navprop_ros.messages.msgconv import imu_fields
 from navprop_ros.pipeline.build import Pipeline
 from navprop_ros.pipeline.imu_run import ImuRun, RunContents
-from navprop_ros.pipeline.routing import Router
+from navprop_ros.pipeline.routing import no_budget_cause, Router
 from navprop_ros.bags.bagio import (Bag, check_roles, EXTRA_NAMES, role_topics, roles_by_topic,
                                     TYPESTORE)
 from navprop_ros.core.statistics.consistency import ConsistencyResult, Epoch, evaluate
-from navprop_ros.bags.errors import NoHeadingError
+from navprop_ros.bags.errors import NoBudgetError, NoHeadingError
 from navprop_ros.pipeline.reference import fix_record, FixRecord, InsTrack
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
@@ -147,15 +148,34 @@ class BagInputs:
         return set(self.by_topic) | ({self.ins_topic} if self.with_reference else set())
 
 
+def _imu_has_orientation(bag: Bag, topic: str) -> bool | None:
+    """Return whether the bag's first IMU message has an orientation (None: unknown).
+
+    REP-145 as the router reads it (:func:`~navprop_ros.messages.msgconv.imu_fields`):
+    ``orientation_covariance[0] = -1`` marks it absent.
+    """
+    for _, msgtype, _, raw in bag.raw_messages({topic}):  # the first one only
+        try:
+            return imu_fields(bag.deserialize(raw, msgtype))[0] is not None
+        except _DESERIALISE_ERRORS + _CONVERSION_ERRORS:
+            return None
+    return None
+
+
 def _check_heading(bag: Bag, topics: dict[str, str], source: str) -> None:
     if source not in ('topic', 'odom'):
         return
     role = 'heading' if source == 'topic' else 'odom'
     if topics[role] not in bag.topics:
+        other = 'odom' if source == 'topic' else 'topic'
+        if _imu_has_orientation(bag, topics['imu']) is False:
+            fix = (f'--remap {role}:=TOPIC or set heading.source: {other} (not imu: the IMU '
+                   f'on {topics["imu"]} has no orientation, orientation_covariance[0] = -1)')
+        else:
+            fix = f'set heading.source: imu (IMU orientation) or --remap {role}:=TOPIC'
         raise NoHeadingError(
             f'{bag.path}: no heading: heading.source is {source} but topic '
-            f'{topics[role]} is not in the bag; set heading.source: imu (IMU '
-            f'orientation) or --remap {role}:=TOPIC')
+            f'{topics[role]} is not in the bag; {fix}')
 
 
 def bag_inputs(bag: Bag, router: Router, params: dict[str, Any],
@@ -453,6 +473,23 @@ class Replayer:
                 self.flush()
 
     # -- results -----------------------------------------------------------------------
+    def check_budget(self) -> None:
+        """Refuse a replay that gave no budget for a known cause (the node's judgement).
+
+        Raises
+        ------
+        NoBudgetError
+            No snapshot and :func:`~navprop_ros.pipeline.routing.no_budget_cause`
+            names why (with ``heading.source: imu``, an IMU without orientation).
+        """
+        if self.last_snap is not None:
+            return
+        cause = no_budget_cause(self.params['heading.source'], self.engine)
+        if cause is not None:
+            count = self.engine.counters['heading.no_orientation']
+            raise NoBudgetError(f'{self.bag.path}: no budget: {cause} ({count} messages on '
+                                f'{self.imu_topic} without orientation)')
+
     def epochs(self) -> list[Epoch]:
         """Pair each fix with the INS output at its time and the budget just before it."""
         out = []

@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from navprop_ros.bags.bagio import Bag
+from navprop_ros.bags.errors import NoBudgetError
+from navprop_ros.bags.output_dirs import remove_bag_dir
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
@@ -98,6 +100,13 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         finally:
             if outputs is not None:
                 outputs.close()
+        try:
+            if finished:
+                replayer.check_budget()
+        except NoBudgetError:
+            if outputs is not None:
+                remove_bag_dir(out_dir / 'outputs')  # empty: no budget was written
+            raise
         result = replayer.result(bag_path, out_dir, len(series.rows), interrupted=not finished)
         start_s = bag.start_s
     result = replace(result, line=summary_line(result, series, start_s))
