@@ -19,13 +19,15 @@ from pathlib import Path
 from navprop_ros.errors import OutputPathError
 
 __all__ = ['output_dirs', 'safe_output_dir', 'check_overwrite', 'claim_output_dir',
-           'claim_output_file', 'remove_bag_dir', 'OVERWRITE_HELP']
+           'claim_output_file', 'remove_bag_dir', 'OVERWRITE_HELP', 'BAG_PARAMS_NAME']
 
 #: the ``--overwrite`` option's help, the same in every tool
 OVERWRITE_HELP = 'replace the outputs of an earlier run (an existing, non-empty --out is ' \
                  'refused without it)'
 #: the files a rosbag2 directory holds (what :func:`remove_bag_dir` may remove)
 _BAG_SUFFIXES = ('.mcap', '.db3', '.db3-shm', '.db3-wal', '.zstd')
+#: the parameter file navprop-simulate writes in its bag's directory (part of the bag)
+BAG_PARAMS_NAME = 'navprop.yaml'
 
 
 def _not_empty(path: Path) -> bool:
@@ -117,7 +119,8 @@ def remove_bag_dir(out: Path) -> None:
     ------
     OutputPathError
         ``out`` is a symbolic link, or holds anything but a rosbag2's
-        ``metadata.yaml`` and storage files.
+        ``metadata.yaml`` and storage files (and a simulated bag's
+        :data:`BAG_PARAMS_NAME`).
     """
     out = Path(out)
     if out.is_symlink():
@@ -126,7 +129,7 @@ def remove_bag_dir(out: Path) -> None:
         return
     entries = list(out.iterdir()) if out.is_dir() else [out]
     foreign = [e for e in entries if not (e.is_file() and not e.is_symlink() and (
-        e.name == 'metadata.yaml' or e.name.endswith(_BAG_SUFFIXES)))]
+        e.name in ('metadata.yaml', BAG_PARAMS_NAME) or e.name.endswith(_BAG_SUFFIXES)))]
     if foreign or (entries and not (out / 'metadata.yaml').is_file()):
         what = f'holds {foreign[0].name}' if foreign else 'has no metadata.yaml'
         raise OutputPathError(f'--out {out}: not a rosbag2 directory ({what}); not removing it '

@@ -34,7 +34,7 @@ __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'lo
            'node_fqn',
            'read_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
-           'IGNORED', 'alert_config']
+           'IGNORED', 'alert_config', 'unbudgeted_sources', 'unbudgeted_text']
 
 NODE_NAME = 'navprop'
 #: the node's parameters (declared in :mod:`navprop_ros.core.sensors.parameters`)
@@ -102,6 +102,43 @@ def _check_frame_id(frame_id: str) -> None:
                           f'{MAX_FRAME_ID_LENGTH}')
     if not frame_id.isprintable() or any(c.isspace() for c in frame_id):
         raise ConfigError(f'frame_id: {frame_id!r} holds whitespace or control characters')
+
+
+#: the error sources (1-sigma ``sources.*`` parameters), in declaration order
+_ERROR_SOURCES = tuple(spec.name for spec in SCHEMA if spec.name.startswith('sources.')
+                       and spec.sigma)
+#: the error sources the report model holds (the others are the full model's)
+_REPORT_SOURCES = frozenset({'sources.misalignment_arcsec', 'sources.initial_velocity_mps',
+                             'sources.accel_bias_ug', 'sources.accel_scale_factor_ppm',
+                             'sources.gyro_bias_dph'})
+
+
+def unbudgeted_sources(values: dict[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Return the error sources not in the budget: zero on every axis; not in the model.
+
+    The second tuple holds the non-zero sources the model does not hold
+    (``model: report`` holds only the report's sources and the initial
+    velocity error).
+    """
+    zero = tuple(name for name in _ERROR_SOURCES if not any(values[name]))
+    report = values['model'] == 'report'
+    unmodelled = tuple(name for name in _ERROR_SOURCES if report and name not in zero
+                       and name not in _REPORT_SOURCES)
+    return zero, unmodelled
+
+
+def unbudgeted_text(values: dict[str, Any]) -> str:
+    """Return the line the node and the replay log at start: the sources not in the budget.
+
+    Empty when every error source is in it.
+    """
+    zero, unmodelled = unbudgeted_sources(values)
+    parts = []
+    if zero:
+        parts.append(f'{", ".join(zero)} (zero)')
+    if unmodelled:
+        parts.append(f'{", ".join(unmodelled)} (model report does not hold them)')
+    return 'not in the budget: ' + '; '.join(parts) if parts else ''
 
 
 def mounting_matrix(values: dict[str, Any]) -> np.ndarray:

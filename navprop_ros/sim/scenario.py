@@ -51,7 +51,8 @@ DEFAULTS: dict[str, Any] = {
                      'gyro_bias_dph': [0.01, 0.01, 0.01]},
     'realisation': 'per_segment',
     'model_step_s': 0.1,
-    'imu': {'gyro_noise_rps': 2e-5, 'accel_noise_mps2': 2e-3, 'gyro_lsb_rps': 2.0 ** -20,
+    # no white noise unless the scenario states it (no hidden error source: BAG/navprop.yaml)
+    'imu': {'gyro_noise_rps': 0.0, 'accel_noise_mps2': 0.0, 'gyro_lsb_rps': 2.0 ** -20,
             'accel_lsb_mps2': 2.0 ** -12, 'frame_id': 'imu_link'},
     'temperature': {'mean_c': 20.0, 'amplitude_c': 2.0, 'period_s': 3600.0},
     'fixes': None,

@@ -23,6 +23,11 @@ The bag holds:
 - ``/ins/fix`` ``sensor_msgs/msg/NavSatFix``: the navigation solution of a
   strapdown navigator, true position plus its error.
 
+The bag's directory holds ``navprop.yaml`` too: the node's parameters of the
+IMU simulated (:mod:`navprop_ros.sim.sim_params`), for ``navprop-replay BAG
+--params BAG/navprop.yaml``. No error source has a hidden default: the
+scenario's ``imu`` white noise is zero unless stated.
+
 The INS error comes from no error model: sampled navigators integrate the
 nonlinear WGS-84 strapdown mechanisation along the scenario's motion with
 sampled sensor errors (the coefficients as 1-sigma random constants, the
@@ -55,6 +60,7 @@ from navprop_ros.sim.scenario import (check_message_count, message_rate, positiv
 from navprop_ros.sim.sensor_errors import (aiding_inputs, draw_ins_errors, fix_altitude_noise,
                                            imu_samples, noisy_speed)
 from navprop_ros.sim.sim_bag import SimMessages, SimResult, write_bag
+from navprop_ros.sim.sim_params import write_sim_params
 from navprop_ros.sim.simulate_static import (load_static, simulate_static, static_overrides,
                                              StaticScenario)
 from navprop_ros.sim.trajectory import build_trajectory, message_times
@@ -87,7 +93,11 @@ def load_scenario(path: Path, overrides: Mapping[str, Any] | None = None
 
 
 def simulate(sc: Scenario, out: Path, *, overwrite: bool = False) -> SimResult:
-    """Write the scenario's bag to ``out``, a new rosbag2 directory.
+    """Write the scenario's bag to ``out``, a new rosbag2 directory, with its parameters.
+
+    Beside the bag, ``out/navprop.yaml`` (:mod:`navprop_ros.sim.sim_params`)
+    gives the node's parameters of the IMU simulated: every error source,
+    zeros stated.
 
     With ``overwrite`` an earlier bag there is removed first
     (:func:`~navprop_ros.bags.output_dirs.remove_bag_dir`), once the
@@ -119,6 +129,7 @@ def simulate(sc: Scenario, out: Path, *, overwrite: bool = False) -> SimResult:
     msgs = SimMessages(times=times, imu=imu, heading_deg=np.round(inputs.heading_rad / DEG * 1e6)
                        / 1e6, speed_mps=speed, ins=ins, fix_up_m=fix_up)
     counts = write_bag(out, sc, traj, msgs)
+    write_sim_params(sc, out)  # the IMU simulated, as parameters: BAG/navprop.yaml
     start_ns = int(round(sc.start.time_s * 1e9))
     return SimResult(segments=ins.segments,
                      fix_times=[(start_ns + int(ns)) * 1e-9 for ns in times.fix],

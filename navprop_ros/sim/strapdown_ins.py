@@ -52,7 +52,7 @@ from navprop_ros.sim.scenario import Scenario
 from navprop_ros.sim.trajectory import MessageTimes, route_pieces
 
 __all__ = ['NAV_STEP_S', 'StrapdownRun', 'reference_trajectory', 'scenario_errors',
-           'filter_gains', 'run_strapdown_ins']
+           'filter_gains', 'run_strapdown_ins', 'white_noise_walks']
 
 #: the navigators' step, s (the mechanisation is inverted exactly at this step)
 NAV_STEP_S = 1.0
@@ -103,19 +103,29 @@ def _white_noise(sc: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]
     return (np.full(3, sc.imu.gyro_noise_rps / root), np.full(3, sc.imu.accel_noise_mps2 / root))
 
 
+def white_noise_walks(sc: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the ARW (rad/sqrt(s)) and VRW (m/s/sqrt(s)) the navigators integrate, (3,) each.
+
+    The IMU's white noise per sample at ``rates.imu_hz``; none with
+    ``realisation: nominal`` (the coefficients themselves, nothing random).
+    """
+    if sc.realisation == 'nominal':
+        return np.zeros(3), np.zeros(3)
+    return _white_noise(sc)
+
+
 def scenario_errors(sc: Scenario, n_runs: int, rng: np.random.Generator) -> ImuErrors:
     """Draw the sensor errors of ``n_runs`` navigators (``nominal``: the signed coefficients)."""
     coeff = sc.coefficients
     if sc.realisation == 'nominal':
         def draw(values: NDArray[np.float64]) -> NDArray[np.float64]:
             return np.tile(np.asarray(values, float), (n_runs, 1))
-        arw = vrw = np.zeros(3)
     else:
         def draw(values: NDArray[np.float64]) -> NDArray[np.float64]:
             drawn: NDArray[np.float64] = rng.standard_normal((n_runs, 3)) * np.abs(
                 np.asarray(values, float))
             return drawn
-        arw, vrw = _white_noise(sc)
+    arw, vrw = white_noise_walks(sc)
     zeros = np.zeros((n_runs, 3))
     return ImuErrors(misalignment=draw(coeff.misalignment), accel_bias=draw(coeff.accel_bias),
                      accel_scale_factor=draw(coeff.accel_scale_factor),

@@ -147,6 +147,7 @@ def test_containment_fair(tmp_path, mode):
     """
     sc = load_scenario(SHORT, {
         'seed': 21, 'rates': {'imu_hz': 1.0, 'heading_hz': 1.0, 'speed_hz': 1.0},
+        'imu': {'gyro_noise_rps': 2e-5, 'accel_noise_mps2': 2e-3},  # stated: no default noise
         'fixes': {'period_s': 10.0, 'outages': [], 'mode': mode},
         'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0, 'duration_s': 1500.0}]}})
     simulate(sc, tmp_path / 'many')
