@@ -2,10 +2,17 @@
 # SPDX-License-Identifier: Apache-2.0
 """No budget, no "all is well": update_needed true and the cause on /diagnostics (issue 24.1)."""
 
+import os
+import signal
+import subprocess
+import sys
+import threading
 import time
 
+import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64
@@ -108,3 +115,60 @@ def test_update_needed_is_never_false_before_the_first_budget(make_harness):
                   and not listen.alerts[-1], orientation=True, what='the first budget')
     first_false = listen.alerts.index(False)
     assert all(listen.alerts[:first_false])
+
+
+class _Process:
+    """The node as a process on the test's domain, with a helper node spinning beside it."""
+
+    def __init__(self, ros_context, *args):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_context.get_domain_id()))
+        self.proc = subprocess.Popen([sys.executable, '-m', 'navprop_ros.node', '--ros-args',
+                                      *args], env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     start_new_session=True)
+        self.helper = rclpy.create_node('navprop_no_budget_watch', context=ros_context)
+        self.executor = SingleThreadedExecutor(context=ros_context)
+        self.executor.add_node(self.helper)
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+
+    def close(self):
+        """Stop the node (SIGINT); return its output."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.executor.shutdown()
+        self.helper.destroy_node()
+        return self.proc.stdout.read()
+
+
+def test_node_process_without_orientation_says_no_budget(ros_context):
+    """The node as a process, over DDS: the same ERROR and update_needed true, never false."""
+    node = _Process(ros_context, '-p', 'heading.source:=imu', '-p', 'heading_timeout_s:=0.5',
+                    '-p', 'speed_timeout_s:=0.2', '-p', 'input_qos:=reliable')
+    try:
+        helper = node.helper
+        alerts, statuses = [], []
+        helper.create_subscription(Bool, '/navprop/update_needed',
+                                   lambda m: alerts.append(m.data), LATCHED)
+        helper.create_subscription(DiagnosticArray, '/diagnostics',
+                                   lambda a: statuses.extend(a.status), QOS)
+        pub_imu = helper.create_publisher(Imu, 'imu', QOS)
+        deadline = time.monotonic() + 30.0
+        while not any(s.level == DiagnosticStatus.ERROR and NO_ORIENTATION_CAUSE in s.message
+                      for s in list(statuses)):
+            assert node.proc.poll() is None, 'the node exited'
+            assert time.monotonic() < deadline, 'no ERROR naming the cause'
+            if pub_imu.get_subscription_count():
+                pub_imu.publish(_imu(helper.get_clock().now().nanoseconds * 1e-9, False))
+            time.sleep(0.02)
+        while not alerts and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert alerts and all(alerts), alerts
+    finally:
+        log = node.close()
+    assert 'no budget after heading_timeout_s = 0.5 s: the IMU has no orientation' in log, log
+    assert 'update_needed -> false' not in log, log

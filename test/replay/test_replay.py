@@ -560,8 +560,10 @@ def test_sigterm_ends_like_ctrl_c(tmp_path):
     """SIGTERM mid-replay: exit 143, outputs/ with metadata.yaml, a summary saying INTERRUPTED."""
     out = tmp_path / 'term'
     proc = _start_replay(out, '--progress-every', '0.5')
-    line = proc.stderr.readline()  # the first progress line: the replay is under way
-    assert 'messages' in line, line
+    line = proc.stderr.readline()
+    if 'not in the budget' in line:  # the start line on the zero error sources comes first
+        line = proc.stderr.readline()
+    assert 'messages' in line, line  # the first progress line: the replay is under way
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 143, stderr

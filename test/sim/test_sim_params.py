@@ -86,8 +86,8 @@ def test_the_parameter_file_holds_the_simulated_imu(tmp_path):
         [math.degrees(arw) * 60.0] * 3, rel=1e-12)
     assert values['sources.velocity_random_walk_mps_per_sqrt_h'] == pytest.approx(
         [vrw * 60.0] * 3, rel=1e-12)
-    assert _straight_leg_jitter(tmp_path / 'bag') == pytest.approx(arw * math.sqrt(10.0),
-                                                                  rel=0.1)
+    jitter = _straight_leg_jitter(tmp_path / 'bag')
+    assert jitter == pytest.approx(arw * math.sqrt(10.0), rel=0.1)
     assert values['fix.mode'] == 'filter' and values['model'] == 'full'
     assert values['position.latitude_deg'] == 37.4
     untouched = [name for name, value in values.items() if name.startswith('sources.')
