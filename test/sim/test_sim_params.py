@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
 #: the white noise the simulator used to add to a scenario without an ``imu:`` key
 NOISE = {'gyro_noise_rps': 2e-5, 'accel_noise_mps2': 2e-3}
-#: one 1500-s leg, 1-Hz IMU, a fix every 10 s without outage: 149 independent epochs
-LONG_LEG = {'rates': {'imu_hz': 1.0, 'heading_hz': 1.0, 'speed_hz': 1.0},
+#: one 1500-s leg, 10-Hz IMU, a fix every 10 s without outage: 149 independent epochs
+LONG_LEG = {'rates': {'imu_hz': 10.0, 'heading_hz': 1.0, 'speed_hz': 1.0},
             'fixes': {'period_s': 10.0, 'outages': []},
             'trajectory': {'legs': [{'heading_deg': 30.0, 'speed_kt': 80.0,
                                      'duration_s': 1500.0}]}}
@@ -105,7 +105,9 @@ def test_replay_with_the_bag_parameters_is_consistent(tmp_path, capsys):
     """Three seeds of 149 epochs, noise stated, replayed with --params BAG/navprop.yaml only.
 
     Pooled over the 447 epochs the 95 % containment is within 3 binomial
-    standard errors (0.919, 0.981) and the mean NEES within 2 +- 3 sqrt(4/447).
+    standard errors (0.919, 0.981) and the mean NEES within 2 +- 3 sqrt(4/447):
+    94.0, 91.3 and 94.0 % (93.1 % pooled), NEES 1.81, 2.18, 2.03. Without the
+    random walks in the parameters seed 1 gives 87.2 %, NEES 2.62 (optimistic).
     The replay says at start which error sources are zero (as the node does).
     """
     inside = nees = epochs = 0.0
