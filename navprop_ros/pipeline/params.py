@@ -213,6 +213,7 @@ def engine_config(values: dict[str, Any], *,
                         imu_max_rate_rps=values['imu.max_rate_rps'],
                         imu_max_force_mps2=values['imu.max_force_mps2'],
                         fix_min_sigma_m=values['fix.min_sigma_m'],
+                        fix_max_age_s=values['fix.max_age_s'],
                         latitude_deg=values['position.latitude_deg'],
                         altitude_m=values['position.altitude_m'])
 

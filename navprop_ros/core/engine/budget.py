@@ -77,6 +77,7 @@ from navprop_ros.core.engine.forecast import forecast_horizons, time_to_threshol
 from navprop_ros.core.engine.grid import TimeGrid
 from navprop_ros.core.engine.handover import Handover
 from navprop_ros.core.engine.held_motion import held_kinematics
+from navprop_ros.core.engine.history import History, MAX_STEPS, RawImu
 from navprop_ros.core.engine.imu_hold import ImuHold
 from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, ImuLimits,
                                             imu_sample_problem, StampGuard)
@@ -88,10 +89,13 @@ from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linea
                                              ResultBuilder, Snapshot, Tally)
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 
-__all__ = ['BudgetEngine']
+__all__ = ['BudgetEngine', 'MAX_SHADOWS']
 
 #: what a model step may raise (besides a non-finite result): an internal error
 _MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
+
+#: most older models run beside the budget after parameter changes (until the next alignment)
+MAX_SHADOWS = 3
 
 #: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
 _Step = tuple[float, Kinematics, float]
@@ -164,6 +168,11 @@ class BudgetEngine(ImuBatchPath):
         self._align_next = False
         self._first_fix: Linearisation | None = None
         self._linearisation: Linearisation | None = None
+        #: the steps and updates since alignment, checkpoints for late fixes (history.py)
+        self.history = History(config.fix_max_age_s,
+                               checkpoint_s=max(1.0, config.fix_max_age_s / 100.0))
+        #: the models before parameter changes, run beside the model until the next alignment
+        self.shadows: list[ErrorModel] = []
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -281,6 +290,8 @@ class BudgetEngine(ImuBatchPath):
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
         if cov is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
+        elif self._fix_too_old(stamp, out):
+            pass
         elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
             pass
         elif self._model is None:
@@ -293,13 +304,84 @@ class BudgetEngine(ImuBatchPath):
                          f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
                          'on some axis: raised to it')
                 cov = floored
+            if stamp < self.grid.model_time:
+                self._late_fix(stamp, cov, out)
+                return self.tally.add(out.build())
             self._step_to(stamp)  # checks the steps before
             assert self._model is not None
             self._model.reset_position(cov, mode=self.config.fix_mode)
+            self._update_shadows(stamp, cov)
             self.grid.update_time = stamp
             self.latch.updated()
             self.hull.restart()
         return self.tally.add(out.build())
+
+    # -- late fixes (history.py) ---------------------------------------------------
+    def _fix_too_old(self, stamp: float, out: ResultBuilder) -> bool:
+        """Refuse a fix behind the model time that the history cannot apply at its stamp."""
+        if self._model is None or not math.isfinite(stamp) or stamp >= self.grid.model_time \
+                or self.history.covers(stamp, self._now):
+            return False
+        age = self._now - stamp
+        out.refuse('fix', 'too_old',
+                   f'fix stamp {stamp!r} is {age:.6g} s behind the clock {self._now!r}: '
+                   f'older than fix.max_age_s = {self.config.fix_max_age_s:g} s or than the '
+                   f'history (from {self.history.oldest_s()!r}): refused, never applied '
+                   'as if current')
+        return True
+
+    def _late_fix(self, stamp: float, cov: NDArray[np.float64], out: ResultBuilder) -> None:
+        """Apply a fix at its past ``stamp`` and re-propagate the history to the model time.
+
+        The elapsed bound restarts at the last update replayed and takes the
+        ticks since; the alert may clear at the next tick only if no replayed
+        tick since that update was over the threshold.
+        """
+        self._check()
+        alert = self.config.alert
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                replayed = self.history.replay_fix(stamp, cov, self.config.fix_mode,
+                                                   alert.probability)
+            ok = all(_finite_state(m) for m in replayed.models)
+        except _MODEL_ERRORS:
+            ok = False
+        if not ok:
+            self.history.clear()
+            out.refuse('fix', 'replay_failed', f'fix at {stamp!r}: re-propagating the history '
+                       'gave no finite budget: refused, the budget kept')
+            return
+        self._model, self.shadows = replayed.models[0], replayed.models[1:]
+        out.count('fix.applied_at_stamp')
+        assert replayed.update_s is not None
+        if replayed.update_s < self.grid.update_time:
+            return  # a later update (fix, reset) after the stamp: hull and latch stay
+        self.grid.update_time = replayed.update_s
+        self.hull.restart()
+        hot = False
+        for cov_en, radius in replayed.ticks:
+            bound = self.hull.take(cov_en, radius)
+            hot = hot or (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m
+        if hot:
+            self.latch.raised = True
+        else:
+            self.latch.updated()
+
+    def _update_shadows(self, stamp: float, cov: NDArray[np.float64]) -> None:
+        """Apply a position update to the shadow models and record it in the history."""
+        for shadow in self.shadows:
+            shadow.reset_position(cov, mode=self.config.fix_mode)
+        self.history.update(stamp, cov)
+
+    def _raw(self) -> RawImu:
+        """Return the held raw IMU sample (for the history)."""
+        hold = self.hold
+        return hold.quaternion, hold.omega, hold.force
+
+    def _models(self) -> list[ErrorModel]:
+        """Return the model and the shadow models."""
+        assert self._model is not None
+        return [self._model, *self.shadows]
 
     def _remember_fix_position(self, latitude_deg: float | None,
                                altitude_m: float | None) -> None:
@@ -336,8 +418,9 @@ class BudgetEngine(ImuBatchPath):
         out = ResultBuilder()
         model = self.model
         if model is not None:
-            model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
-                                 mode=self.config.fix_mode)
+            cov = np.eye(3) * self.config.fix_default_sigma_m ** 2
+            model.reset_position(cov, mode=self.config.fix_mode)
+            self._update_shadows(self.grid.model_time, cov)
             self._updated_now()
             self.guard = StampGuard()
             self._rebase = True
@@ -415,17 +498,22 @@ class BudgetEngine(ImuBatchPath):
             :meth:`handover`; it is not used afterwards).
         same_model : bool
             The change did not touch the error model (alert, publishing,
-            timeouts, frame, input rules): the model itself is kept.
+            timeouts, frame, input rules, fixes): the model itself is kept.
 
         Returns
         -------
         str
             What happened to the budget, for the log. With a changed model,
-            a report model whose triad is unchanged gets the new coefficients
-            (exact: its state is per unit coefficient, so this is the
-            re-propagation from the last alignment or fix); any other model
-            restarts with the old position covariance as a position update,
-            so the budget never drops below the old one.
+            the old model (and those before it) keeps running beside the new
+            one, fed the same steps and fixes, until the next alignment; each
+            tick publishes the one with the largest radius and the earliest
+            time to update of all. The new model is the history since the
+            alignment re-propagated with the new parameters (the engine's
+            :attr:`history`), or, for a report model with only new
+            coefficients, the old one rescaled (exact from the last alignment
+            or fix); without either (:meth:`model_change_refusal` says so
+            beforehand) it starts from the old position covariance and the
+            message says the new model's own budget is not known.
         """
         state = old.handover()
         self.tally = state.tally
@@ -437,30 +525,99 @@ class BudgetEngine(ImuBatchPath):
         old_model = state.model
         if old_model is None:
             return 'not aligned yet'
-        self.grid.start(state.model_time_s)
+        self._take_grid(old.grid, state.model_time_s)
         self.grid.update_time = state.update_time_s
         self.latch.raised = state.alert_raised
         self.hull = state.hull
         self.hull.at_probability(self.config.alert.probability)
+        self.history = old.history
+        self.history.max_age_s = self.config.fix_max_age_s
+        self.history.checkpoint_s = max(1.0, self.config.fix_max_age_s / 100.0)
         if same_model:
             self._model, self._linearisation = old_model, state.linearisation
+            self.shadows = old.shadows
             return 'budget kept'
-        new_model = self._model = self._build_model(self._kinematics())
-        if self._take_coefficients(old_model):
-            return 're-propagated from the last alignment or fix with the new coefficients'
-        new_model.reset_position(old_model.position_covariance())
-        return ('new error model from now on, starting from the old position covariance '
-                '(the larger budget is kept: the history is not re-propagated)')
+        self.shadows = [old_model, *old.shadows]
+        beside = (f'; the old model{"s" if len(self.shadows) > 1 else ""} run beside it until '
+                  'the next alignment and the larger budget is published')
+        if self.history.reaches_alignment and self._replay_new():
+            return 're-propagated from the alignment with the new parameters' + beside
+        if self._take_coefficients(old_model, old.config):
+            return ('re-propagated from the last alignment or fix with the new coefficients'
+                    + beside)
+        self.history.clear()
+        self._model = self._build_model(self._kinematics())
+        self._model.reset_position(old_model.position_covariance())
+        return ('the history since the alignment is not held: new error model from now on, '
+                'starting from the old position covariance (its own budget since the '
+                'alignment is not known)' + beside)
 
-    def _take_coefficients(self, old_model: ErrorModel) -> bool:
-        """Give the old report model the new coefficients if only they changed."""
-        new = self._model
-        if isinstance(new, ReportModel) and isinstance(old_model, ReportModel) \
-                and np.array_equal(new.mat_bs, old_model.mat_bs):
-            old_model.set_coefficients(new.coefficients)
-            self._model = old_model
-            return True
-        return False
+    def _take_grid(self, grid: TimeGrid, model_time_s: float) -> None:
+        """Continue ``grid`` (same steps), else start the grid at ``model_time_s``."""
+        if grid.step_s == self.grid.step_s and grid.substeps == self.grid.substeps:
+            self.grid.t0, self.grid.index = grid.t0, grid.index
+            self.grid.model_time = grid.model_time
+        else:
+            self.grid.start(model_time_s)
+
+    def _replay_new(self) -> bool:
+        """Re-propagate the history since the alignment with the new model; False if it fails."""
+        alert = self.config.alert
+        hold = ImuHold(self.config.mat_bi, self.config.heading_from_imu)
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                replayed = self.history.replay_new(self._build_model, hold,
+                                                   self.config.fix_mode, alert.probability)
+            ok = _finite_state(replayed.models[0])
+        except _MODEL_ERRORS:
+            ok = False
+        if not ok:
+            return False
+        self._model = replayed.models[0]
+        for cov_en, radius in replayed.ticks:
+            bound = self.hull.take(cov_en, radius)
+            if (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m:
+                self.latch.raised = True
+        return True
+
+    def _take_coefficients(self, old_model: ErrorModel, old_config: EngineConfig) -> bool:
+        """Give a copy of the old report model the new coefficients if only they changed."""
+        new = self.config.make_model(self._kinematics())
+        if not (isinstance(new, ReportModel) and isinstance(old_model, ReportModel)
+                and np.array_equal(new.mat_bs, old_model.mat_bs)
+                and np.array_equal(self.config.mat_bi, old_config.mat_bi)):
+            return False
+        coefficients = new.coefficients
+
+        def rescaled(model: ErrorModel) -> ErrorModel:
+            copy_ = model.copy()
+            assert isinstance(copy_, ReportModel)
+            copy_.set_coefficients(coefficients)
+            return copy_
+        self._model = rescaled(old_model)
+        self._linearisation = None
+        self.history.add_model(rescaled)
+        return True
+
+    def model_change_refusal(self, coefficients_only: bool) -> str | None:
+        """Return why a change of the error model cannot be taken now (None: it can).
+
+        ``coefficients_only``: only report-model source coefficients change
+        (rescaled exactly without the history). Otherwise the history since
+        the alignment must be held (:attr:`History.reaches_alignment`), and
+        at most :data:`MAX_SHADOWS` older models may run beside.
+        """
+        if self._model is None:
+            return None
+        if len(self.shadows) >= MAX_SHADOWS:
+            return (f'{len(self.shadows)} changes of the error model since the alignment: the '
+                    'older models run beside the budget until the next alignment; call '
+                    '~/realign first')
+        if coefficients_only or self.history.reaches_alignment:
+            return None
+        return (f'the history since the alignment is longer than the {MAX_STEPS} steps kept: '
+                'the new model\'s budget from the alignment is not known; call ~/realign '
+                '(or change the model at the next alignment)')
 
     # -- what the input methods do -------------------------------------------------
     def _updated_now(self) -> None:
@@ -522,6 +679,7 @@ class BudgetEngine(ImuBatchPath):
         shift = stamp - self.grid.model_time
         if shift >= 0:
             return
+        self.history.clear()  # its stamps are on the old time base
         grid = self.grid
         grid.t0 += shift
         grid.model_time = stamp
@@ -623,6 +781,8 @@ class BudgetEngine(ImuBatchPath):
         # speed that comes with the heading at that instant is not flagged as missing
         kin, _ = self._kinematics_of(self.hold, self._heading)
         self._model = self._build_model(kin)
+        self.shadows = []
+        self.history.start(stamp, kin, self._raw(), [self._model])
         out.count('aligned')
         out.aligned_at = self._linearisation
 
@@ -635,7 +795,11 @@ class BudgetEngine(ImuBatchPath):
         dt = stamp - self.grid.model_time
         model = self.model
         if dt > 0 and model is not None:
-            model.propagate(dt, self._kinematics())
+            kin = self._kinematics()
+            model.propagate(dt, kin)
+            for shadow in self.shadows:
+                shadow.propagate(dt, kin)
+            self.history.step(self.grid.model_time, stamp, dt, kin, self._raw())
             self.grid.model_time = stamp
 
     def _advance(self, stamp: float, out: ResultBuilder) -> None:
@@ -654,10 +818,11 @@ class BudgetEngine(ImuBatchPath):
         while grid.next_point() <= stamp:
             target, step, tick = grid.next_step()
             kin = self._kinematics()
-            self._propagate(step, kin)
+            self._propagate(step, kin, target)
             grid.model_time = target
             if tick:
                 out.snapshots.append(self._snapshot(kin))
+                self.history.tick(target, self._models())
             elif grid.index % grid.substeps == grid.substeps - 1:
                 # the steps since the last tick are applied here, at once, so that the
                 # tick's own read-out (its latency in the node) applies one step only
@@ -685,10 +850,11 @@ class BudgetEngine(ImuBatchPath):
             if grid.index < expiry < end:
                 end = expiry
             target = grid.point(end)
-            self._propagate(target - grid.model_time, kin)
+            self._propagate(target - grid.model_time, kin, target)
             grid.index, grid.model_time = end, target
             kin = self._kinematics()
         out.snapshots.append(self._snapshot(kin))
+        self.history.tick(grid.model_time, self._models())
 
     def _speed_expiry_index(self) -> int:
         """Return the first grid index at which the held speed is no longer used."""
@@ -698,13 +864,19 @@ class BudgetEngine(ImuBatchPath):
         expiry = self._speed_t + self.config.speed_hold_s
         return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
 
-    def _propagate(self, step_s: float, kin: Kinematics) -> None:
-        """Propagate the model by ``step_s`` without reading it; :meth:`_check` reads it.
+    def _propagate(self, step_s: float, kin: Kinematics, end_s: float) -> None:
+        """Propagate the model by ``step_s`` (to ``end_s``) without reading it.
 
-        A step that raises is checked at once (redone with the steps before it).
+        :meth:`_check` reads it. A step that raises is checked at once (redone
+        with the steps before it). The shadow models take the step too, and
+        the history records it.
         """
         model = self._model
         assert model is not None
+        with np.errstate(over='ignore', invalid='ignore'):
+            for shadow in self.shadows:
+                shadow.propagate(step_s, kin)
+        self.history.step(self.grid.model_time, end_s, step_s, kin, self._raw())
         if not self._unchecked:
             self._model_before = model.copy()
         self._unchecked.append((step_s, kin, self.grid.model_time))
@@ -757,6 +929,8 @@ class BudgetEngine(ImuBatchPath):
     def _internal_error(self, kin: Kinematics, model_time: float) -> None:
         """Restart the budget from alignment at ``model_time`` (s) after a non-finite state."""
         self._model = self._build_model(kin)
+        self.history.clear()
+        self.shadows = [shadow for shadow in self.shadows if _finite_state(shadow)]
         self.grid.update_time = model_time
         self.latch.updated()
         self.hull.restart()
@@ -825,16 +999,34 @@ class BudgetEngine(ImuBatchPath):
             heading = heading if from_imu is None else from_imu
         return self._kinematics_of(hold, heading)[0]
 
-    def _read_out(self, kin: Kinematics) -> Snapshot:
-        model = self._model
-        assert model is not None
+    def _published(self) -> tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float]:
+        """Return the model with the largest radius (of the model and the shadows).
+
+        With its position and attitude covariances and its radius.
+        """
+        probability = self.config.alert.probability
+        best: tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float] | None = None
+        for model in self._models():
+            cov_pos, cov_att = model.covariances()
+            radius = horizontal_radius(cov_pos, probability)
+            if best is None or radius > best[3] or not math.isfinite(radius):
+                best = (model, cov_pos, cov_att, radius)
+        assert best is not None
+        return best
+
+    def _time_to_update(self, kin: Kinematics, quantity: float) -> float:
+        """Return the earliest forecast time to the threshold of the model and the shadows."""
         alert = self.config.alert
-        cov_pos, cov_att = model.covariances()
-        radius = horizontal_radius(cov_pos, alert.probability)
+        return min(time_to_threshold(model, self._forecast_kinematics(model, kin),
+                                     self._horizons, alert, quantity)
+                   for model in self._models())
+
+    def _read_out(self, kin: Kinematics) -> Snapshot:
+        alert = self.config.alert
+        model, cov_pos, cov_att, radius = self._published()
         bound = self.hull.take(cov_pos[:2, :2], radius)
         quantity = bound if alert.quantity == 'bound' else radius
-        ttu = time_to_threshold(model, self._forecast_kinematics(model, kin), self._horizons,
-                                alert, quantity)
+        ttu = self._time_to_update(kin, quantity)
         raised = self.latch.judge(quantity, ttu)
         variances = model.term_variances()
         # sqrt(max(0, v)) of each at once (NaN and -0 to 0, as max would)

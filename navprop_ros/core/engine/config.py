@@ -83,7 +83,8 @@ _ENGINE_FIELDS = {'publish_rate_hz': 'publish_rate_hz', 'substeps': 'propagation
                   'speed_hold_s': 'speed.hold_s', 'speed_max_mps': 'speed.max_mps',
                   'max_future_s': 'max_future_s', 'imu_max_rate_rps': 'imu.max_rate_rps',
                   'imu_max_force_mps2': 'imu.max_force_mps2',
-                  'fix_min_sigma_m': 'fix.min_sigma_m', 'latitude_deg': 'position.latitude_deg',
+                  'fix_min_sigma_m': 'fix.min_sigma_m', 'fix_max_age_s': 'fix.max_age_s',
+                  'latitude_deg': 'position.latitude_deg',
                   'altitude_m': 'position.altitude_m'}
 
 
@@ -139,6 +140,10 @@ class EngineConfig:
     fix_min_sigma_m : float
         A fix covariance is raised to at least this 1-sigma on every axis
         (counted ``covariance_floored``), m.
+    fix_max_age_s : float
+        A fix stamped up to this far behind the engine's clock is applied at
+        its stamp (the history re-propagated); an older one is refused
+        (``fix.too_old``), s.
     latitude_deg, altitude_m : float
         ``position.latitude_deg`` and ``position.altitude_m``: where the
         model is linearised unless a fix arrives before alignment, deg, m.
@@ -161,6 +166,7 @@ class EngineConfig:
     imu_max_rate_rps: float = default_of('imu.max_rate_rps')
     imu_max_force_mps2: float = default_of('imu.max_force_mps2')
     fix_min_sigma_m: float = default_of('fix.min_sigma_m')
+    fix_max_age_s: float = default_of('fix.max_age_s')
     latitude_deg: float = default_of('position.latitude_deg')
     altitude_m: float = default_of('position.altitude_m')
 
