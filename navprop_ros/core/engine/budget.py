@@ -818,7 +818,8 @@ class BudgetEngine(ImuBatchPath):
         while grid.next_point() <= stamp:
             target, step, tick = grid.next_step()
             kin = self._kinematics()
-            self._propagate(step, kin, target)
+            self._propagate(step, kin)
+            self._record(step, kin, target)
             grid.model_time = target
             if tick:
                 out.snapshots.append(self._snapshot(kin))
@@ -850,7 +851,8 @@ class BudgetEngine(ImuBatchPath):
             if grid.index < expiry < end:
                 end = expiry
             target = grid.point(end)
-            self._propagate(target - grid.model_time, kin, target)
+            self._propagate(target - grid.model_time, kin)
+            self._record(target - grid.model_time, kin, target)
             grid.index, grid.model_time = end, target
             kin = self._kinematics()
         out.snapshots.append(self._snapshot(kin))
@@ -864,19 +866,20 @@ class BudgetEngine(ImuBatchPath):
         expiry = self._speed_t + self.config.speed_hold_s
         return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
 
-    def _propagate(self, step_s: float, kin: Kinematics, end_s: float) -> None:
-        """Propagate the model by ``step_s`` (to ``end_s``) without reading it.
-
-        :meth:`_check` reads it. A step that raises is checked at once (redone
-        with the steps before it). The shadow models take the step too, and
-        the history records it.
-        """
-        model = self._model
-        assert model is not None
+    def _record(self, step_s: float, kin: Kinematics, end_s: float) -> None:
+        """Give a grid step (model time to ``end_s``) to the shadow models and the history."""
         with np.errstate(over='ignore', invalid='ignore'):
             for shadow in self.shadows:
                 shadow.propagate(step_s, kin)
         self.history.step(self.grid.model_time, end_s, step_s, kin, self._raw())
+
+    def _propagate(self, step_s: float, kin: Kinematics) -> None:
+        """Propagate the model by ``step_s`` without reading it; :meth:`_check` reads it.
+
+        A step that raises is checked at once (redone with the steps before it).
+        """
+        model = self._model
+        assert model is not None
         if not self._unchecked:
             self._model_before = model.copy()
         self._unchecked.append((step_s, kin, self.grid.model_time))
