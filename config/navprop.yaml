@@ -58,6 +58,7 @@ navprop:
       default_sigma_m: 5.0
       mode: reset          # reset: the navigator overwrites its position; filter: Kalman (full only)
       min_sigma_m: 0.1
+      max_age_s: 30.0      # a late fix up to this old is applied at its stamp; older: refused
     imu_timeout_s: 1.0
     heading_timeout_s: 2.0
     speed_timeout_s: 2.0

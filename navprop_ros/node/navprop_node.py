@@ -293,7 +293,25 @@ class NavpropNode(Node):
         except ConfigError as exc:
             self.log.warn(f'parameter change rejected: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
+        refusal = self._model_change_refusal({p.name for p in parameters}, candidate)
+        if refusal is not None:
+            self.engine.reject('parameters', 'model_change_refused', refusal)
+            self.log.warn(f'parameter change rejected: {refusal}')
+            return SetParametersResult(successful=False, reason=refusal)
         return SetParametersResult(successful=True)
+
+    def _model_change_refusal(self, names: set[str], candidate: dict[str, Any]) -> str | None:
+        """Return why the engine cannot take this change of its error model now (None: it can).
+
+        See :meth:`~navprop_ros.core.engine.budget.BudgetEngine.model_change_refusal`.
+        """
+        model_names = {n for n in names - params_mod.IGNORED
+                       if not n.startswith(KEEP_BUDGET_PREFIXES)}
+        if not model_names:
+            return None
+        coefficients_only = all(n.startswith('sources.') for n in model_names) \
+            and candidate['model'] == self.values['model'] == 'report'
+        return self.engine.model_change_refusal(coefficients_only)
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         names = {p.name for p in parameters} - params_mod.IGNORED

@@ -341,8 +341,9 @@ class BudgetEngine(ImuBatchPath):
         alert = self.config.alert
         try:
             with np.errstate(over='ignore', invalid='ignore'):
-                replayed = self.history.replay_fix(stamp, cov, self.config.fix_mode,
-                                                   alert.probability)
+                replayed = self.history.replay_fix(
+                    stamp, cov, self.config.fix_mode, alert.probability,
+                    ImuHold(self.config.mat_bi, self.config.heading_from_imu))
             ok = all(_finite_state(m) for m in replayed.models)
         except _MODEL_ERRORS:
             ok = False
@@ -517,7 +518,9 @@ class BudgetEngine(ImuBatchPath):
         """
         state = old.handover()
         self.tally = state.tally
-        self.guard, self.hold = state.guard, state.hold
+        self.guard = state.guard
+        # the held sample through this engine's mounting (and heading source)
+        self.hold.store(state.hold.quaternion, state.hold.omega, state.hold.force)
         self._heading, self._speed = state.heading_rad, state.speed_mps
         self._speed_t = state.speed_stamp_s
         self._temperature, self._now = state.temperature_c, state.now_s
@@ -538,8 +541,9 @@ class BudgetEngine(ImuBatchPath):
             self.shadows = old.shadows
             return 'budget kept'
         self.shadows = [old_model, *old.shadows]
-        beside = (f'; the old model{"s" if len(self.shadows) > 1 else ""} run beside it until '
-                  'the next alignment and the larger budget is published')
+        runs = 'models run' if len(self.shadows) > 1 else 'model runs'
+        beside = (f'; the old {runs} beside it until the next alignment and the larger '
+                  'budget is published')
         if self.history.reaches_alignment and self._replay_new():
             return 're-propagated from the alignment with the new parameters' + beside
         if self._take_coefficients(old_model, old.config):
