@@ -114,12 +114,9 @@ def test_a_late_fix_is_applied_at_its_stamp_not_as_if_current(make_harness):
     h.wait_for(lambda: node.engine.counters['fix.too_old'] == 1, what='refused fix')
     feed.run_until(102.0)
     h.wait_for(lambda: 102.0 in out.radius, what='radius at 102 s')
-    assert out.radius[102.0] == pytest.approx(on_time_until(102.0), rel=1e-6)
-
-
-def on_time_until(end_s):
-    """The on-time twin's radius at ``end_s`` (the refused fix changes nothing)."""
-    return _twin(_SIM, end_s, fix_at=30.0)[1][end_s]
+    # the on-time twin's radius: the refused fix changes nothing
+    assert out.radius[102.0] == pytest.approx(_twin(_SIM, 102.0, fix_at=30.0)[1][102.0],
+                                              rel=1e-6)
 
 
 def _set(h, **values):

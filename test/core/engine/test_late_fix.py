@@ -26,7 +26,7 @@ def _engine(**params):
 
 
 def _heading_deg(t):
-    """A turn at 20 s and another at 45 s (away from the fix stamps used here)."""
+    """Return the heading: turns at 20 s and 45 s (away from the fix stamps used here)."""
     return 50.0 if t < 20.0 else (140.0 if t < 45.0 else 95.0)
 
 
