@@ -21,7 +21,10 @@ counters (``<input>.<reason>`` for each rejection). Beyond the checks of
 - a negative speed or one above ``speed_max_mps``: ``speed_out_of_range``;
 - a heading outside [0, 2 pi) is wrapped (counted as ``heading_wrapped``);
 - a stamp behind the engine's clock (another topic ran ahead) is applied now
-  and counted as ``late``;
+  and counted as ``late``; but a fix behind the model time is applied at its
+  stamp from the :attr:`BudgetEngine.history`
+  (:mod:`navprop_ros.core.engine.history`) if at most ``fix_max_age_s`` old
+  (``fix.applied_at_stamp``), else refused (``fix.too_old``);
 - a stamp more than ``max_future_s`` ahead of the engine's clock is refused
   (``future_stamp``) and never propagated across;
 - a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
