@@ -46,10 +46,11 @@ from navprop_ros.core.statistics.probability import horizontal_radius
 
 __all__ = ['History', 'Replayed', 'Update', 'MAX_STEPS', 'RawImu', 'ROW']
 
-#: most steps kept since the alignment (an hour at the default 10 steps per second, about
-#: 5 MB); beyond it the oldest are dropped down to the late-fix window and the alignment is
+#: most steps kept since the alignment (20 minutes at the default 10 steps per second,
+#: 1.6 MB; re-propagating them takes about 1.6 s with the full model, 3.5 s with the report
+#: model); beyond it the oldest are dropped down to the late-fix window and the alignment is
 #: forgotten
-MAX_STEPS = 36_000
+MAX_STEPS = 12_000
 
 #: the held IMU sample behind a step: quaternion, rate and force as given (IMU frame)
 RawImu = tuple[tuple[float, ...] | None, tuple[float, ...] | None, tuple[float, ...] | None]

@@ -273,7 +273,7 @@ _ALERT = (
                             "position (velocity, tilt and biases carry on); 'filter' is a "
                             "loosely coupled Kalman navigator (model: full only)"),
     Declaration(name='fix.max_age_s', kind='float', default=30.0, unit='s', low=0.0,
-                high=3600.0, description='a fix stamped up to this far behind the budget '
+                high=600.0, description='a fix stamped up to this far behind the budget '
                                          'clock is applied at its stamp and the budget '
                                          're-propagated; an older one is refused '
                                          '(fix.too_old); 0 refuses every late fix'),
