@@ -134,6 +134,15 @@ class BudgetEngine(ImuBatchPath):
     ----------
     tally : Tally
         The counters, kept across :meth:`restart`.
+    history : History
+        The steps and updates since the alignment and the checkpoints of the
+        models (:mod:`navprop_ros.core.engine.history`): late fixes are
+        applied at their stamp from it, a model change re-propagates it.
+    shadows : list of ErrorModel
+        The models before changes of the error model (:meth:`carry_over`),
+        fed the same steps and updates until the next alignment; each tick
+        publishes the model (of these and :attr:`model`) with the largest
+        radius and the earliest time to update of all.
     """
 
     def __init__(self, config: EngineConfig) -> None:
@@ -326,19 +335,23 @@ class BudgetEngine(ImuBatchPath):
                 or self.history.covers(stamp, self._now):
             return False
         age = self._now - stamp
+        if age > self.config.fix_max_age_s:
+            why = f'older than fix.max_age_s = {self.config.fix_max_age_s:g} s'
+        else:
+            why = (f'before the history kept (from {self.history.oldest_s()!r}: the last '
+                   'alignment, time-base reset or internal error)')
         out.refuse('fix', 'too_old',
-                   f'fix stamp {stamp!r} is {age:.6g} s behind the clock {self._now!r}: '
-                   f'older than fix.max_age_s = {self.config.fix_max_age_s:g} s or than the '
-                   f'history (from {self.history.oldest_s()!r}): refused, never applied '
-                   'as if current')
+                   f'fix stamp {stamp!r} is {age:.6g} s behind the clock {self._now!r}, {why}: '
+                   'refused, never applied as if current')
         return True
 
     def _late_fix(self, stamp: float, cov: NDArray[np.float64], out: ResultBuilder) -> None:
         """Apply a fix at its past ``stamp`` and re-propagate the history to the model time.
 
-        The elapsed bound restarts at the last update replayed and takes the
+        The last update replayed (this fix, or a later fix or reset) is the
+        last update: the elapsed bound restarts there and takes the replayed
         ticks since; the alert may clear at the next tick only if no replayed
-        tick since that update was over the threshold.
+        tick since that update was over the threshold (else it is raised).
         """
         self._check()
         alert = self.config.alert
@@ -358,8 +371,6 @@ class BudgetEngine(ImuBatchPath):
         self._model, self.shadows = replayed.models[0], replayed.models[1:]
         out.count('fix.applied_at_stamp')
         assert replayed.update_s is not None
-        if replayed.update_s < self.grid.update_time:
-            return  # a later update (fix, reset) after the stamp: hull and latch stay
         self.grid.update_time = replayed.update_s
         self.hull.restart()
         hot = False

@@ -150,3 +150,17 @@ def test_a_late_fix_may_clear_the_alert_as_the_twin_does():
     late.on_fix(40.0, FIX_COV)
     mine, theirs = _drive(late, 61.1, 70.0), _drive(twin, 61.1, 70.0)
     assert [s.update_needed for s in mine] == [s.update_needed for s in theirs]
+
+
+def test_a_late_fix_from_before_a_realign_is_refused():
+    """Within fix.max_age_s but before the budget restarted: refused, naming the history."""
+    engine = _engine()
+    _drive(engine, 0.0, 50.0)
+    engine.realign()
+    _drive(engine, 50.1, 60.0)
+    cov = engine.model.position_covariance()
+    result = engine.on_fix(45.0, FIX_COV)
+    assert result.rejected == {'fix.too_old': 1}
+    assert 'before the history kept' in engine.last_rejection.detail
+    np.testing.assert_array_equal(engine.model.position_covariance(), cov)
+    assert engine.on_fix(55.0, FIX_COV).counts['fix.applied_at_stamp'] == 1
