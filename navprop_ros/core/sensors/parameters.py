@@ -274,9 +274,9 @@ _ALERT = (
                             "loosely coupled Kalman navigator (model: full only)"),
     Declaration(name='fix.max_age_s', kind='float', default=30.0, unit='s', low=0.0,
                 high=600.0, description='a fix stamped up to this far behind the budget '
-                                         'clock is applied at its stamp and the budget '
-                                         're-propagated; an older one is refused '
-                                         '(fix.too_old); 0 refuses every late fix'),
+                                        'clock is applied at its stamp and the budget '
+                                        're-propagated; an older one is refused '
+                                        '(fix.too_old); 0 refuses every late fix'),
     Declaration(name='fix.min_sigma_m', kind='float', default=0.1, unit='m', low=1e-4,
                 high=1e3, description='smallest 1-sigma per axis of a fix covariance; a '
                                       'smaller one is raised to it (counted)'),
