@@ -71,6 +71,7 @@ from navprop_ros.pipeline import params as params_mod
 from navprop_ros.pipeline.build import build_pipeline
 from navprop_ros.pipeline.imu_run import ImuRun
 from navprop_ros.pipeline.position import VehiclePosition
+from navprop_ros.pipeline.routing import no_budget_cause
 
 __all__ = ['NavpropNode', 'check_real_time', 'KEEP_BUDGET_PREFIXES', 'STEP_COST_S',
            'TICK_COST_S', 'MAX_LOAD']
@@ -253,10 +254,15 @@ class NavpropNode(Node):
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # no budget yet: update_needed true (latched) until the first snapshot says otherwise
+        self._publish_alert(self._alert_now())
         self.log.info(
             f"model {self.values['model']}, heading from {self.values['heading.source']}, "
             f"speed from {self.values['speed.source']}, alert at "
             f"{self.values['alert.threshold_m']:g} m ({self.values['alert.probability']:g})")
+        unbudgeted = params_mod.unbudgeted_text(self.values)
+        if unbudgeted:
+            self.log.info(unbudgeted)
 
     # -- parameters ------------------------------------------------------------------
     def _declare_parameters(self, access: RclpyAccess) -> dict[str, Any]:
@@ -294,7 +300,25 @@ class NavpropNode(Node):
         except ConfigError as exc:
             self.log.warn(f'parameter change rejected: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
+        refusal = self._model_change_refusal({p.name for p in parameters}, candidate)
+        if refusal is not None:
+            self.engine.reject('parameters', 'model_change_refused', refusal)
+            self.log.warn(f'parameter change rejected: {refusal}')
+            return SetParametersResult(successful=False, reason=refusal)
         return SetParametersResult(successful=True)
+
+    def _model_change_refusal(self, names: set[str], candidate: dict[str, Any]) -> str | None:
+        """Return why the engine cannot take this change of its error model now (None: it can).
+
+        See :meth:`~navprop_ros.core.engine.budget.BudgetEngine.model_change_refusal`.
+        """
+        model_names = {n for n in names - params_mod.IGNORED
+                       if not n.startswith(KEEP_BUDGET_PREFIXES)}
+        if not model_names:
+            return None
+        coefficients_only = all(n.startswith('sources.') for n in model_names) \
+            and candidate['model'] == self.values['model'] == 'report'
+        return self.engine.model_change_refusal(coefficients_only)
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         names = {p.name for p in parameters} - params_mod.IGNORED
@@ -355,6 +379,8 @@ class NavpropNode(Node):
         self._start_wall = time.monotonic()
         self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
+        #: why there is no budget, once judged (no_budget_cause)
+        self._no_budget: str | None = None
         self._log_marks: dict[str, float] = {}
         self._health = Health(clock_s=self._now_s())
 
@@ -662,6 +688,31 @@ class NavpropNode(Node):
     def _imu_stale(self) -> bool:
         return self._stale.get('imu') == 'ERROR'
 
+    def _alert_now(self) -> bool:
+        """Return the ``update_needed`` the node stands by now: true without a budget."""
+        snap = self.last_snapshot
+        return bool(snap is None or snap.update_needed or self._imu_stale())
+
+    def _check_no_budget(self, now: float) -> bool:
+        """Judge, ``heading_timeout_s`` after the start, why there is no budget.
+
+        :func:`~navprop_ros.pipeline.routing.no_budget_cause` (the replay's
+        judgement too) names the cause; it becomes a diagnostic ERROR, logged
+        once. Returns True when the cause changed.
+        """
+        cause = None
+        timeout = self.values['heading_timeout_s']
+        waited = time.monotonic() - self._start_wall
+        if self.last_snapshot is None and now - self._start_s > timeout \
+                and waited > min(timeout, 0.1):
+            cause = no_budget_cause(self.values['heading.source'], self.engine)
+        if cause == self._no_budget:
+            return False
+        self._no_budget = cause
+        if cause is not None:
+            self.log.error(f'no budget after heading_timeout_s = {timeout:g} s: {cause}')
+        return True
+
     def _rates(self) -> dict[str, float]:
         now = time.monotonic()
         then, counts = self._rate_marks
@@ -684,6 +735,8 @@ class NavpropNode(Node):
         fault = self.engine.fault
         if fault is not None:
             conditions.append((ERROR, fault))
+        if self._no_budget is not None:
+            conditions.append((ERROR, f'no budget: {self._no_budget}'))
         status = budget_status(
             self.last_snapshot, threshold_m=self.values['alert.threshold_m'],
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
@@ -728,10 +781,10 @@ class NavpropNode(Node):
                     self.log.warn(f'{role} silent for more than '
                                   f'{timeouts[role]:g} s: {level}')
             self._stale = stale
-            self._publish_alert(bool(self.last_snapshot and self.last_snapshot.update_needed)
-                                or self._imu_stale())
+        if self._alert_now() != self._alert_value:
+            self._publish_alert(self._alert_now())
         wall = time.monotonic()
-        if stale or wall - self._diag_wall >= 1.0:
+        if self._check_no_budget(now) or stale or wall - self._diag_wall >= 1.0:
             self._diag_wall = wall
             self._publish_diagnostics()
 
