@@ -283,6 +283,11 @@ _ALERT = (
                 description="what the navigator does with a fix: 'reset' overwrites its "
                             "position (velocity, tilt and biases carry on); 'filter' is a "
                             "loosely coupled Kalman navigator (model: full only)"),
+    Declaration(name='fix.max_age_s', kind='float', default=30.0, unit='s', low=0.0,
+                high=600.0, description='a fix stamped up to this far behind the budget '
+                                        'clock is applied at its stamp and the budget '
+                                        're-propagated; an older one is refused '
+                                        '(fix.too_old); 0 refuses every late fix'),
     Declaration(name='fix.min_sigma_m', kind='float', default=0.1, unit='m', low=1e-4,
                 high=1e3, description='smallest 1-sigma per axis of a fix covariance; a '
                                       'smaller one is raised to it (counted)'),
@@ -293,6 +298,10 @@ _ALERT = (
                 low=1.0, high=1e300,
                 description='largest plausible IMU specific force component; beyond it a '
                             'sample is refused (imu.out_of_range)'),
+    Declaration(name='temperature.plausible_c', kind='floats', length=2,
+                default=[-100.0, 200.0], unit='degC', low=-1e4, high=1e4,
+                description='[lowest, highest] plausible sensor temperature; beyond it a '
+                            'Temperature is refused (temperature.out_of_range)'),
 )
 
 _NODE = (
@@ -300,14 +309,17 @@ _NODE = (
                 high=3600.0, description='IMU silent this long: diagnostic ERROR and '
                                          'update_needed'),
     Declaration(name='heading_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
-                high=3600.0, description='heading silent this long: diagnostic WARN'),
+                high=3600.0, description='heading silent this long: diagnostic WARN; no budget '
+                                         'this long after the start for a known cause (an IMU '
+                                         'without orientation): ERROR'),
     Declaration(name='speed_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
                 high=3600.0, description='speed silent this long: diagnostic WARN'),
     Declaration(name='max_dt_s', kind='float', default=1.0, unit='s', low=0.001, high=86400.0,
                 description='input gap that is flagged as a time jump'),
     Declaration(name='max_future_s', kind='float', default=86400.0, unit='s', low=0.001,
-                high=1e7, description='a stamp this far ahead of the budget clock is '
-                                      'refused (future_stamp); a clock jump beyond it restarts'),
+                high=1e7, description='a stamp this far ahead of the budget clock is refused '
+                                      '(future_stamp), an auxiliary one this far behind the '
+                                      'IMU time too (stale_stamp)'),
     Declaration(name='publish_rate_hz', kind='float', default=1.0, unit='Hz', low=0.01,
                 high=100.0, description='budget outputs per second of input time'),
     Declaration(name='propagation_substeps', kind='int', default=10, low=1, high=1000,
