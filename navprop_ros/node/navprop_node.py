@@ -7,7 +7,8 @@ A thin rclpy shell around :class:`navprop_ros.core.engine.budget.BudgetEngine` a
 as the bag replay builds them, so live and replay give the same numbers from
 the same inputs. The node adds what only a live process has: parameters
 with descriptors, QoS, services, stale-input detection on the node's clock
-(``use_sim_time`` honoured), a ``/clock`` reset detector, and ``/diagnostics``.
+(``use_sim_time`` honoured, set at start only; a step of that clock never
+touches the budget, which follows the IMU stamps), and ``/diagnostics``.
 
 Outputs, all published at each tick (reliable QoS), in the node's private namespace:
 
@@ -59,7 +60,7 @@ from navprop_ros.core.errors import ConfigError
 from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr,
                                       encode_vector3_stamped_cdr, ImuBatch)
-from navprop_ros.messages.diagnostics import budget_status, latitude_text
+from navprop_ros.messages.diagnostics import budget_status, ERROR, latitude_text
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.messages.msgconv import pose_covariance36, time_msg
 from navprop_ros.node.consistency import MONITOR_PARAMETERS, NavigatorLink, ROLE as NAVIGATOR
@@ -71,6 +72,7 @@ from navprop_ros.pipeline import params as params_mod
 from navprop_ros.pipeline.build import build_pipeline
 from navprop_ros.pipeline.imu_run import ImuRun
 from navprop_ros.pipeline.position import VehiclePosition
+from navprop_ros.pipeline.routing import no_budget_cause
 
 __all__ = ['NavpropNode', 'check_real_time', 'KEEP_BUDGET_PREFIXES', 'STEP_COST_S',
            'TICK_COST_S', 'MAX_LOAD']
@@ -258,10 +260,15 @@ class NavpropNode(Node):
         # health checks run on the steady clock: sim time may stop with a stale bag
         self.timer = self.create_timer(0.2, self._on_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # no budget yet: update_needed true (latched) until the first snapshot says otherwise
+        self._publish_alert(self._alert_now())
         self.log.info(
             f"model {self.values['model']}, heading from {self.values['heading.source']}, "
             f"speed from {self.values['speed.source']}, alert at "
             f"{self.values['alert.threshold_m']:g} m ({self.values['alert.probability']:g})")
+        unbudgeted = params_mod.unbudgeted_text(self.values)
+        if unbudgeted:
+            self.log.info(unbudgeted)
 
     # -- parameters ------------------------------------------------------------------
     def _declare_parameters(self, access: RclpyAccess) -> dict[str, Any]:
@@ -286,6 +293,12 @@ class NavpropNode(Node):
                 for spec in params_mod.SCHEMA}
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for p in parameters:
+            if p.name == 'use_sim_time' and p.value != self.get_parameter(p.name).value:
+                reason = ('use_sim_time is set at start only: switching the clock at run time '
+                          'would mix two time bases; restart the node with it')
+                self.log.warn(f'parameter change rejected: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
         candidate = self._current_values()
         candidate.update({p.name: plain(p.value) for p in parameters})
         fixed = sorted(p.name for p in parameters if p.name in MONITOR_PARAMETERS
@@ -301,7 +314,25 @@ class NavpropNode(Node):
         except ConfigError as exc:
             self.log.warn(f'parameter change rejected: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
+        refusal = self._model_change_refusal({p.name for p in parameters}, candidate)
+        if refusal is not None:
+            self.engine.reject('parameters', 'model_change_refused', refusal)
+            self.log.warn(f'parameter change rejected: {refusal}')
+            return SetParametersResult(successful=False, reason=refusal)
         return SetParametersResult(successful=True)
+
+    def _model_change_refusal(self, names: set[str], candidate: dict[str, Any]) -> str | None:
+        """Return why the engine cannot take this change of its error model now (None: it can).
+
+        See :meth:`~navprop_ros.core.engine.budget.BudgetEngine.model_change_refusal`.
+        """
+        model_names = {n for n in names - params_mod.IGNORED
+                       if not n.startswith(KEEP_BUDGET_PREFIXES)}
+        if not model_names:
+            return None
+        coefficients_only = all(n.startswith('sources.') for n in model_names) \
+            and candidate['model'] == self.values['model'] == 'report'
+        return self.engine.model_change_refusal(coefficients_only)
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         names = {p.name for p in parameters} - params_mod.IGNORED
@@ -318,6 +349,8 @@ class NavpropNode(Node):
         self._build()
         same_model = all(name.startswith(KEEP_BUDGET_PREFIXES) for name in names)
         how = self.engine.carry_over(old_engine, same_model=same_model)
+        if old_engine.fault is not None and self.engine.fault is None:
+            self.engine.hold_alert(old_engine.fault)  # held until a fix, whatever the change
         if same_model:
             self.last_snapshot = old_snapshot
             self.log.info(f'parameters changed ({", ".join(sorted(names))}): {how}')
@@ -356,10 +389,13 @@ class NavpropNode(Node):
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
         self._last_clock = -math.inf
+        self._clock_steps = 0
         self._start_s = self._now_s()
         self._start_wall = time.monotonic()
         self._diag_wall = self._start_wall
         self._stale: dict[str, str] = {}
+        #: why there is no budget, once judged (no_budget_cause)
+        self._no_budget: str | None = None
         self._log_marks: dict[str, float] = {}
         self._health = Health(clock_s=self._now_s())
         if hasattr(self, 'navigator'):  # a rebuilt engine judges at the current inflation
@@ -449,7 +485,16 @@ class NavpropNode(Node):
         self._drain()
 
     def _check_clock(self, now: float) -> None:
-        """Restart on a clock that went back (or jumped beyond max_future_s ahead).
+        """Follow a step of the node's clock; the budget never restarts on one (issue 24).
+
+        The budget runs on the input stamps (the IMU's time base, see
+        :class:`~navprop_ros.core.engine.budget.BudgetEngine`): a ``/clock``
+        from a second source, a restarted player or an NTP step changes only
+        what the node clock is used for, the silence of the inputs. After a
+        step back of more than a second, the inputs' last receive times are
+        brought back to the clock (logged), so that a silence is still seen
+        after ``*_timeout_s``. A real discontinuity of the IMU stamps (a new
+        bag) is the engine's: a new time base, ERROR until a fix.
 
         The first reading of a set clock is where it starts, not a jump: a
         sim-time clock reads 0 until its first ``/clock`` message, and the
@@ -463,31 +508,22 @@ class NavpropNode(Node):
                 self._start_s = now
                 self._start_wall = time.monotonic()
         elif now < last - _CLOCK_RESET_S:
-            self._restart(f'clock went back from {last:.3f} s to {now:.3f} s '
-                          '(bag loop or simulator restart)')
+            self._warn_throttled('clock.back', f'node clock went back from {last:.3f} s to '
+                                               f'{now:.3f} s: the budget is kept (it follows '
+                                               'the input stamps)')
+            self.last_receive = {role: min(t, now) for role, t in self.last_receive.items()}
+            self._start_s = min(self._start_s, now)
+            self._clock_steps += 1
             self._last_clock = now
             return
-        elif now - last > self.values['max_future_s']:
-            self._restart(f'clock jumped ahead from {last:.3f} s to {now:.3f} s, more than '
-                          f'max_future_s = {self.values["max_future_s"]:g} s')
         self._last_clock = max(last, now)
-
-    def _restart(self, why: str) -> None:
-        """Restart the budget (a clock reset), logged as ERROR with what is dropped."""
-        snap = self.last_snapshot
-        dropped = ('no budget yet' if snap is None else
-                   f'dropped a budget of radius {snap.radius_m:.1f} m, bound {snap.bound_m:.1f} '
-                   f'm, {snap.elapsed_s:.1f} s since the last alignment or fix')
-        self.log.error(f'{why}: budget restarted from the next heading; {dropped}')
-        self.engine.restart()
-        self.last_snapshot = None
 
     def _handle(self, role: str, msg: Any) -> None:
         """Feed one input message to the engine and publish what it completes.
 
-        An exception inside the engine is an internal error: logged, counted
-        and recovered by restarting the budget from alignment; the node keeps
-        running.
+        An exception inside the engine is an internal error: logged, counted,
+        and ``update_needed`` held until a fix or ``~/realign`` (the budget is
+        kept, never restarted); the node keeps running.
         """
         now = self._now_s()
         self._check_clock(now)
@@ -607,6 +643,8 @@ class NavpropNode(Node):
         """
         if result.rejection is not None:
             self._log_rejection(result.rejection)
+        if result.counts.get('time_base.discontinuity'):
+            self.log.error(str(self.engine.fault))
         if result.counts.get('aligned'):
             self.log.info(f'budget aligned (model: {self.values["model"]}); latitude: '
                           f'{latitude_text(result.aligned_at)}')
@@ -621,12 +659,13 @@ class NavpropNode(Node):
             self._publish_diagnostics(stamp)
 
     def _internal_error(self, what: str) -> None:
-        """Log, count and recover from an error inside the engine: restart from alignment."""
+        """Log and count an error inside the engine; hold update_needed, keep the budget."""
         self._health.internal_error(what)
-        self.log.error(f'internal error: {what}; budget restarts from alignment '
-                       f'({self._health.internal_errors} so far)')
-        self.engine.realign()
-        self.last_snapshot = None
+        self.log.error(f'internal error: {what}; the budget is kept, update needed until a '
+                       f'fix or ~/realign ({self._health.internal_errors} so far)')
+        self.engine.hold_alert(f'internal error: {what}; update needed until a fix or '
+                               '~/realign')
+        self._publish_alert(True)
 
     def _log_rejection(self, rejection: Rejection) -> None:
         key = rejection.key
@@ -648,7 +687,8 @@ class NavpropNode(Node):
         if 'internal_error' in snapshot.flags:
             self._health.internal_error('error-model covariance not finite')
             self.log.error('internal error: the error-model covariance became '
-                           'non-finite; budget restarted from alignment')
+                           'non-finite; the last good budget is kept, update needed until a '
+                           'fix or ~/realign')
         for flag in snapshot.flags:
             self._warn_throttled(flag, {
                 'time_jump': f'input gap over max_dt_s = {self.values["max_dt_s"]:g} s: '
@@ -686,6 +726,31 @@ class NavpropNode(Node):
     def _imu_stale(self) -> bool:
         return self._stale.get('imu') == 'ERROR'
 
+    def _alert_now(self) -> bool:
+        """Return the ``update_needed`` the node stands by now: true without a budget."""
+        snap = self.last_snapshot
+        return bool(snap is None or snap.update_needed or self._imu_stale())
+
+    def _check_no_budget(self, now: float) -> bool:
+        """Judge, ``heading_timeout_s`` after the start, why there is no budget.
+
+        :func:`~navprop_ros.pipeline.routing.no_budget_cause` (the replay's
+        judgement too) names the cause; it becomes a diagnostic ERROR, logged
+        once. Returns True when the cause changed.
+        """
+        cause = None
+        timeout = self.values['heading_timeout_s']
+        waited = time.monotonic() - self._start_wall
+        if self.last_snapshot is None and now - self._start_s > timeout \
+                and waited > min(timeout, 0.1):
+            cause = no_budget_cause(self.values['heading.source'], self.engine)
+        if cause == self._no_budget:
+            return False
+        self._no_budget = cause
+        if cause is not None:
+            self.log.error(f'no budget after heading_timeout_s = {timeout:g} s: {cause}')
+        return True
+
     def _rates(self) -> dict[str, float]:
         now = time.monotonic()
         then, counts = self._rate_marks
@@ -701,8 +766,15 @@ class NavpropNode(Node):
         stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         counters = self.engine.counters
         counters.update(self._health.counters())
+        if self._clock_steps:
+            counters['clock.steps_back'] = self._clock_steps
         conditions, extra = self._health.report(self.values['publish_rate_hz'],
                                                 self._input_lag_s(), self._now_s())
+        fault = self.engine.fault
+        if fault is not None:
+            conditions.append((ERROR, fault))
+        if self._no_budget is not None:
+            conditions.append((ERROR, f'no budget: {self._no_budget}'))
         monitor_conditions, monitor_values = self.navigator.diagnostics()
         conditions += monitor_conditions
         extra += monitor_values
@@ -751,10 +823,10 @@ class NavpropNode(Node):
                     self.log.warn(f'{role} silent for more than '
                                   f'{timeouts[role]:g} s: {level}')
             self._stale = stale
-            self._publish_alert(bool(self.last_snapshot and self.last_snapshot.update_needed)
-                                or self._imu_stale())
+        if self._alert_now() != self._alert_value:
+            self._publish_alert(self._alert_now())
         wall = time.monotonic()
-        if stale or wall - self._diag_wall >= 1.0:
+        if self._check_no_budget(now) or stale or wall - self._diag_wall >= 1.0:
             self._diag_wall = wall
             self._publish_diagnostics()
 

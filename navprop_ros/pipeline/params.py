@@ -23,8 +23,9 @@ from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
-from navprop_ros.pipeline.rcl_yaml import (matches_node, MAX_BYTES, node_parameters,
-                                           read_rcl_yaml)
+from navprop_ros.pipeline.rcl_yaml import (bounded_events, matches_node, MAX_BYTES,
+                                           node_parameters, read_rcl_yaml, read_yaml_text,
+                                           YAML_LOADER)
 from navprop_ros.core.sensors.units import DEG
 
 if TYPE_CHECKING:  # the full model is imported when it is built
@@ -34,7 +35,7 @@ __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'lo
            'node_fqn',
            'read_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
-           'IGNORED', 'alert_config']
+           'IGNORED', 'alert_config', 'unbudgeted_sources', 'unbudgeted_text']
 
 NODE_NAME = 'navprop'
 #: the node's parameters (declared in :mod:`navprop_ros.core.sensors.parameters`)
@@ -102,6 +103,43 @@ def _check_frame_id(frame_id: str) -> None:
                           f'{MAX_FRAME_ID_LENGTH}')
     if not frame_id.isprintable() or any(c.isspace() for c in frame_id):
         raise ConfigError(f'frame_id: {frame_id!r} holds whitespace or control characters')
+
+
+#: the error sources (1-sigma ``sources.*`` parameters), in declaration order
+_ERROR_SOURCES = tuple(spec.name for spec in SCHEMA if spec.name.startswith('sources.')
+                       and spec.sigma)
+#: the error sources the report model holds (the others are the full model's)
+_REPORT_SOURCES = frozenset({'sources.misalignment_arcsec', 'sources.initial_velocity_mps',
+                             'sources.accel_bias_ug', 'sources.accel_scale_factor_ppm',
+                             'sources.gyro_bias_dph'})
+
+
+def unbudgeted_sources(values: dict[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Return the error sources not in the budget: zero on every axis; not in the model.
+
+    The second tuple holds the non-zero sources the model does not hold
+    (``model: report`` holds only the report's sources and the initial
+    velocity error).
+    """
+    zero = tuple(name for name in _ERROR_SOURCES if not any(values[name]))
+    report = values['model'] == 'report'
+    unmodelled = tuple(name for name in _ERROR_SOURCES if report and name not in zero
+                       and name not in _REPORT_SOURCES)
+    return zero, unmodelled
+
+
+def unbudgeted_text(values: dict[str, Any]) -> str:
+    """Return the line the node and the replay log at start: the sources not in the budget.
+
+    Empty when every error source is in it.
+    """
+    zero, unmodelled = unbudgeted_sources(values)
+    parts = []
+    if zero:
+        parts.append(f'{", ".join(zero)} (zero)')
+    if unmodelled:
+        parts.append(f'{", ".join(unmodelled)} (model report does not hold them)')
+    return 'not in the budget: ' + '; '.join(parts) if parts else ''
 
 
 def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
@@ -176,19 +214,34 @@ def engine_config(values: dict[str, Any], *,
                         imu_max_rate_rps=values['imu.max_rate_rps'],
                         imu_max_force_mps2=values['imu.max_force_mps2'],
                         fix_min_sigma_m=values['fix.min_sigma_m'],
+                        fix_max_age_s=values['fix.max_age_s'],
                         latitude_deg=values['position.latitude_deg'],
-                        altitude_m=values['position.altitude_m'])
+                        altitude_m=values['position.altitude_m'],
+                        temperature_range_c=values['temperature.plausible_c'])
 
 
-class _NoAliasLoader(yaml.SafeLoader):  # type: ignore[misc]
-    """PyYAML's safe loader refusing aliases (``*name``), as rcl refuses them."""
+#: the longest integer scalar read (int64 needs 20 characters; a longer one only costs time)
+_MAX_INT_CHARS = 64
 
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        """Compose the next node; an alias is a ``ComposerError`` at its mark."""
-        if self.check_event(yaml.AliasEvent):
-            mark = self.peek_event().start_mark
-            raise yaml.composer.ComposerError(None, None, 'aliases (*name) are refused', mark)
-        return super().compose_node(parent, index)
+
+class _BoundedLoader(YAML_LOADER):  # type: ignore[misc]
+    """PyYAML's safe loader (on libyaml's parser) refusing an integer of over 64 characters.
+
+    ``int()`` of a long one, or of a sexagesimal ``1:2:...``, costs time
+    quadratic in its length. The other limits are checked on the events
+    before it runs (:func:`~navprop_ros.pipeline.rcl_yaml.bounded_events`).
+    """
+
+    def construct_bounded_int(self, node: Any) -> Any:
+        """Construct an integer of at most :data:`_MAX_INT_CHARS` characters."""
+        if len(node.value) > _MAX_INT_CHARS:
+            raise yaml.constructor.ConstructorError(
+                None, None, f'an integer of {len(node.value)} characters is refused (at most '
+                f'{_MAX_INT_CHARS})', node.start_mark)
+        return self.construct_yaml_int(node)
+
+
+_BoundedLoader.add_constructor('tag:yaml.org,2002:int', _BoundedLoader.construct_bounded_int)
 
 
 def _yaml_problem(exc: Exception) -> str:
@@ -204,9 +257,13 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
                       max_bytes: int = MAX_BYTES) -> dict[str, Any]:
     """Read a YAML file (UTF-8, at most ``max_bytes``, no aliases); it must hold a mapping.
 
-    The limits are those of parameter files
-    (:func:`~navprop_ros.pipeline.rcl_yaml.read_rcl_yaml`): a larger file,
-    one that is not UTF-8 or one with an alias is refused, never a traceback.
+    The limits are those of parameter files, by the same functions
+    (:func:`~navprop_ros.pipeline.rcl_yaml.read_yaml_text` and
+    :func:`~navprop_ros.pipeline.rcl_yaml.bounded_events`): a larger file,
+    one that is not UTF-8, one with an alias, nesting deeper than
+    :data:`~navprop_ros.pipeline.rcl_yaml.MAX_DEPTH`, more than
+    :data:`~navprop_ros.pipeline.rcl_yaml.MAX_NODES` nodes or an integer of
+    more than 64 characters is refused, never a traceback.
 
     Raises
     ------
@@ -214,18 +271,17 @@ def read_yaml_mapping(path: Path, *, what: str, expected: str,
         ``"<path>: cannot read <what>: ..."`` or ``"<path>: expected <expected>"``.
     """
     try:
-        with Path(path).open('rb') as stream:
-            raw = stream.read(max_bytes + 1)
-    except OSError as exc:
-        raise error(f'{path}: cannot read {what}: {exc.strerror or exc}') from None
-    if len(raw) > max_bytes:
-        raise error(f'{path}: cannot read {what}: larger than {max_bytes} bytes')
+        text = read_yaml_text(path, what=what, max_bytes=max_bytes)
+    except ConfigError as exc:
+        raise error(str(exc)) from None
     try:
-        tree = yaml.load(raw.decode('utf-8'), Loader=_NoAliasLoader)
-    except UnicodeDecodeError as exc:
-        raise error(f'{path}: cannot read {what}: not UTF-8 text (byte {exc.start})') from None
+        for _ in bounded_events(text):  # the limits, before anything is built
+            pass
+        tree = yaml.load(text, Loader=_BoundedLoader)
     except yaml.YAMLError as exc:
         raise error(f'{path}: cannot read {what}: {_yaml_problem(exc)}') from None
+    except (ValueError, OverflowError) as exc:  # a constructor's: a date such as 2024-13-45
+        raise error(f'{path}: cannot read {what}: {exc}') from None
     if not isinstance(tree, dict):
         raise error(f'{path}: expected {expected}')
     return tree

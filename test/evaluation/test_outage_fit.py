@@ -3,6 +3,7 @@
 """navprop-tune --outages: the variance fit recovers known scales; the split is honest."""
 
 import contextlib
+import re
 import io
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import yaml
 
 from navprop_ros.pipeline.params import load_params_file
 from navprop_ros.evaluation.outage_fit import fit_scales, split_starts
+from navprop_ros.cli.outages import main as outages_main
 from navprop_ros.cli.tune import main as tune_main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -53,15 +55,29 @@ def test_split_alternates_blocks_and_drops_straddlers():
     assert np.array_equal(split_starts(np.arange(0.0, 60.0, 10.0), 10.0), [1, 0, 1, 0, 1, 0])
 
 
-def test_cross_validated_fit_on_the_real_rover(tmp_path):
-    """On the real slice: fitted on 7 outages, judged on the other 7; the file loads."""
+def test_cross_validated_fit_on_the_real_rover_is_refused_at_its_clamp(tmp_path):
+    """On the real slice the fit hits a clamp: exit 2 with the figures, no file; --force writes.
+
+    Fitted on 7 outages, judged on the other 7. A misalignment's variance
+    goes to its 1e-4 bound (the levelled start leaves the fit no misalignment
+    to see): the tuner refuses to write it.
+    """
     out = tmp_path / 'tuned.yaml'
+    argv = [str(ROVER), '--params', str(PARAMS), '--remap', 'imu:=/imu/data_raw',
+            '--outages', '10', '--every', '10', '--out', str(out)]
     buf, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
-        status = tune_main([str(ROVER), '--params', str(PARAMS), '--remap',
-                            'imu:=/imu/data_raw', '--outages', '10', '--every', '10',
-                            '--out', str(out)])
+        status = tune_main(argv)
+    assert status == 2, err.getvalue()
+    assert re.search(r'misalignment_(level|azimuth): variance x 0\.0001, at its clamp',
+                     err.getvalue()), err.getvalue()
+    assert 'not written (--force writes it)' in err.getvalue()
+    assert not out.exists()
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        status = tune_main(argv + ['--force'])
     assert status == 0, err.getvalue()
+    assert 'written anyway (--force)' in err.getvalue()
     text = buf.getvalue()
     assert 'fitted half: 7 outages' in text and 'held-out half: 7 outages of 10 s' in text
     tuned = load_params_file(out)
@@ -90,3 +106,28 @@ def test_nothing_tuned_writes_nothing_and_exits_1(tmp_path):
     assert f'nothing tuned: every fitted variance scale leaves the coefficients at the prior; ' \
            f'{out} not written' in buf.getvalue()
     assert not out.exists()
+
+
+def test_check_runs_the_tuned_file_on_the_check_bag(tmp_path):
+    """--check prints the tuned file's outages on the check bag, as navprop-outages does.
+
+    The check bag is the fitted slice itself here (the only real recording in
+    the tests): what is held to is that the check runs the tuned file, with
+    the reference start and spacing of the fit, and reports the same table.
+    """
+    out = tmp_path / 'tuned.yaml'
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        status = tune_main([str(ROVER), '--params', str(PARAMS), '--remap', 'imu:=/imu/data_raw',
+                            '--outages', '10', '--every', '10', '--check', str(ROVER),
+                            '--force', '--out', str(out)])
+    assert status == 0, err.getvalue()
+    check = buf.getvalue().split(f'check on {ROVER} (not fitted), tuned parameters:\n')[1]
+    rows = [line for line in check.splitlines() if line.startswith('reference ')]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        assert outages_main([str(ROVER), '--params', str(out), '--remap', 'imu:=/imu/data_raw',
+                             '--outage', '10', '--every', '10', '--start', 'reference',
+                             '--out', str(tmp_path / 'o')]) == 0
+    assert rows and rows == [line for line in buf.getvalue().splitlines()
+                             if line.startswith('reference ')]

@@ -21,26 +21,49 @@ counters (``<input>.<reason>`` for each rejection). Beyond the checks of
 - a negative speed or one above ``speed_max_mps``: ``speed_out_of_range``;
 - a heading outside [0, 2 pi) is wrapped (counted as ``heading_wrapped``);
 - a stamp behind the engine's clock (another topic ran ahead) is applied now
-  and counted as ``late``;
+  and counted as ``late``; but a fix behind the model time is applied at its
+  stamp from the :attr:`BudgetEngine.history`
+  (:mod:`navprop_ros.core.engine.history`) if at most ``fix_max_age_s`` old
+  (``fix.applied_at_stamp``), else refused (``fix.too_old``);
 - a stamp more than ``max_future_s`` ahead of the engine's clock is refused
   (``future_stamp``) and never propagated across;
+- a temperature outside ``temperature_range_c`` is refused (``out_of_range``);
 - a fix covariance below ``fix_min_sigma_m`` on some axis is raised to it
   (counted as ``fix.covariance_floored``).
+
+The time base is the IMU's (issue 24): once an IMU sample is accepted
+(:attr:`BudgetEngine.time_base`), an auxiliary input (heading, speed,
+temperature, fix) never moves the clock past it. One stamped more than
+``max_future_s`` ahead of or behind the IMU time is refused
+(``future_stamp``, ``stale_stamp``); one stamped ahead of the clock within
+that waits, at most :data:`AHEAD_QUEUE` of them, until an IMU sample reaches
+its stamp, and is taken there as if it had come in order (counted
+``queue.waited``). Before any IMU sample, auxiliary stamps set the clock (the
+evaluation tools align from a reference); the first IMU sample more than
+``max_dt_s`` from it moves the clock to the IMU's time, keeping the budget
+(``time_base.moved``). A reset keeps the IMU time base. IMU samples that
+leave the time base (more than ``max_dt_s`` behind it or ``max_future_s``
+ahead), :data:`NEW_BASE_SAMPLES` in a row, are a new time base (a new bag):
+the budget is kept and moved to it, and ``update_needed`` is held with
+:attr:`BudgetEngine.fault` until a fix, reset or realign
+(``time_base.discontinuity``). A single sample off the base is refused.
 
 A gap beyond ``max_dt_s`` (``time_jump``) is propagated in bounded work: a
 few large exact steps to the last publish tick inside it (one snapshot
 there), not one step per grid point. A covariance that turns non-finite is an
 internal error: counted (``internal.non_finite_covariance``), flagged
-``internal_error`` on the next snapshot, and the budget restarts from
-alignment at the start of the first grid step whose position covariance is
-not finite, with that step's kinematics.
+``internal_error`` on the next snapshot; the first grid step whose position
+covariance is not finite is undone (the last good budget is kept: it stops
+growing, it never drops) and ``update_needed`` is held raised, with
+:attr:`BudgetEngine.fault`, until a fix, reset or realign. A read-out that is
+not finite publishes the last good snapshot, update needed.
 
 The grid steps are propagated without reading the model (a lazy model only
 records them); the state is checked at the engine's next read or change of
 the model (a tick's snapshot, a fix, a reset, a realign, a parameter change,
 :attr:`BudgetEngine.model`). A non-finite state there sends the budget back
 to the model before the unchecked steps, which are redone one by one, each
-checked, so the restart is where a check after every step puts it (a NaN or
+checked, so the undone step is where a check after every step puts it (a NaN or
 an infinity stays in every later product: a finite state at the check means
 every step was finite). The check points are the data's, never the way the
 input was split into calls; :attr:`BudgetEngine.started`,
@@ -60,11 +83,12 @@ does not move it; a realign keeps the first fix, a clock reset forgets it.
 :class:`~navprop_ros.core.engine.results.FeedResult` of the alignment say which.
 """
 
+import bisect
 import copy
 import math
 from collections import Counter
 from dataclasses import replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,6 +101,7 @@ from navprop_ros.core.engine.forecast import forecast_horizons, time_to_threshol
 from navprop_ros.core.engine.grid import TimeGrid
 from navprop_ros.core.engine.handover import Handover
 from navprop_ros.core.engine.held_motion import held_kinematics
+from navprop_ros.core.engine.history import History, MAX_STEPS, RawImu
 from navprop_ros.core.engine.imu_hold import ImuHold
 from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, ImuLimits,
                                             imu_sample_problem, StampGuard)
@@ -88,13 +113,25 @@ from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linea
                                              ResultBuilder, Snapshot, Tally)
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 
-__all__ = ['BudgetEngine']
+__all__ = ['BudgetEngine', 'AHEAD_QUEUE', 'MAX_SHADOWS', 'NEW_BASE_SAMPLES']
 
 #: what a model step may raise (besides a non-finite result): an internal error
 _MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 
+#: most older models run beside the budget after parameter changes (until the next alignment)
+MAX_SHADOWS = 3
+
 #: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
 _Step = tuple[float, Kinematics, float]
+
+#: an auxiliary input stamped ahead of the IMU time base, waiting: (stamp, arrival, take it)
+_Waiting = tuple[float, int, Callable[[ResultBuilder], None]]
+
+#: at most this many auxiliary inputs wait for the IMU time to reach their stamps
+AHEAD_QUEUE = 64
+
+#: this many consecutive IMU samples off the time base, rising, make a new time base
+NEW_BASE_SAMPLES = 10
 
 
 def _declared_range_holds(name: str, value: float) -> bool:
@@ -127,6 +164,15 @@ class BudgetEngine(ImuBatchPath):
     ----------
     tally : Tally
         The counters, kept across :meth:`restart`.
+    history : History
+        The steps and updates since the alignment and the checkpoints of the
+        models (:mod:`navprop_ros.core.engine.history`): late fixes are
+        applied at their stamp from it, a model change re-propagates it.
+    shadows : list of ErrorModel
+        The models before changes of the error model (:meth:`carry_over`),
+        fed the same steps and updates until the next alignment; each tick
+        publishes the model (of these and :attr:`model`) with the largest
+        radius and the earliest time to update of all.
     """
 
     def __init__(self, config: EngineConfig) -> None:
@@ -168,6 +214,20 @@ class BudgetEngine(ImuBatchPath):
         self._align_next = False
         self._first_fix: Linearisation | None = None
         self._linearisation: Linearisation | None = None
+        #: auxiliary inputs stamped ahead of the IMU time base, by stamp (bounded)
+        self._ahead: list[_Waiting] = []
+        self._arrivals = 0
+        #: a waiting input is being taken: its stamp was checked when it came
+        self._replaying = False
+        #: IMU samples off the time base so far: (the last one's stamp, how many)
+        self._off_base: tuple[float, int] | None = None
+        #: the last snapshot read out from a finite model
+        self._last_good: Snapshot | None = None
+        #: the steps and updates since alignment, checkpoints for late fixes (history.py)
+        self.history = History(config.fix_max_age_s,
+                               checkpoint_s=max(1.0, config.fix_max_age_s / 100.0))
+        #: the models before parameter changes, run beside the model until the next alignment
+        self.shadows: list[ErrorModel] = []
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -194,6 +254,21 @@ class BudgetEngine(ImuBatchPath):
     def now(self) -> float:
         """Return the engine's clock: the newest accepted stamp, s."""
         return self._now
+
+    @property
+    def time_base(self) -> float:
+        """Return the newest accepted IMU stamp, s (-inf before the first): the time base."""
+        return self.guard.time_base
+
+    @property
+    def fault(self) -> str | None:
+        """Return why the alert is held raised until a fix, reset or realign (None: it is not)."""
+        return self.latch.fault
+
+    @property
+    def waiting(self) -> int:
+        """Return how many auxiliary inputs wait for the IMU time to reach their stamps."""
+        return len(self._ahead)
 
     @property
     def next_tick_s(self) -> float:
@@ -231,6 +306,15 @@ class BudgetEngine(ImuBatchPath):
         out.warn(source, reason, detail, count)
         return self.tally.add(out.build())
 
+    def hold_alert(self, cause: str) -> FeedResult:
+        """Hold ``update_needed`` raised until a fix, reset or realign; the budget is kept.
+
+        For an error outside the engine's own checks (the node's catch of an
+        exception): nothing is restarted, nothing lowered.
+        """
+        self.latch.hold(cause)
+        return self.tally.add(FeedResult(counts={'alert_held': 1}))
+
     def on_heading(self, stamp: float | None, heading_rad: float) -> FeedResult:
         """Accept a true heading (rad, clockwise from north); None stamps it now."""
         out = ResultBuilder()
@@ -265,11 +349,21 @@ class BudgetEngine(ImuBatchPath):
         return self.tally.add(out.build())
 
     def on_temperature(self, stamp: float | None, temperature_c: float) -> FeedResult:
-        """Accept a sensor temperature (degC)."""
+        """Accept a sensor temperature (degC) within ``temperature_range_c``."""
         out = ResultBuilder()
-        if self._begin('temperature', stamp, [temperature_c], out):
-            self._temperature = float(temperature_c)
+        self._take_temperature(stamp, temperature_c, out)
         return self.tally.add(out.build())
+
+    def _take_temperature(self, stamp: float | None, temperature_c: float,
+                          out: ResultBuilder) -> None:
+        low, high = self.config.temperature_range_c
+        if math.isfinite(temperature_c) and not low <= temperature_c <= high:
+            out.refuse('temperature', 'out_of_range',
+                       f'temperature {temperature_c:g} degC outside the plausible [{low:g}, '
+                       f'{high:g}] degC (temperature.plausible_c)')
+        elif self._begin('temperature', stamp, [temperature_c], out,
+                         lambda later: self._take_temperature(stamp, temperature_c, later)):
+            self._temperature = float(temperature_c)
 
     def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
                latitude_deg: float | None = None,
@@ -281,12 +375,21 @@ class BudgetEngine(ImuBatchPath):
         model is linearised (see the module).
         """
         out = ResultBuilder()
+        self._take_fix(stamp, cov_pos_m2, latitude_deg, altitude_m, out)
+        return self.tally.add(out.build())
+
+    def _take_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None,
+                  latitude_deg: float | None, altitude_m: float | None,
+                  out: ResultBuilder) -> None:
         config = self.config
         self.fix_prior = None
         cov = fix_covariance(cov_pos_m2, config.fix_default_sigma_m)
         if cov is None:
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
-        elif not self._begin('fix', stamp, cov.ravel().tolist(), out):
+        elif self._fix_too_old(stamp, out):
+            pass
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out, lambda later: self._take_fix(
+                stamp, cov_pos_m2, latitude_deg, altitude_m, later)):
             pass
         elif self._model is None:
             self._remember_fix_position(latitude_deg, altitude_m)
@@ -298,14 +401,89 @@ class BudgetEngine(ImuBatchPath):
                          f'fix covariance below fix.min_sigma_m = {config.fix_min_sigma_m:g} m '
                          'on some axis: raised to it')
                 cov = floored
+            if stamp < self.grid.model_time:
+                self._late_fix(stamp, cov, out)
+                return
             self._step_to(stamp)  # checks the steps before
             assert self._model is not None
             self.fix_prior = (stamp, self._model.position_covariance().copy())
             self._model.reset_position(cov, mode=self.config.fix_mode)
+            self._update_shadows(stamp, cov)
             self.grid.update_time = stamp
             self.latch.updated()
             self.hull.restart()
-        return self.tally.add(out.build())
+
+    # -- late fixes (history.py) ---------------------------------------------------
+    def _fix_too_old(self, stamp: float, out: ResultBuilder) -> bool:
+        """Refuse a fix behind the model time that the history cannot apply at its stamp."""
+        if self._model is None or not math.isfinite(stamp) or stamp >= self.grid.model_time \
+                or self.history.covers(stamp, self._now):
+            return False
+        if self.guard.time_base - stamp > self.config.max_future_s:
+            return False  # far from the IMU time: refused by the stamp rule (stale_stamp)
+        age = self._now - stamp
+        if age > self.config.fix_max_age_s:
+            why = f'older than fix.max_age_s = {self.config.fix_max_age_s:g} s'
+        else:
+            why = (f'before the history kept (from {self.history.oldest_s()!r}: the last '
+                   'alignment, time-base reset or internal error)')
+        out.refuse('fix', 'too_old',
+                   f'fix stamp {stamp!r} is {age:.6g} s behind the clock {self._now!r}, {why}: '
+                   'refused, never applied as if current')
+        return True
+
+    def _late_fix(self, stamp: float, cov: NDArray[np.float64], out: ResultBuilder) -> None:
+        """Apply a fix at its past ``stamp`` and re-propagate the history to the model time.
+
+        The last update replayed (this fix, or a later fix or reset) is the
+        last update: the elapsed bound restarts there and takes the replayed
+        ticks since; the alert may clear at the next tick only if no replayed
+        tick since that update was over the threshold (else it is raised).
+        """
+        self._check()
+        alert = self.config.alert
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                replayed = self.history.replay_fix(
+                    stamp, cov, self.config.fix_mode, alert.probability,
+                    ImuHold(self.config.mat_bi, self.config.heading_from_imu))
+            ok = all(_finite_state(m) for m in replayed.models)
+        except _MODEL_ERRORS:
+            ok = False
+        if not ok:
+            self.history.clear()
+            out.refuse('fix', 'replay_failed', f'fix at {stamp!r}: re-propagating the history '
+                       'gave no finite budget: refused, the budget kept')
+            return
+        self._model, self.shadows = replayed.models[0], replayed.models[1:]
+        out.count('fix.applied_at_stamp')
+        assert replayed.update_s is not None
+        self.grid.update_time = replayed.update_s
+        self.hull.restart()
+        hot = False
+        for cov_en, radius in replayed.ticks:
+            bound = self.hull.take(cov_en, radius)
+            hot = hot or (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m
+        if hot:
+            self.latch.raised = True
+        else:
+            self.latch.updated()
+
+    def _update_shadows(self, stamp: float, cov: NDArray[np.float64]) -> None:
+        """Apply a position update to the shadow models and record it in the history."""
+        for shadow in self.shadows:
+            shadow.reset_position(cov, mode=self.config.fix_mode)
+        self.history.update(stamp, cov)
+
+    def _raw(self) -> RawImu:
+        """Return the held raw IMU sample (for the history)."""
+        hold = self.hold
+        return hold.quaternion, hold.omega, hold.force
+
+    def _models(self) -> list[ErrorModel]:
+        """Return the model and the shadow models."""
+        assert self._model is not None
+        return [self._model, *self.shadows]
 
     def _remember_fix_position(self, latitude_deg: float | None,
                                altitude_m: float | None) -> None:
@@ -342,10 +520,11 @@ class BudgetEngine(ImuBatchPath):
         out = ResultBuilder()
         model = self.model
         if model is not None:
-            model.reset_position(np.eye(3) * self.config.fix_default_sigma_m ** 2,
-                                 mode=self.config.fix_mode)
+            cov = np.eye(3) * self.config.fix_default_sigma_m ** 2
+            model.reset_position(cov, mode=self.config.fix_mode)
+            self._update_shadows(self.grid.model_time, cov)
             self._updated_now()
-            self.guard = StampGuard()
+            self.guard = self.guard.forget()
             self._rebase = True
             out.count('reset')
         return self.tally.add(out.build())
@@ -353,17 +532,20 @@ class BudgetEngine(ImuBatchPath):
     def realign(self) -> FeedResult:
         """Restart from alignment at the next input: misalignment terms apply again.
 
-        Everything but the last heading, speed, temperature and IMU sample is
-        forgotten (the clock and the order checks too), so the budget
-        restarts at the stamp of the next good input, whatever the clock did.
+        Everything but the last heading, speed, temperature and IMU sample,
+        the IMU time base and the inputs waiting for it is forgotten (the
+        clock and the order checks too), so the budget restarts at the stamp
+        of the next good input, whatever the clock did.
         """
         out = ResultBuilder()
         if self.model is not None or self._heading is not None:  # counts an internal error
             kept = (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-                    self._first_fix)
+                    self._first_fix, self.guard, self._ahead, self._arrivals)
             self._clear()
             (self._heading, self._speed, self._speed_t, self._temperature, self.hold,
-             self._first_fix) = kept
+             self._first_fix, guard, self._ahead, self._arrivals) = kept
+            # the IMU time base stays, and the inputs that wait for it
+            self.guard = guard.forget()
             self._align_next = self._heading is not None
             out.count('realign')
         return self.tally.add(out.build())
@@ -421,21 +603,28 @@ class BudgetEngine(ImuBatchPath):
             :meth:`handover`; it is not used afterwards).
         same_model : bool
             The change did not touch the error model (alert, publishing,
-            timeouts, frame, input rules): the model itself is kept.
+            timeouts, frame, input rules, fixes): the model itself is kept.
 
         Returns
         -------
         str
             What happened to the budget, for the log. With a changed model,
-            a report model whose triad is unchanged gets the new coefficients
-            (exact: its state is per unit coefficient, so this is the
-            re-propagation from the last alignment or fix); any other model
-            restarts with the old position covariance as a position update,
-            so the budget never drops below the old one.
+            the old model (and those before it) keeps running beside the new
+            one, fed the same steps and fixes, until the next alignment; each
+            tick publishes the one with the largest radius and the earliest
+            time to update of all. The new model is the history since the
+            alignment re-propagated with the new parameters (the engine's
+            :attr:`history`), or, for a report model with only new
+            coefficients, the old one rescaled (exact from the last alignment
+            or fix); without either (:meth:`model_change_refusal` says so
+            beforehand) it starts from the old position covariance and the
+            message says the new model's own budget is not known.
         """
         state = old.handover()
         self.tally = state.tally
-        self.guard, self.hold = state.guard, state.hold
+        self.guard = state.guard
+        # the held sample through this engine's mounting (and heading source)
+        self.hold.store(state.hold.quaternion, state.hold.omega, state.hold.force)
         self._heading, self._speed = state.heading_rad, state.speed_mps
         self._speed_t = state.speed_stamp_s
         self._temperature, self._now = state.temperature_c, state.now_s
@@ -443,30 +632,100 @@ class BudgetEngine(ImuBatchPath):
         old_model = state.model
         if old_model is None:
             return 'not aligned yet'
-        self.grid.start(state.model_time_s)
+        self._take_grid(old.grid, state.model_time_s)
         self.grid.update_time = state.update_time_s
         self.latch.raised = state.alert_raised
         self.hull = state.hull
         self.hull.at_probability(self.config.alert.probability)
+        self.history = old.history
+        self.history.max_age_s = self.config.fix_max_age_s
+        self.history.checkpoint_s = max(1.0, self.config.fix_max_age_s / 100.0)
         if same_model:
             self._model, self._linearisation = old_model, state.linearisation
+            self.shadows = old.shadows
             return 'budget kept'
-        new_model = self._model = self._build_model(self._kinematics())
-        if self._take_coefficients(old_model):
-            return 're-propagated from the last alignment or fix with the new coefficients'
-        new_model.reset_position(old_model.position_covariance())
-        return ('new error model from now on, starting from the old position covariance '
-                '(the larger budget is kept: the history is not re-propagated)')
+        self.shadows = [old_model, *old.shadows]
+        runs = 'models run' if len(self.shadows) > 1 else 'model runs'
+        beside = (f'; the old {runs} beside it until the next alignment and the larger '
+                  'budget is published')
+        if self.history.reaches_alignment and self._replay_new():
+            return 're-propagated from the alignment with the new parameters' + beside
+        if self._take_coefficients(old_model, old.config):
+            return ('re-propagated from the last alignment or fix with the new coefficients'
+                    + beside)
+        self.history.clear()
+        self._model = self._build_model(self._kinematics())
+        self._model.reset_position(old_model.position_covariance())
+        return ('the history since the alignment is not held: new error model from now on, '
+                'starting from the old position covariance (its own budget since the '
+                'alignment is not known)' + beside)
 
-    def _take_coefficients(self, old_model: ErrorModel) -> bool:
-        """Give the old report model the new coefficients if only they changed."""
-        new = self._model
-        if isinstance(new, ReportModel) and isinstance(old_model, ReportModel) \
-                and np.array_equal(new.mat_bs, old_model.mat_bs):
-            old_model.set_coefficients(new.coefficients)
-            self._model = old_model
-            return True
-        return False
+    def _take_grid(self, grid: TimeGrid, model_time_s: float) -> None:
+        """Continue ``grid`` (same steps), else start the grid at ``model_time_s``."""
+        if grid.step_s == self.grid.step_s and grid.substeps == self.grid.substeps:
+            self.grid.t0, self.grid.index = grid.t0, grid.index
+            self.grid.model_time = grid.model_time
+        else:
+            self.grid.start(model_time_s)
+
+    def _replay_new(self) -> bool:
+        """Re-propagate the history since the alignment with the new model; False if it fails."""
+        alert = self.config.alert
+        hold = ImuHold(self.config.mat_bi, self.config.heading_from_imu)
+        try:
+            with np.errstate(over='ignore', invalid='ignore'):
+                replayed = self.history.replay_new(self._build_model, hold,
+                                                   self.config.fix_mode, alert.probability)
+            ok = _finite_state(replayed.models[0])
+        except _MODEL_ERRORS:
+            ok = False
+        if not ok:
+            return False
+        self._model = replayed.models[0]
+        for cov_en, radius in replayed.ticks:
+            bound = self.hull.take(cov_en, radius)
+            if (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m:
+                self.latch.raised = True
+        return True
+
+    def _take_coefficients(self, old_model: ErrorModel, old_config: EngineConfig) -> bool:
+        """Give a copy of the old report model the new coefficients if only they changed."""
+        new = self.config.make_model(self._kinematics())
+        if not (isinstance(new, ReportModel) and isinstance(old_model, ReportModel)
+                and np.array_equal(new.mat_bs, old_model.mat_bs)
+                and np.array_equal(self.config.mat_bi, old_config.mat_bi)):
+            return False
+        coefficients = new.coefficients
+
+        def rescaled(model: ErrorModel) -> ErrorModel:
+            copy_ = model.copy()
+            assert isinstance(copy_, ReportModel)
+            copy_.set_coefficients(coefficients)
+            return copy_
+        self._model = rescaled(old_model)
+        self._linearisation = None
+        self.history.add_model(rescaled)
+        return True
+
+    def model_change_refusal(self, coefficients_only: bool) -> str | None:
+        """Return why a change of the error model cannot be taken now (None: it can).
+
+        ``coefficients_only``: only report-model source coefficients change
+        (rescaled exactly without the history). Otherwise the history since
+        the alignment must be held (:attr:`History.reaches_alignment`), and
+        at most :data:`MAX_SHADOWS` older models may run beside.
+        """
+        if self._model is None:
+            return None
+        if len(self.shadows) >= MAX_SHADOWS:
+            return (f'{len(self.shadows)} changes of the error model since the alignment: the '
+                    'older models run beside the budget until the next alignment; call '
+                    '~/realign first')
+        if coefficients_only or self.history.reaches_alignment:
+            return None
+        return (f'the history since the alignment is longer than the {MAX_STEPS} steps kept: '
+                'the new model\'s budget from the alignment is not known; call ~/realign '
+                '(or change the model at the next alignment)')
 
     # -- what the input methods do -------------------------------------------------
     def _updated_now(self) -> None:
@@ -475,12 +734,21 @@ class BudgetEngine(ImuBatchPath):
         self.hull.restart()
 
     def _begin(self, source: str, stamp: float | None, values: Sequence[float],
-               out: ResultBuilder) -> bool:
-        """Check stamp and values, advance the clock; return True if accepted.
+               out: ResultBuilder, later: Callable[[ResultBuilder], None]) -> bool:
+        """Check stamp and values of an auxiliary input; return True to take it now.
 
         A ``stamp`` of None (an input without a header) is taken at the
-        engine's clock and skips the order check.
+        engine's clock and skips the order check. Once there is an IMU time
+        base, an auxiliary input never moves the clock past it: one stamped
+        ahead of the clock waits (:meth:`_wait`), and ``later(out)`` takes it
+        when an IMU sample reaches its stamp (this call then returns True
+        without checking again).
         """
+        if self._replaying:  # a waiting input whose time has come, checked when it came
+            self._replaying = False
+            assert stamp is not None
+            self._clock_to(source, stamp, out)
+            return True
         if not all(math.isfinite(v) for v in values):
             out.refuse(source, 'non_finite', f'{source} value is NaN or Inf')
             return False
@@ -491,25 +759,76 @@ class BudgetEngine(ImuBatchPath):
         if reason is not None:
             out.refuse(source, *reason)
             return False
+        if math.isfinite(self.guard.time_base) and stamp > max(self._now, self.guard.time_base):
+            return self._wait(source, stamp, out, later)
         out.accept(source)
         self._clock_to(source, stamp, out)
         return True
 
+    def _wait(self, source: str, stamp: float, out: ResultBuilder,
+              later: Callable[[ResultBuilder], None]) -> bool:
+        """Keep an input stamped ahead of the IMU time base until the IMU reaches it.
+
+        At most :data:`AHEAD_QUEUE` wait, the earliest: a later one is
+        refused (``queue_full``), an earlier one takes the place of the
+        latest (counted ``queue.evicted``). Returns False (not taken now).
+        """
+        ahead = self._ahead
+        if len(ahead) >= AHEAD_QUEUE:
+            if stamp >= ahead[-1][0]:
+                out.refuse(source, 'queue_full',
+                           f'{source} stamp {stamp!r} ahead of the IMU time '
+                           f'{self.guard.time_base!r}: {AHEAD_QUEUE} inputs wait already')
+                return False
+            ahead.pop()
+            out.count('queue.evicted')
+        out.accept(source)
+        out.count('queue.waited')
+        self._arrivals += 1
+        bisect.insort(ahead, (stamp, self._arrivals, later), key=lambda w: (w[0], w[1]))
+        return False
+
+    def _take_waiting(self, stamp: float, out: ResultBuilder) -> None:
+        """Take the waiting inputs stamped at or before ``stamp`` (an IMU sample's), in order."""
+        ahead = self._ahead
+        while ahead and ahead[0][0] <= stamp:
+            later = ahead.pop(0)[2]
+            self._replaying = True
+            later(out)
+            self._replaying = False
+
     def _stamp_problem(self, source: str, stamp: float) -> tuple[str, str] | None:
-        """Check a stamp: too far ahead, then the order rule (which remembers it)."""
-        if math.isfinite(stamp) and math.isfinite(self._now) \
-                and stamp - self._now > self.config.max_future_s:
+        """Check a stamp: too far from the clock or the IMU, then the order rule.
+
+        The order rule remembers an accepted stamp.
+        """
+        limit = self.config.max_future_s
+        if math.isfinite(stamp) and math.isfinite(self._now) and stamp - self._now > limit:
             return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - self._now:.6g} s '
                                     f'ahead of the clock {self._now!r} (max_future_s = '
-                                    f'{self.config.max_future_s:g} s)')
+                                    f'{limit:g} s)')
+        base = self.guard.time_base
+        if source != 'imu' and math.isfinite(base) and math.isfinite(stamp):
+            if stamp - base > limit:
+                return 'future_stamp', (f'{source} stamp {stamp!r} is {stamp - base:.6g} s '
+                                        f'ahead of the IMU time {base!r} (max_future_s = '
+                                        f'{limit:g} s)')
+            if base - stamp > limit:
+                return 'stale_stamp', (f'{source} stamp {stamp!r} is {base - stamp:.6g} s '
+                                       f'behind the IMU time {base!r} (max_future_s = '
+                                       f'{limit:g} s)')
         reason = self.guard.problem(source, stamp)
         if reason is not None:
             return reason, self.guard.describe(source, stamp)
         return None
 
     def _clock_to(self, source: str, stamp: float, out: ResultBuilder) -> None:
-        """Move the clock to an accepted stamp, or count it late."""
-        if self._rebase:
+        """Move the clock to an accepted stamp, or count it late.
+
+        After a reset, the first IMU sample (or any input before one) moves
+        the time base back if the clock ran ahead.
+        """
+        if self._rebase and (source == 'imu' or not math.isfinite(self.guard.time_base)):
             self._rebase_to(stamp)
         if self._align_next and self._heading is not None:
             self._align_next = False
@@ -528,6 +847,7 @@ class BudgetEngine(ImuBatchPath):
         shift = stamp - self.grid.model_time
         if shift >= 0:
             return
+        self.history.clear()  # its stamps are on the old time base
         grid = self.grid
         grid.t0 += shift
         grid.model_time = stamp
@@ -538,7 +858,8 @@ class BudgetEngine(ImuBatchPath):
 
     def _take_heading(self, stamp: float | None, heading_rad: float,
                       out: ResultBuilder) -> None:
-        if not self._begin('heading', stamp, [heading_rad], out):
+        if not self._begin('heading', stamp, [heading_rad], out,
+                           lambda later: self._take_heading(stamp, heading_rad, later)):
             return
         if not 0.0 <= heading_rad < 2.0 * math.pi:
             out.count('heading.heading_wrapped')
@@ -552,7 +873,8 @@ class BudgetEngine(ImuBatchPath):
         if math.isfinite(speed_mps) and not 0.0 <= speed_mps <= self.config.speed_max_mps:
             out.refuse('speed', 'speed_out_of_range',
                        f'speed {speed_mps:g} m/s outside [0, {self.config.speed_max_mps:g}]')
-        elif self._begin('speed', stamp, [speed_mps], out):
+        elif self._begin('speed', stamp, [speed_mps], out,
+                         lambda later: self._take_speed(stamp, speed_mps, later)):
             self._speed = float(speed_mps)
             self._speed_t = self._now if stamp is None else max(stamp, self._now)
 
@@ -563,17 +885,88 @@ class BudgetEngine(ImuBatchPath):
         if problem is None and not math.isfinite(stamp):
             problem = 'non_finite', 'IMU stamp is NaN or Inf'
         if problem is None:
+            self._first_imu_base(stamp, out)
             problem = self._stamp_problem('imu', stamp)
+            if problem is None:
+                self._off_base = None
+            elif self._new_time_base(stamp, out):
+                problem = None
         if problem is not None:
             out.refuse('imu', *problem)
             return
         out.accept('imu')
+        self._take_waiting(stamp, out)
         self._clock_to('imu', stamp, out)
         self.hold.store(quaternion, omega, force)
         if self.config.heading_from_imu and self.hold.quaternion is not None \
                 and self._model is None:
             self._refresh_imu()
             self._start(max(stamp, self._now), out)
+
+    def _first_imu_base(self, stamp: float, out: ResultBuilder) -> None:
+        """Make the first IMU sample the time base of a clock other inputs set before.
+
+        Without an IMU before (the evaluation tools align from a reference),
+        auxiliary stamps set the clock; the first IMU sample more than
+        ``max_dt_s`` from it moves the clock (and the budget, kept) to the
+        IMU's time (counted ``time_base.moved``), so that an auxiliary stamp
+        of 0 or of days ago never holds the IMU off.
+        """
+        if math.isfinite(self.guard.time_base) or not math.isfinite(self._now) \
+                or abs(stamp - self._now) <= self.config.max_dt_s:
+            return
+        self._shift_time_base(stamp)
+        self.guard = self.guard.forget()
+        out.count('time_base.moved')
+
+    def _new_time_base(self, stamp: float, out: ResultBuilder) -> bool:
+        """Judge whether an IMU sample the stamp checks refused starts a new time base.
+
+        A sample more than ``max_dt_s`` behind the IMU time base or more
+        than ``max_future_s`` ahead of the clock starts a run; after
+        :data:`NEW_BASE_SAMPLES` such samples, each within ``max_dt_s`` after
+        the one before, the last is the new time base: the budget is kept,
+        the clock moves to it, the other inputs' order checks restart, the
+        waiting inputs are dropped, and ``update_needed`` is held with ERROR
+        until a fix, reset or realign (counted ``time_base.discontinuity``).
+        Returns True if ``stamp`` became the time base (the sample is taken).
+        """
+        config, base = self.config, self.guard.time_base
+        off = base - stamp > config.max_dt_s or stamp - self._now > config.max_future_s
+        if not (off and math.isfinite(base) and math.isfinite(self._now)):
+            self._off_base = None
+            return False
+        run = self._off_base
+        count = 1
+        if run is not None and 0.0 < stamp - run[0] <= config.max_dt_s:
+            count = run[1] + 1
+        if count < NEW_BASE_SAMPLES:
+            self._off_base = (stamp, count)
+            return False
+        self._off_base = None
+        self._shift_time_base(stamp)
+        self.guard = StampGuard()
+        self.guard.accept('imu', stamp)
+        if self._ahead:
+            out.count('queue.dropped', len(self._ahead))
+            self._ahead = []
+        out.count('time_base.discontinuity')
+        self.latch.hold(f'IMU stamps jumped from {base!r} s to {stamp!r} s (a new bag or a '
+                        'restarted driver): the budget is kept on the new time base; '
+                        'update needed until a fix or ~/realign')
+        return True
+
+    def _shift_time_base(self, stamp: float) -> None:
+        """Move the clock, the grid and the held speed's stamp so that the clock is ``stamp``."""
+        self._check()  # the unchecked steps keep their model times (none after this)
+        shift = stamp - self._now
+        grid = self.grid
+        grid.t0 += shift
+        grid.model_time += shift
+        grid.update_time += shift
+        self._now = stamp
+        if self._speed_t is not None:
+            self._speed_t += shift
 
     # -- propagation ---------------------------------------------------------------
     def _refresh_imu(self) -> None:
@@ -629,6 +1022,8 @@ class BudgetEngine(ImuBatchPath):
         # speed that comes with the heading at that instant is not flagged as missing
         kin, _ = self._kinematics_of(self.hold, self._heading)
         self._model = self._build_model(kin)
+        self.shadows = []
+        self.history.start(stamp, kin, self._raw(), [self._model])
         out.count('aligned')
         out.aligned_at = self._linearisation
 
@@ -641,7 +1036,11 @@ class BudgetEngine(ImuBatchPath):
         dt = stamp - self.grid.model_time
         model = self.model
         if dt > 0 and model is not None:
-            model.propagate(dt, self._kinematics())
+            kin = self._kinematics()
+            model.propagate(dt, kin)
+            for shadow in self.shadows:
+                shadow.propagate(dt, kin)
+            self.history.step(self.grid.model_time, stamp, dt, kin, self._raw())
             self.grid.model_time = stamp
 
     def _advance(self, stamp: float, out: ResultBuilder) -> None:
@@ -661,9 +1060,11 @@ class BudgetEngine(ImuBatchPath):
             target, step, tick = grid.next_step()
             kin = self._kinematics()
             self._propagate(step, kin)
+            self._record(step, kin, target)
             grid.model_time = target
             if tick:
                 out.snapshots.append(self._snapshot(kin))
+                self.history.tick(target, self._models())
             elif grid.index % grid.substeps == grid.substeps - 1:
                 # the steps since the last tick are applied here, at once, so that the
                 # tick's own read-out (its latency in the node) applies one step only
@@ -692,9 +1093,11 @@ class BudgetEngine(ImuBatchPath):
                 end = expiry
             target = grid.point(end)
             self._propagate(target - grid.model_time, kin)
+            self._record(target - grid.model_time, kin, target)
             grid.index, grid.model_time = end, target
             kin = self._kinematics()
         out.snapshots.append(self._snapshot(kin))
+        self.history.tick(grid.model_time, self._models())
 
     def _speed_expiry_index(self) -> int:
         """Return the first grid index at which the held speed is no longer used."""
@@ -703,6 +1106,13 @@ class BudgetEngine(ImuBatchPath):
         grid = self.grid
         expiry = self._speed_t + self.config.speed_hold_s
         return int(math.floor((expiry - grid.t0) / grid.step_s)) + 1
+
+    def _record(self, step_s: float, kin: Kinematics, end_s: float) -> None:
+        """Give a grid step (model time to ``end_s``) to the shadow models and the history."""
+        with np.errstate(over='ignore', invalid='ignore'):
+            for shadow in self.shadows:
+                shadow.propagate(step_s, kin)
+        self.history.step(self.grid.model_time, end_s, step_s, kin, self._raw())
 
     def _propagate(self, step_s: float, kin: Kinematics) -> None:
         """Propagate the model by ``step_s`` without reading it; :meth:`_check` reads it.
@@ -750,6 +1160,7 @@ class BudgetEngine(ImuBatchPath):
         """
         model = self._model
         assert model is not None
+        good = model.copy()
         try:
             with np.errstate(over='ignore', invalid='ignore'):
                 model.propagate(step_s, kin)
@@ -758,14 +1169,22 @@ class BudgetEngine(ImuBatchPath):
         else:
             ok = _finite_state(model)
         if not ok:
+            self._model = good
             self._internal_error(kin, model_time)
 
     def _internal_error(self, kin: Kinematics, model_time: float) -> None:
-        """Restart the budget from alignment at ``model_time`` (s) after a non-finite state."""
-        self._model = self._build_model(kin)
-        self.grid.update_time = model_time
-        self.latch.updated()
-        self.hull.restart()
+        """Count a non-finite state at ``model_time`` (s); the last good budget is kept.
+
+        The caller has put back the model before the failing step (the
+        step is not applied: the budget does not shrink, it stops growing),
+        so ``update_needed`` is held raised, with ERROR, until a fix, reset
+        or realign; nothing restarts from alignment.
+        """
+        self.latch.hold(f'internal error at {model_time!r} s: the error-model covariance '
+                        'became non-finite; the last good budget is kept; update needed '
+                        'until a fix or ~/realign')
+        self.history.clear()
+        self.shadows = [shadow for shadow in self.shadows if _finite_state(shadow)]
         self._flags.add('internal_error')
         self.tally.add(FeedResult(counts={'internal.non_finite_covariance': 1}))
 
@@ -778,11 +1197,22 @@ class BudgetEngine(ImuBatchPath):
                 snapshot = self._read_out(kin)
             if math.isfinite(snapshot.radius_m) and math.isfinite(snapshot.bound_m) \
                     and not math.isnan(snapshot.time_to_update_s):
+                self._last_good = snapshot
                 return snapshot
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             pass
-        self._internal_error(kin, self.grid.model_time)
-        return self._read_out(kin)
+        grid, good = self.grid, self._last_good
+        self._internal_error(kin, grid.model_time)
+        if good is None:  # nothing published since alignment: restart it here
+            self._model = self._build_model(kin)
+            self._updated_now()
+            return self._read_out(kin)
+        # the last good budget, at this time, update needed
+        flags = tuple(sorted(self._flags | set(good.flags)))
+        self._flags = set()
+        return replace(good, stamp_s=grid.model_time,
+                       elapsed_s=grid.model_time - grid.update_time, update_needed=True,
+                       flags=flags)
 
     def _forecast_kinematics(self, model: ErrorModel, kin: Kinematics) -> Kinematics:
         """Return the kinematics the forecast holds: the unaccelerated motion, rounded.
@@ -831,16 +1261,34 @@ class BudgetEngine(ImuBatchPath):
             heading = heading if from_imu is None else from_imu
         return self._kinematics_of(hold, heading)[0]
 
-    def _read_out(self, kin: Kinematics) -> Snapshot:
-        model = self._model
-        assert model is not None
+    def _published(self) -> tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float]:
+        """Return the model with the largest radius (of the model and the shadows).
+
+        With its position and attitude covariances and its radius.
+        """
+        probability = self.config.alert.probability
+        best: tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float] | None = None
+        for model in self._models():
+            cov_pos, cov_att = model.covariances()
+            radius = horizontal_radius(cov_pos, probability)
+            if best is None or radius > best[3] or not math.isfinite(radius):
+                best = (model, cov_pos, cov_att, radius)
+        assert best is not None
+        return best
+
+    def _time_to_update(self, kin: Kinematics, quantity: float) -> float:
+        """Return the earliest forecast time to the threshold of the model and the shadows."""
         alert = self.config.alert
-        cov_pos, cov_att = model.covariances()
-        radius = horizontal_radius(cov_pos, alert.probability)
+        return min(time_to_threshold(model, self._forecast_kinematics(model, kin),
+                                     self._horizons, alert, quantity)
+                   for model in self._models())
+
+    def _read_out(self, kin: Kinematics) -> Snapshot:
+        alert = self.config.alert
+        model, cov_pos, cov_att, radius = self._published()
         bound = self.hull.take(cov_pos[:2, :2], radius)
         quantity = bound if alert.quantity == 'bound' else radius
-        ttu = time_to_threshold(model, self._forecast_kinematics(model, kin), self._horizons,
-                                alert, quantity)
+        ttu = self._time_to_update(kin, quantity)
         raised = self.latch.judge(quantity, ttu)
         variances = model.term_variances()
         # sqrt(max(0, v)) of each at once (NaN and -0 to 0, as max would)
