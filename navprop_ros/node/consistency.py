@@ -124,9 +124,13 @@ class NavigatorLink:
         if self.monitor.take_navigator(msg, now_s):
             self._judged()
 
-    def on_fix(self, msg: Any, now_s: float, engine: BudgetEngine) -> None:
-        """Take a fix the engine accepted (its prior is the engine's ``fix_prior``)."""
-        if self.monitor.take_fix(msg, now_s, engine.fix_prior):
+    def note_fix(self, msg: Any, now_s: float) -> None:
+        """Keep a fix the engine accepted until the engine applies it."""
+        self.monitor.note_fix(msg, now_s)
+
+    def take_priors(self, engine: BudgetEngine) -> None:
+        """Judge the fixes the engine applied since the last call, with their priors."""
+        if self.monitor.take_priors(engine.take_fix_priors()):
             self._judged()
 
     def _judged(self) -> None:

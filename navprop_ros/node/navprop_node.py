@@ -539,7 +539,8 @@ class NavpropNode(Node):
             self.last_receive_wall[role] = time.monotonic()
             self.position.take(role, msg)
             if role == 'fix':
-                self.navigator.on_fix(msg, now, self.engine)
+                self.navigator.note_fix(msg, now)
+        self.navigator.take_priors(self.engine)
         self._report(result, started)
 
     def feed_run(self, run: ImuRun) -> None:
@@ -591,6 +592,7 @@ class NavpropNode(Node):
                 self._internal_error(f'{type(exc).__name__}: {exc} (handling imu)')
                 return
             self._accepted(result, now, roles)
+            self.navigator.take_priors(self.engine)
             self._report(result, started)
             start = stop
         if self.last_snapshot is None and self.engine.next_tick_s - self.engine.now < _PREPARE_S:

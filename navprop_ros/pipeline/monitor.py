@@ -167,6 +167,8 @@ class ConsistencyMonitor:
         self.optimistic_runs = 0
         self.all_innovations: list[Innovation] | None = [] if keep_all else None
         self._pending: list[_Pending] = []
+        #: fixes the engine accepted, until their priors come (:meth:`take_priors`)
+        self._unpaired: list[tuple[Any, float]] = []
         self._origin: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     # -- inputs ------------------------------------------------------------------------
@@ -186,6 +188,47 @@ class ConsistencyMonitor:
         self.counts['navigator.accepted'] += 1
         self.track.add(sample)
         return self._resolve()
+
+    def note_fix(self, msg: Any, receive_s: float) -> None:
+        """Keep a fix the engine accepted until the engine applies it (:meth:`take_priors`)."""
+        self._unpaired.append((msg, receive_s))
+        del self._unpaired[:-MAX_PENDING]
+
+    def take_priors(self, priors: list[tuple[float, NDArray[np.float64]]]) -> int:
+        """Pair the engine's priors of the fixes it applied with the fixes noted.
+
+        Parameters
+        ----------
+        priors : list of (float, ndarray)
+            :meth:`~navprop_ros.core.engine.budget.BudgetEngine.take_fix_priors`:
+            each applied fix's stamp (s) and the position covariance (3, 3),
+            ENU, m^2, there before it.
+
+        Returns
+        -------
+        int
+            The innovations completed.
+        """
+        done = 0
+        for prior in priors:
+            noted = self._noted_at(prior[0])
+            if noted is not None:
+                done += self.take_fix(noted[0], noted[1], prior)
+        return done
+
+    def _noted_at(self, stamp: float) -> tuple[Any, float] | None:
+        """Return (and forget) the noted fix the engine applied at ``stamp``.
+
+        The fixes noted before it were applied without a budget (before
+        alignment): counted as ``consistency.no_budget`` and forgotten.
+        """
+        for i, (msg, receive_s) in enumerate(self._unpaired):
+            noted_s = fix_record(msg, receive_s, self.default_sigma_m).stamp_s
+            if abs(noted_s - stamp) <= 1e-6 or abs(receive_s - stamp) <= 1e-6:
+                self.counts['consistency.no_budget'] += i
+                del self._unpaired[:i + 1]
+                return msg, receive_s
+        return None
 
     def take_fix(self, msg: Any, receive_s: float,
                  prior: tuple[float, NDArray[np.float64]] | None) -> int:

@@ -321,6 +321,9 @@ class Replayer:
         self.read += inputs
         self.processed += fed.accepted
         self.rejected.update(fed.rejected)
+        priors = self.engine.take_fix_priors()  # a waiting fix is applied by a later feed
+        if priors and self.inputs.with_reference:
+            self.monitor.take_priors(priors)
 
     def _feed(self, role: str, msg: object, receive: float) -> FeedResult:
         try:
@@ -337,19 +340,18 @@ class Replayer:
         receive = t_ns * 1e-9
         out: list[Snapshot] = []
         for role in self.inputs.by_topic[topic]:
-            was_started = self.engine.started
             fed = self._feed(role, msg, receive)
-            self._account(fed, 1)
             if fed.accepted and role == 'fix':
-                self._on_fix(msg, receive, was_started)
+                self._on_fix(msg, receive)
+            self._account(fed, 1)
             out += fed.snapshots
         return out
 
-    def _on_fix(self, msg: object, receive: float, was_started: bool) -> None:
-        """Record an accepted fix; with a reference, give it to the monitor with its prior."""
+    def _on_fix(self, msg: object, receive: float) -> None:
+        """Record an accepted fix; with a reference, the monitor waits for its prior."""
         self.fix_times.append(receive)
-        if was_started and self.inputs.with_reference:
-            self.monitor.take_fix(msg, receive, self.engine.fix_prior)
+        if self.inputs.with_reference:
+            self.monitor.note_fix(msg, receive)
 
     def _interleave(self, topic: str, msg: object) -> None:
         for role in self.inputs.by_topic[topic]:

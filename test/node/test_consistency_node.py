@@ -54,9 +54,13 @@ def test_inflated_node_publishes_the_scaled_budget(make_harness):
         feed.run_until(30.0 * k)
         plain.wait_for(lambda: plain.node.received['speed'] >= feed.sent, what='catch-up')
         feed.fix(sigma_m=1.0)
-        plain.wait_for(lambda: plain.node.engine.counters['fix.accepted'] >= k, what='fix')
+        fix_t = feed.t
+        feed.run_until(fix_t + 0.5)  # a fix ahead of the IMU taken waits for the next sample
+        for node in nodes:
+            inflating.wait_for(lambda: node.engine.fix_prior is not None
+                               and node.engine.fix_prior[0] == fix_t, what='fix applied')
         stamp, cov = inflating.node.engine.fix_prior
-        assert stamp == feed.t and plain.node.engine.fix_prior[0] == stamp
+        assert stamp == fix_t and plain.node.engine.fix_prior[0] == stamp
         np.testing.assert_allclose(plain.node.engine.fix_prior[1], cov, rtol=1e-12)
         predicted = cov[:2, :2] + np.eye(2)
         error = np.linalg.cholesky(predicted) @ np.full(2, math.sqrt(NEES / 2.0))

@@ -115,6 +115,9 @@ from navprop_ros.core.frames.rotations import mat_lb_from_heading
 
 __all__ = ['BudgetEngine', 'AHEAD_QUEUE', 'MAX_SHADOWS', 'NEW_BASE_SAMPLES']
 
+#: the fix priors kept for :meth:`BudgetEngine.take_fix_priors` (the monitor drains them)
+_MAX_FIX_PRIORS = 64
+
 #: what a model step may raise (besides a non-finite result): an internal error
 _MODEL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 
@@ -188,6 +191,8 @@ class BudgetEngine(ImuBatchPath):
         #: stamp before the fix was applied (the consistency monitor's prediction); None
         #: when that fix found no budget (before alignment)
         self.fix_prior: tuple[float, NDArray[np.float64]] | None = None
+        #: the (stamp, prior) of every fix applied since :meth:`take_fix_priors`
+        self.fix_priors: list[tuple[float, NDArray[np.float64]]] = []
         self._clear()
 
     def _clear(self) -> None:
@@ -407,6 +412,8 @@ class BudgetEngine(ImuBatchPath):
             self._step_to(stamp)  # checks the steps before
             assert self._model is not None
             self.fix_prior = (stamp, self._model.position_covariance().copy())
+            self.fix_priors.append(self.fix_prior)
+            del self.fix_priors[:-_MAX_FIX_PRIORS]
             self._model.reset_position(cov, mode=self.config.fix_mode)
             self._update_shadows(stamp, cov)
             self.grid.update_time = stamp
@@ -484,6 +491,16 @@ class BudgetEngine(ImuBatchPath):
         """Return the model and the shadow models."""
         assert self._model is not None
         return [self._model, *self.shadows]
+
+    def take_fix_priors(self) -> list[tuple[float, NDArray[np.float64]]]:
+        """Return and forget the (stamp, prior) of the fixes applied since the last call.
+
+        A fix stamped ahead of the IMU time waits and is applied by a later
+        IMU sample, so its prior comes with that feed, not with the fix's
+        own; :attr:`fix_prior` is only the last. At most the last 64 are kept.
+        """
+        taken, self.fix_priors = self.fix_priors, []
+        return taken
 
     def _remember_fix_position(self, latitude_deg: float | None,
                                altitude_m: float | None) -> None:
