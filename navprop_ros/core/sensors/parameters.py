@@ -32,6 +32,16 @@ __all__ = ['Declaration', 'DECLARATIONS', 'declaration', 'default_of', 'si_facto
 
 #: the parameter types, as ROS knows them
 KINDS = ('bool', 'int', 'float', 'str', 'floats')
+#: the longest value a message repeats whole (a refused value may be a megabyte)
+_SHOWN_CHARS = 80
+
+
+def _shown(value: Any) -> str:
+    """Return ``repr(value)``, cut to :data:`_SHOWN_CHARS` with its length said."""
+    text = repr(value)
+    if len(text) <= _SHOWN_CHARS:
+        return text
+    return f'{text[:_SHOWN_CHARS - 20]}... ({len(text)} characters)'
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,7 +116,7 @@ class Declaration:
         """
         if self.kind == 'bool':
             if not isinstance(value, bool):
-                raise ConfigError(f'{self.name}: expected true or false, got {value!r}')
+                raise ConfigError(f'{self.name}: expected true or false, got {_shown(value)}')
             return value
         if self.kind == 'str':
             return self._check_str(value)
@@ -115,21 +125,22 @@ class Declaration:
         number = self._number(value)
         if self.kind == 'int':
             if number != int(number):
-                raise ConfigError(f'{self.name}: expected an integer, got {value!r}')
+                raise ConfigError(f'{self.name}: expected an integer, got {_shown(value)}')
             return int(number)
         return number
 
     def _check_str(self, value: Any) -> str:
         if not isinstance(value, str):
-            raise ConfigError(f'{self.name}: expected a string, got {value!r}')
+            raise ConfigError(f'{self.name}: expected a string, got {_shown(value)}')
         if self.choices and value not in self.choices:
-            raise ConfigError(f'{self.name}: {value!r} is not one of {", ".join(self.choices)}')
+            raise ConfigError(f'{self.name}: {_shown(value)} is not one of '
+                              f'{", ".join(self.choices)}')
         return value
 
     def _check_list(self, value: Any) -> list[float]:
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
             raise ConfigError(f'{self.name}: expected a list of {self.length} numbers, '
-                              f'got {value!r}')
+                              f'got {_shown(value)}')
         if self.length is not None and len(value) != self.length:
             raise ConfigError(f'{self.name}: expected {self.length} numbers, got {len(value)}')
         return [self._number(v, index=i) for i, v in enumerate(value)]
@@ -137,7 +148,7 @@ class Declaration:
     def _number(self, value: Any, index: int | None = None) -> float:
         where = self.name if index is None else f'{self.name}[{index}]'
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f'{where}: expected a number, got {value!r}')
+            raise ConfigError(f'{where}: expected a number, got {_shown(value)}')
         number = float(value)
         if not math.isfinite(number):
             raise ConfigError(f'{where}: {number} is not finite')
@@ -272,6 +283,11 @@ _ALERT = (
                 description="what the navigator does with a fix: 'reset' overwrites its "
                             "position (velocity, tilt and biases carry on); 'filter' is a "
                             "loosely coupled Kalman navigator (model: full only)"),
+    Declaration(name='fix.max_age_s', kind='float', default=30.0, unit='s', low=0.0,
+                high=600.0, description='a fix stamped up to this far behind the budget '
+                                        'clock is applied at its stamp and the budget '
+                                        're-propagated; an older one is refused '
+                                        '(fix.too_old); 0 refuses every late fix'),
     Declaration(name='fix.min_sigma_m', kind='float', default=0.1, unit='m', low=1e-4,
                 high=1e3, description='smallest 1-sigma per axis of a fix covariance; a '
                                       'smaller one is raised to it (counted)'),
@@ -282,6 +298,10 @@ _ALERT = (
                 low=1.0, high=1e300,
                 description='largest plausible IMU specific force component; beyond it a '
                             'sample is refused (imu.out_of_range)'),
+    Declaration(name='temperature.plausible_c', kind='floats', length=2,
+                default=[-100.0, 200.0], unit='degC', low=-1e4, high=1e4,
+                description='[lowest, highest] plausible sensor temperature; beyond it a '
+                            'Temperature is refused (temperature.out_of_range)'),
 )
 
 _NODE = (
@@ -289,14 +309,17 @@ _NODE = (
                 high=3600.0, description='IMU silent this long: diagnostic ERROR and '
                                          'update_needed'),
     Declaration(name='heading_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
-                high=3600.0, description='heading silent this long: diagnostic WARN'),
+                high=3600.0, description='heading silent this long: diagnostic WARN; no budget '
+                                         'this long after the start for a known cause (an IMU '
+                                         'without orientation): ERROR'),
     Declaration(name='speed_timeout_s', kind='float', default=2.0, unit='s', low=0.001,
                 high=3600.0, description='speed silent this long: diagnostic WARN'),
     Declaration(name='max_dt_s', kind='float', default=1.0, unit='s', low=0.001, high=86400.0,
                 description='input gap that is flagged as a time jump'),
     Declaration(name='max_future_s', kind='float', default=86400.0, unit='s', low=0.001,
-                high=1e7, description='a stamp this far ahead of the budget clock is '
-                                      'refused (future_stamp); a clock jump beyond it restarts'),
+                high=1e7, description='a stamp this far ahead of the budget clock is refused '
+                                      '(future_stamp), an auxiliary one this far behind the '
+                                      'IMU time too (stale_stamp)'),
     Declaration(name='publish_rate_hz', kind='float', default=1.0, unit='Hz', low=0.01,
                 high=100.0, description='budget outputs per second of input time'),
     Declaration(name='propagation_substeps', kind='int', default=10, low=1, high=1000,
@@ -310,13 +333,31 @@ _NODE = (
                 description='frame_id of ~/covariance (ENU)'),
 )
 
+#: the consistency monitor (set at start only: its window holds the evidence)
+_MONITOR = (
+    Declaration(name='navigator.type', kind='str', default='auto',
+                choices=('auto', 'navsatfix', 'odometry', 'pose'),
+                description="message type of the navigator input: 'auto' (the topic's, "
+                            "from the ROS graph), 'navsatfix', 'odometry' or 'pose'"),
+    Declaration(name='navigator.tolerance_s', kind='float', default=0.5, unit='s',
+                low=0.001, high=60.0,
+                description='navigator messages this close before and after a fix give its '
+                            'position there; else the fix is not compared'),
+    Declaration(name='consistency.window', kind='int', default=20, low=2, high=1000,
+                description='fixes in the consistency window (mean NEES against chi-square, '
+                            '2N dof)'),
+    Declaration(name='consistency.inflate', kind='bool', default=False,
+                description='multiply the published radius, bound and covariance by '
+                            'max(1, consistency.scale)'),
+)
+
 #: every parameter, in the order of the README table and the node's declarations
 DECLARATIONS: tuple[Declaration, ...] = (
     (Declaration(name='model', kind='str', default='full', choices=('report', 'full'),
                  description="error model: 'full' (the error-state model: WGS-84, earth "
                              "rate, Coriolis, transport rate) or 'report' (the report's "
                              "Table 1 as printed)"),)
-    + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE)
+    + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE + _MONITOR)
 
 _BY_NAME = {d.name: d for d in DECLARATIONS}
 
