@@ -1,0 +1,164 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The invariant of issue 24, over random sequences: nothing makes the budget smaller.
+
+Independent truth: a reference engine with the original parameters, fed only
+the valid inputs, each at its time (a late fix on time). The engine under
+test gets the same inputs and, at random, hostile ones (stamp 0, days old,
+ahead of the IMU, NaN, implausible temperatures, fixes older than
+``fix.max_age_s``), late fixes (within ``fix.max_age_s``, arriving up to
+20 s after their stamp; a fix is judged once it has arrived: before, neither
+it nor a real navigator has it, and a reset fix coarser than the budget
+raises it) and changes of its error model (tiny or large, up or
+down, full and report), as the node applies them. At every tick both
+publish, the radius under test is at least the reference's and
+``update_needed`` is true whenever the reference's is.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from navprop_ros.core.engine.budget import BudgetEngine
+from navprop_ros.core.sensors.units import DEG, KNOT
+from navprop_ros.pipeline.params import engine_config, validate
+
+pytestmark = pytest.mark.colcon
+T0 = 1.7e9  # an epoch: stamp 0 and days-old stamps are far from it
+END_S = 180.0
+RTOL = 1e-9
+BASE = {'fix.max_age_s': 30.0, 'temperature.plausible_c': [-40.0, 85.0],
+        'sources.gyro_bias_temp_coeff_dph_per_degc': [0.01, 0.01, 0.01],
+        'alert.threshold_m': 150.0}
+CHANGES = (
+    {'imu.mounting_rpy_deg': [0.0, 0.0, 1e-6]},
+    {'sources.gyro_bias_dph': [0.1, 0.1, 0.1]},
+    {'sources.gyro_bias_dph': [0.001, 0.001, 0.001]},
+    {'sources.accel_bias_ug': [5.0, 5.0, 5.0]},
+    {'model': 'report'},
+)
+
+
+def _engine(params):
+    return BudgetEngine(engine_config(validate(params)))
+
+
+def _valid(engine, t):
+    """Heading, speed and IMU at ``t`` s after T0 (a turn at 120 s); return the snapshots."""
+    heading = 50.0 if t < 120.0 else 140.0
+    yaw = math.radians(90.0 - heading) / 2.0
+    stamp = T0 + t
+    snaps = list(engine.on_heading(stamp, heading * DEG).snapshots)
+    snaps += engine.on_speed(stamp, 20.0 * KNOT).snapshots
+    snaps += engine.on_imu(stamp, quaternion=(0.0, 0.0, math.sin(yaw), math.cos(yaw)),
+                           omega=(0.0, 0.0, 1e-4), force=(0.1, -0.05, 9.80665)).snapshots
+    snaps += engine.on_temperature(stamp, 25.0).snapshots
+    return snaps
+
+
+def _hostile(engine, kind, t):
+    """One input that must change nothing (refused, or waiting and harmless)."""
+    stamp = T0 + t
+    bad = {
+        'stamp_zero_temperature': lambda: engine.on_temperature(0.0, 25.0),
+        'days_old_fix': lambda: engine.on_fix(stamp - 3 * 86400.0, np.eye(3)),
+        'too_old_fix': lambda: engine.on_fix(stamp - 100.0, np.eye(3)),
+        'hot_temperature': lambda: engine.on_temperature(stamp, 1e6),
+        'overflow_temperature': lambda: engine.on_temperature(stamp, 1e200),
+        'nan_heading': lambda: engine.on_heading(stamp, math.nan),
+        'nan_fix': lambda: engine.on_fix(stamp, np.full((3, 3), math.nan)),
+        'imu_stamp_zero': lambda: engine.on_imu(0.0, quaternion=(0.0, 0.0, 0.0, 1.0),
+                                                omega=(0.0, 0.0, 0.0),
+                                                force=(0.0, 0.0, 9.80665)),
+        'speed_far_ahead': lambda: engine.on_speed(stamp + 2e5, 1.0),
+    }
+    return bad[kind]().snapshots
+
+
+_EVENT = st.one_of(
+    st.tuples(st.just('hostile'), st.integers(5, int(END_S) - 1),
+              st.sampled_from(['stamp_zero_temperature', 'days_old_fix', 'too_old_fix',
+                               'hot_temperature', 'overflow_temperature', 'nan_heading',
+                               'nan_fix', 'imu_stamp_zero', 'speed_far_ahead'])),
+    st.tuples(st.just('late_fix'), st.integers(5, int(END_S) - 25), st.integers(0, 20)),
+    st.tuples(st.just('change'), st.integers(5, int(END_S) - 1),
+              st.integers(0, len(CHANGES) - 1)),
+)
+
+
+def _by_stamp(snaps):
+    return {s.stamp_s: s for s in snaps}
+
+
+def _run(events):
+    """Run the reference and the engine under test; return their snapshots by stamp."""
+    ref, engine = _engine(BASE), _engine(BASE)
+    params = dict(BASE)
+    ref_snaps, snaps = [], []
+    late = {}  # arrival second -> fix stamps (s after T0)
+    for kind, k, what in events:
+        if kind == 'late_fix':
+            late.setdefault(k + what, []).append(float(k))
+    on_time = sorted(k for kind, k, _ in events if kind == 'late_fix')
+    for k in range(int(END_S) + 1):
+        t = float(k)
+        ref_snaps += _valid(ref, t)
+        snaps += _valid(engine, t)
+        for stamp in [s for s in on_time if s == t]:
+            ref_snaps += ref.on_fix(T0 + stamp, np.eye(3) * 4.0).snapshots
+        for stamp in late.get(k, []):
+            snaps += engine.on_fix(T0 + stamp, np.eye(3) * 4.0).snapshots
+        for kind, when, what in events:
+            if when != k:
+                continue
+            if kind == 'hostile':
+                snaps += _hostile(engine, what, t)
+            elif kind == 'change':
+                engine, params = _change(engine, params, CHANGES[what])
+    pending = [(T0 + k, T0 + k + what) for kind, k, what in events if kind == 'late_fix']
+    return _by_stamp(ref_snaps), _by_stamp(snaps), pending
+
+
+def _change(engine, params, change):
+    """Apply a change of the error model as the node does (refused when it must be)."""
+    new_params = {**params, **change}
+    coefficients_only = all(n.startswith('sources.') for n in change) \
+        and new_params.get('model', 'full') == params.get('model', 'full') == 'report'
+    if engine.model_change_refusal(coefficients_only) is not None:
+        return engine, params
+    new = _engine(new_params)
+    new.carry_over(engine, same_model=False)
+    return new, new_params
+
+
+@settings(max_examples=20, deadline=None)
+@given(events=st.lists(_EVENT, max_size=8))
+def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
+    """At every common tick: radius >= the reference's, update_needed when the reference's."""
+    ref, under_test, pending = _run(events)
+    common = sorted(set(ref) & set(under_test))
+    assert len(common) >= 0.9 * len(ref)  # the outputs keep their rate
+    for stamp in common:
+        if any(fix_s <= stamp <= arrival_s for fix_s, arrival_s in pending):
+            continue  # the late fix has not arrived yet (fed after this tick's inputs)
+        mine, theirs = under_test[stamp], ref[stamp]
+        assert mine.radius_m >= theirs.radius_m * (1.0 - RTOL), (stamp - T0, events)
+        assert mine.update_needed or not theirs.update_needed, (stamp - T0, events)
+
+
+def test_the_invariant_fails_when_a_late_fix_is_applied_as_if_current():
+    """The check can fail: a 20-s-old fix applied as a current one shrinks the budget."""
+    ref, engine = _engine(BASE), _engine(BASE)
+    ref_snaps, snaps = [], []
+    for k in range(121):
+        ref_snaps += _valid(ref, float(k))
+        snaps += _valid(engine, float(k))
+        if k == 60:
+            ref_snaps += ref.on_fix(T0 + 60.0, np.eye(3) * 4.0).snapshots
+        if k == 80:  # what the engine did before issue 24: the fix's stamp taken as now
+            snaps += engine.on_fix(T0 + 80.0, np.eye(3) * 4.0).snapshots
+    ref_by, by = _by_stamp(ref_snaps), _by_stamp(snaps)
+    assert any(by[s].radius_m < ref_by[s].radius_m * (1.0 - RTOL)
+               for s in set(by) & set(ref_by) if s > T0 + 80.0)
