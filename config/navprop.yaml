@@ -23,6 +23,24 @@ navprop:
       accel_bias_random_walk_ug_per_sqrt_h: [0.0, 0.0, 0.0]
       accel_bias_temp_coeff_ug_per_degc: [0.0, 0.0, 0.0]
       gyro_bias_temp_coeff_dph_per_degc: [0.0, 0.0, 0.0]
+      # <name>_max: the upper end of an interval (the value above is its lower end);
+      # 0 on every axis: a point. The budget overbounds the box (docs/physics.md).
+      misalignment_arcsec_max: [0.0, 0.0, 0.0]
+      initial_velocity_mps_max: [0.0, 0.0, 0.0]
+      accel_bias_ug_max: [0.0, 0.0, 0.0]
+      accel_scale_factor_ppm_max: [0.0, 0.0, 0.0]
+      gyro_bias_dph_max: [0.0, 0.0, 0.0]
+      gyro_scale_factor_ppm_max: [0.0, 0.0, 0.0]
+      angle_random_walk_deg_per_sqrt_h_max: [0.0, 0.0, 0.0]
+      velocity_random_walk_mps_per_sqrt_h_max: [0.0, 0.0, 0.0]
+      gyro_bias_instability_dph_max: [0.0, 0.0, 0.0]
+      gyro_bias_correlation_time_s_max: [0.0, 0.0, 0.0]
+      accel_bias_instability_ug_max: [0.0, 0.0, 0.0]
+      accel_bias_correlation_time_s_max: [0.0, 0.0, 0.0]
+      rate_random_walk_dph_per_sqrt_h_max: [0.0, 0.0, 0.0]
+      accel_bias_random_walk_ug_per_sqrt_h_max: [0.0, 0.0, 0.0]
+      accel_bias_temp_coeff_ug_per_degc_max: [0.0, 0.0, 0.0]
+      gyro_bias_temp_coeff_dph_per_degc_max: [0.0, 0.0, 0.0]
     temperature:
       calibration_c: 20.0
       plausible_c: [-100.0, 200.0]

@@ -266,9 +266,10 @@ class NavpropNode(Node):
             f"model {self.values['model']}, heading from {self.values['heading.source']}, "
             f"speed from {self.values['speed.source']}, alert at "
             f"{self.values['alert.threshold_m']:g} m ({self.values['alert.probability']:g})")
-        unbudgeted = params_mod.unbudgeted_text(self.values)
-        if unbudgeted:
-            self.log.info(unbudgeted)
+        for note in (params_mod.unbudgeted_text(self.values),
+                     params_mod.interval_text(self.values)):
+            if note:
+                self.log.info(note)
 
     # -- parameters ------------------------------------------------------------------
     def _declare_parameters(self, access: RclpyAccess) -> dict[str, Any]:

@@ -21,6 +21,8 @@ from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
+from navprop_ros.core.sensors.intervals import (check_intervals, interval_sources,
+                                                overbounding_values)
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
 from navprop_ros.pipeline.rcl_yaml import (bounded_events, matches_node, MAX_BYTES,
@@ -35,7 +37,8 @@ __all__ = ['Declaration', 'SCHEMA', 'defaults', 'validate', 'engine_config', 'lo
            'node_fqn',
            'read_params_file',
            'mounting_matrix', 'NODE_NAME', 'read_yaml_mapping', 'full_model_config',
-           'IGNORED', 'alert_config', 'unbudgeted_sources', 'unbudgeted_text']
+           'IGNORED', 'alert_config', 'unbudgeted_sources', 'unbudgeted_text',
+           'interval_text']
 
 NODE_NAME = 'navprop'
 #: the node's parameters (declared in :mod:`navprop_ros.core.sensors.parameters`)
@@ -84,6 +87,7 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
         raise ConfigError("fix.mode: filter needs model: full; the report model only models a "
                           "navigator that resets its position (fix.mode: reset)")
     _check_frame_id(out['frame_id'])
+    check_intervals(out)
     if out['alert.warn_before_s'] > out['alert.lookahead_s']:
         raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
                           f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
@@ -107,7 +111,7 @@ def _check_frame_id(frame_id: str) -> None:
 
 #: the error sources (1-sigma ``sources.*`` parameters), in declaration order
 _ERROR_SOURCES = tuple(spec.name for spec in SCHEMA if spec.name.startswith('sources.')
-                       and spec.sigma)
+                       and spec.sigma and not spec.upper_end_of)
 #: the error sources the report model holds (the others are the full model's)
 _REPORT_SOURCES = frozenset({'sources.misalignment_arcsec', 'sources.initial_velocity_mps',
                              'sources.accel_bias_ug', 'sources.accel_scale_factor_ppm',
@@ -121,7 +125,9 @@ def unbudgeted_sources(values: dict[str, Any]) -> tuple[tuple[str, ...], tuple[s
     (``model: report`` holds only the report's sources and the initial
     velocity error).
     """
-    zero = tuple(name for name in _ERROR_SOURCES if not any(values[name]))
+    intervals = interval_sources(values)
+    zero = tuple(name for name in _ERROR_SOURCES if not any(values[name])
+                 and name not in intervals)
     report = values['model'] == 'report'
     unmodelled = tuple(name for name in _ERROR_SOURCES if report and name not in zero
                        and name not in _REPORT_SOURCES)
@@ -140,6 +146,18 @@ def unbudgeted_text(values: dict[str, Any]) -> str:
     if unmodelled:
         parts.append(f'{", ".join(unmodelled)} (model report does not hold them)')
     return 'not in the budget: ' + '; '.join(parts) if parts else ''
+
+
+def interval_text(values: dict[str, Any]) -> str:
+    """Return the line the node and the replay log at start: the sources given as intervals.
+
+    Empty when every source is a point.
+    """
+    names = interval_sources(values)
+    if not names:
+        return ''
+    return ('intervals, overbounded over the box (docs/physics.md): '
+            + ', '.join(n.removeprefix('sources.') for n in names))
 
 
 def mounting_matrix(values: dict[str, Any]) -> np.ndarray:
@@ -161,13 +179,14 @@ _FULL_MODEL_FIELDS = {
 def full_model_config(values: dict[str, Any]) -> 'FullModelConfig':
     """Return the :class:`~navprop_ros.core.models.full_model.FullModelConfig` of the parameters.
 
-    Every ``sources.*`` parameter is the field of the same name; the others
-    are mapped by ``_FULL_MODEL_FIELDS``.
+    Every ``sources.*`` parameter is the field of the same name, at the point
+    that overbounds its interval; the others are mapped by ``_FULL_MODEL_FIELDS``.
     """
     from navprop_ros.core.models.full_model import FullModelConfig
+    values = overbounding_values(values)
     kwargs: dict[str, Any] = {field: values[name] for field, name in _FULL_MODEL_FIELDS.items()}
     for spec in SCHEMA:
-        if spec.name.startswith('sources.'):
+        if spec.name.startswith('sources.') and not spec.upper_end_of:
             kwargs[spec.name.removeprefix('sources.')] = tuple(values[spec.name])
     return FullModelConfig(**kwargs)
 
@@ -184,8 +203,11 @@ def engine_config(values: dict[str, Any], *,
 
     ``model: full`` builds :class:`~navprop_ros.core.models.full_model.FullModel`,
     linearised where the engine says (``position.*`` or the first fix),
-    unless a ``model_factory`` is given.
+    unless a ``model_factory`` is given. Sources given as intervals are
+    replaced by the point that overbounds them
+    (:func:`~navprop_ros.core.sensors.intervals.overbounding_values`).
     """
+    values = overbounding_values(values)
     mat_bs = np.array(values['triad.matrix'], dtype=float).reshape(3, 3).T
     if model_factory is None and values['model'] == 'full':
         from navprop_ros.core.models.full_model import FullModel

@@ -24,7 +24,7 @@ from navprop_ros.bags.errors import NoBudgetError
 from navprop_ros.bags.output_dirs import remove_bag_dir, write_output
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
-from navprop_ros.pipeline.params import unbudgeted_text
+from navprop_ros.pipeline.params import interval_text, unbudgeted_text
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
 from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
 from navprop_ros.replay.outputs import (BudgetSeries, OutputBag, plot_budget, PlotSettings,
@@ -99,9 +99,9 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         outputs = _output_bag(out_dir, params, position) if write_outputs else None
         if outputs is not None:
             replayer.sinks.append(outputs)
-        unbudgeted = unbudgeted_text(params)
-        if unbudgeted:  # as the node logs it at start
-            print(f'navprop-replay: {bag_path}: {unbudgeted}', file=sys.stderr, flush=True)
+        for note in (unbudgeted_text(params), interval_text(params)):
+            if note:  # as the node logs them at start
+                print(f'navprop-replay: {bag_path}: {note}', file=sys.stderr, flush=True)
         try:
             finished = replayer.run(progress=progress, progress_lines_s=progress_lines_s)
         finally:

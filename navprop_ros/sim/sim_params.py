@@ -32,7 +32,8 @@ __all__ = ['PARAMS_NAME', 'sim_parameters', 'sim_params_text', 'write_sim_params
 #: the parameter file's name in the bag's directory
 PARAMS_NAME = BAG_PARAMS_NAME
 #: the error sources (1-sigma ``sources.*`` parameters), in declaration order
-_SOURCES = tuple(d.name for d in DECLARATIONS if d.name.startswith('sources.') and d.sigma)
+_SOURCES = tuple(d.name for d in DECLARATIONS if d.name.startswith('sources.') and d.sigma
+                 and not d.upper_end_of)
 #: the largest latitude the parameters take, deg (position.latitude_deg's range)
 _MAX_LATITUDE_DEG = 89.9
 

@@ -28,7 +28,7 @@ from navprop_ros.core.sensors.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HO
                                             MPS_PER_SQRT_H, PPM)
 
 __all__ = ['Declaration', 'DECLARATIONS', 'declaration', 'default_of', 'si_factor',
-           'to_si', 'markdown_row', 'markdown_table', 'KINDS']
+           'to_si', 'markdown_row', 'markdown_table', 'KINDS', 'UPPER_ENDS']
 
 #: the parameter types, as ROS knows them
 KINDS = ('bool', 'int', 'float', 'str', 'floats')
@@ -75,6 +75,10 @@ class Declaration:
         Number of elements of a ``'floats'`` parameter.
     default_label : str
         How the README table names a computed default.
+    upper_end_of : str
+        The parameter whose interval this one closes (``sources.<name>_max``
+        of ``sources.<name>``): zero on every axis means a point, the value
+        of ``upper_end_of`` alone. Empty for an ordinary parameter.
     """
 
     name: str
@@ -90,6 +94,7 @@ class Declaration:
     choices: tuple[str, ...] = ()
     length: int | None = None
     default_label: str = ''
+    upper_end_of: str = ''
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -214,6 +219,20 @@ _SOURCES = (
     _sigmas('gyro_bias_temp_coeff_dph_per_degc', 0.0, 'deg/h/degC', DPH, 1e3,
             'gyro bias temperature coefficient 1-sigma (full)'),
 )
+
+
+
+def _upper_end(lower: Declaration) -> Declaration:
+    """Return the declaration of ``<lower>_max``, the upper end of ``lower``'s interval."""
+    return Declaration(name=f'{lower.name}_max', kind='floats', length=3, default=[0.0] * 3,
+                       unit=lower.unit, si_factor=lower.si_factor, low=0.0, high=lower.high,
+                       sigma=lower.sigma, upper_end_of=lower.name,
+                       description=f'upper end of {lower.name} (the lower end), per axis; '
+                                   '0 on every axis: a point')
+
+
+#: ``sources.<name>_max``: the upper end of each source's interval (docs/physics.md)
+_SOURCE_UPPER_ENDS = tuple(_upper_end(lower) for lower in _SOURCES)
 
 _FULL = (
     Declaration(name='temperature.calibration_c', kind='float', default=20.0, unit='degC',
@@ -357,9 +376,11 @@ DECLARATIONS: tuple[Declaration, ...] = (
                  description="error model: 'full' (the error-state model: WGS-84, earth "
                              "rate, Coriolis, transport rate) or 'report' (the report's "
                              "Table 1 as printed)"),)
-    + _SOURCES + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE + _MONITOR)
+    + _SOURCES + _SOURCE_UPPER_ENDS + _FULL + _GEOMETRY_AND_INPUTS + _ALERT + _NODE + _MONITOR)
 
 _BY_NAME = {d.name: d for d in DECLARATIONS}
+#: lower end -> the declaration of its upper end (``sources.<name>`` -> ``..._max``)
+UPPER_ENDS = {d.upper_end_of: d for d in DECLARATIONS if d.upper_end_of}
 
 
 #: parameters renamed: old name -> how to write it now (a file with the old name is refused)
@@ -427,12 +448,19 @@ def _default_cell(decl: Declaration) -> str:
 
 
 def markdown_row(decl: Declaration) -> str:
-    """Return the README table row of one declaration."""
+    """Return the README table row of one declaration.
+
+    A parameter with an upper end says so in its meaning: the ``_max`` has no
+    row of its own (same unit, range and a default of 0: a point).
+    """
+    meaning = decl.description
+    if decl.name in UPPER_ENDS:
+        meaning += f'; `{UPPER_ENDS[decl.name].name}`: the upper end of an interval'
     return (f'| `{decl.name}` | {_default_cell(decl)} | {decl.unit} | {_range_cell(decl)} | '
-            f'{decl.description} |')
+            f'{meaning} |')
 
 
 def markdown_table() -> str:
-    """Return the README's parameter table (Markdown), one row per declaration."""
+    """Return the README's parameter table (Markdown), a row per declaration but the upper ends."""
     head = ['| name | default | unit | range | meaning |', '|---|---|---|---|---|']
-    return '\n'.join(head + [markdown_row(d) for d in DECLARATIONS])
+    return '\n'.join(head + [markdown_row(d) for d in DECLARATIONS if not d.upper_end_of])

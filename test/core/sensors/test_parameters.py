@@ -35,13 +35,18 @@ def _readme_rows() -> dict[str, list[str]]:
 
 
 def test_readme_table_lists_every_declared_parameter_with_its_default_unit_and_range():
-    """Name, default, unit and range of each row are the declaration's; no row is missing."""
+    """Name, default, unit and range of each row are the declaration's; no row is missing.
+
+    An upper end (``sources.<name>_max``) is named in its lower end's row.
+    """
     rows = _readme_rows()
-    declared = [d.name for d in DECLARATIONS]
+    declared = [d.name for d in DECLARATIONS if not d.upper_end_of]
+    for upper in (d for d in DECLARATIONS if d.upper_end_of):
+        assert f'`{upper.name}`' in rows[upper.upper_end_of][4], upper.name
     missing = [name for name in declared if name not in rows]
     assert not missing, f'README lacks {missing}: paste `python -m navprop_ros.pipeline.params`'
     assert sorted(rows) == sorted(declared), set(rows) - set(declared)
-    for decl in DECLARATIONS:
+    for decl in (d for d in DECLARATIONS if not d.upper_end_of):
         want = [c.strip() for c in markdown_row(decl).strip('|').split('|')]
         assert rows[decl.name][:4] == want[:4], decl.name
     # spot checks against the numbers a user reads, written out here
