@@ -73,6 +73,8 @@ navprop:
       warn_before_s: 600.0
       quantity: bound
       hysteresis: 0.05
+    integrity:
+      risk: 1.0e-7         # ~/protection_level at this integrity risk; 0: off
     fix:
       default_sigma_m: 5.0
       mode: reset          # reset: the navigator overwrites its position; filter: Kalman (full only)

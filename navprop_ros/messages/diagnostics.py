@@ -100,6 +100,8 @@ def _snapshot_values(snapshot: Snapshot) -> list[tuple[str, str]]:
               ('heading_deg', f'{math.degrees(snapshot.heading_rad):.3f}'),
               ('speed_mps', f'{snapshot.speed_mps:.3f}'),
               ('latitude', latitude_text(snapshot.linearisation))]
+    if math.isfinite(snapshot.protection_level_m):
+        values.append(('protection_level_m', f'{snapshot.protection_level_m:.3f}'))
     values += [(f'source.{k}_m', f'{v:.3f}') for k, v in snapshot.groups.items()]
     values += [(f'term.{k}_m', f'{v:.3f}') for k, v in snapshot.terms.items()]
     if snapshot.flags:
@@ -184,7 +186,8 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
                   latencies_ms: Sequence[float] = (),
                   latencies_cpu_ms: Sequence[float] = (),
                   conditions: Sequence[tuple[int, str]] = (),
-                  extra: Sequence[tuple[str, str]] = ()) -> BudgetStatus:
+                  extra: Sequence[tuple[str, str]] = (),
+                  intervals: Sequence[str] = ()) -> BudgetStatus:
     """Return the budget's diagnostic status.
 
     Parameters
@@ -212,12 +215,15 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
         Further ``(level, text)`` the node found (overload, internal errors).
     extra : sequence of (str, str)
         Further key-values (output rate, lag), after ``rate.*``.
+    intervals : sequence of str
+        The sources given as intervals (``sources.<name>``): the key
+        ``intervals``, comma-separated, ``none`` when empty.
 
     Returns
     -------
     BudgetStatus
-        Keys in order: the snapshot's, ``stale.*``, ``rate.*``, ``count.*``
-        and ``rejected_total``, ``latency.*``.
+        Keys in order: the snapshot's and ``intervals`` (with a snapshot), ``stale.*``, ``rate.*``,
+        ``count.*`` and ``rejected_total``, ``latency.*``.
     """
     stale = stale or {}
     summary = ''
@@ -228,7 +234,7 @@ def budget_status(snapshot: Snapshot | None, *, threshold_m: float, quantity: st
         if snapshot.flags:
             found.append((WARN, ', '.join(snapshot.flags)))
         summary = f'radius {snapshot.radius_m:.0f} m, bound {snapshot.bound_m:.0f} m'
-        values = _snapshot_values(snapshot)
+        values = _snapshot_values(snapshot) + [('intervals', ', '.join(intervals) or 'none')]
     values += [(f'stale.{role}', severity) for role, severity in sorted(stale.items())]
     level, message = _compose(found + _stale_conditions(stale) + list(conditions), summary)
     values += [(f'rate.{k}_hz', f'{v:.2f}') for k, v in sorted((rates or {}).items())]

@@ -57,6 +57,7 @@ from visualization_msgs.msg import Marker  # type: ignore[import-untyped]
 from navprop_ros.core.engine.interleave import Interleaved
 from navprop_ros.core.engine.results import FeedResult, Rejection, Snapshot
 from navprop_ros.core.errors import ConfigError
+from navprop_ros.core.sensors.intervals import interval_sources
 from navprop_ros.messages.cdr import (decode_imu_cdr, encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_float64_value_cdr, encode_pose_covariance_cdr,
                                       encode_vector3_stamped_cdr, ImuBatch)
@@ -220,6 +221,8 @@ class NavpropNode(Node):
                                                event_callbacks=quiet)
         self.pub_ttu = self.create_publisher(Float64, '~/time_to_update', _RELIABLE,
                                              event_callbacks=quiet)
+        self.pub_level = self.create_publisher(Float64, '~/protection_level', _RELIABLE,
+                                               event_callbacks=quiet)
         self.pub_budget = self.create_publisher(Vector3Stamped, '~/budget', _RELIABLE,
                                                 event_callbacks=quiet)
         self.pub_ellipse = self.create_publisher(Marker, '~/error_ellipse', _RELIABLE,
@@ -714,6 +717,8 @@ class NavpropNode(Node):
         self.pub_radius.publish(encode_float64_value_cdr(snapshot.radius_m))
         self.pub_bound.publish(encode_float64_value_cdr(snapshot.bound_m))
         self.pub_ttu.publish(encode_float64_value_cdr(snapshot.time_to_update_s))
+        if math.isfinite(snapshot.protection_level_m):  # NaN: integrity.risk 0, off
+            self.pub_level.publish(encode_float64_value_cdr(snapshot.protection_level_m))
         self.pub_ellipse.publish(encode_ellipse_marker_cdr(
             stamp.sec, stamp.nanosec, frame_id, xyz,
             error_ellipse(snapshot.cov_pos, self.values['alert.probability'])))
@@ -786,7 +791,7 @@ class NavpropNode(Node):
             quantity=self.values['alert.quantity'], stale=dict(self._stale),
             counters=counters, rates=self._rates(), latencies_ms=self.latencies_ms,
             latencies_cpu_ms=self.latencies_cpu_ms,
-            conditions=conditions, extra=extra)
+            conditions=conditions, extra=extra, intervals=interval_sources(self.values))
         # serialised here (rclpy publishes the bytes as they are): the same message as a
         # DiagnosticArray of ~60 KeyValue objects, without converting each of them
         self.pub_diag.publish(encode_diagnostics_cdr(stamp.sec, stamp.nanosec, status))

@@ -25,6 +25,7 @@ from navprop_ros.core.sensors.intervals import (check_intervals, interval_source
                                                 overbounding_values)
 from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.core.frames.rotations import check_rotation, mat_from_rpy
+from navprop_ros.core.statistics.probability import MIN_RISK
 from navprop_ros.pipeline.rcl_yaml import (bounded_events, matches_node, MAX_BYTES,
                                            node_parameters, read_rcl_yaml, read_yaml_text,
                                            YAML_LOADER)
@@ -88,10 +89,22 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
                           "navigator that resets its position (fix.mode: reset)")
     _check_frame_id(out['frame_id'])
     check_intervals(out)
+    _check_integrity(out)
     if out['alert.warn_before_s'] > out['alert.lookahead_s']:
         raise ConfigError(f"alert.warn_before_s: {out['alert.warn_before_s']:g} exceeds "
                           f"alert.lookahead_s = {out['alert.lookahead_s']:g}")
     return out
+
+
+def _check_integrity(values: dict[str, Any]) -> None:
+    """Refuse an integrity risk too small to keep, or an alert on a protection level that is off."""
+    risk = values['integrity.risk']
+    if 0.0 < risk < MIN_RISK:
+        raise ConfigError(f'integrity.risk: {risk:g} is below {MIN_RISK:g} (1 - risk would keep '
+                          'too few of its digits); 0 turns it off')
+    if values['alert.quantity'] == 'protection_level' and risk == 0.0:
+        raise ConfigError("alert.quantity: 'protection_level' needs integrity.risk > 0 (0 turns "
+                          'the protection level off)')
 
 
 #: the longest ``frame_id`` accepted, characters
@@ -194,7 +207,7 @@ def full_model_config(values: dict[str, Any]) -> 'FullModelConfig':
 def alert_config(values: dict[str, Any]) -> AlertConfig:
     """Return the :class:`~navprop_ros.core.engine.config.AlertConfig` of validated parameters."""
     return AlertConfig(**{name.removeprefix('alert.'): value for name, value in values.items()
-                          if name.startswith('alert.')})
+                          if name.startswith('alert.')}, risk=values['integrity.risk'])
 
 
 def engine_config(values: dict[str, Any], *,

@@ -4,7 +4,8 @@
 
 - :class:`OutputBag`: an MCAP rosbag2 with the node's output topics, types and
   stamps (``/navprop/covariance``, ``/navprop/budget``, ``/navprop/horizontal_error``,
-  ``/navprop/error_bound``, ``/navprop/time_to_update``, ``/navprop/error_ellipse``,
+  ``/navprop/error_bound``, ``/navprop/time_to_update``,
+  ``/navprop/protection_level``, ``/navprop/error_ellipse``,
   ``/navprop/update_needed``, ``/diagnostics`` built by
   :func:`navprop_ros.messages.diagnostics.budget_status`, as the node does);
 - :class:`BudgetSeries`: ``budget.csv``;
@@ -19,6 +20,7 @@
 """
 
 import io
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +34,7 @@ from navprop_ros.messages.cdr import (encode_bool_cdr, encode_diagnostics_cdr,
                                       encode_vector3_stamped_cdr)
 from navprop_ros.messages.ellipse import encode_ellipse_marker_cdr, error_ellipse
 from navprop_ros.core.engine.results import Snapshot
+from navprop_ros.core.sensors.parameters import default_of
 from navprop_ros.core.statistics.consistency_window import VERDICTS, WindowVerdict
 from navprop_ros.messages.diagnostics import budget_status
 from navprop_ros.messages.msgconv import pose_covariance36, seconds_to_sec_nanosec
@@ -58,6 +61,7 @@ OUTPUT_TOPICS = {
     '/navprop/horizontal_error': 'std_msgs/msg/Float64',
     '/navprop/error_bound': 'std_msgs/msg/Float64',
     '/navprop/time_to_update': 'std_msgs/msg/Float64',
+    '/navprop/protection_level': 'std_msgs/msg/Float64',
     '/navprop/error_ellipse': 'visualization_msgs/msg/Marker',
     '/navprop/update_needed': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -67,12 +71,15 @@ OUTPUT_TOPICS = {
 class OutputBag:
     """The node's outputs, written to an MCAP rosbag2 (valid after :meth:`close`).
 
-    ``probability`` is ``alert.probability``: that of the error ellipse.
+    ``probability`` is ``alert.probability``: that of the error ellipse;
+    ``/navprop/protection_level`` gets no messages when the snapshots have
+    none (``integrity.risk`` 0), as the node publishes none; ``intervals``
+    names the sources given as intervals (the ``intervals`` diagnostic).
     """
 
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
                  quantity: str, position: VehiclePosition | None = None,
-                 probability: float = 0.95) -> None:
+                 probability: float = 0.95, intervals: Sequence[str] = ()) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
         remove_bag_dir(path)  # an earlier output bag; never a link, never anything else
@@ -82,6 +89,7 @@ class OutputBag:
         self.threshold_m = threshold_m
         self.quantity = quantity
         self.probability = probability
+        self.intervals = tuple(intervals)
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
@@ -94,7 +102,7 @@ class OutputBag:
         self.count += 1
 
     def write(self, snap: Snapshot) -> None:
-        """Write the eight outputs of one snapshot, stamped and logged at its time.
+        """Write the nine outputs of one snapshot, stamped and logged at its time.
 
         The messages are written straight as CDR bytes by the node's encoders
         (:mod:`navprop_ros.messages.cdr`), the bytes rosbags' serialiser gives
@@ -113,12 +121,15 @@ class OutputBag:
         self._put('/navprop/error_bound', ns, encode_float64_value_cdr(snap.bound_m))
         self._put('/navprop/time_to_update', ns,
                   encode_float64_value_cdr(snap.time_to_update_s))
+        if math.isfinite(snap.protection_level_m):  # NaN: integrity.risk 0, no message
+            self._put('/navprop/protection_level', ns,
+                      encode_float64_value_cdr(snap.protection_level_m))
         self._put('/navprop/error_ellipse', ns, encode_ellipse_marker_cdr(
             sec, nanosec, self.frame_id, (x, y, z), error_ellipse(snap.cov_pos, self.probability)))
         self._put('/navprop/update_needed', ns, encode_bool_cdr(bool(snap.update_needed)))
         self._put('/diagnostics', ns, encode_diagnostics_cdr(
             sec, nanosec, budget_status(snap, threshold_m=self.threshold_m,
-                                        quantity=self.quantity)))
+                                        quantity=self.quantity, intervals=self.intervals)))
 
     def close(self) -> None:
         """Finish the bag (footer, index, metadata.yaml)."""
@@ -136,11 +147,19 @@ class BudgetSeries:
     largest radius since the last alignment, fix or reset), forecast, alert
     and each term's 1-sigma contribution (``<term>_sigma_m``: 1-sigma, beside a
     ``radius_m`` at ``alert.probability``), fixed formatting (byte-identical
-    for the same snapshots). :attr:`rows` holds per snapshot ``(stamp_s, radius_m,
-    bound_m, update_needed, groups, time_to_update_s)``.
+    for the same snapshots). ``protection_level_m`` is the radius at
+    ``integrity.risk`` (``risk``; empty when 0: off); the last column,
+    ``intervals``, names the sources given as intervals (``;``-separated,
+    the same on every row; empty when none). :attr:`rows` holds per
+    snapshot ``(stamp_s, radius_m, bound_m, update_needed, groups,
+    time_to_update_s)``, :attr:`protection_levels` the protection levels (m).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, risk: float = default_of('integrity.risk'),
+                 intervals: Sequence[str] = ()) -> None:
+        self.risk = risk
+        self.intervals = ';'.join(intervals)
+        self.protection_levels: list[float] = []
         self.term_names: tuple[str, ...] | None = None
         self.buffer = io.StringIO()
         self.rows: list[SeriesRow] = []
@@ -152,11 +171,16 @@ class BudgetSeries:
             # the terms are 1-sigma, the radius is at alert.probability: the names say so
             sigmas = [f'{n}_sigma_m' for n in self.term_names]
             self.buffer.write(','.join(['time_s', 'radius_m', 'bound_m', 'time_to_update_s',
-                                        'update_needed'] + sigmas) + '\n')
+                                        'update_needed', 'protection_level_m'] + sigmas
+                                       + ['intervals']) + '\n')
+        level = snap.protection_level_m
+        self.protection_levels.append(level)
         self.buffer.write(','.join([format(snap.stamp_s, '.6f'), _fmt(snap.radius_m),
                                     _fmt(snap.bound_m), _fmt(snap.time_to_update_s),
-                                    '1' if snap.update_needed else '0']
-                                   + [_fmt(snap.terms[n]) for n in self.term_names]) + '\n')
+                                    '1' if snap.update_needed else '0',
+                                    _fmt(level) if math.isfinite(level) else '']
+                                   + [_fmt(snap.terms[n]) for n in self.term_names]
+                                   + [self.intervals]) + '\n')
         self.rows.append((snap.stamp_s, snap.radius_m, snap.bound_m, snap.update_needed,
                           snap.groups, snap.time_to_update_s))
 
@@ -265,6 +289,10 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
                      f'(stamps {rows[0][0]:.3f} s to {rows[-1][0]:.3f} s)')
         lines.append(f'radius: final {radii[-1]:.3f} m, max {max(radii):.3f} m')
         lines.append(f'bound: final {bounds[-1]:.3f} m, max {max(bounds):.3f} m')
+        if series.risk > 0.0:
+            levels = series.protection_levels
+            lines.append(f'protection level at integrity risk {series.risk:g}: final '
+                         f'{levels[-1]:.3f} m, max {max(levels):.3f} m')
         lines.extend(_alert_lines(rows, t0))
     if result.consistency is not None:
         lines.append(result.consistency.describe())

@@ -24,6 +24,7 @@ from navprop_ros.bags.errors import NoBudgetError
 from navprop_ros.bags.output_dirs import remove_bag_dir, write_output
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
+from navprop_ros.core.sensors.intervals import interval_sources
 from navprop_ros.pipeline.params import interval_text, unbudgeted_text
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
 from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
@@ -46,7 +47,8 @@ def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition
     return OutputBag(out_dir / 'outputs', params['frame_id'],
                      threshold_m=params['alert.threshold_m'],
                      quantity=params['alert.quantity'], position=position,
-                     probability=params['alert.probability'])
+                     probability=params['alert.probability'],
+                     intervals=interval_sources(params))
 
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
@@ -91,7 +93,7 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
     pipeline = tool_pipeline(params)
     position = VehiclePosition()  # the covariance pose follows odometry or fixes, as the node's
     out_dir = Path(out_dir)
-    series = BudgetSeries()
+    series = BudgetSeries(params['integrity.risk'], interval_sources(params))
     with Bag(bag_path) as bag:
         # the tap stands in for the router: accepted odometry and fixes move the position
         replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu,

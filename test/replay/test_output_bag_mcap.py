@@ -24,6 +24,7 @@ TOPICS = {
     '/navprop/horizontal_error': 'std_msgs/msg/Float64',
     '/navprop/error_bound': 'std_msgs/msg/Float64',
     '/navprop/time_to_update': 'std_msgs/msg/Float64',
+    '/navprop/protection_level': 'std_msgs/msg/Float64',
     '/navprop/error_ellipse': 'visualization_msgs/msg/Marker',
     '/navprop/update_needed': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -78,7 +79,8 @@ def test_scalars_and_stamps_agree_with_budget_csv(replayed):
     rows = _csv_rows(replayed / 'budget.csv')
     time_s = np.array([float(r['time_s']) for r in rows])
     columns = {'/navprop/horizontal_error': 'radius_m', '/navprop/error_bound': 'bound_m',
-               '/navprop/time_to_update': 'time_to_update_s'}
+               '/navprop/time_to_update': 'time_to_update_s',
+               '/navprop/protection_level': 'protection_level_m'}
     for topic, column in columns.items():
         log_s = np.array([t for t, _ in messages[topic]]) * 1e-9
         values = np.array([m.data for _, m in messages[topic]])
@@ -91,6 +93,8 @@ def test_scalars_and_stamps_agree_with_budget_csv(replayed):
     bound = np.array([m.data for _, m in messages['/navprop/error_bound']])
     radius = np.array([m.data for _, m in messages['/navprop/horizontal_error']])
     assert np.all(bound >= radius)
+    level = np.array([m.data for _, m in messages['/navprop/protection_level']])
+    assert np.all(level > radius)  # at 1 - 1e-7, beyond the 95 % radius
 
 
 def test_covariance_holds_the_published_radius(replayed):
@@ -128,3 +132,5 @@ def test_diagnostics_carry_the_budget(replayed):
         values = {kv.key: kv.value for kv in status.values}
         assert float(values['radius_m']) == pytest.approx(radius, abs=5e-4)
         assert values['update_needed'] in ('true', 'false')
+        assert values['intervals'] == 'none'  # bags/fixes: every source a point
+        assert float(values['protection_level_m']) > radius

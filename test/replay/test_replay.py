@@ -349,7 +349,8 @@ def test_full_model_replays_like_the_node(tmp_path):
     assert csvs[0] == csvs[1]
     header = csvs[0].splitlines()[0].split(',')
     # the full model's terms, 1-sigma (beside the 95 % radius_m)
-    assert header[5:] == [name + '_sigma_m' for name in FULL_TERM_NAMES]
+    assert header[5] == 'protection_level_m' and header[-1] == 'intervals'
+    assert header[6:-1] == [name + '_sigma_m' for name in FULL_TERM_NAMES]
 
 
 def _cases(tmp, sim_bag):
@@ -501,7 +502,7 @@ def test_diagnostics_as_the_node_builds_them(sim_bag, tmp_path):
         assert float(values['radius_m']) == pytest.approx(float(row['radius_m']), abs=5.5e-4)
         assert float(values['budget_stamp_s']) == pytest.approx(float(row['time_s']), abs=1e-6)
         assert [k for k in values if k.startswith('term.')] == \
-            ['term.' + column.removesuffix('_sigma_m') + '_m' for column in list(row)[5:]]
+            ['term.' + column.removesuffix('_sigma_m') + '_m' for column in list(row)[6:-1]]
         warn = row['update_needed'] == '1' or 'flags' in values
         expected = 2 if float(row['bound_m']) >= 100.0 else (1 if warn else 0)
         levels.append((status.level, expected))
@@ -579,8 +580,11 @@ def test_sigterm_ends_like_ctrl_c(tmp_path):
 
 
 def test_progress_lines_without_a_terminal(tmp_path):
-    """Without a terminal on stderr (no tqdm bar): a line every --progress-every seconds."""
-    proc = _start_replay(tmp_path / 'o', '--progress-every', '2')
+    """Without a terminal on stderr (no tqdm bar): a line every --progress-every seconds.
+
+    Every 0.5 s: the whole replay takes about 4 s on an idle machine.
+    """
+    proc = _start_replay(tmp_path / 'o', '--progress-every', '0.5')
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     lines = [line for line in stderr.splitlines() if line.startswith('report_run: ')]

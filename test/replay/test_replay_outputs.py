@@ -21,7 +21,7 @@ def _snap(k):
                     cov_att=np.eye(3) * 1e-8, radius_m=100.0 * (k + 1), bound_m=250.0 * (k + 1),
                     time_to_update_s=math.inf if k == 0 else 0.0, update_needed=k > 0,
                     terms={'gyro_bias_x': 1.0 / 3.0, 'misalignment_z': 2.0},
-                    heading_rad=0.0, speed_mps=41.0)
+                    heading_rad=0.0, speed_mps=41.0, protection_level_m=500.0 * (k + 1))
 
 
 def test_output_bag_round_trip(tmp_path):
@@ -61,17 +61,19 @@ def test_output_bag_refuses_a_foreign_directory(tmp_path):
 
 def test_budget_series_csv(tmp_path):
     """Header from the first snapshot's terms; 6 decimals for time, 9 significant digits."""
-    series = BudgetSeries()
+    series = BudgetSeries(intervals=('sources.gyro_bias_dph', 'sources.accel_bias_ug'))
     assert series.csv() == ''
     series.write(_snap(0))
     series.write(_snap(1))
     (tmp_path / 'budget.csv').write_text(series.csv())
     lines = (tmp_path / 'budget.csv').read_text().splitlines()
     assert lines == [
-        'time_s,radius_m,bound_m,time_to_update_s,update_needed,gyro_bias_x_sigma_m,'
-        'misalignment_z_sigma_m',
-        '1700000000.500000,100,250,inf,0,0.333333333,2',
-        '1700000001.500000,200,500,0,1,0.333333333,2']
+        'time_s,radius_m,bound_m,time_to_update_s,update_needed,protection_level_m,'
+        'gyro_bias_x_sigma_m,misalignment_z_sigma_m,intervals',
+        '1700000000.500000,100,250,inf,0,500,0.333333333,2,sources.gyro_bias_dph;'
+        'sources.accel_bias_ug',
+        '1700000001.500000,200,500,0,1,1000,0.333333333,2,sources.gyro_bias_dph;'
+        'sources.accel_bias_ug']
     assert [r[1] for r in series.rows] == [100.0, 200.0]
 
 
@@ -183,7 +185,8 @@ def test_budget_plot_of_the_survey_bag_says_what_it_draws(tmp_path, monkeypatch)
     header = (tmp_path / 'o' / 'budget.csv').read_text().splitlines()[0].split(',')
     assert header[:5] == ['time_s', 'radius_m', 'bound_m', 'time_to_update_s', 'update_needed']
     assert 'gyro_bias_x_sigma_m' in header
-    assert all(name.endswith('_sigma_m') for name in header[5:])
+    assert header[5] == 'protection_level_m' and header[-1] == 'intervals'
+    assert all(name.endswith('_sigma_m') for name in header[6:-1])
     top, strip, low = figures[0].axes
     labels = top.get_legend_handles_labels()[1]
     assert 'misalignment: share of the 95 % radius' in labels
@@ -269,7 +272,7 @@ def _rosbags_marker(snap, frame_id, xyz, stamp):
 
 
 def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
-    """Return the eight output messages of a snapshot serialised by rosbags, by topic."""
+    """Return the nine output messages of a snapshot serialised by rosbags, by topic."""
     from navprop_ros.messages.diagnostics import budget_status
     from navprop_ros.messages.msgconv import pose_covariance36, time_msg
     t = TYPESTORE.types
@@ -292,6 +295,7 @@ def _rosbags_outputs(snap, frame_id, xyz, threshold_m, quantity):
         '/navprop/horizontal_error': t['std_msgs/msg/Float64'](data=snap.radius_m),
         '/navprop/error_bound': t['std_msgs/msg/Float64'](data=snap.bound_m),
         '/navprop/time_to_update': t['std_msgs/msg/Float64'](data=snap.time_to_update_s),
+        '/navprop/protection_level': t['std_msgs/msg/Float64'](data=snap.protection_level_m),
         '/navprop/update_needed': t['std_msgs/msg/Bool'](data=snap.update_needed),
         '/diagnostics': t['diagnostic_msgs/msg/DiagnosticArray'](
             header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=''),

@@ -107,7 +107,7 @@ from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, Im
                                             imu_sample_problem, StampGuard)
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration
-from navprop_ros.core.statistics.probability import horizontal_radius
+from navprop_ros.core.statistics.probability import horizontal_radius, protection_level
 from navprop_ros.core.models.report_model import ReportModel
 from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linearisation, Rejection,
                                              ResultBuilder, Snapshot, Tally)
@@ -153,6 +153,16 @@ def _finite_state(model: ErrorModel) -> bool:
                 or bool(np.all(np.isfinite(cov)))
     except _MODEL_ERRORS:
         return False
+
+
+def _alert_quantity(alert: AlertConfig, cov_en: NDArray[np.float64], radius: float,
+                    bound: float) -> float:
+    """Return what the alert compares with its threshold at one tick (m)."""
+    if alert.quantity == 'bound':
+        return bound
+    if alert.quantity == 'protection_level':
+        return protection_level(cov_en, alert.risk)
+    return radius
 
 
 class BudgetEngine(ImuBatchPath):
@@ -470,7 +480,7 @@ class BudgetEngine(ImuBatchPath):
         hot = False
         for cov_en, radius in replayed.ticks:
             bound = self.hull.take(cov_en, radius)
-            hot = hot or (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m
+            hot = hot or _alert_quantity(alert, cov_en, radius, bound) >= alert.threshold_m
         if hot:
             self.latch.raised = True
         else:
@@ -701,7 +711,7 @@ class BudgetEngine(ImuBatchPath):
         self._model = replayed.models[0]
         for cov_en, radius in replayed.ticks:
             bound = self.hull.take(cov_en, radius)
-            if (bound if alert.quantity == 'bound' else radius) >= alert.threshold_m:
+            if _alert_quantity(alert, cov_en, radius, bound) >= alert.threshold_m:
                 self.latch.raised = True
         return True
 
@@ -1293,6 +1303,13 @@ class BudgetEngine(ImuBatchPath):
         assert best is not None
         return best
 
+    def _protection_level(self) -> float:
+        """Return the largest protection level of the model and the shadows (NaN: off)."""
+        risk = self.config.alert.risk
+        if risk <= 0.0:
+            return math.nan
+        return max(protection_level(model.covariances()[0], risk) for model in self._models())
+
     def _time_to_update(self, kin: Kinematics, quantity: float) -> float:
         """Return the earliest forecast time to the threshold of the model and the shadows."""
         alert = self.config.alert
@@ -1304,7 +1321,8 @@ class BudgetEngine(ImuBatchPath):
         alert = self.config.alert
         model, cov_pos, cov_att, radius = self._published()
         bound = self.hull.take(cov_pos[:2, :2], radius)
-        quantity = bound if alert.quantity == 'bound' else radius
+        level = self._protection_level()
+        quantity = {'bound': bound, 'radius': radius, 'protection_level': level}[alert.quantity]
         ttu = self._time_to_update(kin, quantity)
         raised = self.latch.judge(quantity, ttu)
         variances = model.term_variances()
@@ -1319,4 +1337,4 @@ class BudgetEngine(ImuBatchPath):
                         bound_m=bound, time_to_update_s=ttu, update_needed=raised,
                         terms=contributions, heading_rad=kin.heading_rad,
                         speed_mps=kin.speed_mps, flags=flags,
-                        linearisation=self._linearisation)
+                        linearisation=self._linearisation, protection_level_m=level)

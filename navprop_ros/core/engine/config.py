@@ -46,8 +46,8 @@ def _check_fields(config: object, fields: dict[str, str]) -> None:
 class AlertConfig:
     """When to say *update needed*.
 
-    Each field is the ``alert.<field>`` parameter: its default and range are
-    the declaration's.
+    Each field is the ``alert.<field>`` parameter (``risk``: ``integrity.risk``):
+    its default and range are the declaration's.
 
     Attributes
     ----------
@@ -61,11 +61,13 @@ class AlertConfig:
         Alert when the forecast falls below this, s (at most ``lookahead_s``).
     quantity : str
         What is compared with the threshold: ``'bound'``, the elapsed bound
-        (the largest radius since the last update), or ``'radius'``, the
-        current radius.
+        (the largest radius since the last update), ``'radius'``, the
+        current radius, or ``'protection_level'``, the radius at ``1 - risk``.
     hysteresis : float
         After a fix, the alert clears only below ``(1 - hysteresis)`` of the
         threshold and above ``(1 + hysteresis)`` of ``warn_before_s``.
+    risk : float
+        Integrity risk of the protection level (0: none).
     """
 
     threshold_m: float = default_of('alert.threshold_m')
@@ -74,12 +76,21 @@ class AlertConfig:
     warn_before_s: float = default_of('alert.warn_before_s')
     quantity: str = default_of('alert.quantity')
     hysteresis: float = default_of('alert.hysteresis')
+    risk: float = default_of('integrity.risk')
 
     def __post_init__(self) -> None:
-        _check_fields(self, {f.name: f'alert.{f.name}' for f in fields(self)})
+        _check_fields(self, {f.name: 'integrity.risk' if f.name == 'risk' else f'alert.{f.name}'
+                             for f in fields(self)})
         if self.warn_before_s > self.lookahead_s:
             raise ConfigError(f'alert.warn_before_s: {self.warn_before_s:g} exceeds '
                               f'alert.lookahead_s = {self.lookahead_s:g}')
+        if self.quantity == 'protection_level' and self.risk <= 0.0:
+            raise ConfigError("alert.quantity: 'protection_level' needs integrity.risk > 0")
+
+    @property
+    def forecast_probability(self) -> float:
+        """Return the probability of the forecast radius: that of the alert quantity."""
+        return 1.0 - self.risk if self.quantity == 'protection_level' else self.probability
 
 
 #: EngineConfig field -> its parameter

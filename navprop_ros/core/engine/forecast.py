@@ -76,7 +76,8 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
 
     The alert quantity is the radius or the elapsed bound (its monotone hull
     since the last update): while it is below the threshold both first reach
-    it when the forecast radius does, so the forecast is of the radius.
+    it when the forecast radius does, so the forecast is of the radius (at
+    ``1 - risk`` for the protection level).
     The radius at each forecast horizon comes from the interpolated table
     (relative error below 1e-5), and the crossing is interpolated linearly
     between the horizons that bracket it: 0 once exceeded, +inf beyond the
@@ -85,7 +86,7 @@ def time_to_threshold(model: ErrorModel, kin: Kinematics, horizons: tuple[float,
     if quantity_m >= alert.threshold_m:
         return 0.0
     covs = horizon_covariances(model, kin, horizons)
-    return crossing_time(horizontal_radii(covs, alert.probability), horizons,
+    return crossing_time(horizontal_radii(covs, alert.forecast_probability), horizons,
                          alert.threshold_m, quantity_m)
 
 

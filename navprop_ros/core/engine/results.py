@@ -83,6 +83,10 @@ class Snapshot:
     linearisation : Linearisation or None
         Where the model is linearised since its alignment; None for a model
         that uses no position (the report model).
+    protection_level_m : float
+        Horizontal radius holding the error with probability ``1 - risk``
+        (``integrity.risk``), the largest of the model and its shadows, m;
+        NaN when the risk is 0 (off).
     """
 
     stamp_s: float
@@ -98,6 +102,7 @@ class Snapshot:
     speed_mps: float
     flags: tuple[str, ...] = ()
     linearisation: Linearisation | None = None
+    protection_level_m: float = math.nan
 
     @property
     def groups(self) -> dict[str, float]:

@@ -221,7 +221,6 @@ _SOURCES = (
 )
 
 
-
 def _upper_end(lower: Declaration) -> Declaration:
     """Return the declaration of ``<lower>_max``, the upper end of ``lower``'s interval."""
     return Declaration(name=f'{lower.name}_max', kind='floats', length=3, default=[0.0] * 3,
@@ -289,12 +288,18 @@ _ALERT = (
                 high=864000.0,
                 description='raise update_needed when the forecast falls below this; '
                             'at most alert.lookahead_s'),
-    Declaration(name='alert.quantity', kind='str', default='bound', choices=('bound', 'radius'),
+    Declaration(name='alert.quantity', kind='str', default='bound',
+                choices=('bound', 'radius', 'protection_level'),
                 description="what the alert compares with the threshold: 'bound', the elapsed "
                             "bound ~/error_bound (the largest radius since the last update), "
-                            "or 'radius', the current radius"),
+                            "'radius', the current radius, or 'protection_level', "
+                            "~/protection_level (RNP's alert limit)"),
     Declaration(name='alert.hysteresis', kind='float', default=0.05, low=0.0, high=0.5,
                 description='fraction below the threshold before a fix clears the alert'),
+    Declaration(name='integrity.risk', kind='float', default=1e-7, low=0.0, high=0.05,
+                description='integrity risk of ~/protection_level, the radius holding the '
+                            'error with probability 1 - risk under the Gaussian budget; 0: '
+                            'off; else at least 1e-12'),
     Declaration(name='fix.default_sigma_m', kind='float', default=5.0, unit='m', low=1e-3,
                 high=1e6, description='1-sigma per axis of a fix without covariance '
                                       '(and of ~/reset)'),

@@ -28,7 +28,7 @@ from scipy.special import erf, i0e, i1e, ndtri  # type: ignore[import-untyped]
 from navprop_ros.core.errors import ConfigError
 
 __all__ = ['containment_probability', 'horizontal_radius', 'horizontal_radii',
-           'check_probability']
+           'check_probability', 'protection_level', 'MIN_RISK']
 
 
 @functools.lru_cache(maxsize=4)
@@ -260,6 +260,51 @@ def _containment_scalar(s1: float, s2: float, r: float) -> float:
         dens *= erf(x2 / (math.sqrt(2.0) * s2))
     prob = u_max * float(np.dot(w, x2 * dens)) / (_SQRT_2PI * s1)
     return min(1.0, max(0.0, prob))
+
+
+#: the smallest integrity risk accepted: below it ``1 - risk`` keeps too few digits of ``risk``
+#: (at 1e-12 the radius is still exact to ~1e-6 of itself)
+MIN_RISK = 1e-12
+
+
+def protection_level(cov: NDArray[np.float64], risk: float) -> float:
+    """Return the horizontal protection level (m) at integrity ``risk``.
+
+    The radius of the circle about the true position that holds the error
+    with probability ``1 - risk`` under ``x ~ N(0, cov[:2, :2])``: the exact
+    2-D Gaussian of :func:`horizontal_radius`. For a circular covariance
+    (equal principal sigmas ``s``) the closed form ``s sqrt(2 ln(1 / risk))``,
+    which keeps full precision however small ``risk`` is; otherwise
+    :func:`horizontal_radius` at ``1 - risk`` (its table is bracketed by the
+    1-D and the circular radius at that probability, so a tail probability
+    such as 1e-7 is found to ~1e-11 of the radius).
+
+    Parameters
+    ----------
+    cov : ndarray, shape (2, 2) or (3, 3)
+        Position covariance, ENU, m^2.
+    risk : float
+        Integrity risk, in [:data:`MIN_RISK`, 0.5).
+
+    Returns
+    -------
+    float
+        Protection level, m (0 for a zero covariance).
+
+    Raises
+    ------
+    ConfigError
+        For a risk outside [:data:`MIN_RISK`, 0.5) or a covariance that is not
+        finite.
+    """
+    if not MIN_RISK <= risk < 0.5:
+        raise ConfigError(f'integrity.risk: {risk} must lie in [{MIN_RISK:g}, 0.5)')
+    s1, s2 = _principal_sigmas_scalar(cov)
+    if not math.isfinite(s1):
+        raise ConfigError('covariance is not finite')
+    if s2 >= s1:
+        return s1 * math.sqrt(-2.0 * math.log(risk))
+    return horizontal_radius(cov, 1.0 - risk)
 
 
 def horizontal_radii(cov: NDArray[np.float64], probability: float = 0.95) -> NDArray[np.float64]:
