@@ -70,9 +70,11 @@ def gauss_markov_overbound(sigma_hi: ArrayLike, tau_lo: ArrayLike,
     ``S_b(w) / S(w) = (sigma_b^2 tau_lo / (sigma^2 tau)) (1 + w^2 tau^2) /
     (1 + w^2 tau_lo^2) >= 1`` for every ``sigma <= sigma_hi`` and
     ``tau_lo <= tau <= tau_hi``. For the process sampled at a step ``dt``
-    (AR(1), ``phi = exp(-dt / tau)``) the spectral ratio peaks at zero
-    frequency, at ``tanh(dt / 2 tau_lo) / tanh(dt / 2 tau) <= tau / tau_lo``
-    (``tanh(x) / x`` decreases), so the same pair overbounds at any step.
+    (AR(1), ``phi = exp(-dt / tau)``) a point's spectrum over the bound's
+    is largest at zero frequency, where it is
+    ``(sigma^2 tau_lo / (sigma_hi^2 tau_hi)) tanh(dt / 2 tau_lo) / tanh(dt / 2 tau)
+    <= tau / tau_hi <= 1`` (``tanh(x) / x`` decreases), so the same pair
+    overbounds at any step.
     """
     sigma = np.asarray(sigma_hi, dtype=float)
     lo = np.asarray(tau_lo, dtype=float)
