@@ -360,9 +360,10 @@ class ConsistencyMonitor:
 
 
 def inflated(snapshot: Snapshot, factor: float) -> Snapshot:
-    """Return the snapshot with its radius, bound, terms and position covariance scaled.
+    """Return the snapshot with its radius, bound, level, terms and position covariance scaled.
 
-    The radius, the bound and each term's 1-sigma by ``factor``, the position
+    The radius, the bound, the protection level (a radius of the same
+    covariance) and each term's 1-sigma by ``factor``, the position
     covariance by its square (``factor`` >= 1: never smaller); the forecast
     and the alert come from the engine judged at :func:`inflated_alert`.
     """
@@ -370,6 +371,7 @@ def inflated(snapshot: Snapshot, factor: float) -> Snapshot:
         return snapshot
     return replace(snapshot, cov_pos=snapshot.cov_pos * factor * factor,
                    radius_m=snapshot.radius_m * factor, bound_m=snapshot.bound_m * factor,
+                   protection_level_m=snapshot.protection_level_m * factor,
                    terms={k: v * factor for k, v in snapshot.terms.items()})
 
 

@@ -13,6 +13,7 @@ from sensor_msgs.msg import NavSatFix
 from navprop_ros.core.engine.config import AlertConfig
 from navprop_ros.core.engine.results import Snapshot
 from navprop_ros.core.frames.earth import radii_of_curvature
+from navprop_ros.core.statistics.probability import protection_level
 from navprop_ros.pipeline.monitor import (ConsistencyMonitor, HISTORY_S, inflated,
                                           inflated_alert)
 from navprop_ros.pipeline.params import validate
@@ -158,7 +159,8 @@ def _snapshot() -> Snapshot:
     return Snapshot(stamp_s=1.0, elapsed_s=1.0, cov_pos=np.diag([4.0, 9.0, 1.0]),
                     cov_att=np.eye(3), radius_m=10.0, bound_m=12.0, time_to_update_s=50.0,
                     update_needed=False, terms={'a': 1.0, 'b': 2.0}, heading_rad=0.0,
-                    speed_mps=0.0)
+                    speed_mps=0.0,
+                    protection_level_m=protection_level(np.diag([4.0, 9.0, 1.0]), 1e-7))
 
 
 def test_inflated_is_never_smaller():
@@ -168,6 +170,9 @@ def test_inflated_is_never_smaller():
     assert (big.radius_m, big.bound_m) == (20.0, 24.0)
     assert big.cov_pos == pytest.approx(4.0 * snap.cov_pos)
     assert big.terms == {'a': 2.0, 'b': 4.0} and big.cov_att is snap.cov_att
+    # the level stays the radius at 1 - 1e-7 of the published (inflated) covariance
+    assert big.protection_level_m == pytest.approx(protection_level(big.cov_pos, 1e-7),
+                                                   rel=1e-12)
     assert inflated(snap, 0.5) is snap
     alert = AlertConfig(threshold_m=100.0)
     assert inflated_alert(alert, 4.0).threshold_m == 25.0
