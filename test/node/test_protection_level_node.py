@@ -1,0 +1,158 @@
+# SPDX-FileCopyrightText: navprop_ros contributors
+# SPDX-License-Identifier: Apache-2.0
+"""~/protection_level over DDS: the 2-D Gaussian quantile of ~/covariance, as diagnosed.
+
+A real node on a real rclpy context is fed through ``/clock`` (as the other
+node tests do) and its outputs are read back over DDS. Independent truths:
+
+- a stationary vehicle with the same 1-sigma on every axis has a circular
+  horizontal covariance; there the protection level at risk ``p`` over the
+  95 % radius is the Rayleigh ratio ``sqrt(ln(1/p) / ln(20))``;
+- an elliptical budget (a 0.5 deg azimuth misalignment at 80 kt): the
+  protection level is the quantile of the published ~/covariance's 2x2
+  block, by polar quadrature and Brent's root (no part of it the package's);
+- ``/diagnostics`` carries the same number (``protection_level_m``, 3
+  decimals) at the tick's stamp, and ``intervals`` names the sources given as
+  intervals, ``none`` for a point budget;
+- ``integrity.risk: 0`` turns the topic off: no message while every other
+  output gets one per tick.
+"""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from scipy import integrate, optimize
+from std_msgs.msg import Float64
+
+from navprop_ros.core.sensors.units import KNOT
+
+from feeder import Feeder
+
+QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+TOPICS = {'/navprop/protection_level': Float64, '/navprop/horizontal_error': Float64,
+          '/navprop/covariance': PoseWithCovarianceStamped, '/diagnostics': DiagnosticArray}
+#: simulated seconds per run (a tick a second): 120 ticks, a few seconds of wall time each
+RUN_S = 120.0
+
+
+def _stamp_ns(msg):
+    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+
+
+def _tail(s1, s2, r):
+    """Return P(|x| > r) for x ~ N(0, diag(s1^2, s2^2)), by polar integration."""
+    def outside(t):
+        q = math.cos(t) ** 2 / s1 ** 2 + math.sin(t) ** 2 / s2 ** 2
+        return math.exp(-0.5 * r * r * q) / q
+    value, _ = integrate.quad(outside, -0.5 * math.pi, 0.5 * math.pi, epsabs=0.0,
+                              epsrel=1e-13, limit=1000, points=[0.0])
+    return value / (math.pi * s1 * s2)
+
+
+def _true_level(cov_2x2, risk):
+    """Return the radius holding the error with probability 1 - risk (m), by quadrature."""
+    low, high = np.linalg.eigvalsh(cov_2x2)
+    s1, s2 = math.sqrt(high), math.sqrt(max(low, 0.0))
+    return optimize.brentq(lambda r: math.log(_tail(s1, s2, r)) - math.log(risk),
+                           0.5 * s1, 12.0 * s1, xtol=1e-12, rtol=1e-14)
+
+
+def _fly(make_harness, params, speed_mps):
+    """Run the node RUN_S s at heading 50 deg; return its outputs by topic, and the node."""
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'model': 'report',
+                      **params})
+    got = {topic: [] for topic in TOPICS}
+    for topic, kind in TOPICS.items():
+        h.helper.create_subscription(kind, topic, got[topic].append, QOS)
+    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in TOPICS) and
+               h.node.pub_level.get_subscription_count() > 0 and
+               h.node.pub_radius.get_subscription_count() > 0, what='output discovery')
+    feed = Feeder(h, lambda t: (50.0, speed_mps), rate_hz=2.0)
+    feed.clock(0.0)
+    feed.run_until(RUN_S)
+    ticks = round(RUN_S * h.node.values['publish_rate_hz'])
+    h.wait_for(lambda: len(got['/navprop/covariance']) >= ticks
+               and len(got['/navprop/horizontal_error']) >= ticks, what='every tick')
+    return got, h
+
+
+def _diagnosed(got):
+    """Return {stamp ns: [values dict, ...]} of the node's budget status."""
+    by_stamp = {}
+    for array in got['/diagnostics']:
+        for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if 'radius_m' in values:
+                by_stamp.setdefault(_stamp_ns(array), []).append(values)
+    return by_stamp
+
+
+def _check_level_against_diagnostics(got, intervals):
+    """Each tick: one level, above the radius, the diagnostics' protection_level_m."""
+    levels = [m.data for m in got['/navprop/protection_level']]
+    radii = [m.data for m in got['/navprop/horizontal_error']]
+    covs = got['/navprop/covariance']
+    assert len(levels) == len(radii) == len(covs)
+    assert all(level > radius > 0.0 for level, radius in zip(levels, radii))
+    diagnosed = _diagnosed(got)
+    for level, cov in zip(levels, covs):
+        values = diagnosed[_stamp_ns(cov)]
+        assert f'{level:.3f}' in [v['protection_level_m'] for v in values], _stamp_ns(cov)
+        assert {v['intervals'] for v in values} == {intervals}
+    return levels, radii, covs
+
+
+@pytest.mark.parametrize('risk', [1e-7])
+def test_circular_level_is_the_rayleigh_multiple_of_the_95_percent_radius(make_harness, risk):
+    """Standing still, equal sigmas: PL / R95 = sqrt(ln(1/risk) / ln 20) at every tick.
+
+    Measured: 2.3195586857 against 2.3195586882 (within 1.2e-9 at all 120 ticks); the
+    published ~/covariance's axes agree to 2.6e-15. Tolerance 1e-8.
+    """
+    got, _ = _fly(make_harness, {'integrity.risk': risk}, 0.0)
+    levels, radii, covs = _check_level_against_diagnostics(got, 'none')
+    assert len(levels) >= RUN_S
+    ratio = math.sqrt(math.log(1.0 / risk) / math.log(20.0))
+    for level, radius, cov in zip(levels, radii, covs):
+        block = np.array(cov.pose.covariance).reshape(6, 6)[:2, :2]
+        low, high = np.linalg.eigvalsh(block)
+        assert low == pytest.approx(high, rel=1e-9)  # circular, as the premise says
+        assert level / radius == pytest.approx(ratio, rel=1e-8)
+
+
+def test_elliptical_level_is_the_quadrature_quantile_of_the_covariance(make_harness):
+    """At 80 kt with a 0.5 deg azimuth misalignment and a gyro-bias interval, risk 1e-5.
+
+    The level at 12 ticks is the quadrature quantile of ~/covariance's 2x2 block
+    (axis ratio 0.013 to 0.24), to 1e-7 (measured: within 9.5e-9); the diagnostics
+    name the interval. Mutant: the quantile at the default risk 1e-7 is 20.5 % larger.
+    """
+    params = {'integrity.risk': 1e-5, 'sources.misalignment_arcsec': [30.0, 30.0, 1800.0],
+              'sources.gyro_bias_dph_max': [0.05, 0.05, 0.05]}
+    got, _ = _fly(make_harness, params, 80.0 * KNOT)
+    levels, _, covs = _check_level_against_diagnostics(got, 'sources.gyro_bias_dph')
+    ratios = []
+    for k in np.linspace(5, len(levels) - 1, 12).astype(int):
+        block = np.array(covs[k].pose.covariance).reshape(6, 6)[:2, :2]
+        low, high = np.linalg.eigvalsh(block)
+        ratios.append(math.sqrt(low / high))
+        assert levels[k] == pytest.approx(_true_level(block, 1e-5), rel=1e-7), k
+        assert _true_level(block, 1e-7) > 1.15 * levels[k]
+    assert max(ratios) < 0.5  # elliptical throughout
+
+
+def test_risk_zero_publishes_no_protection_level(make_harness):
+    """integrity.risk 0: ~/protection_level gets nothing; the diagnostics drop the key."""
+    got, h = _fly(make_harness, {'integrity.risk': 0.0}, 80.0 * KNOT)
+    assert h.node.pub_level.get_subscription_count() > 0  # a message would have arrived
+    time.sleep(0.5)  # the last tick's outputs in flight
+    assert len(got['/navprop/horizontal_error']) >= RUN_S
+    assert got['/navprop/protection_level'] == []
+    diagnosed = _diagnosed(got)
+    assert diagnosed
+    assert all('protection_level_m' not in v for values in diagnosed.values() for v in values)
