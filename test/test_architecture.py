@@ -272,3 +272,9 @@ def test_checker_reports_other_forms(tmp_path, form):
     project = _write(tmp_path, {**CLEAN, **added})
     found = _report(getattr(import_graph, rule)(project))
     assert expected in found, found
+
+
+def test_test_files_have_unique_basenames():
+    """colcon test collects test/ without packages: two test_x.py in two folders collide."""
+    names = [path.name for path in (ROOT / 'test').rglob('test_*.py')]
+    assert sorted(n for n in set(names) if names.count(n) > 1) == []
