@@ -10,7 +10,7 @@ Phases, each with a fresh subscriber process and one publisher in this process:
 2. IMU paced at 1 kHz into each: CPU time per wall second, drops.
 
 Run: ``.venv/bin/python bench/node_throughput.py [--seconds 8] [--model full|report]
-[--sources default|all] [--baseline-deserialize]``. ``--sources all`` (or
+[--sources default|all] [--baseline-deserialize] [--intervals]``. ``--sources all`` (or
 ``--all-sources``) switches every stochastic and temperature source on (24
 budget terms with the full model). The node publishes at ``publish_rate_hz: 1``.
 ``--baseline-deserialize`` runs the node with the old IMU path (rclpy
@@ -22,6 +22,21 @@ the node's publish latency over the ticks of the 1-kHz phase, from taking the
 message that completes a tick to having published its budget outputs (the
 ``/diagnostics`` that follows is outside the figure), as its ``/diagnostics``
 report it).
+
+``--intervals`` also measures the interval budget's cost (issue 29) in the
+same run: after the phases above, 1-kHz phases into the node with the point
+parameters and with the same parameters given as intervals
+(:data:`INTERVAL_UPPER_ENDS`: a random constant, a white noise, a
+Gauss-Markov sigma and its correlation time), alternated twice (point,
+interval, point, interval). The point parameters are the run's with the
+noise and Gauss-Markov terms switched on at the intervals' lower ends
+(:data:`INTERVAL_LOWER_ENDS`, where the run has them off), so both budgets
+have the same terms. The last line then ends with
+``interval_cost_ratio=C interval_p99_ms=Q point_p99_ms=P interval_sources=J``
+(``C``: the node's CPU per wall second with intervals over without, the two
+phases of each summed; ``Q``, ``P``: the worse publish-latency p99 of each
+pair; ``J``: the budget terms of both, which must be equal). Target:
+``C`` <= 2.
 
 ``--navigator`` measures the consistency monitor instead: 1-kHz phases into
 the node, without and with the navigator, alternated twice, all with a fix
@@ -76,6 +91,33 @@ def node_overrides(model: str, all_sources: bool) -> dict:
         # the baro-aided vertical channel: the baro error is a source (a Gauss-Markov term)
         out['vertical.mode'] = 'baro_aided'
     return out
+
+
+#: ``--intervals``: noise and Gauss-Markov terms at their intervals' lower ends, set in both
+#: budgets where the run has them off (datasheet units)
+INTERVAL_LOWER_ENDS = {
+    'sources.angle_random_walk_deg_per_sqrt_h': 0.005,
+    'sources.gyro_bias_instability_dph': 0.005,
+    'sources.gyro_bias_correlation_time_s': 1800.0,
+}
+#: ``--intervals``: the upper ends: a random constant, a white noise, a Gauss-Markov
+#: sigma and its correlation time (each at least its lower end)
+INTERVAL_UPPER_ENDS = {
+    'sources.gyro_bias_dph_max': 0.02,
+    'sources.angle_random_walk_deg_per_sqrt_h_max': 0.01,
+    'sources.gyro_bias_instability_dph_max': 0.01,
+    'sources.gyro_bias_correlation_time_s_max': 7200.0,
+}
+
+
+def interval_overrides(overrides: dict) -> tuple[dict, dict]:
+    """Return the point and the interval parameters of ``--intervals`` for a run's ones."""
+    point = dict(overrides)
+    for key, value in INTERVAL_LOWER_ENDS.items():
+        point.setdefault(key, [value] * 3)
+    interval = dict(point)
+    interval.update({key: [value] * 3 for key, value in INTERVAL_UPPER_ENDS.items()})
+    return point, interval
 
 
 def active_sources(overrides: dict) -> int:
@@ -205,6 +247,39 @@ def _navigator_runs(node, pubs, args, env: dict, overrides: dict, counts: dict,
           f'innovations={with_["innovations"]} model={model}', flush=True)
 
 
+def _interval_runs(node, pubs, args, env: dict, overrides: dict, counts: dict) -> str:
+    """Run the ``--intervals`` phases (point, interval, twice); return the last line's keys."""
+    point, interval = interval_overrides(overrides)
+    terms = {label: active_sources(values)
+             for label, values in (('point', point), ('interval', interval))}
+    results: dict[str, dict] = {}
+    # alternated twice (point, interval, point, interval): a load that drifts falls on both
+    for label in ('point', 'interval') * 2:
+        counts.clear()
+        r = _phase(node, pubs, 'node', args.seconds, 1000.0, env,
+                   point if label == 'point' else interval)
+        r.update(received=counts.get('imu', 0),
+                 p99_ms=counts.get('latency.p99_ms', math.nan))
+        print(f'1kHz node {label:8s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, processed '
+              f'{r["received"]:7d}, CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core, '
+              f'p99 {r["p99_ms"]:.2f} ms', flush=True)
+        if label in results:
+            done = results[label]
+            r = {key: done[key] + r[key] for key in ('sent', 'elapsed', 'cpu', 'received')} | {
+                'p99_ms': max(done['p99_ms'], r['p99_ms'])}
+        results[label] = r
+    ratio = ((results['interval']['cpu'] / results['interval']['elapsed'])
+             / (results['point']['cpu'] / results['point']['elapsed']))
+    drops = sum(r['sent'] - r['received'] for r in results.values())
+    print(f'intervals: {", ".join(f"{k}={v}" for k, v in INTERVAL_UPPER_ENDS.items())}; '
+          f'budget terms point {terms["point"]}, interval {terms["interval"]}; drops {drops}')
+    print(f'CPU ratio interval/point budget at 1 kHz: {ratio:.3f} (target <= 2: '
+          f'{"met" if ratio <= 2.0 else "NOT met"})')
+    return (f' interval_cost_ratio={ratio:.3f} interval_p99_ms={results["interval"]["p99_ms"]:.3f}'
+            f' point_p99_ms={results["point"]["p99_ms"]:.3f}'
+            f' interval_sources={terms["interval"]}')
+
+
 def main() -> int:
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -216,6 +291,8 @@ def main() -> int:
     parser.add_argument('--all-sources', action='store_true', help='the same as --sources all')
     parser.add_argument('--baseline-deserialize', action='store_true',
                         help='the old IMU path: deserialised by rclpy, one by one')
+    parser.add_argument('--intervals', action='store_true',
+                        help='also the interval budget against the point budget at 1 kHz')
     parser.add_argument('--navigator', action='store_true',
                         help='the consistency monitor: 1 kHz with fixes, without and with '
                              'a navigator input')
@@ -276,6 +353,7 @@ def main() -> int:
             print(f'{label:5s} {kind:4s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, '
                   f'processed {r["received"]:7d} ({r["received"] / r["elapsed"]:8.0f} msg/s), '
                   f'CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core', flush=True)
+    extra = _interval_runs(node, pubs, args, env, overrides, counts) if args.intervals else ''
     null_b, node_b = results[('blast', 'null')], results[('blast', 'node')]
     null_k, node_k = results[('1kHz', 'null')], results[('1kHz', 'node')]
     ratio = (node_b['received'] / node_b['elapsed']) / (null_b['received'] / null_b['elapsed'])
@@ -292,8 +370,8 @@ def main() -> int:
           f'ms, max {node_k["max_ms"]:.2f} ms over {int(node_k["elapsed"])} ticks '
           f'(target p99 < 10 ms with every source)')
     print(f'cpu_ratio={cpu_ratio:.3f} throughput_ratio={ratio:.3f} drops={drops} model={model} '
-          f'sources={sources} p99_ms={node_k["p99_ms"]:.3f} max_ms={node_k["max_ms"]:.3f}',
-          flush=True)
+          f'sources={sources} p99_ms={node_k["p99_ms"]:.3f} max_ms={node_k["max_ms"]:.3f}'
+          f'{extra}', flush=True)
     # stop and join the spin thread before the context goes: a thread still in
     # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()

@@ -62,6 +62,21 @@ user and system CPU, minor page faults and maximum resident set.
 ``--span`` measures pyins on a shorter span and extrapolates linearly to the
 duration (printed as such).
 
+Both modes also measure the interval budget's cost (issue 29) in the same
+run: the full model built by ``pipeline.params.full_model_config`` from a
+point parameter set (the pyins comparison's sources plus a Gauss-Markov gyro
+bias in ``--pyins`` mode; the 24 sources in the default mode) and from the
+same set with intervals (:data:`INTERVAL_UPPER_ENDS`: a random constant, a
+white noise, a Gauss-Markov sigma and its correlation time, the noise and
+Gauss-Markov terms on at the lower ends in both, so both have the same
+terms), each over the same steps, alternated twice (point, interval, point,
+interval). ``interval_cost_ratio`` is the CPU time of the two interval runs
+over that of the two point runs (target <= 2). Each mode ends with one
+machine-readable line: ``step_us_6=... step_us_12=... step_us_24=...
+interval_cost_ratio=...`` by default, ``filter_ratio_wall=...
+filter_ratio_cpu=... core_ratio=... tick_core_ratio=... agreement=...
+interval_cost_ratio=... met=...`` with ``--pyins``.
+
 Why the run after pyins was slower (264 against 199 us per step, main
 7953faf, 2026-12-17): not our process. Nothing of a run outlives it (the
 model and its transition cache are local to ``_run_ours``; only the
@@ -79,9 +94,9 @@ after minutes of full load on a core (e.g. the host's clock; no frequency
 or hardware counters in this VM to confirm it), not our process. The two
 runs before pyins show how much is the order alone.
 
-The exit status is 1 unless the ratio is at least 10 (wall and CPU) and the
+The exit status is 1 unless the ratio is at least 10 (wall and CPU), the
 horizontal position sigma of the two agrees within ``--tolerance`` at every
-10-min checkpoint and at the end.
+10-min checkpoint and at the end, and ``interval_cost_ratio`` is at most 2.
 """
 
 import argparse
@@ -98,6 +113,7 @@ import numpy as np
 
 from navprop_ros.core.sensors.triad import simplex_triad
 from navprop_ros.core.models.full_model import FullModel, FullModelConfig
+from navprop_ros.pipeline import params as params_mod
 from navprop_ros.core.models.model import Kinematics
 from navprop_ros.core.frames.rotations import mat_lb_from_heading
 from navprop_ros.core.sensors.units import ARCSEC, DEG, DEG_PER_SQRT_H, DPH, MICRO_G, MPS_PER_SQRT_H
@@ -117,6 +133,15 @@ SOURCES = {
 COMMON_SOURCES = dict(misalignment_arcsec=30.0, accel_bias_ug=50.0, gyro_bias_dph=0.01,
                       angle_random_walk_deg_per_sqrt_h=0.005,
                       velocity_random_walk_mps_per_sqrt_h=0.02)
+#: the interval comparison: the Gauss-Markov gyro bias added to COMMON_SOURCES in both
+#: budgets in ``--pyins`` mode (its lower ends; the 24 sources have it already)
+INTERVAL_GAUSS_MARKOV = dict(gyro_bias_instability_dph=0.005)
+#: the interval comparison's correlation time, lower end (s), in both budgets
+INTERVAL_TAU_LO_S = 1800.0
+#: the upper ends of the interval budget: a random constant, a white noise, a Gauss-Markov
+#: sigma and its correlation time (``sources.<name>_max``, datasheet units, every axis)
+INTERVAL_UPPER_ENDS = {'gyro_bias_dph': 0.02, 'angle_random_walk_deg_per_sqrt_h': 0.01,
+                       'gyro_bias_instability_dph': 0.01, 'gyro_bias_correlation_time_s': 7200.0}
 #: steps between reads in the engine's pattern: a publish tick each second at 0.1-s steps
 TICK_STEPS = 10
 #: the pyins comparison's route: start latitude (deg), speed (m/s), heading (deg), step (s)
@@ -152,6 +177,66 @@ def _time_bare(n, n_steps=2000):
     for _ in range(n_steps):
         p = f @ p @ f.T + q
     return (time.perf_counter() - start) / n_steps
+
+
+def interval_configs(sources, lat_deg):
+    """Return the point and the interval ``FullModelConfig`` of the interval comparison.
+
+    Both are built from parameters by ``pipeline.params.full_model_config``
+    (the node's path: an interval becomes the point that overbounds it).
+    ``sources``: the point's sources (datasheet units, every axis); every
+    other source is 0, the vertical channel off.
+    """
+    # the sources whose parameter defaults are not 0
+    point = {name: [0.0] * 3 for name in ('sources.misalignment_arcsec', 'sources.accel_bias_ug',
+                                          'sources.accel_scale_factor_ppm',
+                                          'sources.gyro_bias_dph')}
+    point.update({f'sources.{name}': [float(value)] * 3 for name, value in sources.items()})
+    point['sources.gyro_bias_correlation_time_s'] = [INTERVAL_TAU_LO_S] * 3
+    point['position.latitude_deg'] = lat_deg
+    interval = dict(point)
+    interval.update({f'sources.{name}_max': [value] * 3
+                     for name, value in INTERVAL_UPPER_ENDS.items()})
+    return tuple(params_mod.full_model_config(params_mod.validate(values))
+                 for values in (point, interval))
+
+
+def _active_terms(cfg, kin):
+    """Return the number of terms with a non-zero covariance after a minute."""
+    model = FullModel(cfg, np.eye(3), kin)
+    model.propagate(60.0, kin)
+    return int(np.count_nonzero(np.trace(model.term_covariances(), axis1=1, axis2=2) > 0))
+
+
+def interval_cost(configs, kins, dt, read_every=None):
+    """Time the point and the interval model alternated twice; print and return the CPU ratio.
+
+    Each run builds its model and propagates it over ``kins`` by ``dt``
+    (reading the position covariance every ``read_every`` steps and at the
+    end); the CPU time of the two interval runs over that of the two point
+    runs is returned.
+    """
+    totals = {'point': 0.0, 'interval': 0.0}
+    for label in ('point', 'interval') * 2:
+        cfg = configs[0] if label == 'point' else configs[1]
+        start = time.process_time()
+        model = FullModel(cfg, np.eye(3), kins[0])
+        for k, kin in enumerate(kins, start=1):
+            model.propagate(dt, kin)
+            if read_every and k % read_every == 0:
+                model.position_covariance()
+        model.position_covariance()
+        cpu = time.process_time() - start
+        totals[label] += cpu
+        print(f'  {label:8s}: {cpu:.2f} s CPU ({cpu / len(kins) * 1e6:.0f} us/step)')
+    terms = [_active_terms(cfg, kins[0]) for cfg in configs]
+    ratio = totals['interval'] / totals['point']
+    print(f'intervals {INTERVAL_UPPER_ENDS} (lower: the point\'s, correlation time '
+          f'{INTERVAL_TAU_LO_S:.0f} s); terms point {terms[0]}, interval {terms[1]}')
+    print(f'interval / point budget, full model: x{ratio:.3f} CPU (target <= 2: '
+          f'{"met" if ratio <= 2.0 else "NOT met"})')
+    assert terms[0] == terms[1], terms
+    return ratio
 
 
 def steps_main():
@@ -196,7 +281,13 @@ def steps_main():
         model.propagate(0.1, kin)
     print(f'1-h scenario at 0.1 s, constant kinematics (cached transition): '
           f'{time.perf_counter() - start:.2f} s')
+    print('interval budget against the point budget, 24 sources, 5000 steps of 0.1 s '
+          '(new kinematics every step, read every 1-s tick):')
+    ratio = interval_cost(interval_configs(SOURCES[24], 45.0), _kinematics(5000), 0.1,
+                          read_every=TICK_STEPS)
     print('pyins comparison: python bench/propagation.py --pyins PYTHON (make bench-pyins)')
+    print(f'step_us_6={results[6] * 1e6:.1f} step_us_12={results[12] * 1e6:.1f} '
+          f'step_us_24={results[24] * 1e6:.1f} interval_cost_ratio={ratio:.3f}', flush=True)
 
 
 # Run by the bench venv's interpreter: argv[1] is the JSON of _pyins_args. Prints one JSON line.
@@ -303,7 +394,7 @@ def _our_kinematics(imu):
             for w, f in zip(imu['gyro'], imu['accel'])]
 
 
-def _run_ours(sources, lat_deg, kins, checkpoints, label=None, read_every=None):
+def _run_ours(cfg, kins, checkpoints, label=None, read_every=None):
     """Time the full model over kins; return ((wall, CPU) s, {step: (east, north) sigma, m}).
 
     With ``label``, also print the run's user and system CPU, minor page
@@ -317,7 +408,7 @@ def _run_ours(sources, lat_deg, kins, checkpoints, label=None, read_every=None):
     dt = ROUTE['dt_s']
     usage = resource.getrusage(resource.RUSAGE_SELF)
     start, cpu = time.perf_counter(), time.process_time()
-    model = FullModel(FullModelConfig(**sources, latitude_deg=lat_deg), np.eye(3), kins[0])
+    model = FullModel(cfg, np.eye(3), kins[0])
     for k, kin in enumerate(kins, start=1):
         model.propagate(dt, kin)
         if k in wanted:
@@ -357,13 +448,19 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
         lat_mid = 0.5 * (imu['lat_deg'][0] + imu['lat_deg'][-1])
         kins = _our_kinematics(imu)
         print('full model runs (same sources):')
-        t_first, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'before pyins, 1')
-        t_before, ours = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'before pyins, 2')
+        common = FullModelConfig(**COMMON_SOURCES, latitude_deg=lat_mid)
+        t_first, _ = _run_ours(common, kins, checkpoints, 'before pyins, 1')
+        t_before, ours = _run_ours(common, kins, checkpoints, 'before pyins, 2')
         pyins = _run_pyins(python, args, timeout_s)
-    t_after, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints, 'after pyins')
-    t_tick, _ = _run_ours(COMMON_SOURCES, lat_mid, kins, checkpoints,
-                          'read at every 1-s tick', read_every=TICK_STEPS)
-    t_24, _ = _run_ours(SOURCES[24], lat_mid, kins, [])
+    t_after, _ = _run_ours(common, kins, checkpoints, 'after pyins')
+    t_tick, _ = _run_ours(common, kins, checkpoints, 'read at every 1-s tick',
+                          read_every=TICK_STEPS)
+    t_24, _ = _run_ours(FullModelConfig(**SOURCES[24], latitude_deg=lat_mid), kins, [])
+    print('interval budget against the point budget (the same sources plus a Gauss-Markov '
+          'gyro bias; the same steps, read at every 1-s tick):')
+    interval_ratio = interval_cost(
+        interval_configs(COMMON_SOURCES | INTERVAL_GAUSS_MARKOV, lat_mid), kins, dt,
+        read_every=TICK_STEPS)
     assert len(kins) == n_total and pyins['n_steps'] == n_span, (len(kins), pyins['n_steps'])
     assert pyins['innovations'] == 0, 'the dummy fix was applied'
     t_ours = np.maximum(np.maximum(t_first, t_before), t_after)
@@ -412,7 +509,12 @@ def pyins_main(python, duration_s, span_s, timeout_s, tolerance):
     agree = worst <= tolerance
     print(f'agreement: largest radius difference {worst * 100:.1f} % '
           f'(tolerance {tolerance * 100:.0f} %: {"ok" if agree else "NOT ok"})')
-    return 0 if met and agree else 1
+    ok = met and agree and interval_ratio <= 2.0
+    print(f'filter_ratio_wall={ratio[0]:.2f} filter_ratio_cpu={ratio[1]:.2f} '
+          f'core_ratio={core_ratio:.3f} tick_core_ratio={t_tick[1] / t_core[1]:.3f} '
+          f'agreement={worst:.4f} interval_cost_ratio={interval_ratio:.3f} '
+          f'met={str(ok).lower()}', flush=True)
+    return 0 if ok else 1
 
 
 def main(argv=None):
