@@ -32,11 +32,13 @@ interval, point, interval). The point parameters are the run's with the
 noise and Gauss-Markov terms switched on at the intervals' lower ends
 (:data:`INTERVAL_LOWER_ENDS`, where the run has them off), so both budgets
 have the same terms. The last line then ends with
-``interval_cost_ratio=C interval_p99_ms=Q point_p99_ms=P interval_sources=J``
-(``C``: the node's CPU per wall second with intervals over without, the two
-phases of each summed; ``Q``, ``P``: the worse publish-latency p99 of each
-pair; ``J``: the budget terms of both, which must be equal). Target:
-``C`` <= 2.
+``interval_cost_ratio=C interval_tick_cpu_ratio=U interval_p99_ms=Q
+point_p99_ms=P interval_sources=J`` (``C``: the node's CPU per wall second
+with intervals over without, the two phases of each summed; ``U``: the
+same for the node thread's CPU per publish tick, the median of each phase,
+as its ``/diagnostics`` report it (``latency.cpu_p50_ms``), summed over the
+two phases; ``Q``, ``P``: the worse publish-latency p99 of each pair; ``J``:
+the budget terms of both, which must be equal). Target: ``C`` <= 2.
 
 ``--navigator`` measures the consistency monitor instead: 1-kHz phases into
 the node, without and with the navigator, alternated twice, all with a fix
@@ -258,14 +260,15 @@ def _interval_runs(node, pubs, args, env: dict, overrides: dict, counts: dict) -
         counts.clear()
         r = _phase(node, pubs, 'node', args.seconds, 1000.0, env,
                    point if label == 'point' else interval)
-        r.update(received=counts.get('imu', 0),
-                 p99_ms=counts.get('latency.p99_ms', math.nan))
+        r.update(received=counts.get('imu', 0), p99_ms=counts.get('latency.p99_ms', math.nan),
+                 tick_cpu_ms=counts.get('latency.cpu_p50_ms', math.nan))
         print(f'1kHz node {label:8s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, processed '
               f'{r["received"]:7d}, CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core, '
-              f'p99 {r["p99_ms"]:.2f} ms', flush=True)
+              f'p99 {r["p99_ms"]:.2f} ms, tick CPU p50 {r["tick_cpu_ms"]:.2f} ms', flush=True)
         if label in results:
             done = results[label]
-            r = {key: done[key] + r[key] for key in ('sent', 'elapsed', 'cpu', 'received')} | {
+            r = {key: done[key] + r[key]
+                 for key in ('sent', 'elapsed', 'cpu', 'received', 'tick_cpu_ms')} | {
                 'p99_ms': max(done['p99_ms'], r['p99_ms'])}
         results[label] = r
     ratio = ((results['interval']['cpu'] / results['interval']['elapsed'])
@@ -273,9 +276,12 @@ def _interval_runs(node, pubs, args, env: dict, overrides: dict, counts: dict) -
     drops = sum(r['sent'] - r['received'] for r in results.values())
     print(f'intervals: {", ".join(f"{k}={v}" for k, v in INTERVAL_UPPER_ENDS.items())}; '
           f'budget terms point {terms["point"]}, interval {terms["interval"]}; drops {drops}')
+    tick_ratio = results['interval']['tick_cpu_ms'] / results['point']['tick_cpu_ms']
     print(f'CPU ratio interval/point budget at 1 kHz: {ratio:.3f} (target <= 2: '
-          f'{"met" if ratio <= 2.0 else "NOT met"})')
-    return (f' interval_cost_ratio={ratio:.3f} interval_p99_ms={results["interval"]["p99_ms"]:.3f}'
+          f'{"met" if ratio <= 2.0 else "NOT met"}); the node thread\'s CPU per publish tick '
+          f'(p50): {tick_ratio:.3f}')
+    return (f' interval_cost_ratio={ratio:.3f} interval_tick_cpu_ratio={tick_ratio:.3f}'
+            f' interval_p99_ms={results["interval"]["p99_ms"]:.3f}'
             f' point_p99_ms={results["point"]["p99_ms"]:.3f}'
             f' interval_sources={terms["interval"]}')
 
@@ -320,7 +326,8 @@ def main() -> int:
                     counts['fix'] = int(kv.value)
                 elif kv.key == 'count.consistency.accepted':
                     counts['innovations'] = int(kv.value)
-                elif kv.key in ('latency.p50_ms', 'latency.p99_ms', 'latency.max_ms'):
+                elif kv.key in ('latency.p50_ms', 'latency.p99_ms', 'latency.max_ms',
+                                'latency.cpu_p50_ms'):
                     counts[kv.key] = float(kv.value)
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
