@@ -319,12 +319,14 @@ def write_params(path: Path, params: dict[str, Any], coefficients: np.ndarray) -
     """Write a ``navprop: ros__parameters:`` file with the tuned coefficients.
 
     The parameters are 1-sigma values: each estimate is written as its
-    magnitude (the budget uses the magnitude alone).
+    magnitude (the budget uses the magnitude alone). A fitted source is a
+    point: its upper end (``sources.<key>_max``) is written as 0.
     """
     sheet = SourceCoefficients.from_vector(np.abs(coefficients)).to_datasheet()
     values = dict(params)
     for key, items in sheet.items():
         values[f'sources.{key}'] = [float(f'{v:.6g}') for v in items]
+        values[f'sources.{key}_max'] = [0.0, 0.0, 0.0]
     values = validate(values)
     text = '# written by navprop-tune\n' + yaml.safe_dump(
         {'navprop': {'ros__parameters': _nest(values)}}, sort_keys=False)

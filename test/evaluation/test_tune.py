@@ -14,7 +14,8 @@ from navprop_ros.core.sensors.sources import SourceCoefficients
 from navprop_ros.pipeline.params import load_params_file
 from navprop_ros.sim.simulate import load_scenario, simulate
 from navprop_ros.cli.tune import main
-from navprop_ros.evaluation.tune import collect, estimate
+from navprop_ros.evaluation.tune import collect, estimate, write_params
+from navprop_ros.pipeline.params import defaults, validate
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / 'test' / 'data' / 'tune_scenario.yaml'
@@ -159,3 +160,13 @@ def test_implausible_fix_fit_is_refused(tune_bag, capsys):
     assert status == 2
     assert 'gyro_bias_x:' in err and 'x the prior (more than 10x)' in err
     assert not (root / 'no.yaml').exists()
+
+
+def test_a_fitted_source_is_written_as_a_point(tmp_path):
+    """A fit above the file's upper end writes the fit and drops the interval, not a refusal."""
+    params = validate({**defaults(), 'sources.accel_bias_ug_max': [80.0, 80.0, 80.0]})
+    fitted = SourceCoefficients.from_datasheet(accel_bias_ug=(200.0, 200.0, 200.0)).as_vector()
+    write_params(tmp_path / 'tuned.yaml', params, fitted)
+    got = load_params_file(tmp_path / 'tuned.yaml')
+    assert got['sources.accel_bias_ug'] == pytest.approx([200.0] * 3)
+    assert got['sources.accel_bias_ug_max'] == [0.0] * 3
