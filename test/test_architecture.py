@@ -275,6 +275,6 @@ def test_checker_reports_other_forms(tmp_path, form):
 
 
 def test_test_files_have_unique_basenames():
-    """colcon test collects test/ without packages: two test_x.py in two folders collide."""
+    """Each test file has its own basename: colcon test collects test/ without packages."""
     names = [path.name for path in (ROOT / 'test').rglob('test_*.py')]
     assert sorted(n for n in set(names) if names.count(n) > 1) == []
