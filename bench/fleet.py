@@ -73,7 +73,7 @@ def _steal() -> tuple[int, int]:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the figures; return 0 if the target is met."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--minutes', type=float, default=20.0, help='length of each bag')
+    parser.add_argument('--minutes', type=float, default=60.0, help='length of each bag')
     parser.add_argument('--child', nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:

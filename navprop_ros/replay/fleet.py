@@ -275,8 +275,12 @@ def _dask_client(cluster: Cluster) -> Iterator[Any]:
             yield client
         return
     # a port of its own (never a warning that 8787 is taken; the dashboard's pages need bokeh);
-    # no statistical profiler in the workers: sampling the replay's stack cost 25 % of its CPU
-    with dask.config.set({'distributed.worker.profile.enabled': False}):
+    # no statistical profiler in the workers: sampling the replay's stack cost 25 % of its CPU;
+    # workers forked from this process start with numpy, rosbags and the package imported:
+    # spawned, each of the 2 nannies and 2 workers imported them again (3.4 s of CPU against
+    # 10.5 s of replay for 8 20-min bags; bench/fleet.py went from 1.34x to 1.83x)
+    with dask.config.set({'distributed.worker.profile.enabled': False,
+                          'distributed.worker.multiprocessing-method': 'fork'}):
         local = LocalCluster(n_workers=cluster.workers,  # type: ignore[no-untyped-call]
                              threads_per_worker=1, processes=True,
                              dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR)

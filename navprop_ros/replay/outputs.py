@@ -48,7 +48,8 @@ if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn
     from matplotlib.figure import Figure
 
 __all__ = ['OUTPUT_TOPICS', 'OutputBag', 'BudgetSeries', 'SeriesRow', 'summary_text',
-           'window_line', 'summary_line', 'alert_intervals', 'plot_budget', 'PlotSettings']
+           'window_line', 'summary_line', 'alert_intervals', 'plot_budget', 'PlotSettings',
+           'import_plotting']
 
 #: one row of :class:`BudgetSeries`: ``(stamp_s, radius_m, bound_m, update_needed, groups,
 #: time_to_update_s)``
@@ -455,6 +456,12 @@ def _draw_fixes(ax: 'Axes', strip: 'Axes', minutes: NDArray[np.float64], top: fl
     if minutes.size <= 20:
         ax.vlines(minutes, 0.0, top, colors=_FIX_COLOUR, linestyles=':', lw=1.4, label='fix',
                   zorder=4)
+
+
+def import_plotting() -> None:
+    """Import what :func:`plot_budget` draws with (a worker forked afterwards has it)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
+    from matplotlib.figure import Figure  # noqa: F401
 
 
 def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title: str,

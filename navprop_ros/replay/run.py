@@ -28,8 +28,8 @@ from navprop_ros.core.sensors.intervals import interval_sources
 from navprop_ros.pipeline.params import interval_text, unbudgeted_text
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
 from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
-from navprop_ros.replay.outputs import (BudgetSeries, OutputBag, plot_budget, PlotSettings,
-                                        summary_line, summary_text)
+from navprop_ros.replay.outputs import (BudgetSeries, import_plotting, OutputBag, plot_budget,
+                                        PlotSettings, summary_line, summary_text)
 from navprop_ros.replay.replayer import Replayer, ReplayResult
 
 __all__ = ['replay_bag', 'ReplayJob', 'replay_job', 'replay_bags', 'OUTPUT_NAMES']
@@ -191,5 +191,7 @@ def replay_bags(jobs: list[ReplayJob], cluster: Cluster | None = None, *,
         :class:`~navprop_ros.errors.ToolError` that stopped it, or a
         :class:`~navprop_ros.replay.fleet.JobFailure`.
     """
-    return fleet_map(replay_job, jobs, cluster or Cluster(), labels=[str(j.bag) for j in jobs],
-                     say=say)
+    cluster = cluster or Cluster()
+    if cluster.kind in ('pool', 'local'):
+        import_plotting()  # once here, not once per worker: the workers are forked from here
+    return fleet_map(replay_job, jobs, cluster, labels=[str(j.bag) for j in jobs], say=say)
