@@ -104,11 +104,13 @@ _PREPARE_S = 3 * REORDER_S
 KEEP_BUDGET_PREFIXES = ('alert.', 'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s',
                         'frame_id', 'publish_rate_hz', 'propagation_substeps', 'max_dt_s',
                         'max_future_s', 'input_qos', 'time_source', 'speed.', 'heading.source',
-                        'fix.', 'imu.max_')
+                        'fix.', 'imu.max_', 'integrity.')
 #: parameters read only by the node's health checks and outputs: a change keeps the budget
 _NODE_ONLY = frozenset({'imu_timeout_s', 'heading_timeout_s', 'speed_timeout_s', 'frame_id'})
-#: the alert settings: a change keeps the budget and judges it anew (BudgetEngine.set_alert)
-_ALERT_ONLY = frozenset(spec.name for spec in params_mod.SCHEMA if spec.name.startswith('alert.'))
+#: the alert settings (the protection level's risk too): a change keeps the budget and judges
+#: it anew (BudgetEngine.set_alert)
+_ALERT_ONLY = frozenset(spec.name for spec in params_mod.SCHEMA
+                        if spec.name.startswith(('alert.', 'integrity.')))
 
 
 class _Logger(Protocol):

@@ -156,3 +156,35 @@ def test_risk_zero_publishes_no_protection_level(make_harness):
     diagnosed = _diagnosed(got)
     assert diagnosed
     assert all('protection_level_m' not in v for values in diagnosed.values() for v in values)
+
+
+def test_a_new_risk_keeps_the_budget_and_moves_the_level(make_harness):
+    """set_parameters integrity.risk 1e-7 -> 1e-5 at run time: accepted, the budget kept.
+
+    The same engine runs on (a model change would restart or re-propagate it, and is
+    refused once the history no longer reaches the alignment); the next ticks' level
+    is the Rayleigh multiple at 1e-5 of the same radius.
+    """
+    from rclpy.parameter import Parameter
+    h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'model': 'report'})
+    got = {topic: [] for topic in TOPICS}
+    for topic, kind in TOPICS.items():
+        h.helper.create_subscription(kind, topic, got[topic].append, QOS)
+    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in TOPICS) and
+               h.node.pub_level.get_subscription_count() > 0, what='output discovery')
+    feed = Feeder(h, lambda t: (50.0, 0.0), rate_hz=2.0)
+    feed.clock(0.0)
+    feed.run_until(30.0)
+    h.wait_for(lambda: len(got['/navprop/protection_level']) >= 30, what='30 ticks')
+    engine = h.node.engine
+    (result,) = h.node.set_parameters([Parameter('integrity.risk', value=1e-5)])
+    assert result.successful, result.reason
+    assert h.node.engine is engine
+    before = len(got['/navprop/protection_level'])
+    feed.run_until(60.0)
+    h.wait_for(lambda: len(got['/navprop/protection_level']) >= 60, what='60 ticks')
+    levels = [m.data for m in got['/navprop/protection_level']]
+    radii = [m.data for m in got['/navprop/horizontal_error']]
+    old, new = (math.sqrt(math.log(1.0 / risk) / math.log(20.0)) for risk in (1e-7, 1e-5))
+    assert levels[before - 1] / radii[before - 1] == pytest.approx(old, rel=1e-8)
+    assert levels[-1] / radii[-1] == pytest.approx(new, rel=1e-8)
