@@ -5,8 +5,9 @@
 For each outage start (every ``--every`` s where the reference covers the
 whole outage and the second before it) a free-inertial navigator is
 initialised from the reference: position from it; velocity from ``odom``'s
-twist (rotated by ``odom``'s orientation) or by differencing the reference;
-attitude from the IMU orientation when present, otherwise levelled from the
+twist (rotated by ``odom``'s orientation, its frame turned onto the fixes')
+or by differencing the reference; attitude from the IMU orientation's tilt
+with the reference heading when present, otherwise levelled from the
 mean specific force over the previous second with the heading of ``odom``
 (or the reference's course). The recorded IMU is then mechanised through
 the outage with the WGS-84 strapdown mechanisation of
@@ -59,7 +60,7 @@ __all__ = ['Reference', 'OutageRun', 'Summary', 'read_reference', 'run_outages',
            'summary_text', 'plot', 'load_run', 'NoWindowError', 'TransitionPool', 'LEVEL_S',
            'levelled_attitude', 'reference_state', 'coast', 'filter_states', 'run_study',
            'START_MODES', 'FIXED_TIMES_S', 'clopper_pearson', 'nees_interval', 'FixedTime',
-           'fixed_times', 'fixed_time_text', 'check_spacing', 'COAST_STEP_S']
+           'fixed_times', 'fixed_time_text', 'check_spacing', 'COAST_STEP_S', 'odom_frame_yaw']
 
 #: the IMU and the reference must cover this long before an outage (levelling), s
 LEVEL_S = 1.0
@@ -202,15 +203,41 @@ def read_reference(bag: Bag, topics: dict[str, str], kind: str | None,
     return odom, odom
 
 
+def odom_frame_yaw(fix_t: NDArray[np.float64], fix_pos: NDArray[np.float64],
+                   odom_t: NDArray[np.float64], odom_vel: NDArray[np.float64]) -> float:
+    """Return the yaw that turns odom's frame into the fixes' east-north-up, rad (CCW).
+
+    REP-105's ``odom`` frame has an arbitrary heading (wheel odometry starts at
+    yaw 0), so odom's velocity, integrated over each interval between fixes,
+    is turned onto the fixes' displacement over it: the least-squares angle
+    ``atan2(sum of cross products, sum of dot products)``. The fixes' noise
+    is independent of odom's velocity and enters both sums unbiased.
+    """
+    mid = 0.5 * (fix_t[1:] + fix_t[:-1])
+    dt = np.diff(fix_t)
+    step = np.stack([np.interp(mid, odom_t, odom_vel[:, k]) * dt for k in range(2)], axis=-1)
+    moved = np.diff(fix_pos[:, :2], axis=0)
+    cross = float(np.sum(step[:, 0] * moved[:, 1] - step[:, 1] * moved[:, 0]))
+    dot = float(np.sum(step[:, 0] * moved[:, 0] + step[:, 1] * moved[:, 1]))
+    return math.atan2(cross, dot) if (cross or dot) else 0.0
+
+
 def _with_odom(ref: Reference, odom: Reference) -> Reference:
-    """Take velocity and heading from odom, resampled at the reference stamps."""
+    """Take velocity and heading from odom, turned into the fixes' frame, at the fix stamps.
+
+    Odom's frame is turned by :func:`odom_frame_yaw` (about zero for an odom
+    already in east-north-up); its body-frame twist is taken as it is.
+    """
     assert odom.vel is not None and odom.heading is not None  # an odom reference has both
     assert odom.vel_body is not None
-    vel = np.stack([np.interp(ref.t, odom.t, odom.vel[:, k]) for k in range(3)], axis=-1)
+    yaw = odom_frame_yaw(ref.t, ref.pos, odom.t, odom.vel)
+    c, s = math.cos(yaw), math.sin(yaw)
+    turned = odom.vel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    vel = np.stack([np.interp(ref.t, odom.t, turned[:, k]) for k in range(3)], axis=-1)
     body = np.stack([np.interp(ref.t, odom.t, odom.vel_body[:, k]) for k in range(3)], axis=-1)
     k = np.clip(np.searchsorted(odom.t, ref.t), 0, odom.t.size - 1)
-    return Reference(**{**ref.__dict__, 'vel': vel, 'heading': odom.heading[k],
-                        'vel_body': body})
+    return Reference(**{**ref.__dict__, 'vel': vel, 'heading': (odom.heading[k] - yaw)
+                        % (2.0 * math.pi), 'vel_body': body})
 
 
 def outage_starts(imu_t: NDArray[np.float64], ref: Reference, outage_s: float,
@@ -232,9 +259,20 @@ def outage_starts(imu_t: NDArray[np.float64], ref: Reference, outage_s: float,
     return starts[keep]
 
 
+def _orientation_tilt(mat_lb: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
+    """Return ``mat_lb`` with its tilt kept and its heading the reference's.
+
+    An IMU's orientation is levelled by its own filter, but its yaw is often
+    magnetic or from where it started, not the reference's true heading.
+    """
+    roll = math.atan2(mat_lb[2, 1], mat_lb[2, 2])
+    pitch = math.asin(float(np.clip(-mat_lb[2, 0], -1.0, 1.0)))
+    return mat_from_rpy(roll, pitch, 0.5 * math.pi - heading)
+
+
 def levelled_attitude(imu: ImuSeries, i0: int, ref: Reference,
                       mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return ``mat_lb`` at sample ``i0``: the IMU orientation, or levelled and carried.
+    """Return ``mat_lb`` at sample ``i0``: the IMU orientation's tilt, or levelled and carried.
 
     Levelling takes the mean specific force over the previous second minus the
     reference's mean acceleration over it (its velocity change, turned into
@@ -246,8 +284,8 @@ def levelled_attitude(imu: ImuSeries, i0: int, ref: Reference,
     """
     t0 = float(imu.t[i0])
     if imu.has_quaternion[i0]:
-        mat_lb: NDArray[np.float64] = mat_from_quaternion(*imu.quaternion[i0]) @ mat_bi.T
-        return mat_lb
+        return _orientation_tilt(mat_from_quaternion(*imu.quaternion[i0]) @ mat_bi.T,
+                                 ref.heading_at(t0))
     n = max(int(round(LEVEL_S * imu.rate_hz)), 1)
     first = max(i0 - n, 0)
     mid = (first + i0) // 2

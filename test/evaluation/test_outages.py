@@ -16,8 +16,8 @@ from navprop_ros.bags.imu_read import ImuSeries
 from navprop_ros.cli.outages import main as outages_main
 from navprop_ros.core.frames.rotations import mat_from_rpy
 from navprop_ros.evaluation.outages import (clopper_pearson, levelled_attitude, load_run,
-                                            mechanise, nees_interval, predict, Reference,
-                                            run_study, summarise, TransitionPool)
+                                            mechanise, nees_interval, odom_frame_yaw, predict,
+                                            Reference, run_study, summarise, TransitionPool)
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.cli.simulate import main as simulate_main
 
@@ -258,3 +258,22 @@ def test_exit_2_without_reference(tmp_path):
         assert simulate_main([str(STATIC), '--out', str(bag), '--duration-scale', '0.005']) == 0
     status, _, err = _run([bag, '--params', PARAMS, '--out', tmp_path / 'o'])
     assert status == 2 and 'no reference' in err and '/fix' in err
+
+
+def test_odom_frame_is_turned_onto_the_fixes():
+    """An odom frame turned by 125 deg is found from noisy fixes (1 m) within 1 deg.
+
+    Mutant: without the turn (yaw 0) the angle between odom's velocity and
+    the fixes' track is the whole 125 deg.
+    """
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 300.0, 0.4)
+    course = 0.02 * t + 0.3 * np.sin(0.05 * t)  # rad CCW from east, a wandering course
+    vel_enu = np.stack([np.cos(course), np.sin(course), 0.0 * t], axis=-1)
+    pos = np.concatenate([[[0.0, 0.0, 0.0]], np.cumsum(vel_enu[:-1] * 0.4, axis=0)])
+    fixes = pos + rng.normal(0.0, 1.0, pos.shape)
+    turn = math.radians(125.0)  # ENU = R(turn) odom
+    c, s = math.cos(-turn), math.sin(-turn)
+    vel_odom = vel_enu @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    assert abs(math.degrees(odom_frame_yaw(t, fixes, t, vel_odom)) - 125.0) < 1.0
+    assert abs(math.degrees(odom_frame_yaw(t, fixes, t, vel_enu))) < 1.0
