@@ -9,15 +9,14 @@ accept it (the node starts, the replay exits 0), or both exit 2 with the same
 message after ``error:``.
 """
 
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
+
+from node_process import node_env, node_verdict
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -61,12 +60,6 @@ EXPONENT_LINES = ('    alert:\n      threshold_m: 1e4\n'
                   '    sources:\n      gyro_bias_dph: [1e-2, 1e-2, 1.0e-2]\n')
 
 
-def _env():
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(170 + os.getpid() % 50)
-    return env
-
-
 def _write(tmp_path: Path, case: str) -> Path:
     change, _ = CASES[case]
     tree = yaml.safe_load((ROOT / 'config' / 'jackal.yaml').read_text())
@@ -89,30 +82,11 @@ def _error_line(text: str, program: str) -> str:
 
 def _node_verdict(args: list[str]) -> tuple[int, str]:
     """Start the node; return (0, '') once it runs and stops on SIGINT, else (status, message)."""
-    proc = subprocess.Popen([str(BIN / 'navprop-node'), '--ros-args', *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=_env(), start_new_session=True)
-    out: list[str] = []
-    try:
-        os.set_blocking(proc.stdout.fileno(), False)
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stdout.readline()
-            out.append(line)
-            if ']: model ' in line:  # the logger is the node's name: navprop, robot1.navprop
-                proc.send_signal(signal.SIGINT)
-                assert proc.wait(timeout=20) == 0
-                return 0, ''
-            if not line:
-                time.sleep(0.05)
-        proc.wait(timeout=20)
-        out.append(proc.stdout.read() or '')
-        text = ''.join(out)
-        assert 'Traceback' not in text, text
-        return proc.returncode, _error_line(text, 'navprop-node')
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    status, text = node_verdict(args)
+    if status == 0:
+        return 0, ''
+    assert 'Traceback' not in text, text
+    return status, _error_line(text, 'navprop-node')
 
 
 def _replay_verdict(path: Path, out: Path) -> tuple[int, str]:
@@ -183,7 +157,7 @@ def test_node_judges_dash_p_as_a_file_entry(arg, expected):
 def test_ros_args_help_prints_usage_and_exits_2():
     """``navprop-node --ros-args --help``: the usage, status 2, no traceback."""
     proc = subprocess.run([str(BIN / 'navprop-node'), '--ros-args', '--help'],
-                          capture_output=True, text=True, timeout=60, env=_env())
+                          capture_output=True, text=True, timeout=60, env=node_env())
     assert proc.returncode == 2
     assert proc.stderr.startswith('usage: navprop-node [-h] [--version] [--ros-args')
     assert 'Traceback' not in proc.stderr

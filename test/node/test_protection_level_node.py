@@ -26,12 +26,12 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from scipy import integrate, optimize
 from std_msgs.msg import Float64
 
 from navprop_ros.core.sensors.units import KNOT
 
 from feeder import Feeder
+from gaussian_truth import level_of
 
 QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 TOPICS = {'/navprop/protection_level': Float64, '/navprop/horizontal_error': Float64,
@@ -42,24 +42,6 @@ RUN_S = 120.0
 
 def _stamp_ns(msg):
     return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-
-
-def _tail(s1, s2, r):
-    """Return P(|x| > r) for x ~ N(0, diag(s1^2, s2^2)), by polar integration."""
-    def outside(t):
-        q = math.cos(t) ** 2 / s1 ** 2 + math.sin(t) ** 2 / s2 ** 2
-        return math.exp(-0.5 * r * r * q) / q
-    value, _ = integrate.quad(outside, -0.5 * math.pi, 0.5 * math.pi, epsabs=0.0,
-                              epsrel=1e-13, limit=1000, points=[0.0])
-    return value / (math.pi * s1 * s2)
-
-
-def _true_level(cov_2x2, risk):
-    """Return the radius holding the error with probability 1 - risk (m), by quadrature."""
-    low, high = np.linalg.eigvalsh(cov_2x2)
-    s1, s2 = math.sqrt(high), math.sqrt(max(low, 0.0))
-    return optimize.brentq(lambda r: math.log(_tail(s1, s2, r)) - math.log(risk),
-                           0.5 * s1, 12.0 * s1, xtol=1e-12, rtol=1e-14)
 
 
 def _fly(make_harness, params, speed_mps):
@@ -141,8 +123,8 @@ def test_elliptical_level_is_the_quadrature_quantile_of_the_covariance(make_harn
         block = np.array(covs[k].pose.covariance).reshape(6, 6)[:2, :2]
         low, high = np.linalg.eigvalsh(block)
         ratios.append(math.sqrt(low / high))
-        assert levels[k] == pytest.approx(_true_level(block, 1e-5), rel=1e-7), k
-        assert _true_level(block, 1e-7) > 1.15 * levels[k]
+        assert levels[k] == pytest.approx(level_of(block, 1e-5), rel=1e-7), k
+        assert level_of(block, 1e-7) > 1.15 * levels[k]
     assert max(ratios) < 0.5  # elliptical throughout
 
 

@@ -23,13 +23,9 @@ random constants. Two replays: the lower ends as points, and the intervals.
 """
 
 import csv
-import math
-import os
 import re
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +33,9 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from scipy import integrate, optimize
+
+from gaussian_truth import level_of
+from node_process import node_verdict
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -98,23 +96,6 @@ def _decoded(out: Path, topics: list[str]) -> dict[str, list]:
     return messages
 
 
-def _tail(s1, s2, r):
-    """Return P(|x| > r) for x ~ N(0, diag(s1^2, s2^2)), by polar integration."""
-    def outside(t):
-        q = math.cos(t) ** 2 / s1 ** 2 + math.sin(t) ** 2 / s2 ** 2
-        return math.exp(-0.5 * r * r * q) / q
-    value, _ = integrate.quad(outside, -0.5 * math.pi, 0.5 * math.pi, epsabs=0.0,
-                              epsrel=1e-13, limit=1000, points=[0.0])
-    return value / (math.pi * s1 * s2)
-
-
-def _true_level(cov_2x2, risk=RISK):
-    low, high = np.linalg.eigvalsh(cov_2x2)
-    s1, s2 = math.sqrt(high), math.sqrt(max(low, 0.0))
-    return optimize.brentq(lambda r: math.log(_tail(s1, s2, r)) - math.log(risk),
-                           0.5 * s1, 12.0 * s1, xtol=1e-12, rtol=1e-14)
-
-
 def test_intervals_column_and_diagnostics_name_the_interval_sources(replayed):
     """Every row of the interval run names the five; the point run's column is empty."""
     rows = _rows(replayed['interval'])
@@ -150,7 +131,7 @@ def test_protection_level_column_is_the_output_bags_and_the_covariances_quantile
     covs = messages['/navprop/covariance']
     for k in np.linspace(10, len(rows) - 1, 12).astype(int):
         block = np.array(covs[k][1].pose.covariance).reshape(6, 6)[:2, :2]
-        assert levels[k] == pytest.approx(_true_level(block), rel=1e-7), k
+        assert levels[k] == pytest.approx(level_of(block, RISK), rel=1e-7), k
 
 
 def test_interval_budget_is_at_least_the_lower_end_budget_at_every_row(replayed):
@@ -183,33 +164,6 @@ def test_summary_says_the_protection_level(replayed):
     assert float(found.group(2)) == pytest.approx(max(levels), abs=5e-4)
 
 
-def _node_verdict(params: Path) -> tuple[int, str]:
-    """Start navprop-node on the file; return (0, '') once it runs, else (status, output)."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(170 + os.getpid() % 50))
-    proc = subprocess.Popen([str(BIN / 'navprop-node'), '--ros-args', '--params-file',
-                             str(params)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, env=env, start_new_session=True)
-    out: list[str] = []
-    try:
-        os.set_blocking(proc.stdout.fileno(), False)
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stdout.readline()
-            out.append(line)
-            if ']: model ' in line:  # it started: stop it
-                proc.send_signal(signal.SIGINT)
-                proc.wait(timeout=20)
-                return 0, ''
-            if not line:
-                time.sleep(0.05)
-        proc.wait(timeout=20)
-        out.append(proc.stdout.read() or '')
-        return proc.returncode, ''.join(out)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-
-
 def test_an_upper_end_below_its_lower_end_is_refused_by_the_tool_and_the_node(tmp_path):
     """gyro_bias_dph_max[0] 0.005 < gyro_bias_dph[0] 0.01: exit 2, the same message from both."""
     bad = _params_file(tmp_path / 'bad.yaml', {**UPPER, 'gyro_bias_dph_max': [0.005, 0.02, 0.02]})
@@ -221,7 +175,7 @@ def test_an_upper_end_below_its_lower_end_is_refused_by_the_tool_and_the_node(tm
     assert 'Traceback' not in err
     assert f'navprop-replay: error: {message}' in err
     assert not (tmp_path / 'out' / 'budget.csv').exists()
-    status, output = _node_verdict(bad)
+    status, output = node_verdict(['--params-file', str(bad)])
     assert status == 2, output
     assert 'Traceback' not in output
     assert f'navprop-node: error: {message}' in output

@@ -22,12 +22,14 @@ import math
 
 import numpy as np
 import pytest
-from scipy import integrate, optimize, stats
+from scipy import stats
 
 from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sensors.units import DEG, KNOT
 from navprop_ros.pipeline.params import engine_config, validate
+
+from gaussian_truth import level_of, principal_sigmas, tail
 
 pytestmark = pytest.mark.colcon
 RISK = 1e-7
@@ -43,41 +45,18 @@ CASES = {'near_circular': {},
          'elliptical': {'sources.misalignment_arcsec': [30.0, 30.0, 1800.0]}}
 
 
-def _principal_sigmas(cov):
-    """Return the major and minor 1-sigma (m) of the horizontal block of ``cov``."""
-    low, high = np.linalg.eigvalsh(np.asarray(cov)[:2, :2])
-    return math.sqrt(high), math.sqrt(max(low, 0.0))
-
-
-def _tail(s1, s2, r):
-    """Return P(|x| > r) for x ~ N(0, diag(s1^2, s2^2)), by polar integration."""
-    def outside(t):
-        q = math.cos(t) ** 2 / s1 ** 2 + math.sin(t) ** 2 / s2 ** 2
-        return math.exp(-0.5 * r * r * q) / q
-    value, _ = integrate.quad(outside, -0.5 * math.pi, 0.5 * math.pi, epsabs=0.0,
-                              epsrel=1e-13, limit=1000, points=[0.0])
-    return value / (math.pi * s1 * s2)
-
-
-def _true_level(cov, risk=RISK):
-    """Return the radius holding the error with probability 1 - risk (m), by quadrature."""
-    s1, s2 = _principal_sigmas(cov)
-    return optimize.brentq(lambda r: math.log(_tail(s1, s2, r)) - math.log(risk),
-                           0.5 * s1, 12.0 * s1, xtol=1e-12, rtol=1e-14)
-
-
 def _truly_above(cov, threshold_m=THRESHOLD_M):
     """Return whether the true protection level reaches ``threshold_m``.
 
     The 1-D and the circular quantile of the major sigma bracket it; the
     quadrature decides in between.
     """
-    s1, s2 = _principal_sigmas(cov)
+    s1, s2 = principal_sigmas(cov)
     if CIRCULAR * s1 < threshold_m:
         return False
     if ONE_D * s1 >= threshold_m:
         return True
-    return _tail(s1, s2, threshold_m) >= RISK
+    return tail(s1, s2, threshold_m) >= RISK
 
 
 def _engine(**params):
@@ -125,7 +104,7 @@ def test_the_published_level_is_the_quadrature_level(flown):
     """
     _, snaps, _ = flown
     for k in np.linspace(10, len(snaps) - 1, 12).astype(int):
-        assert snaps[k].protection_level_m == pytest.approx(_true_level(snaps[k].cov_pos),
+        assert snaps[k].protection_level_m == pytest.approx(level_of(snaps[k].cov_pos, RISK),
                                                             rel=1e-7), snaps[k].stamp_s
 
 
@@ -161,9 +140,9 @@ def test_the_forecast_puts_the_crossing_between_the_horizons(flown, early_s):
     by_stamp = {s.stamp_s: s for s in snaps}
     early = by_stamp[early_s]
     assert not early.update_needed and math.isfinite(early.time_to_update_s)
-    levels = [(0.0, _true_level(early.cov_pos))]
+    levels = [(0.0, level_of(early.cov_pos, RISK))]
     for h in HORIZONS:
-        levels.append((float(h), _true_level(by_stamp[early_s + h].cov_pos)))
+        levels.append((float(h), level_of(by_stamp[early_s + h].cov_pos, RISK)))
         if levels[-1][1] >= THRESHOLD_M:
             break
     (h_lo, pl_lo), (h_hi, pl_hi) = levels[-2:]
@@ -192,7 +171,7 @@ def test_the_alert_clears_on_a_fix_and_rises_again_at_the_next_crossing():
     loose = (3990.0 / CIRCULAR) ** 2
     engine.on_fix(1200.2, np.diag([loose, loose, loose]))
     held = _drive(engine, 1200.5, 1210.0, rate_hz=2.0, imu=True)
-    assert _true_level(held[0].cov_pos) > 0.95 * THRESHOLD_M
+    assert level_of(held[0].cov_pos, RISK) > 0.95 * THRESHOLD_M
     assert all(s.update_needed for s in held)
     engine.on_fix(1210.2, np.eye(3))
     after = _drive(engine, 1210.5, 2800.0, rate_hz=2.0, imu=True)

@@ -2,40 +2,22 @@
 # SPDX-License-Identifier: Apache-2.0
 """Protection level at an integrity risk against an independent 2-D Gaussian quantile.
 
-The truth integrates the bivariate normal density over the outside of the
-disc in polar coordinates: the radial integral is closed, ``int_r^inf rho
-exp(-rho^2 q / 2) d rho = exp(-r^2 q / 2) / q`` with ``q(t) = cos^2 t / s1^2 +
-sin^2 t / s2^2``, and the angle is left to adaptive quadrature
-(scipy.integrate.quad); the quantile is Brent's root of its logarithm. No
-part of it is the package's formula (an erf integral along the major axis).
+The truth is ``test/support/gaussian_truth.py``: polar quadrature of the
+bivariate normal outside the disc and Brent's root, none of it the
+package's formula (an erf integral along the major axis).
 """
 
 import math
 
 import numpy as np
 import pytest
-from scipy import integrate, optimize
 
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.statistics.probability import horizontal_radius, protection_level
 
+from gaussian_truth import quantile, tail
+
 pytestmark = pytest.mark.colcon
-
-
-def _tail(s1, s2, r):
-    """Return P(|x| > r) for x ~ N(0, diag(s1^2, s2^2)), by polar integration."""
-    def outside(t):
-        q = math.cos(t) ** 2 / s1 ** 2 + math.sin(t) ** 2 / s2 ** 2
-        return math.exp(-0.5 * r * r * q) / q
-    # symmetric: twice the half turn about the major axis, the peak at t = 0
-    value, _ = integrate.quad(outside, -0.5 * math.pi, 0.5 * math.pi, epsabs=0.0,
-                              epsrel=1e-13, limit=1000, points=[0.0])
-    return value / (math.pi * s1 * s2)
-
-
-def _quantile(s1, s2, risk):
-    return optimize.brentq(lambda r: math.log(_tail(s1, s2, r)) - math.log(risk),
-                           0.5 * s1, 12.0 * s1, xtol=1e-15, rtol=1e-15)
 
 
 def _rotated(s1, s2, angle):
@@ -53,11 +35,11 @@ def test_protection_level_is_the_gaussian_quantile(risk, ratio):
     """
     s1 = 40.0
     cov = _rotated(s1, s1 * ratio, 0.7)
-    truth = _quantile(s1, s1 * ratio, risk)
+    truth = quantile(s1, s1 * ratio, risk, xtol=1e-15, rtol=1e-15)
     level = protection_level(cov, risk)
     assert level == pytest.approx(truth, rel=1e-7)
     # it is the tail it says: the risk to 1e-5 of itself
-    assert _tail(s1, s1 * ratio, level) == pytest.approx(risk, rel=1e-5)
+    assert tail(s1, s1 * ratio, level) == pytest.approx(risk, rel=1e-5)
 
 
 @pytest.mark.parametrize('risk', [1e-5, 1e-7, 1e-9, 1e-12])
