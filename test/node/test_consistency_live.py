@@ -17,7 +17,6 @@ window (one implementation).
 import os
 import re
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,22 +27,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from navprop_ros.cli.replay import main as replay_main
-from navprop_ros.replay.live_demo import stop_node
 from navprop_ros.sim.simulate import simulate
 
 from consistency_support import held_out_scenario, parameter_file
+from node_process import command, stop
 
 ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(sys.executable).parent
 RATE = 60.0  # 30 min of bag in 30 s
-
-
-def _command(name: str) -> list[str]:
-    exe = BIN / name
-    if exe.exists():
-        return [str(exe)]
-    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.cli.replay'}
-    return [sys.executable, '-m', module[name]]
 
 
 @pytest.fixture(scope='module')
@@ -91,7 +81,7 @@ def _live(context, bag: Path, params: Path) -> tuple[tuple[int, str, dict], str]
     """Publish ``bag`` into a node with ``params``; return its last diagnostics and its log."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(context.get_domain_id()))
     diagnostics = _Diagnostics(context)
-    node = subprocess.Popen(_command('navprop-node') + [
+    node = subprocess.Popen(command('navprop-node') + [
         '--ros-args', '--params-file', str(params), '-p', 'use_sim_time:=true',
         '-p', 'input_qos:=reliable', '-r', 'navigator:=/ins/fix'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -99,18 +89,18 @@ def _live(context, bag: Path, params: Path) -> tuple[tuple[int, str, dict], str]
     try:
         deadline = time.monotonic() + 30
         while diagnostics.last is None:
-            assert node.poll() is None, 'the node exited: ' + _stop(node)
+            assert node.poll() is None, 'the node exited: ' + stop(node)
             assert time.monotonic() < deadline, 'no /diagnostics from the node'
             time.sleep(0.05)
         assert diagnostics.last[2]['navigator.type'] == 'off'  # nothing on the topic yet
-        replay = subprocess.run(_command('navprop-replay') + [
+        replay = subprocess.run(command('navprop-replay') + [
             str(bag), '--params', str(params), '--live', '--rate', str(RATE)],
             env=env, capture_output=True, text=True, timeout=300)
         assert replay.returncode == 0, replay.stderr
         last = _settled(diagnostics)
     finally:
         diagnostics.close()
-        log = _stop(node)
+        log = stop(node)
     return last, log
 
 
@@ -129,11 +119,6 @@ def _settled(diagnostics: _Diagnostics, quiet_s: float = 3.0, timeout_s: float =
             return last
         time.sleep(0.1)
     raise AssertionError(f'the node did not settle: {seen}')
-
-
-def _stop(proc: subprocess.Popen) -> str:
-    stop_node(proc)
-    return proc.stdout.read() if proc.stdout else ''
 
 
 def _offline_window(bag: Path, params: Path, out: Path) -> dict[str, float | str]:

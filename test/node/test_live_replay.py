@@ -19,7 +19,6 @@ to that.
 
 import os
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -31,12 +30,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 
-from navprop_ros.replay.live_demo import stop_node
 from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.sim.simulate import load_scenario, simulate
 
+from node_process import command, stop
+
 ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(sys.executable).parent
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
 RATE = 20.0  # times real time: 180 s of bag in 9 s
 RTOL = 1e-6
@@ -45,15 +44,6 @@ SCALARS = ('/navprop/horizontal_error', '/navprop/error_bound', '/navprop/time_t
 
 class NumbersDiffer(AssertionError):
     """Live and offline numbers differ at matched stamps."""
-
-
-def _command(name: str) -> list[str]:
-    """Return the console script, or the module run by this interpreter."""
-    exe = BIN / name
-    if exe.exists():
-        return [str(exe)]
-    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.cli.replay'}
-    return [sys.executable, '-m', module[name]]
 
 
 @pytest.fixture(scope='module')
@@ -138,16 +128,11 @@ class _Recorder:
         self.node.destroy_node()
 
 
-def _stop(proc: subprocess.Popen) -> str:
-    stop_node(proc)
-    return proc.stdout.read() if proc.stdout else ''
-
-
 def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
     """Every offline stamp is published live with the same numbers within 1e-6 relative."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_context.get_domain_id()))
     recorder = _Recorder(ros_context)
-    node = subprocess.Popen(_command('navprop-node') + [
+    node = subprocess.Popen(command('navprop-node') + [
         '--ros-args', '-p', 'use_sim_time:=true', '-p', 'input_qos:=reliable'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         start_new_session=True)
@@ -155,10 +140,10 @@ def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
     try:
         deadline = time.monotonic() + 30
         while not recorder.matched():
-            assert node.poll() is None, 'the node exited: ' + _stop(node)
+            assert node.poll() is None, 'the node exited: ' + stop(node)
             assert time.monotonic() < deadline, 'the node outputs were never matched'
             time.sleep(0.05)
-        replay = subprocess.run(_command('navprop-replay') + [
+        replay = subprocess.run(command('navprop-replay') + [
             str(short_bag), '--live', '--rate', str(RATE)],
             env=env, capture_output=True, text=True, timeout=120)
         assert replay.returncode == 0, replay.stderr
@@ -169,7 +154,7 @@ def test_live_replay_equals_offline(ros_context, short_bag, tmp_path):
         live = recorder.rows()
     finally:
         recorder.close()
-        log = _stop(node)
+        log = stop(node)
     offline = _offline(short_bag, tmp_path / 'offline')
 
     assert len(offline) > 150, len(offline)

@@ -9,7 +9,9 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ['node_env', 'node_verdict']
+from navprop_ros.replay.live_demo import stop_node
+
+__all__ = ['command', 'node_env', 'node_verdict', 'stop']
 
 BIN = Path(sys.executable).parent
 
@@ -48,3 +50,18 @@ def node_verdict(args):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def command(name):
+    """Return the console script ``name``, or its module run by this interpreter."""
+    exe = BIN / name
+    if exe.exists():
+        return [str(exe)]
+    module = {'navprop-node': 'navprop_ros.node', 'navprop-replay': 'navprop_ros.cli.replay'}
+    return [sys.executable, '-m', module[name]]
+
+
+def stop(proc):
+    """Stop a node process as the live demo does; return what it printed."""
+    stop_node(proc)
+    return proc.stdout.read() if proc.stdout else ''
