@@ -6,8 +6,6 @@ Also its outputs, its parameter file accepted by the node and the replay,
 and its refusals.
 """
 
-import contextlib
-import io
 import math
 import os
 import re
@@ -30,6 +28,8 @@ from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.cli.simulate import main as simulate_main
 from navprop_ros.sim.simulate import load_scenario
 
+from cli_support import run_main as _run
+
 ROOT = Path(__file__).resolve().parents[2]
 STATIC = ROOT / 'config' / 'scenarios' / 'static_mems.yaml'
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
@@ -44,13 +44,6 @@ KNOWN = (
     ('rate_random_walk_dph_per_sqrt_h', 'gyro', 'rate_random_walk_dph_per_sqrt_h', 0.25),
 )
 _ROW = re.compile(r'^(\w+)\s+([xyz])\s+(\S+)\s+\[(\S+), (\S+)\]')
-
-
-def _run(main, argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = main([str(a) for a in argv])
-    return status, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope='module')

@@ -21,6 +21,8 @@ from navprop_ros.evaluation.outages import (clopper_pearson, levelled_attitude, 
 from navprop_ros.pipeline.build import load_params
 from navprop_ros.cli.simulate import main as simulate_main
 
+from cli_support import run_main
+
 ROOT = Path(__file__).resolve().parents[2]
 ROVER = ROOT / 'test' / 'data' / 'rover_slice'
 PARAMS = ROOT / 'config' / 'rover_datasheet.yaml'
@@ -29,10 +31,7 @@ RATE = 100.0
 
 
 def _run(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = outages_main([str(a) for a in argv])
-    return status, out.getvalue(), err.getvalue()
+    return run_main(outages_main, argv)
 
 
 def _exact(with_orientation: bool):

@@ -8,8 +8,6 @@ is started in this process; the tools are given its scheduler's address
 independent truth is the serial run of the same tool on the same bags.
 """
 
-import contextlib
-import io
 from pathlib import Path
 
 import pytest
@@ -22,17 +20,12 @@ from navprop_ros.errors import ToolError
 from navprop_ros.replay.fleet import Cluster, cluster_from_args, fleet_map, has_bokeh, JobFailure
 from navprop_ros.sim.simulate import load_scenario, simulate
 
+from cli_support import run_main as _run
+
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / 'test' / 'data' / 'short_scenario.yaml'
 ROVER = ROOT / 'test' / 'data' / 'rover_slice'
 ROVER_PARAMS = ROOT / 'config' / 'rover_datasheet.yaml'
-
-
-def _run(main, argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = main([str(a) for a in argv])
-    return status, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope='module')
