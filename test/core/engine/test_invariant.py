@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.sensors.units import DEG, KNOT
@@ -101,7 +101,8 @@ def _run(events):
     for kind, k, what in events:
         if kind == 'late_fix':
             late.setdefault(k + what, []).append(float(k))
-    on_time = sorted(k for kind, k, _ in events if kind == 'late_fix')
+    on_time = sorted(_used_fixes(late))
+    backwards = 0
     for k in range(int(END_S) + 1):
         t = float(k)
         ref_snaps += _valid(ref, t)
@@ -109,7 +110,9 @@ def _run(events):
         for stamp in [s for s in on_time if s == t]:
             ref_snaps += ref.on_fix(T0 + stamp, np.eye(3) * 4.0).snapshots
         for stamp in late.get(k, []):
-            snaps += engine.on_fix(T0 + stamp, np.eye(3) * 4.0).snapshots
+            result = engine.on_fix(T0 + stamp, np.eye(3) * 4.0)
+            snaps += result.snapshots
+            backwards += result.counts.get('fix.time_backwards', 0)
         for kind, when, what in events:
             if when != k:
                 continue
@@ -117,8 +120,30 @@ def _run(events):
                 snaps += _hostile(engine, what, t)
             elif kind == 'change':
                 engine, params = _change(engine, params, CHANGES[what])
-    pending = [(T0 + k, T0 + k + what) for kind, k, what in events if kind == 'late_fix']
+    pending = [(T0 + k, T0 + k + what) for kind, k, what in events
+               if kind == 'late_fix' and float(k) in on_time]
+    # the ones the reference is not given are refused, and counted: not lost
+    assert backwards == sum(len(stamps) for stamps in late.values()) - len(on_time)
     return _by_stamp(ref_snaps), _by_stamp(snaps), pending
+
+
+def _used_fixes(late):
+    """Return the stamps of the fixes a reset navigator applies, in the order they arrive.
+
+    One that arrives after a fix with a later stamp was applied is refused
+    (``fix.time_backwards``): no navigator puts an older position over a newer
+    one, so the reference does not get it either. It is not a lower bound: a
+    reset keeps the velocity and tilt but breaks their correlation with the
+    position, so a fix more can raise the later budget (by 1e-9 relative at
+    a fix 13 s before another, from 11 s).
+    """
+    used, newest = [], -math.inf
+    for arrival in sorted(late):
+        for stamp in late[arrival]:
+            if stamp >= newest:  # an equal stamp is applied again, as the engine does
+                used.append(stamp)
+                newest = stamp
+    return used
 
 
 def _change(engine, params, change):
@@ -135,6 +160,7 @@ def _change(engine, params, change):
 
 @settings(max_examples=20, deadline=None)
 @given(events=st.lists(_EVENT, max_size=8))
+@example(events=[('late_fix', 11, 14), ('late_fix', 24, 0)])  # the one at 11 is refused
 def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
     """At every common tick: radius >= the reference's, update_needed when the reference's."""
     ref, under_test, pending = _run(events)
