@@ -1288,27 +1288,26 @@ class BudgetEngine(ImuBatchPath):
             heading = heading if from_imu is None else from_imu
         return self._kinematics_of(hold, heading)[0]
 
-    def _published(self) -> tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float]:
+    def _published(self) -> tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float,
+                                  float]:
         """Return the model with the largest radius (of the model and the shadows).
 
-        With its position and attitude covariances and its radius.
+        With its position and attitude covariances and its radius, and the
+        largest protection level of them all (NaN when ``integrity.risk`` is
+        0): one covariance per model per tick.
         """
-        probability = self.config.alert.probability
+        probability, risk = self.config.alert.probability, self.config.alert.risk
         best: tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float] | None = None
+        levels = []
         for model in self._models():
             cov_pos, cov_att = model.covariances()
             radius = horizontal_radius(cov_pos, probability)
             if best is None or radius > best[3] or not math.isfinite(radius):
                 best = (model, cov_pos, cov_att, radius)
+            if risk > 0.0:
+                levels.append(protection_level(cov_pos, risk))
         assert best is not None
-        return best
-
-    def _protection_level(self) -> float:
-        """Return the largest protection level of the model and the shadows (NaN: off)."""
-        risk = self.config.alert.risk
-        if risk <= 0.0:
-            return math.nan
-        return max(protection_level(model.covariances()[0], risk) for model in self._models())
+        return best + (max(levels) if levels else math.nan,)
 
     def _time_to_update(self, kin: Kinematics, quantity: float) -> float:
         """Return the earliest forecast time to the threshold of the model and the shadows."""
@@ -1319,9 +1318,8 @@ class BudgetEngine(ImuBatchPath):
 
     def _read_out(self, kin: Kinematics) -> Snapshot:
         alert = self.config.alert
-        model, cov_pos, cov_att, radius = self._published()
+        model, cov_pos, cov_att, radius, level = self._published()
         bound = self.hull.take(cov_pos[:2, :2], radius)
-        level = self._protection_level()
         quantity = {'bound': bound, 'radius': radius, 'protection_level': level}[alert.quantity]
         ttu = self._time_to_update(kin, quantity)
         raised = self.latch.judge(quantity, ttu)
