@@ -20,7 +20,8 @@ from navprop_ros.core.engine.config import AlertConfig, EngineConfig, ModelFacto
 from navprop_ros.core.engine.results import Linearisation
 from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.models.model import ErrorModel, Kinematics
-from navprop_ros.core.sensors.parameters import DECLARATIONS, Declaration, declaration
+from navprop_ros.core.sensors.parameters import (DECLARATIONS, Declaration, declaration,
+                                                 ERROR_SOURCES)
 from navprop_ros.core.sensors.intervals import (check_intervals, interval_sources,
                                                 overbounding_values)
 from navprop_ros.core.sensors.sources import SourceCoefficients
@@ -122,9 +123,6 @@ def _check_frame_id(frame_id: str) -> None:
         raise ConfigError(f'frame_id: {frame_id!r} holds whitespace or control characters')
 
 
-#: the error sources (1-sigma ``sources.*`` parameters), in declaration order
-_ERROR_SOURCES = tuple(spec.name for spec in SCHEMA if spec.name.startswith('sources.')
-                       and spec.sigma and not spec.upper_end_of)
 #: the error sources the report model holds (the others are the full model's)
 _REPORT_SOURCES = frozenset({'sources.misalignment_arcsec', 'sources.initial_velocity_mps',
                              'sources.accel_bias_ug', 'sources.accel_scale_factor_ppm',
@@ -139,10 +137,10 @@ def unbudgeted_sources(values: dict[str, Any]) -> tuple[tuple[str, ...], tuple[s
     velocity error).
     """
     intervals = interval_sources(values)
-    zero = tuple(name for name in _ERROR_SOURCES if not any(values[name])
+    zero = tuple(name for name in ERROR_SOURCES if not any(values[name])
                  and name not in intervals)
     report = values['model'] == 'report'
-    unmodelled = tuple(name for name in _ERROR_SOURCES if report and name not in zero
+    unmodelled = tuple(name for name in ERROR_SOURCES if report and name not in zero
                        and name not in _REPORT_SOURCES)
     return zero, unmodelled
 

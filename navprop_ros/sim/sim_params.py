@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from navprop_ros.bags.output_dirs import BAG_PARAMS_NAME, write_output
-from navprop_ros.core.sensors.parameters import DECLARATIONS, si_factor
+from navprop_ros.core.sensors.parameters import ERROR_SOURCES, si_factor
 from navprop_ros.core.sensors.sources import DATASHEET_KEYS, SOURCE_GROUPS
 from navprop_ros.core.sensors.triad import simplex_triad_rows
 from navprop_ros.sim.scenario import Scenario
@@ -31,9 +31,6 @@ __all__ = ['PARAMS_NAME', 'sim_parameters', 'sim_params_text', 'write_sim_params
 
 #: the parameter file's name in the bag's directory
 PARAMS_NAME = BAG_PARAMS_NAME
-#: the error sources (1-sigma ``sources.*`` parameters), in declaration order
-_SOURCES = tuple(d.name for d in DECLARATIONS if d.name.startswith('sources.') and d.sigma
-                 and not d.upper_end_of)
 #: the largest latitude the parameters take, deg (position.latitude_deg's range)
 _MAX_LATITUDE_DEG = 89.9
 
@@ -52,7 +49,7 @@ def sim_parameters(sc: Scenario) -> dict[str, Any]:
     """
     report = sc.ins_truth == 'report_model'
     coeff = sc.coefficients
-    values: dict[str, Any] = {name: [0.0, 0.0, 0.0] for name in _SOURCES}
+    values: dict[str, Any] = {name: [0.0, 0.0, 0.0] for name in ERROR_SOURCES}
     for group, key in zip(SOURCE_GROUPS, DATASHEET_KEYS):
         values[f'sources.{key}'] = _per_axis(getattr(coeff, group), f'sources.{key}')
     if not report:

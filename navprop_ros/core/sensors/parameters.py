@@ -28,7 +28,8 @@ from navprop_ros.core.sensors.units import (ARCSEC, DEG, DEG_PER_SQRT_H, DPH, HO
                                             MPS_PER_SQRT_H, PPM)
 
 __all__ = ['Declaration', 'DECLARATIONS', 'declaration', 'default_of', 'si_factor',
-           'to_si', 'markdown_row', 'markdown_table', 'KINDS', 'UPPER_ENDS']
+           'to_si', 'markdown_row', 'markdown_table', 'KINDS', 'UPPER_ENDS',
+           'ERROR_SOURCES']
 
 #: the parameter types, as ROS knows them
 KINDS = ('bool', 'int', 'float', 'str', 'floats')
@@ -386,6 +387,9 @@ DECLARATIONS: tuple[Declaration, ...] = (
 _BY_NAME = {d.name: d for d in DECLARATIONS}
 #: lower end -> the declaration of its upper end (``sources.<name>`` -> ``..._max``)
 UPPER_ENDS = {d.upper_end_of: d for d in DECLARATIONS if d.upper_end_of}
+#: the error sources (1-sigma ``sources.*`` parameters, not their upper ends), in order
+ERROR_SOURCES = tuple(d.name for d in DECLARATIONS if d.name.startswith('sources.') and d.sigma
+                      and not d.upper_end_of)
 
 
 #: parameters renamed: old name -> how to write it now (a file with the old name is refused)
