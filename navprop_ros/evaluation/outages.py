@@ -42,7 +42,8 @@ from numpy.typing import NDArray
 from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.models.full_model import FullModel
 from navprop_ros.core.frames.geodesy import local_east_north_m, local_lat_lon_rad
-from navprop_ros.core.frames.rotations import heading_from_mat_lb, mat_from_quaternion, mat_from_rpy
+from navprop_ros.core.frames.rotations import (heading_from_mat_lb, level_tilt, mat_from_quaternion,
+                                               mat_from_rpy, mat_lb_from_heading, rot_z)
 from navprop_ros.core.statistics.consistency import error_statistics
 from navprop_ros.core.statistics.probability import horizontal_radius
 from navprop_ros.core.truth.strapdown import rotvec_to_mat, strapdown_step
@@ -231,8 +232,7 @@ def _with_odom(ref: Reference, odom: Reference) -> Reference:
     assert odom.vel is not None and odom.heading is not None  # an odom reference has both
     assert odom.vel_body is not None
     yaw = odom_frame_yaw(ref.t, ref.pos, odom.t, odom.vel)
-    c, s = math.cos(yaw), math.sin(yaw)
-    turned = odom.vel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    turned = odom.vel @ rot_z(yaw).T
     vel = np.stack([np.interp(ref.t, odom.t, turned[:, k]) for k in range(3)], axis=-1)
     body = np.stack([np.interp(ref.t, odom.t, odom.vel_body[:, k]) for k in range(3)], axis=-1)
     k = np.clip(np.searchsorted(odom.t, ref.t), 0, odom.t.size - 1)
@@ -259,17 +259,6 @@ def outage_starts(imu_t: NDArray[np.float64], ref: Reference, outage_s: float,
     return starts[keep]
 
 
-def _orientation_tilt(mat_lb: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
-    """Return ``mat_lb`` with its tilt kept and its heading the reference's.
-
-    An IMU's orientation is levelled by its own filter, but its yaw is often
-    magnetic or from where it started, not the reference's true heading.
-    """
-    roll = math.atan2(mat_lb[2, 1], mat_lb[2, 2])
-    pitch = math.asin(float(np.clip(-mat_lb[2, 0], -1.0, 1.0)))
-    return mat_from_rpy(roll, pitch, 0.5 * math.pi - heading)
-
-
 def levelled_attitude(imu: ImuSeries, i0: int, ref: Reference,
                       mat_bi: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return ``mat_lb`` at sample ``i0``: the IMU orientation's tilt, or levelled and carried.
@@ -284,8 +273,10 @@ def levelled_attitude(imu: ImuSeries, i0: int, ref: Reference,
     """
     t0 = float(imu.t[i0])
     if imu.has_quaternion[i0]:
-        return _orientation_tilt(mat_from_quaternion(*imu.quaternion[i0]) @ mat_bi.T,
-                                 ref.heading_at(t0))
+        # the IMU's own filter levels it, but its yaw is often magnetic or from where it
+        # started: the tilt is kept and the heading is the reference's
+        tilt = level_tilt(mat_from_quaternion(*imu.quaternion[i0]) @ mat_bi.T)
+        return mat_lb_from_heading(ref.heading_at(t0)) @ tilt
     n = max(int(round(LEVEL_S * imu.rate_hz)), 1)
     first = max(i0 - n, 0)
     mid = (first + i0) // 2
