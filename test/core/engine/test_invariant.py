@@ -10,8 +10,10 @@ ahead of the IMU, NaN, implausible temperatures, fixes older than
 20 s after their stamp; a fix is judged once it has arrived: before, neither
 it nor a real navigator has it, and a reset fix coarser than the budget
 raises it) and changes of its error model (tiny or large, up or
-down, full and report), as the node applies them. At every tick both
-publish, the radius under test is at least the reference's and
+down, full and report, and of an interval's upper end), as the node applies
+them; one the node refuses (an upper end below its lower end) changes nothing. At every tick both
+publish, the radius and the protection level under test are at least the
+reference's and
 ``update_needed`` is true whenever the reference's is.
 """
 
@@ -22,6 +24,7 @@ import pytest
 from hypothesis import example, given, settings, strategies as st
 
 from navprop_ros.core.engine.budget import BudgetEngine
+from navprop_ros.core.errors import ConfigError
 from navprop_ros.core.sensors.units import DEG, KNOT
 from navprop_ros.pipeline.params import engine_config, validate
 
@@ -31,13 +34,17 @@ END_S = 180.0
 RTOL = 1e-9
 BASE = {'fix.max_age_s': 30.0, 'temperature.plausible_c': [-40.0, 85.0],
         'sources.gyro_bias_temp_coeff_dph_per_degc': [0.01, 0.01, 0.01],
-        'alert.threshold_m': 150.0}
+        'alert.threshold_m': 150.0,
+        # an interval (issue 29): the budget is its overbound, and narrowing it is a change
+        'sources.gyro_bias_dph_max': [0.03, 0.03, 0.03]}
 CHANGES = (
     {'imu.mounting_rpy_deg': [0.0, 0.0, 1e-6]},
-    {'sources.gyro_bias_dph': [0.1, 0.1, 0.1]},
+    {'sources.gyro_bias_dph': [0.1, 0.1, 0.1]},  # above the upper end: refused, named
     {'sources.gyro_bias_dph': [0.001, 0.001, 0.001]},
     {'sources.accel_bias_ug': [5.0, 5.0, 5.0]},
     {'model': 'report'},
+    {'sources.gyro_bias_dph_max': [0.0, 0.0, 0.0]},  # the interval narrowed to its lower end
+    {'sources.gyro_bias_dph_max': [0.3, 0.3, 0.3]},  # widened
 )
 
 
@@ -149,6 +156,10 @@ def _used_fixes(late):
 def _change(engine, params, change):
     """Apply a change of the error model as the node does (refused when it must be)."""
     new_params = {**params, **change}
+    try:
+        validate(new_params)
+    except ConfigError:  # the node refuses the set_parameters; the budget runs on
+        return engine, params
     coefficients_only = all(n.startswith('sources.') for n in change) \
         and new_params.get('model', 'full') == params.get('model', 'full') == 'report'
     if engine.model_change_refusal(coefficients_only) is not None:
@@ -161,6 +172,7 @@ def _change(engine, params, change):
 @settings(max_examples=20, deadline=None)
 @given(events=st.lists(_EVENT, max_size=8))
 @example(events=[('late_fix', 11, 14), ('late_fix', 24, 0)])  # the one at 11 is refused
+@example(events=[('change', 60, 5)])  # the interval narrowed to a point at 60 s
 def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
     """At every common tick: radius >= the reference's, update_needed when the reference's."""
     ref, under_test, pending = _run(events)
@@ -171,6 +183,8 @@ def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
             continue  # the late fix has not arrived yet (fed after this tick's inputs)
         mine, theirs = under_test[stamp], ref[stamp]
         assert mine.radius_m >= theirs.radius_m * (1.0 - RTOL), (stamp - T0, events)
+        assert mine.protection_level_m >= theirs.protection_level_m * (1.0 - RTOL), \
+            (stamp - T0, events)
         assert mine.update_needed or not theirs.update_needed, (stamp - T0, events)
 
 
@@ -188,3 +202,19 @@ def test_the_invariant_fails_when_a_late_fix_is_applied_as_if_current():
     ref_by, by = _by_stamp(ref_snaps), _by_stamp(snaps)
     assert any(by[s].radius_m < ref_by[s].radius_m * (1.0 - RTOL)
                for s in set(by) & set(ref_by) if s > T0 + 80.0)
+
+
+def test_the_invariant_fails_when_a_narrowed_interval_drops_the_old_model():
+    """The check can fail: the history re-propagated with the narrower interval alone.
+
+    That is the budget a change would publish without the old model running
+    beside it (carry_over's shadows): below the interval's at every tick after.
+    """
+    ref = _engine(BASE)
+    narrowed = _engine({**BASE, **CHANGES[5]})
+    ref_by, by = {}, {}
+    for k in range(121):
+        ref_by.update(_by_stamp(_valid(ref, float(k))))
+        by.update(_by_stamp(_valid(narrowed, float(k))))
+    after = [s for s in set(by) & set(ref_by) if s > T0 + 60.0]
+    assert after and all(by[s].radius_m < ref_by[s].radius_m * (1.0 - RTOL) for s in after)
