@@ -118,13 +118,19 @@ def test_report_run_matches_closed_form_and_alert_fires_on_time(make_harness):
     early = crossing - 600.0
     ttu = float(rec.values_at(early)['time_to_update_s'])
     assert early + ttu == pytest.approx(crossing, abs=10.0)
-    # each tick's latency comes with the node thread's CPU time over the same span, not more
-    # (the scheduler's CPU clock and perf_counter differ by ~1.5 % at most here, a VM)
+    # each tick's latency comes with the node thread's CPU time over the same span, not more.
+    # The thread CPU clock and perf_counter are two kernel clocks: on this VM they disagree by
+    # up to 0.6 % over 0.16-ms spans, and under CI load one sub-ms tick in ~1000 read 60 us
+    # more CPU than wall. So each tick may exceed its wall time by a scheduler slice (0.1 ms),
+    # and the sum over all ticks (where that noise averages out) by 2 %: a CPU clock taken over
+    # a wider span or over every thread of the process (DDS runs several) breaks the sum.
     node = h.node
     assert len(node.latencies_cpu_ms) == len(node.latencies_ms) > 0
-    bad = [(cpu, wall) for cpu, wall in zip(node.latencies_cpu_ms, node.latencies_ms)
-           if not 0.0 < cpu <= 1.05 * wall + 0.01]
+    cpu_ms = np.asarray(node.latencies_cpu_ms)
+    wall_ms = np.asarray(node.latencies_ms)
+    bad = [(cpu, wall) for cpu, wall in zip(cpu_ms, wall_ms) if not 0.0 < cpu <= wall + 0.1]
     assert not bad, (len(bad), bad[:10])
+    assert cpu_ms.sum() <= 1.02 * wall_ms.sum()
 
 
 def test_alignment_logs_and_diagnoses_the_latitude_of_the_first_fix(make_harness):
