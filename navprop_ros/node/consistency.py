@@ -28,7 +28,6 @@ from sensor_msgs.msg import NavSatFix  # type: ignore[import-untyped]
 
 from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.engine.results import Snapshot
-from navprop_ros.messages.diagnostics import OK
 from navprop_ros.messages.navigator import navigator_kind
 from navprop_ros.messages.roles import NAVIGATOR_TYPES
 from navprop_ros.pipeline import params as params_mod
@@ -165,12 +164,5 @@ class NavigatorLink:
 
     def diagnostics(self) -> tuple[list[tuple[int, str]], list[tuple[str, str]]]:
         """Return the monitor's conditions and key-values (with its counters)."""
-        conditions = self.monitor.conditions()
-        if self._factor > 1.0 and not conditions:
-            conditions.append((OK, f'published budget inflated {self._factor:.2f}x '
-                                   '(consistency.inflate)'))
-        values = self.monitor.values()
-        if self.problem:
-            values.append(('navigator.problem', self.problem))
-        values += [(f'count.{k}', str(v)) for k, v in sorted(self.monitor.counts.items())]
-        return conditions, values
+        problem = [('navigator.problem', self.problem)] if self.problem else []
+        return self.monitor.diagnostics(problem)

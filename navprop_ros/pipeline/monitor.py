@@ -31,7 +31,7 @@ import bisect
 import math
 from collections import Counter
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,7 +42,7 @@ from navprop_ros.core.frames.geodesy import ecef_m, enu_offset, mat_ne
 from navprop_ros.core.statistics.consistency import Epoch
 from navprop_ros.core.statistics.consistency_window import (ConsistencyWindow, Innovation,
                                                             WindowVerdict)
-from navprop_ros.messages.diagnostics import ERROR, WARN
+from navprop_ros.messages.diagnostics import ERROR, OK, WARN
 from navprop_ros.messages.navigator import GEODETIC, navigator_sample, NavigatorSample
 from navprop_ros.pipeline.reference import fix_record, FixRecord
 
@@ -357,6 +357,23 @@ class ConsistencyMonitor:
                 ('consistency.epochs', str(verdict.epochs)),
                 ('consistency.scale', f'{verdict.scale:.3f}'),
                 ('consistency.inflation', f'{self.inflation():.3f}')]
+
+    def diagnostics(self, extra: Sequence[tuple[str, str]] = ()) -> tuple[
+            list[tuple[int, str]], list[tuple[str, str]]]:
+        """Return the ``/diagnostics`` conditions and key-values (node and output bag).
+
+        The conditions of :meth:`conditions`, or an OK note of the inflation
+        when the window is not optimistic; the key-values of :meth:`values`,
+        then ``extra``, then the monitor's ``count.consistency.*``.
+        """
+        conditions = self.conditions()
+        factor = self.inflation()
+        if factor > 1.0 and not conditions:
+            conditions.append((OK, f'published budget inflated {factor:.2f}x '
+                                   '(consistency.inflate)'))
+        values = self.values() + list(extra)
+        values += [(f'count.{k}', str(v)) for k, v in sorted(self.counts.items())]
+        return conditions, values
 
 
 def inflated(snapshot: Snapshot, factor: float) -> Snapshot:

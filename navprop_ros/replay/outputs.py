@@ -38,6 +38,7 @@ from navprop_ros.core.sensors.parameters import default_of
 from navprop_ros.core.statistics.consistency_window import VERDICTS, WindowVerdict
 from navprop_ros.messages.diagnostics import budget_status
 from navprop_ros.messages.msgconv import pose_covariance36, seconds_to_sec_nanosec
+from navprop_ros.pipeline.monitor import ConsistencyMonitor
 from navprop_ros.pipeline.position import VehiclePosition
 from navprop_ros.bags.bagio import TYPESTORE
 from navprop_ros.bags.output_dirs import remove_bag_dir, save_figure
@@ -75,12 +76,15 @@ class OutputBag:
     ``probability`` is ``alert.probability``: that of the error ellipse;
     ``/navprop/protection_level`` gets no messages when the snapshots have
     none (``integrity.risk`` 0), as the node publishes none; ``intervals``
-    names the sources given as intervals (the ``intervals`` diagnostic).
+    names the sources given as intervals (the ``intervals`` diagnostic);
+    ``consistency``, the replay's monitor, gives the node's ``consistency.*``
+    key-values and conditions at each snapshot.
     """
 
     def __init__(self, path: Path, frame_id: str, *, threshold_m: float,
                  quantity: str, position: VehiclePosition | None = None,
-                 probability: float = 0.95, intervals: Sequence[str] = ()) -> None:
+                 probability: float = 0.95, intervals: Sequence[str] = (),
+                 consistency: ConsistencyMonitor | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
         remove_bag_dir(path)  # an earlier output bag; never a link, never anything else
@@ -91,6 +95,7 @@ class OutputBag:
         self.quantity = quantity
         self.probability = probability
         self.intervals = tuple(intervals)
+        self.consistency = consistency
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
@@ -128,9 +133,12 @@ class OutputBag:
         self._put('/navprop/error_ellipse', ns, encode_ellipse_marker_cdr(
             sec, nanosec, self.frame_id, (x, y, z), error_ellipse(snap.cov_pos, self.probability)))
         self._put('/navprop/update_needed', ns, encode_bool_cdr(bool(snap.update_needed)))
+        conditions, extra = ([], []) if self.consistency is None else \
+            self.consistency.diagnostics()
         self._put('/diagnostics', ns, encode_diagnostics_cdr(
             sec, nanosec, budget_status(snap, threshold_m=self.threshold_m,
-                                        quantity=self.quantity, intervals=self.intervals)))
+                                        quantity=self.quantity, intervals=self.intervals,
+                                        conditions=conditions, extra=extra)))
 
     def close(self) -> None:
         """Finish the bag (footer, index, metadata.yaml)."""
@@ -298,7 +306,7 @@ def summary_text(result: ReplayResult, bag_path: Path, params_name: str,
     if result.consistency is not None:
         lines.append(result.consistency.describe())
     if result.window is not None:
-        lines.append(window_line(result.window, result.verdicts))
+        lines.append(window_line(result.window, result.verdicts, result.inflation))
     if result.stopped:
         lines.append('TRUNCATED: ' + result.stopped)
     if result.interrupted:
@@ -507,15 +515,19 @@ def plot_budget(path: Path, series: BudgetSeries, fix_times: list[float], title:
     return fig
 
 
-def window_line(window: WindowVerdict, verdicts: dict[str, int]) -> str:
+def window_line(window: WindowVerdict, verdicts: dict[str, int], inflation: float = 1.0) -> str:
     """Return the summary's line of the consistency window at the end (the node's verdict).
 
     ``consistency window: <verdict> (...)``: the verdict, mean NEES,
     containment, fixes and scale the node's ``/diagnostics`` would show after
-    the bag, its crew message, and how often each verdict was given.
+    the bag, its crew message, the ``consistency.inflate`` factor on the
+    budget written at the end (when above 1), and how often each verdict was
+    given.
     """
     counts = ', '.join(f'{name} {verdicts.get(name, 0)}' for name in VERDICTS)
+    inflated = f'; published budget inflated {inflation:.2f}x (consistency.inflate)' \
+        if inflation > 1.0 else ''
     return (f'consistency window: {window.verdict} (mean NEES {window.mean_nees:.3f}, '
             f'containment {window.containment:.3f}, {window.epochs} of {window.window} fixes, '
-            f'scale {window.scale:.3f}): {window.describe()}; verdicts after each fix: '
-            f'{counts}')
+            f'scale {window.scale:.3f}): {window.describe()}{inflated}; verdicts after each '
+            f'fix: {counts}')

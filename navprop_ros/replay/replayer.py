@@ -46,7 +46,8 @@ from navprop_ros.core.statistics.consistency_window import WindowVerdict
 from navprop_ros.bags.errors import NoBudgetError, NoHeadingError
 from navprop_ros.messages.navigator import navigator_kind
 from navprop_ros.messages.roles import NAVIGATOR_TYPES
-from navprop_ros.pipeline.monitor import ConsistencyMonitor
+from navprop_ros.pipeline import params as params_mod
+from navprop_ros.pipeline.monitor import ConsistencyMonitor, inflated, inflated_alert
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
            'ProgressLines']
@@ -111,6 +112,9 @@ class ReplayResult:
         Where the model was linearised at the last alignment
         (:func:`~navprop_ros.messages.diagnostics.latitude_text`); empty if it never
         aligned.
+    inflation : float
+        ``consistency.inflate``: the factor on the budget written at the end
+        (1 without it, or while the window was not judged optimistic).
     """
 
     bag: str
@@ -129,6 +133,7 @@ class ReplayResult:
     reference_read: int = 0
     model: str = ''
     latitude: str = ''
+    inflation: float = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -295,6 +300,9 @@ class Replayer:
         #: the node's consistency monitor, fed the bag's INS output as the navigator
         self.monitor = ConsistencyMonitor(self.params, self.inputs.ins_kind,
                                           use_header=self.router.use_header, keep_all=True)
+        #: ``consistency.inflate``: the factor on what the sinks get, and the engine's alert
+        #: judged at it, as the node publishes (1 until the monitor's window is full)
+        self.inflation = 1.0
         self.last_snap: Snapshot | None = None
         by_topic = self.inputs.by_topic
         self.imu_topic = self.inputs.topics['imu']
@@ -312,18 +320,25 @@ class Replayer:
     # -- feeding ---------------------------------------------------------------------
     def _emit(self, snaps: Sequence[Snapshot]) -> None:
         for snap in snaps:
+            snap = inflated(snap, self.inflation)  # consistency.inflate, as the node publishes
             for sink in self.sinks:
                 sink.write(snap)
-        if snaps:
-            self.last_snap = snaps[-1]
+            self.last_snap = snap
+
+    def _judged(self) -> None:
+        """Take the monitor's inflation; re-judge the engine's alert when it changed."""
+        factor = self.monitor.inflation()
+        if factor != self.inflation:
+            self.inflation = factor
+            self.engine.set_alert(inflated_alert(params_mod.alert_config(self.params), factor))
 
     def _account(self, fed: FeedResult, inputs: int) -> None:
         self.read += inputs
         self.processed += fed.accepted
         self.rejected.update(fed.rejected)
         priors = self.engine.take_fix_priors()  # a waiting fix is applied by a later feed
-        if priors and self.inputs.with_reference:
-            self.monitor.take_priors(priors)
+        if priors and self.inputs.with_reference and self.monitor.take_priors(priors):
+            self._judged()
 
     def _feed(self, role: str, msg: object, receive: float) -> FeedResult:
         try:
@@ -334,7 +349,8 @@ class Replayer:
     def _handle(self, topic: str, t_ns: int, msg: object) -> list[Snapshot]:
         """Feed one message to each role its topic has; return the snapshots."""
         if topic == self.inputs.ins_topic and topic not in self.inputs.by_topic:
-            self.monitor.take_navigator(msg, t_ns * 1e-9)
+            if self.monitor.take_navigator(msg, t_ns * 1e-9):
+                self._judged()
             self.reference_read += 1
             return []
         receive = t_ns * 1e-9
@@ -533,4 +549,5 @@ class Replayer:
                             verdicts=dict(self.monitor.verdicts) if reference else {},
                             stopped=None if stopped is None else stopped.describe(),
                             interrupted=interrupted, reference_read=self.reference_read,
-                            model=self.params['model'], latitude=latitude)
+                            model=self.params['model'], latitude=latitude,
+                            inflation=self.inflation)

@@ -25,6 +25,7 @@ from navprop_ros.bags.output_dirs import remove_bag_dir, write_output
 from navprop_ros.errors import OutputPathError, ToolError
 from navprop_ros.pipeline.build import tool_pipeline
 from navprop_ros.core.sensors.intervals import interval_sources
+from navprop_ros.pipeline.monitor import ConsistencyMonitor
 from navprop_ros.pipeline.params import interval_text, unbudgeted_text
 from navprop_ros.pipeline.position import PositionTap, VehiclePosition
 from navprop_ros.replay.fleet import Cluster, fleet_map, JobFailure
@@ -38,7 +39,8 @@ __all__ = ['replay_bag', 'ReplayJob', 'replay_job', 'replay_bags', 'OUTPUT_NAMES
 OUTPUT_NAMES = ('outputs', 'budget.csv', 'summary.txt', 'budget.png')
 
 
-def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition) -> OutputBag:
+def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition,
+                monitor: ConsistencyMonitor) -> OutputBag:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -48,7 +50,7 @@ def _output_bag(out_dir: Path, params: dict[str, Any], position: VehiclePosition
                      threshold_m=params['alert.threshold_m'],
                      quantity=params['alert.quantity'], position=position,
                      probability=params['alert.probability'],
-                     intervals=interval_sources(params))
+                     intervals=interval_sources(params), consistency=monitor)
 
 
 def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], out_dir: Path,
@@ -98,7 +100,8 @@ def replay_bag(bag_path: Path, params: dict[str, Any], remaps: dict[str, str], o
         # the tap stands in for the router: accepted odometry and fixes move the position
         replayer = Replayer(bag, pipeline, remaps, [series], batch_imu=batch_imu,
                             router=PositionTap(pipeline.router, position))
-        outputs = _output_bag(out_dir, params, position) if write_outputs else None
+        outputs = _output_bag(out_dir, params, position, replayer.monitor) \
+            if write_outputs else None
         if outputs is not None:
             replayer.sinks.append(outputs)
         for note in (unbudgeted_text(params), interval_text(params)):
