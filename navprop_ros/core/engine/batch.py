@@ -11,7 +11,7 @@ holding the sample before it, exactly as the per-sample path does.
 """
 
 import math
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +44,7 @@ class ImuBatchPath:
     _now: float
     _rebase: bool
     _align_next: bool
-    _ahead: list[tuple[float, int, Callable[[ResultBuilder], None]]]
+    _ahead: list[tuple[float, int, Callable[[Any, ResultBuilder], None]]]
     _off_base: tuple[float, int] | None
 
     # -- provided by the engine ------------------------------------------------------

@@ -127,8 +127,10 @@ MAX_SHADOWS = 3
 #: a grid step propagated but not checked yet: (step_s, kinematics, model time at its start)
 _Step = tuple[float, Kinematics, float]
 
-#: an auxiliary input stamped ahead of the IMU time base, waiting: (stamp, arrival, take it)
-_Waiting = tuple[float, int, Callable[[ResultBuilder], None]]
+#: an auxiliary input stamped ahead of the IMU time base, waiting: (stamp, arrival, take it
+#: with an engine: the one that holds it then, which after a parameter change is the new one)
+_Later = Callable[['BudgetEngine', ResultBuilder], None]
+_Waiting = tuple[float, int, _Later]
 
 #: at most this many auxiliary inputs wait for the IMU time to reach their stamps
 AHEAD_QUEUE = 64
@@ -377,7 +379,7 @@ class BudgetEngine(ImuBatchPath):
                        f'temperature {temperature_c:g} degC outside the plausible [{low:g}, '
                        f'{high:g}] degC (temperature.plausible_c)')
         elif self._begin('temperature', stamp, [temperature_c], out,
-                         lambda later: self._take_temperature(stamp, temperature_c, later)):
+                         lambda engine, later: engine._take_temperature(stamp, temperature_c, later)):
             self._temperature = float(temperature_c)
 
     def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
@@ -403,7 +405,7 @@ class BudgetEngine(ImuBatchPath):
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif self._fix_too_old(stamp, out):
             pass
-        elif not self._begin('fix', stamp, cov.ravel().tolist(), out, lambda later: self._take_fix(
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out, lambda engine, later: engine._take_fix(
                 stamp, cov_pos_m2, latitude_deg, altitude_m, later)):
             pass
         elif self._model is None:
@@ -618,7 +620,7 @@ class BudgetEngine(ImuBatchPath):
                         now_s=self._now, first_fix=self._first_fix, model=self._model,
                         linearisation=self._linearisation, model_time_s=grid.model_time,
                         update_time_s=grid.update_time, alert_raised=self.latch.raised,
-                        hull=self.hull)
+                        hull=self.hull, waiting=self._ahead, arrivals=self._arrivals)
 
     def carry_over(self, old: 'BudgetEngine', *, same_model: bool) -> str:
         """Take over the budget of ``old`` (the engine before a parameter change).
@@ -656,6 +658,9 @@ class BudgetEngine(ImuBatchPath):
         self._speed_t = state.speed_stamp_s
         self._temperature, self._now = state.temperature_c, state.now_s
         self._first_fix = state.first_fix
+        # accepted inputs stamped ahead of the IMU: this engine takes them when the IMU gets
+        # there, as the old one would have (dropping them would lose an accepted fix)
+        self._ahead, self._arrivals = state.waiting, state.arrivals
         old_model = state.model
         if old_model is None:
             return 'not aligned yet'
@@ -761,14 +766,15 @@ class BudgetEngine(ImuBatchPath):
         self.hull.restart()
 
     def _begin(self, source: str, stamp: float | None, values: Sequence[float],
-               out: ResultBuilder, later: Callable[[ResultBuilder], None]) -> bool:
+               out: ResultBuilder, later: _Later) -> bool:
         """Check stamp and values of an auxiliary input; return True to take it now.
 
         A ``stamp`` of None (an input without a header) is taken at the
         engine's clock and skips the order check. Once there is an IMU time
         base, an auxiliary input never moves the clock past it: one stamped
-        ahead of the clock waits (:meth:`_wait`), and ``later(out)`` takes it
-        when an IMU sample reaches its stamp (this call then returns True
+        ahead of the clock waits (:meth:`_wait`), and ``later(engine, out)``
+        takes it when an IMU sample reaches its stamp, with the engine that
+        holds it then (a parameter change hands the waiting inputs on) (this call then returns True
         without checking again).
         """
         if self._replaying:  # a waiting input whose time has come, checked when it came
@@ -793,7 +799,7 @@ class BudgetEngine(ImuBatchPath):
         return True
 
     def _wait(self, source: str, stamp: float, out: ResultBuilder,
-              later: Callable[[ResultBuilder], None]) -> bool:
+              later: _Later) -> bool:
         """Keep an input stamped ahead of the IMU time base until the IMU reaches it.
 
         At most :data:`AHEAD_QUEUE` wait, the earliest: a later one is
@@ -821,7 +827,7 @@ class BudgetEngine(ImuBatchPath):
         while ahead and ahead[0][0] <= stamp:
             later = ahead.pop(0)[2]
             self._replaying = True
-            later(out)
+            later(self, out)
             self._replaying = False
 
     def _stamp_problem(self, source: str, stamp: float) -> tuple[str, str] | None:
@@ -886,7 +892,7 @@ class BudgetEngine(ImuBatchPath):
     def _take_heading(self, stamp: float | None, heading_rad: float,
                       out: ResultBuilder) -> None:
         if not self._begin('heading', stamp, [heading_rad], out,
-                           lambda later: self._take_heading(stamp, heading_rad, later)):
+                           lambda engine, later: engine._take_heading(stamp, heading_rad, later)):
             return
         if not 0.0 <= heading_rad < 2.0 * math.pi:
             out.count('heading.heading_wrapped')
@@ -901,7 +907,7 @@ class BudgetEngine(ImuBatchPath):
             out.refuse('speed', 'speed_out_of_range',
                        f'speed {speed_mps:g} m/s outside [0, {self.config.speed_max_mps:g}]')
         elif self._begin('speed', stamp, [speed_mps], out,
-                         lambda later: self._take_speed(stamp, speed_mps, later)):
+                         lambda engine, later: engine._take_speed(stamp, speed_mps, later)):
             self._speed = float(speed_mps)
             self._speed_t = self._now if stamp is None else max(stamp, self._now)
 

@@ -9,7 +9,9 @@ held objects (the model, the counters, the checks) move rather than being
 copied.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from navprop_ros.core.engine.bound import ElapsedBound
 from navprop_ros.core.engine.imu_hold import ImuHold
@@ -49,6 +51,12 @@ class Handover:
         The alert latch's state.
     hull : ElapsedBound
         The elapsed bound since the last update.
+    waiting : list
+        The accepted auxiliary inputs stamped ahead of the IMU time base,
+        ``(stamp_s, arrival, take)`` in stamp order; ``take(engine, out)``
+        takes one with the engine that holds it.
+    arrivals : int
+        How many inputs have waited (the order of those with one stamp).
     """
 
     tally: Tally
@@ -66,3 +74,5 @@ class Handover:
     update_time_s: float
     alert_raised: bool
     hull: ElapsedBound
+    waiting: list[tuple[float, int, Callable[[Any, Any], None]]]
+    arrivals: int

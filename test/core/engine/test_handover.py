@@ -3,8 +3,10 @@
 """A parameter change: the new engine takes over the old one's budget through its handover."""
 
 import dataclasses
+import math
 
 import numpy as np
+import pytest
 
 from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.engine.config import AlertConfig, EngineConfig
@@ -57,3 +59,46 @@ def test_new_coefficients_re_propagate_the_report_model():
     _drive(fresh, 120.0)
     np.testing.assert_allclose(new.model.position_covariance(),
                                fresh.model.position_covariance(), rtol=1e-12)
+
+
+_Q = (0.0, 0.0, math.sin(0.35), math.cos(0.35))
+_FORCE = (0.0, 0.0, 9.80665)
+
+
+def _feed_imu(engine, t0, t1, rate=10.0):
+    """IMU at ``rate`` from ``t0`` to ``t1`` (s), a heading and a speed each second."""
+    for j in range(int(round((t1 - t0) * rate)) + 1):
+        t = t0 + j / rate
+        engine.on_imu(t, quaternion=_Q, omega=(0.0,) * 3, force=_FORCE)
+        if abs(t - round(t)) < 1e-9:
+            engine.on_heading(t, 50 * DEG)
+            engine.on_speed(t, 80 * KNOT)
+
+
+@pytest.mark.parametrize('same_model', [True, False])
+def test_inputs_waiting_for_the_imu_are_taken_by_the_new_engine(same_model):
+    """A fix stamped ahead of the IMU waits; a change hands it on; it applies at its stamp.
+
+    The truth is an engine built with the new parameters from the start and
+    fed the same inputs: the fix counted once and applied at its stamp, and
+    (a re-propagated model) the same position covariance after it.
+    """
+    config = EngineConfig(publish_rate_hz=1.0, substeps=10)
+    doubled = SourceCoefficients.from_datasheet(
+        misalignment_arcsec=(60, 60, 60), accel_bias_ug=(100, 100, 100),
+        accel_scale_factor_ppm=(120, 120, 120), gyro_bias_dph=(0.02, 0.02, 0.02))
+    changed = dataclasses.replace(config, alert=AlertConfig(threshold_m=10.0)) if same_model \
+        else dataclasses.replace(config, coefficients=doubled)
+    old, truth = BudgetEngine(config), BudgetEngine(changed)
+    for engine in (old, truth):
+        _feed_imu(engine, 0.0, 100.0)
+        assert engine.on_fix(100.537, np.eye(3) * 4.0).accepted == 1 and engine.waiting == 1
+    new = BudgetEngine(changed)
+    new.carry_over(old, same_model=same_model)
+    assert new.waiting == 1
+    for engine in (new, truth):
+        _feed_imu(engine, 100.1, 130.0)
+    assert new.waiting == 0 and new.fix_prior is not None and new.fix_prior[0] == 100.537
+    assert new.counters == truth.counters
+    np.testing.assert_allclose(new.model.position_covariance(),
+                               truth.model.position_covariance(), rtol=1e-9)
