@@ -244,6 +244,8 @@ class NavpropNode(Node):
         self.latencies_cpu_ms: deque[float] = deque(maxlen=1000)
         self._rate_marks: tuple[float, Counter[str]] = (time.monotonic(), Counter())
         self._subs: list[Subscription] = []
+        #: the inputs subscribed: (roles, input_qos)
+        self._inputs: tuple[tuple[str, ...], str] | None = None
         # the update_needed value last published (None before the first)
         self._alert_value: bool | None = None
         self._intake = Intake(access, imu_batches)
@@ -257,6 +259,7 @@ class NavpropNode(Node):
             REORDER_S, self._on_kick, autostart=False,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._build()
+        self._start_watch()
         #: the consistency monitor and its navigator input (node/consistency.py)
         self.navigator = NavigatorLink(
             self, self.values, use_header=self.router.use_header,
@@ -352,7 +355,9 @@ class NavpropNode(Node):
             self.log.info(f'parameters changed ({", ".join(sorted(names))}): budget kept')
             return
         old_engine, old_snapshot = self.engine, self.last_snapshot
+        roles_before = set(self.router.roles())
         self._build()
+        self._watch_new_inputs(roles_before)
         same_model = all(name.startswith(KEEP_BUDGET_PREFIXES) for name in names)
         how = self.engine.carry_over(old_engine, same_model=same_model)
         if old_engine.fault is not None and self.engine.fault is None:
@@ -364,7 +369,7 @@ class NavpropNode(Node):
             self.log.warn(f'parameters changed ({", ".join(sorted(names))}): {how}')
 
     def _build(self) -> None:
-        """(Re)create engine, router and subscriptions from the parameters."""
+        """(Re)create engine and router from the parameters; resubscribe if the inputs changed."""
         values = self.values
         pipeline = build_pipeline(values)
         self.engine = pipeline.engine
@@ -373,9 +378,19 @@ class NavpropNode(Node):
             # /clock is read between callbacks, so the sim clock of a batch of inputs lags
             # their stamps: only the engine's max_future_s judges stamps ahead
             self.router.max_ahead_s = math.inf
+        inputs = (tuple(self.router.roles()), values['input_qos'])
+        if inputs != self._inputs:  # a subscription destroyed loses what DDS still holds
+            self._subscribe_inputs()
+            self._inputs = inputs
+        self.last_snapshot = None
+        if hasattr(self, 'navigator'):  # a rebuilt engine judges at the current inflation
+            self.navigator.judge_alert(self.engine, self.values)
+
+    def _subscribe_inputs(self) -> None:
+        """Subscribe the router's inputs (the navigator's too), replacing the old ones."""
         for sub in self._subs:
             self.destroy_subscription(sub)
-        qos = _SENSOR_INPUT if values['input_qos'] == 'sensor_data' else _RELIABLE_INPUT
+        qos = _SENSOR_INPUT if self.values['input_qos'] == 'sensor_data' else _RELIABLE_INPUT
         self._subs = []
         for role in self.router.roles():
             events = SubscriptionEventCallbacks(use_default_callbacks=False,
@@ -391,7 +406,16 @@ class NavpropNode(Node):
                                            raw=role == 'imu' and self._imu_raw)
             self._subs.append(sub)
         self._intake.subs = list(zip(self.router.roles(), self._subs))
-        self.last_snapshot = None
+        if hasattr(self, 'navigator') and self.navigator.subscription is not None:
+            self._intake.subs.append((NAVIGATOR, self.navigator.subscription))
+
+    def _start_watch(self) -> None:
+        """Start the health checks: inputs silent, no budget, clock, load (once, at start).
+
+        A parameter change keeps them: the silence of an input, an ERROR and
+        the counters go on (an input new to the router counts from its
+        subscription, :meth:`_watch_new_inputs`).
+        """
         self.last_receive: dict[str, float] = {}
         self.last_receive_wall: dict[str, float] = {}
         self._last_clock = -math.inf
@@ -404,10 +428,13 @@ class NavpropNode(Node):
         self._no_budget: str | None = None
         self._log_marks: dict[str, float] = {}
         self._health = Health(clock_s=self._now_s())
-        if hasattr(self, 'navigator'):  # a rebuilt engine judges at the current inflation
-            self.navigator.judge_alert(self.engine, self.values)
-            if self.navigator.subscription is not None:
-                self._intake.subs.append((NAVIGATOR, self.navigator.subscription))
+
+    def _watch_new_inputs(self, before: set[str]) -> None:
+        """Count the silence of inputs the router did not have before from now."""
+        now, wall = self._now_s(), time.monotonic()
+        for role in set(self.router.roles()) - before:
+            self.last_receive.setdefault(role, now)
+            self.last_receive_wall.setdefault(role, wall)
 
     def _subscribe_navigator(self, msg_type: type) -> Subscription:
         """Subscribe the navigator input, taken with the other inputs (node/consistency.py)."""

@@ -223,6 +223,39 @@ def test_stale_imu_gives_error_and_update_needed(make_harness):
     assert h.node.executor is not None  # still spinning
 
 
+@pytest.mark.parametrize('change', [('publish_rate_hz', 2.0),
+                                    ('sources.gyro_bias_dph', [0.02, 0.02, 0.02])])
+def test_parameter_change_keeps_the_stale_imu_error(make_harness, change):
+    """A rebuild of the engine (same model, or a new one) while the IMU is silent.
+
+    The silence did not end: ``update_needed`` stays true on every message
+    after the change, ``/diagnostics`` keep the ERROR, the input
+    subscriptions (same topics) and the node's counters are kept.
+    """
+    h, rec, feed = _flying(make_harness, 50.0, {'imu_timeout_s': 0.5, 'alert.threshold_m': 1e6})
+    feed.run_until(60.0)
+    h.wait_for(lambda: 60.0 in rec.cov and rec.has_values(60.0), what='tick at 60 s')
+    assert rec.values_at(60.0)['update_needed'] == 'false'
+    feed.run_until(62.0, imu=False)
+    h.wait_for(lambda: h.node._stale.get('imu') == 'ERROR', what='stale-IMU ERROR')
+    got = []
+    h.helper.create_subscription(Bool, '/navprop/update_needed', got.append,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    h.wait_for(lambda: got and got[-1].data, what='latched update_needed true')
+    subs, health = list(h.node._subs), h.node._health
+    (result,) = h.node.set_parameters([Parameter(change[0], value=change[1])])
+    assert result.successful, result.reason
+    assert h.node._subs == subs and h.node._health is health
+    assert h.node._stale.get('imu') == 'ERROR' and h.node._alert_now()
+    diag_before = len(rec.diag)
+    h.wait_for(lambda: len(rec.diag) > diag_before + 2, what='diagnostics after the change')
+    for array in rec.diag[diag_before:]:
+        assert any(s.level == DiagnosticStatus.ERROR and 'imu stale' in s.message
+                   for s in array.status), array
+    assert all(m.data for m in got), [m.data for m in got]
+
+
 def test_behind_allows_the_wall_delays_at_the_sim_clock_rate():
     """At 60x a budget 3.5 s behind its sim clock is 58 ms of wall delay: not overloaded.
 
