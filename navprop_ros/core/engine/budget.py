@@ -107,6 +107,7 @@ from navprop_ros.core.engine.inputs import (fix_covariance, floor_covariance, Im
                                             imu_sample_problem, StampGuard)
 from navprop_ros.core.models.model import ErrorModel, Kinematics
 from navprop_ros.core.sensors.parameters import declaration
+from navprop_ros.core.statistics.dominance import dominating_covariance
 from navprop_ros.core.statistics.probability import horizontal_radius, protection_level
 from navprop_ros.core.models.report_model import ReportModel
 from navprop_ros.core.engine.results import (FeedResult, FIRST_FIX_SOURCE, Linearisation, Rejection,
@@ -1296,24 +1297,33 @@ class BudgetEngine(ImuBatchPath):
 
     def _published(self) -> tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float,
                                   float]:
-        """Return the model with the largest radius (of the model and the shadows).
+        """Return the published covariances, radius and level, and the model of the terms.
 
-        With its position and attitude covariances and its radius, and the
-        largest protection level of them all (NaN when ``integrity.risk`` is
-        0): one covariance per model per tick.
+        Without shadows, the model's. With shadows (the models before a
+        change of the error model), position and attitude covariances that
+        hold each model's in every direction
+        (:func:`~navprop_ros.core.statistics.dominance.dominating_covariance`),
+        so the radius and the protection level (NaN when ``integrity.risk``
+        is 0) hold each model's too; the terms are those of the model with the
+        largest radius. A model whose covariance is not finite is returned
+        alone (the engine's check reports it). One covariance per model per tick.
         """
         probability, risk = self.config.alert.probability, self.config.alert.risk
-        best: tuple[ErrorModel, NDArray[np.float64], NDArray[np.float64], float] | None = None
-        levels = []
-        for model in self._models():
-            cov_pos, cov_att = model.covariances()
+        models = self._models()
+        covariances = [model.covariances() for model in models]
+        radii = [horizontal_radius(cov_pos, probability) for cov_pos, _ in covariances]
+        broken = [k for k, radius in enumerate(radii) if not math.isfinite(radius)]
+        largest = broken[0] if broken else int(np.argmax(radii))
+        if broken or len(models) == 1:
+            cov_pos, cov_att = covariances[largest]
+            radius = radii[largest]
+        else:
+            cov_pos = dominating_covariance([c[0] for c in covariances])
+            cov_att = dominating_covariance([c[1] for c in covariances])
             radius = horizontal_radius(cov_pos, probability)
-            if best is None or radius > best[3] or not math.isfinite(radius):
-                best = (model, cov_pos, cov_att, radius)
-            if risk > 0.0:
-                levels.append(protection_level(cov_pos, risk))
-        assert best is not None
-        return best + (max(levels) if levels else math.nan,)
+        level = protection_level(cov_pos, risk) if risk > 0.0 and math.isfinite(radius) \
+            else math.nan
+        return models[largest], cov_pos, cov_att, radius, level
 
     def _time_to_update(self, kin: Kinematics, quantity: float) -> float:
         """Return the earliest forecast time to the threshold of the model and the shadows."""

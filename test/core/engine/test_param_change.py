@@ -67,7 +67,15 @@ CASES = {
     'gyro bias /10': ({}, {'sources.gyro_bias_dph': [0.001, 0.001, 0.001]}),
     'full to report': ({}, {'model': 'report'}),
     'report to full': ({'model': 'report'}, {'model': 'full'}),
+    # the ellipses cross: the old model is wider along one axis, the new along the other
+    'gyro bias x to y': ({'sources.gyro_bias_dph': [0.05, 0.001, 0.01]},
+                         {'sources.gyro_bias_dph': [0.001, 0.05, 0.01]}),
 }
+
+
+def _excess(big, small):
+    """Return the smallest eigenvalue of ``big - small`` over the largest of ``big``."""
+    return np.linalg.eigvalsh(big - small)[0] / np.linalg.eigvalsh(big)[-1]
 
 
 @pytest.mark.parametrize('name', sorted(CASES))
@@ -88,9 +96,17 @@ def test_after_a_change_the_budget_is_at_least_both_twins(name):
             * (1 + RTOL), (name, mine.stamp_s)
         assert mine.update_needed >= (a.update_needed or b.update_needed)
         assert mine.elapsed_s == a.elapsed_s
-    # the published budget is one of the twins' (to rounding): nothing is invented
-    last = changed[-1].radius_m
-    assert last == pytest.approx(max(untouched[-1].radius_m, fresh[-1].radius_m), rel=1e-6)
+        # the covariance holds both twins' in every direction, not only in its radius
+        assert min(_excess(mine.cov_pos, a.cov_pos), _excess(mine.cov_pos, b.cov_pos)) > -RTOL
+        assert min(_excess(mine.cov_att, a.cov_att), _excess(mine.cov_att, b.cov_att)) > -RTOL
+    # nothing is invented: the larger twin's when one holds the other, else at most the sum
+    a, b, mine = untouched[-1], fresh[-1], changed[-1]
+    if max(_excess(a.cov_pos, b.cov_pos), _excess(b.cov_pos, a.cov_pos)) > -RTOL:
+        assert mine.radius_m == pytest.approx(max(a.radius_m, b.radius_m), rel=1e-6)
+    else:
+        assert name == 'gyro bias x to y'  # the one case whose ellipses cross
+        assert mine.radius_m > max(a.radius_m, b.radius_m) * (1 + 1e-3)
+        assert np.trace(mine.cov_pos) <= np.trace(a.cov_pos) + np.trace(b.cov_pos)
 
 
 def _to_change(params, end_s=120.0):
