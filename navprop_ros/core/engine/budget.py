@@ -140,6 +140,17 @@ AHEAD_QUEUE = 64
 NEW_BASE_SAMPLES = 10
 
 
+def _build_radius_tables(alert: AlertConfig) -> None:
+    """Build the radius tables of the alert's probability and risk (cached per process).
+
+    Tens of ms each, once per probability: here, not inside the first
+    published tick (an elliptical covariance: a circular level is closed-form).
+    """
+    horizontal_radius(np.eye(2), alert.probability)
+    if alert.risk > 0.0:
+        protection_level(np.diag([1.0, 0.5]), alert.risk)
+
+
 def _declared_range_holds(name: str, value: float) -> bool:
     """Return True if ``value`` is within the declared range of parameter ``name``."""
     spec = declaration(name)
@@ -195,9 +206,7 @@ class BudgetEngine(ImuBatchPath):
         self.config = config
         self.tally = Tally()
         self._horizons = forecast_horizons(config.alert.lookahead_s)
-        # build the radius table now (tens of ms, once per process and probability),
-        # not inside the first published tick
-        horizontal_radius(np.eye(2), config.alert.probability)
+        _build_radius_tables(config.alert)
         self.limits = ImuLimits(max_rate_rps=config.imu_max_rate_rps,
                                 max_force_mps2=config.imu_max_force_mps2)
         #: the last accepted fix's stamp and the position covariance (ENU, m^2) at that
@@ -603,7 +612,7 @@ class BudgetEngine(ImuBatchPath):
         self._check()  # an internal error before restarts the latch with the old settings
         self.config = replace(self.config, alert=alert)
         self._horizons = forecast_horizons(alert.lookahead_s)
-        horizontal_radius(np.eye(2), alert.probability)
+        _build_radius_tables(alert)
         self.latch.config = alert
         self.hull.at_probability(alert.probability)
 
