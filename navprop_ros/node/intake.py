@@ -30,8 +30,10 @@ from navprop_ros.pipeline.routing import Router
 __all__ = ['BATCH_MAX', 'BATCH_S', 'REORDER_S', 'HEADERLESS', 'BESIDE', 'InputGroup', 'Feeder',
            'Intake']
 
-#: one callback takes at most this many queued inputs of each subscription ...
-BATCH_MAX = 200
+#: one callback takes at most this many queued inputs of each subscription (the input
+#: queue's depth: at 200 per reorder period the intake, not the work, capped the node at
+#: some 7k IMU messages/s; a 200-Hz IMU replayed at 60x is 12k) ...
+BATCH_MAX = 1000
 #: ... and handles for at most this long, s: the executor's timers and services get their turn
 BATCH_S = 0.05
 #: an input waits this long after it is taken, s: one published just before it on another
