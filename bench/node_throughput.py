@@ -221,8 +221,8 @@ def _phase(node, pubs, kind: str, seconds: float, rate_hz: float | None, env: di
 
 
 def _navigator_runs(node, pubs, args, env: dict, overrides: dict, counts: dict,
-                    model: str) -> None:
-    """Run the ``--navigator`` phases (without, with a navigator) and print their ratio."""
+                    model: str) -> bool:
+    """Run the ``--navigator`` phases (without, with a navigator); return True if on target."""
     fix_pub = node.create_publisher(NavSatFix, 'fix', QOS)
     nav_pub = node.create_publisher(NavSatFix, 'navigator', QOS)
     results: dict[str, dict] = {}
@@ -245,12 +245,18 @@ def _navigator_runs(node, pubs, args, env: dict, overrides: dict, counts: dict,
     ratio = (with_['cpu'] / with_['elapsed']) / (without['cpu'] / without['elapsed'])
     print(f'node: model {model}; load average {" ".join(f"{x:.2f}" for x in os.getloadavg())}')
     print(f'CPU ratio with/without navigator at 1 kHz: {ratio:.3f} (target < 1.05)')
+    met = ratio < 1.05
     print(f'navigator_cpu_ratio={ratio:.3f} fixes={with_["fixes"]} '
-          f'innovations={with_["innovations"]} model={model}', flush=True)
+          f'innovations={with_["innovations"]} model={model} targets_met={int(met)}', flush=True)
+    return met
 
 
-def _interval_runs(node, pubs, args, env: dict, overrides: dict, counts: dict) -> str:
-    """Run the ``--intervals`` phases (point, interval, twice); return the last line's keys."""
+def _interval_runs(node, pubs, args, env: dict, overrides: dict,
+                   counts: dict) -> tuple[str, bool]:
+    """Run the ``--intervals`` phases (point, interval, twice).
+
+    Returns the last line's keys and whether the cost ratio is on target (<= 2).
+    """
     point, interval = interval_overrides(overrides)
     terms = {label: active_sources(values)
              for label, values in (('point', point), ('interval', interval))}
@@ -283,7 +289,7 @@ def _interval_runs(node, pubs, args, env: dict, overrides: dict, counts: dict) -
     return (f' interval_cost_ratio={ratio:.3f} interval_tick_cpu_ratio={tick_ratio:.3f}'
             f' interval_p99_ms={results["interval"]["p99_ms"]:.3f}'
             f' point_p99_ms={results["point"]["p99_ms"]:.3f}'
-            f' interval_sources={terms["interval"]}')
+            f' interval_sources={terms["interval"]}', ratio <= 2.0)
 
 
 def main() -> int:
@@ -339,12 +345,12 @@ def main() -> int:
     spinner.start()
 
     if args.navigator:
-        _navigator_runs(node, pubs, args, env, overrides, counts, model)
+        met = _navigator_runs(node, pubs, args, env, overrides, counts, model)
         executor.shutdown()
         spinner.join(timeout=5.0)
         node.destroy_node()
         rclpy.try_shutdown()
-        return 0
+        return 0 if met else 1
     results = {}
     for label, rate in (('1kHz', 1000.0), ('blast', None)):
         for kind in ('null', 'node'):
@@ -360,7 +366,8 @@ def main() -> int:
             print(f'{label:5s} {kind:4s}: sent {r["sent"]:7d} in {r["elapsed"]:.1f} s, '
                   f'processed {r["received"]:7d} ({r["received"] / r["elapsed"]:8.0f} msg/s), '
                   f'CPU {100 * r["cpu"] / r["elapsed"]:5.1f} % of a core', flush=True)
-    extra = _interval_runs(node, pubs, args, env, overrides, counts) if args.intervals else ''
+    extra, intervals_met = _interval_runs(node, pubs, args, env, overrides, counts) \
+        if args.intervals else ('', True)
     null_b, node_b = results[('blast', 'null')], results[('blast', 'node')]
     null_k, node_k = results[('1kHz', 'null')], results[('1kHz', 'node')]
     ratio = (node_b['received'] / node_b['elapsed']) / (null_b['received'] / null_b['elapsed'])
@@ -376,16 +383,20 @@ def main() -> int:
     print(f'publish latency at 1 kHz: p50 {node_k["p50_ms"]:.2f} ms, p99 {node_k["p99_ms"]:.2f} '
           f'ms, max {node_k["max_ms"]:.2f} ms over {int(node_k["elapsed"])} ticks '
           f'(target p99 < 10 ms with every source)')
+    missed = [name for name, met in (('throughput', ratio >= 3.0), ('cpu', cpu_ratio <= 0.8),
+                                     ('drops', drops == 0), ('p99', node_k['p99_ms'] < 10.0),
+                                     ('intervals', intervals_met)) if not met]
+    print(f'targets: {"all met" if not missed else "NOT met: " + ", ".join(missed)}')
     print(f'cpu_ratio={cpu_ratio:.3f} throughput_ratio={ratio:.3f} drops={drops} model={model} '
           f'sources={sources} p99_ms={node_k["p99_ms"]:.3f} max_ms={node_k["max_ms"]:.3f}'
-          f'{extra}', flush=True)
+          f'{extra} targets_met={int(not missed)}', flush=True)
     # stop and join the spin thread before the context goes: a thread still in
     # rclpy's wait at interpreter exit aborts the process (std::terminate)
     executor.shutdown()
     spinner.join(timeout=5.0)
     node.destroy_node()
     rclpy.try_shutdown()
-    return 0
+    return 1 if missed else 0
 
 
 if __name__ == '__main__':
