@@ -50,9 +50,15 @@ from navprop_ros.bags.formats import MCAP_MAGIC, ROS1_MAGIC, SQLITE_MAGIC, TYPES
 from navprop_ros.bags.mcap_chunks import chunk_reader, Part, RawMessage
 from navprop_ros.bags.salvage import McapScan, Ros1Scan, sqlite_is_cut, Sqlite3Scan
 
+#: a rosbag2 ``metadata.yaml`` larger than this is refused, bytes (1 MiB: some 5000 split
+#: files; PyYAML and rosbags' ruamel take 1.6 and 2.4 s for one MiB)
+MAX_METADATA_BYTES = 1 << 20
+#: libyaml's safe loader where PyYAML has it (8x faster), else PyYAML's
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
 __all__ = ['TYPESTORE', 'MCAP_MAGIC', 'ROS1_MAGIC', 'SQLITE_MAGIC', 'TopicInfo', 'StopInfo',
            'Bag', 'detect_format', 'parse_remaps', 'resolve_name', 'role_topics',
-           'check_roles', 'EXTRA_NAMES', 'roles_by_topic']
+           'check_roles', 'EXTRA_NAMES', 'roles_by_topic', 'MAX_METADATA_BYTES']
 
 #: names other than the input roles that ``--remap`` accepts (the INS output topic)
 EXTRA_NAMES = {'ins': '/ins/fix'}
@@ -172,8 +178,13 @@ def detect_format(path: Path) -> tuple[str, list[Path]]:
         if not meta.is_file():
             raise BagFormatError(f'{path}: a directory without metadata.yaml is not a '
                                  f'rosbag2 bag')
+        size = meta.stat().st_size
+        if size > MAX_METADATA_BYTES:  # parsing it would take seconds per MiB (rosbags too)
+            raise BagFormatError(f'{meta}: {size} bytes of rosbag2 metadata, more than '
+                                 f'{MAX_METADATA_BYTES} (a recorder writes a few kB per '
+                                 'file): not read')
         try:
-            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            info = yaml.load(meta.read_text(), Loader=_SAFE_LOADER)['rosbag2_bagfile_information']
             storage = str(info['storage_identifier'])
             names = [str(x) for x in info['relative_file_paths']]
         except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:

@@ -3,6 +3,8 @@
 """The bag reading layer: formats, topics, log-time order and specific errors."""
 
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from navprop_ros.bags import errors
-from navprop_ros.bags.bagio import Bag, check_roles, parse_remaps, role_topics, TYPESTORE
+from navprop_ros.bags.bagio import (Bag, check_roles, MAX_METADATA_BYTES, parse_remaps,
+                                    role_topics, TYPESTORE)
 from navprop_ros.errors import RemapError
 from navprop_ros.sim.simulate import load_scenario, simulate
 
@@ -93,6 +96,26 @@ def test_wrong_storage_plugin(sim_bag, tmp_path):
                                              'storage_identifier: sqlite3'))
     with pytest.raises(errors.StoragePluginError, match='sqlite3 but the content is mcap'):
         Bag(copy)
+
+
+def test_oversized_metadata_is_refused_before_it_is_parsed(sim_bag, tmp_path):
+    """A metadata.yaml over 1 MiB: refused naming it; one just under is read as before."""
+    copy = tmp_path / 'big'
+    shutil.copytree(sim_bag, copy)
+    meta = copy / 'metadata.yaml'
+    text = meta.read_text()
+    padding = MAX_METADATA_BYTES - len(text.encode())
+    meta.write_text(text + '#' * (padding - 1) + '\n')  # a comment: exactly the limit
+    with Bag(copy) as bag:
+        assert '/imu' in bag.topics
+    meta.write_text(text + '#' * padding + '\n')
+    with pytest.raises(errors.BagFormatError,
+                       match=f'metadata.yaml: {MAX_METADATA_BYTES + 1} bytes .* not read'):
+        Bag(copy)
+    proc = subprocess.run([sys.executable, '-m', 'navprop_ros.cli.replay', str(copy),
+                           '--out', str(tmp_path / 'out')],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'bytes of rosbag2 metadata' in proc.stderr, proc.stderr
 
 
 def test_not_a_bag(tmp_path):
