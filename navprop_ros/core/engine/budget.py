@@ -389,7 +389,8 @@ class BudgetEngine(ImuBatchPath):
                        f'temperature {temperature_c:g} degC outside the plausible [{low:g}, '
                        f'{high:g}] degC (temperature.plausible_c)')
         elif self._begin('temperature', stamp, [temperature_c], out,
-                         lambda engine, later: engine._take_temperature(stamp, temperature_c, later)):
+                         lambda engine, later: engine._take_temperature(stamp, temperature_c,
+                                                                        later)):
             self._temperature = float(temperature_c)
 
     def on_fix(self, stamp: float, cov_pos_m2: NDArray[np.float64] | None, *,
@@ -415,8 +416,9 @@ class BudgetEngine(ImuBatchPath):
             out.refuse('fix', 'bad_covariance', 'fix covariance is not a finite PSD')
         elif self._fix_too_old(stamp, out):
             pass
-        elif not self._begin('fix', stamp, cov.ravel().tolist(), out, lambda engine, later: engine._take_fix(
-                stamp, cov_pos_m2, latitude_deg, altitude_m, later)):
+        elif not self._begin('fix', stamp, cov.ravel().tolist(), out,
+                             lambda engine, later: engine._take_fix(
+                                 stamp, cov_pos_m2, latitude_deg, altitude_m, later)):
             pass
         elif self._model is None:
             self._remember_fix_position(latitude_deg, altitude_m)
