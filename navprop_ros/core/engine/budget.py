@@ -209,8 +209,9 @@ class BudgetEngine(ImuBatchPath):
         _build_radius_tables(config.alert)
         self.limits = ImuLimits(max_rate_rps=config.imu_max_rate_rps,
                                 max_force_mps2=config.imu_max_force_mps2)
-        #: the last accepted fix's stamp and the position covariance (ENU, m^2) at that
-        #: stamp before the fix was applied (the consistency monitor's prediction); None
+        #: the last accepted fix's stamp and the published position covariance (ENU, m^2)
+        #: at that stamp before the fix was applied (the consistency monitor's prediction;
+        #: with older models beside, the one that holds them all, as published); None
         #: when that fix found no budget (before alignment)
         self.fix_prior: tuple[float, NDArray[np.float64]] | None = None
         #: the (stamp, prior) of every fix applied since :meth:`take_fix_priors`
@@ -435,7 +436,9 @@ class BudgetEngine(ImuBatchPath):
                 return
             self._step_to(stamp)  # checks the steps before
             assert self._model is not None
-            self.fix_prior = (stamp, self._model.position_covariance().copy())
+            # the published budget's (it holds every model's while older ones run beside)
+            prior = dominating_covariance([m.position_covariance() for m in self._models()])
+            self.fix_prior = (stamp, np.array(prior, dtype=np.float64, copy=True))
             self.fix_priors.append(self.fix_prior)
             del self.fix_priors[:-_MAX_FIX_PRIORS]
             self._model.reset_position(cov, mode=self.config.fix_mode)

@@ -160,3 +160,23 @@ def test_older_models_run_until_the_next_alignment_and_are_bounded():
     kept.realign()
     _feed(kept, 121.0)
     assert kept.shadows == [] and kept.model_change_refusal(False) is None
+
+
+def test_the_monitor_prior_is_the_published_covariance_while_shadows_run():
+    """A fix after the crossing change: its prior holds both models' (what was published)."""
+    old, new = CASES['gyro bias x to y']
+    engine, untouched, fresh = _engine(old), _engine(old), _engine({**old, **new})
+    for k in range(301):
+        if k == CHANGE_S:
+            engine, _ = _changed(engine, {**old, **new})
+        for e in (engine, untouched, fresh):
+            _feed(e, float(k))
+    for e in (engine, untouched, fresh):
+        e.on_fix(300.0, np.eye(3) * 4.0)
+    stamp, prior = engine.fix_prior
+    assert stamp == 300.0
+    for twin in (untouched, fresh):
+        assert _excess(prior, twin.fix_prior[1]) > -RTOL
+    # the crossing: the prior is above each twin's in some direction (not one of them)
+    assert min(np.abs(prior - t.fix_prior[1]).max() / np.abs(prior).max()
+               for t in (untouched, fresh)) > 1e-3
