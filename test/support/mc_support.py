@@ -21,10 +21,22 @@ import numpy as np
 
 from navprop_ros.core.models.full_model import FullModel, FullPhysics
 from navprop_ros.core.models.model import Kinematics
+from navprop_ros.core.sensors.units import KNOT
 from navprop_ros.core.statistics.probability import horizontal_radius
-from navprop_ros.core.truth.strapdown import rotvec_to_mat
+from navprop_ros.core.truth.strapdown import generate_trajectory, Leg, rotvec_to_mat
 
 P95 = 0.95
+
+
+def turn_trajectory(duration_s, dt_s):
+    """80 kt at 45 deg with a speed-up and a 90-deg turn, ``duration_s`` long in ``dt_s`` steps.
+
+    60 s at rest heading 50 deg, 80 s of speed-up to 80 kt, 30 min straight, a 3-deg/s turn
+    of 30 s, then straight to the end.
+    """
+    legs = [Leg(60.0), Leg(80.0, accel_mps2=80 * KNOT / 80.0), Leg(1800.0),
+            Leg(30.0, turn_rate_dps=3.0), Leg(duration_s - 1970.0)]
+    return generate_trajectory(legs, dt_s=dt_s, lat_deg=45.0, heading_deg=50.0)
 
 
 def kin_at(traj, k, temperature=None):

@@ -40,14 +40,12 @@ from navprop_ros.core.models.full_model import FullModel
 from navprop_ros.core.sensors.intervals import (gauss_markov_overbound, interval_sources,
                                                 overbounding_values)
 from navprop_ros.core.sensors.triad import simplex_triad
-from navprop_ros.core.sensors.units import KNOT
 from navprop_ros.core.statistics.probability import horizontal_radius
-from navprop_ros.core.truth.strapdown import Leg, generate_trajectory
 from navprop_ros.pipeline.build import load_params, tool_pipeline
 from navprop_ros.pipeline.params import defaults, engine_config, full_model_config, validate
 from navprop_ros.replay.replayer import Replayer
 
-from mc_support import kin_at, propagate_model
+from mc_support import kin_at, propagate_model, turn_trajectory
 
 ROOT = Path(__file__).resolve().parents[3]
 FIXES_BAG = ROOT / 'bags' / 'fixes'
@@ -157,9 +155,7 @@ def refuted_in(regime):
 @functools.lru_cache(maxsize=None)
 def sim_trajectory():
     """80 kt with a speed-up and a 90-deg turn at 45 deg, 2 h in 10-s steps."""
-    legs = [Leg(60.0), Leg(80.0, accel_mps2=80 * KNOT / 80.0), Leg(1800.0),
-            Leg(30.0, turn_rate_dps=3.0), Leg(5230.0)]
-    return generate_trajectory(legs, dt_s=SIM_DT_S, lat_deg=45.0, heading_deg=50.0)
+    return turn_trajectory(7200.0, SIM_DT_S)
 
 
 #: regime -> (fix.mode, fix steps): none; a reset every 10 min; a filter fix every 5 min

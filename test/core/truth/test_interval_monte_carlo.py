@@ -42,13 +42,13 @@ import pytest
 
 from navprop_ros.core.models.full_model import FullModel
 from navprop_ros.core.sensors.triad import simplex_triad
-from navprop_ros.core.sensors.units import DEG_PER_SQRT_H, DPH, KNOT
+from navprop_ros.core.sensors.units import DEG_PER_SQRT_H, DPH
 from navprop_ros.core.statistics.probability import horizontal_radius
 from navprop_ros.core.truth.monte_carlo import FixPlan, run_monte_carlo
-from navprop_ros.core.truth.strapdown import Leg, generate_trajectory, sample_imu_errors
+from navprop_ros.core.truth.strapdown import sample_imu_errors
 from navprop_ros.pipeline.params import full_model_config, validate
 
-from mc_support import agreement, kin_at, propagate_model
+from mc_support import agreement, kin_at, propagate_model, turn_trajectory
 
 pytestmark = pytest.mark.slow
 N_RUNS = 2000
@@ -101,9 +101,7 @@ BUDGETS = {
 @functools.lru_cache(maxsize=None)
 def trajectory():
     """80 kt with a speed-up and a 90-deg turn at 45 deg, 1.5 h in 10-s steps."""
-    legs = [Leg(60.0), Leg(80.0, accel_mps2=80 * KNOT / 80.0), Leg(1800.0),
-            Leg(30.0, turn_rate_dps=3.0), Leg(3430.0)]
-    return generate_trajectory(legs, dt_s=DT_S, lat_deg=45.0, heading_deg=50.0)
+    return turn_trajectory(5400.0, DT_S)
 
 
 def regime(name):
