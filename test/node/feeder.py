@@ -1,6 +1,9 @@
 # SPDX-FileCopyrightText: navprop_ros contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Publish a simulated constant- or piecewise-heading run to the node, with /clock."""
+"""Publish a simulated constant- or piecewise-heading run to the node, with /clock.
+
+And read its outputs back: :func:`record_outputs`, :func:`stamp_ns`.
+"""
 
 import math
 
@@ -13,6 +16,25 @@ from std_msgs.msg import Float64
 from navprop_ros.messages.msgconv import time_msg
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def stamp_ns(msg):
+    """Return a stamped message's header stamp, ns."""
+    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+
+
+def record_outputs(h, topics, qos, *publishers):
+    """Subscribe the harness's helper to ``topics`` ({name: type}); return the lists they fill.
+
+    Waits until every topic has a publisher and each of the node's ``publishers``
+    (``h.node.pub_*``) has matched a subscriber, so that no tick is missed.
+    """
+    got = {topic: [] for topic in topics}
+    for topic, kind in topics.items():
+        h.helper.create_subscription(kind, topic, got[topic].append, qos)
+    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in topics) and
+               all(p.get_subscription_count() > 0 for p in publishers), what='output discovery')
+    return got
 
 
 class Feeder:

@@ -33,6 +33,7 @@ from rosbags.highlevel import AnyReader
 from navprop_ros.cli.replay import main as replay_main
 from navprop_ros.sim.simulate import load_scenario, simulate
 
+from feeder import stamp_ns
 from node_process import command, stop
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,7 +66,7 @@ def _offline(bag: Path, out: Path) -> dict[int, np.ndarray]:
         for conn, t, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == '/navprop/covariance':
-                stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+                stamp = stamp_ns(msg)
                 assert stamp == t
                 p = msg.pose.pose.position  # at the vehicle (the last fix), as the node's
                 per_topic.setdefault(conn.topic, {})[t] = np.concatenate([
@@ -102,7 +103,7 @@ class _Recorder:
     def _on_cov(self, msg):
         with self.lock:
             p = msg.pose.pose.position
-            self.cov.append((msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec,
+            self.cov.append((stamp_ns(msg),
                              np.array([*msg.pose.covariance, p.x, p.y, p.z], dtype=float)))
             self.last = time.monotonic()
 

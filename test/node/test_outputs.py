@@ -13,7 +13,7 @@ from visualization_msgs.msg import Marker
 
 from navprop_ros.core.sensors.units import KNOT
 
-from feeder import Feeder
+from feeder import Feeder, record_outputs, stamp_ns
 
 QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 TOPICS = {'/navprop/covariance': PoseWithCovarianceStamped, '/navprop/budget': Vector3Stamped,
@@ -21,21 +21,12 @@ TOPICS = {'/navprop/covariance': PoseWithCovarianceStamped, '/navprop/budget': V
           '/navprop/error_bound': Float64, '/navprop/time_to_update': Float64}
 
 
-def _stamp(msg):
-    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-
-
 @pytest.fixture
 def flown(make_harness):
     """10 min at 80 kt, heading 50 deg, through /clock; return every output by topic."""
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'model': 'report',
                       'frame_id': 'odom', 'alert.probability': 0.99})
-    got = {topic: [] for topic in TOPICS}
-    for topic, kind in TOPICS.items():
-        h.helper.create_subscription(kind, topic, got[topic].append, QOS)
-    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in TOPICS) and
-               h.node.pub_ellipse.get_subscription_count() > 0 and
-               h.node.pub_budget.get_subscription_count() > 0, what='output discovery')
+    got = record_outputs(h, TOPICS, QOS, h.node.pub_ellipse, h.node.pub_budget)
     feed = Feeder(h, lambda t: (50.0, 80 * KNOT), rate_hz=2.0)
     feed.clock(0.0)
     feed.run_until(600.0)
@@ -48,7 +39,7 @@ def test_budget_is_stamped_with_the_covariance_and_carries_the_three_values(flow
     """Every tick: one ~/budget with ~/covariance's stamp and frame, x/y/z the Float64s."""
     cov, budget = flown['/navprop/covariance'], flown['/navprop/budget']
     assert len(cov) > 500
-    assert [_stamp(m) for m in budget] == [_stamp(m) for m in cov]
+    assert [stamp_ns(m) for m in budget] == [stamp_ns(m) for m in cov]
     assert {m.header.frame_id for m in budget} == {'odom'}
     for axis, topic in (('x', 'horizontal_error'), ('y', 'error_bound'),
                         ('z', 'time_to_update')):
@@ -61,7 +52,7 @@ def test_budget_is_stamped_with_the_covariance_and_carries_the_three_values(flow
 def test_error_ellipse_is_eighs_ellipse_of_the_covariance_at_the_vehicle(flown):
     """~/error_ellipse: posed, framed, stamped as ~/covariance; axes and angle from eigh."""
     cov, ellipse = flown['/navprop/covariance'], flown['/navprop/error_ellipse']
-    assert [_stamp(m) for m in ellipse] == [_stamp(m) for m in cov]
+    assert [stamp_ns(m) for m in ellipse] == [stamp_ns(m) for m in cov]
     k = math.sqrt(-2.0 * math.log(1.0 - 0.99))  # alert.probability 0.99
     angles = []
     for c, m in zip(cov, ellipse):

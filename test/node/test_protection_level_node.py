@@ -30,7 +30,7 @@ from std_msgs.msg import Float64
 
 from navprop_ros.core.sensors.units import KNOT
 
-from feeder import Feeder
+from feeder import Feeder, record_outputs, stamp_ns
 from gaussian_truth import level_of
 
 QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
@@ -40,20 +40,11 @@ TOPICS = {'/navprop/protection_level': Float64, '/navprop/horizontal_error': Flo
 RUN_S = 120.0
 
 
-def _stamp_ns(msg):
-    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-
-
 def _fly(make_harness, params, speed_mps):
     """Run the node RUN_S s at heading 50 deg; return its outputs by topic, and the node."""
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'model': 'report',
                       **params})
-    got = {topic: [] for topic in TOPICS}
-    for topic, kind in TOPICS.items():
-        h.helper.create_subscription(kind, topic, got[topic].append, QOS)
-    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in TOPICS) and
-               h.node.pub_level.get_subscription_count() > 0 and
-               h.node.pub_radius.get_subscription_count() > 0, what='output discovery')
+    got = record_outputs(h, TOPICS, QOS, h.node.pub_level, h.node.pub_radius)
     feed = Feeder(h, lambda t: (50.0, speed_mps), rate_hz=2.0)
     feed.clock(0.0)
     feed.run_until(RUN_S)
@@ -70,7 +61,7 @@ def _diagnosed(got):
         for status in array.status:
             values = {kv.key: kv.value for kv in status.values}
             if 'radius_m' in values:
-                by_stamp.setdefault(_stamp_ns(array), []).append(values)
+                by_stamp.setdefault(stamp_ns(array), []).append(values)
     return by_stamp
 
 
@@ -83,8 +74,8 @@ def _check_level_against_diagnostics(got, intervals):
     assert all(level > radius > 0.0 for level, radius in zip(levels, radii))
     diagnosed = _diagnosed(got)
     for level, cov in zip(levels, covs):
-        values = diagnosed[_stamp_ns(cov)]
-        assert f'{level:.3f}' in [v['protection_level_m'] for v in values], _stamp_ns(cov)
+        values = diagnosed[stamp_ns(cov)]
+        assert f'{level:.3f}' in [v['protection_level_m'] for v in values], stamp_ns(cov)
         assert {v['intervals'] for v in values} == {intervals}
     return levels, radii, covs
 
@@ -149,11 +140,7 @@ def test_a_new_risk_keeps_the_budget_and_moves_the_level(make_harness):
     """
     from rclpy.parameter import Parameter
     h = make_harness({'use_sim_time': True, 'input_qos': 'reliable', 'model': 'report'})
-    got = {topic: [] for topic in TOPICS}
-    for topic, kind in TOPICS.items():
-        h.helper.create_subscription(kind, topic, got[topic].append, QOS)
-    h.wait_for(lambda: all(h.helper.count_publishers(t) for t in TOPICS) and
-               h.node.pub_level.get_subscription_count() > 0, what='output discovery')
+    got = record_outputs(h, TOPICS, QOS, h.node.pub_level)
     feed = Feeder(h, lambda t: (50.0, 0.0), rate_hz=2.0)
     feed.clock(0.0)
     feed.run_until(30.0)
