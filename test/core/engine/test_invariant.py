@@ -9,12 +9,14 @@ ahead of the IMU, NaN, implausible temperatures, fixes older than
 ``fix.max_age_s``), late fixes (within ``fix.max_age_s``, arriving up to
 20 s after their stamp; a fix is judged once it has arrived: before, neither
 it nor a real navigator has it, and a reset fix coarser than the budget
-raises it) and changes of its error model (tiny or large, up or
-down, full and report, and of an interval's upper end), as the node applies
-them; one the node refuses (an upper end below its lower end) changes nothing. At every tick both
-publish, the radius and the protection level under test are at least the
-reference's and
-``update_needed`` is true whenever the reference's is.
+raises it), fixes stamped ahead of the IMU (they wait for it, across a
+change too) and changes of its error model (tiny or large, up or down,
+crossing, full and report, and of an interval's upper end), as the node
+applies them; one the node refuses (an upper end below its lower end)
+changes nothing. At every tick both publish, the radius, the protection
+level and the position covariance (in every direction) under test are at
+least the reference's, ``update_needed`` is true whenever the reference's
+is, and every fix the reference applied at its time the engine applied too.
 """
 
 import math
@@ -45,6 +47,8 @@ CHANGES = (
     {'model': 'report'},
     {'sources.gyro_bias_dph_max': [0.0, 0.0, 0.0]},  # the interval narrowed to its lower end
     {'sources.gyro_bias_dph_max': [0.3, 0.3, 0.3]},  # widened
+    # larger along x, smaller along y: the new model's ellipse crosses the old one's
+    {'sources.accel_bias_ug': [200.0, 5.0, 50.0]},
 )
 
 
@@ -92,6 +96,8 @@ _EVENT = st.one_of(
     st.tuples(st.just('late_fix'), st.integers(5, int(END_S) - 25), st.integers(0, 20)),
     st.tuples(st.just('change'), st.integers(5, int(END_S) - 1),
               st.integers(0, len(CHANGES) - 1)),
+    # a fix stamped 0.5 s ahead of the IMU: it waits for the IMU (and across a change)
+    st.tuples(st.just('ahead_fix'), st.integers(5, int(END_S) - 2), st.just(0)),
 )
 
 
@@ -100,15 +106,22 @@ def _by_stamp(snaps):
 
 
 def _run(events):
-    """Run the reference and the engine under test; return their snapshots by stamp."""
+    """Run the reference and the engine under test.
+
+    Returns their snapshots by stamp, the late fixes not yet arrived at a tick,
+    and the stamps of the fixes each applied at their time (the priors: a fix
+    that waited for the IMU is among them, whatever changed meanwhile).
+    """
     ref, engine = _engine(BASE), _engine(BASE)
     params = dict(BASE)
     ref_snaps, snaps = [], []
+    applied = ([], [])
     late = {}  # arrival second -> fix stamps (s after T0)
     for kind, k, what in events:
         if kind == 'late_fix':
             late.setdefault(k + what, []).append(float(k))
-    on_time = sorted(_used_fixes(late))
+    ahead = [k + 0.5 for kind, k, _ in events if kind == 'ahead_fix']
+    on_time = sorted(_used_fixes(late, ahead))
     backwards = 0
     for k in range(int(END_S) + 1):
         t = float(k)
@@ -120,36 +133,50 @@ def _run(events):
             result = engine.on_fix(T0 + stamp, np.eye(3) * 4.0)
             snaps += result.snapshots
             backwards += result.counts.get('fix.time_backwards', 0)
+        for _ in [e for e in events if e[0] == 'ahead_fix' and e[1] == k]:
+            ref_snaps += ref.on_fix(T0 + t + 0.5, np.eye(3) * 4.0).snapshots
+            snaps += engine.on_fix(T0 + t + 0.5, np.eye(3) * 4.0).snapshots
         for kind, when, what in events:
-            if when != k:
-                continue
-            if kind == 'hostile':
+            if when == k and kind == 'hostile':
                 snaps += _hostile(engine, what, t)
-            elif kind == 'change':
+            elif when == k and kind == 'change':
+                applied[1].extend(s for s, _ in engine.take_fix_priors())  # as the node does
                 engine, params = _change(engine, params, CHANGES[what])
+        for taken, e in zip(applied, (ref, engine)):
+            taken.extend(s for s, _ in e.take_fix_priors())
     pending = [(T0 + k, T0 + k + what) for kind, k, what in events
                if kind == 'late_fix' and float(k) in on_time]
     # the ones the reference is not given are refused, and counted: not lost
     assert backwards == sum(len(stamps) for stamps in late.values()) - len(on_time)
-    return _by_stamp(ref_snaps), _by_stamp(snaps), pending
+    return _by_stamp(ref_snaps), _by_stamp(snaps), pending, applied
 
 
-def _used_fixes(late):
-    """Return the stamps of the fixes a reset navigator applies, in the order they arrive.
+def _min_excess(big, small):
+    """Return the smallest eigenvalue of ``big - small`` over the largest of ``big``."""
+    return np.linalg.eigvalsh(big - small)[0] / np.linalg.eigvalsh(big)[-1]
+
+
+def _used_fixes(late, ahead=()):
+    """Return the stamps of the late fixes a reset navigator applies, in the order they arrive.
 
     One that arrives after a fix with a later stamp was applied is refused
     (``fix.time_backwards``): no navigator puts an older position over a newer
     one, so the reference does not get it either. It is not a lower bound: a
     reset keeps the velocity and tilt but breaks their correlation with the
     position, so a fix more can raise the later budget (by 1e-9 relative at
-    a fix 13 s before another, from 11 s).
+    a fix 13 s before another, from 11 s). A fix stamped ahead of the IMU
+    (``ahead``: stamps k + 0.5 fed at k) is applied by the IMU sample at k + 1,
+    before the late fixes that arrive then.
     """
+    # (when it is applied or arrives, ahead before late, feeding order, stamp)
+    timeline = sorted([(arrival, 1, n, stamp) for arrival, stamps in late.items()
+                       for n, stamp in enumerate(stamps)] +
+                      [(math.floor(stamp) + 1, 0, 0, stamp) for stamp in ahead])
     used, newest = [], -math.inf
-    for arrival in sorted(late):
-        for stamp in late[arrival]:
-            if stamp >= newest:  # an equal stamp is applied again, as the engine does
-                used.append(stamp)
-                newest = stamp
+    for _, is_late, _, stamp in timeline:
+        if not is_late or stamp >= newest:  # an equal stamp is applied again, as the engine
+            used += [stamp] if is_late else []
+            newest = max(newest, stamp)
     return used
 
 
@@ -173,11 +200,20 @@ def _change(engine, params, change):
 @given(events=st.lists(_EVENT, max_size=8))
 @example(events=[('late_fix', 11, 14), ('late_fix', 24, 0)])  # the one at 11 is refused
 @example(events=[('change', 60, 5)])  # the interval narrowed to a point at 60 s
+@example(events=[('ahead_fix', 60, 0), ('change', 60, 2)])  # a change while a fix waits
+@example(events=[('change', 60, 7)])  # the ellipses cross
 def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
-    """At every common tick: radius >= the reference's, update_needed when the reference's."""
-    ref, under_test, pending = _run(events)
+    """At every common tick: radius, level and covariance (every direction) >= the reference's.
+
+    ``update_needed`` whenever the reference's; each fix that waited for the IMU is applied.
+    """
+    ref, under_test, pending, (ref_applied, applied) = _run(events)
     common = sorted(set(ref) & set(under_test))
     assert len(common) >= 0.9 * len(ref)  # the outputs keep their rate
+    # nothing accepted is lost: each fix that waited is applied (late ones have no prior)
+    ahead = {T0 + k + 0.5 for kind, k, _ in events if kind == 'ahead_fix'}
+    assert sorted(s for s in applied if s in ahead) == \
+        sorted(s for s in ref_applied if s in ahead), events
     for stamp in common:
         if any(fix_s <= stamp <= arrival_s for fix_s, arrival_s in pending):
             continue  # the late fix has not arrived yet (fed after this tick's inputs)
@@ -185,6 +221,7 @@ def test_nothing_makes_the_budget_smaller_than_the_valid_inputs_allow(events):
         assert mine.radius_m >= theirs.radius_m * (1.0 - RTOL), (stamp - T0, events)
         assert mine.protection_level_m >= theirs.protection_level_m * (1.0 - RTOL), \
             (stamp - T0, events)
+        assert _min_excess(mine.cov_pos, theirs.cov_pos) > -RTOL, (stamp - T0, events)
         assert mine.update_needed or not theirs.update_needed, (stamp - T0, events)
 
 
