@@ -15,7 +15,7 @@ Each navigator message and each accepted fix (with the engine's prior) goes
 to :class:`~navprop_ros.pipeline.monitor.ConsistencyMonitor`, the replay's
 monitor. With ``consistency.inflate`` the snapshots published are
 :func:`~navprop_ros.pipeline.monitor.inflated` and the engine judges its
-alert and forecast at :func:`~navprop_ros.pipeline.monitor.inflated_alert`.
+alert and forecast at :func:`~navprop_ros.pipeline.monitor.judged_alert`.
 """
 
 import time
@@ -30,8 +30,7 @@ from navprop_ros.core.engine.budget import BudgetEngine
 from navprop_ros.core.engine.results import Snapshot
 from navprop_ros.messages.navigator import navigator_kind
 from navprop_ros.messages.roles import NAVIGATOR_TYPES
-from navprop_ros.pipeline import params as params_mod
-from navprop_ros.pipeline.monitor import (ConsistencyMonitor, inflated, inflated_alert,
+from navprop_ros.pipeline.monitor import (ConsistencyMonitor, inflated, judged_alert,
                                           MONITOR_PARAMETERS)
 
 __all__ = ['NavigatorLink', 'GRAPH_POLL_S', 'ROLE', 'MONITOR_PARAMETERS']
@@ -158,7 +157,7 @@ class NavigatorLink:
 
     def judge_alert(self, engine: BudgetEngine, values: dict[str, Any]) -> None:
         """Set the engine's alert to the parameters' at the current inflation."""
-        alert = inflated_alert(params_mod.alert_config(values), self._factor)
+        alert = judged_alert(values, self._factor)
         if engine.config.alert != alert:
             engine.set_alert(alert)
 

@@ -44,11 +44,12 @@ from navprop_ros.core.statistics.consistency_window import (ConsistencyWindow, I
                                                             WindowVerdict)
 from navprop_ros.messages.diagnostics import ERROR, OK, WARN
 from navprop_ros.messages.navigator import GEODETIC, navigator_sample, NavigatorSample
+from navprop_ros.pipeline.params import alert_config
 from navprop_ros.pipeline.reference import fix_record, FixRecord
 
 __all__ = ['ConsistencyMonitor', 'NavigatorTrack', 'HISTORY_S', 'MAX_SAMPLES', 'MAX_PENDING',
            'EXACT_S',
-           'MONITOR_PARAMETERS', 'inflated', 'inflated_alert']
+           'MONITOR_PARAMETERS', 'inflated', 'inflated_alert', 'judged_alert']
 
 #: navigator messages are kept this long behind the newest one (beyond the tolerance), s:
 #: a fix may be handled well after the navigator messages of its time (the node's inputs
@@ -402,3 +403,13 @@ def inflated_alert(alert: AlertConfig, factor: float) -> AlertConfig:
     if factor <= 1.0:
         return alert
     return replace(alert, threshold_m=alert.threshold_m / factor)
+
+
+def judged_alert(params: dict[str, Any], factor: float) -> AlertConfig:
+    """Return the engine's alert settings: the parameters' at the inflation ``factor``.
+
+    What the node and the replay set on the engine whenever the factor or
+    the alert parameters change (:func:`inflated_alert` of
+    :func:`~navprop_ros.pipeline.params.alert_config`).
+    """
+    return inflated_alert(alert_config(params), factor)

@@ -46,8 +46,7 @@ from navprop_ros.core.statistics.consistency_window import WindowVerdict
 from navprop_ros.bags.errors import NoBudgetError, NoHeadingError
 from navprop_ros.messages.navigator import navigator_kind
 from navprop_ros.messages.roles import NAVIGATOR_TYPES
-from navprop_ros.pipeline import params as params_mod
-from navprop_ros.pipeline.monitor import ConsistencyMonitor, inflated, inflated_alert
+from navprop_ros.pipeline.monitor import ConsistencyMonitor, inflated, judged_alert
 
 __all__ = ['Replayer', 'ReplayResult', 'BagInputs', 'bag_inputs', 'SnapshotSink', 'BATCH',
            'ProgressLines']
@@ -330,7 +329,7 @@ class Replayer:
         factor = self.monitor.inflation()
         if factor != self.inflation:
             self.inflation = factor
-            self.engine.set_alert(inflated_alert(params_mod.alert_config(self.params), factor))
+            self.engine.set_alert(judged_alert(self.params, factor))
 
     def _account(self, fed: FeedResult, inputs: int) -> None:
         self.read += inputs
